@@ -1,0 +1,195 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Actuator parameters, their validation and the numbers derived from them.
+
+Parameter names are the ones of the interface contract (DESIGN.md section 2),
+all in SI units.  The films, shells and oils of the paper's Materials and
+Methods are in FILMS, SHELLS and OILS; whole actuators ship as parameter
+files in config/ (see hasel_ros.paramfile).
+"""
+
+from dataclasses import dataclass, fields, MISSING, replace
+import math
+
+from hasel_ros import dynamics, geometry
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Allowed closed range, unit and meaning of one actuator parameter."""
+
+    low: float
+    high: float
+    unit: str
+    description: str
+
+
+PARAMETER_BOUNDS = {
+    'width': Bounds(1e-3, 1.0, 'm', 'shell width w'),
+    'length': Bounds(1e-3, 1.0, 'm', 'shell length L'),
+    'film_thickness': Bounds(1e-6, 1e-3, 'm', 'shell film thickness h'),
+    'relative_permittivity': Bounds(1.0, 100.0, '-', 'film relative permittivity eps_r'),
+    'viscosity': Bounds(1e-5, 1e3, 'Pa s', 'dynamic viscosity mu of the liquid dielectric'),
+    'load_mass': Bounds(1e-3, 100.0, 'kg', 'suspended load mass M'),
+    'eta': Bounds(1e-3, 1e3, '-', 'fitting factor eta of the viscous dissipation (eq. 8)'),
+    'gravity': Bounds(0.1, 100.0, 'm/s^2', 'gravitational acceleration g'),
+    'amplitude': Bounds(1.0, 5e4, 'V', 'drive voltage amplitude Phi'),
+}
+"""Allowed range of each actuator parameter, inclusive."""
+
+
+class ParameterError(ValueError):
+    """A parameter value is missing, of the wrong type, non-finite or out of range."""
+
+
+def check_parameter(name, value):
+    """
+    Return ``value`` as a float if it is valid for parameter ``name``.
+
+    Raises ParameterError naming the parameter, its unit and its range.
+    Integers are accepted for floats (6000 for 6000.0); booleans are not.
+    """
+    bounds = PARAMETER_BOUNDS[name]
+    allowed = f'a number in [{bounds.low:g}, {bounds.high:g}] {bounds.unit}'
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f'{name} ({bounds.description}) must be {allowed}, '
+                             f'got {value!r}')
+    value = float(value)
+    if not math.isfinite(value) or not bounds.low <= value <= bounds.high:
+        raise ParameterError(f'{name} ({bounds.description}) must be {allowed}, '
+                             f'got {value!r}')
+    return value
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """A Peano-HASEL actuator under a hanging load; SI units, validated on creation."""
+
+    width: float
+    length: float
+    film_thickness: float
+    relative_permittivity: float
+    viscosity: float
+    load_mass: float
+    eta: float = 2.85
+    gravity: float = 9.81
+    amplitude: float = 6000.0
+
+    def __post_init__(self):
+        """Validate every field (ParameterError on the first bad one)."""
+        for field in fields(self):
+            object.__setattr__(self, field.name,
+                               check_parameter(field.name, getattr(self, field.name)))
+
+    @classmethod
+    def from_mapping(cls, values):
+        """
+        Build an actuator from a mapping of parameter names to values.
+
+        Keys that are not actuator parameters are ignored (a shared parameter
+        file also holds node settings); a missing required key is an error.
+        """
+        known = {f.name for f in fields(cls)}
+        required = [f.name for f in fields(cls) if f.default is MISSING]
+        missing = [name for name in required if name not in values]
+        if missing:
+            raise ParameterError('missing actuator parameter(s): ' + ', '.join(missing))
+        return cls(**{k: v for k, v in values.items() if k in known})
+
+    def with_values(self, **changes):
+        """Return a validated copy with some parameters changed."""
+        return replace(self, **changes)
+
+    def as_dict(self):
+        """Return the parameters as a plain dict (SI units)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @property
+    def rest_length(self):
+        """Unzipped rest length l0 along the load, m."""
+        return geometry.REST_LENGTH * self.length
+
+    @property
+    def tau_inertial(self):
+        """Inertial timescale tau_i = sqrt(L / g), s."""
+        return math.sqrt(self.length / self.gravity)
+
+    @property
+    def tau_viscous(self):
+        """Viscous timescale tau_v = mu w L / (M g), s."""
+        return self.viscosity * self.width * self.length / (self.load_mass * self.gravity)
+
+    @property
+    def tau_ratio(self):
+        """Timescale ratio tau_v / tau_i = mu w L^0.5 / (M g^0.5), dimensionless."""
+        return self.tau_viscous / self.tau_inertial
+
+    def phi(self, voltage=None):
+        """Return the dimensionless voltage Phi^2 eps0 eps_r w / (M g h) (eq. 1).
+
+        ``voltage`` (V) defaults to the amplitude.
+        """
+        voltage = self.amplitude if voltage is None else voltage
+        return (voltage * voltage * dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity
+                * self.width / (self.load_mass * self.gravity * self.film_thickness))
+
+    def voltage_for_phi(self, phi):
+        """Inverse of phi(): the voltage magnitude, V, giving dimensionless voltage ``phi``."""
+        return math.sqrt(phi * self.load_mass * self.gravity * self.film_thickness
+                         / (dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity
+                            * self.width))
+
+    def equilibrium_strain(self, voltage=None):
+        """Zipped equilibrium strain at ``voltage`` (default: amplitude), dimensionless."""
+        return geometry.equilibrium_strain(self.phi(voltage))
+
+    def coefficients(self, voltage):
+        """Rate constants of the equation of motion under ``voltage`` (V, either sign)."""
+        return dynamics.Coefficients(
+            gravity=self.gravity / self.length,
+            electrostatic=self.gravity / self.length * self.phi(voltage) / 4.0,
+            viscous=24.0 * self.eta * self.viscosity * self.width / self.load_mass)
+
+
+FILMS = {
+    'L0WS': {'film_thickness': 20.3e-6, 'relative_permittivity': 3.5},
+    'Mylar850H': {'film_thickness': 12.0e-6, 'relative_permittivity': 3.7},
+}
+"""The paper's shell films (Materials and Methods)."""
+
+SHELLS = {
+    '12x4cm': {'width': 0.12, 'length': 0.04},
+    '6x2cm': {'width': 0.06, 'length': 0.02},
+    '6x1.5cm': {'width': 0.06, 'length': 0.015},
+}
+"""The paper's shell geometries w x L (Materials and Methods)."""
+
+OILS = {
+    '4.6mPas': {'viscosity': 4.6e-3},
+    '0.96Pas': {'viscosity': 0.96},
+    '9.5Pas': {'viscosity': 9.5},
+}
+"""The silicone oils named in the paper: the range's two ends and the Fig. 3 oil."""
+
+
+def compose(film, shell, oil, load_mass, amplitude=6000.0):
+    """Build an actuator from the names of a film, a shell and an oil of the paper."""
+    values = {'load_mass': load_mass, 'amplitude': amplitude}
+    for table, key in ((FILMS, film), (SHELLS, shell), (OILS, oil)):
+        if key not in table:
+            raise ParameterError(f'unknown {key!r}; choose one of {", ".join(table)}')
+        values.update(table[key])
+    return Actuator(**values)

@@ -1,0 +1,74 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The options that every command-line tool shares: which actuator, and errors."""
+
+import argparse
+import sys
+
+from hasel_ros.actuator import Actuator, check_parameter, PARAMETER_BOUNDS, ParameterError
+from hasel_ros.paramfile import load_parameters, ParameterFileError, preset_path
+
+EXIT_USAGE = 2
+"""Exit status for a bad parameter file, value or option."""
+
+
+def add_actuator_arguments(parser):
+    """Add --preset, --params and --set to ``parser``."""
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument('--preset', metavar='NAME',
+                        help="one of the paper's actuators shipped in config/ "
+                             '(fig3_viscous, fig3_inertial)')
+    source.add_argument('--params', metavar='FILE',
+                        help='a ROS 2 parameter YAML file ("/**: ros__parameters: ...")')
+    parser.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
+                        help='override one actuator parameter (SI units); repeatable')
+
+
+def load_settings(args):
+    """
+    Return (actuator, parameters) from the parsed --preset/--params/--set options.
+
+    ``parameters`` is the whole ``/**`` section with the overrides applied, so
+    tools can also read signal settings (frequency, ...) from it.
+    """
+    path = preset_path(args.preset) if args.preset else args.params
+    parameters = load_parameters(path)
+    for assignment in args.set:
+        name, separator, text = assignment.partition('=')
+        if not separator or name not in PARAMETER_BOUNDS:
+            raise ParameterError(f'--set takes NAME=VALUE with NAME one of '
+                                 f'{", ".join(PARAMETER_BOUNDS)}; got {assignment!r}')
+        try:
+            value = float(text)
+        except ValueError:
+            raise ParameterError(f'--set {name}: {text!r} is not a number')
+        parameters[name] = check_parameter(name, value)
+    return Actuator.from_mapping(parameters), parameters
+
+
+def run(main, argv=None):
+    """Call ``main(argv)``; report bad input on stderr and exit with status 2."""
+    try:
+        return main(argv)
+    except (ParameterError, ParameterFileError, ValueError) as error:
+        print(f'error: {error}', file=sys.stderr)
+        return EXIT_USAGE
+
+
+def parser(description):
+    """Return an ArgumentParser with the shared actuator options."""
+    result = argparse.ArgumentParser(description=description)
+    add_actuator_arguments(result)
+    return result

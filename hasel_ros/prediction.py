@@ -1,0 +1,217 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Model predictions of rise and fall times and of the dynamic regime.
+
+In units of tau_i the model depends only on phi and on the damping number
+``eta * tau_v / tau_i`` (the viscous coefficient is 24 times it), so one
+table over (phi, damping), computed once from the model by
+tools/make_transition_table.py, serves every actuator.  Outside the table the
+times come from direct simulation.
+
+The regime boundary is where the model's two fall-time asymptotes meet:
+t_F -> C_i(phi) tau_i as tau_v / tau_i -> 0 and t_F -> C_v(phi) tau_v as
+tau_v / tau_i -> infinity, so the boundary is tau_v / tau_i = C_i / C_v.
+"""
+
+from functools import lru_cache
+import math
+from pathlib import Path
+import warnings
+
+import numpy as np
+from scipy.integrate import quad, solve_ivp
+from scipy.interpolate import RectBivariateSpline
+from scipy.optimize import brentq
+
+from hasel_ros import dynamics, geometry
+from hasel_ros.transitions import FALL_FRACTION, RISE_FRACTION
+
+TABLE_PATH = Path(__file__).with_name('transition_table.npz')
+"""The shipped table of normalized transition times."""
+
+REFERENCE_RTOL = 1e-10
+"""Relative tolerance of the direct, event-located simulations."""
+
+
+class BelowZippingThreshold(ValueError):
+    """phi is below the zipping threshold: the actuator does not move."""
+
+
+def _check_phi(phi):
+    if not phi > geometry.PHI_ZIPPING_THRESHOLD:
+        raise BelowZippingThreshold(
+            f'phi = {phi:.4g} is below the zipping threshold '
+            f'{geometry.PHI_ZIPPING_THRESHOLD:.4f}: the electrodes do not zip')
+
+
+def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, rtol):
+    """Time, in the unit of the coefficients, from rest at alpha_start to alpha_level."""
+    def rhs(_t, y):
+        return [y[1], dynamics.acceleration(y[0], y[1], coefficients)]
+
+    def reached(_t, y):
+        return y[0] - alpha_level
+
+    reached.terminal = True
+    reached.direction = 1.0 if rising else -1.0
+    for method in ('LSODA', 'Radau'):
+        # LSODA is fast in both regimes; Radau is the fallback for the
+        # stiffest cases (tau_v / tau_i >> 1), where LSODA can give up.
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', UserWarning)
+            solution = solve_ivp(rhs, (0.0, time_limit), [alpha_start, 0.0], method=method,
+                                 rtol=rtol, atol=[1e-12, 1e-12], events=reached)
+        if solution.status == 1:
+            break
+    else:
+        raise RuntimeError(f'level not reached within {time_limit:g} (status '
+                           f'{solution.status}: {solution.message})')
+    return float(solution.t_events[0][0])
+
+
+def _alpha_at_strain(target_strain):
+    return brentq(lambda a: float(geometry.strain(a)) - target_strain,
+                  geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, xtol=1e-15)
+
+
+def normalized_transition_times(phi, damping, rtol=REFERENCE_RTOL):
+    """
+    Return (t_R / tau_i, t_F / tau_i) by direct simulation.
+
+    ``damping`` is eta * tau_v / tau_i (>= 0).  The rise starts from rest,
+    unzipped; the fall from rest at the zipped equilibrium.
+    """
+    _check_phi(phi)
+    e_eq = float(geometry.equilibrium_strain(phi))
+    limit = 1e3 * (1.0 + 24.0 * damping)
+    rise = _first_passage(dynamics.Coefficients(1.0, phi / 4.0, 24.0 * damping),
+                          geometry.ALPHA_UNZIPPED, _alpha_at_strain(RISE_FRACTION * e_eq),
+                          True, limit, rtol)
+    fall = _first_passage(dynamics.Coefficients(1.0, 0.0, 24.0 * damping),
+                          geometry.equilibrium_alpha(phi),
+                          _alpha_at_strain(FALL_FRACTION * e_eq), False, limit, rtol)
+    return rise, fall
+
+
+@lru_cache(maxsize=256)
+def inertial_limit(phi):
+    """Return (t_R / tau_i, t_F / tau_i) of the undamped model (tau_v / tau_i -> 0)."""
+    return normalized_transition_times(phi, 0.0)
+
+
+@lru_cache(maxsize=256)
+def viscous_limit(phi, eta):
+    """
+    Return (t_R / tau_v, t_F / tau_v) of the inertia-free model (tau_v / tau_i -> infinity).
+
+    Without inertia the equation of motion is first order,
+    24 eta r s Z'^2 alpha_T = (phi/4) Z' - X', so each time is a quadrature.
+    """
+    _check_phi(phi)
+    e_eq = float(geometry.equilibrium_strain(phi))
+
+    def integrand(alpha, phi_now):
+        x1, _, z1 = geometry.derivatives(alpha)
+        s = float(geometry.dissipation_shape(alpha))
+        return s * z1 * z1 / abs(phi_now / 4.0 * z1 - x1)
+
+    alpha_rise = _alpha_at_strain(RISE_FRACTION * e_eq)
+    alpha_fall = _alpha_at_strain(FALL_FRACTION * e_eq)
+    rise, _ = quad(integrand, geometry.ALPHA_UNZIPPED, alpha_rise, args=(phi,),
+                   epsabs=0.0, epsrel=1e-11, limit=200)
+    fall, _ = quad(integrand, alpha_fall, geometry.equilibrium_alpha(phi), args=(0.0,),
+                   epsabs=0.0, epsrel=1e-11, limit=200)
+    return 24.0 * eta * rise, 24.0 * eta * fall
+
+
+def regime_boundary(phi, eta):
+    """Return the tau_v / tau_i at which the fall-time asymptotes meet."""
+    return inertial_limit(phi)[1] / viscous_limit(phi, eta)[1]
+
+
+class TransitionTable:
+    """Cubic-spline lookup of log t_R/tau_i and log t_F/tau_i over (log phi, log damping)."""
+
+    def __init__(self, phi, damping, rise, fall):
+        """Build from the grid axes and the tabulated normalized times (2-D, phi first)."""
+        self.phi = np.asarray(phi, dtype=float)
+        self.damping = np.asarray(damping, dtype=float)
+        self.rise = np.asarray(rise, dtype=float)
+        self.fall = np.asarray(fall, dtype=float)
+        log_phi, log_damping = np.log(self.phi), np.log(self.damping)
+        self._rise = RectBivariateSpline(log_phi, log_damping, np.log(self.rise))
+        self._fall = RectBivariateSpline(log_phi, log_damping, np.log(self.fall))
+
+    @classmethod
+    def load(cls, path=TABLE_PATH):
+        """Read a table written by save()."""
+        with np.load(path) as data:
+            return cls(data['phi'], data['damping'], data['rise'], data['fall'])
+
+    def save(self, path):
+        """Write the table as a compressed .npz file."""
+        np.savez_compressed(path, phi=self.phi, damping=self.damping, rise=self.rise,
+                            fall=self.fall)
+
+    def covers(self, phi, damping):
+        """Whether (phi, damping) lies inside the tabulated rectangle."""
+        return (self.phi[0] <= phi <= self.phi[-1]
+                and self.damping[0] <= damping <= self.damping[-1])
+
+    def lookup(self, phi, damping):
+        """Return interpolated (t_R / tau_i, t_F / tau_i); the point must be covered."""
+        if not self.covers(phi, damping):
+            raise ValueError(f'(phi = {phi:g}, damping = {damping:g}) is outside the table')
+        log_phi, log_damping = math.log(phi), math.log(damping)
+        return (math.exp(self._rise(log_phi, log_damping, grid=False)),
+                math.exp(self._fall(log_phi, log_damping, grid=False)))
+
+
+@lru_cache(maxsize=1)
+def shipped_table():
+    """Return the table that ships with the package (loaded once)."""
+    return TransitionTable.load()
+
+
+def predict(actuator, voltage=None):
+    """
+    Return the model's numbers for ``actuator`` at ``voltage`` (V, default: amplitude).
+
+    Keys: phi, tau_i, tau_v, tau_ratio (s or dimensionless), regime
+    ('inertial', 'viscous', or 'unknown' below the zipping threshold),
+    regime_boundary (tau_v / tau_i), e_eq, t_rise, t_fall (s; None when the
+    actuator does not zip) and source ('table' or 'simulation').
+    """
+    phi = actuator.phi(voltage)
+    tau_i, ratio = actuator.tau_inertial, actuator.tau_ratio
+    result = {'phi': phi, 'tau_i': tau_i, 'tau_v': actuator.tau_viscous, 'tau_ratio': ratio,
+              'e_eq': float(geometry.equilibrium_strain(phi)), 'regime': 'unknown',
+              'regime_boundary': None, 't_rise': None, 't_fall': None, 'source': None}
+    if phi <= geometry.PHI_ZIPPING_THRESHOLD:
+        return result
+    boundary = regime_boundary(phi, actuator.eta)
+    damping = actuator.eta * ratio
+    table = shipped_table()
+    if table.covers(phi, damping):
+        rise, fall = table.lookup(phi, damping)
+        source = 'table'
+    else:
+        rise, fall = normalized_transition_times(phi, damping)
+        source = 'simulation'
+    result.update(regime='viscous' if ratio > boundary else 'inertial',
+                  regime_boundary=boundary, t_rise=rise * tau_i, t_fall=fall * tau_i,
+                  source=source)
+    return result

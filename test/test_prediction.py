@@ -1,0 +1,84 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Model predictions: the shipped table, its accuracy, predict() and the regime."""
+
+import numpy as np
+import pytest
+
+from hasel_ros import geometry, prediction
+
+
+def test_shipped_table_matches_the_model_at_its_nodes():
+    # A table computed from an older model would fail here.
+    table = prediction.shipped_table()
+    rng = np.random.default_rng(7)
+    for i, j in zip(rng.integers(0, table.phi.size, 6), rng.integers(0, table.damping.size, 6)):
+        rise, fall = prediction.normalized_transition_times(table.phi[i], table.damping[j])
+        assert table.rise[i, j] == pytest.approx(rise, rel=1e-7)
+        assert table.fall[i, j] == pytest.approx(fall, rel=1e-7)
+
+
+def test_lookup_between_nodes_is_within_one_percent():
+    table = prediction.shipped_table()
+    rng = np.random.default_rng(11)
+    for _ in range(12):
+        phi = float(np.exp(rng.uniform(np.log(0.3), np.log(5.0))))
+        damping = 2.85 * float(np.exp(rng.uniform(np.log(1e-6), np.log(1e-1))))
+        direct = prediction.normalized_transition_times(phi, damping)
+        for looked_up, simulated in zip(table.lookup(phi, damping), direct):
+            assert looked_up == pytest.approx(simulated, rel=1e-2)
+
+
+def test_lookup_outside_the_table_is_refused():
+    table = prediction.shipped_table()
+    assert not table.covers(100.0, 1e-3)
+    with pytest.raises(ValueError, match='outside'):
+        table.lookup(100.0, 1e-3)
+
+
+def test_predict_fig3(viscous, inertial):
+    for actuator, regime in ((viscous, 'viscous'), (inertial, 'inertial')):
+        result = prediction.predict(actuator)
+        assert {'phi', 'tau_i', 'tau_v', 'tau_ratio', 'regime', 'e_eq', 't_rise',
+                't_fall'} <= set(result)
+        assert result['regime'] == regime and result['source'] == 'table'
+        rise, fall = prediction.normalized_transition_times(
+            actuator.phi(), actuator.eta * actuator.tau_ratio)
+        assert result['t_rise'] == pytest.approx(rise * actuator.tau_inertial, rel=1e-3)
+        assert result['t_fall'] == pytest.approx(fall * actuator.tau_inertial, rel=1e-3)
+        assert result['e_eq'] == pytest.approx(geometry.equilibrium_strain(actuator.phi()))
+
+
+def test_predict_outside_the_table_simulates(viscous):
+    result = prediction.predict(viscous, voltage=viscous.voltage_for_phi(20.0))
+    assert result['source'] == 'simulation' and result['t_rise'] > 0.0
+
+
+def test_predict_below_the_zipping_threshold(viscous):
+    result = prediction.predict(viscous, voltage=100.0)
+    assert result['e_eq'] == 0.0 and result['regime'] == 'unknown'
+    assert result['t_rise'] is None and result['t_fall'] is None
+    with pytest.raises(prediction.BelowZippingThreshold):
+        prediction.normalized_transition_times(0.1, 1e-3)
+
+
+def test_regime_follows_the_boundary(viscous):
+    phi = viscous.phi()
+    boundary = prediction.regime_boundary(phi, viscous.eta)
+    scale = viscous.viscosity / viscous.tau_ratio
+    just_viscous = viscous.with_values(viscosity=1.05 * boundary * scale)
+    just_inertial = viscous.with_values(viscosity=0.95 * boundary * scale)
+    assert prediction.predict(just_viscous)['regime'] == 'viscous'
+    assert prediction.predict(just_inertial)['regime'] == 'inertial'
