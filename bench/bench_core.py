@@ -68,6 +68,7 @@ def baseline_stroke(actuator, times, voltages, rtol=1e-8):
 
 
 def stepping_stroke(actuator, times, voltages):
+    """Stroke from the stepping simulator, one advance() per output sample."""
     simulator = ActuatorSimulator(actuator)
     stroke = np.empty(times.size)
     stroke[0] = 0.0
@@ -77,6 +78,7 @@ def stepping_stroke(actuator, times, voltages):
 
 
 def first_cycle_times(actuator, times, strain, settings):
+    """t_R and t_F of the first square-wave cycle, s."""
     e_eq = actuator.equilibrium_strain()
     t_on = settings['start_delay']
     t_off = t_on + settings['duty_cycle'] / settings['frequency']
@@ -85,6 +87,7 @@ def first_cycle_times(actuator, times, strain, settings):
 
 
 def bench_simulator(preset, cycles):
+    """Print the simulator's speed and accuracy on a preset's square wave."""
     parameters = load_parameters(preset_path(preset))
     actuator = Actuator.from_mapping(parameters)
     settings = {name: parameters[name] for name in ('frequency', 'duty_cycle',
@@ -115,8 +118,9 @@ def bench_simulator(preset, cycles):
     print(f'{preset}: {cycles} cycles, {duration:.0f} s simulated, {times.size} samples')
     print(f'  stepping simulator  {stepping_seconds:8.3f} s  real-time factor '
           f'{duration / stepping_seconds:7.1f}x (goal >= 50x)')
-    print(f'  first cycle ({window - 1} samples): stepping {stepping_per_sample * 1e6:8.1f} us/sample,'
-          f' baseline {baseline_per_sample * 1e6:8.1f} us/sample -> '
+    print(f'  first cycle ({window - 1} samples): stepping '
+          f'{stepping_per_sample * 1e6:8.1f} us/sample, baseline '
+          f'{baseline_per_sample * 1e6:8.1f} us/sample -> '
           f'{baseline_per_sample / stepping_per_sample:6.1f}x faster (goal >= 20x)')
     for label, values in (('stepping', measured), ('baseline', base)):
         errors = [abs(v / r - 1) * 100 if v is not None else math.nan
@@ -127,6 +131,7 @@ def bench_simulator(preset, cycles):
 
 
 def bench_table(points_per_axis):
+    """Print the table's time per query and worst error on a grid of points."""
     table = shipped_table()
     queries = 20000
     start = time.perf_counter()
@@ -151,6 +156,7 @@ def bench_table(points_per_axis):
 
 
 def main():
+    """Run both benchmarks."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--quick', action='store_true', help='2 cycles, coarse table check')
     args = parser.parse_args()

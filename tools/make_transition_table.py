@@ -30,15 +30,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros.prediction import (  # noqa: E402
-    normalized_transition_times, TABLE_PATH, TransitionTable)
+from hasel_ros import prediction  # noqa: E402
 
 PHI = np.geomspace(0.2, 10.0, 48)
 DAMPING = np.geomspace(1e-7, 10.0, 97)
 
 
 def _node(point):
-    return normalized_transition_times(*point)
+    return prediction.normalized_transition_times(*point)
 
 
 def main():
@@ -47,10 +46,10 @@ def main():
     with Pool() as pool:
         times = np.array(pool.map(_node, points, chunksize=16))
     shape = (PHI.size, DAMPING.size)
-    table = TransitionTable(PHI, DAMPING, times[:, 0].reshape(shape),
+    table = prediction.TransitionTable(PHI, DAMPING, times[:, 0].reshape(shape),
                             times[:, 1].reshape(shape))
-    table.save(TABLE_PATH)
-    print(f'wrote {TABLE_PATH} ({PHI.size} x {DAMPING.size} nodes)')
+    table.save(prediction.TABLE_PATH)
+    print(f'wrote {prediction.TABLE_PATH} ({PHI.size} x {DAMPING.size} nodes)')
     return 0
 
 
