@@ -39,6 +39,7 @@ setup(
         'console_scripts': [
             'predict = hasel_ros.cli.predict:main',
             'simulate = hasel_ros.cli.simulate:main',
+            'plant = hasel_ros.nodes.plant:main',
         ],
     },
 )

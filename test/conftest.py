@@ -12,12 +12,17 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Shared fixtures: the paper's Fig. 3 actuators and the colcon install tree."""
+"""Shared fixtures: the paper's Fig. 3 actuators, the install tree, ROS test harness."""
 
+import itertools
 import os
 from pathlib import Path
+import time
 
 import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
 
@@ -59,3 +64,69 @@ def install_tree():
     if not (INSTALL / 'share' / 'hasel_ros' / 'package.xml').is_file():
         pytest.fail(f'no colcon install tree at {INSTALL}; run ./run_tests.sh')
     return INSTALL
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """Give the test its own ROS_DOMAIN_ID (and localhost discovery) for every process."""
+    domain = 1 + (os.getpid() * 7 + next(_DOMAINS)) % 100
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain
+
+
+_DOMAINS = itertools.count()
+
+
+class Harness:
+    """A test-side ROS node: publishes commands, records topics, spins until a condition."""
+
+    def __init__(self, context, namespace='/'):
+        """Create the node in ``context`` under ``namespace``."""
+        self.context = context
+        self.node = rclpy.create_node('harness', namespace=namespace, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.received = {}
+
+    def record(self, message_type, topic, depth=1000):
+        """Keep every message of ``topic`` in ``self.received[topic]``."""
+        self.received[topic] = []
+        self.node.create_subscription(
+            message_type, topic, self.received[topic].append,
+            QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
+        return self.received[topic]
+
+    def add(self, node):
+        """Spin another in-process node together with the harness."""
+        self.executor.add_node(node)
+        return node
+
+    def spin_for(self, seconds):
+        """Spin for ``seconds`` of wall time."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, condition, timeout):
+        """Spin until ``condition()`` holds; fail the test after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                pytest.fail(f'timed out after {timeout} s: {condition.__doc__ or condition}')
+            self.executor.spin_once(timeout_sec=0.01)
+
+
+@pytest.fixture
+def harness(ros_domain):
+    """Yield a Harness in a fresh rclpy context on the test's own domain."""
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    created = Harness(context)
+    yield created
+    for node in created.executor.get_nodes():
+        # Remove before destroying: destroy_node() wakes the node's executor.
+        created.executor.remove_node(node)
+        node.destroy_node()
+    created.executor.shutdown()
+    rclpy.try_shutdown(context=context)

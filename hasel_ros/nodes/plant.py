@@ -1,0 +1,306 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+plant: the Peano-HASEL actuator on ROS 2 (simulated backend).
+
+Subscribes ``voltage_command`` (std_msgs/Float64, V) and applies the latest
+accepted value, through the safety layer, from the next sample on; publishes
+``joint_states`` (position = stroke m, velocity m/s, effort = the voltage
+applied from that sample on, V; header.stamp = the sample's time), REP 107
+``/diagnostics`` at 1 Hz and, on simulated time, ``/clock``.  ``~/reset``
+(std_srvs/Trigger) puts the actuator back at rest.
+
+Real time (default): a steady-clock timer at ``rate``; a sample whose
+deadline passed is not published late but counted as missed, and the model
+still advances over the gap.  Simulated time (``simulated_time: true``): the
+plant owns the clock, starting at 0 s, and runs ``time_scale`` times faster
+than real time (0 = as fast as it can).
+"""
+
+from collections import deque
+
+from builtin_interfaces.msg import Time as TimeMessage
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from hasel_ros.actuator import Actuator
+from hasel_ros.backend import SimulatedBackend
+from hasel_ros.nodes import diagnostics, spin
+from hasel_ros.nodes.parameters import (
+    actuator_specs,
+    JOINT_NAME,
+    NodeParameters,
+    Spec,
+    UNITS_IN_SERIES,
+)
+from hasel_ros.safety import GuardLimits, VoltageGuard
+from hasel_ros.sensor import StrokeSensor
+from hasel_ros.simulator import SimulationError
+
+ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 'viscosity',
+                  'load_mass', 'eta', 'gravity')
+RESETTING = {'width', 'length', 'units_in_series'}
+"""Parameters whose change moves the stroke's zero: the actuator is reset."""
+
+SPECS = actuator_specs(ACTUATOR_NAMES) + [
+    JOINT_NAME, UNITS_IN_SERIES,
+    Spec('rate', 1000.0, 'sample rate of joint_states', 'Hz', 1.0, 10000.0, read_only=True),
+    Spec('max_voltage', 10000.0, 'largest |V| applied; larger commands are clamped', 'V',
+         1.0, 5e4),
+    Spec('command_timeout', 0.5, 'watchdog: 0 V when no command came for this long (0 = off)',
+         's', 0.0, 3600.0),
+    Spec('slew_rate', 0.0, 'largest |dV/dt| applied (0 = unlimited)', 'V/s', 0.0, 1e9),
+    Spec('noise_stddev', 0.0, 'standard deviation of the stroke sensor noise', 'm', 0.0, 1e-2),
+    Spec('quantization', 0.0, 'stroke sensor resolution (0 = exact)', 'm', 0.0, 1e-3),
+    Spec('seed', 0, 'seed of the sensor noise', low=0, high=2 ** 31 - 1),
+    Spec('simulated_time', False, 'own the clock: publish /clock and run on simulated time',
+         read_only=True),
+    Spec('time_scale', 0.0, 'simulated seconds per real second (0 = as fast as possible)',
+         '', 0.0, 1000.0),
+]
+
+SIMULATED_TICK = 0.002
+"""Real seconds between two batches of samples on simulated time."""
+
+MAX_BATCH = 200
+"""Most samples simulated in one batch, so commands are taken between batches."""
+
+LAG_WINDOW = 10000
+"""Samples over which the lag percentiles in the diagnostics are computed."""
+
+
+class PlantNode(Node):
+    """The simulated Peano-HASEL actuator behind the safety layer."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, create the backend, topics, service and timers."""
+        super().__init__('plant', **kwargs)
+        self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
+                                      validate=self._validate)
+        values = self._params.values
+        self._guard = VoltageGuard(self._limits(values))
+        self._backend = SimulatedBackend(self._actuator(values), values['units_in_series'],
+                                         self._sensor(values))
+        self._fault = ''
+        self._period_ns = int(round(1e9 / values['rate']))
+        self._index = -1
+        self._time = 0.0
+        self._simulated = values['simulated_time']
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._start_ns = self._steady.now().nanoseconds
+        self._stamp_origin_ns = 0 if self._simulated else self.get_clock().now().nanoseconds
+        self._missed = 0
+        self._lags = deque(maxlen=LAG_WINDOW)
+        self._window = {'samples': 0, 'missed': 0, 'start_ns': self._start_ns}
+
+        self._joint_publisher = self.create_publisher(
+            JointState, 'joint_states',
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self._diagnostics_publisher = self.create_publisher(
+            diagnostics.DiagnosticArray, '/diagnostics', 10)
+        self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
+                                 if self._simulated else None)
+        self.create_subscription(Float64, 'voltage_command', self._on_command, 10)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        if self._simulated:
+            self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=self._steady)
+        else:
+            self.create_timer(self._period_ns * 1e-9, self._on_real_time_tick,
+                              clock=self._steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self.get_logger().info(
+            f'{"simulated" if self._simulated else "real"} time at {values["rate"]:g} Hz, '
+            f'max {values["max_voltage"]:g} V, watchdog {values["command_timeout"]:g} s')
+
+    # parameters ----------------------------------------------------------
+
+    @staticmethod
+    def _actuator(values):
+        return Actuator.from_mapping(values)
+
+    @staticmethod
+    def _limits(values):
+        return GuardLimits(values['max_voltage'], values['command_timeout'],
+                           values['slew_rate'])
+
+    @staticmethod
+    def _sensor(values):
+        return StrokeSensor(values['noise_stddev'], values['quantization'], values['seed'])
+
+    def _validate(self, values):
+        self._actuator(values)
+        self._limits(values)
+
+    def _on_parameters_changed(self, names):
+        values = self._params.values
+        names = set(names)
+        self._guard.set_limits(self._limits(values))
+        if names & {'noise_stddev', 'quantization', 'seed'}:
+            self._backend.sensor = self._sensor(values)
+        if names & RESETTING:
+            self._backend.units_in_series = values['units_in_series']
+        self._backend.set_actuator(self._actuator(values), reset=bool(names & RESETTING))
+        self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
+                               + (' (actuator reset)' if names & RESETTING else ''))
+
+    # commands and service --------------------------------------------------
+
+    def _on_command(self, message):
+        if not self._guard.command(message.data, self._time):
+            self.get_logger().warn(f'refused voltage command: {self._guard.counters.last_refusal}',
+                                   throttle_duration_sec=1.0)
+
+    def _on_reset(self, _request, response):
+        self._backend.reset()
+        response.success = True
+        response.message = f'actuator at rest at t = {self._time:.6f} s'
+        return response
+
+    # sampling ----------------------------------------------------------------
+
+    def _sample(self, index):
+        """Read the actuator at sample ``index``, publish it, apply the next voltage."""
+        time = index * self._period_ns * 1e-9
+        if self._fault:
+            voltage = self._guard.shutdown()
+            reading = None
+        else:
+            try:
+                reading = self._backend.read(time)
+            except SimulationError as error:
+                self._fault = str(error)
+                self.get_logger().error(f'simulation failed, holding 0 V: {error}')
+                reading = None
+            voltage = self._guard.update(time) if reading is not None else self._guard.shutdown()
+        self._backend.apply(voltage)
+        self._index, self._time = index, time
+        if reading is not None:
+            self._publish_sample(index, reading.stroke, reading.velocity, voltage)
+
+    def _stamp(self, index):
+        return _time_message(self._stamp_origin_ns + index * self._period_ns)
+
+    def _publish_sample(self, index, stroke, velocity, voltage):
+        message = JointState()
+        message.header.stamp = self._stamp(index)
+        message.name = [self._params.values['joint_name']]
+        message.position = [stroke]
+        message.velocity = [velocity]
+        message.effort = [voltage]
+        self._joint_publisher.publish(message)
+
+    def _on_real_time_tick(self):
+        elapsed = self._steady.now().nanoseconds - self._start_ns
+        index = elapsed // self._period_ns
+        if index <= self._index:
+            return
+        missed = index - self._index - 1 if self._index >= 0 else 0
+        self._missed += missed
+        self._window['missed'] += missed
+        self._window['samples'] += 1
+        self._lags.append((elapsed - index * self._period_ns) * 1e-9)
+        self._sample(index)
+
+    def _on_simulated_tick(self):
+        scale = self._params.values['time_scale']
+        if scale > 0.0:
+            elapsed = self._steady.now().nanoseconds - self._start_ns
+            due = int(elapsed * scale) // self._period_ns
+        else:
+            due = self._index + MAX_BATCH
+        first, last = self._index + 1, min(due, self._index + MAX_BATCH)
+        for index in range(first, last + 1):
+            self._sample(index)
+        self._window['samples'] += max(last - first + 1, 0)
+        if last >= first:
+            self._clock_publisher.publish(ClockMessage(clock=self._stamp(last)))
+
+    # diagnostics and exit ------------------------------------------------------
+
+    def _publish_diagnostics(self):
+        values = self._params.values
+        hardware = diagnostics.hardware_id(self, values['joint_name'])
+        counters = self._guard.counters
+        state = self._backend.simulator.state()
+        now_ns = self._steady.now().nanoseconds
+        window_s = max((now_ns - self._window['start_ns']) * 1e-9, 1e-9)
+        if self._fault:
+            actuator_level, actuator_message = diagnostics.ERROR, self._fault
+        else:
+            actuator_level, actuator_message = diagnostics.OK, 'simulating'
+        safety_level, safety_message = diagnostics.OK, 'commands accepted'
+        if self._guard.watchdog_tripped:
+            safety_level, safety_message = diagnostics.WARN, 'watchdog: no command, holding 0 V'
+        elif counters.refused:
+            safety_level, safety_message = diagnostics.WARN, counters.last_refusal
+        timing = {'mode': 'simulated' if self._simulated else 'real time',
+                  'sample time (s)': self._time,
+                  'achieved rate (samples/s of real time)': self._window['samples'] / window_s}
+        timing_level, timing_message = diagnostics.OK, 'on time'
+        if not self._simulated:
+            lags = np.array(self._lags) if self._lags else np.zeros(1)
+            timing.update({'missed deadlines': self._missed,
+                           'missed deadlines, last period': self._window['missed'],
+                           'lag p50 (s)': float(np.percentile(lags, 50)),
+                           'lag p99 (s)': float(np.percentile(lags, 99)),
+                           'worst lag (s)': float(lags.max())})
+            if self._window['missed']:
+                timing_level = diagnostics.WARN
+                timing_message = f'{self._window["missed"]} missed deadlines'
+        else:
+            timing['time scale (simulated s per real s)'] = (
+                self._window['samples'] * self._period_ns * 1e-9 / window_s)
+        self._window = {'samples': 0, 'missed': 0, 'start_ns': now_ns}
+        self._diagnostics_publisher.publish(diagnostics.array(self, [
+            diagnostics.status(self, 'actuator', hardware, actuator_level, actuator_message, {
+                'applied voltage (V)': self._guard.output,
+                'commanded voltage (V)': self._guard.target,
+                'stroke (m)': state.stroke * self._backend.units_in_series,
+                'strain': state.strain}),
+            diagnostics.status(self, 'safety', hardware, safety_level, safety_message, {
+                'accepted commands': counters.accepted,
+                'refused commands': counters.refused,
+                'clamped commands': counters.clamped,
+                'watchdog trips': counters.watchdog_trips,
+                'max voltage (V)': values['max_voltage'],
+                'command timeout (s)': values['command_timeout']}),
+            diagnostics.status(self, 'timing', hardware, timing_level, timing_message, timing),
+        ]))
+
+    def stop(self):
+        """Bring the actuator to 0 V and publish that as one last sample."""
+        self._guard.shutdown()
+        self._backend.close()
+        if not self._fault:
+            index = self._index + 1
+            reading = self._backend.read(index * self._period_ns * 1e-9)
+            self._publish_sample(index, reading.stroke, reading.velocity, 0.0)
+        self.get_logger().info('stopped at 0 V')
+
+
+def _time_message(nanoseconds):
+    seconds, remainder = divmod(nanoseconds, 1_000_000_000)
+    return TimeMessage(sec=seconds, nanosec=remainder)
+
+
+def main(args=None):
+    """Entry point of the plant executable."""
+    return spin.run([PlantNode], args=args)

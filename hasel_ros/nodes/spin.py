@@ -1,0 +1,77 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Running nodes with the Jazzy shutdown idiom, and 0 V on every exit path.
+
+rclpy's own signal handlers would shut the context down before the nodes
+could publish their last 0 V, so SIGINT (Ctrl-C) and SIGTERM both raise
+KeyboardInterrupt here; each node's ``stop()`` then runs while the context is
+still valid, and ``rclpy.try_shutdown()`` ends it.
+"""
+
+import signal
+import sys
+
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+from hasel_ros.actuator import ParameterError
+
+SPIN_TIMEOUT = 0.1
+"""s between checks for a signal while no callback is ready."""
+
+
+def _interrupt(_signum, _frame):
+    raise KeyboardInterrupt
+
+
+def run(factories, args=None):
+    """
+    Create nodes from ``factories`` (callables), spin them in one executor, stop them.
+
+    Returns the process exit status: 0 after Ctrl-C or SIGTERM, 1 when a node
+    could not start (e.g. a refused parameter).  Every node that has a
+    ``stop()`` method gets it called on every exit path.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    executor = SingleThreadedExecutor()
+    nodes = []
+    status = 0
+    try:
+        for factory in factories:
+            nodes.append(factory())
+            executor.add_node(nodes[-1])
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (InvalidParameterTypeException, InvalidParameterValueException,
+            ParameterError) as error:
+        print(f'error: {error}', file=sys.stderr)
+        status = 1
+    finally:
+        for node in reversed(nodes):
+            stop = getattr(node, 'stop', None)
+            if stop is not None:
+                stop()
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGTERM, previous)
+    return status

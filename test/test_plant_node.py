@@ -1,0 +1,170 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The plant node in-process: safety layer, watchdog, parameters, reset, determinism."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from hasel_ros.nodes.plant import PlantNode
+
+
+def stamp_seconds(state):
+    return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+
+
+def make_plant(harness, **overrides):
+    parameters = [Parameter(name, value=value) for name, value in overrides.items()]
+    return harness.add(PlantNode(context=harness.context, parameter_overrides=parameters))
+
+
+def safety_values(array):
+    for status in array.status:
+        if status.name.endswith(': safety'):
+            return status, {pair.key: pair.value for pair in status.values}
+    return None, {}
+
+
+def wait_for_effort(harness, states, volts, timeout=5.0):
+    def effort_reached():
+        """Return whether the plant applies the expected voltage."""
+        return states and states[-1].effort[0] == volts
+    harness.spin_until(effort_reached, timeout)
+
+
+def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
+    def arrived():
+        """Return whether a diagnostics message satisfies the check."""
+        return any(check(*safety_values(array)) for array in diagnostics)
+    harness.spin_until(arrived, timeout)
+
+
+def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
+    make_plant(harness, max_voltage=8000.0, command_timeout=0.0)
+    states = harness.record(JointState, 'joint_states')
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    command.publish(Float64(data=5000.0))
+    wait_for_effort(harness, states, 5000.0)
+    applied = len(states)
+    for bad in (math.nan, math.inf, -math.inf):
+        command.publish(Float64(data=bad))
+    harness.spin_for(0.3)
+    assert {state.effort[0] for state in states[applied - 1:]} == {5000.0}
+    command.publish(Float64(data=-9000.0))
+    wait_for_effort(harness, states, -8000.0)
+    assert max(abs(state.effort[0]) for state in states) == 8000.0
+    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
+        values.get('refused commands') == '3' and values.get('clamped commands') == '1'
+        and status.level == status.WARN))
+
+
+def test_watchdog_brings_the_voltage_to_zero(harness):
+    make_plant(harness, command_timeout=0.3)
+    states = harness.record(JointState, 'joint_states')
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    command.publish(Float64(data=6000.0))
+    wait_for_effort(harness, states, 6000.0)
+    switched_on = stamp_seconds(states[-1])
+    wait_for_effort(harness, states, 0.0, timeout=2.0)
+    # the command arrived up to one sample before the first 6000 V sample
+    assert stamp_seconds(states[-1]) - switched_on == pytest.approx(0.3, abs=0.01)
+    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
+        values.get('watchdog trips') == '1' and status.level == status.WARN))
+
+
+def test_rejected_parameters_keep_the_old_value(harness):
+    plant = make_plant(harness)
+    for name, value in (('load_mass', -1.0), ('load_mass', math.nan), ('load_mass', 'heavy'),
+                        ('viscosity', 0.0), ('units_in_series', 0), ('rate', 500.0)):
+        [result] = plant.set_parameters([Parameter(name, value=value)])
+        assert not result.successful
+        assert name in result.reason or 'read-only' in result.reason
+    assert plant.get_parameter('load_mass').value == 0.6
+    assert plant.get_parameter('viscosity').value == 0.96
+    assert plant.get_parameter('rate').value == 1000.0
+    [result] = plant.set_parameters([Parameter('max_voltage', value=6000)])
+    assert result.successful
+    assert plant.get_parameter('max_voltage').type_ == Parameter.Type.DOUBLE
+    assert plant.get_parameter('max_voltage').value == 6000.0
+
+
+def test_geometry_change_resets_load_change_does_not(harness):
+    plant = make_plant(harness, command_timeout=0.0)
+    states = harness.record(JointState, 'joint_states')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    command.publish(Float64(data=6000.0))
+    harness.spin_until(lambda: states and states[-1].position[0] > 5e-4, 5.0)
+    before = len(states)
+    assert plant.set_parameters([Parameter('load_mass', value=0.7)])[0].successful
+    harness.spin_for(0.05)
+    assert states[before].position[0] > 5e-4
+    before = len(states)
+    assert plant.set_parameters([Parameter('width', value=0.1)])[0].successful
+    harness.spin_until(lambda: len(states) > before + 2, 5.0)
+    assert min(state.position[0] for state in states[before:before + 3]) < 1e-5
+
+
+def test_reset_service_puts_the_actuator_at_rest(harness):
+    make_plant(harness, command_timeout=0.0)
+    states = harness.record(JointState, 'joint_states')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    client = harness.node.create_client(Trigger, '/plant/reset')
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    assert client.wait_for_service(timeout_sec=5.0)
+    command.publish(Float64(data=6000.0))
+    harness.spin_until(lambda: states[-1].position[0] > 1e-3, 5.0)
+    future = client.call_async(Trigger.Request())
+    harness.spin_until(future.done, 5.0)
+    assert future.result().success
+    after = len(states)
+    harness.spin_until(lambda: len(states) > after + 1, 5.0)
+    assert states[after].position[0] < 1e-4
+
+
+def collect_simulated_run(harness, seed):
+    """Drive a simulated-time plant by hand: same inputs, same batches."""
+    plant = PlantNode(context=harness.context, parameter_overrides=[
+        Parameter('simulated_time', value=True), Parameter('noise_stddev', value=2e-5),
+        Parameter('seed', value=seed), Parameter('command_timeout', value=0.0)])
+    states = []
+    plant._joint_publisher.publish = states.append  # record without transport
+    for batch in range(20):
+        if batch == 2:
+            plant._on_command(Float64(data=6000.0))
+        plant._on_simulated_tick()
+    plant.destroy_node()
+    return states
+
+
+def test_simulated_time_is_deterministic_for_a_seed(harness):
+    first = collect_simulated_run(harness, seed=3)
+    second = collect_simulated_run(harness, seed=3)
+    other = collect_simulated_run(harness, seed=4)
+    assert len(first) == len(second) == 4000
+    assert [s.position for s in first] == [s.position for s in second]
+    assert [s.header.stamp for s in first] == [s.header.stamp for s in second]
+    assert [s.position for s in first] != [s.position for s in other]
+    assert first[-1].position[0] > 1e-3 and first[399].effort[0] == 0.0
+    assert first[400].effort[0] == 6000.0

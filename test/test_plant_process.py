@@ -1,0 +1,128 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The installed plant executable as a process in a namespace, over topics."""
+
+import signal
+import subprocess
+
+import pytest
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from hasel_ros.actuator import Actuator
+from hasel_ros.nodes.parameters import FIG3_VISCOUS
+
+NAMESPACE = '/rig/finger1'
+
+
+def start_plant(install_tree, *parameters):
+    arguments = ['--ros-args', '-r', f'__ns:={NAMESPACE}']
+    for assignment in parameters:
+        arguments += ['-p', assignment]
+    return subprocess.Popen([str(install_tree / 'lib' / 'hasel_ros' / 'plant'), *arguments],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.fixture
+def plant_process(install_tree, ros_domain):
+    processes = []
+
+    def start(*parameters):
+        processes.append(start_plant(install_tree, *parameters))
+        return processes[-1]
+
+    yield start
+    for process in processes:
+        if process.poll() is None:
+            process.kill()
+        process.wait(timeout=10)
+
+
+def hold(harness, publisher, volts, seconds):
+    """Publish ``volts`` at 50 Hz for ``seconds``, spinning meanwhile."""
+    for _ in range(int(seconds * 50)):
+        publisher.publish(Float64(data=volts))
+        harness.spin_for(0.02)
+
+
+def stamp_seconds(state):
+    return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+
+
+def test_voltage_step_contracts_to_the_closed_form_equilibrium(harness, plant_process):
+    plant_process('joint_name:=finger1_hasel')
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states')
+    command = harness.node.create_publisher(Float64, f'{NAMESPACE}/voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and len(states) > 10, 20.0)
+    hold(harness, command, 6000.0, 3.0)
+    on = len(states)
+    hold(harness, command, 0.0, 3.0)
+    actuator = Actuator.from_mapping(FIG3_VISCOUS)
+    e_eq = actuator.equilibrium_strain()
+    contracted = states[on - 1]
+    assert contracted.name == ['finger1_hasel'] and list(contracted.effort) == [6000.0]
+    assert contracted.position[0] / actuator.rest_length == pytest.approx(e_eq, rel=0.01)
+    assert abs(contracted.velocity[0]) < 1e-6
+    assert list(states[-1].effort) == [0.0]
+    assert states[-1].position[0] < 1e-3 * contracted.position[0]
+    stamps = [stamp_seconds(state) for state in states]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    # velocity is the derivative of position (central differences, while moving)
+    moving = [k for k in range(1, len(states) - 1)
+              if abs(states[k].velocity[0]) > 1e-3 and stamps[k + 1] - stamps[k - 1] < 0.0025]
+    assert len(moving) > 100
+    for k in moving[::25]:
+        slope = (states[k + 1].position[0] - states[k - 1].position[0]) / (
+            stamps[k + 1] - stamps[k - 1])
+        assert slope == pytest.approx(states[k].velocity[0], rel=0.05)
+    efforts = {state.effort[0] for state in states}
+    assert efforts == {0.0, 6000.0}
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_signals_exit_cleanly_at_zero_volts(harness, plant_process, signum):
+    process = plant_process('command_timeout:=0.0')
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states')
+    command = harness.node.create_publisher(Float64, f'{NAMESPACE}/voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and len(states) > 10, 20.0)
+    command.publish(Float64(data=6000.0))
+    harness.spin_until(lambda: list(states[-1].effort) == [6000.0], 5.0)
+    process.send_signal(signum)
+    output, _ = process.communicate(timeout=10)
+    harness.spin_for(0.3)
+    assert process.returncode == 0, output
+    assert list(states[-1].effort) == [0.0]
+    assert 'stopped at 0 V' in output
+
+
+def test_bad_parameter_file_value_exits_with_a_message(plant_process):
+    process = plant_process('load_mass:=-0.6')
+    output, _ = process.communicate(timeout=20)
+    assert process.returncode == 1
+    assert 'load_mass' in output and 'out of range' in output and 'Traceback' not in output
+
+
+def test_simulated_time_publishes_the_clock_with_the_samples(harness, plant_process):
+    plant_process('simulated_time:=true', 'time_scale:=20.0')
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states')
+    clock = harness.record(Clock, '/clock')
+    harness.spin_until(lambda: len(clock) > 50 and len(states) > 2000, 20.0)
+    clock_times = [c.clock.sec + 1e-9 * c.clock.nanosec for c in clock]
+    assert all(b > a for a, b in zip(clock_times, clock_times[1:]))
+    # The clock stands on the 1 ms sample grid of the samples.
+    assert all(abs(t * 1e3 - round(t * 1e3)) < 1e-6 for t in clock_times)
+    ordered = sorted(stamp_seconds(state) for state in states[:500])
+    assert ordered[1] - ordered[0] == pytest.approx(1e-3)

@@ -1,0 +1,116 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The safety layer, the sensor model and the simulated backend, without ROS."""
+
+import math
+
+import pytest
+
+from hasel_ros.backend import SimulatedBackend
+from hasel_ros.safety import GuardLimits, VoltageGuard
+from hasel_ros.sensor import StrokeSensor
+
+
+def guard(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0):
+    return VoltageGuard(GuardLimits(max_voltage, command_timeout, slew_rate))
+
+
+def test_non_finite_commands_never_reach_the_output():
+    voltage_guard = guard()
+    assert voltage_guard.command(4000.0, now=0.0)
+    for bad in (math.nan, math.inf, -math.inf, None, '5000', True):
+        assert not voltage_guard.command(bad, now=0.1)
+    assert voltage_guard.update(0.2) == 4000.0
+    assert voltage_guard.counters.refused == 6 and voltage_guard.counters.accepted == 1
+
+
+def test_large_commands_are_clamped_with_their_sign():
+    voltage_guard = guard(max_voltage=8000.0)
+    voltage_guard.command(-12000.0, now=0.0)
+    assert voltage_guard.update(0.0) == -8000.0
+    assert voltage_guard.counters.clamped == 1
+    voltage_guard.set_limits(GuardLimits(5000.0, 0.5))
+    assert voltage_guard.update(0.1) == -5000.0
+
+
+def test_watchdog_trips_once_and_recovers_on_a_new_command():
+    voltage_guard = guard(command_timeout=0.5)
+    assert voltage_guard.update(10.0) == 0.0 and voltage_guard.counters.watchdog_trips == 0
+    voltage_guard.command(6000.0, now=10.0)
+    assert voltage_guard.update(10.5) == 6000.0
+    assert voltage_guard.update(10.51) == 0.0 and voltage_guard.watchdog_tripped
+    assert voltage_guard.update(11.0) == 0.0
+    assert voltage_guard.counters.watchdog_trips == 1
+    voltage_guard.command(6000.0, now=11.0)
+    assert voltage_guard.update(11.0) == 6000.0 and not voltage_guard.watchdog_tripped
+
+
+def test_slew_rate_limits_the_output():
+    voltage_guard = guard(command_timeout=0.0, slew_rate=1000.0)
+    voltage_guard.update(0.0)
+    voltage_guard.command(6000.0, now=0.0)
+    outputs = [voltage_guard.update(0.001 * k) for k in range(1, 8001)]
+    assert outputs[999] == pytest.approx(1000.0) and outputs[-1] == 6000.0
+    assert max(abs(b - a) for a, b in zip(outputs, outputs[1:])) <= 1.0 + 1e-9
+
+
+def test_shutdown_holds_zero_volts():
+    voltage_guard = guard(command_timeout=0.0, slew_rate=10.0)
+    voltage_guard.command(6000.0, now=0.0)
+    voltage_guard.update(1000.0)
+    assert voltage_guard.shutdown() == 0.0 and voltage_guard.update(1000.1) == 0.0
+    assert not voltage_guard.command(100.0, now=1000.2)
+    assert voltage_guard.update(1000.3) == 0.0
+
+
+@pytest.mark.parametrize('limits', [(0.0, 0.5, 0.0), (math.inf, 0.5, 0.0),
+                                    (1000.0, -1.0, 0.0), (1000.0, 0.5, math.nan)])
+def test_useless_limits_are_refused(limits):
+    with pytest.raises(ValueError):
+        GuardLimits(*limits)
+
+
+def test_sensor_noise_is_seeded_and_quantized():
+    readings = [StrokeSensor(1e-5, 0.0, seed=1).measure(1e-3) for _ in range(2)]
+    assert readings[0] == readings[1] != 1e-3
+    assert StrokeSensor(1e-5, 0.0, seed=2).measure(1e-3) != readings[0]
+    quantized = StrokeSensor(0.0, 1e-4).measure(1.234e-3)
+    assert quantized == pytest.approx(1.2e-3, abs=1e-12)
+    noisy = StrokeSensor(1e-5, 0.0, seed=3)
+    samples = [noisy.measure(0.0) for _ in range(4000)]
+    assert sum(samples) / len(samples) == pytest.approx(0.0, abs=1e-6)
+    assert math.sqrt(sum(x * x for x in samples) / len(samples)) == pytest.approx(1e-5, rel=0.05)
+
+
+def test_units_in_series_add_their_strokes(viscous):
+    single, stack = SimulatedBackend(viscous), SimulatedBackend(viscous, units_in_series=3)
+    for backend in (single, stack):
+        backend.apply(6000.0)
+    for k in range(1, 301):
+        one, three = single.read(k * 1e-3), stack.read(k * 1e-3)
+    assert three.stroke == pytest.approx(3 * one.stroke) and one.stroke > 0.0
+    assert three.velocity == pytest.approx(3 * one.velocity)
+    with pytest.raises(ValueError):
+        SimulatedBackend(viscous, units_in_series=0)
+
+
+def test_backend_reset_restarts_from_rest_on_the_same_clock(viscous):
+    backend = SimulatedBackend(viscous)
+    backend.apply(6000.0)
+    moved = backend.read(0.5).stroke
+    backend.reset()
+    assert backend.read(0.5).stroke == 0.0
+    backend.apply(6000.0)
+    assert backend.read(1.0).stroke == pytest.approx(moved, rel=1e-9)
