@@ -22,14 +22,17 @@ applied from that sample on, V; header.stamp = the sample's time), REP 107
 ``/diagnostics`` at 1 Hz and, on simulated time, ``/clock``.  ``~/reset``
 (std_srvs/Trigger) puts the actuator back at rest.
 
-Real time (default): a steady-clock timer at ``rate``; a sample whose
-deadline passed is not published late but counted as missed, and the model
-still advances over the gap.  Simulated time (``simulated_time: true``): the
+Real time (default): a sampling thread on the steady clock at ``rate``,
+outside the executor so that callbacks do not delay it; a sample whose
+deadline passed by a whole period is not published late but counted as
+missed, and the model still advances over the gap.  Simulated time (``simulated_time: true``): the
 plant owns the clock, starting at 0 s, and runs ``time_scale`` times faster
 than real time (0 = as fast as it can).
 """
 
 from collections import deque
+import threading
+import time
 
 from builtin_interfaces.msg import Time as TimeMessage
 import numpy as np
@@ -105,11 +108,16 @@ class PlantNode(Node):
         self._time = 0.0
         self._simulated = values['simulated_time']
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._start_ns = self._steady.now().nanoseconds
+        self._start_ns = time.monotonic_ns()
         self._stamp_origin_ns = 0 if self._simulated else self.get_clock().now().nanoseconds
         self._missed = 0
         self._lags = deque(maxlen=LAG_WINDOW)
         self._window = {'samples': 0, 'missed': 0, 'start_ns': self._start_ns}
+        # The sampling thread and the executor's callbacks share the guard
+        # and the backend.
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._sampler = None
 
         self._joint_publisher = self.create_publisher(
             JointState, 'joint_states',
@@ -122,10 +130,11 @@ class PlantNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         if self._simulated:
             self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=self._steady)
-        else:
-            self.create_timer(self._period_ns * 1e-9, self._on_real_time_tick,
-                              clock=self._steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        if not self._simulated:
+            self._sampler = threading.Thread(target=self._sample_in_real_time,
+                                             name='plant sampler', daemon=True)
+            self._sampler.start()
         self.get_logger().info(
             f'{"simulated" if self._simulated else "real"} time at {values["rate"]:g} Hz, '
             f'max {values["max_voltage"]:g} V, watchdog {values["command_timeout"]:g} s')
@@ -150,6 +159,10 @@ class PlantNode(Node):
         self._limits(values)
 
     def _on_parameters_changed(self, names):
+        with self._lock:
+            self._apply_parameters(names)
+
+    def _apply_parameters(self, names):
         values = self._params.values
         names = set(names)
         self._guard.set_limits(self._limits(values))
@@ -164,12 +177,15 @@ class PlantNode(Node):
     # commands and service --------------------------------------------------
 
     def _on_command(self, message):
-        if not self._guard.command(message.data, self._time):
+        with self._lock:
+            accepted = self._guard.command(message.data, self._time)
+        if not accepted:
             self.get_logger().warn(f'refused voltage command: {self._guard.counters.last_refusal}',
                                    throttle_duration_sec=1.0)
 
     def _on_reset(self, _request, response):
-        self._backend.reset()
+        with self._lock:
+            self._backend.reset()
         response.success = True
         response.message = f'actuator at rest at t = {self._time:.6f} s'
         return response
@@ -207,22 +223,31 @@ class PlantNode(Node):
         message.effort = [voltage]
         self._joint_publisher.publish(message)
 
-    def _on_real_time_tick(self):
-        elapsed = self._steady.now().nanoseconds - self._start_ns
-        index = elapsed // self._period_ns
-        if index <= self._index:
-            return
-        missed = index - self._index - 1 if self._index >= 0 else 0
-        self._missed += missed
-        self._window['missed'] += missed
-        self._window['samples'] += 1
-        self._lags.append((elapsed - index * self._period_ns) * 1e-9)
-        self._sample(index)
+    def _sample_in_real_time(self):
+        """Sample at every deadline of the steady clock until stop() (sampling thread)."""
+        while not self._stopping.is_set():
+            deadline = self._start_ns + (self._index + 1) * self._period_ns
+            wait = deadline - time.monotonic_ns()
+            if wait > 0 and self._stopping.wait(wait * 1e-9):
+                break
+            elapsed = time.monotonic_ns() - self._start_ns
+            index = elapsed // self._period_ns
+            with self._lock:
+                missed = index - self._index - 1 if self._index >= 0 else 0
+                self._missed += missed
+                self._window['missed'] += missed
+                self._window['samples'] += 1
+                self._lags.append((elapsed - index * self._period_ns) * 1e-9)
+                self._sample(index)
 
     def _on_simulated_tick(self):
+        with self._lock:
+            self._simulate_batch()
+
+    def _simulate_batch(self):
         scale = self._params.values['time_scale']
         if scale > 0.0:
-            elapsed = self._steady.now().nanoseconds - self._start_ns
+            elapsed = time.monotonic_ns() - self._start_ns
             due = int(elapsed * scale) // self._period_ns
         else:
             due = self._index + MAX_BATCH
@@ -236,11 +261,16 @@ class PlantNode(Node):
     # diagnostics and exit ------------------------------------------------------
 
     def _publish_diagnostics(self):
+        with self._lock:
+            array = self._diagnostics()
+        self._diagnostics_publisher.publish(array)
+
+    def _diagnostics(self):
         values = self._params.values
         hardware = diagnostics.hardware_id(self, values['joint_name'])
         counters = self._guard.counters
         state = self._backend.simulator.state()
-        now_ns = self._steady.now().nanoseconds
+        now_ns = time.monotonic_ns()
         window_s = max((now_ns - self._window['start_ns']) * 1e-9, 1e-9)
         if self._fault:
             actuator_level, actuator_message = diagnostics.ERROR, self._fault
@@ -257,7 +287,8 @@ class PlantNode(Node):
         timing_level, timing_message = diagnostics.OK, 'on time'
         if not self._simulated:
             lags = np.array(self._lags) if self._lags else np.zeros(1)
-            timing.update({'missed deadlines': self._missed,
+            timing.update({'samples': self._index + 1 - self._missed,
+                           'missed deadlines': self._missed,
                            'missed deadlines, last period': self._window['missed'],
                            'lag p50 (s)': float(np.percentile(lags, 50)),
                            'lag p99 (s)': float(np.percentile(lags, 99)),
@@ -269,7 +300,7 @@ class PlantNode(Node):
             timing['time scale (simulated s per real s)'] = (
                 self._window['samples'] * self._period_ns * 1e-9 / window_s)
         self._window = {'samples': 0, 'missed': 0, 'start_ns': now_ns}
-        self._diagnostics_publisher.publish(diagnostics.array(self, [
+        return diagnostics.array(self, [
             diagnostics.status(self, 'actuator', hardware, actuator_level, actuator_message, {
                 'applied voltage (V)': self._guard.output,
                 'commanded voltage (V)': self._guard.target,
@@ -283,17 +314,29 @@ class PlantNode(Node):
                 'max voltage (V)': values['max_voltage'],
                 'command timeout (s)': values['command_timeout']}),
             diagnostics.status(self, 'timing', hardware, timing_level, timing_message, timing),
-        ]))
+        ])
 
     def stop(self):
-        """Bring the actuator to 0 V and publish that as one last sample."""
-        self._guard.shutdown()
-        self._backend.close()
-        if not self._fault:
-            index = self._index + 1
-            reading = self._backend.read(index * self._period_ns * 1e-9)
-            self._publish_sample(index, reading.stroke, reading.velocity, 0.0)
+        """Stop sampling, bring the actuator to 0 V and publish that as one last sample."""
+        self._stop_sampling()
+        with self._lock:
+            self._guard.shutdown()
+            self._backend.close()
+            if not self._fault:
+                index = self._index + 1
+                reading = self._backend.read(index * self._period_ns * 1e-9)
+                self._publish_sample(index, reading.stroke, reading.velocity, 0.0)
         self.get_logger().info('stopped at 0 V')
+
+    def destroy_node(self):
+        """Join the sampling thread before the publishers go away."""
+        self._stop_sampling()
+        super().destroy_node()
+
+    def _stop_sampling(self):
+        self._stopping.set()
+        if self._sampler is not None and self._sampler.is_alive():
+            self._sampler.join()
 
 
 def _time_message(nanoseconds):
