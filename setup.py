@@ -27,6 +27,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -39,6 +40,7 @@ setup(
         'console_scripts': [
             'predict = hasel_ros.cli.predict:main',
             'simulate = hasel_ros.cli.simulate:main',
+            'analyze = hasel_ros.cli.analyze:main',
             'plant = hasel_ros.nodes.plant:main',
         ],
     },

@@ -21,7 +21,7 @@ import subprocess
 
 import pytest
 
-EXECUTABLES = ('predict', 'simulate', 'plant')
+EXECUTABLES = ('predict', 'simulate', 'analyze', 'plant')
 """The console entry points that must land in lib/hasel_ros (DESIGN.md section 2)."""
 
 

@@ -1,0 +1,965 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Cycle analysis of an actuator's response, fed one sample at a time.
+
+A CycleAnalyzer takes samples (time s, applied voltage V, stroke m), finds the
+voltage edges and measures every cycle by the paper's definitions:
+
+- e_eq, the settled strain before the voltage turns off (for a response that
+  still rings, the level it rings about, averaged over whole periods);
+- t_R, from the voltage-on instant to the first strain >= 0.9 e_eq, and t_F,
+  from the voltage-off instant to the first strain <= 0.1 e_eq, interpolated
+  between samples (hasel_ros.transitions.first_crossing);
+- the overshoot, the ringing frequency, the settling time and the regime;
+- the effective viscosity term eta * mu, by inverting the model's transition
+  times of viscous cycles (hasel_ros.prediction).
+
+The observer node feeds it from the ``joint_states`` topic and the analyze
+tool from a recording, through the same code, so both agree to the sample.
+Samples that cannot be used (NaN, a repeated or earlier stamp) are dropped
+and counted; what went wrong in a cycle is in its ``status`` and ``flags``.
+"""
+
+from array import array
+from collections import Counter, deque, namedtuple
+from dataclasses import asdict, dataclass, fields, replace
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from hasel_ros import geometry, prediction
+from hasel_ros.transitions import FALL_FRACTION, first_crossing, RISE_FRACTION
+
+# Cycle status: the outcome of the whole cycle.
+STATUS_OK = 'ok'
+"""Settled, contracted and released; t_R and t_F present unless a flag says why."""
+STATUS_NOT_SETTLED = 'not_settled'
+"""The strain still drifted when the voltage turned off: no e_eq, t_R or t_F claimed."""
+STATUS_NO_CONTRACTION = 'no_contraction'
+"""Voltage applied and the model predicts contraction, but none was measured."""
+STATUS_BELOW_ZIPPING = 'below_zipping_threshold'
+"""The applied voltage is below the zipping threshold: no contraction expected."""
+STATUS_NO_FALL = 'no_fall'
+"""The strain did not fall to 0.1 e_eq before the next voltage-on."""
+STATUS_TOO_LONG = 'too_long'
+"""The on-phase held more samples than AnalysisSettings.max_phase_samples."""
+STATUS_INCOMPLETE = 'incomplete'
+"""The samples ended before the cycle did (finish() was called)."""
+
+# Cycle flags: conditions met on the way.
+FLAG_RINGING = 'ringing'
+"""Still ringing at voltage-off; e_eq is the mean over whole periods."""
+FLAG_TOO_FEW_SAMPLES = 'too_few_samples'
+"""The on-phase had too few samples to judge whether it settled."""
+FLAG_RISE_NOT_FROM_REST = 'rise_not_from_rest'
+"""The strain at voltage-on was above 0.1 e_eq (t_R not claimed if above 0.9 e_eq)."""
+FLAG_FALL_NOT_FROM_EQUILIBRIUM = 'fall_not_from_equilibrium'
+"""The strain at voltage-off was below 0.9 e_eq (t_F not claimed if below 0.1 e_eq)."""
+FLAG_GAP = 'gap'
+"""The samples had a gap (longer than the maximum interval) during the cycle."""
+FLAG_GAP_AT_TRANSITION = 'gap_at_transition'
+"""An edge or a crossing fell in a gap: that transition time is not claimed."""
+FLAG_NAN = 'nan_samples'
+"""Samples with a non-finite time, voltage or stroke were dropped."""
+FLAG_DUPLICATE = 'duplicate_stamps'
+"""Samples with the same stamp as the one before were dropped."""
+FLAG_OUT_OF_ORDER = 'out_of_order_stamps'
+"""Samples stamped before the one before were dropped."""
+FLAG_TIME_JUMP = 'time_jump'
+"""The clock jumped back before this cycle (a restarted simulation?); the cycle then in
+progress was closed as at the end of the samples."""
+FLAG_E_EQ_DRIFT = 'e_eq_drift'
+"""e_eq / e_eq_model drifted over the statistics window (e.g. charge build-up)."""
+
+_FILTER_ORDER = 5
+_TIME_JUMP_SAMPLES = 32      # this many samples in a row stamped earlier: the clock restarted
+_MIN_TAIL_SAMPLES = 8
+_REGULAR_INTERVALS = 0.35    # max coefficient of variation of ringing half-periods
+
+
+class AnalysisError(ValueError):
+    """An analysis setting or input is invalid."""
+
+
+@dataclass(frozen=True)
+class AnalysisSettings:
+    """Tuning of the cycle analysis; SI units, fractions are dimensionless."""
+
+    voltage_threshold: float = None
+    """|V| at or above which the voltage is on, V; None: 10 % of the amplitude."""
+
+    hysteresis: float = 0.5
+    """The voltage is off again below hysteresis * voltage_threshold (0-1]."""
+
+    filter_window: int = 0
+    """Samples in the centred quintic Savitzky-Golay noise filter (odd, >= 7); 0: none."""
+
+    max_gap: float = None
+    """Longest interval between samples that is not a gap, s; None: 10 x the typical one."""
+
+    settle_fraction: float = 0.25
+    """Last fraction of the on-phase in which the strain is judged settled."""
+
+    settle_tolerance: float = 5e-3
+    """Largest relative change of the level across that tail that counts as settled."""
+
+    ringing_settle_tolerance: float = 0.02
+    """The same for a ringing tail, whose decaying oscillation shifts its mean level."""
+
+    ringing_tolerance: float = 5e-3
+    """Relative half peak-to-peak in that tail above which it still rings."""
+
+    overshoot_tolerance: float = 0.05
+    """Overshoot (and dip) below which the response counts as monotone, fraction of e_eq."""
+
+    settling_band: float = 0.02
+    """Band about e_eq, fraction of e_eq, that the settling time refers to."""
+
+    contraction_fraction: float = 0.2
+    """A level below this fraction of the model's e_eq is no contraction."""
+
+    min_strain: float = 1e-4
+    """A level below this strain is no contraction, whatever the model says."""
+
+    drift_tolerance: float = 0.02
+    """Relative change of e_eq / e_eq_model over the statistics window flagged as drift."""
+
+    statistics_window: int = 10
+    """Cycles that statistics() and the drift check look back over."""
+
+    max_cycles: int = 1000
+    """Completed cycles kept (the oldest are dropped)."""
+
+    max_phase_samples: int = 1_000_000
+    """Samples kept for one on- or off-phase; a longer on-phase is not measured."""
+
+    def __post_init__(self):
+        """Check every setting (AnalysisError naming the first bad one)."""
+        def check(name, valid, expected):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not valid(value):
+                raise AnalysisError(f'analysis setting {name} must be {expected}, '
+                                    f'got {value!r}')
+
+        def number(value):
+            return isinstance(value, (int, float)) and math.isfinite(value)
+
+        def fraction(value):
+            return number(value) and 0.0 < value <= 1.0
+
+        def positive_or_none(value):
+            return value is None or (number(value) and value > 0.0)
+
+        check('voltage_threshold', positive_or_none, 'None or a positive number of volts')
+        check('hysteresis', fraction, 'in (0, 1]')
+        check('filter_window', lambda v: isinstance(v, int) and (v == 0 or (v >= 7 and v % 2)),
+              '0 or an odd integer >= 7')
+        check('max_gap', positive_or_none, 'None or a positive number of seconds')
+        for name in ('settle_fraction', 'settle_tolerance', 'ringing_settle_tolerance',
+                     'ringing_tolerance',
+                     'overshoot_tolerance', 'settling_band', 'contraction_fraction',
+                     'drift_tolerance'):
+            check(name, fraction, 'in (0, 1]')
+        check('min_strain', lambda v: number(v) and 0.0 < v < geometry.MAX_STRAIN,
+              f'in (0, {geometry.MAX_STRAIN:.4f})')
+        for name, low in (('statistics_window', 2), ('max_cycles', 1),
+                          ('max_phase_samples', 64)):
+            check(name, lambda v, low=low: isinstance(v, int) and v >= low,
+                  f'an integer >= {low}')
+
+
+def filter_window_samples(window, sample_period):
+    """Return the odd filter length, samples, closest to ``window`` s; 0 if shorter than 7."""
+    if not (math.isfinite(window) and window >= 0.0):
+        raise AnalysisError(f'filter window must be finite and >= 0 s, got {window!r}')
+    if not (math.isfinite(sample_period) and sample_period > 0.0):
+        raise AnalysisError(f'sample period must be finite and > 0 s, got {sample_period!r}')
+    samples = 2 * int(round(0.5 * (window / sample_period - 1.0))) + 1
+    return samples if samples >= 7 else 0
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """
+    One measured cycle; SI units, None where not measurable.
+
+    The keys of as_dict() are the ``analyze --json`` contract (DESIGN.md).
+    """
+
+    index: int
+    """Cycle number since the last reset, from 1."""
+
+    t_on: float
+    """Voltage-on instant, s (stamp of the first sample with the voltage on)."""
+
+    t_off: float = None
+    """Voltage-off instant, s."""
+
+    t_end: float = None
+    """Next voltage-on instant, or the last sample, s."""
+
+    voltage: float = None
+    """Median applied voltage of the on-phase, V, with the polarity's sign."""
+
+    phi: float = None
+    """Dimensionless voltage phi of that voltage (eq. 1)."""
+
+    e_eq_model: float = None
+    """The model's equilibrium strain at that voltage."""
+
+    e_eq: float = None
+    """Measured equilibrium strain (settled strain before voltage-off)."""
+
+    t_rise: float = None
+    """Rise time t_R, s."""
+
+    t_fall: float = None
+    """Fall time t_F, s."""
+
+    peak_strain: float = None
+    """Largest strain of the on-phase."""
+
+    overshoot: float = None
+    """(peak_strain - e_eq) / e_eq (2.25 = 225 %)."""
+
+    regime: str = None
+    """'inertial' (overshoot and ringing), 'viscous' (monotone) or 'unknown'."""
+
+    ring_frequency: float = None
+    """Frequency of the oscillation about e_eq, Hz (ringing responses)."""
+
+    settling_time: float = None
+    """From voltage-on until the strain stays within settling_band of e_eq, s."""
+
+    eta_mu: float = None
+    """Effective viscosity term eta * mu from this viscous cycle's t_R and t_F, Pa s."""
+
+    status: str = STATUS_INCOMPLETE
+    """One of the STATUS_* values."""
+
+    flags: tuple = ()
+    """FLAG_* values, sorted."""
+
+    def as_dict(self):
+        """Return the cycle as a JSON-ready dict (flags as a list)."""
+        result = asdict(self)
+        result['flags'] = list(self.flags)
+        return result
+
+
+CYCLE_KEYS = tuple(field.name for field in fields(Cycle))
+"""Keys of Cycle.as_dict(), in order."""
+
+Event = namedtuple('Event', 'kind cycle')
+Event.__doc__ = """\
+What a sample completed: kind 'rise' (at voltage-off: e_eq, t_rise, regime),
+'fall' (the strain reached 0.1 e_eq: t_fall) or 'cycle' (the next voltage-on,
+or finish(): the final record); cycle is a snapshot of the Cycle."""
+
+Health = namedtuple('Health', 'level message values')
+Health.__doc__ = """\
+Summary for diagnostics: level 'OK', 'WARN' or 'ERROR', a message, and a dict
+of string key-values."""
+
+
+def level_crossings(times, values, level, band):
+    """
+    Return (ups, downs): instants, s, where ``values`` cross ``level`` upwards and downwards.
+
+    A crossing counts once the values reach beyond ``level`` +- ``band``
+    (hysteresis); its instant is the last crossing of ``level`` itself before
+    that, interpolated linearly.
+    """
+    difference = np.asarray(values, dtype=float) - level
+    state = np.where(difference > band, 1, np.where(difference < -band, -1, 0))
+    armed = np.flatnonzero(state)
+    flips = np.flatnonzero(np.diff(state[armed]) != 0) + 1
+    if flips.size == 0:
+        return np.empty(0), np.empty(0)
+    at = armed[flips]
+    above = difference >= 0.0
+    sign_changes = np.flatnonzero(above[1:] != above[:-1]) + 1
+    k = sign_changes[np.searchsorted(sign_changes, at, side='right') - 1]
+    t0, t1 = times[k - 1], times[k]
+    d0, d1 = difference[k - 1], difference[k]
+    instants = t0 - d0 / (d1 - d0) * (t1 - t0)
+    upward = state[at] > 0
+    return instants[upward], instants[~upward]
+
+
+def interval_mean(times, values, start, stop):
+    """Time average of the linearly interpolated ``values`` over [start, stop] (s)."""
+    inside = (times > start) & (times < stop)
+    t = np.concatenate(([start], times[inside], [stop]))
+    v = np.concatenate(([np.interp(start, times, values)], values[inside],
+                        [np.interp(stop, times, values)]))
+    return float(np.trapezoid(v, t) / (stop - start))
+
+
+@dataclass(frozen=True)
+class Level:
+    """The strain level at the end of an on-phase."""
+
+    value: float
+    """The level, strain: mean over whole periods if ringing, else of the tail's last half."""
+
+    change: float
+    """Relative change of the level from the tail's first half to its second."""
+
+    ringing: bool
+    """Whether the tail still rings (at least two regular periods above ringing_tolerance)."""
+
+    frequency: float
+    """Ringing frequency in the tail, Hz; None unless ringing."""
+
+
+def settled_level(times, strain, end, settings):
+    """
+    Return the Level of an on-phase, or None if its tail has too few samples.
+
+    ``times`` (s) and ``strain`` are the on-phase's samples, ``end`` (s) the
+    voltage-off instant; the tail is the last settle_fraction of the phase.
+    """
+    start = end - settings.settle_fraction * (end - times[0])
+    first = int(np.searchsorted(times, start))
+    tail_t, tail_e = times[first:], strain[first:]
+    if tail_t.size < _MIN_TAIL_SAMPLES:
+        return None
+    mean = interval_mean(tail_t, tail_e, tail_t[0], tail_t[-1])
+    amplitude = 0.5 * float(tail_e.max() - tail_e.min())
+    scale = abs(mean)
+    ups, downs = level_crossings(tail_t, tail_e, mean, 0.25 * amplitude)
+    halves = np.diff(np.sort(np.concatenate((ups, downs))))
+    regular = halves.size >= 4 and np.std(halves) <= _REGULAR_INTERVALS * np.mean(halves)
+    if amplitude > settings.ringing_tolerance * scale and ups.size >= 3 and regular:
+        middle = ups[ups.size // 2]
+        value = interval_mean(tail_t, tail_e, ups[0], ups[-1])
+        early = interval_mean(tail_t, tail_e, ups[0], middle)
+        late = interval_mean(tail_t, tail_e, middle, ups[-1])
+        frequency = (ups.size - 1) / float(ups[-1] - ups[0])
+        ringing = True
+    else:
+        middle = 0.5 * (tail_t[0] + tail_t[-1])
+        early = interval_mean(tail_t, tail_e, tail_t[0], middle)
+        value = late = interval_mean(tail_t, tail_e, middle, tail_t[-1])
+        frequency, ringing = None, False
+    change = (late - early) / abs(value) if value != 0.0 else math.inf
+    return Level(value=value, change=change, ringing=ringing, frequency=frequency)
+
+
+def _settling_time(times, strain, t_on, e_eq, band):
+    outside = np.flatnonzero(np.abs(strain - e_eq) > band * e_eq)
+    if outside.size == 0:
+        return float(times[0] - t_on)
+    k = int(outside[-1])
+    if k + 1 >= times.size:
+        return None
+    excess0 = abs(strain[k] - e_eq) - band * e_eq
+    excess1 = abs(strain[k + 1] - e_eq) - band * e_eq
+    t0, t1 = times[k], times[k + 1]
+    return float(t0 + excess0 / (excess0 - excess1) * (t1 - t0) - t_on)
+
+
+def classify(times, strain, e_eq, settings):
+    """
+    Return (regime, ring_frequency in Hz or None) of an on-phase that settled at ``e_eq``.
+
+    Inertial: it overshoots by more than overshoot_tolerance and rings (falls
+    back below e_eq and rises above it again, beyond that tolerance); viscous:
+    it neither overshoots nor dips by more; otherwise unknown.
+    """
+    tolerance = settings.overshoot_tolerance * e_eq
+    overshoot = float(strain.max()) - e_eq
+    dip = float(np.max(np.maximum.accumulate(strain) - strain))
+    ups, downs = level_crossings(times, strain, e_eq, tolerance)
+    if overshoot > tolerance and ups.size >= 2 and downs.size >= 1:
+        regime = 'inertial'
+    elif overshoot <= tolerance and dip <= tolerance:
+        regime = 'viscous'
+    else:
+        regime = 'unknown'
+    frequency = None
+    if regime == 'inertial':
+        fine, _ = level_crossings(times, strain, e_eq, 0.5 * settings.settling_band * e_eq)
+        late = fine[1:][-6:]
+        if late.size >= 2:
+            frequency = (late.size - 1) / float(late[-1] - late[0])
+    return regime, frequency
+
+
+def damping_for_time(phi, normalized_time, which):
+    """
+    Invert the model: the damping eta * tau_v / tau_i at which t / tau_i is ``normalized_time``.
+
+    ``which`` is 0 for t_R, 1 for t_F.  Uses the shipped table, and beyond its
+    viscous end the inertia-free limit; None outside the table's phi range or
+    when the time is shorter than the table's least damped value.
+    """
+    table = prediction.shipped_table()
+    if not (table.phi[0] <= phi <= table.phi[-1]) or not normalized_time > 0.0:
+        return None
+    low, high = float(table.damping[0]), float(table.damping[-1])
+
+    def excess(log_damping):
+        damping = min(max(math.exp(log_damping), low), high)   # exp(log(x)) may round out
+        return math.log(table.lookup(phi, damping)[which] / normalized_time)
+
+    if excess(math.log(low)) > 0.0:
+        return None
+    if excess(math.log(high)) < 0.0:
+        return normalized_time / (prediction.viscous_limit(phi, 1.0)[which])
+    return math.exp(brentq(excess, math.log(low), math.log(high), xtol=1e-10))
+
+
+def eta_mu_for_damping(actuator, damping):
+    """Return eta * mu, Pa s, of ``actuator`` (w, L, M, g) for damping eta * tau_v / tau_i."""
+    return (damping * actuator.load_mass * math.sqrt(actuator.gravity)
+            / (actuator.width * math.sqrt(actuator.length)))
+
+
+class _Smoother:
+    """Centred quintic Savitzky-Golay smoothing of the strain of a stream of samples."""
+
+    def __init__(self, window):
+        self._window = window
+        self._half = window // 2
+        basis = np.vander(np.arange(window) - self._half, _FILTER_ORDER + 1,
+                          increasing=True)
+        self._rows = basis @ np.linalg.pinv(basis)   # fitted values at every position
+        self._centre = self._rows[self._half].copy()
+        self._values = np.empty(8 * window)
+        self.restart()
+
+    def restart(self):
+        """Forget the segment (without output); see flush()."""
+        self._fill = 0
+        self._count = 0
+        self._pending = deque()
+
+    def push(self, sample):
+        """Add a sample (strain at index 2); return the samples now smoothed."""
+        if self._fill == self._values.size:
+            keep = self._window - 1
+            self._values[:keep] = self._values[self._fill - keep:self._fill]
+            self._fill = keep
+        self._values[self._fill] = sample[2]
+        self._fill += 1
+        self._count += 1
+        self._pending.append(sample)
+        if self._count < self._window:
+            return []
+        window = self._values[self._fill - self._window:self._fill]
+        if self._count == self._window:
+            fitted = self._rows[:self._half + 1] @ window
+        else:
+            fitted = (self._centre @ window,)
+        return [self._smoothed(self._pending.popleft(), value) for value in fitted]
+
+    def flush(self):
+        """End the segment (at an edge or a gap); return its remaining samples."""
+        if self._count >= self._window:
+            window = self._values[self._fill - self._window:self._fill]
+            fitted = self._rows[self._half + 1:] @ window
+            result = [self._smoothed(sample, value)
+                      for sample, value in zip(self._pending, fitted)]
+        else:
+            result = list(self._pending)   # too short to fit: unfiltered
+        self.restart()
+        return result
+
+    @staticmethod
+    def _smoothed(sample, value):
+        return sample[:2] + (float(value),) + sample[3:]
+
+
+class CycleAnalyzer:
+    """
+    Streaming cycle analysis of one actuator.
+
+    ``feed(time, voltage, stroke)`` (s, V, m) takes one sample and returns the
+    Events it completed; ``finish()`` closes the last cycle at the end of a
+    recording.  ``cycles`` holds the completed Cycles, statistics() summarises
+    the last ones and health() says how things stand, for diagnostics.
+
+    The strain is stroke / l0 with l0 = ``rest_length`` (m) if given, else the
+    actuator's.  With a filter, results lag the input by half its window.
+    Sample times must increase; samples are assumed roughly evenly spaced
+    (the filter and the gap detection use sample counts).
+    """
+
+    def __init__(self, actuator, settings=None, rest_length=None):
+        """Analyse ``actuator`` (hasel_ros.actuator.Actuator) with ``settings``."""
+        self._actuator = actuator
+        self._settings = AnalysisSettings() if settings is None else settings
+        if rest_length is None:
+            rest_length = actuator.rest_length
+        elif not (math.isfinite(rest_length) and rest_length > 0.0):
+            raise AnalysisError(f'rest length must be finite and positive, got {rest_length!r} m')
+        self._rest_length = float(rest_length)
+        threshold = self._settings.voltage_threshold
+        self._on_level = 0.1 * actuator.amplitude if threshold is None else float(threshold)
+        self._off_level = self._settings.hysteresis * self._on_level
+        self.reset()
+
+    # --- public interface -------------------------------------------------
+
+    @property
+    def actuator(self):
+        """The actuator's parameters (for l0 and the model)."""
+        return self._actuator
+
+    @property
+    def settings(self):
+        """The AnalysisSettings in use."""
+        return self._settings
+
+    @property
+    def rest_length(self):
+        """Rest length l0 that strain refers to, m."""
+        return self._rest_length
+
+    @property
+    def voltage_levels(self):
+        """(on, off): |V| at or above which the voltage turns on, below which off; V."""
+        return self._on_level, self._off_level
+
+    @property
+    def cycles(self):
+        """Completed Cycles since the last reset (at most max_cycles), oldest first."""
+        return list(self._cycles)
+
+    @property
+    def current(self):
+        """Snapshot of the cycle in progress, or None."""
+        return self._current
+
+    @property
+    def state(self):
+        """'waiting' (started with the voltage on), 'idle' (no cycle yet), 'on' or 'off'."""
+        return self._phase
+
+    @property
+    def strain(self):
+        """(time s, strain) of the latest analysed (filtered) sample, or None."""
+        return self._latest
+
+    @property
+    def counts(self):
+        """Samples accepted, and dropped by reason, and gaps seen, since the last reset."""
+        return dict(self._counts)
+
+    @property
+    def regime(self):
+        """Regime of the latest cycle that has one; 'unknown' before evidence."""
+        for cycle in reversed(self._cycles):
+            if cycle.regime is not None:
+                return cycle.regime
+        return 'unknown'
+
+    def reset(self):
+        """Forget every sample, cycle and count."""
+        self._last_time = None
+        self._on = None
+        self._dropped = set()
+        self._intervals = deque(maxlen=64)
+        self._typical_interval = None
+        self._counts = Counter(accepted=0, nan=0, duplicate=0, out_of_order=0, gaps=0,
+                               time_jumps=0)
+        self._backward = 0
+        window = self._settings.filter_window
+        self._smoother = _Smoother(window) if window else None
+        self._cycles = deque(maxlen=self._settings.max_cycles)
+        self._current = None
+        self._phase = 'idle'
+        self._latest = None
+        self._last_processed = None
+        self._time_jumped = False
+        self._index = 0
+        self._clear_phase()
+
+    def feed(self, time, voltage, stroke):
+        """Take one sample (s, V, m); return the list of Events it completed."""
+        time, voltage, stroke = float(time), float(voltage), float(stroke)
+        if not (math.isfinite(time) and math.isfinite(voltage) and math.isfinite(stroke)):
+            return self._drop('nan', FLAG_NAN)
+        gap = False
+        if self._last_time is not None:
+            interval = time - self._last_time
+            if interval == 0.0:
+                return self._drop('duplicate', FLAG_DUPLICATE)
+            if interval < 0.0:
+                self._backward += 1
+                if self._backward < _TIME_JUMP_SAMPLES:
+                    return self._drop('out_of_order', FLAG_OUT_OF_ORDER)
+                return self._restart(time, voltage, stroke)
+            gap = self._is_gap(interval)
+        self._backward = 0
+        self._last_time = time
+        self._counts['accepted'] += 1
+        magnitude = abs(voltage)
+        on = magnitude >= (self._off_level if self._on else self._on_level)
+        edge = self._on is not None and on != self._on
+        self._on = on
+        flags = frozenset(self._dropped)
+        self._dropped.clear()
+        sample = (time, voltage, stroke / self._rest_length, on, gap, flags)
+        if self._smoother is None:
+            return self._process(sample)
+        events = []
+        if edge or gap:
+            for smoothed in self._smoother.flush():
+                events += self._process(smoothed)
+        for smoothed in self._smoother.push(sample):
+            events += self._process(smoothed)
+        return events
+
+    def feed_all(self, times, voltages, strokes):
+        """Feed whole arrays (s, V, m) in order; return the Events, as feed() would."""
+        events = []
+        for sample in zip(np.asarray(times, dtype=float).tolist(),
+                          np.asarray(voltages, dtype=float).tolist(),
+                          np.asarray(strokes, dtype=float).tolist()):
+            events += self.feed(*sample)
+        return events
+
+    def finish(self):
+        """Close the cycle in progress at the end of the samples; return the Events."""
+        events = []
+        if self._smoother is not None:
+            for smoothed in self._smoother.flush():
+                events += self._process(smoothed)
+        if self._phase == 'on':
+            self._end_on_phase(None)
+            events.append(self._complete(self._last_processed, STATUS_INCOMPLETE))
+        elif self._phase == 'off':
+            events.append(self._complete(self._last_processed, STATUS_INCOMPLETE))
+        return events
+
+    def statistics(self, last=None):
+        """
+        Summarise the last ``last`` cycles (default: statistics_window).
+
+        Returns a dict: 'cycles' (how many were looked at), and for each of
+        't_rise', 't_fall', 'e_eq', 'eta_mu' a dict with 'count', 'mean', 'std'
+        (sample standard deviation; None below two values), 'min', 'max'; and
+        'e_eq_trend', the relative change of e_eq / e_eq_model per cycle
+        (None below three settled cycles).
+        """
+        last = self._settings.statistics_window if last is None else int(last)
+        recent = list(self._cycles)[-last:] if last > 0 else []
+        result = {'cycles': len(recent)}
+        for key in ('t_rise', 't_fall', 'e_eq', 'eta_mu'):
+            values = np.array([getattr(c, key) for c in recent if getattr(c, key) is not None])
+            result[key] = {
+                'count': int(values.size),
+                'mean': float(values.mean()) if values.size else None,
+                'std': float(values.std(ddof=1)) if values.size > 1 else None,
+                'min': float(values.min()) if values.size else None,
+                'max': float(values.max()) if values.size else None}
+        trend = _e_eq_trend(recent)
+        result['e_eq_trend'] = None if trend is None else trend[0]
+        return result
+
+    def health(self):
+        """Return a Health for diagnostics from the latest cycle and the input counts."""
+        latest = self._cycles[-1] if self._cycles else None
+        values = {key: str(value) for key, value in self._counts.items()}
+        values.update(state=self._phase, regime=self.regime, cycles=str(len(self._cycles)))
+        if latest is None:
+            message = ('waiting for the voltage to turn off' if self._phase == 'waiting'
+                       else f'no cycle yet (voltage on at |V| >= {self._on_level:g} V)')
+            return Health('OK', message, values)
+        for key in ('e_eq', 't_rise', 't_fall', 'overshoot'):
+            value = getattr(latest, key)
+            values[key] = 'n/a' if value is None else f'{value:.6g}'
+        values.update(status=latest.status, flags=','.join(latest.flags) or 'none')
+        if latest.status == STATUS_NO_CONTRACTION:
+            return Health('ERROR', f'cycle {latest.index}: voltage applied but no contraction '
+                                   '(breakdown, leak or sensor fault?)', values)
+        warnings = []
+        if latest.status not in (STATUS_OK, STATUS_INCOMPLETE):
+            warnings.append(latest.status.replace('_', ' '))
+        warnings += [flag.replace('_', ' ') for flag in latest.flags
+                     if flag not in (FLAG_RINGING, FLAG_RISE_NOT_FROM_REST,
+                                     FLAG_FALL_NOT_FROM_EQUILIBRIUM)]
+        if warnings:
+            return Health('WARN', f'cycle {latest.index}: ' + ', '.join(warnings), values)
+        return Health('OK', f'cycle {latest.index}: {latest.status}', values)
+
+    # --- input stage ------------------------------------------------------
+
+    def _restart(self, time, voltage, stroke):
+        """Close the cycle in progress as at the end of the samples, and start afresh."""
+        events = self.finish()
+        self._counts['time_jumps'] += 1
+        self._last_time = self._on = self._latest = self._last_processed = None
+        self._backward = 0
+        self._intervals.clear()
+        self._typical_interval = None
+        self._dropped = {FLAG_TIME_JUMP}
+        self._phase = 'idle'
+        return events + self.feed(time, voltage, stroke)
+
+    def _drop(self, reason, flag):
+        self._counts[reason] += 1
+        self._dropped.add(flag)
+        return []
+
+    def _is_gap(self, interval):
+        if self._settings.max_gap is not None:
+            gap = interval > self._settings.max_gap
+        else:
+            self._intervals.append(interval)
+            if len(self._intervals) >= 8 and (self._typical_interval is None
+                                              or self._counts['accepted'] % 64 == 0):
+                self._typical_interval = float(np.median(self._intervals))
+            gap = self._typical_interval is not None and interval > 10.0 * self._typical_interval
+        if gap:
+            self._counts['gaps'] += 1
+        return gap
+
+    # --- analysis stage ---------------------------------------------------
+
+    def _clear_phase(self):
+        self._times = array('d')
+        self._strains = array('d')
+        self._magnitudes = array('d')
+        self._voltage_sum = 0.0
+        self._gaps = []
+        self._overflow = False
+        self._fall_level = None       # strain the fall is watched for, while it is
+        self._fall_decided = False    # t_F measured, or known not to be measurable
+
+    def _process(self, sample):
+        time, voltage, strain, on, gap, flags = sample
+        self._latest = (time, strain)
+        previous = self._last_processed
+        self._last_processed = time
+        if flags or gap:
+            if self._current is not None:
+                self._flag(*flags, *((FLAG_GAP,) if gap else ()))
+            elif FLAG_TIME_JUMP in flags:
+                self._time_jumped = True
+        phase = self._phase
+        if phase in ('waiting', 'idle'):
+            if previous is None and on:
+                self._phase = 'waiting'
+            elif not on:
+                self._phase = 'idle'
+            elif phase == 'idle':
+                self._start_cycle(sample)
+            return []
+        if phase == 'on':
+            if on:
+                self._append(sample)
+                return []
+            return self._end_on_phase(sample)
+        if on:
+            event = self._complete(time, STATUS_NO_FALL)
+            self._start_cycle(sample)
+            return [event]
+        return self._watch_fall(sample)
+
+    def _start_cycle(self, sample):
+        self._index += 1
+        self._clear_phase()
+        self._phase = 'on'
+        self._current = Cycle(index=self._index, t_on=sample[0])
+        if self._time_jumped:
+            self._time_jumped = False
+            self._flag(FLAG_TIME_JUMP)
+        if sample[4]:
+            self._flag(FLAG_GAP, FLAG_GAP_AT_TRANSITION)
+        self._append(sample)
+
+    def _append(self, sample):
+        if self._overflow:
+            return
+        if len(self._times) >= self._settings.max_phase_samples:
+            self._overflow = True
+            self._times, self._strains, self._magnitudes = array('d'), array('d'), array('d')
+            return
+        if sample[4]:
+            self._gaps.append(len(self._times))
+        self._times.append(sample[0])
+        self._strains.append(sample[2])
+        self._magnitudes.append(abs(sample[1]))
+        self._voltage_sum += sample[1]
+
+    def _flag(self, *flags):
+        self._current = replace(self._current, flags=tuple(sorted(set(self._current.flags)
+                                                                  | set(flags))))
+
+    def _end_on_phase(self, sample):
+        """Measure the on-phase; ``sample`` is the first one with the voltage off (or None)."""
+        end = sample[0] if sample is not None else self._last_processed
+        changes = {'t_off': None if sample is None else end}
+        if self._overflow:
+            changes['status'] = STATUS_TOO_LONG
+        else:
+            changes.update(self._measure_on_phase(self._current.t_on, end))
+        self._current = replace(self._current, **changes)
+        self._phase = 'off'
+        on_phase_strain = self._strains
+        self._times, self._strains, self._magnitudes, self._gaps = (array('d'), array('d'),
+                                                                     array('d'), [])
+        e_eq = self._current.e_eq
+        if sample is None:
+            return []
+        events = [Event('rise', self._current)]
+        self._fall_decided = True
+        if e_eq is None:
+            return events
+        if sample[4]:
+            self._flag(FLAG_GAP_AT_TRANSITION)
+            return events
+        if len(on_phase_strain) and on_phase_strain[-1] < RISE_FRACTION * e_eq:
+            self._flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
+        if sample[2] <= FALL_FRACTION * e_eq:
+            self._flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
+            return events
+        self._fall_decided = False
+        self._fall_level = FALL_FRACTION * e_eq
+        self._times.append(sample[0])
+        self._strains.append(sample[2])
+        return events
+
+    def _measure_on_phase(self, t_on, end):
+        settings = self._settings
+        times = np.frombuffer(self._times, dtype=float).copy()
+        strain = np.frombuffer(self._strains, dtype=float).copy()
+        magnitude = float(np.median(np.frombuffer(self._magnitudes, dtype=float)))
+        phi = self._actuator.phi(magnitude)
+        e_model = float(geometry.equilibrium_strain(phi))
+        result = {'voltage': math.copysign(magnitude, self._voltage_sum), 'phi': phi,
+                  'e_eq_model': e_model, 'peak_strain': float(strain.max())}
+        level = settled_level(times, strain, end, settings)
+        flags = set()
+        if level is None:
+            flags.add(FLAG_TOO_FEW_SAMPLES)
+            status = STATUS_NOT_SETTLED
+        elif level.value < max(settings.min_strain, settings.contraction_fraction * e_model):
+            status = (STATUS_BELOW_ZIPPING if phi <= geometry.PHI_ZIPPING_THRESHOLD
+                      else STATUS_NO_CONTRACTION)
+        else:
+            tolerance = settings.settle_tolerance
+            if level.ringing:
+                flags.add(FLAG_RINGING)
+                tolerance = settings.ringing_settle_tolerance
+            status = STATUS_OK if abs(level.change) <= tolerance else STATUS_NOT_SETTLED
+        if status == STATUS_OK:
+            e_eq = level.value
+            regime, frequency = classify(times, strain, e_eq, settings)
+            result.update(e_eq=e_eq, overshoot=max(0.0, (result['peak_strain'] - e_eq) / e_eq),
+                          regime=regime, ring_frequency=level.frequency or frequency,
+                          settling_time=_settling_time(times, strain, t_on, e_eq,
+                                                       settings.settling_band),
+                          t_rise=self._rise_time(times, strain, t_on, e_eq, flags))
+        result['status'] = status
+        self._flag(*flags)
+        return result
+
+    def _rise_time(self, times, strain, t_on, e_eq, flags):
+        level = RISE_FRACTION * e_eq
+        if strain[0] > FALL_FRACTION * e_eq:
+            flags.add(FLAG_RISE_NOT_FROM_REST)
+        if strain[0] >= level or FLAG_GAP_AT_TRANSITION in self._current.flags:
+            return None
+        crossing = first_crossing(times, strain, t_on, level, True)
+        if crossing is None:
+            return None
+        if int(np.searchsorted(times, crossing, side='left')) in self._gaps:
+            flags.add(FLAG_GAP_AT_TRANSITION)
+            return None
+        return crossing - t_on
+
+    def _watch_fall(self, sample):
+        if self._fall_level is None:
+            return []
+        if len(self._times) >= self._settings.max_phase_samples:
+            self._fall_level = None
+            return []
+        if sample[4]:
+            self._gaps.append(len(self._times))
+        self._times.append(sample[0])
+        self._strains.append(sample[2])
+        if sample[2] > self._fall_level:
+            return []
+        times = np.frombuffer(self._times, dtype=float).copy()
+        strain = np.frombuffer(self._strains, dtype=float).copy()
+        t_off = self._current.t_off
+        self._fall_level, level = None, self._fall_level
+        self._fall_decided = True
+        if len(times) - 1 in self._gaps:
+            self._flag(FLAG_GAP_AT_TRANSITION)
+            return []
+        crossing = first_crossing(times, strain, t_off, level, False)
+        self._current = replace(self._current, t_fall=crossing - t_off)
+        return [Event('fall', self._current)]
+
+    def _complete(self, t_end, status_if_not_released):
+        cycle = self._current
+        status = cycle.status
+        if status == STATUS_OK and not self._fall_decided:
+            status = status_if_not_released
+        if cycle.t_off is None:
+            status = STATUS_INCOMPLETE if status in (STATUS_OK, STATUS_NO_FALL) else status
+        cycle = replace(cycle, t_end=t_end, status=status, eta_mu=self._eta_mu(cycle))
+        window = list(self._cycles)[1 - self._settings.statistics_window:] + [cycle]
+        trend = _e_eq_trend(window)
+        if trend is not None and abs(trend[0] * trend[1]) > self._settings.drift_tolerance:
+            cycle = replace(cycle, flags=tuple(sorted(set(cycle.flags) | {FLAG_E_EQ_DRIFT})))
+        self._cycles.append(cycle)
+        self._current = None
+        self._clear_phase()
+        self._phase = 'idle'
+        return Event('cycle', cycle)
+
+    def _eta_mu(self, cycle):
+        if cycle.regime != 'viscous' or cycle.phi is None:
+            return None
+        tau_i = self._actuator.tau_inertial
+        estimates = []
+        for which, time in enumerate((cycle.t_rise, cycle.t_fall)):
+            damping = None if time is None else damping_for_time(cycle.phi, time / tau_i, which)
+            if damping is not None:
+                estimates.append(eta_mu_for_damping(self._actuator, damping))
+        return float(np.mean(estimates)) if estimates else None
+
+
+def _e_eq_trend(cycles):
+    """
+    Return (trend, span) of e_eq / e_eq_model over ``cycles``; None below three settled ones.
+
+    trend is the least-squares slope per cycle relative to the mean ratio,
+    span the number of cycles from the first settled one to the last.
+    """
+    points = [(c.index, c.e_eq / c.e_eq_model) for c in cycles
+              if c.e_eq is not None and c.e_eq_model]
+    if len(points) < 3:
+        return None
+    index, ratio = np.array(points).T
+    slope = np.polyfit(index, ratio, 1)[0]
+    return float(slope / ratio.mean()), float(index[-1] - index[0])
+
+
+def analyze(actuator, times, voltages, strokes, settings=None, rest_length=None):
+    """Analyse whole arrays (s, V, m) offline; return the finished CycleAnalyzer."""
+    analyzer = CycleAnalyzer(actuator, settings=settings, rest_length=rest_length)
+    analyzer.feed_all(times, voltages, strokes)
+    analyzer.finish()
+    return analyzer

@@ -1,0 +1,228 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+analyze: per-cycle analysis of a recording (CSV or rosbag2 bag), no ROS needed.
+
+    analyze run.csv --preset fig3_viscous [--json] [--csv cycles.csv] [--plot run.png]
+    analyze my_bag/ --params actuator.yaml --topic /gripper/joint_states
+
+The analysis is the observer node's (hasel_ros.analysis), fed with the
+recorded samples in order.  Exit status: 0 with at least one cycle, 1 when
+there is none (or matplotlib is missing for --plot), 2 for bad input.
+"""
+
+import csv
+import json
+import math
+import sys
+
+import numpy as np
+
+from hasel_ros import analysis
+from hasel_ros.cli import arguments
+from hasel_ros.prediction import predict
+from hasel_ros.recording import DEFAULT_TOPIC, read_recording
+
+EXIT_NO_CYCLES = 1
+"""Exit status when the recording holds no cycle, or --plot cannot plot."""
+
+
+def _finite_or_none(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def cycle_rows(cycles):
+    """Return the cycles as JSON-ready dicts (SI units, None where not measurable)."""
+    return [{key: _finite_or_none(value) for key, value in cycle.as_dict().items()}
+            for cycle in cycles]
+
+
+def write_csv(path, cycles):
+    """Write one row per cycle, the columns of Cycle.as_dict() (flags joined by ';')."""
+    with open(path, 'w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=analysis.CYCLE_KEYS)
+        writer.writeheader()
+        for row in cycle_rows(cycles):
+            row['flags'] = ';'.join(row['flags'])
+            writer.writerow({key: '' if value is None else value for key, value in row.items()})
+
+
+def _scaled(value, scale, width, digits):
+    return f'{"n/a":>{width}}' if value is None else f'{value * scale:{width}.{digits}f}'
+
+
+def format_table(cycles):
+    """Return a readable per-cycle table."""
+    lines = ['  cycle    t_on (s)  V (kV)  e_eq (%)  t_R (ms)  t_F (ms)  overshoot (%)  '
+             'regime    status']
+    for cycle in cycles:
+        flags = f'  [{", ".join(cycle.flags)}]' if cycle.flags else ''
+        lines.append(
+            f'  {cycle.index:5d}  {cycle.t_on:10.4f}  {_scaled(cycle.voltage, 1e-3, 6, 2)}'
+            f'  {_scaled(cycle.e_eq, 1e2, 8, 3)}  {_scaled(cycle.t_rise, 1e3, 8, 2)}'
+            f'  {_scaled(cycle.t_fall, 1e3, 8, 2)}  {_scaled(cycle.overshoot, 1e2, 13, 1)}'
+            f'  {cycle.regime or "n/a":<8}  {cycle.status}{flags}')
+    return '\n'.join(lines)
+
+
+def format_summary(analyzer, recording):
+    """Return the header line, the model's numbers and the statistics, as lines."""
+    on, _ = analyzer.voltage_levels
+    lines = [f'{recording.source}: {len(recording)} samples, l0 = '
+             f'{analyzer.rest_length * 1e3:.3f} mm, voltage on at |V| >= {on:g} V']
+    voltages = [abs(c.voltage) for c in analyzer.cycles if c.voltage is not None]
+    if voltages:
+        voltage = float(np.median(voltages))
+        model = predict(analyzer.actuator, voltage)
+
+        def ms(value):
+            return 'n/a' if value is None else f'{value * 1e3:.2f} ms'
+
+        lines.append(f'model at {voltage / 1e3:.3g} kV: phi = {model["phi"]:.3g}, '
+                     f'e_eq = {model["e_eq"] * 100:.3f} %, t_R = {ms(model["t_rise"])}, '
+                     f't_F = {ms(model["t_fall"])}, {model["regime"]}')
+    stats = analyzer.statistics()
+    for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
+                                    ('t_fall', 't_F', 1e3, 'ms'),
+                                    ('eta_mu', 'eta*mu', 1.0, 'Pa s')):
+        entry = stats[key]
+        if entry['count']:
+            spread = '' if entry['std'] is None else f' +- {entry["std"] * scale:.4g}'
+            lines.append(f'last {stats["cycles"]} cycles: {label} = '
+                         f'{entry["mean"] * scale:.4g}{spread} {unit} ({entry["count"]} values)')
+    return lines
+
+
+def plot(path, recording, analyzer):
+    """Draw strain and voltage against time, with e_eq, t_R and t_F marked, to ``path``."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot
+
+    origin = float(np.nanmin(recording.time))
+    time = recording.time - origin
+    figure, strain_axis = pyplot.subplots(figsize=(10, 5))
+    voltage_axis = strain_axis.twinx()
+    voltage_axis.plot(time, recording.voltage * 1e-3, color='tab:gray', lw=0.8, label='voltage')
+    strain_axis.plot(time, recording.stroke / analyzer.rest_length * 1e2, color='tab:blue',
+                     lw=1.0, label='strain')
+    for cycle in analyzer.cycles:
+        if cycle.e_eq is None:
+            continue
+        end = cycle.t_off if cycle.t_off is not None else cycle.t_end
+        strain_axis.hlines(cycle.e_eq * 1e2, cycle.t_on - origin, end - origin,
+                           colors='tab:green', linestyles='dashed')
+        if cycle.t_rise is not None:
+            strain_axis.plot(cycle.t_on + cycle.t_rise - origin, 90.0 * cycle.e_eq, 'v',
+                             color='tab:red')
+        if cycle.t_fall is not None:
+            strain_axis.plot(cycle.t_off + cycle.t_fall - origin, 10.0 * cycle.e_eq, '^',
+                             color='tab:orange')
+    strain_axis.plot([], [], ls='dashed', color='tab:green', label='e_eq')
+    strain_axis.plot([], [], 'v', color='tab:red', label='t_R (0.9 e_eq)')
+    strain_axis.plot([], [], '^', color='tab:orange', label='t_F (0.1 e_eq)')
+    strain_axis.set_xlabel('time since the first sample (s)')
+    strain_axis.set_ylabel('strain (%)')
+    voltage_axis.set_ylabel('voltage (kV)')
+    handles = [*strain_axis.get_legend_handles_labels()[0],
+               *voltage_axis.get_legend_handles_labels()[0]]
+    strain_axis.legend(handles=handles, loc='upper right')
+    strain_axis.set_title(recording.source)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    pyplot.close(figure)
+
+
+def _matplotlib_missing():
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return True
+    return False
+
+
+def _settings(args, recording):
+    intervals = np.diff(recording.time)
+    intervals = intervals[np.isfinite(intervals) & (intervals > 0.0)]
+    window = 0
+    if args.filter_window:
+        if intervals.size == 0:
+            raise ValueError('--filter-window needs at least two samples with increasing times')
+        window = analysis.filter_window_samples(args.filter_window, float(np.median(intervals)))
+    return analysis.AnalysisSettings(voltage_threshold=args.voltage_threshold,
+                                     filter_window=window, statistics_window=args.window)
+
+
+def _main(argv):
+    parser = arguments.parser('Per-cycle analysis of a recorded actuator response: e_eq, '
+                              't_R, t_F, overshoot and regime (SI units).')
+    parser.add_argument('recording', help='CSV file (time,voltage,stroke columns), rosbag2 bag '
+                                          'directory, or .mcap/.db3 file')
+    parser.add_argument('--topic', default=DEFAULT_TOPIC,
+                        help='JointState topic in a bag (default: %(default)s)')
+    parser.add_argument('--joint', metavar='NAME',
+                        help="joint name in a bag (default: the parameter file's joint_name, "
+                             'or the only joint)')
+    parser.add_argument('--rest-length', type=float, metavar='M',
+                        help="measured rest length l0, m (default: the actuator's)")
+    parser.add_argument('--voltage-threshold', type=float, metavar='V',
+                        help='|V| at or above which the voltage is on (default: 10 %% of the '
+                             'amplitude)')
+    parser.add_argument('--filter-window', type=float, default=0.0, metavar='S',
+                        help='noise filter window, s (centred Savitzky-Golay; default: none)')
+    parser.add_argument('--window', type=int, default=10, metavar='N',
+                        help='cycles the statistics look back over (default: %(default)s)')
+    parser.add_argument('--json', action='store_true', help='print a JSON list of cycles')
+    parser.add_argument('--csv', metavar='FILE', help='also write the cycles as CSV')
+    parser.add_argument('--plot', metavar='FILE.png',
+                        help='also draw strain and voltage with e_eq, t_R and t_F marked')
+    args = parser.parse_args(argv)
+    actuator, parameters = arguments.load_settings(args)
+    if args.plot and _matplotlib_missing():
+        print('error: --plot needs matplotlib, which is not installed '
+              '(pip install matplotlib)', file=sys.stderr)
+        return EXIT_NO_CYCLES
+    joint = args.joint or parameters.get('joint_name')
+    recording = read_recording(args.recording, topic=args.topic, joint_name=joint)
+    analyzer = analysis.analyze(actuator, recording.time, recording.voltage, recording.stroke,
+                                settings=_settings(args, recording),
+                                rest_length=args.rest_length)
+    cycles = analyzer.cycles
+    if args.json:
+        print(json.dumps(cycle_rows(cycles), allow_nan=False))
+    else:
+        header, *summary = format_summary(analyzer, recording)
+        print('\n'.join([header, format_table(cycles), *summary]))
+    if args.csv:
+        write_csv(args.csv, cycles)
+    if args.plot:
+        plot(args.plot, recording, analyzer)
+    if not cycles:
+        on, _ = analyzer.voltage_levels
+        print(f'no cycle in {recording.source}: the voltage never turned on (|V| >= {on:g} V) '
+              'and off again', file=sys.stderr)
+        return EXIT_NO_CYCLES
+    return 0
+
+
+def main(argv=None):
+    """Entry point of the analyze executable."""
+    return arguments.run(_main, argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

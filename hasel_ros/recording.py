@@ -1,0 +1,232 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Recorded samples (time s, applied voltage V, stroke m) from a CSV file or a rosbag2 bag.
+
+- CSV: a header row naming at least the columns ``time,voltage,stroke``
+  (others, such as the ``strain`` column that ``simulate`` writes, are
+  ignored);
+- rosbag2: a bag directory (MCAP or sqlite3 storage, read with the
+  ``rosbags`` library, no ROS needed) or a bare ``.mcap`` or ``.db3`` file.
+  The samples are the sensor_msgs/JointState messages of one topic, by the
+  interface contract: the entry named by the joint name, position = stroke,
+  effort = applied voltage, header.stamp = sample time.
+
+Samples keep the order of the file, as the observer would have received
+them; the analysis deals with NaN, repeated and out-of-order stamps.  A file
+that cannot be read whole raises RecordingError: nothing is half-read.
+"""
+
+import csv
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+import numpy as np
+
+CSV_COLUMNS = ('time', 'voltage', 'stroke')
+"""Columns a CSV recording must have (s, V, m)."""
+
+DEFAULT_TOPIC = 'joint_states'
+"""Topic of the samples in a bag, relative as in the interface contract."""
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+
+BAG_FILE_SUFFIXES = ('.mcap', '.db3')
+"""Suffixes of bare rosbag2 storage files."""
+
+
+class RecordingError(ValueError):
+    """A recording is missing, unreadable, truncated or lacks the samples asked for."""
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Samples in the order recorded; numpy arrays of equal length."""
+
+    time: np.ndarray
+    """Sample times, s."""
+
+    voltage: np.ndarray
+    """Applied voltage, V."""
+
+    stroke: np.ndarray
+    """Stroke (contraction), m."""
+
+    source: str
+    """Where the samples came from (file, and topic and joint for a bag)."""
+
+    def __len__(self):
+        """Return the number of samples."""
+        return self.time.size
+
+
+def read_recording(path, topic=DEFAULT_TOPIC, joint_name=None):
+    """Read a bag (directory, .mcap or .db3) or else a CSV file; see read_bag and read_csv."""
+    path = Path(path)
+    if path.is_dir() or path.suffix in BAG_FILE_SUFFIXES:
+        return read_bag(path, topic, joint_name)
+    return read_csv(path)
+
+
+def read_csv(path):
+    """Read a CSV file with a header row holding the columns time, voltage, stroke."""
+    path = Path(path)
+    try:
+        with path.open(newline='') as stream:
+            rows = list(csv.reader(stream))
+    except OSError as error:
+        raise RecordingError(f'cannot read {path}: {error.strerror}')
+    except (csv.Error, UnicodeDecodeError) as error:
+        raise RecordingError(f'{path} is not a CSV file: {error}')
+    if not rows:
+        raise RecordingError(f'{path} is empty; expected a header row with '
+                             f'{",".join(CSV_COLUMNS)}')
+    header = [name.strip() for name in rows[0]]
+    missing = [name for name in CSV_COLUMNS if name not in header]
+    if missing:
+        raise RecordingError(f'{path} has no column(s) {", ".join(missing)}; the header must '
+                             f'name {",".join(CSV_COLUMNS)} (got {",".join(header)})')
+    columns = [header.index(name) for name in CSV_COLUMNS]
+    values = []
+    for line, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        if len(row) != len(header):
+            raise RecordingError(f'{path}, line {line}: {len(row)} fields, the header has '
+                                 f'{len(header)} (truncated file?)')
+        try:
+            values.append([float(row[k]) for k in columns])
+        except ValueError:
+            raise RecordingError(f'{path}, line {line}: not a number in '
+                                 f'{",".join(row[k] for k in columns)!r}')
+    if not values:
+        raise RecordingError(f'{path} has a header but no samples')
+    time, voltage, stroke = np.array(values).T
+    return Recording(time=time, voltage=voltage, stroke=stroke, source=str(path))
+
+
+def stamp_seconds(stamp):
+    """Return a builtin_interfaces/Time (``sec``, ``nanosec``) as float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def joint_sample(message, joint_name):
+    """
+    Return (time s, voltage V, stroke m) of ``joint_name`` in a JointState message.
+
+    None if the message has no such joint; NaN for a value whose array is
+    too short.  Works for rclpy and rosbags messages alike, so the observer
+    and the offline reader take samples the same way.
+    """
+    names = list(message.name)
+    if joint_name not in names:
+        return None
+    k = names.index(joint_name)
+    position, effort = message.position, message.effort
+    return (stamp_seconds(message.header.stamp),
+            float(effort[k]) if k < len(effort) else math.nan,
+            float(position[k]) if k < len(position) else math.nan)
+
+
+def _bag_library():
+    try:
+        from rosbags.rosbag2 import Reader
+        from rosbags.typesys import get_typestore, Stores
+    except ImportError:
+        raise RecordingError('reading bags needs the rosbags library (pip install rosbags)')
+    return Reader, get_typestore(Stores.ROS2_JAZZY)
+
+
+def _choose_topic(topics, topic, path):
+    """Return the bag topic that ``topic`` (absolute or relative) names."""
+    wanted = topic if topic.startswith('/') else '/' + topic
+    if wanted in topics:
+        return wanted
+    if topic in topics:
+        return topic
+    candidates = sorted(name for name in topics if name.endswith(wanted))
+    if len(candidates) == 1:
+        return candidates[0]
+    if candidates:
+        raise RecordingError(f'{path}: topic {topic!r} is ambiguous: '
+                             f'{", ".join(candidates)}; give the full name')
+    raise RecordingError(f'{path} has no topic {topic!r}; it has: '
+                         f'{", ".join(sorted(topics)) or "none"}')
+
+
+def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
+    """
+    Read the JointState samples of ``topic`` from a rosbag2 bag (directory, .mcap or .db3).
+
+    ``topic`` may be relative (``joint_states`` matches ``/joint_states`` or a
+    single namespaced ``/ns/joint_states``).  Without ``joint_name`` the
+    messages must hold exactly one joint.
+    """
+    reader_class, typestore = _bag_library()
+    path = Path(path)
+    if not path.exists():
+        raise RecordingError(f'{path} does not exist')
+    if path.is_dir() and not (path / 'metadata.yaml').is_file():
+        raise RecordingError(f'{path} has no metadata.yaml: not a rosbag2 bag, or its '
+                             'recording was not closed (ros2 bag reindex can rebuild it)')
+    samples = []
+    try:
+        with reader_class(path) as reader:
+            topics = {connection.topic for connection in reader.connections}
+            chosen = _choose_topic(topics, topic, path)
+            connections = [c for c in reader.connections if c.topic == chosen]
+            types = {c.msgtype for c in connections}
+            if types != {JOINT_STATE}:
+                raise RecordingError(f'{path}: topic {chosen} carries {", ".join(sorted(types))},'
+                                     f' not {JOINT_STATE}')
+            expected = sum(c.msgcount for c in connections)
+            read = 0
+            for connection, _, raw in reader.messages(connections=connections):
+                message = typestore.deserialize_cdr(raw, connection.msgtype)
+                read += 1
+                if joint_name is None:
+                    joint_name = _only_joint(message, path, chosen)
+                sample = joint_sample(message, joint_name)
+                if sample is not None:
+                    samples.append(sample)
+    except RecordingError:
+        raise
+    except Exception as error:   # rosbags, sqlite, zstd and CDR errors alike
+        raise RecordingError(f'cannot read bag {path} ({type(error).__name__}: {error}); '
+                             'it may be truncated or corrupt') from error
+    if expected and read != expected:
+        raise RecordingError(f'{path}: read {read} of the {expected} messages on {chosen} that '
+                             'its index lists; the bag is truncated or corrupt')
+    source = f'{path} {chosen} joint {joint_name}'
+    if not read:
+        raise RecordingError(f'{path}: no message on {chosen}')
+    if not samples:
+        raise RecordingError(f'{path}: no message on {chosen} has joint {joint_name!r}')
+    time, voltage, stroke = np.array(samples, dtype=float).T
+    for name, values in (('effort (voltage)', voltage), ('position (stroke)', stroke)):
+        if np.all(np.isnan(values)):
+            raise RecordingError(f'{source}: no message has a {name} for the joint')
+    if np.all(time == 0.0):
+        raise RecordingError(f'{source}: header.stamp is zero in every message')
+    return Recording(time=time, voltage=voltage, stroke=stroke, source=source)
+
+
+def _only_joint(message, path, topic):
+    names = list(message.name)
+    if len(names) != 1:
+        raise RecordingError(f'{path}: messages on {topic} hold the joints '
+                             f'{", ".join(names) or "(none)"}; say which one (joint name)')
+    return names[0]
