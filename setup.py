@@ -42,6 +42,7 @@ setup(
             'simulate = hasel_ros.cli.simulate:main',
             'analyze = hasel_ros.cli.analyze:main',
             'plant = hasel_ros.nodes.plant:main',
+            'observer = hasel_ros.nodes.observer:main',
         ],
     },
 )

@@ -565,10 +565,16 @@ class CycleAnalyzer:
     @property
     def regime(self):
         """Regime of the latest cycle that has one; 'unknown' before evidence."""
-        for cycle in reversed(self._cycles):
+        for cycle in self._measured_cycles():
             if cycle.regime is not None:
                 return cycle.regime
         return 'unknown'
+
+    def _measured_cycles(self):
+        """Yield the cycle in progress once its on-phase is measured, then the completed ones."""
+        if self._current is not None and self._current.t_off is not None:
+            yield self._current
+        yield from reversed(self._cycles)
 
     def reset(self):
         """Forget every sample, cycle and count."""
@@ -675,8 +681,13 @@ class CycleAnalyzer:
         return result
 
     def health(self):
-        """Return a Health for diagnostics from the latest cycle and the input counts."""
-        latest = self._cycles[-1] if self._cycles else None
+        """
+        Return a Health for diagnostics from the latest cycle and the input counts.
+
+        The latest cycle is the one in progress as soon as its voltage has
+        turned off (a missing contraction is an ERROR from then on).
+        """
+        latest = next(self._measured_cycles(), None)
         values = {key: str(value) for key, value in self._counts.items()}
         values.update(state=self._phase, regime=self.regime, cycles=str(len(self._cycles)))
         if latest is None:

@@ -1,0 +1,243 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+observer: strain, regime, rise and fall times of an actuator, cycle by cycle.
+
+Subscribes ``joint_states`` (the entry named ``joint_name``: stroke in
+position, applied voltage in effort, sample time in header.stamp) and feeds
+every sample to hasel_ros.analysis.CycleAnalyzer, the same analysis that
+``analyze`` runs on a recording.  Publishes ``strain`` (std_msgs/Float64) per
+analysed sample, ``rise_time`` and ``fall_time`` (std_msgs/Float64, s) once
+per completed transition, ``regime`` (std_msgs/String, latched: inertial,
+viscous or unknown) when it changes, and REP 107 ``/diagnostics`` at 1 Hz:
+the cycles and their statistics beside the model's predictions, the regime
+from the response against the regime from the parameters, and the input.
+``~/reset`` (std_srvs/Trigger) forgets every cycle.
+"""
+
+import math
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from hasel_ros import prediction
+from hasel_ros.actuator import Actuator, ParameterError
+from hasel_ros.analysis import (
+    AnalysisError,
+    AnalysisSettings,
+    CycleAnalyzer,
+    filter_window_samples,
+)
+from hasel_ros.nodes import diagnostics, spin
+from hasel_ros.nodes.parameters import (
+    actuator_specs,
+    JOINT_NAME,
+    NodeParameters,
+    Spec,
+    UNITS_IN_SERIES,
+)
+from hasel_ros.recording import joint_sample
+
+ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 'viscosity',
+                  'load_mass', 'eta', 'gravity', 'amplitude')
+
+SPECS = actuator_specs(ACTUATOR_NAMES) + [
+    JOINT_NAME, UNITS_IN_SERIES,
+    Spec('rate', 1000.0, 'expected rate of joint_states (sets the filter length)', 'Hz',
+         1.0, 1e5),
+    Spec('rest_length', 0.0, 'measured rest length l0 of the stack (0 = from the parameters)',
+         'm', 0.0, 10.0),
+    Spec('filter_window', 0.0, 'noise filter window, centred Savitzky-Golay (0 = off)', 's',
+         0.0, 10.0),
+    Spec('voltage_threshold', 0.0, '|V| at which the voltage counts as on (0 = 10 % of '
+         'amplitude)', 'V', 0.0, 5e4),
+    Spec('statistics_cycles', 10, 'cycles that the statistics look back over', low=2,
+         high=1000),
+    Spec('input_timeout', 1.0, 'ERROR when no joint_states sample came for this long', 's',
+         0.01, 3600.0),
+]
+
+
+class ObserverNode(Node):
+    """Online cycle analysis of one actuator."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, build the analyzer, create topics, service and timer."""
+        super().__init__('observer', **kwargs)
+        self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
+                                      validate=self._make_analyzer)
+        self._analyzer = self._make_analyzer(self._params.values)
+        self._regime = None
+        self._last_input = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._strain_publisher = self.create_publisher(Float64, 'strain', 100)
+        self._rise_publisher = self.create_publisher(Float64, 'rise_time', 10)
+        self._fall_publisher = self.create_publisher(Float64, 'fall_time', 10)
+        self._regime_publisher = self.create_publisher(
+            String, 'regime', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._diagnostics_publisher = self.create_publisher(
+            diagnostics.DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(
+            JointState, 'joint_states', self._on_joint_states,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self._publish_regime()
+
+    @property
+    def analyzer(self):
+        """The CycleAnalyzer fed by joint_states (its cycles, statistics, health)."""
+        return self._analyzer
+
+    @staticmethod
+    def _make_analyzer(values):
+        actuator = Actuator.from_mapping(values)
+        rest_length = values['rest_length'] or values['units_in_series'] * actuator.rest_length
+        try:
+            settings = AnalysisSettings(
+                voltage_threshold=values['voltage_threshold'] or None,
+                filter_window=filter_window_samples(values['filter_window'],
+                                                    1.0 / values['rate']),
+                statistics_window=values['statistics_cycles'])
+            return CycleAnalyzer(actuator, settings, rest_length=rest_length)
+        except AnalysisError as error:
+            raise ParameterError(str(error))
+
+    def _on_parameters_changed(self, names):
+        self._analyzer = self._make_analyzer(self._params.values)
+        self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
+                               + '): analysis restarted')
+
+    def _on_reset(self, _request, response):
+        self._analyzer.reset()
+        self._publish_regime()
+        response.success = True
+        response.message = 'cycles and statistics cleared'
+        return response
+
+    def _on_joint_states(self, message):
+        sample = joint_sample(message, self._params.values['joint_name'])
+        if sample is None:
+            return
+        self._last_input = time.monotonic()
+        before = self._analyzer.strain
+        for event in self._analyzer.feed(*sample):
+            self._on_event(event)
+        latest = self._analyzer.strain
+        if latest is not None and latest is not before:
+            self._strain_publisher.publish(Float64(data=latest[1]))
+        self._publish_regime()
+
+    def _on_event(self, event):
+        cycle = event.cycle
+        if event.kind == 'rise' and cycle.t_rise is not None:
+            self._rise_publisher.publish(Float64(data=cycle.t_rise))
+        elif event.kind == 'fall' and cycle.t_fall is not None:
+            self._fall_publisher.publish(Float64(data=cycle.t_fall))
+        elif event.kind == 'cycle':
+            self.get_logger().info(
+                f'cycle {cycle.index}: {cycle.status}, e_eq {_text(cycle.e_eq, 1e2, "%")}, '
+                f't_R {_text(cycle.t_rise, 1e3, "ms")}, t_F {_text(cycle.t_fall, 1e3, "ms")}, '
+                f'{cycle.regime or "regime unknown"}')
+
+    def _publish_regime(self):
+        regime = self._analyzer.regime
+        if regime != self._regime:
+            self._regime = regime
+            self._regime_publisher.publish(String(data=regime))
+
+    # diagnostics ---------------------------------------------------------------
+
+    def _publish_diagnostics(self):
+        values = self._params.values
+        hardware = diagnostics.hardware_id(self, values['joint_name'])
+        self._diagnostics_publisher.publish(diagnostics.array(self, [
+            self._cycles_status(hardware), self._regime_status(hardware),
+            self._input_status(hardware)]))
+
+    def _cycles_status(self, hardware):
+        health = self._analyzer.health()
+        level = {'OK': diagnostics.OK, 'WARN': diagnostics.WARN,
+                 'ERROR': diagnostics.ERROR}[health.level]
+        values = dict(health.values)
+        statistics = self._analyzer.statistics()
+        for key, unit in (('t_rise', 's'), ('t_fall', 's'), ('e_eq', ''), ('eta_mu', 'Pa s')):
+            summary = statistics[key]
+            suffix = f' ({unit})' if unit else ''
+            values[f'{key} mean{suffix}'] = _or_na(summary['mean'])
+            values[f'{key} std{suffix}'] = _or_na(summary['std'])
+        values['statistics over cycles'] = statistics['cycles']
+        cycles = self._analyzer.cycles
+        if cycles and cycles[-1].voltage:
+            latest = cycles[-1]
+            model = prediction.predict(self._analyzer.actuator, abs(latest.voltage))
+            for key, measured in (('t_rise', latest.t_rise), ('t_fall', latest.t_fall)):
+                values[f'model {key} (s)'] = _or_na(model[key])
+                if measured is not None and model[key]:
+                    values[f'{key} deviation from model'] = f'{measured / model[key] - 1:+.3f}'
+        return diagnostics.status(self, 'cycles', hardware, level, health.message, values)
+
+    def _regime_status(self, hardware):
+        actuator = self._analyzer.actuator
+        model = prediction.predict(actuator)
+        measured = self._analyzer.regime
+        values = {'from the response': measured, 'from the parameters': model['regime'],
+                  'tau_v / tau_i': actuator.tau_ratio,
+                  'boundary tau_v / tau_i': _or_na(model['regime_boundary']),
+                  'phi': model['phi']}
+        if measured == 'unknown' or model['regime'] == 'unknown':
+            return diagnostics.status(self, 'regime', hardware, diagnostics.OK,
+                                      f'{measured} (no evidence yet)', values)
+        if measured != model['regime']:
+            return diagnostics.status(
+                self, 'regime', hardware, diagnostics.WARN,
+                f'the response looks {measured}, the parameters say {model["regime"]}', values)
+        return diagnostics.status(self, 'regime', hardware, diagnostics.OK, measured, values)
+
+    def _input_status(self, hardware):
+        counts = self._analyzer.counts
+        values = {key.replace('_', ' '): value for key, value in counts.items()}
+        if self._last_input is None:
+            return diagnostics.status(self, 'input', hardware, diagnostics.OK,
+                                      'waiting for joint_states', values)
+        age = time.monotonic() - self._last_input
+        values['seconds since the last sample'] = age
+        if age > self._params.values['input_timeout']:
+            return diagnostics.status(self, 'input', hardware, diagnostics.ERROR,
+                                      f'no joint_states for {age:.1f} s', values)
+        dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
+        if dropped or counts['gaps']:
+            return diagnostics.status(
+                self, 'input', hardware, diagnostics.WARN,
+                f'{dropped} samples dropped, {counts["gaps"]} gaps', values)
+        return diagnostics.status(self, 'input', hardware, diagnostics.OK, 'receiving', values)
+
+
+def _or_na(value):
+    return 'n/a' if value is None or (isinstance(value, float) and math.isnan(value)) else value
+
+
+def _text(value, scale, unit):
+    return 'n/a' if value is None else f'{value * scale:.4g} {unit}'
+
+
+def main(args=None):
+    """Entry point of the observer executable."""
+    return spin.run([ObserverNode], args=args)
