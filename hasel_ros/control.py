@@ -62,7 +62,7 @@ from dataclasses import dataclass
 import math
 
 from hasel_ros import geometry
-from hasel_ros.waveforms import check_settings, Setting
+from hasel_ros.settings import check_settings, Setting
 
 CONTROL_SETTINGS = {
     'max_voltage': Setting(10000.0, 'V', 'largest output voltage magnitude',

@@ -27,106 +27,15 @@ allowed values; Signal validates a whole set of them at once.
 """
 
 import csv
-from dataclasses import dataclass
 import math
-import numbers
 from pathlib import Path
 
 import numpy as np
 
+from hasel_ros.settings import check_settings, Setting
+
 WAVEFORMS = ('square', 'ramped_square', 'sine', 'triangle', 'chirp', 'sequence', 'constant')
 """Waveform names of the interface contract."""
-
-
-@dataclass(frozen=True)
-class Setting:
-    """
-    Default, unit, meaning and allowed values of one setting.
-
-    The type is the default's: bool, int, float, str (one of ``choices`` if
-    given) or tuple (a list of numbers).  Numbers must be finite and lie
-    between ``low`` and ``high``, which are excluded when ``low_open`` or
-    ``high_open`` is set.
-    """
-
-    default: object
-    unit: str
-    description: str
-    low: float = -math.inf
-    high: float = math.inf
-    low_open: bool = False
-    high_open: bool = False
-    choices: tuple = ()
-
-    @property
-    def allowed(self):
-        """Describe the allowed values in words, with the unit."""
-        if isinstance(self.default, bool):
-            return 'true or false'
-        if isinstance(self.default, str):
-            return ('one of ' + ', '.join(repr(c) for c in self.choices) if self.choices
-                    else 'a string')
-        if isinstance(self.default, tuple):
-            return 'a list of finite numbers'
-        kind = 'an integer' if isinstance(self.default, int) else 'a finite number'
-        unit = '' if self.unit in ('', '-') else ' ' + self.unit
-        if self.low == -math.inf and self.high == math.inf:
-            return kind + unit
-        if self.high == math.inf:
-            return f'{kind} {">" if self.low_open else ">="} {self.low:g}{unit}'
-        return (f'{kind} in {"(" if self.low_open else "["}{self.low:g}, {self.high:g}'
-                f'{")" if self.high_open else "]"}{unit}')
-
-    def check(self, name, value):
-        """Return ``value`` converted to the setting's type; ValueError naming ``name`` if bad."""
-        def refuse():
-            return ValueError(f'{name} must be {self.allowed}, got {value!r} '
-                              f'({name}: {self.description})')
-
-        if isinstance(self.default, bool):
-            if not isinstance(value, (bool, np.bool_)):
-                raise refuse()
-            return bool(value)
-        if isinstance(self.default, str):
-            if not isinstance(value, str) or (self.choices and value not in self.choices):
-                raise refuse()
-            return value
-        if isinstance(self.default, tuple):
-            if isinstance(value, (str, bytes)):
-                raise refuse()
-            try:
-                numbers_given = np.asarray(list(value), dtype=float).ravel()
-            except (TypeError, ValueError):
-                raise refuse() from None
-            if not np.all(np.isfinite(numbers_given)):
-                raise refuse()
-            return tuple(float(v) for v in numbers_given)
-        wanted = numbers.Integral if isinstance(self.default, int) else numbers.Real
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, wanted):
-            raise refuse()
-        converted = int(value) if wanted is numbers.Integral else float(value)
-        if not math.isfinite(converted):
-            raise refuse()
-        too_low = converted <= self.low if self.low_open else converted < self.low
-        too_high = converted >= self.high if self.high_open else converted > self.high
-        if too_low or too_high:
-            raise refuse()
-        return converted
-
-
-def check_settings(table, values):
-    """
-    Return every setting of ``table`` validated, defaults filled in, as a dict.
-
-    ``values`` maps names to values; an unknown name or a bad value raises
-    ValueError naming it, and nothing is returned.
-    """
-    unknown = sorted(set(values) - set(table))
-    if unknown:
-        raise ValueError(f'unknown setting(s) {", ".join(unknown)}; '
-                         f'known: {", ".join(sorted(table))}')
-    return {name: spec.check(name, values.get(name, spec.default))
-            for name, spec in table.items()}
 
 
 SIGNAL_SETTINGS = {

@@ -50,7 +50,7 @@ from hasel_ros.nodes.parameters import (
     actuator_specs,
     JOINT_NAME,
     NodeParameters,
-    Spec,
+    spec,
     UNITS_IN_SERIES,
 )
 from hasel_ros.recording import joint_sample
@@ -60,17 +60,17 @@ ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 
 
 SPECS = actuator_specs(ACTUATOR_NAMES) + [
     JOINT_NAME, UNITS_IN_SERIES,
-    Spec('rate', 1000.0, 'expected rate of joint_states (sets the filter length)', 'Hz',
+    spec('rate', 1000.0, 'expected rate of joint_states (sets the filter length)', 'Hz',
          1.0, 1e5),
-    Spec('rest_length', 0.0, 'measured rest length l0 of the stack (0 = from the parameters)',
+    spec('rest_length', 0.0, 'measured rest length l0 of the stack (0 = from the parameters)',
          'm', 0.0, 10.0),
-    Spec('filter_window', 0.0, 'noise filter window, centred Savitzky-Golay (0 = off)', 's',
+    spec('filter_window', 0.0, 'noise filter window, centred Savitzky-Golay (0 = off)', 's',
          0.0, 10.0),
-    Spec('voltage_threshold', 0.0, '|V| at which the voltage counts as on (0 = 10 % of '
+    spec('voltage_threshold', 0.0, '|V| at which the voltage counts as on (0 = 10 % of '
          'amplitude)', 'V', 0.0, 5e4),
-    Spec('statistics_cycles', 10, 'cycles that the statistics look back over', low=2,
+    spec('statistics_cycles', 10, 'cycles that the statistics look back over', low=2,
          high=1000),
-    Spec('input_timeout', 1.0, 'ERROR when no joint_states sample came for this long', 's',
+    spec('input_timeout', 1.0, 'ERROR when no joint_states sample came for this long', 's',
          0.01, 3600.0),
 ]
 

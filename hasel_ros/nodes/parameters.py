@@ -15,7 +15,8 @@
 """
 Declared, validated ROS 2 parameters for the nodes.
 
-Each parameter is a Spec: default, description, unit and range.  Values are
+Each parameter is a Spec: a name and a hasel_ros.settings.Setting (default,
+unit, meaning, allowed values), the same rule book as the core's.  Values are
 checked by the node's on-set callback before rclpy stores them, so a bad
 value is refused with a reason and the old value stays; an integer given for
 a float parameter (6000 for 6000.0) is accepted and stored as a float.
@@ -34,65 +35,71 @@ from rcl_interfaces.msg import (
 from rclpy.parameter import Parameter
 
 from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError
+from hasel_ros.settings import Setting
 
 
 @dataclass(frozen=True)
 class Spec:
-    """One node parameter; its type is the type of ``default``."""
+    """One node parameter: its name, its Setting, and whether it is read-only."""
 
     name: str
-    default: object
-    description: str
-    unit: str = ''
-    low: float = None
-    high: float = None
-    choices: tuple = ()
+    setting: Setting
     read_only: bool = False
+
+    @property
+    def default(self):
+        """The default value (its type is the parameter's)."""
+        return self.setting.default
 
     def check(self, value):
         """Return ``value`` converted to this parameter's type, or raise ParameterError."""
-        kind = type(self.default)
-        wanted = {float: 'a number', int: 'a whole number', bool: 'true or false',
-                  str: 'a string'}[kind]
-        if self.low is not None:
-            wanted += f' in [{self.low:g}, {self.high:g}]'
-        if self.unit:
-            wanted += f' {self.unit}'
-        if self.choices:
-            wanted = 'one of ' + ', '.join(self.choices)
-        ok = not isinstance(value, bool) if kind in (float, int) else True
-        if kind is float:
-            ok = ok and isinstance(value, (int, float)) and math.isfinite(value)
-        else:
-            ok = ok and isinstance(value, kind)
-        if ok and self.low is not None:
-            ok = self.low <= value <= self.high
-        if ok and self.choices:
-            ok = value in self.choices
-        if not ok:
-            raise ParameterError(f'{self.name} ({self.description}) must be {wanted}, '
-                                 f'got {value!r}')
-        return kind(value)
+        if value is None and self.default == ():
+            return ()
+        try:
+            return self.setting.check(self.name, value)
+        except ValueError as error:
+            raise ParameterError(str(error))
+
+    def declare(self, node):
+        """Declare the parameter on ``node``; return its value (default or override)."""
+        if self.default == ():
+            return node.declare_parameter(self.name, Parameter.Type.DOUBLE_ARRAY,
+                                          self.descriptor()).value
+        default = list(self.default) if isinstance(self.default, tuple) else self.default
+        return node.declare_parameter(self.name, default, self.descriptor()).value
 
     def descriptor(self):
         """Return the ParameterDescriptor that rclpy and `ros2 param describe` show."""
-        text = self.description + (f' [{self.unit}]' if self.unit else '')
-        descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
-        if isinstance(self.default, float):
+        setting = self.setting
+        unit = setting.unit if setting.unit not in ('', '-') else ''
+        descriptor = ParameterDescriptor(
+            description=setting.description + (f' [{unit}]' if unit else ''),
+            additional_constraints=setting.allowed, read_only=self.read_only)
+        bounded = math.isfinite(setting.low) and math.isfinite(setting.high)
+        if isinstance(setting.default, float):
             # Typed by our own check, so that integers are accepted for floats.
             descriptor.dynamic_typing = True
-            descriptor.additional_constraints = 'finite'
-            if self.low is not None:
+            if bounded:
                 descriptor.floating_point_range = [FloatingPointRange(
-                    from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        elif isinstance(self.default, int) and not isinstance(self.default, bool):
+                    from_value=float(setting.low), to_value=float(setting.high), step=0.0)]
+        elif isinstance(setting.default, int) and not isinstance(setting.default, bool):
             descriptor.type = ParameterType.PARAMETER_INTEGER
-            if self.low is not None:
+            if bounded:
                 descriptor.integer_range = [IntegerRange(
-                    from_value=int(self.low), to_value=int(self.high), step=1)]
-        if self.choices:
-            descriptor.additional_constraints = 'one of: ' + ', '.join(self.choices)
+                    from_value=int(setting.low), to_value=int(setting.high), step=1)]
         return descriptor
+
+
+def spec(name, default, description, unit='', low=-math.inf, high=math.inf, choices=(),
+         read_only=False):
+    """Return the Spec of a parameter with a closed range [low, high]."""
+    return Spec(name, Setting(default, unit, description, low=low, high=high, choices=choices),
+                read_only)
+
+
+def specs_from(settings, names=None):
+    """Specs for the Settings of a core table (hasel_ros.waveforms, hasel_ros.control)."""
+    return [Spec(name, settings[name]) for name in (names or settings)]
 
 
 FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
@@ -103,16 +110,13 @@ FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
 
 def actuator_specs(names):
     """Specs of the named actuator parameters (DESIGN.md), with the Fig. 3 defaults."""
-    specs = []
-    for name in names:
-        bounds = PARAMETER_BOUNDS[name]
-        specs.append(Spec(name, FIG3_VISCOUS[name], bounds.description, bounds.unit,
-                          bounds.low, bounds.high))
-    return specs
+    return [spec(name, FIG3_VISCOUS[name], PARAMETER_BOUNDS[name].description,
+                 PARAMETER_BOUNDS[name].unit, PARAMETER_BOUNDS[name].low,
+                 PARAMETER_BOUNDS[name].high) for name in names]
 
 
-JOINT_NAME = Spec('joint_name', 'hasel', 'name of the actuator in joint_states')
-UNITS_IN_SERIES = Spec('units_in_series', 1, 'identical pouches stacked under one load',
+JOINT_NAME = spec('joint_name', 'hasel', 'name of the actuator in joint_states')
+UNITS_IN_SERIES = spec('units_in_series', 1, 'identical pouches stacked under one load',
                        low=1, high=100)
 
 
@@ -134,9 +138,8 @@ class NodeParameters:
         self.values = {}
         node.add_pre_set_parameters_callback(self._store_floats_as_floats)
         node.add_on_set_parameters_callback(self._check)
-        for spec in specs:
-            value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
-            self.values[spec.name] = spec.check(value)
+        for parameter in specs:
+            self.values[parameter.name] = parameter.check(parameter.declare(node))
         if validate is not None:
             validate(dict(self.values))
         self._on_change = on_change
@@ -147,6 +150,7 @@ class NodeParameters:
         for parameter in parameters:
             spec = self._specs.get(parameter.name)
             if (spec is not None and isinstance(spec.default, float)
+                    and not isinstance(spec.default, bool)
                     and parameter.type_ == Parameter.Type.INTEGER):
                 parameter = Parameter(parameter.name, Parameter.Type.DOUBLE,
                                       float(parameter.value))

@@ -37,6 +37,7 @@ import time
 from builtin_interfaces.msg import Time as TimeMessage
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
@@ -51,7 +52,7 @@ from hasel_ros.nodes.parameters import (
     actuator_specs,
     JOINT_NAME,
     NodeParameters,
-    Spec,
+    spec,
     UNITS_IN_SERIES,
 )
 from hasel_ros.safety import GuardLimits, VoltageGuard
@@ -65,18 +66,18 @@ RESETTING = {'width', 'length', 'units_in_series'}
 
 SPECS = actuator_specs(ACTUATOR_NAMES) + [
     JOINT_NAME, UNITS_IN_SERIES,
-    Spec('rate', 1000.0, 'sample rate of joint_states', 'Hz', 1.0, 10000.0, read_only=True),
-    Spec('max_voltage', 10000.0, 'largest |V| applied; larger commands are clamped', 'V',
+    spec('rate', 1000.0, 'sample rate of joint_states', 'Hz', 1.0, 10000.0, read_only=True),
+    spec('max_voltage', 10000.0, 'largest |V| applied; larger commands are clamped', 'V',
          1.0, 5e4),
-    Spec('command_timeout', 0.5, 'watchdog: 0 V when no command came for this long (0 = off)',
+    spec('command_timeout', 0.5, 'watchdog: 0 V when no command came for this long (0 = off)',
          's', 0.0, 3600.0),
-    Spec('slew_rate', 0.0, 'largest |dV/dt| applied (0 = unlimited)', 'V/s', 0.0, 1e9),
-    Spec('noise_stddev', 0.0, 'standard deviation of the stroke sensor noise', 'm', 0.0, 1e-2),
-    Spec('quantization', 0.0, 'stroke sensor resolution (0 = exact)', 'm', 0.0, 1e-3),
-    Spec('seed', 0, 'seed of the sensor noise', low=0, high=2 ** 31 - 1),
-    Spec('simulated_time', False, 'own the clock: publish /clock and run on simulated time',
+    spec('slew_rate', 0.0, 'largest |dV/dt| applied (0 = unlimited)', 'V/s', 0.0, 1e9),
+    spec('noise_stddev', 0.0, 'standard deviation of the stroke sensor noise', 'm', 0.0, 1e-2),
+    spec('quantization', 0.0, 'stroke sensor resolution (0 = exact)', 'm', 0.0, 1e-3),
+    spec('seed', 0, 'seed of the sensor noise', low=0, high=2 ** 31 - 1),
+    spec('simulated_time', False, 'own the clock: publish /clock and run on simulated time',
          read_only=True),
-    Spec('time_scale', 0.0, 'simulated seconds per real second (0 = as fast as possible)',
+    spec('time_scale', 0.0, 'simulated seconds per real second (0 = as fast as possible)',
          '', 0.0, 1000.0),
 ]
 
@@ -85,6 +86,9 @@ SIMULATED_TICK = 0.002
 
 MAX_BATCH = 200
 """Most samples simulated in one batch, so commands are taken between batches."""
+
+STOP_ACK_TIMEOUT = 0.5
+"""s to wait for subscribers to acknowledge the last sample on exit."""
 
 LAG_WINDOW = 10000
 """Samples over which the lag percentiles in the diagnostics are computed."""
@@ -326,6 +330,8 @@ class PlantNode(Node):
                 index = self._index + 1
                 reading = self._backend.read(index * self._period_ns * 1e-9)
                 self._publish_sample(index, reading.stroke, reading.velocity, 0.0)
+        # Let the subscribers have the last, 0 V sample before the node goes.
+        self._joint_publisher.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
         self.get_logger().info('stopped at 0 V')
 
     def destroy_node(self):
