@@ -43,6 +43,8 @@ setup(
             'analyze = hasel_ros.cli.analyze:main',
             'plant = hasel_ros.nodes.plant:main',
             'observer = hasel_ros.nodes.observer:main',
+            'command = hasel_ros.nodes.command:main',
+            'bringup = hasel_ros.nodes.bringup:main',
         ],
     },
 )

@@ -21,7 +21,7 @@ import subprocess
 
 import pytest
 
-EXECUTABLES = ('predict', 'simulate', 'analyze', 'plant', 'observer')
+EXECUTABLES = ('predict', 'simulate', 'analyze', 'plant', 'command', 'observer', 'bringup')
 """The console entry points that must land in lib/hasel_ros (DESIGN.md section 2)."""
 
 

@@ -209,7 +209,12 @@ class PlantNode(Node):
                 self._fault = str(error)
                 self.get_logger().error(f'simulation failed, holding 0 V: {error}')
                 reading = None
+            trips = self._guard.counters.watchdog_trips
             voltage = self._guard.update(time) if reading is not None else self._guard.shutdown()
+            if self._guard.counters.watchdog_trips > trips:
+                self.get_logger().warn(f'no voltage command for over '
+                                       f'{self._guard.limits.command_timeout:g} s at t = '
+                                       f'{time:.3f} s: watchdog holds 0 V')
         self._backend.apply(voltage)
         self._index, self._time = index, time
         if reading is not None:

@@ -26,7 +26,8 @@ import sys
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from hasel_ros.actuator import ParameterError
@@ -39,24 +40,25 @@ def _interrupt(_signum, _frame):
     raise KeyboardInterrupt
 
 
-def run(factories, args=None):
+def run(factories, args=None, until=None):
     """
     Create nodes from ``factories`` (callables), spin them in one executor, stop them.
 
-    Returns the process exit status: 0 after Ctrl-C or SIGTERM, 1 when a node
-    could not start (e.g. a refused parameter).  Every node that has a
-    ``stop()`` method gets it called on every exit path.
+    Spins until Ctrl-C, SIGTERM, or ``until(nodes)`` returning true.  Returns
+    the process exit status: 0 then, 1 when a node could not start (e.g. a
+    refused parameter).  Every node that has a ``stop()`` method gets it
+    called on every exit path.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = signal.signal(signal.SIGTERM, _interrupt)
-    executor = SingleThreadedExecutor()
+    executor = EventsExecutor()
     nodes = []
     status = 0
     try:
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
-        while rclpy.ok():
+        while rclpy.ok() and not (until is not None and until(nodes)):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

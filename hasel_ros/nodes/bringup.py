@@ -1,0 +1,134 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+bringup: plant, command and observer of one or several actuators in one process.
+
+    bringup --preset fig3_viscous [--actuators finger1 finger2] [--simulated-time]
+            [--time-scale 10] [--cycles 3 --summary] [--ros-args ...]
+
+rclpy has no component container, so composition is nodes added to one
+executor.  Each actuator gets its own namespace (``--actuators``), and every
+node takes the same parameter file (``--preset`` or ``--params`` adds it as
+``--params-file``; sections named after a node or a namespaced node override
+``/**``).  With ``--simulated-time`` the plant owns /clock and the command and
+observer follow it (one actuator only: a graph has one clock).  With
+``--cycles N --summary`` the command plays N cycles, and when they are done
+the process prints the observer's cycle table and exits.
+"""
+
+import argparse
+import sys
+
+from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
+
+from hasel_ros.cli.analyze import format_table
+from hasel_ros.nodes import spin
+from hasel_ros.nodes.command import CommandNode
+from hasel_ros.nodes.observer import ObserverNode
+from hasel_ros.nodes.plant import PlantNode
+from hasel_ros.paramfile import ParameterFileError, preset_path
+
+
+def parse(argv):
+    """Return (our options, the ROS arguments for rclpy.init)."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument('--preset', metavar='NAME', help='one of the presets in config/')
+    source.add_argument('--params', metavar='FILE', help='a ROS 2 parameter file')
+    parser.add_argument('--actuators', nargs='+', metavar='NAMESPACE', default=[''],
+                        help='one namespace per actuator (default: the root namespace)')
+    parser.add_argument('--simulated-time', action='store_true',
+                        help='the plant owns /clock; command and observer follow it')
+    parser.add_argument('--time-scale', type=float, default=1.0, metavar='X',
+                        help='on simulated time: simulated s per real s, 0 = as fast as it '
+                             'can (default: 1)')
+    parser.add_argument('--cycles', type=int, metavar='N',
+                        help="play N cycles (overrides the file's 'cycles')")
+    parser.add_argument('--summary', action='store_true',
+                        help='after the N cycles, print the cycle table and exit')
+    argv = sys.argv if argv is None else argv
+    options = parser.parse_args(remove_ros_args(argv)[1:])
+    if options.summary and not options.cycles:
+        parser.error('--summary needs --cycles N')
+    if options.simulated_time and len(options.actuators) > 1:
+        parser.error('--simulated-time runs one actuator: a ROS graph has one /clock')
+    if options.cycles is not None and options.cycles < 1:
+        parser.error('--cycles must be at least 1')
+    ros_arguments = list(argv)
+    if options.preset or options.params:
+        try:
+            path = preset_path(options.preset) if options.preset else options.params
+        except ParameterFileError as error:
+            parser.error(str(error))
+        ros_arguments += ['--ros-args', '--params-file', str(path)]
+    return options, ros_arguments
+
+
+def node_factories(options):
+    """Return, per actuator, the callables that create its plant, command and observer."""
+    simulated = options.simulated_time
+    plant_overrides = [Parameter('simulated_time', value=simulated)]
+    if simulated:
+        plant_overrides.append(Parameter('time_scale', value=float(options.time_scale)))
+    follower_overrides = [Parameter('use_sim_time', value=simulated)]
+    command_overrides = list(follower_overrides)
+    if options.cycles:
+        command_overrides.append(Parameter('cycles', value=options.cycles))
+    factories = []
+    for namespace in options.actuators:
+        for node_class, overrides in ((PlantNode, plant_overrides),
+                                      (ObserverNode, follower_overrides),
+                                      (CommandNode, command_overrides)):
+            factories.append(lambda node_class=node_class, overrides=overrides,
+                             namespace=namespace: node_class(
+                                 namespace=namespace, parameter_overrides=overrides))
+    return factories
+
+
+def summary_of(namespaces, nodes):
+    """Return the observers' cycle tables, one block per actuator namespace."""
+    observers = [node for node in nodes if isinstance(node, ObserverNode)]
+    blocks = []
+    for namespace, observer in zip(namespaces, observers):
+        analyzer = observer.analyzer
+        analyzer.finish()
+        blocks.append(f'{namespace or "/"}: regime {analyzer.regime}\n'
+                      + format_table(analyzer.cycles))
+    return '\n'.join(blocks)
+
+
+def main(argv=None):
+    """Entry point of the bringup executable."""
+    options, ros_arguments = parse(argv)
+    factories = node_factories(options)
+    if not options.summary:
+        return spin.run(factories, args=ros_arguments)
+
+    running = []
+
+    def finished(nodes):
+        running[:] = nodes
+        commands = [node for node in nodes if isinstance(node, CommandNode)]
+        return len(nodes) == len(factories) and all(node.finished for node in commands)
+
+    status = spin.run(factories, args=ros_arguments, until=finished)
+    if status == 0:
+        print(summary_of(options.actuators, running))
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,257 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+command: voltage commands for one actuator, open loop or closed loop.
+
+Publishes ``voltage_command`` (std_msgs/Float64, V) at ``rate`` on the node's
+clock (so it follows /clock with use_sim_time).
+
+- ``mode: open_loop`` plays a waveform of hasel_ros.waveforms (square with
+  polarity reversal, ramped_square, sine, triangle, chirp, sequence,
+  constant), from the node's start, an ``~/enable``, or a change of its
+  parameters; when a finite signal ends it publishes 0 V and says so.
+- ``mode: closed_loop`` tracks a strain setpoint (``strain_setpoint`` topic,
+  std_msgs/Float64, or the parameter of that name) on the observer's
+  ``strain`` topic with hasel_ros.control.StrainController.
+
+Every value passes a VoltageGuard (hasel_ros.safety) before it is published:
+never above ``max_voltage``, never NaN or infinite, optionally slew-limited.
+``~/enable`` (std_srvs/SetBool) false means 0 V.  0 V on every exit path.
+"""
+
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool
+
+from hasel_ros import control, geometry, waveforms
+from hasel_ros.actuator import Actuator, ParameterError
+from hasel_ros.nodes import diagnostics, spin
+from hasel_ros.nodes.parameters import actuator_specs, JOINT_NAME, NodeParameters, spec, specs_from
+from hasel_ros.safety import GuardLimits, VoltageGuard
+
+ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 'viscosity',
+                  'load_mass', 'eta', 'gravity', 'amplitude')
+SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
+CONTROL_NAMES = tuple(name for name in control.CONTROL_SETTINGS if name != 'max_voltage')
+
+SPECS = (actuator_specs(ACTUATOR_NAMES) + specs_from(waveforms.SIGNAL_SETTINGS, SIGNAL_NAMES)
+         + specs_from(control.CONTROL_SETTINGS, CONTROL_NAMES) + [
+    JOINT_NAME,
+    spec('mode', 'open_loop', 'open_loop plays the waveform, closed_loop tracks a strain '
+         'setpoint', choices=('open_loop', 'closed_loop')),
+    spec('strain_setpoint', 0.0, 'strain to track until one arrives on strain_setpoint', '',
+         0.0, geometry.MAX_STRAIN * 0.999),
+    spec('rate', 100.0, 'publish rate of voltage_command', 'Hz', 20.0, 10000.0,
+         read_only=True),
+    spec('max_voltage', 10000.0, 'largest |V| ever published', 'V', 1.0, 5e4),
+    spec('command_timeout', 0.5, "the plant's watchdog; a longer gap between two commands "
+         'is reported', 's', 0.0, 3600.0),
+    spec('slew_rate', 0.0, 'largest |dV/dt| published (0 = unlimited)', 'V/s', 0.0, 1e9),
+])
+
+STOP_ACK_TIMEOUT = 0.5
+"""s to wait for subscribers to acknowledge the last 0 V on exit."""
+
+
+class CommandNode(Node):
+    """Voltage waveforms and closed-loop strain control for one actuator."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, build signal and controller, create topics and timers."""
+        super().__init__('command', **kwargs)
+        self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
+                                      validate=self._build)
+        self._signal, self._controller, self._limits = self._build(self._params.values)
+        self._guard = VoltageGuard(self._limits)
+        self._enabled = True
+        self._origin = self._now()
+        self._finished = False
+        self._setpoint = self._params.values['strain_setpoint']
+        self._strain = None
+        self._last_publish = None
+        self._longest_gap = 0.0
+        self._publisher = self.create_publisher(Float64, 'voltage_command', 10)
+        self._diagnostics_publisher = self.create_publisher(
+            diagnostics.DiagnosticArray, '/diagnostics', 10)
+        self._strain_subscription = None
+        self._follow_mode()
+        self.create_subscription(Float64, 'strain_setpoint', self._on_setpoint, 10)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+        self.create_timer(1.0 / self._params.values['rate'], self._on_tick)
+        self.create_timer(1.0, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def finished(self):
+        """Whether a finite open-loop signal has ended (0 V from then on)."""
+        return self._finished
+
+    def _now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # parameters ------------------------------------------------------------------
+
+    @staticmethod
+    def _build(values):
+        """Return (Signal, StrainController, GuardLimits) for ``values``; ParameterError if bad."""
+        if values['amplitude'] > values['max_voltage']:
+            raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
+                                 f'{values["max_voltage"]:g} V')
+        try:
+            signal = waveforms.Signal(amplitude=values['amplitude'],
+                                      **{name: values[name] for name in SIGNAL_NAMES})
+            controller = control.StrainController(
+                Actuator.from_mapping(values), max_voltage=values['max_voltage'],
+                **{name: values[name] for name in CONTROL_NAMES})
+            limits = GuardLimits(values['max_voltage'], 0.0, values['slew_rate'])
+        except ValueError as error:
+            raise ParameterError(str(error))
+        return signal, controller, limits
+
+    def _on_parameters_changed(self, names):
+        self._signal, self._controller, self._limits = self._build(self._params.values)
+        self._guard.set_limits(self._limits)
+        if 'strain_setpoint' in names:
+            self._setpoint = self._params.values['strain_setpoint']
+        self._follow_mode()
+        self._restart()
+        self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
+                               + '): signal restarted')
+
+    def _follow_mode(self):
+        """Subscribe to the observer's strain only in closed loop (it comes at 1 kHz)."""
+        closed = self._params.values['mode'] == 'closed_loop'
+        if closed and self._strain_subscription is None:
+            self._strain_subscription = self.create_subscription(
+                Float64, 'strain', self._on_strain, 10)
+        elif not closed and self._strain_subscription is not None:
+            self.destroy_subscription(self._strain_subscription)
+            self._strain_subscription = None
+            self._strain = None
+
+    def _restart(self):
+        self._origin = self._now()
+        self._finished = False
+        self._controller.reset()
+
+    # inputs ----------------------------------------------------------------------
+
+    def _on_enable(self, request, response):
+        self._enabled = bool(request.data)
+        if self._enabled:
+            self._restart()
+        else:
+            self._publish(0.0)
+        response.success = True
+        response.message = 'enabled, signal restarted' if self._enabled else 'disabled: 0 V'
+        return response
+
+    def _on_strain(self, message):
+        self._strain = message.data
+
+    def _on_setpoint(self, message):
+        try:
+            self._setpoint = control.check_setpoint(message.data)
+        except ValueError as error:
+            self.get_logger().warn(f'refused strain setpoint: {error}',
+                                   throttle_duration_sec=1.0)
+
+    # output ----------------------------------------------------------------------
+
+    def _on_tick(self):
+        now = self._now()
+        if now < self._origin:          # the clock went back: a restarted simulation
+            self._restart()
+        values = self._params.values
+        if not self._enabled:
+            voltage = 0.0
+        elif values['mode'] == 'closed_loop':
+            measurement, self._strain = self._strain, None
+            voltage = self._controller.update(now, measurement, self._setpoint)
+        else:
+            elapsed = now - self._origin
+            end = self._signal.end_time
+            if end is not None and elapsed >= end and not self._finished:
+                self._finished = True
+                self.get_logger().info(f'{values["waveform"]} signal finished after '
+                                       f'{values["cycles"]} cycles: holding 0 V')
+            voltage = 0.0 if self._finished else self._signal.value(elapsed)
+        if not self._guard.command(voltage, now):
+            self.get_logger().error(f'signal gave {voltage!r}: publishing 0 V instead',
+                                    throttle_duration_sec=1.0)
+            self._guard.command(0.0, now)
+        self._publish(self._guard.update(now))
+
+    def _publish(self, voltage):
+        now = self._now()
+        if self._last_publish is not None:
+            self._longest_gap = max(self._longest_gap, now - self._last_publish)
+        self._last_publish = now
+        self._publisher.publish(Float64(data=voltage))
+
+    # diagnostics and exit ------------------------------------------------------------
+
+    def _publish_diagnostics(self):
+        values = self._params.values
+        counters = self._guard.counters
+        elapsed = self._now() - self._origin
+        state = {'mode': values['mode'], 'enabled': self._enabled,
+                 'last value (V)': self._guard.output, 'max voltage (V)': values['max_voltage'],
+                 'clamped values': counters.clamped, 'refused values': counters.refused,
+                 'longest gap between commands (s)': self._longest_gap}
+        level, message = diagnostics.OK, 'publishing'
+        if values['mode'] == 'open_loop':
+            cycle = self._signal.cycle(elapsed)
+            state.update({'waveform': values['waveform'], 'finished': self._finished,
+                          'cycle': 'n/a' if cycle is None else cycle + 1,
+                          'cycles': values['cycles'] or 'forever'})
+            if self._finished:
+                message = f'{values["waveform"]} finished: holding 0 V'
+        else:
+            status = self._controller.status
+            state.update({'setpoint': self._setpoint, 'controller': status.mode,
+                          'error': 'n/a' if status.error is None else status.error,
+                          'gain correction': status.gain_correction,
+                          'saturated': status.saturated, 'polarity': status.polarity})
+            message = status.message
+            if status.stale:
+                level = diagnostics.WARN
+        if not self._enabled:
+            message = 'disabled: 0 V'
+        timeout = values['command_timeout']
+        if counters.clamped or counters.refused:
+            level, message = diagnostics.WARN, f'limits hit: {message}'
+        if timeout and self._longest_gap > timeout:
+            level = diagnostics.WARN
+            message = f'a gap of {self._longest_gap:.3f} s between commands: {message}'
+        self._guard.reset_counters()
+        self._longest_gap = 0.0
+        self._diagnostics_publisher.publish(diagnostics.array(self, [diagnostics.status(
+            self, 'signal', diagnostics.hardware_id(self, values['joint_name']), level,
+            message, state)]))
+
+    def stop(self):
+        """Publish 0 V as the last command and make sure it was delivered."""
+        self._guard.shutdown()
+        self._publisher.publish(Float64(data=0.0))
+        self._publisher.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
+        self.get_logger().info('stopped at 0 V')
+
+
+def main(args=None):
+    """Entry point of the command executable."""
+    return spin.run([CommandNode], args=args)
