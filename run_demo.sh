@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
-# The main job: set up, then predict and simulate the paper's two Fig. 3
-# actuators and print their rise and fall times and regime.
+# The main job: set up, then run plant, command and observer on each of the
+# paper's two Fig. 3 actuators (simulated, on simulated time at 5x real time,
+# three square-wave cycles with polarity reversal) and print the observer's
+# rise and fall times and regime beside the model's prediction.
 set -eo pipefail
 cd "$(dirname "$0")"
 source tools/setup.sh
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 for preset in fig3_viscous fig3_inertial; do
-  echo "== predict --preset $preset"
-  "$HASEL_ROS_BIN/predict" --preset "$preset"
-  echo
-  echo "== simulate --preset $preset --cycles 3 --summary"
-  "$HASEL_ROS_BIN/simulate" --preset "$preset" --cycles 3 --output "log/$preset.csv" --summary
-  echo "   (samples in log/$preset.csv)"
+  echo "== $preset: bringup --simulated-time --time-scale 5 --cycles 3 --summary"
+  "$HASEL_ROS_BIN/bringup" --preset "$preset" --simulated-time --time-scale 5 \
+    --cycles 3 --summary 2>"log/$preset-bringup.log"
+  echo "   (node logs in log/$preset-bringup.log)"
   echo
 done

@@ -21,7 +21,7 @@ import time
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
@@ -85,7 +85,7 @@ class Harness:
         """Create the node in ``context`` under ``namespace``."""
         self.context = context
         self.node = rclpy.create_node('harness', namespace=namespace, context=context)
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.received = {}
 

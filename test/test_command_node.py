@@ -1,0 +1,151 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The command node in-process: limits, finite signals, enable, parameters, stale feedback."""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool
+
+from hasel_ros.nodes.command import CommandNode
+
+
+def make_command(harness, **overrides):
+    parameters = [Parameter(name, value=value) for name, value in overrides.items()]
+    return harness.add(CommandNode(context=harness.context, parameter_overrides=parameters))
+
+
+class Recorder:
+    """voltage_command values with their arrival times (s, monotonic)."""
+
+    def __init__(self, harness):
+        self.values = []
+        harness.node.create_subscription(Float64, 'voltage_command', self._take, 100)
+
+    def _take(self, message):
+        self.values.append((time.monotonic(), message.data))
+
+
+def signal_status(arrays):
+    for array in reversed(arrays):
+        for status in array.status:
+            if status.name.endswith(': signal'):
+                return status, {pair.key: pair.value for pair in status.values}
+    return None, {}
+
+
+def test_square_wave_reverses_polarity_and_republishes(harness):
+    make_command(harness, frequency=2.0, amplitude=5000.0)
+    recorder = Recorder(harness)
+    harness.spin_until(lambda: len(recorder.values) > 150, 10.0)
+    values = {round(v) for _, v in recorder.values}
+    assert values == {0, 5000, -5000}
+    gaps = [b[0] - a[0] for a, b in zip(recorder.values, recorder.values[1:])]
+    assert max(gaps) < 0.05
+
+
+def test_finite_signal_ends_at_zero_volts_and_says_so(harness):
+    command = make_command(harness, frequency=10.0, cycles=2, amplitude=3000.0)
+    recorder = Recorder(harness)
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    harness.spin_until(lambda: command.finished, 5.0)
+    harness.spin_for(0.1)
+    assert {v for _, v in recorder.values} >= {3000.0, -3000.0}
+    assert recorder.values[-1][1] == 0.0
+
+    def reported():
+        """Return whether the diagnostics say the signal finished."""
+        status, values = signal_status(arrays)
+        return status is not None and values.get('finished') == 'True'
+    harness.spin_until(reported, 5.0)
+    assert 'finished' in signal_status(arrays)[0].message
+
+
+def test_never_above_max_voltage(harness):
+    make_command(harness, waveform='sine', amplitude=6000.0, offset=3000.0,
+                 frequency=5.0, max_voltage=7000.0)
+    recorder = Recorder(harness)
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    harness.spin_until(lambda: len(recorder.values) > 120, 10.0)
+    assert max(abs(v) for _, v in recorder.values) == 7000.0
+
+    def clamped():
+        """Return whether the diagnostics report clamped values."""
+        status, values = signal_status(arrays)
+        return status is not None and int(values.get('clamped values', 0)) > 0
+    harness.spin_until(clamped, 5.0)
+    assert signal_status(arrays)[0].level == signal_status(arrays)[0].WARN
+
+
+def test_disable_means_zero_volts(harness):
+    make_command(harness, waveform='constant', amplitude=2000.0)
+    recorder = Recorder(harness)
+    client = harness.node.create_client(SetBool, '/command/enable')
+    harness.spin_until(lambda: recorder.values and recorder.values[-1][1] == 2000.0, 10.0)
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(SetBool.Request(data=False))
+    harness.spin_until(future.done, 5.0)
+    count = len(recorder.values)
+    harness.spin_for(0.3)
+    assert {v for _, v in recorder.values[count:]} == {0.0}
+    future = client.call_async(SetBool.Request(data=True))
+    harness.spin_until(future.done, 5.0)
+    harness.spin_until(lambda: recorder.values[-1][1] == 2000.0, 5.0)
+
+
+@pytest.mark.parametrize('name, value', [
+    ('waveform', 'sawtooth'), ('frequency', -1.0), ('frequency', 0.0), ('duty_cycle', 1.5),
+    ('amplitude', 20000.0),
+    ('mode', 'servo'), ('strain_setpoint', 0.5)])
+def test_bad_parameters_keep_the_previous_signal(harness, name, value):
+    command = make_command(harness)
+    before = {p.name: p.value for p in command.get_parameters(['waveform', 'frequency'])}
+    [result] = command.set_parameters([Parameter(name, value=value)])
+    assert not result.successful and result.reason
+    after = {p.name: p.value for p in command.get_parameters(['waveform', 'frequency'])}
+    assert after == before
+
+
+def test_unreadable_sequence_file_is_refused_but_a_good_one_plays(harness, tmp_path):
+    command = make_command(harness, waveform='sequence', sequence_points=[0.0, 1000.0, 0.5, 0.0],
+                           frequency=1.0, amplitude=2000.0)
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('time,voltage\n0.0,abc\n')
+    for path in (bad, tmp_path / 'absent.csv'):
+        result = command.set_parameters_atomically([
+            Parameter('sequence_points', Parameter.Type.DOUBLE_ARRAY, []),
+            Parameter('sequence_file', value=str(path))])
+        assert not result.successful and path.name in result.reason
+    recorder = Recorder(harness)
+    harness.spin_until(lambda: len(recorder.values) > 110, 10.0)
+    assert {v for _, v in recorder.values} == {0.0, 1000.0}
+
+
+def test_closed_loop_without_feedback_falls_back_to_zero(harness):
+    make_command(harness, mode='closed_loop', strain_setpoint=0.03, feedback_timeout=0.1)
+    recorder = Recorder(harness)
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    harness.spin_until(lambda: len(recorder.values) > 50, 10.0)
+    assert {v for _, v in recorder.values} == {0.0}
+
+    def stale():
+        """Return whether the diagnostics warn about stale feedback."""
+        status, values = signal_status(arrays)
+        return status is not None and status.level == status.WARN
+    harness.spin_until(stale, 5.0)
+    assert signal_status(arrays)[1]['controller'] == 'zero'

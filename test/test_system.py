@@ -1,0 +1,107 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The three nodes together (bringup), over topics, as a user runs them."""
+
+import signal
+import subprocess
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from hasel_ros import analysis, prediction
+from hasel_ros.actuator import Actuator
+from hasel_ros.paramfile import load_parameters, preset_path
+from hasel_ros.recording import joint_sample
+
+NAMESPACE = '/rig'
+
+
+def bringup(install_tree, *arguments):
+    return subprocess.Popen(
+        [str(install_tree / 'lib' / 'hasel_ros' / 'bringup'), '--actuators', NAMESPACE,
+         *arguments], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.fixture
+def processes(ros_domain):
+    started = []
+    yield started
+    for process in started:
+        if process.poll() is None:
+            process.kill()
+        process.communicate(timeout=10)
+
+
+def preset_actuator(name):
+    return Actuator.from_mapping(load_parameters(preset_path(name)))
+
+
+def test_summary_run_measures_the_models_times(install_tree, processes):
+    process = bringup(install_tree, '--preset', 'fig3_viscous', '--simulated-time',
+                      '--time-scale', '5', '--cycles', '2', '--summary')
+    processes.append(process)
+    output, _ = process.communicate(timeout=120)
+    assert process.returncode == 0, output
+    rows = [line.split() for line in output.splitlines() if line.strip().startswith(('1 ', '2 '))]
+    assert len(rows) == 2 and all(row[-1] == 'ok' for row in rows), output
+    model = prediction.predict(preset_actuator('fig3_viscous'))
+    for row in rows:
+        assert float(row[4]) * 1e-3 == pytest.approx(model['t_rise'], rel=0.01)
+        assert float(row[5]) * 1e-3 == pytest.approx(model['t_fall'], rel=0.01)
+        assert row[7] == 'viscous'
+
+
+def test_online_observer_agrees_with_offline_analysis(install_tree, processes, harness):
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states', depth=10000)
+    rises = harness.record(Float64, f'{NAMESPACE}/rise_time')
+    falls = harness.record(Float64, f'{NAMESPACE}/fall_time')
+    processes.append(bringup(install_tree, '--preset', 'fig3_viscous', '--simulated-time',
+                             '--time-scale', '2', '--cycles', '2'))
+    harness.spin_until(lambda: len(falls) >= 2, 60.0)
+    harness.spin_for(0.2)
+    samples = np.array([joint_sample(state, 'hasel') for state in states])
+    # the comparison holds only if the test heard every sample: check that first
+    assert samples[0, 0] == 0.0 and np.allclose(np.diff(samples[:, 0]), 1e-3)
+    offline = analysis.analyze(preset_actuator('fig3_viscous'), *samples.T)
+    assert [m.data for m in rises[:2]] == [c.t_rise for c in offline.cycles[:2]]
+    assert [m.data for m in falls[:2]] == [c.t_fall for c in offline.cycles[:2]]
+
+
+def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness):
+    strain = harness.record(Float64, f'{NAMESPACE}/strain', depth=10000)
+    processes.append(bringup(
+        install_tree, '--preset', 'fig3_viscous', '--ros-args', '-p', 'mode:=closed_loop',
+        '-p', 'strain_setpoint:=0.03', '-p', 'proportional_gain:=2.0',
+        '-p', 'integral_gain:=4.0', '-p', 'rate:=1000.0'))
+    harness.spin_until(lambda: len(strain) > 100, 20.0)
+    harness.spin_for(6.0)
+    settled = np.array([m.data for m in strain[-1000:]])
+    assert np.max(np.abs(settled - 0.03)) < 0.005 * 0.03
+
+
+def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harness):
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states', depth=10000)
+    commands = harness.record(Float64, f'{NAMESPACE}/voltage_command')
+    process = bringup(install_tree, '--preset', 'fig3_viscous', '--ros-args', '-p',
+                      'waveform:=constant')
+    processes.append(process)
+    harness.spin_until(lambda: states and states[-1].effort[0] == 6000.0, 20.0)
+    process.send_signal(signal.SIGTERM)
+    output, _ = process.communicate(timeout=20)
+    harness.spin_for(0.3)
+    assert process.returncode == 0, output
+    assert commands[-1].data == 0.0 and states[-1].effort[0] == 0.0
