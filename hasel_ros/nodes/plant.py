@@ -84,8 +84,12 @@ SPECS = actuator_specs(ACTUATOR_NAMES) + [
 SIMULATED_TICK = 0.002
 """Real seconds between two batches of samples on simulated time."""
 
-MAX_BATCH = 200
+MAX_BATCH = 50
 """Most samples simulated in one batch, so commands are taken between batches."""
+
+CATCH_UP = 2.0
+"""On a time scale, a batch simulates at most this many ticks' worth of samples, so a
+plant that fell behind catches up gradually and leaves the executor time for commands."""
 
 STOP_ACK_TIMEOUT = 0.5
 """s to wait for subscribers to acknowledge the last sample on exit."""
@@ -257,7 +261,8 @@ class PlantNode(Node):
         scale = self._params.values['time_scale']
         if scale > 0.0:
             elapsed = time.monotonic_ns() - self._start_ns
-            due = int(elapsed * scale) // self._period_ns
+            due = min(int(elapsed * scale) // self._period_ns, self._index + max(1, int(
+                CATCH_UP * scale * SIMULATED_TICK * 1e9) // self._period_ns))
         else:
             due = self._index + MAX_BATCH
         first, last = self._index + 1, min(due, self._index + MAX_BATCH)
