@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from hasel_ros.nodes.plant import PlantNode
+from hasel_ros.nodes.plant import MAX_BATCH, PlantNode
 
 
 def stamp_seconds(state):
@@ -150,7 +150,7 @@ def collect_simulated_run(harness, seed):
         Parameter('seed', value=seed), Parameter('command_timeout', value=0.0)])
     states = []
     plant._joint_publisher.publish = states.append  # record without transport
-    for batch in range(20):
+    for batch in range(40):
         if batch == 2:
             plant._on_command(Float64(data=6000.0))
         plant._on_simulated_tick()
@@ -162,9 +162,9 @@ def test_simulated_time_is_deterministic_for_a_seed(harness):
     first = collect_simulated_run(harness, seed=3)
     second = collect_simulated_run(harness, seed=3)
     other = collect_simulated_run(harness, seed=4)
-    assert len(first) == len(second) == 4000
+    assert len(first) == len(second) == 40 * MAX_BATCH
     assert [s.position for s in first] == [s.position for s in second]
     assert [s.header.stamp for s in first] == [s.header.stamp for s in second]
     assert [s.position for s in first] != [s.position for s in other]
-    assert first[-1].position[0] > 1e-3 and first[399].effort[0] == 0.0
-    assert first[400].effort[0] == 6000.0
+    assert first[-1].position[0] > 1e-3 and first[2 * MAX_BATCH - 1].effort[0] == 0.0
+    assert first[2 * MAX_BATCH].effort[0] == 6000.0
