@@ -14,6 +14,7 @@
 
 """The colcon install tree and the ROS-free executables, run as a user would."""
 
+import ast
 import csv
 import io
 import json
@@ -100,3 +101,15 @@ def test_bad_parameter_file(install_tree, tmp_path):
     path.write_text('/**:\n  ros__parameters:\n    width: 0.12\n    viscosity: fast\n')
     result = run(install_tree, 'predict', '--params', str(path))
     assert result.returncode == 2 and 'missing actuator parameter' in result.stderr
+
+
+def test_launch_file_is_installed_and_starts_the_three_nodes(install_tree, repo):
+    installed = install_tree / 'share' / 'hasel_ros' / 'launch' / 'hasel.launch.py'
+    assert installed.read_text() == (repo / 'launch' / 'hasel.launch.py').read_text()
+    tree = ast.parse(installed.read_text())
+    started = [keyword.value.value for node in ast.walk(tree) if isinstance(node, ast.Call)
+               for keyword in node.keywords if keyword.arg == 'executable']
+    assert sorted(started) == ['command', 'observer', 'plant']
+    assert set(started) <= set(EXECUTABLES)
+    assert any(isinstance(node, ast.FunctionDef) and node.name == 'generate_launch_description'
+               for node in tree.body)

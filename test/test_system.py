@@ -74,8 +74,9 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     harness.spin_until(lambda: len(falls) >= 2, 60.0)
     harness.spin_for(0.2)
     samples = np.array([joint_sample(state, 'hasel') for state in states])
-    # the comparison holds only if the test heard every sample: check that first
-    assert samples[0, 0] == 0.0 and np.allclose(np.diff(samples[:, 0]), 1e-3)
+    # The comparison holds only if the test heard every sample from before the
+    # first voltage edge (start_delay 0.5 s) on: check that first.
+    assert samples[0, 0] < 0.4 and np.allclose(np.diff(samples[:, 0]), 1e-3)
     offline = analysis.analyze(preset_actuator('fig3_viscous'), *samples.T)
     assert [m.data for m in rises[:2]] == [c.t_rise for c in offline.cycles[:2]]
     assert [m.data for m in falls[:2]] == [c.t_fall for c in offline.cycles[:2]]

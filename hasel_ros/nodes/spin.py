@@ -16,13 +16,17 @@
 Running nodes with the Jazzy shutdown idiom, and 0 V on every exit path.
 
 rclpy's own signal handlers would shut the context down before the nodes
-could publish their last 0 V, so SIGINT (Ctrl-C) and SIGTERM both raise
-KeyboardInterrupt here; each node's ``stop()`` then runs while the context is
-still valid, and ``rclpy.try_shutdown()`` ends it.
+could publish their last 0 V, so SIGINT (Ctrl-C) and SIGTERM only set a flag
+here; the spin loop sees it within SPIN_TIMEOUT, each node's ``stop()`` runs
+while the context is still valid, and ``rclpy.try_shutdown()`` ends it.  (A
+handler that raised would surface inside an executor callback, as an error
+rather than an interrupt.)
 """
 
 import signal
 import sys
+import threading
+import traceback
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -36,10 +40,6 @@ SPIN_TIMEOUT = 0.1
 """s between checks for a signal while no callback is ready."""
 
 
-def _interrupt(_signum, _frame):
-    raise KeyboardInterrupt
-
-
 def run(factories, args=None, until=None):
     """
     Create nodes from ``factories`` (callables), spin them in one executor, stop them.
@@ -50,7 +50,9 @@ def run(factories, args=None, until=None):
     called on every exit path.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    stopping = threading.Event()
+    previous = {number: signal.signal(number, lambda *_: stopping.set())
+                for number in (signal.SIGINT, signal.SIGTERM)}
     executor = EventsExecutor()
     nodes = []
     status = 0
@@ -58,7 +60,8 @@ def run(factories, args=None, until=None):
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
-        while rclpy.ok() and not (until is not None and until(nodes)):
+        while rclpy.ok() and not stopping.is_set() and not (until is not None
+                                                             and until(nodes)):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -67,13 +70,26 @@ def run(factories, args=None, until=None):
         print(f'error: {error}', file=sys.stderr)
         status = 1
     finally:
+        # The signal handlers stay: a second Ctrl-C must not cut the way to 0 V short.
         for node in reversed(nodes):
-            stop = getattr(node, 'stop', None)
-            if stop is not None:
-                stop()
-            executor.remove_node(node)
-            node.destroy_node()
+            status = max(status, _stop(node, executor))
         executor.shutdown()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     return status
+
+
+def _stop(node, executor):
+    """Call the node's stop(), remove and destroy it; return 1 if that failed."""
+    try:
+        stop = getattr(node, 'stop', None)
+        if stop is not None:
+            stop()
+        executor.remove_node(node)
+        node.destroy_node()
+    except Exception:  # keep stopping the other nodes, then report
+        print(f'error: stopping {node.get_name()} failed:\n{traceback.format_exc()}',
+              file=sys.stderr)
+        return 1
+    return 0
