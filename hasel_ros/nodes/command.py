@@ -43,12 +43,10 @@ from hasel_ros.nodes import diagnostics, spin
 from hasel_ros.nodes.parameters import actuator_specs, JOINT_NAME, NodeParameters, spec, specs_from
 from hasel_ros.safety import GuardLimits, VoltageGuard
 
-ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 'viscosity',
-                  'load_mass', 'eta', 'gravity', 'amplitude')
 SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
 CONTROL_NAMES = tuple(name for name in control.CONTROL_SETTINGS if name != 'max_voltage')
 
-SPECS = (actuator_specs(ACTUATOR_NAMES) + specs_from(waveforms.SIGNAL_SETTINGS, SIGNAL_NAMES)
+SPECS = (actuator_specs() + specs_from(waveforms.SIGNAL_SETTINGS, SIGNAL_NAMES)
          + specs_from(control.CONTROL_SETTINGS, CONTROL_NAMES) + [
     JOINT_NAME,
     spec('mode', 'open_loop', 'open_loop plays the waveform, closed_loop tracks a strain '

@@ -55,10 +55,7 @@ from hasel_ros.nodes.parameters import (
 )
 from hasel_ros.recording import joint_sample
 
-ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 'viscosity',
-                  'load_mass', 'eta', 'gravity', 'amplitude')
-
-SPECS = actuator_specs(ACTUATOR_NAMES) + [
+SPECS = actuator_specs() + [
     JOINT_NAME, UNITS_IN_SERIES,
     spec('rate', 1000.0, 'expected rate of joint_states (sets the filter length)', 'Hz',
          1.0, 1e5),

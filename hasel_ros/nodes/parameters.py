@@ -108,8 +108,8 @@ FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
 """Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator."""
 
 
-def actuator_specs(names):
-    """Specs of the named actuator parameters (DESIGN.md), with the Fig. 3 defaults."""
+def actuator_specs(names=tuple(PARAMETER_BOUNDS)):
+    """Specs of the named actuator parameters (default: all of DESIGN.md), Fig. 3 defaults."""
     return [spec(name, FIG3_VISCOUS[name], PARAMETER_BOUNDS[name].description,
                  PARAMETER_BOUNDS[name].unit, PARAMETER_BOUNDS[name].low,
                  PARAMETER_BOUNDS[name].high) for name in names]

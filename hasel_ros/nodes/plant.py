@@ -45,7 +45,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from hasel_ros.actuator import Actuator
+from hasel_ros.actuator import Actuator, PARAMETER_BOUNDS
 from hasel_ros.backend import SimulatedBackend
 from hasel_ros.nodes import diagnostics, spin
 from hasel_ros.nodes.parameters import (
@@ -59,8 +59,8 @@ from hasel_ros.safety import GuardLimits, VoltageGuard
 from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import SimulationError
 
-ACTUATOR_NAMES = ('width', 'length', 'film_thickness', 'relative_permittivity', 'viscosity',
-                  'load_mass', 'eta', 'gravity')
+ACTUATOR_NAMES = tuple(name for name in PARAMETER_BOUNDS if name != 'amplitude')
+"""The actuator parameters the plant uses (the amplitude is the command's)."""
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
 
