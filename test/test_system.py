@@ -82,16 +82,19 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     assert [m.data for m in falls[:2]] == [c.t_fall for c in offline.cycles[:2]]
 
 
-def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness):
+@pytest.mark.parametrize('preset, setpoint, gains, seconds', [
+    ('fig3_viscous', 0.03, (2.0, 4.0), 6.0), ('fig3_inertial', 0.01, (0.0, 0.2), 4.0)])
+def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, preset,
+                                              setpoint, gains, seconds):
     strain = harness.record(Float64, f'{NAMESPACE}/strain', depth=10000)
     processes.append(bringup(
-        install_tree, '--preset', 'fig3_viscous', '--ros-args', '-p', 'mode:=closed_loop',
-        '-p', 'strain_setpoint:=0.03', '-p', 'proportional_gain:=2.0',
-        '-p', 'integral_gain:=4.0', '-p', 'rate:=1000.0'))
+        install_tree, '--preset', preset, '--ros-args', '-p', 'mode:=closed_loop',
+        '-p', f'strain_setpoint:={setpoint}', '-p', f'proportional_gain:={gains[0]}',
+        '-p', f'integral_gain:={gains[1]}', '-p', 'rate:=1000.0'))
     harness.spin_until(lambda: len(strain) > 100, 20.0)
-    harness.spin_for(6.0)
+    harness.spin_for(seconds)
     settled = np.array([m.data for m in strain[-1000:]])
-    assert np.max(np.abs(settled - 0.03)) < 0.005 * 0.03
+    assert np.max(np.abs(settled - setpoint)) < 0.005 * setpoint
 
 
 def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harness):
