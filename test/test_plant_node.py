@@ -23,11 +23,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from hasel_ros import recording
 from hasel_ros.nodes.plant import MAX_BATCH, PlantNode
 
 
 def stamp_seconds(state):
-    return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+    return recording.stamp_seconds(state.header.stamp)
+
+
+def connect(harness):
+    """Record joint_states and return (states, voltage_command publisher), once matched."""
+    states = harness.record(JointState, 'joint_states')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    return states, command
 
 
 def make_plant(harness, **overrides):
@@ -58,10 +67,8 @@ def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
 
 def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
     make_plant(harness, max_voltage=8000.0, command_timeout=0.0)
-    states = harness.record(JointState, 'joint_states')
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')
-    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
-    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    states, command = connect(harness)
     command.publish(Float64(data=5000.0))
     wait_for_effort(harness, states, 5000.0)
     applied = len(states)
@@ -79,10 +86,8 @@ def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
 
 def test_watchdog_brings_the_voltage_to_zero(harness):
     make_plant(harness, command_timeout=0.3)
-    states = harness.record(JointState, 'joint_states')
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')
-    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
-    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    states, command = connect(harness)
     command.publish(Float64(data=6000.0))
     wait_for_effort(harness, states, 6000.0)
     switched_on = stamp_seconds(states[-1])
@@ -111,9 +116,7 @@ def test_rejected_parameters_keep_the_old_value(harness):
 
 def test_geometry_change_resets_load_change_does_not(harness):
     plant = make_plant(harness, command_timeout=0.0)
-    states = harness.record(JointState, 'joint_states')
-    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
-    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    states, command = connect(harness)
     command.publish(Float64(data=6000.0))
     harness.spin_until(lambda: states and states[-1].position[0] > 5e-4, 5.0)
     before = len(states)
@@ -128,10 +131,8 @@ def test_geometry_change_resets_load_change_does_not(harness):
 
 def test_reset_service_puts_the_actuator_at_rest(harness):
     make_plant(harness, command_timeout=0.0)
-    states = harness.record(JointState, 'joint_states')
-    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
     client = harness.node.create_client(Trigger, '/plant/reset')
-    harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
+    states, command = connect(harness)
     assert client.wait_for_service(timeout_sec=5.0)
     command.publish(Float64(data=6000.0))
     harness.spin_until(lambda: states[-1].position[0] > 1e-3, 5.0)

@@ -22,6 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from hasel_ros import recording
 from hasel_ros.actuator import Actuator
 from hasel_ros.nodes.parameters import FIG3_VISCOUS
 
@@ -59,7 +60,7 @@ def hold(harness, publisher, volts, seconds):
 
 
 def stamp_seconds(state):
-    return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+    return recording.stamp_seconds(state.header.stamp)
 
 
 def test_voltage_step_contracts_to_the_closed_form_equilibrium(harness, plant_process):
