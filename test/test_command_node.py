@@ -17,11 +17,15 @@
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
+from hasel_ros import waveforms
 from hasel_ros.nodes.command import CommandNode
 
 
@@ -49,14 +53,28 @@ def signal_status(arrays):
     return None, {}
 
 
-def test_square_wave_reverses_polarity_and_republishes(harness):
-    make_command(harness, frequency=2.0, amplitude=5000.0)
+def advance_clock(harness, node, times):
+    """Publish each of ``times`` (s) on /clock and wait until ``node`` has taken it."""
+    publisher = harness.node.create_publisher(Clock, '/clock', 10)
+    for seconds in times:
+        stamp = Time(nanoseconds=round(seconds * 1e9))
+        publisher.publish(Clock(clock=stamp.to_msg()))
+        harness.spin_until(lambda: node.get_clock().now().nanoseconds == stamp.nanoseconds, 5.0)
+
+
+def test_square_wave_republishes_at_rate_on_the_node_clock(harness):
+    rate, start = 20.0, 37.0
+    command = make_command(harness, use_sim_time=True, rate=rate, frequency=1.6,
+                           amplitude=5000.0)
     recorder = Recorder(harness)
-    harness.spin_until(lambda: len(recorder.values) > 150, 10.0)
-    values = {round(v) for _, v in recorder.values}
-    assert values == {0, 5000, -5000}
-    gaps = [b[0] - a[0] for a, b in zip(recorder.values, recorder.values[1:])]
-    assert max(gaps) < 0.05
+    advance_clock(harness, command, start + 0.005 * np.arange(201))
+    ticks = round(1.0 * rate) + 1
+    harness.spin_until(lambda: len(recorder.values) >= ticks, 5.0)
+    harness.spin_for(0.2)
+    signal = waveforms.Signal(waveform='square', amplitude=5000.0, frequency=1.6)
+    expected = [signal.value(k / rate) for k in range(ticks)]
+    assert [v for _, v in recorder.values] == expected
+    assert {0.0, 5000.0, -5000.0} == set(expected)
 
 
 def test_finite_signal_ends_at_zero_volts_and_says_so(harness):

@@ -76,7 +76,7 @@ class CommandNode(Node):
         self._signal, self._controller, self._limits = self._build(self._params.values)
         self._guard = VoltageGuard(self._limits)
         self._enabled = True
-        self._origin = self._now()
+        self._origin = None             # the signal starts at the next tick
         self._finished = False
         self._setpoint = self._params.values['strain_setpoint']
         self._strain = None
@@ -142,7 +142,8 @@ class CommandNode(Node):
             self._strain = None
 
     def _restart(self):
-        self._origin = self._now()
+        """Start the signal again at the next tick (on sim time: once /clock runs)."""
+        self._origin = None
         self._finished = False
         self._controller.reset()
 
@@ -172,8 +173,10 @@ class CommandNode(Node):
 
     def _on_tick(self):
         now = self._now()
-        if now < self._origin:          # the clock went back: a restarted simulation
-            self._restart()
+        if self._origin is not None and now < self._origin:
+            self._restart()             # the clock went back: a restarted simulation
+        if self._origin is None:
+            self._origin = now
         values = self._params.values
         if not self._enabled:
             voltage = 0.0
@@ -206,7 +209,7 @@ class CommandNode(Node):
     def _publish_diagnostics(self):
         values = self._params.values
         counters = self._guard.counters
-        elapsed = self._now() - self._origin
+        elapsed = 0.0 if self._origin is None else self._now() - self._origin
         state = {'mode': values['mode'], 'enabled': self._enabled,
                  'last value (V)': self._guard.output, 'max voltage (V)': values['max_voltage'],
                  'clamped values': counters.clamped, 'refused values': counters.refused,
