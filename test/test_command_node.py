@@ -81,7 +81,7 @@ def test_finite_signal_ends_at_zero_volts_and_says_so(harness):
     command = make_command(harness, frequency=10.0, cycles=2, amplitude=3000.0)
     recorder = Recorder(harness)
     arrays = harness.record(DiagnosticArray, '/diagnostics')
-    harness.spin_until(lambda: command.finished, 5.0)
+    harness.spin_until(lambda: command.finished and recorder.values[-1][1] == 0.0, 5.0)
     harness.spin_for(0.1)
     assert {v for _, v in recorder.values} >= {3000.0, -3000.0}
     assert recorder.values[-1][1] == 0.0
@@ -119,7 +119,7 @@ def test_disable_means_zero_volts(harness):
     future = client.call_async(SetBool.Request(data=False))
     harness.spin_until(future.done, 5.0)
     count = len(recorder.values)
-    harness.spin_for(0.3)
+    harness.spin_until(lambda: len(recorder.values) > count + 20, 5.0)
     assert {v for _, v in recorder.values[count:]} == {0.0}
     future = client.call_async(SetBool.Request(data=True))
     harness.spin_until(future.done, 5.0)

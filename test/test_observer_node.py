@@ -79,7 +79,12 @@ def test_online_results_equal_the_offline_analysis(harness, viscous):
     messages = [joint_state(t, x, v) for t, x, v in zip(
         trajectory.time, trajectory.stroke, trajectory.voltage)]
     Feeder(harness, observer).feed(messages)
-    harness.spin_for(0.2)
+
+    def published():
+        """Return whether strain for every sample and three rise and fall times arrived."""
+        return len(strain) == len(messages) and len(rises) == len(falls) == 3
+    harness.spin_until(published, 10.0)
+    harness.spin_for(0.1)
     # offline, the samples as a bag holds them: read back from the messages
     times, voltages, strokes = np.array([joint_sample(m, 'hasel') for m in messages]).T
     offline = analysis.analyze(viscous, times, voltages, strokes)

@@ -17,7 +17,6 @@
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
-import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -90,10 +89,17 @@ def test_watchdog_brings_the_voltage_to_zero(harness):
     states, command = connect(harness)
     command.publish(Float64(data=6000.0))
     wait_for_effort(harness, states, 6000.0)
-    switched_on = stamp_seconds(states[-1])
     wait_for_effort(harness, states, 0.0, timeout=2.0)
-    # the command arrived up to one sample before the first 6000 V sample
-    assert stamp_seconds(states[-1]) - switched_on == pytest.approx(0.3, abs=0.01)
+    efforts = [state.effort[0] for state in states]
+    switched_on = efforts.index(6000.0)
+    switched_off = efforts.index(0.0, switched_on)
+    # The plant takes a command at the time of its latest sample and applies it
+    # from the next one; the watchdog trips at the first sample more than
+    # command_timeout later.  Sample times, not wall time: a stalled machine
+    # delays samples but cannot move the trip.
+    commanded_at = stamp_seconds(states[switched_on - 1])
+    assert stamp_seconds(states[switched_off - 1]) - commanded_at <= 0.3 + 1e-9
+    assert stamp_seconds(states[switched_off]) - commanded_at > 0.3 - 1e-9
     wait_for_diagnostics(harness, diagnostics, lambda status, values: (
         values.get('watchdog trips') == '1' and status.level == status.WARN))
 
@@ -121,8 +127,8 @@ def test_geometry_change_resets_load_change_does_not(harness):
     harness.spin_until(lambda: states and states[-1].position[0] > 5e-4, 5.0)
     before = len(states)
     assert plant.set_parameters([Parameter('load_mass', value=0.7)])[0].successful
-    harness.spin_for(0.05)
-    assert states[before].position[0] > 5e-4
+    harness.spin_until(lambda: len(states) > before + 2, 5.0)
+    assert min(state.position[0] for state in states[before:]) > 5e-4
     before = len(states)
     assert plant.set_parameters([Parameter('width', value=0.1)])[0].successful
     harness.spin_until(lambda: len(states) > before + 2, 5.0)

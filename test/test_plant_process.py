@@ -103,8 +103,9 @@ def test_signals_exit_cleanly_at_zero_volts(harness, plant_process, signum):
     harness.spin_until(lambda: list(states[-1].effort) == [6000.0], 5.0)
     process.send_signal(signum)
     output, _ = process.communicate(timeout=10)
-    harness.spin_for(0.3)
     assert process.returncode == 0, output
+    harness.spin_until(lambda: list(states[-1].effort) == [0.0], 5.0)
+    harness.spin_for(0.1)
     assert list(states[-1].effort) == [0.0]
     assert 'stopped at 0 V' in output
 

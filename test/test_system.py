@@ -106,6 +106,7 @@ def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harn
     harness.spin_until(lambda: states and states[-1].effort[0] == 6000.0, 20.0)
     process.send_signal(signal.SIGTERM)
     output, _ = process.communicate(timeout=20)
-    harness.spin_for(0.3)
     assert process.returncode == 0, output
+    harness.spin_until(lambda: commands[-1].data == 0.0 and states[-1].effort[0] == 0.0, 5.0)
+    harness.spin_for(0.1)
     assert commands[-1].data == 0.0 and states[-1].effort[0] == 0.0
