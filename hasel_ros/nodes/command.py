@@ -20,8 +20,9 @@ clock (so it follows /clock with use_sim_time).
 
 - ``mode: open_loop`` plays a waveform of hasel_ros.waveforms (square with
   polarity reversal, ramped_square, sine, triangle, chirp, sequence,
-  constant), from the node's start, an ``~/enable``, or a change of its
-  parameters; when a finite signal ends it publishes 0 V and says so.
+  constant), from the first tick after the node's start, an ``~/enable``, or
+  a change of its parameters (on sim time: once /clock runs); when a finite
+  signal ends it publishes 0 V and says so.
 - ``mode: closed_loop`` tracks a strain setpoint (``strain_setpoint`` topic,
   std_msgs/Float64, or the parameter of that name) on the observer's
   ``strain`` topic with hasel_ros.control.StrainController.
