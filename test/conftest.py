@@ -102,6 +102,13 @@ class Harness:
         self.executor.add_node(node)
         return node
 
+    def wait_for_publishers(self, topics, timeout=20.0):
+        """Spin until each of ``topics`` has a publisher in the graph."""
+        def discovered():
+            """Return whether every topic has a publisher."""
+            return all(self.node.count_publishers(topic) for topic in topics)
+        self.spin_until(discovered, timeout)
+
     def spin_for(self, seconds):
         """Spin for ``seconds`` of wall time."""
         deadline = time.monotonic() + seconds

@@ -19,6 +19,8 @@ import subprocess
 
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -70,13 +72,23 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     rises = harness.record(Float64, f'{NAMESPACE}/rise_time')
     falls = harness.record(Float64, f'{NAMESPACE}/fall_time')
     processes.append(bringup(install_tree, '--preset', 'fig3_viscous', '--simulated-time',
-                             '--time-scale', '2', '--cycles', '2'))
+                             '--time-scale', '2', '--cycles', '2', '--ros-args',
+                             '-p', 'amplitude:=0.0'))
+    # The comparison holds only if the test hears every sample and every rise
+    # and fall time from before the first voltage edge on, so the stack idles
+    # at 0 V until the test is connected and then sets the amplitude.
+    harness.wait_for_publishers([f'{NAMESPACE}/{topic}' for topic in (
+        'joint_states', 'rise_time', 'fall_time')])
+    harness.spin_until(lambda: states, 20.0)
+    command = AsyncParameterClient(harness.node, f'{NAMESPACE}/command')
+    assert command.wait_for_services(timeout_sec=20.0)
+    future = command.set_parameters([Parameter('amplitude', value=6000.0)])
+    harness.spin_until(future.done, 20.0)
+    assert all(result.successful for result in future.result().results)
     harness.spin_until(lambda: len(falls) >= 2, 60.0)
     harness.spin_for(0.2)
     samples = np.array([joint_sample(state, 'hasel') for state in states])
-    # The comparison holds only if the test heard every sample from before the
-    # first voltage edge (start_delay 0.5 s) on: check that first.
-    assert samples[0, 0] < 0.4 and np.allclose(np.diff(samples[:, 0]), 1e-3)
+    assert samples[0, 1] == 0.0 and np.allclose(np.diff(samples[:, 0]), 1e-3)
     offline = analysis.analyze(preset_actuator('fig3_viscous'), *samples.T)
     assert [m.data for m in rises[:2]] == [c.t_rise for c in offline.cycles[:2]]
     assert [m.data for m in falls[:2]] == [c.t_fall for c in offline.cycles[:2]]
@@ -103,7 +115,11 @@ def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harn
     process = bringup(install_tree, '--preset', 'fig3_viscous', '--ros-args', '-p',
                       'waveform:=constant')
     processes.append(process)
-    harness.spin_until(lambda: states and states[-1].effort[0] == 6000.0, 20.0)
+
+    def running():
+        """Return whether the test hears the commands and the plant applies 6 kV."""
+        return commands and states and states[-1].effort[0] == 6000.0
+    harness.spin_until(running, 20.0)
     process.send_signal(signal.SIGTERM)
     output, _ = process.communicate(timeout=20)
     assert process.returncode == 0, output
