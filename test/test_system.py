@@ -19,6 +19,7 @@ import subprocess
 
 import numpy as np
 import pytest
+import rclpy
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
@@ -26,6 +27,8 @@ from std_msgs.msg import Float64
 
 from hasel_ros import analysis, prediction
 from hasel_ros.actuator import Actuator
+from hasel_ros.nodes.bringup import parse
+from hasel_ros.nodes.command import CommandNode
 from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.recording import joint_sample
 
@@ -52,6 +55,22 @@ def preset_actuator(name):
     return Actuator.from_mapping(load_parameters(preset_path(name)))
 
 
+def test_command_line_parameters_override_the_preset(ros_domain):
+    options, ros_arguments = parse(['bringup', '--preset', 'fig3_viscous', '--ros-args',
+                                    '-p', 'amplitude:=1500.0', '-p', 'load_mass:=0.7'])
+    context = rclpy.Context()
+    rclpy.init(args=ros_arguments, context=context, domain_id=ros_domain)
+    try:
+        command = CommandNode(context=context)
+        values = {p.name: p.value for p in command.get_parameters(
+            ['amplitude', 'load_mass', 'viscosity'])}
+        command.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert options.preset == 'fig3_viscous'
+    assert values == {'amplitude': 1500.0, 'load_mass': 0.7, 'viscosity': 0.96}
+
+
 def test_summary_run_measures_the_models_times(install_tree, processes):
     process = bringup(install_tree, '--preset', 'fig3_viscous', '--simulated-time',
                       '--time-scale', '5', '--cycles', '2', '--summary')
@@ -73,16 +92,16 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     falls = harness.record(Float64, f'{NAMESPACE}/fall_time')
     processes.append(bringup(install_tree, '--preset', 'fig3_viscous', '--simulated-time',
                              '--time-scale', '2', '--cycles', '2', '--ros-args',
-                             '-p', 'amplitude:=0.0'))
+                             '-p', 'start_delay:=3600.0'))
     # The comparison holds only if the test hears every sample and every rise
     # and fall time from before the first voltage edge on, so the stack idles
-    # at 0 V until the test is connected and then sets the amplitude.
+    # at 0 V until the test is connected and then shortens the start delay.
     harness.wait_for_publishers([f'{NAMESPACE}/{topic}' for topic in (
         'joint_states', 'rise_time', 'fall_time')])
     harness.spin_until(lambda: states, 20.0)
     command = AsyncParameterClient(harness.node, f'{NAMESPACE}/command')
     assert command.wait_for_services(timeout_sec=20.0)
-    future = command.set_parameters([Parameter('amplitude', value=6000.0)])
+    future = command.set_parameters([Parameter('start_delay', value=0.5)])
     harness.spin_until(future.done, 20.0)
     assert all(result.successful for result in future.result().results)
     harness.spin_until(lambda: len(falls) >= 2, 60.0)

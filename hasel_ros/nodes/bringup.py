@@ -22,10 +22,11 @@ rclpy has no component container, so composition is nodes added to one
 executor.  Each actuator gets its own namespace (``--actuators``), and every
 node takes the same parameter file (``--preset`` or ``--params`` adds it as
 ``--params-file``; sections named after a node or a namespaced node override
-``/**``).  With ``--simulated-time`` the plant owns /clock and the command and
-observer follow it (one actuator only: a graph has one clock).  With
-``--cycles N --summary`` the command plays N cycles, and when they are done
-the process prints the observer's cycle table and exits.
+``/**``, and ``--ros-args -p name:=value`` overrides the file).  With
+``--simulated-time`` the plant owns /clock and the command and observer
+follow it (one actuator only: a graph has one clock).  With ``--cycles N
+--summary`` the command plays N cycles, and when they are done the process
+prints the observer's cycle table and exits.
 """
 
 import argparse
@@ -74,7 +75,9 @@ def parse(argv):
             path = preset_path(options.preset) if options.preset else options.params
         except ParameterFileError as error:
             parser.error(str(error))
-        ros_arguments += ['--ros-args', '--params-file', str(path)]
+        # The file goes first: the last value given wins, and the user's own
+        # --ros-args -p name:=value must override the file.
+        ros_arguments[1:1] = ['--ros-args', '--params-file', str(path), '--']
     return options, ros_arguments
 
 
