@@ -20,12 +20,14 @@ Benchmark of the plant node on this machine.
 Runs the installed plant at 1 kHz on real time for ``--seconds`` and prints
 its achieved rate, lag p50/p99 (how late each sample's timer callback ran
 after its deadline), missed deadlines per 10,000 samples and CPU share, beside
-a baselines measured in the same run: a plain Python sleep loop on the steady
-clock (the floor this machine allows) and a bare rclpy node with a 1 kHz
-steady-clock timer, both doing nothing but recording their lag.  Then runs the plant
-on simulated time as fast as it can and prints its speed as a multiple of
-real time.  Goals (issue 3): < 1 missed deadline per 10,000 samples, p99
-jitter < 0.5 ms, >= 20x real time on simulated time.
+baselines measured in the same run, each doing nothing but recording its lag:
+a plain Python sleep loop on the steady clock (the floor this machine
+allows), the same loop busy-waiting instead of sleeping (a full core: what it
+still misses, the machine's stalls take) and a bare rclpy node with a 1 kHz
+steady-clock timer.  Then runs the plant on simulated time as fast as it can
+and prints its speed as a multiple of real time.  Goals (issue 3): < 1 missed
+deadline per 10,000 samples, p99 jitter < 0.5 ms, >= 20x real time on
+simulated time.
 
 Needs the environment of tools/setup.sh (source it first).
 """
@@ -44,16 +46,19 @@ from rosgraph_msgs.msg import Clock
 REPO = Path(__file__).resolve().parent.parent
 PLANT = REPO / 'install' / 'hasel_ros' / 'lib' / 'hasel_ros' / 'plant'
 
-SLEEP_LOOP = r"""
+BARE_LOOP = r"""
 import sys, time
 import numpy as np
 start, index, missed, lags = time.monotonic_ns(), 0, 0, []
 end = start + int(float(sys.argv[1]) * 1e9)
+sleeps = sys.argv[2] == 'sleep'
 while time.monotonic_ns() < end:
     deadline = start + (index + 1) * 1_000_000
     wait = deadline - time.monotonic_ns()
-    if wait > 0:
+    if wait > 0 and sleeps:
         time.sleep(wait * 1e-9)
+    while time.monotonic_ns() < deadline:
+        pass
     elapsed = time.monotonic_ns() - start
     now_index = elapsed // 1_000_000
     missed += now_index - index - 1
@@ -97,10 +102,10 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def run_baseline(code, seconds):
+def run_baseline(code, seconds, *arguments):
     """Lag statistics of a bare 1 kHz loop: samples, missed, p50, p99, worst."""
     start_cpu = time.monotonic()
-    process = subprocess.Popen([sys.executable, '-c', code, str(seconds)],
+    process = subprocess.Popen([sys.executable, '-c', code, str(seconds), *arguments],
                                stdout=subprocess.PIPE, text=True)
     output, _ = process.communicate()
     wall = time.monotonic() - start_cpu
@@ -158,7 +163,8 @@ def main():
     rclpy.init()
     node = rclpy.create_node('bench_plant')
 
-    baselines = {'sleep loop, no ROS': run_baseline(SLEEP_LOOP, args.seconds),
+    baselines = {'sleep loop, no ROS': run_baseline(BARE_LOOP, args.seconds, 'sleep'),
+                 'busy loop, no ROS': run_baseline(BARE_LOOP, args.seconds, 'spin'),
                  'bare rclpy timer': run_baseline(BARE_TIMER, args.seconds)}
     process = subprocess.Popen([str(PLANT)], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
