@@ -18,16 +18,16 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from hasel_ros import recording
 from hasel_ros.nodes.plant import MAX_BATCH, PlantNode
 
 
-def stamp_seconds(state):
-    return recording.stamp_seconds(state.header.stamp)
+def stamp_nanoseconds(state):
+    return Time.from_msg(state.header.stamp).nanoseconds
 
 
 def connect(harness):
@@ -94,12 +94,14 @@ def test_watchdog_brings_the_voltage_to_zero(harness):
     switched_on = efforts.index(6000.0)
     switched_off = efforts.index(0.0, switched_on)
     # The plant takes a command at the time of its latest sample and applies it
-    # from the next one; the watchdog trips at the first sample more than
-    # command_timeout later.  Sample times, not wall time: a stalled machine
-    # delays samples but cannot move the trip.
-    commanded_at = stamp_seconds(states[switched_on - 1])
-    assert stamp_seconds(states[switched_off - 1]) - commanded_at <= 0.3 + 1e-9
-    assert stamp_seconds(states[switched_off]) - commanded_at > 0.3 - 1e-9
+    # from the next one; the watchdog trips at the first sample command_timeout
+    # or more later.  Sample times, not wall time: a stalled machine delays
+    # samples but cannot move the trip.  Integer ns: a float of epoch seconds
+    # resolves only 0.2 us.
+    commanded_at = stamp_nanoseconds(states[switched_on - 1])
+    timeout_ns, tolerance_ns = 300_000_000, 1000
+    assert stamp_nanoseconds(states[switched_off - 1]) - commanded_at < timeout_ns + tolerance_ns
+    assert stamp_nanoseconds(states[switched_off]) - commanded_at > timeout_ns - tolerance_ns
     wait_for_diagnostics(harness, diagnostics, lambda status, values: (
         values.get('watchdog trips') == '1' and status.level == status.WARN))
 
@@ -125,14 +127,19 @@ def test_geometry_change_resets_load_change_does_not(harness):
     states, command = connect(harness)
     command.publish(Float64(data=6000.0))
     harness.spin_until(lambda: states and states[-1].position[0] > 5e-4, 5.0)
+    # Samples published before a change may still be on their way: judge
+    # 0.2 s of samples after it.
     before = len(states)
     assert plant.set_parameters([Parameter('load_mass', value=0.7)])[0].successful
-    harness.spin_until(lambda: len(states) > before + 2, 5.0)
+    harness.spin_until(lambda: len(states) > before + 200, 5.0)
     assert min(state.position[0] for state in states[before:]) > 5e-4
     before = len(states)
     assert plant.set_parameters([Parameter('width', value=0.1)])[0].successful
-    harness.spin_until(lambda: len(states) > before + 2, 5.0)
-    assert min(state.position[0] for state in states[before:before + 3]) < 1e-5
+
+    def back_at_rest():
+        """Return whether a sample after the geometry change is at rest."""
+        return any(state.position[0] < 1e-5 for state in states[before:])
+    harness.spin_until(back_at_rest, 5.0)
 
 
 def test_reset_service_puts_the_actuator_at_rest(harness):
