@@ -14,7 +14,6 @@
 
 """The command node in-process: limits, finite signals, enable, parameters, stale feedback."""
 
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
@@ -35,14 +34,14 @@ def make_command(harness, **overrides):
 
 
 class Recorder:
-    """voltage_command values with their arrival times (s, monotonic)."""
+    """The values published on voltage_command (V), in order."""
 
     def __init__(self, harness):
         self.values = []
         harness.node.create_subscription(Float64, 'voltage_command', self._take, 100)
 
     def _take(self, message):
-        self.values.append((time.monotonic(), message.data))
+        self.values.append(message.data)
 
 
 def signal_status(arrays):
@@ -73,18 +72,25 @@ def test_square_wave_republishes_at_rate_on_the_node_clock(harness):
     harness.spin_for(0.2)
     signal = waveforms.Signal(waveform='square', amplitude=5000.0, frequency=1.6)
     expected = [signal.value(k / rate) for k in range(ticks)]
-    assert [v for _, v in recorder.values] == expected
+    assert recorder.values == expected
     assert {0.0, 5000.0, -5000.0} == set(expected)
 
 
 def test_finite_signal_ends_at_zero_volts_and_says_so(harness):
-    command = make_command(harness, frequency=10.0, cycles=2, amplitude=3000.0)
+    rate, start = 20.0, 37.0
+    command = make_command(harness, use_sim_time=True, rate=rate, frequency=1.6, cycles=2,
+                           amplitude=3000.0)
     recorder = Recorder(harness)
     arrays = harness.record(DiagnosticArray, '/diagnostics')
-    harness.spin_until(lambda: command.finished and recorder.values[-1][1] == 0.0, 5.0)
-    harness.spin_for(0.1)
-    assert {v for _, v in recorder.values} >= {3000.0, -3000.0}
-    assert recorder.values[-1][1] == 0.0
+    advance_clock(harness, command, start + 0.005 * np.arange(301))
+    ticks = round(1.5 * rate) + 1
+    harness.spin_until(lambda: len(recorder.values) >= ticks, 5.0)
+    harness.spin_for(0.2)
+    assert command.finished
+    signal = waveforms.Signal(waveform='square', amplitude=3000.0, frequency=1.6, cycles=2)
+    expected = [signal.value(k / rate) for k in range(ticks)]
+    assert recorder.values == expected
+    assert set(expected[:25]) == {3000.0, 0.0, -3000.0} and set(expected[25:]) == {0.0}
 
     def reported():
         """Return whether the diagnostics say the signal finished."""
@@ -100,7 +106,7 @@ def test_never_above_max_voltage(harness):
     recorder = Recorder(harness)
     arrays = harness.record(DiagnosticArray, '/diagnostics')
     harness.spin_until(lambda: len(recorder.values) > 120, 10.0)
-    assert max(abs(v) for _, v in recorder.values) == 7000.0
+    assert max(abs(v) for v in recorder.values) == 7000.0
 
     def clamped():
         """Return whether the diagnostics report clamped values."""
@@ -114,16 +120,16 @@ def test_disable_means_zero_volts(harness):
     make_command(harness, waveform='constant', amplitude=2000.0)
     recorder = Recorder(harness)
     client = harness.node.create_client(SetBool, '/command/enable')
-    harness.spin_until(lambda: recorder.values and recorder.values[-1][1] == 2000.0, 10.0)
+    harness.spin_until(lambda: recorder.values and recorder.values[-1] == 2000.0, 10.0)
     assert client.wait_for_service(timeout_sec=5.0)
     future = client.call_async(SetBool.Request(data=False))
     harness.spin_until(future.done, 5.0)
     count = len(recorder.values)
     harness.spin_until(lambda: len(recorder.values) > count + 20, 5.0)
-    assert {v for _, v in recorder.values[count:]} == {0.0}
+    assert set(recorder.values[count:]) == {0.0}
     future = client.call_async(SetBool.Request(data=True))
     harness.spin_until(future.done, 5.0)
-    harness.spin_until(lambda: recorder.values[-1][1] == 2000.0, 5.0)
+    harness.spin_until(lambda: recorder.values[-1] == 2000.0, 5.0)
 
 
 @pytest.mark.parametrize('name, value', [
@@ -151,7 +157,7 @@ def test_unreadable_sequence_file_is_refused_but_a_good_one_plays(harness, tmp_p
         assert not result.successful and path.name in result.reason
     recorder = Recorder(harness)
     harness.spin_until(lambda: len(recorder.values) > 110, 10.0)
-    assert {v for _, v in recorder.values} == {0.0, 1000.0}
+    assert set(recorder.values) == {0.0, 1000.0}
 
 
 def test_closed_loop_without_feedback_falls_back_to_zero(harness):
@@ -159,7 +165,7 @@ def test_closed_loop_without_feedback_falls_back_to_zero(harness):
     recorder = Recorder(harness)
     arrays = harness.record(DiagnosticArray, '/diagnostics')
     harness.spin_until(lambda: len(recorder.values) > 50, 10.0)
-    assert {v for _, v in recorder.values} == {0.0}
+    assert set(recorder.values) == {0.0}
 
     def stale():
         """Return whether the diagnostics warn about stale feedback."""
