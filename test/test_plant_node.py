@@ -73,14 +73,16 @@ def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
     applied = len(states)
     for bad in (math.nan, math.inf, -math.inf):
         command.publish(Float64(data=bad))
-    harness.spin_for(0.3)
+    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
+        values.get('refused commands') == '3' and status.level == status.WARN))
+    refused = len(states)
+    harness.spin_until(lambda: len(states) > refused + 10, 5.0)
     assert {state.effort[0] for state in states[applied - 1:]} == {5000.0}
     command.publish(Float64(data=-9000.0))
     wait_for_effort(harness, states, -8000.0)
     assert max(abs(state.effort[0]) for state in states) == 8000.0
     wait_for_diagnostics(harness, diagnostics, lambda status, values: (
-        values.get('refused commands') == '3' and values.get('clamped commands') == '1'
-        and status.level == status.WARN))
+        values.get('refused commands') == '3' and values.get('clamped commands') == '1'))
 
 
 def test_watchdog_brings_the_voltage_to_zero(harness):

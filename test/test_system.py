@@ -104,8 +104,16 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     future = command.set_parameters([Parameter('start_delay', value=0.5)])
     harness.spin_until(future.done, 20.0)
     assert all(result.successful for result in future.result().results)
-    harness.spin_until(lambda: len(falls) >= 2, 60.0)
-    harness.spin_for(0.2)
+    period = 1.0 / load_parameters(preset_path('fig3_viscous'))['frequency']
+
+    def both_cycles_heard():
+        """Return whether the two fall times and every sample of both cycles arrived."""
+        if len(falls) < 2:
+            return False
+        first_on = next(state for state in states if state.effort[0] != 0.0)
+        return (joint_sample(states[-1], 'hasel')[0]
+                >= joint_sample(first_on, 'hasel')[0] + 2 * period)
+    harness.spin_until(both_cycles_heard, 60.0)
     samples = np.array([joint_sample(state, 'hasel') for state in states])
     assert samples[0, 1] == 0.0 and np.allclose(np.diff(samples[:, 0]), 1e-3)
     offline = analysis.analyze(preset_actuator('fig3_viscous'), *samples.T)
