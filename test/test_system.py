@@ -125,13 +125,16 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     ('fig3_viscous', 0.03, (2.0, 4.0), 6.0), ('fig3_inertial', 0.01, (0.0, 0.2), 4.0)])
 def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, preset,
                                               setpoint, gains, seconds):
+    # On simulated time at 1x: a stalled machine stops plant, observer and
+    # command together instead of starving the loop of feedback.
     strain = harness.record(Float64, f'{NAMESPACE}/strain', depth=10000)
     processes.append(bringup(
-        install_tree, '--preset', preset, '--ros-args', '-p', 'mode:=closed_loop',
-        '-p', f'strain_setpoint:={setpoint}', '-p', f'proportional_gain:={gains[0]}',
-        '-p', f'integral_gain:={gains[1]}', '-p', 'rate:=1000.0'))
+        install_tree, '--preset', preset, '--simulated-time', '--ros-args',
+        '-p', 'mode:=closed_loop', '-p', f'strain_setpoint:={setpoint}',
+        '-p', f'proportional_gain:={gains[0]}', '-p', f'integral_gain:={gains[1]}',
+        '-p', 'rate:=1000.0'))
     harness.spin_until(lambda: len(strain) > 100, 20.0)
-    harness.spin_for(seconds)
+    harness.spin_until(lambda: len(strain) > 100 + 1000 * seconds, 20.0 + 4 * seconds)
     settled = np.array([m.data for m in strain[-1000:]])
     assert np.max(np.abs(settled - setpoint)) < 0.005 * setpoint
 
