@@ -16,7 +16,9 @@
 
 import signal
 import subprocess
+import time
 
+import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -52,11 +54,29 @@ def plant_process(install_tree, ros_domain):
         process.wait(timeout=10)
 
 
-def hold(harness, publisher, volts, seconds):
-    """Publish ``volts`` at 50 Hz for ``seconds``, spinning meanwhile."""
-    for _ in range(int(seconds * 50)):
+def hold(harness, publisher, states, volts, seconds, timeout=20.0):
+    """
+    Publish ``volts`` at 50 Hz until the plant has applied them for ``seconds``.
+
+    Counted in sample time, over one unbroken run of samples at ``volts``:
+    commands lost before the plant's reader matched, samples still in flight
+    and a stalled machine all leave it the same.  Return the run's last index.
+    """
+    deadline = time.monotonic() + timeout + seconds
+    run_start, checked = None, len(states)
+    while time.monotonic() < deadline:
         publisher.publish(Float64(data=volts))
         harness.spin_for(0.02)
+        for index in range(checked, len(states)):
+            if states[index].effort[0] != volts:
+                run_start = None
+            elif run_start is None:
+                run_start = index
+        checked = len(states)
+        if run_start is not None and (stamp_seconds(states[checked - 1])
+                                      - stamp_seconds(states[run_start]) >= seconds):
+            return checked - 1
+    pytest.fail(f'the plant did not apply {volts} V for {seconds} s')
 
 
 def stamp_seconds(state):
@@ -64,21 +84,18 @@ def stamp_seconds(state):
 
 
 def test_voltage_step_contracts_to_the_closed_form_equilibrium(harness, plant_process):
-    plant_process('joint_name:=finger1_hasel')
+    plant_process('joint_name:=finger1_hasel', 'command_timeout:=0.0')
     states = harness.record(JointState, f'{NAMESPACE}/joint_states')
     command = harness.node.create_publisher(Float64, f'{NAMESPACE}/voltage_command', 10)
     harness.spin_until(lambda: command.get_subscription_count() > 0 and len(states) > 10, 20.0)
-    hold(harness, command, 6000.0, 3.0)
-    on = len(states)
-    hold(harness, command, 0.0, 3.0)
+    contracted = states[hold(harness, command, states, 6000.0, 3.0)]
+    released = states[hold(harness, command, states, 0.0, 3.0)]
     actuator = Actuator.from_mapping(FIG3_VISCOUS)
     e_eq = actuator.equilibrium_strain()
-    contracted = states[on - 1]
     assert contracted.name == ['finger1_hasel'] and list(contracted.effort) == [6000.0]
     assert contracted.position[0] / actuator.rest_length == pytest.approx(e_eq, rel=0.01)
     assert abs(contracted.velocity[0]) < 1e-6
-    assert list(states[-1].effort) == [0.0]
-    assert states[-1].position[0] < 1e-3 * contracted.position[0]
+    assert released.position[0] < 1e-3 * contracted.position[0]
     stamps = [stamp_seconds(state) for state in states]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     # velocity is the derivative of position (central differences, while moving)
@@ -99,8 +116,7 @@ def test_signals_exit_cleanly_at_zero_volts(harness, plant_process, signum):
     states = harness.record(JointState, f'{NAMESPACE}/joint_states')
     command = harness.node.create_publisher(Float64, f'{NAMESPACE}/voltage_command', 10)
     harness.spin_until(lambda: command.get_subscription_count() > 0 and len(states) > 10, 20.0)
-    command.publish(Float64(data=6000.0))
-    harness.spin_until(lambda: list(states[-1].effort) == [6000.0], 5.0)
+    hold(harness, command, states, 6000.0, 0.0)
     process.send_signal(signum)
     output, _ = process.communicate(timeout=10)
     assert process.returncode == 0, output
@@ -126,5 +142,7 @@ def test_simulated_time_publishes_the_clock_with_the_samples(harness, plant_proc
     assert all(b > a for a, b in zip(clock_times, clock_times[1:]))
     # The clock stands on the 1 ms sample grid of the samples.
     assert all(abs(t * 1e3 - round(t * 1e3)) < 1e-6 for t in clock_times)
-    ordered = sorted(stamp_seconds(state) for state in states[:500])
-    assert ordered[1] - ordered[0] == pytest.approx(1e-3)
+    # Samples 1 ms apart; a test that falls behind at 20 kHz may lose some, so
+    # gaps are whole periods and the smallest is one.
+    steps = np.diff(sorted(stamp_seconds(state) for state in states)) * 1e3
+    assert min(steps) == pytest.approx(1.0) and np.allclose(steps, np.round(steps))
