@@ -98,11 +98,15 @@ def test_voltage_step_contracts_to_the_closed_form_equilibrium(harness, plant_pr
     assert released.position[0] < 1e-3 * contracted.position[0]
     stamps = [stamp_seconds(state) for state in states]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
-    # velocity is the derivative of position (central differences, while moving)
-    moving = [k for k in range(1, len(states) - 1)
-              if abs(states[k].velocity[0]) > 1e-3 and stamps[k + 1] - stamps[k - 1] < 0.0025]
+    # Velocity is the derivative of position: central differences while moving,
+    # over consecutive samples.  Sample k is read under the voltage applied at
+    # k - 1; the sample right after a switch, still in the viscous response's
+    # sub-millisecond velocity transient, is left out (effort k - 2 = k - 1 = k).
+    moving = [k for k in range(2, len(states) - 1)
+              if abs(states[k].velocity[0]) > 1e-3 and stamps[k + 1] - stamps[k - 2] < 0.0035
+              and len({states[j].effort[0] for j in (k - 2, k - 1, k)}) == 1]
     assert len(moving) > 100
-    for k in moving[::25]:
+    for k in moving:
         slope = (states[k + 1].position[0] - states[k - 1].position[0]) / (
             stamps[k + 1] - stamps[k - 1])
         assert slope == pytest.approx(states[k].velocity[0], rel=0.05)
