@@ -33,7 +33,6 @@ never above ``max_voltage``, never NaN or infinite, optionally slew-limited.
 """
 
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
@@ -61,9 +60,6 @@ SPECS = (actuator_specs() + specs_from(waveforms.SIGNAL_SETTINGS, SIGNAL_NAMES)
          'is reported', 's', 0.0, 3600.0),
     spec('slew_rate', 0.0, 'largest |dV/dt| published (0 = unlimited)', 'V/s', 0.0, 1e9),
 ])
-
-STOP_ACK_TIMEOUT = 0.5
-"""s to wait for subscribers to acknowledge the last 0 V on exit."""
 
 
 class CommandNode(Node):
@@ -250,7 +246,7 @@ class CommandNode(Node):
         """Publish 0 V as the last command and make sure it was delivered."""
         self._guard.shutdown()
         self._publisher.publish(Float64(data=0.0))
-        self._publisher.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
+        spin.deliver_last_message(self._publisher)
         self.get_logger().info('stopped at 0 V')
 
 

@@ -37,7 +37,6 @@ import time
 from builtin_interfaces.msg import Time as TimeMessage
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
@@ -90,9 +89,6 @@ MAX_BATCH = 50
 CATCH_UP = 2.0
 """On a time scale, a batch simulates at most this many ticks' worth of samples, so a
 plant that fell behind catches up gradually and leaves the executor time for commands."""
-
-STOP_ACK_TIMEOUT = 0.5
-"""s to wait for subscribers to acknowledge the last sample on exit."""
 
 LAG_WINDOW = 10000
 """Samples over which the lag percentiles in the diagnostics are computed."""
@@ -341,7 +337,7 @@ class PlantNode(Node):
                 reading = self._backend.read(index * self._period_ns * 1e-9)
                 self._publish_sample(index, reading.stroke, reading.velocity, 0.0)
         # Let the subscribers have the last, 0 V sample before the node goes.
-        self._joint_publisher.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT))
+        spin.deliver_last_message(self._joint_publisher)
         self.get_logger().info('stopped at 0 V')
 
     def destroy_node(self):

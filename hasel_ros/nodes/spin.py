@@ -29,6 +29,7 @@ import threading
 import traceback
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -38,6 +39,14 @@ from hasel_ros.actuator import ParameterError
 
 SPIN_TIMEOUT = 0.1
 """s between checks for a signal while no callback is ready."""
+
+LAST_MESSAGE_TIMEOUT = 0.5
+"""s a node's stop() waits for its subscribers to acknowledge its last message."""
+
+
+def deliver_last_message(publisher):
+    """Wait until every subscriber acknowledged ``publisher``'s messages (LAST_MESSAGE_TIMEOUT)."""
+    publisher.wait_for_all_acked(Duration(seconds=LAST_MESSAGE_TIMEOUT))
 
 
 def run(factories, args=None, until=None):
