@@ -19,11 +19,17 @@ Shared by every backend (simulation or a real high-voltage amplifier): a
 command reaches the amplifier only through VoltageGuard, which
 
 - refuses NaN and infinite commands (counted; the previous target stays),
-- limits |V| to ``max_voltage`` (counted),
+- limits |V| to ``max_voltage``, itself never above VOLTAGE_CEILING (counted),
 - limits the slew rate to ``slew_rate`` V/s when that is positive,
 - brings the output to 0 V when no command has arrived for
   ``command_timeout`` s (the watchdog; counted once per trip),
+- holds 0 V while any hold is latched (an emergency stop, a disabled signal,
+  ...), refusing commands (counted) until every hold is released,
 - returns 0 V from ``shutdown()`` and holds it from then on.
+
+A stop is never slowed by the slew limit: the watchdog, a hold and shutdown
+give 0 V at the very next update.  After a stop the target stays 0 V until a
+new command arrives, and the slew limit ramps the output up from 0 V.
 
 Times are seconds on one monotonic clock chosen by the caller.
 """
@@ -31,28 +37,42 @@ Times are seconds on one monotonic clock chosen by the caller.
 from dataclasses import dataclass
 import math
 
+VOLTAGE_CEILING = 10000.0
+"""Hard ceiling on every voltage limit, V: the paper's actuators need at most 10 kV."""
+
+MAX_COMMAND_TIMEOUT = 2.0
+"""Longest watchdog period, s: a silent commander leaves the actuator at 0 V within it."""
+
+EMERGENCY_STOP = 'emergency stop'
+"""The hold that /emergency_stop latches."""
+
 
 @dataclass(frozen=True)
 class GuardLimits:
     """The limits a VoltageGuard enforces."""
 
     max_voltage: float
-    """Largest |V| that reaches the amplifier, V (> 0)."""
+    """Largest |V| that reaches the amplifier, V, in (0, VOLTAGE_CEILING]."""
 
-    command_timeout: float
-    """Watchdog: seconds without a command before the output drops to 0 V (0 = off)."""
+    command_timeout: float = None
+    """Watchdog: seconds without a command before the output drops to 0 V, in
+    (0, MAX_COMMAND_TIMEOUT]; None for a guard with no watchdog (a signal source)."""
 
     slew_rate: float = 0.0
     """Largest |dV/dt| of the output, V/s (0 = unlimited)."""
 
     def __post_init__(self):
         """Refuse limits that would not protect anything."""
-        if not (math.isfinite(self.max_voltage) and self.max_voltage > 0.0):
-            raise ValueError(f'max_voltage must be finite and positive, got {self.max_voltage!r}')
-        for name in ('command_timeout', 'slew_rate'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
+        if not (math.isfinite(self.max_voltage) and 0.0 < self.max_voltage <= VOLTAGE_CEILING):
+            raise ValueError(f'max_voltage must be in (0, {VOLTAGE_CEILING:g}] V, got '
+                             f'{self.max_voltage!r}')
+        timeout = self.command_timeout
+        if timeout is not None and not (math.isfinite(timeout)
+                                        and 0.0 < timeout <= MAX_COMMAND_TIMEOUT):
+            raise ValueError(f'command_timeout must be in (0, {MAX_COMMAND_TIMEOUT:g}] s, got '
+                             f'{timeout!r}')
+        if not (math.isfinite(self.slew_rate) and self.slew_rate >= 0.0):
+            raise ValueError(f'slew_rate must be finite and >= 0, got {self.slew_rate!r}')
 
 
 @dataclass
@@ -78,6 +98,7 @@ class VoltageGuard:
         self._last_command_time = None
         self._output_time = None
         self._watchdog_tripped = False
+        self._holds = set()
         self._shut_down = False
 
     @property
@@ -95,6 +116,11 @@ class VoltageGuard:
         """Whether the output is held at 0 V because commands stopped arriving."""
         return self._watchdog_tripped
 
+    @property
+    def holds(self):
+        """The latched holds (reasons), sorted; empty when commands may pass."""
+        return tuple(sorted(self._holds))
+
     def set_limits(self, limits):
         """Change the limits; the present target is clamped to the new maximum."""
         self.limits = limits
@@ -107,15 +133,12 @@ class VoltageGuard:
         Returns True if accepted (possibly clamped), False if refused; a refused
         command changes nothing, not even the watchdog.
         """
-        if self._shut_down:
-            self.counters.refused += 1
-            self.counters.last_refusal = 'shut down: the output stays at 0 V'
-            return False
+        if self._shut_down or self._holds:
+            reason = 'shut down' if self._shut_down else ', '.join(self.holds)
+            return self._refuse(f'{reason}: the output stays at 0 V')
         if isinstance(voltage, bool) or not isinstance(voltage, (int, float)) or not (
                 math.isfinite(voltage)):
-            self.counters.refused += 1
-            self.counters.last_refusal = f'non-finite or non-numeric command {voltage!r}'
-            return False
+            return self._refuse(f'non-finite or non-numeric command {voltage!r}')
         limit = self.limits.max_voltage
         if abs(voltage) > limit:
             self.counters.clamped += 1
@@ -126,25 +149,45 @@ class VoltageGuard:
         self._watchdog_tripped = False
         return True
 
+    def _refuse(self, reason):
+        self.counters.refused += 1
+        self.counters.last_refusal = reason
+        return False
+
     def update(self, now):
         """Return the voltage to apply from ``now`` (s) on, V."""
-        goal = self._target
         timeout = self.limits.command_timeout
-        if self._shut_down:
-            goal = 0.0
-        elif timeout > 0.0 and (self._last_command_time is None
-                                or now - self._last_command_time > timeout):
-            if not self._watchdog_tripped and self._last_command_time is not None:
-                self.counters.watchdog_trips += 1
-            self._watchdog_tripped = self._last_command_time is not None
-            self._target = goal = 0.0
+        if timeout is not None and self._last_command_time is not None and (
+                now - self._last_command_time > timeout) and not self._watchdog_tripped:
+            self.counters.watchdog_trips += 1
+            self._watchdog_tripped = True
+        if self._shut_down or self._holds or self._watchdog_tripped or (
+                timeout is not None and self._last_command_time is None):
+            # A stop: 0 V at once, whatever the slew limit.
+            self._target = 0.0
+            return self._emit(0.0, now)
+        goal = self._target
         rate = self.limits.slew_rate
-        if rate > 0.0 and self._output_time is not None and not self._shut_down:
+        if rate > 0.0 and self._output_time is not None:
             step = rate * max(now - self._output_time, 0.0)
             goal = max(self._output - step, min(self._output + step, goal))
-        self._output = goal
+        return self._emit(goal, now)
+
+    def _emit(self, voltage, now):
+        self._output = voltage
         self._output_time = now
-        return goal
+        return voltage
+
+    def hold(self, reason):
+        """Latch a hold named ``reason``: 0 V from the next update, commands refused."""
+        self._holds.add(reason)
+        self._target = 0.0
+
+    def release(self, reason):
+        """Release the hold ``reason``; the output stays 0 V until a new command."""
+        self._holds.discard(reason)
+        self._last_command_time = None
+        self._watchdog_tripped = False
 
     def shutdown(self):
         """Drop to 0 V at once and refuse every later command; returns 0.0."""

@@ -19,7 +19,13 @@ import math
 import pytest
 
 from hasel_ros.backend import SimulatedBackend
-from hasel_ros.safety import GuardLimits, VoltageGuard
+from hasel_ros.safety import (
+    EMERGENCY_STOP,
+    GuardLimits,
+    MAX_COMMAND_TIMEOUT,
+    VOLTAGE_CEILING,
+    VoltageGuard,
+)
 from hasel_ros.sensor import StrokeSensor
 
 
@@ -58,7 +64,7 @@ def test_watchdog_trips_once_and_recovers_on_a_new_command():
 
 
 def test_slew_rate_limits_the_output():
-    voltage_guard = guard(command_timeout=0.0, slew_rate=1000.0)
+    voltage_guard = guard(command_timeout=None, slew_rate=1000.0)
     voltage_guard.update(0.0)
     voltage_guard.command(6000.0, now=0.0)
     outputs = [voltage_guard.update(0.001 * k) for k in range(1, 8001)]
@@ -67,7 +73,7 @@ def test_slew_rate_limits_the_output():
 
 
 def test_shutdown_holds_zero_volts():
-    voltage_guard = guard(command_timeout=0.0, slew_rate=10.0)
+    voltage_guard = guard(command_timeout=None, slew_rate=10.0)
     voltage_guard.command(6000.0, now=0.0)
     voltage_guard.update(1000.0)
     assert voltage_guard.shutdown() == 0.0 and voltage_guard.update(1000.1) == 0.0
@@ -75,11 +81,59 @@ def test_shutdown_holds_zero_volts():
     assert voltage_guard.update(1000.3) == 0.0
 
 
-@pytest.mark.parametrize('limits', [(0.0, 0.5, 0.0), (math.inf, 0.5, 0.0),
-                                    (1000.0, -1.0, 0.0), (1000.0, 0.5, math.nan)])
+@pytest.mark.parametrize('limits', [
+    (0.0, 0.5, 0.0), (math.inf, 0.5, 0.0), (1000.0, -1.0, 0.0), (1000.0, 0.5, math.nan),
+    (VOLTAGE_CEILING * 1.0001, 0.5, 0.0), (5e4, 0.5, 0.0),       # above the hard ceiling
+    (1000.0, 0.0, 0.0), (1000.0, MAX_COMMAND_TIMEOUT * 1.01, 0.0), (1000.0, 3600.0, 0.0),
+    (1000.0, math.inf, 0.0)])                                   # no watchdog "off"
 def test_useless_limits_are_refused(limits):
     with pytest.raises(ValueError):
         GuardLimits(*limits)
+
+
+def test_the_ceiling_and_the_longest_watchdog_are_allowed():
+    limits = GuardLimits(VOLTAGE_CEILING, MAX_COMMAND_TIMEOUT)
+    assert (limits.max_voltage, limits.command_timeout) == (10000.0, 2.0)
+
+
+def slewed_guard_at(volts):
+    """Return a guard with a slow slew limit that has reached ``volts`` at t = 100 s."""
+    voltage_guard = guard(command_timeout=0.5, slew_rate=100.0)
+    for k in range(1001):
+        voltage_guard.command(volts, now=0.1 * k)
+        voltage_guard.update(0.1 * k)
+    assert voltage_guard.output == volts
+    return voltage_guard
+
+
+def test_every_stop_gives_zero_volts_at_once_whatever_the_slew_limit():
+    watchdog = slewed_guard_at(6000.0)
+    assert watchdog.update(100.0 + 0.501) == 0.0 and watchdog.watchdog_tripped
+    held = slewed_guard_at(6000.0)
+    held.hold(EMERGENCY_STOP)
+    assert held.update(100.001) == 0.0
+    shut = slewed_guard_at(-6000.0)
+    shut.shutdown()
+    assert shut.update(100.001) == 0.0
+
+
+def test_a_hold_refuses_commands_until_released_then_ramps_up_from_zero():
+    voltage_guard = slewed_guard_at(6000.0)
+    voltage_guard.hold(EMERGENCY_STOP)
+    voltage_guard.hold('disabled')
+    assert voltage_guard.holds == ('disabled', EMERGENCY_STOP)
+    refused = voltage_guard.counters.refused
+    assert not voltage_guard.command(6000.0, now=100.1)
+    assert voltage_guard.counters.refused == refused + 1
+    assert 'emergency stop' in voltage_guard.counters.last_refusal
+    assert voltage_guard.update(100.2) == 0.0
+    voltage_guard.release(EMERGENCY_STOP)
+    assert not voltage_guard.command(6000.0, now=100.3)          # still disabled
+    voltage_guard.release('disabled')
+    assert voltage_guard.update(100.4) == 0.0                     # no command since
+    assert voltage_guard.counters.watchdog_trips == 0
+    assert voltage_guard.command(6000.0, now=100.5)
+    assert voltage_guard.update(100.6) == pytest.approx(20.0)     # 100 V/s from 0 V at 100.4 s
 
 
 def test_sensor_noise_is_seeded_and_quantized():
