@@ -30,63 +30,46 @@ voltage edges and measures every cycle by the paper's definitions:
 The observer node feeds it from the ``joint_states`` topic and the analyze
 tool from a recording, through the same code, so both agree to the sample.
 Samples that cannot be used (NaN, a repeated or earlier stamp) are dropped
-and counted; what went wrong in a cycle is in its ``status`` and ``flags``.
+and counted by the input stage (hasel_ros.sample_input); what went wrong in a
+cycle is in its ``status`` and ``flags`` (hasel_ros.cycle, whose names are
+re-exported here); hasel_ros.report summarises the cycles.
 """
 
 from array import array
-from collections import Counter, deque, namedtuple
-from dataclasses import asdict, dataclass, fields, replace
+from collections import deque
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
 from scipy.optimize import brentq
 
-from hasel_ros import geometry, prediction
+from hasel_ros import geometry, prediction, report
+from hasel_ros.cycle import (  # noqa: F401 (re-exported: the names of a Cycle's record)
+    Cycle,
+    CYCLE_KEYS,
+    Event,
+    FLAG_DUPLICATE,
+    FLAG_E_EQ_DRIFT,
+    FLAG_FALL_NOT_FROM_EQUILIBRIUM,
+    FLAG_GAP,
+    FLAG_GAP_AT_TRANSITION,
+    FLAG_NAN,
+    FLAG_OUT_OF_ORDER,
+    FLAG_RINGING,
+    FLAG_RISE_NOT_FROM_REST,
+    FLAG_TIME_JUMP,
+    FLAG_TOO_FEW_SAMPLES,
+    STATUS_BELOW_ZIPPING,
+    STATUS_INCOMPLETE,
+    STATUS_NO_CONTRACTION,
+    STATUS_NO_FALL,
+    STATUS_NOT_SETTLED,
+    STATUS_OK,
+    STATUS_TOO_LONG,
+)
+from hasel_ros.sample_input import CLOCK_RESTART, SampleInput
 from hasel_ros.transitions import FALL_FRACTION, first_crossing, RISE_FRACTION
 
-# Cycle status: the outcome of the whole cycle.
-STATUS_OK = 'ok'
-"""Settled, contracted and released; t_R and t_F present unless a flag says why."""
-STATUS_NOT_SETTLED = 'not_settled'
-"""The strain still drifted when the voltage turned off: no e_eq, t_R or t_F claimed."""
-STATUS_NO_CONTRACTION = 'no_contraction'
-"""Voltage applied and the model predicts contraction, but none was measured."""
-STATUS_BELOW_ZIPPING = 'below_zipping_threshold'
-"""The applied voltage is below the zipping threshold: no contraction expected."""
-STATUS_NO_FALL = 'no_fall'
-"""The strain did not fall to 0.1 e_eq before the next voltage-on."""
-STATUS_TOO_LONG = 'too_long'
-"""The on-phase held more samples than AnalysisSettings.max_phase_samples."""
-STATUS_INCOMPLETE = 'incomplete'
-"""The samples ended before the cycle did (finish() was called)."""
-
-# Cycle flags: conditions met on the way.
-FLAG_RINGING = 'ringing'
-"""Still ringing at voltage-off; e_eq is the mean over whole periods."""
-FLAG_TOO_FEW_SAMPLES = 'too_few_samples'
-"""The on-phase had too few samples to judge whether it settled."""
-FLAG_RISE_NOT_FROM_REST = 'rise_not_from_rest'
-"""The strain at voltage-on was above 0.1 e_eq (t_R not claimed if above 0.9 e_eq)."""
-FLAG_FALL_NOT_FROM_EQUILIBRIUM = 'fall_not_from_equilibrium'
-"""The strain at voltage-off was below 0.9 e_eq (t_F not claimed if below 0.1 e_eq)."""
-FLAG_GAP = 'gap'
-"""The samples had a gap (longer than the maximum interval) during the cycle."""
-FLAG_GAP_AT_TRANSITION = 'gap_at_transition'
-"""An edge or a crossing fell in a gap: that transition time is not claimed."""
-FLAG_NAN = 'nan_samples'
-"""Samples with a non-finite time, voltage or stroke were dropped."""
-FLAG_DUPLICATE = 'duplicate_stamps'
-"""Samples with the same stamp as the one before were dropped."""
-FLAG_OUT_OF_ORDER = 'out_of_order_stamps'
-"""Samples stamped before the one before were dropped."""
-FLAG_TIME_JUMP = 'time_jump'
-"""The clock jumped back before this cycle (a restarted simulation?); the cycle then in
-progress was closed as at the end of the samples."""
-FLAG_E_EQ_DRIFT = 'e_eq_drift'
-"""e_eq / e_eq_model drifted over the statistics window (e.g. charge build-up)."""
-
-_FILTER_ORDER = 5
-_TIME_JUMP_SAMPLES = 32      # this many samples in a row stamped earlier: the clock restarted
 _MIN_TAIL_SAMPLES = 8
 _REGULAR_INTERVALS = 0.35    # max coefficient of variation of ringing half-periods
 
@@ -190,90 +173,6 @@ def filter_window_samples(window, sample_period):
         raise AnalysisError(f'sample period must be finite and > 0 s, got {sample_period!r}')
     samples = 2 * int(round(0.5 * (window / sample_period - 1.0))) + 1
     return samples if samples >= 7 else 0
-
-
-@dataclass(frozen=True)
-class Cycle:
-    """
-    One measured cycle; SI units, None where not measurable.
-
-    The keys of as_dict() are the ``analyze --json`` contract (DESIGN.md).
-    """
-
-    index: int
-    """Cycle number since the last reset, from 1."""
-
-    t_on: float
-    """Voltage-on instant, s (stamp of the first sample with the voltage on)."""
-
-    t_off: float = None
-    """Voltage-off instant, s."""
-
-    t_end: float = None
-    """Next voltage-on instant, or the last sample, s."""
-
-    voltage: float = None
-    """Median applied voltage of the on-phase, V, with the polarity's sign."""
-
-    phi: float = None
-    """Dimensionless voltage phi of that voltage (eq. 1)."""
-
-    e_eq_model: float = None
-    """The model's equilibrium strain at that voltage."""
-
-    e_eq: float = None
-    """Measured equilibrium strain (settled strain before voltage-off)."""
-
-    t_rise: float = None
-    """Rise time t_R, s."""
-
-    t_fall: float = None
-    """Fall time t_F, s."""
-
-    peak_strain: float = None
-    """Largest strain of the on-phase."""
-
-    overshoot: float = None
-    """(peak_strain - e_eq) / e_eq (2.25 = 225 %)."""
-
-    regime: str = None
-    """'inertial' (overshoot and ringing), 'viscous' (monotone) or 'unknown'."""
-
-    ring_frequency: float = None
-    """Frequency of the oscillation about e_eq, Hz (ringing responses)."""
-
-    settling_time: float = None
-    """From voltage-on until the strain stays within settling_band of e_eq, s."""
-
-    eta_mu: float = None
-    """Effective viscosity term eta * mu from this viscous cycle's t_R and t_F, Pa s."""
-
-    status: str = STATUS_INCOMPLETE
-    """One of the STATUS_* values."""
-
-    flags: tuple = ()
-    """FLAG_* values, sorted."""
-
-    def as_dict(self):
-        """Return the cycle as a JSON-ready dict (flags as a list)."""
-        result = asdict(self)
-        result['flags'] = list(self.flags)
-        return result
-
-
-CYCLE_KEYS = tuple(field.name for field in fields(Cycle))
-"""Keys of Cycle.as_dict(), in order."""
-
-Event = namedtuple('Event', 'kind cycle')
-Event.__doc__ = """\
-What a sample completed: kind 'rise' (at voltage-off: e_eq, t_rise, regime),
-'fall' (the strain reached 0.1 e_eq: t_fall) or 'cycle' (the next voltage-on,
-or finish(): the final record); cycle is a snapshot of the Cycle."""
-
-Health = namedtuple('Health', 'level message values')
-Health.__doc__ = """\
-Summary for diagnostics: level 'OK', 'WARN' or 'ERROR', a message, and a dict
-of string key-values."""
 
 
 def level_crossings(times, values, level, band):
@@ -431,61 +330,6 @@ def eta_mu_for_damping(actuator, damping):
             / (actuator.width * math.sqrt(actuator.length)))
 
 
-class _Smoother:
-    """Centred quintic Savitzky-Golay smoothing of the strain of a stream of samples."""
-
-    def __init__(self, window):
-        self._window = window
-        self._half = window // 2
-        basis = np.vander(np.arange(window) - self._half, _FILTER_ORDER + 1,
-                          increasing=True)
-        self._rows = basis @ np.linalg.pinv(basis)   # fitted values at every position
-        self._centre = self._rows[self._half].copy()
-        self._values = np.empty(8 * window)
-        self.restart()
-
-    def restart(self):
-        """Forget the segment (without output); see flush()."""
-        self._fill = 0
-        self._count = 0
-        self._pending = deque()
-
-    def push(self, sample):
-        """Add a sample (strain at index 2); return the samples now smoothed."""
-        if self._fill == self._values.size:
-            keep = self._window - 1
-            self._values[:keep] = self._values[self._fill - keep:self._fill]
-            self._fill = keep
-        self._values[self._fill] = sample[2]
-        self._fill += 1
-        self._count += 1
-        self._pending.append(sample)
-        if self._count < self._window:
-            return []
-        window = self._values[self._fill - self._window:self._fill]
-        if self._count == self._window:
-            fitted = self._rows[:self._half + 1] @ window
-        else:
-            fitted = (self._centre @ window,)
-        return [self._smoothed(self._pending.popleft(), value) for value in fitted]
-
-    def flush(self):
-        """End the segment (at an edge or a gap); return its remaining samples."""
-        if self._count >= self._window:
-            window = self._values[self._fill - self._window:self._fill]
-            fitted = self._rows[self._half + 1:] @ window
-            result = [self._smoothed(sample, value)
-                      for sample, value in zip(self._pending, fitted)]
-        else:
-            result = list(self._pending)   # too short to fit: unfiltered
-        self.restart()
-        return result
-
-    @staticmethod
-    def _smoothed(sample, value):
-        return sample[:2] + (float(value),) + sample[3:]
-
-
 class CycleAnalyzer:
     """
     Streaming cycle analysis of one actuator.
@@ -559,8 +403,8 @@ class CycleAnalyzer:
 
     @property
     def counts(self):
-        """Samples accepted, and dropped by reason, and gaps seen, since the last reset."""
-        return dict(self._counts)
+        """Samples accepted, dropped by reason, gaps and time jumps, since the last reset."""
+        return self._input.counts
 
     @property
     def regime(self):
@@ -578,16 +422,8 @@ class CycleAnalyzer:
 
     def reset(self):
         """Forget every sample, cycle and count."""
-        self._last_time = None
-        self._on = None
-        self._dropped = set()
-        self._intervals = deque(maxlen=64)
-        self._typical_interval = None
-        self._counts = Counter(accepted=0, nan=0, duplicate=0, out_of_order=0, gaps=0,
-                               time_jumps=0)
-        self._backward = 0
-        window = self._settings.filter_window
-        self._smoother = _Smoother(window) if window else None
+        self._input = SampleInput(self._rest_length, self._on_level, self._off_level,
+                                  self._settings.max_gap, self._settings.filter_window)
         self._cycles = deque(maxlen=self._settings.max_cycles)
         self._current = None
         self._phase = 'idle'
@@ -599,39 +435,7 @@ class CycleAnalyzer:
 
     def feed(self, time, voltage, stroke):
         """Take one sample (s, V, m); return the list of Events it completed."""
-        time, voltage, stroke = float(time), float(voltage), float(stroke)
-        if not (math.isfinite(time) and math.isfinite(voltage) and math.isfinite(stroke)):
-            return self._drop('nan', FLAG_NAN)
-        gap = False
-        if self._last_time is not None:
-            interval = time - self._last_time
-            if interval == 0.0:
-                return self._drop('duplicate', FLAG_DUPLICATE)
-            if interval < 0.0:
-                self._backward += 1
-                if self._backward < _TIME_JUMP_SAMPLES:
-                    return self._drop('out_of_order', FLAG_OUT_OF_ORDER)
-                return self._restart(time, voltage, stroke)
-            gap = self._is_gap(interval)
-        self._backward = 0
-        self._last_time = time
-        self._counts['accepted'] += 1
-        magnitude = abs(voltage)
-        on = magnitude >= (self._off_level if self._on else self._on_level)
-        edge = self._on is not None and on != self._on
-        self._on = on
-        flags = frozenset(self._dropped)
-        self._dropped.clear()
-        sample = (time, voltage, stroke / self._rest_length, on, gap, flags)
-        if self._smoother is None:
-            return self._process(sample)
-        events = []
-        if edge or gap:
-            for smoothed in self._smoother.flush():
-                events += self._process(smoothed)
-        for smoothed in self._smoother.push(sample):
-            events += self._process(smoothed)
-        return events
+        return self._process_all(self._input.push(time, voltage, stroke))
 
     def feed_all(self, times, voltages, strokes):
         """Feed whole arrays (s, V, m) in order; return the Events, as feed() would."""
@@ -644,104 +448,15 @@ class CycleAnalyzer:
 
     def finish(self):
         """Close the cycle in progress at the end of the samples; return the Events."""
-        events = []
-        if self._smoother is not None:
-            for smoothed in self._smoother.flush():
-                events += self._process(smoothed)
-        if self._phase == 'on':
-            self._end_on_phase(None)
-            events.append(self._complete(self._last_processed, STATUS_INCOMPLETE))
-        elif self._phase == 'off':
-            events.append(self._complete(self._last_processed, STATUS_INCOMPLETE))
-        return events
+        return self._process_all(self._input.flush()) + self._close()
 
     def statistics(self, last=None):
-        """
-        Summarise the last ``last`` cycles (default: statistics_window).
-
-        Returns a dict: 'cycles' (how many were looked at), and for each of
-        't_rise', 't_fall', 'e_eq', 'eta_mu' a dict with 'count', 'mean', 'std'
-        (sample standard deviation; None below two values), 'min', 'max'; and
-        'e_eq_trend', the relative change of e_eq / e_eq_model per cycle
-        (None below three settled cycles).
-        """
-        last = self._settings.statistics_window if last is None else int(last)
-        recent = list(self._cycles)[-last:] if last > 0 else []
-        result = {'cycles': len(recent)}
-        for key in ('t_rise', 't_fall', 'e_eq', 'eta_mu'):
-            values = np.array([getattr(c, key) for c in recent if getattr(c, key) is not None])
-            result[key] = {
-                'count': int(values.size),
-                'mean': float(values.mean()) if values.size else None,
-                'std': float(values.std(ddof=1)) if values.size > 1 else None,
-                'min': float(values.min()) if values.size else None,
-                'max': float(values.max()) if values.size else None}
-        trend = _e_eq_trend(recent)
-        result['e_eq_trend'] = None if trend is None else trend[0]
-        return result
+        """Summarise the last ``last`` cycles (default: statistics_window); see report."""
+        return report.statistics(self, last)
 
     def health(self):
-        """
-        Return a Health for diagnostics from the latest cycle and the input counts.
-
-        The latest cycle is the one in progress as soon as its voltage has
-        turned off (a missing contraction is an ERROR from then on).
-        """
-        latest = next(self._measured_cycles(), None)
-        values = {key: str(value) for key, value in self._counts.items()}
-        values.update(state=self._phase, regime=self.regime, cycles=str(len(self._cycles)))
-        if latest is None:
-            message = ('waiting for the voltage to turn off' if self._phase == 'waiting'
-                       else f'no cycle yet (voltage on at |V| >= {self._on_level:g} V)')
-            return Health('OK', message, values)
-        for key in ('e_eq', 't_rise', 't_fall', 'overshoot'):
-            value = getattr(latest, key)
-            values[key] = 'n/a' if value is None else f'{value:.6g}'
-        values.update(status=latest.status, flags=','.join(latest.flags) or 'none')
-        if latest.status == STATUS_NO_CONTRACTION:
-            return Health('ERROR', f'cycle {latest.index}: voltage applied but no contraction '
-                                   '(breakdown, leak or sensor fault?)', values)
-        warnings = []
-        if latest.status not in (STATUS_OK, STATUS_INCOMPLETE):
-            warnings.append(latest.status.replace('_', ' '))
-        warnings += [flag.replace('_', ' ') for flag in latest.flags
-                     if flag not in (FLAG_RINGING, FLAG_RISE_NOT_FROM_REST,
-                                     FLAG_FALL_NOT_FROM_EQUILIBRIUM)]
-        if warnings:
-            return Health('WARN', f'cycle {latest.index}: ' + ', '.join(warnings), values)
-        return Health('OK', f'cycle {latest.index}: {latest.status}', values)
-
-    # --- input stage ------------------------------------------------------
-
-    def _restart(self, time, voltage, stroke):
-        """Close the cycle in progress as at the end of the samples, and start afresh."""
-        events = self.finish()
-        self._counts['time_jumps'] += 1
-        self._last_time = self._on = self._latest = self._last_processed = None
-        self._backward = 0
-        self._intervals.clear()
-        self._typical_interval = None
-        self._dropped = {FLAG_TIME_JUMP}
-        self._phase = 'idle'
-        return events + self.feed(time, voltage, stroke)
-
-    def _drop(self, reason, flag):
-        self._counts[reason] += 1
-        self._dropped.add(flag)
-        return []
-
-    def _is_gap(self, interval):
-        if self._settings.max_gap is not None:
-            gap = interval > self._settings.max_gap
-        else:
-            self._intervals.append(interval)
-            if len(self._intervals) >= 8 and (self._typical_interval is None
-                                              or self._counts['accepted'] % 64 == 0):
-                self._typical_interval = float(np.median(self._intervals))
-            gap = self._typical_interval is not None and interval > 10.0 * self._typical_interval
-        if gap:
-            self._counts['gaps'] += 1
-        return gap
+        """Return a report.Health for diagnostics (latest cycle, input counts)."""
+        return report.health(self)
 
     # --- analysis stage ---------------------------------------------------
 
@@ -754,6 +469,28 @@ class CycleAnalyzer:
         self._overflow = False
         self._fall_level = None       # strain the fall is watched for, while it is
         self._fall_decided = False    # t_F measured, or known not to be measurable
+
+    def _process_all(self, samples):
+        """Analyse the input stage's Samples in order; return the Events they completed."""
+        events = []
+        for sample in samples:
+            events += self._restart() if sample is CLOCK_RESTART else self._process(sample)
+        return events
+
+    def _close(self):
+        """Close the cycle in progress as at the end of the samples; return the Events."""
+        if self._phase == 'on':
+            self._end_on_phase(None)
+        if self._phase == 'off':
+            return [self._complete(self._last_processed, STATUS_INCOMPLETE)]
+        return []
+
+    def _restart(self):
+        """Close the cycle in progress at a clock that went back, and start afresh."""
+        events = self._close()
+        self._latest = self._last_processed = None
+        self._phase = 'idle'
+        return events
 
     def _process(self, sample):
         time, voltage, strain, on, gap, flags = sample
@@ -789,11 +526,11 @@ class CycleAnalyzer:
         self._index += 1
         self._clear_phase()
         self._phase = 'on'
-        self._current = Cycle(index=self._index, t_on=sample[0])
+        self._current = Cycle(index=self._index, t_on=sample.time)
         if self._time_jumped:
             self._time_jumped = False
             self._flag(FLAG_TIME_JUMP)
-        if sample[4]:
+        if sample.gap:
             self._flag(FLAG_GAP, FLAG_GAP_AT_TRANSITION)
         self._append(sample)
 
@@ -804,12 +541,12 @@ class CycleAnalyzer:
             self._overflow = True
             self._times, self._strains, self._magnitudes = array('d'), array('d'), array('d')
             return
-        if sample[4]:
+        if sample.gap:
             self._gaps.append(len(self._times))
-        self._times.append(sample[0])
-        self._strains.append(sample[2])
-        self._magnitudes.append(abs(sample[1]))
-        self._voltage_sum += sample[1]
+        self._times.append(sample.time)
+        self._strains.append(sample.strain)
+        self._magnitudes.append(abs(sample.voltage))
+        self._voltage_sum += sample.voltage
 
     def _flag(self, *flags):
         self._current = replace(self._current, flags=tuple(sorted(set(self._current.flags)
@@ -817,7 +554,7 @@ class CycleAnalyzer:
 
     def _end_on_phase(self, sample):
         """Measure the on-phase; ``sample`` is the first one with the voltage off (or None)."""
-        end = sample[0] if sample is not None else self._last_processed
+        end = sample.time if sample is not None else self._last_processed
         changes = {'t_off': None if sample is None else end}
         if self._overflow:
             changes['status'] = STATUS_TOO_LONG
@@ -835,18 +572,18 @@ class CycleAnalyzer:
         self._fall_decided = True
         if e_eq is None:
             return events
-        if sample[4]:
+        if sample.gap:
             self._flag(FLAG_GAP_AT_TRANSITION)
             return events
         if len(on_phase_strain) and on_phase_strain[-1] < RISE_FRACTION * e_eq:
             self._flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
-        if sample[2] <= FALL_FRACTION * e_eq:
+        if sample.strain <= FALL_FRACTION * e_eq:
             self._flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
             return events
         self._fall_decided = False
         self._fall_level = FALL_FRACTION * e_eq
-        self._times.append(sample[0])
-        self._strains.append(sample[2])
+        self._times.append(sample.time)
+        self._strains.append(sample.strain)
         return events
 
     def _measure_on_phase(self, t_on, end):
@@ -904,11 +641,11 @@ class CycleAnalyzer:
         if len(self._times) >= self._settings.max_phase_samples:
             self._fall_level = None
             return []
-        if sample[4]:
+        if sample.gap:
             self._gaps.append(len(self._times))
-        self._times.append(sample[0])
-        self._strains.append(sample[2])
-        if sample[2] > self._fall_level:
+        self._times.append(sample.time)
+        self._strains.append(sample.strain)
+        if sample.strain > self._fall_level:
             return []
         times = np.frombuffer(self._times, dtype=float).copy()
         strain = np.frombuffer(self._strains, dtype=float).copy()
@@ -931,7 +668,7 @@ class CycleAnalyzer:
             status = STATUS_INCOMPLETE if status in (STATUS_OK, STATUS_NO_FALL) else status
         cycle = replace(cycle, t_end=t_end, status=status, eta_mu=self._eta_mu(cycle))
         window = list(self._cycles)[1 - self._settings.statistics_window:] + [cycle]
-        trend = _e_eq_trend(window)
+        trend = report.e_eq_trend(window)
         if trend is not None and abs(trend[0] * trend[1]) > self._settings.drift_tolerance:
             cycle = replace(cycle, flags=tuple(sorted(set(cycle.flags) | {FLAG_E_EQ_DRIFT})))
         self._cycles.append(cycle)
@@ -950,22 +687,6 @@ class CycleAnalyzer:
             if damping is not None:
                 estimates.append(eta_mu_for_damping(self._actuator, damping))
         return float(np.mean(estimates)) if estimates else None
-
-
-def _e_eq_trend(cycles):
-    """
-    Return (trend, span) of e_eq / e_eq_model over ``cycles``; None below three settled ones.
-
-    trend is the least-squares slope per cycle relative to the mean ratio,
-    span the number of cycles from the first settled one to the last.
-    """
-    points = [(c.index, c.e_eq / c.e_eq_model) for c in cycles
-              if c.e_eq is not None and c.e_eq_model]
-    if len(points) < 3:
-        return None
-    index, ratio = np.array(points).T
-    slope = np.polyfit(index, ratio, 1)[0]
-    return float(slope / ratio.mean()), float(index[-1] - index[0])
 
 
 def analyze(actuator, times, voltages, strokes, settings=None, rest_length=None):

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from hasel_ros import analysis, geometry, prediction, transitions, waveforms
+from hasel_ros import analysis, geometry, prediction, sample_input, transitions, waveforms
 from hasel_ros.actuator import Actuator
 from hasel_ros.simulator import simulate
 
@@ -518,6 +518,26 @@ def test_a_clock_that_jumps_back_restarts_the_analysis(clean):
     assert [c.index for c in again] == [2, 3] and analysis.FLAG_TIME_JUMP in again[0].flags
     assert [c.status for c in again] == [analysis.STATUS_OK] * 2
     assert all(c.t_rise == pytest.approx(tau * LN10, abs=1e-5) for c in analyzer.cycles)
+
+
+def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
+    stage = sample_input.SampleInput(rest_length=0.04, on_level=1000.0, off_level=500.0)
+    assert stage.push(0.0, 0.0, 0.0) == [sample_input.Sample(time=0.0, voltage=0.0, strain=0.0,
+                                                             on=False, gap=False,
+                                                             flags=frozenset())]
+    assert stage.push(0.0, 2000.0, 1e-3) == [] and stage.push(math.nan, 0.0, 0.0) == []
+    (on,) = stage.push(1e-3, -2000.0, 2e-3)
+    assert on.on and on.voltage == -2000.0 and on.strain == pytest.approx(0.05)
+    assert on.flags == {analysis.FLAG_DUPLICATE, analysis.FLAG_NAN}
+    (held,) = stage.push(2e-3, 600.0, 2e-3)          # below the on-level, above the off-level
+    assert held.on and held.flags == frozenset()
+    pushed = [stage.push(-k * 1e-3, 0.0, 0.0) for k in range(1, 33)]
+    assert pushed[:-1] == [[]] * 31
+    restart, first = pushed[-1]
+    assert restart is sample_input.CLOCK_RESTART and first.time == -0.032 and not first.on
+    assert first.flags == {analysis.FLAG_TIME_JUMP}
+    assert stage.counts == {'accepted': 4, 'nan': 1, 'duplicate': 1, 'out_of_order': 31,
+                            'gaps': 0, 'time_jumps': 1}
 
 
 def test_an_overlong_on_phase_is_not_measured(clean):
