@@ -26,6 +26,9 @@ from hasel_ros.actuator import Actuator
 from hasel_ros.simulator import simulate
 
 LN10 = math.log(10.0)
+CONTRACT_KEYS = {'t_on', 't_off', 'e_eq', 't_rise', 't_fall', 'overshoot', 'regime',
+                 'status', 'flags', 'ring_frequency', 'settling_time', 'eta_mu'}
+"""Keys of a cycle that ``analyze --json`` promises (README.md, Executables)."""
 DELAY = 0.1
 """s of 0 V before the first cycle."""
 
@@ -628,10 +631,15 @@ def test_garbage_never_crashes_nor_claims_a_time_without_e_eq():
         settings = analysis.AnalysisSettings(filter_window=int(rng.choice([0, 7, 21])),
                                              max_phase_samples=int(rng.choice([64, 100_000])))
         analyzer = analysis.analyze(actuator, times, voltages, strokes, settings)
-        analyzer.statistics()
-        assert analyzer.health().level in ('OK', 'WARN', 'ERROR')
-        for cycle in analyzer.cycles:
+        cycles = analyzer.cycles
+        assert analyzer.statistics()['cycles'] == min(len(cycles), settings.statistics_window)
+        health = analyzer.health()
+        if cycles:
+            assert health.message.startswith(f'cycle {cycles[-1].index}: ')
+        assert (health.level == 'ERROR') == (
+            bool(cycles) and cycles[-1].status == analysis.STATUS_NO_CONTRACTION)
+        for cycle in cycles:
             for key in ('t_rise', 't_fall'):
                 value = getattr(cycle, key)
                 assert value is None or (value >= 0.0 and cycle.e_eq is not None)
-            assert set(cycle.as_dict()) == set(analysis.CYCLE_KEYS)
+            assert CONTRACT_KEYS <= set(cycle.as_dict())

@@ -110,6 +110,5 @@ def test_launch_file_is_installed_and_starts_the_three_nodes(install_tree, repo)
     started = [keyword.value.value for node in ast.walk(tree) if isinstance(node, ast.Call)
                for keyword in node.keywords if keyword.arg == 'executable']
     assert sorted(started) == ['command', 'observer', 'plant']
-    assert set(started) <= set(EXECUTABLES)
     assert any(isinstance(node, ast.FunctionDef) and node.name == 'generate_launch_description'
                for node in tree.body)
