@@ -1,0 +1,53 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The ROS-free core (hasel_ros/ and hasel_ros/cli/) imports without rclpy."""
+
+import json
+import subprocess
+import sys
+
+IMPORT_ALL = """
+import importlib, importlib.util, json, sys
+names = sys.argv[1:]
+for name in names:
+    importlib.import_module(name)
+print(json.dumps({'loaded': [name for name in names if name in sys.modules],
+                  'source': sys.modules['hasel_ros'].__file__,
+                  'rclpy': sorted(name for name in sys.modules if name.split('.')[0] == 'rclpy'),
+                  'rclpy_available': importlib.util.find_spec('rclpy') is not None}))
+"""
+"""Imports the modules named on its command line; prints what it loaded, as JSON."""
+
+
+def core_modules(repo):
+    """Return the dotted names of every module of hasel_ros/ and hasel_ros/cli/."""
+    paths = sorted((repo / 'hasel_ros').glob('*.py')) + sorted(
+        (repo / 'hasel_ros' / 'cli').glob('*.py'))
+    names = ['.'.join(path.relative_to(repo).with_suffix('').parts) for path in paths]
+    return [name.removesuffix('.__init__') for name in names]
+
+
+def test_the_core_imports_without_rclpy(repo):
+    names = core_modules(repo)
+    assert {'hasel_ros', 'hasel_ros.analysis', 'hasel_ros.report', 'hasel_ros.cli',
+            'hasel_ros.cli.analyze'} <= set(names)
+    result = subprocess.run([sys.executable, '-c', IMPORT_ALL, *names], cwd=repo,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    found = json.loads(result.stdout)
+    assert found['loaded'] == names
+    assert found['source'] == str(repo / 'hasel_ros' / '__init__.py')
+    assert found['rclpy_available'], 'rclpy is not importable here: the check proves nothing'
+    assert found['rclpy'] == [], f'the ROS-free core imported {found["rclpy"]}'
