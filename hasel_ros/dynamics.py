@@ -74,9 +74,11 @@ def static_force(alpha, coefficients):
     return (coefficients.electrostatic * z1 - coefficients.gravity * x1) / (x1 * x1)
 
 
-def mechanical_energy(alpha, alpha_rate, load_mass, length, gravity):
-    """Kinetic plus potential energy of the load, J (zero at rest, unzipped)."""
-    x1, _, _ = geometry.derivatives(alpha)
-    velocity = length * x1 * alpha_rate
-    return 0.5 * load_mass * velocity * velocity + load_mass * gravity * length * float(
-        geometry.stroke(alpha))
+def mechanical_energy(stroke, velocity, load_mass, gravity):
+    """
+    Return the kinetic plus potential energy of the load, J (zero at rest, unzipped).
+
+    ``stroke`` m (positive = contraction, which lifts the load) and
+    ``velocity`` m/s, floats or numpy arrays; ``load_mass`` kg, ``gravity`` m/s^2.
+    """
+    return 0.5 * load_mass * velocity * velocity + load_mass * gravity * stroke

@@ -62,11 +62,6 @@ def test_regimes_look_as_in_the_paper(viscous, inertial):
     assert step_response(inertial, 2.0).strain.max() > 3.0 * e_eq
 
 
-def energy(actuator, trajectory):
-    mass, gravity = actuator.load_mass, actuator.gravity
-    return 0.5 * mass * trajectory.velocity ** 2 + mass * gravity * trajectory.stroke
-
-
 @pytest.mark.parametrize('viscosity, on_time, off_time, dt', [
     (4.6e-3, 0.012, 3.0, 1e-4), (0.96, 0.3, 3.0, 1e-4), (9.5, 2.0, 20.0, 1e-3)])
 def test_mechanical_energy_never_increases_with_the_voltage_off(
@@ -75,7 +70,8 @@ def test_mechanical_energy_never_increases_with_the_voltage_off(
     # Switch off mid-stroke, while the load still moves.
     times = np.arange(0.0, on_time + off_time, dt)
     trajectory = simulate(actuator, times, np.where(times < on_time, 6000.0, 0.0))
-    after = energy(actuator, trajectory)[times >= on_time]
+    after = dynamics.mechanical_energy(trajectory.stroke, trajectory.velocity,
+                                       actuator.load_mass, actuator.gravity)[times >= on_time]
     scale = actuator.load_mass * actuator.gravity * actuator.rest_length
     assert after[0] > 1e-3 * scale
     assert np.all(np.diff(after) <= 1e-9 * scale)
