@@ -30,12 +30,12 @@ setup(
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
-    zip_safe=True,
+    zip_safe=False,
     maintainer='hasel_ros maintainers',
     maintainer_email='maintainers@users.noreply.haselros.example',
     description='Peano-HASEL electrohydraulic soft actuators on ROS 2',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'predict = hasel_ros.cli.predict:main',
