@@ -5,7 +5,8 @@
 # rise and fall times and regime beside the model's prediction.
 set -eo pipefail
 cd "$(dirname "$0")"
-source tools/setup.sh
+tools/setup.sh
+source tools/env.sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 for preset in fig3_viscous fig3_inertial; do
   echo "== $preset: bringup --simulated-time --time-scale 5 --cycles 3 --summary"

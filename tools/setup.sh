@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Set up a checkout: .venv with the pinned dependencies, then colcon build of
 # this package into ./install.  Safe to run again; it reinstalls only when
-# requirements.txt or constraints.txt changed.  Source it (". tools/setup.sh")
-# to get the built package on PATH-like variables in the calling shell.
+# requirements.txt or constraints.txt changed.  Run it (tools/setup.sh), do not
+# source it: it stops at the first error.  Then ". tools/env.sh" puts the
+# built package in the calling shell's environment.
 set -eo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$repo"
@@ -51,10 +52,3 @@ if ! .venv/bin/colcon --log-base log build --base-paths . --build-base build \
   echo "setup: colcon build failed" >&2
   exit 1
 fi
-
-# colcon's setup scripts are not written for 'set -u'.
-# shellcheck disable=SC1091
-source install/setup.bash
-export PATH="$repo/.venv/bin:$PATH"
-# Where 'ros2 run hasel_ros <name>' would look.
-export HASEL_ROS_BIN="$repo/install/hasel_ros/lib/hasel_ros"
