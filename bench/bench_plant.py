@@ -18,7 +18,7 @@ Benchmark of the plant node on this machine.
     python bench/bench_plant.py [--seconds 60]
 
 Runs the installed plant at 1 kHz on real time for ``--seconds`` and prints
-its achieved rate, lag p50/p99 (how late each sample's timer callback ran
+its achieved rate, lag p50/p99 (how late the sampling thread took each sample
 after its deadline), missed deadlines per 10,000 samples and CPU share, beside
 baselines measured in the same run, each doing nothing but recording its lag:
 a plain Python sleep loop on the steady clock (the floor this machine
@@ -29,7 +29,7 @@ and prints its speed as a multiple of real time.  Goals (issue 3): < 1 missed
 deadline per 10,000 samples, p99 jitter < 0.5 ms, >= 20x real time on
 simulated time.
 
-Needs the environment of tools/setup.sh (source it first).
+Needs the environment of tools/env.sh (source it first).
 """
 
 import argparse
