@@ -23,35 +23,52 @@ A parameter file is the YAML that the nodes take::
         ...
 
 The ``/**`` section applies to every node; sections named after a node add
-to it or override it for that node.
+to it or override it for that node.  Numbers are read as rcl reads them:
+``1e-3``, which YAML 1.1 (and so PyYAML) takes for a string, is a float.
 """
 
 from pathlib import Path
+import re
 
 import yaml
+
+from hasel_ros.node_settings import check_sections
 
 WILDCARD = '/**'
 
 
 class ParameterFileError(ValueError):
-    """A parameter file is missing, unreadable or not in the ROS 2 layout."""
+    """A parameter file is missing, unreadable, empty or not in the ROS 2 layout."""
 
 
-def load_parameters(path, node_name=None):
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1 with rcl's floats: an exponent needs no decimal point or sign (1e-3, 1E3)."""
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
+def read_sections(path):
     """
-    Return the parameters of ``path`` that apply to ``node_name`` as a dict.
+    Return the sections of parameter file ``path``: {section key: parameters}.
 
-    The ``/**`` section comes first; a section keyed by the node's name (with
-    or without a leading slash or namespace) overrides it.  Without a node
-    name, only ``/**`` counts, or the file's only section.
+    Nested mappings are dotted names, as in rcl (``qos_overrides./topic.depth``).
+    Raises ParameterFileError when the file cannot be read, is not YAML, is
+    not in the ROS 2 layout or holds no parameter at all.
     """
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml.load(path.read_text(), Loader=_Loader)
     except OSError as error:
         raise ParameterFileError(f'cannot read parameter file {path}: {error.strerror}')
     except yaml.YAMLError as error:
-        raise ParameterFileError(f'{path} is not valid YAML: {error}')
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ParameterFileError(f'cannot read parameter file {path}: not valid YAML: '
+                                 f'{getattr(error, "problem", None) or error}{where}')
     if not isinstance(document, dict) or not document:
         raise ParameterFileError(
             f'{path} holds no parameter sections; expected "/**: ros__parameters: ..."')
@@ -60,21 +77,38 @@ def load_parameters(path, node_name=None):
         if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'),
                                                              dict):
             raise ParameterFileError(f'{path}: section {key!r} has no ros__parameters mapping')
-        sections[str(key)] = section['ros__parameters']
-    chosen = [WILDCARD] if WILDCARD in sections else []
-    if node_name is not None:
-        chosen += [key for key in sections
-                   if key != WILDCARD and key.rsplit('/', 1)[-1] == node_name]
-    elif not chosen and len(sections) == 1:
-        chosen = list(sections)
-    if not chosen:
-        raise ParameterFileError(
-            f'{path}: no "/**" section' + (f' and none for node {node_name!r}'
-                                             if node_name else ''))
-    parameters = {}
-    for key in chosen:
-        parameters.update(sections[key])
-    return parameters
+        sections[str(key)] = _flatten(section['ros__parameters'])
+    if not any(sections.values()):
+        raise ParameterFileError(f'{path} holds no parameters')
+    return sections
+
+
+def _flatten(parameters, prefix=''):
+    flat = {}
+    for name, value in parameters.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{name}.'))
+        else:
+            flat[f'{prefix}{name}'] = value
+    return flat
+
+
+def load_parameters(path):
+    """
+    Return the parameters that ``path`` gives every node, as a dict.
+
+    Those are its ``/**`` section, or its only section; node sections are the
+    nodes' business (rcl matches them against namespaced node names).  A
+    name that no hasel_ros node declares, in any section that applies to one,
+    raises ParameterError (hasel_ros.node_settings).
+    """
+    sections = read_sections(path)
+    check_sections(sections, f'{path}: ')
+    if WILDCARD in sections:
+        return dict(sections[WILDCARD])
+    if len(sections) == 1:
+        return dict(*sections.values())
+    raise ParameterFileError(f'{path}: no "/**" section')
 
 
 def config_directory():

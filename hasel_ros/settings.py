@@ -32,9 +32,10 @@ class Setting:
     Default, unit, meaning and allowed values of one setting.
 
     The type is the default's: bool, int, float, str (one of ``choices`` if
-    given) or tuple (a list of numbers).  Numbers must be finite and lie
-    between ``low`` and ``high``, which are excluded when ``low_open`` or
-    ``high_open`` is set.
+    given, not empty if ``nonempty``) or tuple (a list of numbers).  Numbers
+    must be finite and lie between ``low`` and ``high``, which are excluded
+    when ``low_open`` or ``high_open`` is set.  A ``read_only`` setting is
+    fixed when a node starts.
     """
 
     default: object
@@ -45,6 +46,8 @@ class Setting:
     low_open: bool = False
     high_open: bool = False
     choices: tuple = ()
+    nonempty: bool = False
+    read_only: bool = False
 
     @property
     def allowed(self):
@@ -52,8 +55,9 @@ class Setting:
         if isinstance(self.default, bool):
             return 'true or false'
         if isinstance(self.default, str):
-            return ('one of ' + ', '.join(repr(c) for c in self.choices) if self.choices
-                    else 'a string')
+            if self.choices:
+                return 'one of ' + ', '.join(repr(c) for c in self.choices)
+            return 'a non-empty string' if self.nonempty else 'a string'
         if isinstance(self.default, tuple):
             return 'a list of finite numbers'
         kind = 'an integer' if isinstance(self.default, int) else 'a finite number'
@@ -76,7 +80,8 @@ class Setting:
                 raise refuse()
             return bool(value)
         if isinstance(self.default, str):
-            if not isinstance(value, str) or (self.choices and value not in self.choices):
+            if (not isinstance(value, str) or (self.choices and value not in self.choices)
+                    or (self.nonempty and not value)):
                 raise refuse()
             return value
         if isinstance(self.default, tuple):

@@ -16,7 +16,7 @@
 
 import pytest
 
-from hasel_ros.actuator import Actuator
+from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.paramfile import load_parameters, ParameterFileError, preset_names, preset_path
 
 
@@ -32,19 +32,20 @@ def test_presets_are_the_papers_fig3_actuators(make_fig3):
         assert Actuator.from_mapping(load_parameters(preset_path(name))) == make_fig3(viscosity)
 
 
-def test_node_section_overrides_wildcard(tmp_path):
+def test_tools_read_the_wildcard_section(tmp_path):
     path = write(tmp_path, '/**:\n  ros__parameters:\n    rate: 1000\n    width: 0.1\n'
                            '/gripper/plant:\n  ros__parameters:\n    rate: 500\n')
     assert load_parameters(path) == {'rate': 1000, 'width': 0.1}
-    assert load_parameters(path, 'plant') == {'rate': 500, 'width': 0.1}
-    assert load_parameters(path, 'observer') == {'rate': 1000, 'width': 0.1}
 
 
 @pytest.mark.parametrize('text, message', [
     ('a: [', 'not valid YAML'),
     ('', 'no parameter sections'),
+    ('# nothing\n', 'no parameter sections'),
+    ('/**:\n  ros__parameters: {}\n', 'holds no parameters'),
     ('/**:\n  width: 0.1\n', 'no ros__parameters'),
-    ('plant:\n  ros__parameters: {}\nobserver:\n  ros__parameters: {}\n', 'no "/\\*\\*"'),
+    ('plant:\n  ros__parameters:\n    rate: 1.0\nobserver:\n  ros__parameters:\n'
+     '    rate: 1.0\n', 'no "/\\*\\*"'),
 ])
 def test_malformed_files_are_reported(tmp_path, text, message):
     with pytest.raises(ParameterFileError, match=message):
@@ -56,3 +57,40 @@ def test_missing_file_and_unknown_preset(tmp_path):
         load_parameters(tmp_path / 'absent.yaml')
     with pytest.raises(ParameterFileError, match='fig3_viscous'):
         preset_path('fig4')
+
+
+@pytest.mark.parametrize('text, value', [
+    ('1e-3', 1e-3), ('1E3', 1e3), ('-2e-3', -2e-3), ('1e+3', 1e3), ('1.5e3', 1.5e3),
+    ('.5e-3', 5e-4), ('4.6e-3', 4.6e-3), ('6000', 6000), ('"1e-3"', '1e-3'),
+])
+def test_numbers_are_read_as_rcl_reads_them(tmp_path, text, value):
+    # YAML 1.1 (PyYAML) reads 1e-3 as a string; rcl's parser as a double.
+    path = write(tmp_path, f'/**:\n  ros__parameters:\n    viscosity: {text}\n')
+    parameters = load_parameters(path)
+    assert parameters['viscosity'] == value
+    assert type(parameters['viscosity']) is type(value)
+
+
+def test_a_misspelt_name_is_an_error_naming_the_closest_known_one(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    viscocity: 0.96\n')
+    with pytest.raises(ParameterError, match="'viscocity'.*did you mean viscosity\\?"):
+        load_parameters(path)
+
+
+def test_a_misspelt_name_in_a_node_section_is_an_error(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    width: 0.1\n'
+                           '/gripper/plant:\n  ros__parameters:\n    max_votlage: 5000.0\n')
+    with pytest.raises(ParameterError, match='/gripper/plant.*did you mean max_voltage'):
+        load_parameters(path)
+
+
+def test_names_of_other_hasel_nodes_and_of_ros_are_known(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    amplitude: 6000.0\n    rate: 100.0\n'
+                           '    input_timeout: 2.0\n    use_sim_time: true\n'
+                           '    qos_overrides:\n      /joint_states:\n        publisher:\n'
+                           '          depth: 10\n'
+                           'robot_state_publisher:\n  ros__parameters:\n'
+                           '    robot_description: urdf\n')
+    assert load_parameters(path) == {
+        'amplitude': 6000.0, 'rate': 100.0, 'input_timeout': 2.0, 'use_sim_time': True,
+        'qos_overrides./joint_states.publisher.depth': 10}

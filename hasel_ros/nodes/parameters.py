@@ -16,10 +16,20 @@
 Declared, validated ROS 2 parameters for the nodes.
 
 Each parameter is a Spec: a name and a hasel_ros.settings.Setting (default,
-unit, meaning, allowed values), the same rule book as the core's.  Values are
-checked by the node's on-set callback before rclpy stores them, so a bad
-value is refused with a reason and the old value stays; an integer given for
-a float parameter (6000 for 6000.0) is accepted and stored as a float.
+unit, meaning, allowed values, read-only) from the tables of
+hasel_ros.node_settings, the same rule book as the core's.  Values are
+checked before rclpy stores them, so a bad value is refused with a reason and
+the old value stays.  An integer given for a float parameter (6000 for
+6000.0), in a parameter file or set later, is stored as a float, and a list
+of integers for a list of floats as a list of floats.  A list parameter with
+no numbers (``sequence_points``' default) holds the empty DOUBLE_ARRAY; a
+file gives it as ``[]``, which rcl reads as not set, and ``ros2 param set``
+as ``[]`` of any type.
+
+At start-up, every parameter that applies to the node (its parameter files'
+``/**`` and node sections, ``-p`` and the constructor's overrides) must be
+known to some hasel_ros node: the node ignores names that only other nodes
+use, and refuses the others.
 """
 
 from dataclasses import dataclass
@@ -34,17 +44,21 @@ from rcl_interfaces.msg import (
 )
 from rclpy.parameter import Parameter
 
-from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError
+from hasel_ros.actuator import ParameterError
+from hasel_ros.node_settings import check_names
 from hasel_ros.settings import Setting
+
+ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
+               Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY,
+               Parameter.Type.STRING_ARRAY)
 
 
 @dataclass(frozen=True)
 class Spec:
-    """One node parameter: its name, its Setting, and whether it is read-only."""
+    """One node parameter: its name and its Setting."""
 
     name: str
     setting: Setting
-    read_only: bool = False
 
     @property
     def default(self):
@@ -53,20 +67,42 @@ class Spec:
 
     def check(self, value):
         """Return ``value`` converted to this parameter's type, or raise ParameterError."""
-        if value is None and self.default == ():
+        if value is None and self.default == ():  # rcl reads [] in a file as not set
             return ()
         try:
             return self.setting.check(self.name, value)
         except ValueError as error:
             raise ParameterError(str(error))
 
-    def declare(self, node):
-        """Declare the parameter on ``node``; return its value (default or override)."""
-        if self.default == ():
-            return node.declare_parameter(self.name, Parameter.Type.DOUBLE_ARRAY,
-                                          self.descriptor()).value
-        default = list(self.default) if isinstance(self.default, tuple) else self.default
-        return node.declare_parameter(self.name, default, self.descriptor()).value
+    def parameter(self, value):
+        """Return the rclpy Parameter that stores ``value``, which check() returned."""
+        if isinstance(self.default, tuple):
+            return Parameter(self.name, Parameter.Type.DOUBLE_ARRAY, list(value))
+        return Parameter(self.name, value=value)
+
+    def convert(self, parameter):
+        """Return ``parameter`` (a value being set) retyped to this Spec's type where it fits."""
+        kind = parameter.type_
+        if isinstance(self.default, float) and kind == Parameter.Type.INTEGER:
+            return Parameter(self.name, Parameter.Type.DOUBLE, float(parameter.value))
+        if isinstance(self.default, tuple) and (
+                kind in (Parameter.Type.INTEGER_ARRAY, Parameter.Type.NOT_SET)
+                or kind in ARRAY_TYPES and not parameter.value):
+            return Parameter(self.name, Parameter.Type.DOUBLE_ARRAY,
+                             [float(v) for v in parameter.value or ()])
+        return parameter
+
+    def declare(self, node, value):
+        """Declare the parameter on ``node`` holding ``value``, which check() returned."""
+        descriptor = self.descriptor()
+        if value == ():
+            # rclpy infers no type from an empty list: declare the type, then set the value.
+            node.declare_parameter(self.name, Parameter.Type.DOUBLE_ARRAY, descriptor,
+                                   ignore_override=True)
+            node.set_parameters([self.parameter(value)])
+        else:
+            node.declare_parameter(self.name, self.parameter(value).value, descriptor,
+                                   ignore_override=True)
 
     def descriptor(self):
         """Return the ParameterDescriptor that rclpy and `ros2 param describe` show."""
@@ -74,7 +110,7 @@ class Spec:
         unit = setting.unit if setting.unit not in ('', '-') else ''
         descriptor = ParameterDescriptor(
             description=setting.description + (f' [{unit}]' if unit else ''),
-            additional_constraints=setting.allowed, read_only=self.read_only)
+            additional_constraints=setting.allowed, read_only=setting.read_only)
         bounded = math.isfinite(setting.low) and math.isfinite(setting.high)
         if isinstance(setting.default, float):
             # Typed by our own check, so that integers are accepted for floats.
@@ -90,34 +126,9 @@ class Spec:
         return descriptor
 
 
-def spec(name, default, description, unit='', low=-math.inf, high=math.inf, choices=(),
-         read_only=False):
-    """Return the Spec of a parameter with a closed range [low, high]."""
-    return Spec(name, Setting(default, unit, description, low=low, high=high, choices=choices),
-                read_only)
-
-
-def specs_from(settings, names=None):
-    """Specs for the Settings of a core table (hasel_ros.waveforms, hasel_ros.control)."""
-    return [Spec(name, settings[name]) for name in (names or settings)]
-
-
-FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
-                'relative_permittivity': 3.5, 'viscosity': 0.96, 'load_mass': 0.6,
-                'eta': 2.85, 'gravity': 9.81, 'amplitude': 6000.0}
-"""Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator."""
-
-
-def actuator_specs(names=tuple(PARAMETER_BOUNDS)):
-    """Specs of the named actuator parameters (default: all of DESIGN.md), Fig. 3 defaults."""
-    return [spec(name, FIG3_VISCOUS[name], PARAMETER_BOUNDS[name].description,
-                 PARAMETER_BOUNDS[name].unit, PARAMETER_BOUNDS[name].low,
-                 PARAMETER_BOUNDS[name].high) for name in names]
-
-
-JOINT_NAME = spec('joint_name', 'hasel', 'name of the actuator in joint_states')
-UNITS_IN_SERIES = spec('units_in_series', 1, 'identical pouches stacked under one load',
-                       low=1, high=100)
+def specs_from(settings):
+    """Specs for a table of Settings (hasel_ros.node_settings), in its order."""
+    return [Spec(name, setting) for name, setting in settings.items()]
 
 
 class NodeParameters:
@@ -129,33 +140,34 @@ class NodeParameters:
 
         ``validate(values)`` may raise ParameterError to refuse a combination;
         ``on_change(names)`` is called after accepted changes, with the new
-        values already in ``self.values``.  A bad value in a parameter file
-        makes the declaration raise, so the node does not start on it.
+        values already in ``self.values``.  An unknown name or a bad value
+        given to the node raises ParameterError, so the node does not start.
         """
         self._node = node
         self._specs = {spec.name: spec for spec in specs}
         self._validate = validate
         self.values = {}
-        node.add_pre_set_parameters_callback(self._store_floats_as_floats)
-        node.add_on_set_parameters_callback(self._check)
-        for parameter in specs:
-            self.values[parameter.name] = parameter.check(parameter.declare(node))
+        # rclpy keeps what applies to this node from the parameter files (after
+        # /** and node-name matching), -p and the constructor, and declares none of it.
+        overrides = node._parameter_overrides
+        check_names([name for name in overrides if name not in self._specs],
+                    f'{node.get_fully_qualified_name()}: ')
+        for spec in specs:
+            given = overrides[spec.name].value if spec.name in overrides else spec.default
+            self.values[spec.name] = spec.check(given)
         if validate is not None:
             validate(dict(self.values))
+        for spec in specs:
+            spec.declare(node, self.values[spec.name])
         self._on_change = on_change
+        node.add_pre_set_parameters_callback(self._convert)
+        node.add_on_set_parameters_callback(self._check)
         node.add_post_set_parameters_callback(self._apply)
 
-    def _store_floats_as_floats(self, parameters):
-        converted = []
-        for parameter in parameters:
-            spec = self._specs.get(parameter.name)
-            if (spec is not None and isinstance(spec.default, float)
-                    and not isinstance(spec.default, bool)
-                    and parameter.type_ == Parameter.Type.INTEGER):
-                parameter = Parameter(parameter.name, Parameter.Type.DOUBLE,
-                                      float(parameter.value))
-            converted.append(parameter)
-        return converted
+    def _convert(self, parameters):
+        return [self._specs[parameter.name].convert(parameter)
+                if parameter.name in self._specs else parameter
+                for parameter in parameters]
 
     def _check(self, parameters):
         candidate = dict(self.values)
@@ -164,7 +176,7 @@ class NodeParameters:
                 spec = self._specs.get(parameter.name)
                 if spec is not None:
                     candidate[parameter.name] = spec.check(parameter.value)
-            if self._validate is not None and len(candidate) == len(self._specs):
+            if self._validate is not None:
                 self._validate(candidate)
         except ParameterError as error:
             return SetParametersResult(successful=False, reason=str(error))

@@ -23,6 +23,7 @@ handler that raised would surface inside an executor callback, as an error
 rather than an interrupt.)
 """
 
+import re
 import signal
 import sys
 import threading
@@ -33,9 +34,11 @@ from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.signals import SignalHandlerOptions
 
 from hasel_ros.actuator import ParameterError
+from hasel_ros.paramfile import ParameterFileError, read_sections
 
 SPIN_TIMEOUT = 0.1
 """s between checks for a signal while no callback is ready."""
@@ -54,11 +57,22 @@ def run(factories, args=None, until=None):
     Create nodes from ``factories`` (callables), spin them in one executor, stop them.
 
     Spins until Ctrl-C, SIGTERM, or ``until(nodes)`` returning true.  Returns
-    the process exit status: 0 then, 1 when a node could not start (e.g. a
-    refused parameter).  Every node that has a ``stop()`` method gets it
-    called on every exit path.
+    the process exit status: 0 then, 1 when a node could not start (a
+    parameter file that is missing, unreadable or empty, a refused or unknown
+    parameter), with a one-line ``error: ...`` on stderr.  Every node that
+    has a ``stop()`` method gets it called on every exit path.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        # rcl takes an empty file for no parameters, and a missing one for an RCLError.
+        for path in parameter_files(sys.argv if args is None else args):
+            read_sections(path)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except ParameterFileError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 1
+    except rclpy_implementation.RCLError as error:
+        print(f'error: {_rcl_reason(error)}', file=sys.stderr)
+        return 1
     stopping = threading.Event()
     previous = {number: signal.signal(number, lambda *_: stopping.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
@@ -87,6 +101,32 @@ def run(factories, args=None, until=None):
         for number, handler in previous.items():
             signal.signal(number, handler)
     return status
+
+
+def parameter_files(args):
+    """Return the paths that ``args`` (a command line) gives to ``--params-file``."""
+    paths = []
+    tokens = iter(args)
+    ros_arguments = False
+    for token in tokens:
+        if token == '--ros-args':
+            ros_arguments = True
+        elif token == '--':
+            ros_arguments = False
+        elif ros_arguments and token == '--params-file':
+            paths.append(next(tokens, ''))
+    return paths
+
+
+def _rcl_reason(error):
+    """Return rcl's complaint about the command line in one line."""
+    text = str(error)
+    parameter_file = re.search(r"params file: '--params-file (.*?)'\. Error: (.*?)(?:, at /|$)",
+                               text, re.DOTALL)
+    if parameter_file:
+        path, reason = parameter_file.groups()
+        return f'cannot read parameter file {path}: {" ".join(reason.split())}'
+    return 'cannot start ROS: ' + ' '.join(text.split(', at /')[0].split())
 
 
 def _stop(node, executor):

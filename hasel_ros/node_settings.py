@@ -1,0 +1,167 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The parameters of every hasel_ros node, as Setting tables, without ROS.
+
+PLANT, COMMAND and OBSERVER map each node's parameter names to Settings; the
+nodes declare them (hasel_ros.nodes.parameters).  A parameter file is
+checked against KNOWN_NAMES, by the nodes and by the tools alike: a name
+that no hasel_ros node declares is a typo, and an error.
+"""
+
+import difflib
+
+from hasel_ros import control, geometry, waveforms
+from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError
+from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
+from hasel_ros.settings import Setting
+
+FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
+                'relative_permittivity': 3.5, 'viscosity': 0.96, 'load_mass': 0.6,
+                'eta': 2.85, 'gravity': 9.81, 'amplitude': 6000.0}
+"""Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator."""
+
+ACTUATOR = {name: Setting(FIG3_VISCOUS[name], bounds.unit, bounds.description,
+                          low=bounds.low, high=bounds.high)
+            for name, bounds in PARAMETER_BOUNDS.items()}
+"""The actuator parameters (hasel_ros.actuator), Fig. 3 defaults."""
+
+SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
+"""The command's waveform settings (its amplitude is the actuator's)."""
+
+CONTROL_NAMES = tuple(name for name in control.CONTROL_SETTINGS if name != 'max_voltage')
+"""The command's controller settings (its max_voltage is the node's own)."""
+
+JOINT_NAME = Setting('hasel', '', 'name of the actuator in joint_states', nonempty=True)
+UNITS_IN_SERIES = Setting(1, '', 'identical pouches stacked under one load', low=1, high=100)
+VOLTAGE_LIMIT = Setting(VOLTAGE_CEILING, 'V', 'hard limit on |V|, fixed at start-up; '
+                        'max_voltage stays within (0, voltage_limit]',
+                        low=0.0, high=VOLTAGE_CEILING, low_open=True, read_only=True)
+MAX_VOLTAGE = Setting(VOLTAGE_CEILING, 'V', 'largest |V| applied (plant) / published '
+                      '(command); larger commands are clamped; at most voltage_limit',
+                      low=0.0, high=VOLTAGE_CEILING, low_open=True)
+
+
+def _command_timeout(description):
+    return Setting(0.5, 's', description, low=2e-4, high=MAX_COMMAND_TIMEOUT, read_only=True)
+
+
+PLANT = {
+    **{name: ACTUATOR[name] for name in PARAMETER_BOUNDS if name != 'amplitude'},
+    'joint_name': JOINT_NAME,
+    'units_in_series': UNITS_IN_SERIES,
+    'rate': Setting(1000.0, 'Hz', 'sample rate of joint_states', low=1.0, high=10000.0,
+                    read_only=True),
+    'voltage_limit': VOLTAGE_LIMIT,
+    'max_voltage': MAX_VOLTAGE,
+    'command_timeout': _command_timeout('watchdog: 0 V when no command came for this long; '
+                                        'at least 2 sample periods, at most 2 s'),
+    'slew_rate': Setting(0.0, 'V/s', 'largest |dV/dt| applied (0 = unlimited)',
+                         low=0.0, high=1e9),
+    'noise_stddev': Setting(0.0, 'm', 'standard deviation of the stroke sensor noise',
+                            low=0.0, high=1e-2),
+    'quantization': Setting(0.0, 'm', 'stroke sensor resolution (0 = exact)',
+                            low=0.0, high=1e-3),
+    'seed': Setting(0, '', 'seed of the sensor noise', low=0, high=2 ** 31 - 1),
+    'simulated_time': Setting(False, '', 'own the clock: publish /clock and run on simulated '
+                              'time', read_only=True),
+    'time_scale': Setting(0.0, '', 'simulated seconds per real second (0 = as fast as '
+                          'possible)', low=0.0, high=1000.0),
+}
+"""The plant's parameters (the amplitude is the command's)."""
+
+COMMAND = {
+    **ACTUATOR,
+    **{name: waveforms.SIGNAL_SETTINGS[name] for name in SIGNAL_NAMES},
+    **{name: control.CONTROL_SETTINGS[name] for name in CONTROL_NAMES},
+    'joint_name': JOINT_NAME,
+    'mode': Setting('open_loop', '', 'open_loop plays the waveform, closed_loop tracks a '
+                    'strain setpoint', choices=('open_loop', 'closed_loop')),
+    'strain_setpoint': Setting(0.0, '', 'strain to track until one arrives on '
+                               'strain_setpoint', low=0.0, high=geometry.MAX_STRAIN * 0.999),
+    'rate': Setting(100.0, 'Hz', 'publish rate of voltage_command', low=20.0, high=10000.0,
+                    read_only=True),
+    'voltage_limit': VOLTAGE_LIMIT,
+    'max_voltage': MAX_VOLTAGE,
+    'command_timeout': _command_timeout(
+        "the plant's watchdog: 0 V when no command came for this long; at least 2 publish "
+        'periods, at most 2 s; a longer gap between two commands is reported'),
+    'slew_rate': Setting(0.0, 'V/s', 'largest |dV/dt| published (0 = unlimited)',
+                         low=0.0, high=1e9),
+}
+"""The command's parameters."""
+
+OBSERVER = {
+    **ACTUATOR,
+    'joint_name': JOINT_NAME,
+    'units_in_series': UNITS_IN_SERIES,
+    'rate': Setting(1000.0, 'Hz', 'expected rate of joint_states (sets the filter length)',
+                    low=1.0, high=1e5),
+    'rest_length': Setting(0.0, 'm', 'measured rest length l0 of the stack (0 = from the '
+                           'parameters)', low=0.0, high=10.0),
+    'filter_window': Setting(0.0, 's', 'noise filter window, centred Savitzky-Golay '
+                             '(0 = off)', low=0.0, high=10.0),
+    'voltage_threshold': Setting(0.0, 'V', '|V| at which the voltage counts as on (0 = 10 % '
+                                 'of amplitude)', low=0.0, high=5e4),
+    'statistics_cycles': Setting(10, '', 'cycles that the statistics look back over',
+                                 low=2, high=1000),
+    'input_timeout': Setting(1.0, 's', 'ERROR when no joint_states sample came for this long',
+                             low=0.01, high=3600.0),
+}
+"""The observer's parameters."""
+
+NODE_NAMES = ('plant', 'command', 'observer')
+"""The hasel_ros nodes' names (bringup runs the three, in namespaces)."""
+
+ROS_NAMES = frozenset({'use_sim_time', 'start_type_description_service'})
+"""The parameters that rclpy itself declares on every node."""
+
+ROS_PREFIX = 'qos_overrides.'
+"""rclpy's QoS override parameters start with this."""
+
+KNOWN_NAMES = frozenset(PLANT) | frozenset(COMMAND) | frozenset(OBSERVER) | ROS_NAMES
+"""Every name that a hasel_ros node or rclpy declares on one, besides ROS_PREFIX ones."""
+
+
+def check_names(names, where=''):
+    """
+    Raise ParameterError if a name in ``names`` is not known to any hasel_ros node.
+
+    The message starts with ``where`` and names each unknown name with the
+    closest known one.
+    """
+    unknown = [name for name in names
+               if name not in KNOWN_NAMES and not name.startswith(ROS_PREFIX)]
+    if unknown:
+        raise ParameterError(where + '; '.join(_unknown(name) for name in unknown))
+
+
+def _unknown(name):
+    close = difflib.get_close_matches(name, sorted(KNOWN_NAMES), n=1)
+    hint = f'; did you mean {close[0]}?' if close else ''
+    return f'unknown parameter {name!r}: no hasel_ros node declares it{hint}'
+
+
+def check_sections(sections, where=''):
+    """
+    Raise ParameterError for an unknown name in a section that applies to a hasel_ros node.
+
+    ``sections`` maps a parameter file's section keys (``/**``,
+    ``/gripper/plant``, ...) to their parameters; sections of other nodes
+    are not ours to judge.
+    """
+    for key, parameters in sections.items():
+        if key.rsplit('/', 1)[-1] in NODE_NAMES + ('*', '**'):
+            check_names(parameters, f'{where}section {key}: ')
