@@ -19,7 +19,9 @@ In units of tau_i the model depends only on phi and on the damping number
 ``eta * tau_v / tau_i`` (the viscous coefficient is 24 times it), so one
 table over (phi, damping), computed once from the model by
 tools/make_transition_table.py, serves every actuator.  Outside the table the
-times come from direct simulation.
+times come from direct simulation, within the model's range (PHI_MAX,
+DAMPING_MAX) and a wall-clock limit (SIMULATION_TIME_LIMIT); beyond them
+predict() refuses with OutsideModelRange rather than integrate for ever.
 
 The regime boundary is where the model's two fall-time asymptotes meet:
 t_F -> C_i(phi) tau_i as tau_v / tau_i -> 0 and t_F -> C_v(phi) tau_v as
@@ -29,6 +31,7 @@ tau_v / tau_i -> infinity, so the boundary is tau_v / tau_i = C_i / C_v.
 from functools import lru_cache
 import math
 from pathlib import Path
+import time
 import warnings
 
 import numpy as np
@@ -45,9 +48,56 @@ TABLE_PATH = Path(__file__).with_name('transition_table.npz')
 REFERENCE_RTOL = 1e-10
 """Relative tolerance of the direct, event-located simulations."""
 
+PHI_MAX = 1e3
+"""
+Largest dimensionless voltage phi that predict() accepts.
+
+At phi = 1000 the strain is saturated (e_eq is within 0.5 % of the fully
+zipped strain), and 1000 is 300 times the Fig. 3 actuators' phi at the
+10 kV that the amplifiers allow (3.1); the equation of motion stiffens with
+phi, and far beyond (phi ~ 1e12) its integration no longer finishes.  The
+shipped table ends at phi = 10.
+"""
+
+DAMPING_MAX = 1e6
+"""
+Largest damping number eta * tau_v / tau_i that predict() accepts.
+
+At 1e6 the transitions last about 1e6 tau_i (50 minutes or more for any
+actuator within the parameter bounds, where tau_i >= 3 ms) and inertia is
+a 1e-6 correction of the inertia-free limit.  The shipped table ends at 10;
+below its low end (1e-7) the model is the undamped one and the simulation
+is quick, so there is no lower bound.
+"""
+
+SIMULATION_TIME_LIMIT = 2.0
+"""Wall-clock limit of one direct simulation (rise and fall), s; in range one takes <= 0.3 s."""
+
 
 class BelowZippingThreshold(ValueError):
     """phi is below the zipping threshold: the actuator does not move."""
+
+
+class OutsideModelRange(ValueError):
+    """The operating point lies outside the range in which the model is predicted."""
+
+
+def check_model_range(phi, damping):
+    """
+    Raise OutsideModelRange unless phi (finite, <= PHI_MAX) and damping are in range.
+
+    ``damping`` is eta * tau_v / tau_i, in [0, DAMPING_MAX].  A phi at or
+    below the zipping threshold is in range: the actuator then does not move.
+    """
+    if not math.isfinite(phi) or phi > PHI_MAX:
+        raise OutsideModelRange(
+            f"phi = {phi:.4g} is outside the model's range: the dimensionless voltage must "
+            f'be finite and at most {PHI_MAX:g} (where the strain saturates); lower the '
+            'voltage or raise the load')
+    if not (math.isfinite(damping) and 0.0 <= damping <= DAMPING_MAX):
+        raise OutsideModelRange(
+            f"the damping number eta * tau_v / tau_i = {damping:.4g} is outside the model's "
+            f'range [0, {DAMPING_MAX:g}]')
 
 
 def _check_phi(phi):
@@ -57,9 +107,20 @@ def _check_phi(phi):
             f'{geometry.PHI_ZIPPING_THRESHOLD:.4f}: the electrodes do not zip')
 
 
-def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, rtol):
-    """Time, in the unit of the coefficients, from rest at alpha_start to alpha_level."""
+class _OutOfTime(Exception):
+    """The wall-clock deadline of a simulation passed."""
+
+
+def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, rtol,
+                   deadline):
+    """
+    Time, in the unit of the coefficients, from rest at alpha_start to alpha_level.
+
+    Raises _OutOfTime once time.monotonic() passes ``deadline`` (s).
+    """
     def rhs(_t, y):
+        if time.monotonic() > deadline:
+            raise _OutOfTime
         return [y[1], dynamics.acceleration(y[0], y[1], coefficients)]
 
     def reached(_t, y):
@@ -77,8 +138,8 @@ def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, r
         if solution.status == 1:
             break
     else:
-        raise RuntimeError(f'level not reached within {time_limit:g} (status '
-                           f'{solution.status}: {solution.message})')
+        raise OutsideModelRange(f'the model does not reach the level within {time_limit:g} '
+                                f'(status {solution.status}: {solution.message})')
     return float(solution.t_events[0][0])
 
 
@@ -92,17 +153,25 @@ def normalized_transition_times(phi, damping, rtol=REFERENCE_RTOL):
     Return (t_R / tau_i, t_F / tau_i) by direct simulation.
 
     ``damping`` is eta * tau_v / tau_i (>= 0).  The rise starts from rest,
-    unzipped; the fall from rest at the zipped equilibrium.
+    unzipped; the fall from rest at the zipped equilibrium.  Raises
+    OutsideModelRange when both take longer than SIMULATION_TIME_LIMIT s.
     """
     _check_phi(phi)
     e_eq = float(geometry.equilibrium_strain(phi))
     limit = 1e3 * (1.0 + 24.0 * damping)
-    rise = _first_passage(dynamics.Coefficients(1.0, phi / 4.0, 24.0 * damping),
-                          geometry.ALPHA_UNZIPPED, _alpha_at_strain(RISE_FRACTION * e_eq),
-                          True, limit, rtol)
-    fall = _first_passage(dynamics.Coefficients(1.0, 0.0, 24.0 * damping),
-                          geometry.equilibrium_alpha(phi),
-                          _alpha_at_strain(FALL_FRACTION * e_eq), False, limit, rtol)
+    deadline = time.monotonic() + SIMULATION_TIME_LIMIT
+    try:
+        rise = _first_passage(dynamics.Coefficients(1.0, phi / 4.0, 24.0 * damping),
+                              geometry.ALPHA_UNZIPPED, _alpha_at_strain(RISE_FRACTION * e_eq),
+                              True, limit, rtol, deadline)
+        fall = _first_passage(dynamics.Coefficients(1.0, 0.0, 24.0 * damping),
+                              geometry.equilibrium_alpha(phi),
+                              _alpha_at_strain(FALL_FRACTION * e_eq), False, limit, rtol,
+                              deadline)
+    except _OutOfTime:
+        raise OutsideModelRange(
+            f'the simulation at phi = {phi:.4g}, eta * tau_v / tau_i = {damping:.4g} did not '
+            f'finish within {SIMULATION_TIME_LIMIT:g} s') from None
     return rise, fall
 
 
@@ -194,16 +263,21 @@ def predict(actuator, voltage=None):
     ('inertial', 'viscous', or 'unknown' below the zipping threshold),
     regime_boundary (tau_v / tau_i), e_eq, t_rise, t_fall (s; None when the
     actuator does not zip) and source ('table' or 'simulation').
+
+    Raises OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
+    eta * tau_v / tau_i exceeds DAMPING_MAX, or when the direct simulation
+    outside the table exceeds SIMULATION_TIME_LIMIT.
     """
     phi = actuator.phi(voltage)
     tau_i, ratio = actuator.tau_inertial, actuator.tau_ratio
+    damping = actuator.eta * ratio
+    check_model_range(phi, damping)
     result = {'phi': phi, 'tau_i': tau_i, 'tau_v': actuator.tau_viscous, 'tau_ratio': ratio,
               'e_eq': float(geometry.equilibrium_strain(phi)), 'regime': 'unknown',
               'regime_boundary': None, 't_rise': None, 't_fall': None, 'source': None}
     if phi <= geometry.PHI_ZIPPING_THRESHOLD:
         return result
     boundary = regime_boundary(phi, actuator.eta)
-    damping = actuator.eta * ratio
     table = shipped_table()
     if table.covers(phi, damping):
         rise, fall = table.lookup(phi, damping)

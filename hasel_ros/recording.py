@@ -17,7 +17,9 @@ Recorded samples (time s, applied voltage V, stroke m) from a CSV file or a rosb
 
 - CSV: a header row naming at least the columns ``time,voltage,stroke``
   (others, such as the ``strain`` column that ``simulate`` writes, are
-  ignored);
+  ignored), UTF-8 with or without the byte-order mark that spreadsheet
+  programs write; read row by row into three float arrays (24 bytes a
+  sample), never held whole as text;
 - rosbag2: a bag directory (MCAP or sqlite3 storage, read with the
   ``rosbags`` library, no ROS needed) or a bare ``.mcap`` or ``.db3`` file.
   The samples are the sensor_msgs/JointState messages of one topic, by the
@@ -25,10 +27,12 @@ Recorded samples (time s, applied voltage V, stroke m) from a CSV file or a rosb
   effort = applied voltage, header.stamp = sample time.
 
 Samples keep the order of the file, as the observer would have received
-them; the analysis deals with NaN, repeated and out-of-order stamps.  A file
-that cannot be read whole raises RecordingError: nothing is half-read.
+them; the analysis deals with NaN, repeated and out-of-order stamps, but a
+recording whose times mostly run backwards, or never advance, is refused.
+A file that cannot be read whole raises RecordingError: nothing is half-read.
 """
 
+from array import array
 import csv
 from dataclasses import dataclass
 import math
@@ -85,37 +89,61 @@ def read_csv(path):
     """Read a CSV file with a header row holding the columns time, voltage, stroke."""
     path = Path(path)
     try:
-        with path.open(newline='') as stream:
-            rows = list(csv.reader(stream))
+        with path.open(newline='', encoding='utf-8-sig') as stream:
+            reader = csv.reader(stream)
+            header = next(reader, None)
+            if header is None:
+                raise RecordingError(f'{path} is empty; expected a header row with '
+                                     f'{",".join(CSV_COLUMNS)}')
+            header = [name.strip() for name in header]
+            missing = [name for name in CSV_COLUMNS if name not in header]
+            if missing:
+                raise RecordingError(
+                    f'{path} has no column(s) {", ".join(missing)}; the header must name '
+                    f'{",".join(CSV_COLUMNS)} (got {",".join(header)})')
+            columns = [header.index(name) for name in CSV_COLUMNS]
+            values = [array('d') for _ in CSV_COLUMNS]
+            for row in reader:
+                if row:
+                    _append_row(values, row, columns, len(header), path, reader.line_num)
     except OSError as error:
         raise RecordingError(f'cannot read {path}: {error.strerror}')
     except (csv.Error, UnicodeDecodeError) as error:
         raise RecordingError(f'{path} is not a CSV file: {error}')
-    if not rows:
-        raise RecordingError(f'{path} is empty; expected a header row with '
-                             f'{",".join(CSV_COLUMNS)}')
-    header = [name.strip() for name in rows[0]]
-    missing = [name for name in CSV_COLUMNS if name not in header]
-    if missing:
-        raise RecordingError(f'{path} has no column(s) {", ".join(missing)}; the header must '
-                             f'name {",".join(CSV_COLUMNS)} (got {",".join(header)})')
-    columns = [header.index(name) for name in CSV_COLUMNS]
-    values = []
-    for line, row in enumerate(rows[1:], start=2):
-        if not row:
-            continue
-        if len(row) != len(header):
-            raise RecordingError(f'{path}, line {line}: {len(row)} fields, the header has '
-                                 f'{len(header)} (truncated file?)')
-        try:
-            values.append([float(row[k]) for k in columns])
-        except ValueError:
-            raise RecordingError(f'{path}, line {line}: not a number in '
-                                 f'{",".join(row[k] for k in columns)!r}')
-    if not values:
+    if not values[0]:
         raise RecordingError(f'{path} has a header but no samples')
-    time, voltage, stroke = np.array(values).T
+    time, voltage, stroke = (np.frombuffer(column, dtype=float) for column in values)
+    _check_time_order(time, str(path))
     return Recording(time=time, voltage=voltage, stroke=stroke, source=str(path))
+
+
+def _append_row(values, row, columns, width, path, line):
+    """Append one CSV row's time, voltage and stroke to the arrays ``values``."""
+    if len(row) != width:
+        raise RecordingError(f'{path}, line {line}: {len(row)} fields, the header has '
+                             f'{width} (truncated file?)')
+    try:
+        numbers = [float(row[k]) for k in columns]
+    except ValueError:
+        raise RecordingError(f'{path}, line {line}: not a number in '
+                             f'{",".join(row[k] for k in columns)!r}')
+    for column, number in zip(values, numbers):
+        column.append(number)
+
+
+def _check_time_order(time, source):
+    """Raise RecordingError if no more sample times advance than go back (NaN aside)."""
+    intervals = np.diff(time)
+    intervals = intervals[np.isfinite(intervals)]
+    if not intervals.size:
+        return
+    forward = int(np.count_nonzero(intervals > 0.0))
+    backward = int(np.count_nonzero(intervals < 0.0))
+    if backward >= forward:
+        raise RecordingError(
+            f'{source}: the times are not increasing: of {intervals.size} intervals between '
+            f'samples {forward} advance, {backward} go back and the rest repeat a time; the '
+            'samples must be in time order (reversed or unsorted file?)')
 
 
 def stamp_seconds(stamp):
@@ -221,6 +249,7 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
             raise RecordingError(f'{source}: no message has a {name} for the joint')
     if np.all(time == 0.0):
         raise RecordingError(f'{source}: header.stamp is zero in every message')
+    _check_time_order(time, source)
     return Recording(time=time, voltage=voltage, stroke=stroke, source=source)
 
 

@@ -132,6 +132,9 @@ def test_no_cycle_exits_1_with_a_message(capsys, tmp_path):
     (['--preset', 'fig3_viscous', '--filter-window', '-1'], 'filter window'),
     (['--preset', 'fig3_viscous', '--rest-length', '0'], 'rest length'),
     (['--preset', 'fig3_viscous', '--voltage-threshold', 'nan'], 'voltage_threshold'),
+    (['--preset', 'fig3_viscous', '--filter-window', '100'], '1e+05 samples of 0.001 s, more '
+                                                             'than the limit of 1001'),
+    (['--preset', 'fig3_viscous', '--filter-window', '1e308'], 'limit of 1001'),
 ])
 def test_bad_options_exit_2_with_a_message(capsys, viscous_csv, args, message):
     assert analyze.main([str(viscous_csv), *args]) == 2
@@ -150,3 +153,25 @@ def test_bad_recordings_exit_2_with_a_message(capsys, tmp_path):
         assert analyze.main([str(path), '--preset', 'fig3_viscous']) == 2
         err = capsys.readouterr().err
         assert message in err and 'Traceback' not in err
+
+
+@pytest.mark.parametrize('option', ['--csv', '--plot'])
+def test_outputs_that_cannot_be_written_are_refused_first(capsys, viscous_csv, tmp_path,
+                                                          option):
+    for target, message in ((tmp_path / 'missing' / 'out', 'does not exist'),
+                            (tmp_path, 'is a directory')):
+        assert analyze.main([str(viscous_csv), '--preset', 'fig3_viscous', option,
+                             str(target)]) == 2
+        captured = capsys.readouterr()
+        assert f'{option} {target}: ' in captured.err and message in captured.err
+        assert captured.out == '' and 'Traceback' not in captured.err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_reversed_times_are_named_as_such(capsys, viscous_csv, tmp_path):
+    lines = viscous_csv.read_text().splitlines()
+    reversed_csv = tmp_path / 'reversed.csv'
+    reversed_csv.write_text('\n'.join([lines[0], *lines[:0:-1]]) + '\n')
+    assert analyze.main([str(reversed_csv), '--preset', 'fig3_viscous']) == 2
+    err = capsys.readouterr().err
+    assert 'times are not increasing' in err and 'never turned on' not in err

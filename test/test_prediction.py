@@ -82,3 +82,34 @@ def test_regime_follows_the_boundary(viscous):
     just_inertial = viscous.with_values(viscosity=0.95 * boundary * scale)
     assert prediction.predict(just_viscous)['regime'] == 'viscous'
     assert prediction.predict(just_inertial)['regime'] == 'inertial'
+
+
+def test_predict_refuses_voltages_beyond_the_model_range(viscous):
+    with pytest.raises(prediction.OutsideModelRange, match=r'phi = 3\.112e\+192 .* at most 1000'):
+        prediction.predict(viscous, voltage=1e100)
+    for voltage in (float('nan'), float('inf')):
+        with pytest.raises(prediction.OutsideModelRange, match='phi'):
+            prediction.predict(viscous, voltage=voltage)
+    just_beyond = viscous.voltage_for_phi(1.01 * prediction.PHI_MAX)
+    with pytest.raises(prediction.OutsideModelRange, match='phi'):
+        prediction.predict(viscous, voltage=just_beyond)
+    # At the limit the direct simulation still answers.
+    at_limit = prediction.predict(viscous, voltage=viscous.voltage_for_phi(prediction.PHI_MAX))
+    assert at_limit['source'] == 'simulation' and 0.0 < at_limit['t_rise'] < at_limit['t_fall']
+
+
+def test_predict_refuses_damping_beyond_the_model_range(viscous):
+    # eta tau_v / tau_i = 2.85 * 1e3 * 1 * 1 / (1e-3 * sqrt(0.1)) ~ 9e6
+    treacle = viscous.with_values(viscosity=1e3, width=1.0, length=1.0, load_mass=1e-3,
+                                  gravity=0.1)
+    with pytest.raises(prediction.OutsideModelRange, match=r'tau_v / tau_i = 9\.0\d*e\+06'):
+        prediction.predict(treacle, voltage=treacle.voltage_for_phi(1.0))
+    below_the_table = viscous.with_values(viscosity=1e-5, eta=1e-3)     # damping 1.3e-10
+    result = prediction.predict(below_the_table)
+    assert result['source'] == 'simulation' and result['regime'] == 'inertial'
+
+
+def test_direct_simulation_has_a_time_limit(monkeypatch):
+    monkeypatch.setattr(prediction, 'SIMULATION_TIME_LIMIT', 0.0)
+    with pytest.raises(prediction.OutsideModelRange, match='did not finish within 0 s'):
+        prediction.normalized_transition_times(20.0, 0.1)

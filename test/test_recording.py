@@ -104,10 +104,31 @@ def test_csv_with_extra_columns_in_any_order(tmp_path):
 
 def test_csv_keeps_nan_and_the_recorded_order(tmp_path):
     path = tmp_path / 'run.csv'
-    path.write_text('time,voltage,stroke\n0.002,0,nan\n0.001,0,0.001\n')
+    path.write_text('time,voltage,stroke\n0.002,0,nan\n0.001,0,0.001\n0.003,0,0\n0.004,0,0\n')
     result = recording.read_csv(path)
-    np.testing.assert_array_equal(result.time, [0.002, 0.001])
+    np.testing.assert_array_equal(result.time, [0.002, 0.001, 0.003, 0.004])
     assert math.isnan(result.stroke[0])
+
+
+def test_csv_with_a_byte_order_mark(tmp_path):
+    # As spreadsheet programs save "CSV UTF-8".
+    path = tmp_path / 'excel.csv'
+    path.write_bytes('time,voltage,stroke\r\n0,0,0\r\n0.001,6000,0.001\r\n'.encode('utf-8-sig'))
+    result = recording.read_recording(path)
+    np.testing.assert_array_equal(result.time, [0.0, 0.001])
+    np.testing.assert_array_equal(result.voltage, [0.0, 6000.0])
+
+
+@pytest.mark.parametrize('times, counts', [
+    ([0.003, 0.002, 0.001, 0.0], '3 intervals between samples 0 advance, 3 go back'),
+    ([0.5, 0.5, 0.5], '2 intervals between samples 0 advance, 0 go back'),
+    ([0.0, 0.002, 0.001, 0.0, float('nan')], '3 intervals between samples 1 advance, 2 go'),
+])
+def test_csv_whose_times_do_not_increase_is_refused(tmp_path, times, counts):
+    path = tmp_path / 'reversed.csv'
+    path.write_text('time,voltage,stroke\n' + ''.join(f'{t},6000,0\n' for t in times))
+    with pytest.raises(RecordingError, match=f'times are not increasing: of {counts}'):
+        recording.read_recording(path)
 
 
 @pytest.mark.parametrize('text, message', [

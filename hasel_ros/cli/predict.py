@@ -16,6 +16,9 @@
 predict: the model's numbers for one actuator, no ROS needed.
 
     predict --preset fig3_viscous [--voltage 5000] [--json]
+
+Outside the model's range (phi up to hasel_ros.prediction.PHI_MAX, damping
+up to DAMPING_MAX) it exits with status 2 and says which limit.
 """
 
 import json
@@ -23,7 +26,7 @@ import math
 import sys
 
 from hasel_ros.cli import arguments
-from hasel_ros.prediction import predict
+from hasel_ros.prediction import PHI_MAX, predict
 
 _ROWS = (
     ('phi', 'dimensionless voltage phi', '', 1.0),
@@ -56,7 +59,8 @@ def format_table(result):
 def _main(argv):
     parser = arguments.parser('Model predictions for a Peano-HASEL actuator (SI units).')
     parser.add_argument('--voltage', type=float, metavar='V',
-                        help='applied voltage, V (default: the amplitude parameter)')
+                        help='applied voltage, V (default: the amplitude parameter); phi '
+                             f'must stay <= {PHI_MAX:g}')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     args = parser.parse_args(argv)
     actuator, _ = arguments.load_settings(args)

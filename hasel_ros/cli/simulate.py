@@ -19,17 +19,32 @@ simulate: drive the model with a square wave and write CSV, no ROS needed.
 
 The CSV has the columns ``time,voltage,stroke,strain`` (s, V, m, -), one row
 per sample; ``voltage`` is the value held from that sample to the next.
+Every option is checked before any work is done: a run longer than
+MAX_SAMPLES samples, a square wave that the rate does not resolve, an
+actuator outside the model's range or an output file that cannot be
+written exits with status 2 and nothing written.
 """
 
 import math
+import os
+from pathlib import Path
 import sys
 
 import numpy as np
 
 from hasel_ros import transitions, waveforms
 from hasel_ros.cli import arguments
-from hasel_ros.prediction import predict
+from hasel_ros.prediction import check_model_range, predict
 from hasel_ros.simulator import simulate
+
+MAX_SAMPLES = 10_000_000
+"""Most samples one run may have: about 0.8 GB while it runs, 2.8 h at 1 kHz."""
+
+MIN_PHASE_SAMPLES = 2
+"""Fewest samples that each on- and off-phase of the square wave must span."""
+
+FOREVER_CYCLES = 3
+"""Cycles simulated when the parameter file says 0 (forever), or --cycles 0."""
 
 
 def _positive(name, value):
@@ -38,24 +53,62 @@ def _positive(name, value):
     return value
 
 
+def check_output(option, path):
+    """
+    Raise ValueError unless ``path`` can be written as a file ('-' is standard output).
+
+    ``option`` names it in the message.  For checking before any work is done.
+    """
+    if path == '-':
+        return
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f'{option} {path}: is a directory, not a file')
+    directory = target.parent
+    if not directory.is_dir():
+        raise ValueError(f'{option} {path}: the directory {directory} does not exist')
+    if not os.access(target if target.exists() else directory, os.W_OK):
+        raise ValueError(f'{option} {path}: permission denied')
+
+
 def signal_settings(args, parameters):
     """Return the square-wave settings: options first, then the parameter file."""
-    frequency = args.frequency if args.frequency is not None else parameters.get('frequency')
-    if frequency is None:
-        raise ValueError('no frequency: give --frequency or a "frequency" parameter')
-    duty = args.duty_cycle if args.duty_cycle is not None else parameters.get('duty_cycle', 0.5)
-    cycles = args.cycles if args.cycles is not None else int(parameters.get('cycles', 0))
-    if cycles <= 0:
-        cycles = 3
-    delay = args.start_delay if args.start_delay is not None else parameters.get(
-        'start_delay', 0.0)
-    reversal = parameters.get('polarity_reversal', True) and not args.no_polarity_reversal
-    settings = {'frequency': _positive('frequency', float(frequency)),
-                'duty_cycle': float(duty), 'cycles': cycles,
-                'start_delay': float(delay), 'polarity_reversal': bool(reversal)}
-    if not (math.isfinite(settings['start_delay']) and settings['start_delay'] >= 0.0):
-        raise ValueError(f'start_delay must be finite and >= 0, got {delay!r}')
-    return settings
+    def setting(name, option, default):
+        value = option if option is not None else parameters.get(name, default)
+        if value is None:
+            raise ValueError(f'no {name}: give --{name.replace("_", "-")} or a "{name}" '
+                             'parameter')
+        return waveforms.SIGNAL_SETTINGS[name].check(name, value)
+
+    cycles = setting('cycles', args.cycles, 0)
+    reversal = setting('polarity_reversal', None, True) and not args.no_polarity_reversal
+    return {'frequency': setting('frequency', args.frequency, None),
+            'duty_cycle': setting('duty_cycle', args.duty_cycle, 0.5),
+            'cycles': cycles or FOREVER_CYCLES,
+            'start_delay': setting('start_delay', args.start_delay, 0.0),
+            'polarity_reversal': reversal}
+
+
+def sample_count(settings, rate):
+    """
+    Return the number of samples at ``rate`` (Hz) over the whole square wave.
+
+    ValueError when that exceeds MAX_SAMPLES or when a phase of the wave spans
+    fewer than MIN_PHASE_SAMPLES samples.
+    """
+    period = 1.0 / settings['frequency']
+    samples = (settings['start_delay'] + settings['cycles'] * period) * rate
+    if not samples < MAX_SAMPLES:
+        raise ValueError(f'{settings["cycles"]} cycles at {settings["frequency"]:g} Hz after '
+                         f'{settings["start_delay"]:g} s at {rate:g} Hz are {samples:.3g} '
+                         f'samples, more than the limit of {MAX_SAMPLES:g}: lower --rate, '
+                         '--cycles or --start-delay, or raise --frequency')
+    shortest = min(settings['duty_cycle'], 1.0 - settings['duty_cycle']) * period * rate
+    if shortest < MIN_PHASE_SAMPLES:
+        raise ValueError(f'at {rate:g} Hz the shorter phase of the {settings["frequency"]:g} '
+                         f'Hz square wave spans {shortest:.3g} samples, fewer than '
+                         f'{MIN_PHASE_SAMPLES}: raise --rate or lower --frequency')
+    return int(math.floor(samples)) + 1
 
 
 def cycle_summary(trajectory, settings, equilibrium_strain):
@@ -76,10 +129,8 @@ def cycle_summary(trajectory, settings, equilibrium_strain):
     return rows
 
 
-def format_summary(name, actuator, settings, rows):
-    """Return a readable table of the cycles beside the model's prediction."""
-    model = predict(actuator)
-
+def format_summary(name, model, settings, rows):
+    """Return a readable table of the cycles beside ``model``, the actuator's prediction."""
     def ms(value):
         return '   n/a' if value is None else f'{value * 1e3:9.2f}'
 
@@ -97,12 +148,16 @@ def format_summary(name, actuator, settings, rows):
 
 def _main(argv):
     parser = arguments.parser('Simulate a Peano-HASEL actuator under a square wave.')
+    parser.epilog = (f'A run may have at most {MAX_SAMPLES:g} samples ((start delay + cycles '
+                     f'/ frequency) x rate), and each on- and off-phase at least '
+                     f'{MIN_PHASE_SAMPLES}.')
     parser.add_argument('--voltage', type=float, metavar='V',
                         help='square-wave amplitude, V (default: the amplitude parameter)')
     parser.add_argument('--frequency', type=float, metavar='HZ')
     parser.add_argument('--duty-cycle', type=float, metavar='FRACTION')
     parser.add_argument('--cycles', type=int, metavar='N',
-                        help="number of cycles (default: the file's, or 3 if it says 0)")
+                        help="number of cycles, >= 0 (default: the file's; 0, which means "
+                             f'forever in the file, simulates {FOREVER_CYCLES})')
     parser.add_argument('--start-delay', type=float, metavar='S')
     parser.add_argument('--no-polarity-reversal', action='store_true',
                         help='keep the same polarity every cycle')
@@ -118,8 +173,11 @@ def _main(argv):
         actuator = actuator.with_values(amplitude=abs(args.voltage))
     settings = signal_settings(args, parameters)
     rate = _positive('rate', args.rate)
-    duration = settings['start_delay'] + settings['cycles'] / settings['frequency']
-    times = np.arange(int(math.floor(duration * rate)) + 1) / rate
+    count = sample_count(settings, rate)
+    check_model_range(actuator.phi(), actuator.eta * actuator.tau_ratio)
+    check_output('--output', args.output)
+    model = predict(actuator) if args.summary else None
+    times = np.arange(count) / rate
     voltages = waveforms.square(times, actuator.amplitude, **settings)
     trajectory = simulate(actuator, times, voltages)
     table = np.column_stack((trajectory.time, trajectory.voltage, trajectory.stroke,
@@ -132,7 +190,7 @@ def _main(argv):
     if args.summary:
         rows = cycle_summary(trajectory, settings, actuator.equilibrium_strain())
         name = args.preset or args.params
-        print(format_summary(name, actuator, settings, rows),
+        print(format_summary(name, model, settings, rows),
               file=sys.stderr if args.output == '-' else sys.stdout)
     return 0
 
