@@ -15,7 +15,7 @@
 """
 Actuator parameters, their validation and the numbers derived from them.
 
-Parameter names are the ones of the interface contract (DESIGN.md section 2),
+Parameter names are the ones of the interface contract (doc/interface.md),
 all in SI units.  The films, shells and oils of the paper's Materials and
 Methods are in FILMS, SHELLS and OILS; whole actuators ship as parameter
 files in config/ (see hasel_ros.paramfile).

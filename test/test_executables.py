@@ -23,7 +23,7 @@ import subprocess
 import pytest
 
 EXECUTABLES = ('predict', 'simulate', 'analyze', 'plant', 'command', 'observer', 'bringup')
-"""The console entry points that must land in lib/hasel_ros (DESIGN.md section 2)."""
+"""The console entry points that must land in lib/hasel_ros (doc/interface.md)."""
 
 
 def run(install_tree, name, *args):

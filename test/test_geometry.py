@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Geometry and statics against DESIGN.md section 1 and the paper."""
+"""Geometry and statics against doc/model.md and the paper."""
 
 import math
 

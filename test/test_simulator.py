@@ -58,7 +58,7 @@ def test_regimes_look_as_in_the_paper(viscous, inertial):
     e_eq = viscous.equilibrium_strain()
     smooth = step_response(viscous, 3.0).strain[:3000]
     assert np.all(np.diff(smooth) >= -1e-12) and smooth.max() <= e_eq * (1 + 1e-6)
-    # The model's inertial response overshoots e_eq by more than 200 % (DESIGN.md).
+    # The model's inertial response overshoots e_eq by more than 200 % (doc/model.md).
     assert step_response(inertial, 2.0).strain.max() > 3.0 * e_eq
 
 
