@@ -24,7 +24,7 @@ only converts and stores each sample.  Then the CPU share of the installed
 observer node fed at 1 kHz by the installed plant.  Goals (issue 5):
 >= 200,000 samples/s, so that a 10 kHz sensor costs under 5 % of a core.
 
-Needs the environment of tools/setup.sh (source it first).
+Needs the environment of tools/env.sh (source it first).
 """
 
 import os

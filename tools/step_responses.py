@@ -24,7 +24,7 @@ on ``strain_setpoint`` once it hears the nodes, and measures, on the
 observer's ``strain`` topic: the rise time (from the first non-zero voltage
 command to the first strain >= 0.9 setpoint), the overshoot (peak / setpoint
 - 1) and the steady-state error (largest |strain - setpoint| over the last
-second).  Needs the environment of tools/setup.sh.
+second).  Needs the environment of tools/env.sh (source it first).
 """
 
 import subprocess
