@@ -25,15 +25,18 @@ from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
+from hasel_ros.paramfile import load_parameters, preset_path
 
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = Path(os.environ.get('HASEL_ROS_INSTALL', REPO / 'install')) / 'hasel_ros'
 
+FIG3 = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
+"""The paper's Fig. 3 actuator as config/fig3_viscous.yaml gives it."""
+
 
 def fig3(viscosity):
-    """Return the Fig. 3 actuator (12 x 4 cm L0WS shell, 0.6 kg, 6 kV) with an oil."""
-    return Actuator(width=0.12, length=0.04, film_thickness=20.3e-6,
-                    relative_permittivity=3.5, viscosity=viscosity, load_mass=0.6)
+    """Return the Fig. 3 actuator (12 x 4 cm L0WS shell, 0.6 kg, 6 kV) with an oil, Pa s."""
+    return FIG3.with_values(viscosity=viscosity)
 
 
 @pytest.fixture

@@ -23,6 +23,7 @@ from scipy.optimize import brentq
 
 from hasel_ros import analysis, geometry, prediction, sample_input, transitions, waveforms
 from hasel_ros.actuator import Actuator
+from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.simulator import simulate
 
 LN10 = math.log(10.0)
@@ -31,12 +32,13 @@ CONTRACT_KEYS = {'t_on', 't_off', 'e_eq', 't_rise', 't_fall', 'overshoot', 'regi
 """Keys of a cycle that ``analyze --json`` promises (README.md, Executables)."""
 DELAY = 0.1
 """s of 0 V before the first cycle."""
+FIG3 = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
+"""The paper's Fig. 3 actuator, from config/fig3_viscous.yaml."""
 
 
 def fig3(viscosity, phi=None):
-    """Return the Fig. 3 actuator with another oil and, optionally, the amplitude for ``phi``."""
-    actuator = Actuator(width=0.12, length=0.04, film_thickness=20.3e-6,
-                        relative_permittivity=3.5, viscosity=viscosity, load_mass=0.6)
+    """Return the Fig. 3 actuator with oil ``viscosity`` (Pa s), driven at ``phi`` if given."""
+    actuator = FIG3.with_values(viscosity=viscosity)
     return actuator if phi is None else actuator.with_values(
         amplitude=actuator.voltage_for_phi(phi))
 

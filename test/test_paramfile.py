@@ -27,9 +27,13 @@ def write(tmp_path, text):
 
 
 def test_presets_are_the_papers_fig3_actuators(make_fig3):
+    # the paper's Materials and Methods; the tests' fig3() reads the presets
+    paper = dict(width=0.12, length=0.04, film_thickness=20.3e-6, relative_permittivity=3.5,
+                 load_mass=0.6, eta=2.85, gravity=9.81, amplitude=6000.0)
     assert {'fig3_viscous', 'fig3_inertial'} <= set(preset_names())
     for name, viscosity in (('fig3_viscous', 0.96), ('fig3_inertial', 4.6e-3)):
-        assert Actuator.from_mapping(load_parameters(preset_path(name))) == make_fig3(viscosity)
+        preset = Actuator.from_mapping(load_parameters(preset_path(name)))
+        assert preset == Actuator(viscosity=viscosity, **paper) == make_fig3(viscosity)
 
 
 def test_tools_read_the_wildcard_section(tmp_path):
