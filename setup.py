@@ -45,6 +45,7 @@ setup(
             'observer = hasel_ros.nodes.observer:main',
             'command = hasel_ros.nodes.command:main',
             'bringup = hasel_ros.nodes.bringup:main',
+            'emulator = hasel_ros.cli.emulator:main',
         ],
     },
 )

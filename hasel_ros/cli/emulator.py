@@ -1,0 +1,470 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+emulator: an amplifier-and-sensor device that speaks doc/protocol.md on a pseudo-terminal.
+
+    emulator --preset fig3_viscous --log device.log --fault trip@2+0.5
+
+The actuator is the model (hasel_ros.simulator), stepped in device time at
+--rate samples per second, in real time.  The device applies its own limits
+(--max-voltage, refused with ERR; --max-slew, the output's ramp) and its
+watchdog (--watchdog: 0 V and disarmed when no V or PING came within it).
+The first line of standard output ends with the pty's path; --link keeps a
+symlink to the current pty, which changes after an injected disconnect.
+Faults (--fault KIND@START[+DURATION][:VALUE], device time in s) make tests
+deterministic.  --log writes one line per change of the output voltage, the
+armed and tripped states, and per watchdog expiry: ``t=<device s> voltage=<V>``,
+``t=... armed=0|1``, ``t=... tripped=0|1``, ``t=... watchdog=1``.
+SIGINT and SIGTERM end it with status 0, at 0 V.
+"""
+
+import argparse
+from dataclasses import dataclass
+import math
+import os
+import select
+import signal
+import sys
+import time
+import tty
+
+from hasel_ros import protocol
+from hasel_ros.cli import arguments
+from hasel_ros.dynamics import VACUUM_PERMITTIVITY
+from hasel_ros.simulator import ActuatorSimulator
+
+FAULT_KINDS = {
+    'drop': 'drop a share VALUE (default 1) of the lines the device sends',
+    'garble': 'corrupt every line the device sends (bytes outside printable ASCII)',
+    'reorder': 'send each pair of sample lines in swapped order',
+    'latency': 'delay every reply by VALUE s of device time (default 1)',
+    'disconnect': 'close the pty; open a new one when the fault ends',
+    'trip': 'amplifier trip: 0 V, disarmed, ARM refused until the fault ends',
+    'dropout': 'sensor dropout: samples flagged invalid (VALUE invalid, the default) or '
+               'not sent (VALUE absent)',
+    'monitor': 'the monitored voltage reads VALUE V (default 1000) above the output',
+}
+"""The injectable faults and what each does."""
+
+DEFAULT_DURATION = 0.5
+"""Duration of a fault whose --fault gives none, s of device time."""
+
+DEFAULT_VALUES = {'drop': 1.0, 'latency': 1.0, 'monitor': 1000.0, 'dropout': 'invalid'}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault active over [start, start + duration) of device time."""
+
+    kind: str
+    start: float
+    duration: float = DEFAULT_DURATION
+    value: object = None
+
+    def active(self, now):
+        """Whether the fault acts at device time ``now`` (s)."""
+        return self.start <= now < self.start + self.duration
+
+
+def parse_fault(text):
+    """Parse ``KIND@START[+DURATION][:VALUE]`` (s of device time) into a Fault."""
+    usage = f'--fault takes KIND@START[+DURATION][:VALUE], KIND one of {", ".join(FAULT_KINDS)}'
+    kind, at, rest = text.partition('@')
+    if not at or kind not in FAULT_KINDS:
+        raise argparse.ArgumentTypeError(f'{usage}; got {text!r}')
+    times, colon, value = rest.partition(':')
+    start, plus, duration = times.partition('+')
+    try:
+        start = float(start)
+        duration = float(duration) if plus else DEFAULT_DURATION
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{usage}; got {text!r}')
+    if not (math.isfinite(start) and start >= 0.0 and duration > 0.0):
+        raise argparse.ArgumentTypeError(f'--fault {text}: START must be >= 0 and DURATION > 0')
+    if not colon:
+        return Fault(kind, start, duration, DEFAULT_VALUES.get(kind))
+    if kind == 'dropout':
+        if value not in ('invalid', 'absent'):
+            raise argparse.ArgumentTypeError(f'--fault {text}: dropout takes :invalid or '
+                                             ':absent')
+        return Fault(kind, start, duration, value)
+    if kind not in ('drop', 'latency', 'monitor'):
+        raise argparse.ArgumentTypeError(f'--fault {text}: {kind} takes no VALUE')
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'--fault {text}: VALUE {value!r} is not a number')
+    if not math.isfinite(number) or (kind == 'drop' and not 0.0 < number <= 1.0) or (
+            kind == 'latency' and number < 0.0):
+        raise argparse.ArgumentTypeError(f'--fault {text}: VALUE out of range (drop: a share '
+                                         'in (0, 1]; latency: s >= 0)')
+    return Fault(kind, start, duration, number)
+
+
+class Device:
+    """The device's logic in device time: commands, limits, watchdog, faults, samples."""
+
+    def __init__(self, actuator, identity, faults=(), log=None):
+        """``identity`` gives the limits; ``log`` is a text file for state changes, or None."""
+        self.identity = identity
+        self.faults = list(faults)
+        self._log = log
+        self._simulator = ActuatorSimulator(actuator)
+        # A rough estimate of the pouch's capacitance for the current monitor, F.
+        self._capacitance = (VACUUM_PERMITTIVITY * actuator.relative_permittivity
+                             * actuator.width * actuator.length / (2.0 * actuator.film_thickness))
+        self.period = 1.0 / identity.sample_rate
+        self.counter = -1
+        self.time = 0.0
+        self.armed = False
+        self.tripped = False
+        self.watchdog_expired = False
+        self.setpoint = 0.0
+        self.output = 0.0
+        self._last_keepalive = 0.0
+
+    def fault(self, kind, now=None):
+        """Return the first fault of ``kind`` active at ``now`` (default: last tick), or None."""
+        now = self.time if now is None else now
+        return next((f for f in self.faults if f.kind == kind and f.active(now)), None)
+
+    def _record(self, now, **change):
+        if self._log is not None:
+            name, value = next(iter(change.items()))
+            self._log.write(f't={now:.6f} {name}={value}\n')
+            self._log.flush()
+
+    def _set_output(self, voltage, now):
+        if voltage != self.output:
+            self.output = voltage
+            self._record(now, voltage=f'{voltage:.1f}')
+
+    def _disarm(self, now):
+        self.setpoint = 0.0
+        self._set_output(0.0, now)
+        if self.armed:
+            self.armed = False
+            self._record(now, armed=0)
+
+    def handle(self, line, now):
+        """Carry out one command line received at device time ``now``; return the reply (bytes)."""
+        if not line.strip(b'\r\n'):
+            return None
+        if len(line) > protocol.MAX_LINE:
+            return protocol.format_error('?', 1, 'line too long')
+        try:
+            command = protocol.parse_command(line)
+        except protocol.ProtocolError as error:
+            word = line.split(b' ', 1)[0].strip(b'\r\n').decode('ascii', 'replace')
+            if word in protocol.COMMANDS:
+                return protocol.format_error(word, 2, str(error))
+            return protocol.format_error('?', 1, 'unknown command')
+        word, argument = command.word, command.argument
+        if word == 'ID':
+            return protocol.format_identity(self.identity)
+        if word == 'SYNC':
+            return protocol.format_ok(word, int(argument))
+        if word == 'PING':
+            self._last_keepalive = now
+        elif word == 'ARM':
+            if self.tripped:
+                return protocol.format_error(word, 5, 'amplifier tripped')
+            self._last_keepalive = now
+            self.watchdog_expired = False
+            if not self.armed:
+                self.armed = True
+                self.setpoint = 0.0
+                self._record(now, armed=1)
+        elif word == 'DISARM':
+            self._disarm(now)
+        else:
+            limit = self.identity.max_voltage
+            if abs(argument) > limit:
+                return protocol.format_error(word, 3, f'{argument:.1f} V above {limit:.1f} V')
+            if argument != 0.0 and self.tripped:
+                return protocol.format_error(word, 5, 'amplifier tripped')
+            if argument != 0.0 and not self.armed:
+                return protocol.format_error(word, 4, 'not armed')
+            self._last_keepalive = now
+            if self.armed:
+                self.setpoint = argument
+        return protocol.format_ok(word)
+
+    def tick(self):
+        """Advance to the next sample; return its line (bytes), or None if none is sent."""
+        self.counter += 1
+        if self.counter > 0:
+            state = self._simulator.advance(self.period, self.output)
+        else:
+            state = self._simulator.state()
+        now = self.time = self.counter * self.period
+        tripping = self.fault('trip') is not None
+        if tripping != self.tripped:
+            self.tripped = tripping
+            self._record(now, tripped=int(tripping))
+            if tripping:
+                self._disarm(now)
+        if self.armed and now - self._last_keepalive > self.identity.watchdog_period:
+            self.watchdog_expired = True
+            self._record(now, watchdog=1)
+            self._disarm(now)
+        previous = self.output
+        if self.armed:
+            step = self.identity.max_slew_rate * self.period
+            self._set_output(max(self.output - step, min(self.output + step, self.setpoint)),
+                             now)
+        current = self._capacitance * (self.output - previous) / self.period
+        monitor = self.fault('monitor')
+        dropout = self.fault('dropout')
+        if dropout is not None and dropout.value == 'absent':
+            return None
+        flags = ((protocol.ARMED if self.armed else 0) | (protocol.TRIPPED if self.tripped else 0)
+                 | (protocol.WATCHDOG if self.watchdog_expired else 0)
+                 | (protocol.SENSOR_INVALID if dropout is not None else 0))
+        return protocol.format_sample(protocol.Sample(
+            counter=self.counter, time=now,
+            stroke=math.nan if dropout is not None else state.stroke,
+            voltage=self.output + (monitor.value if monitor is not None else 0.0),
+            current=current, flags=flags))
+
+    def shutdown(self):
+        """Leave the output at 0 V, disarmed."""
+        self._disarm(self.time)
+
+
+class Terminal:
+    """The device's end of a pseudo-terminal, reopened after a disconnect; --link follows it."""
+
+    def __init__(self, link=None):
+        """Open the first pty."""
+        self.link = link
+        self.master = self._slave = None
+        self.path = None
+        self.open()
+
+    def open(self):
+        """Open a new pty in raw mode; return its path."""
+        self.master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self._slave)
+        if self.link:
+            temporary = f'{self.link}.{os.getpid()}.tmp'
+            os.symlink(self.path, temporary)
+            os.replace(temporary, self.link)
+        return self.path
+
+    def close(self):
+        """Close the pty: the host sees a disconnect."""
+        if self.master is not None:
+            os.close(self.master)
+            os.close(self._slave)
+            self.master = self._slave = None
+
+    def read(self):
+        """Return the bytes waiting from the host (b'' if none)."""
+        try:
+            return os.read(self.master, 4096)
+        except (BlockingIOError, OSError):
+            return b''
+
+    def write(self, data):
+        """Send ``data``; a full buffer (nobody reading) drops it, as a UART would."""
+        if self.master is None:
+            return
+        try:
+            os.write(self.master, data)
+        except (BlockingIOError, OSError):
+            pass
+
+    def remove_link(self):
+        """Remove the --link symlink if it still points to this pty."""
+        if self.link and os.path.islink(self.link) and os.readlink(self.link) == self.path:
+            os.unlink(self.link)
+
+
+class Emulator:
+    """The real-time loop: pty input, the device's ticks, faults on the line."""
+
+    def __init__(self, device, terminal):
+        """Run ``device`` on ``terminal``."""
+        self.device = device
+        self.terminal = terminal
+        self.stopping = False
+        self._input = b''
+        self._discarding = False
+        self._replies = []        # (device release time, bytes), in order
+        self._dropped = 0.0
+        self._held = None         # a sample line that reorder sends after the next
+
+    def _now(self, tick_real):
+        """Device time between ticks: the last tick's plus the real time since, s."""
+        return self.device.time + min(max(time.monotonic() - tick_real, 0.0),
+                                      0.999 * self.device.period)
+
+    def _send(self, data):
+        drop = self.device.fault('drop')
+        if drop is not None:
+            self._dropped += drop.value
+            if self._dropped >= 1.0 - 1e-9:
+                self._dropped -= 1.0
+                return
+        if self.device.fault('garble') is not None:
+            data = data[:2] + b'\xfe\x07\xff' + data[5:]
+        self.terminal.write(data)
+
+    def _receive(self, now):
+        self._input += self.terminal.read()
+        while True:
+            line, newline, rest = self._input.partition(b'\n')
+            if not newline:
+                if len(self._input) >= protocol.MAX_LINE:
+                    self._input, self._discarding = b'', True
+                return
+            self._input = rest
+            if self._discarding:
+                self._discarding = False
+                self._reply(protocol.format_error('?', 1, 'line too long'), now)
+                continue
+            reply = self.device.handle(line + newline, now)
+            if reply is not None:
+                self._reply(reply, now)
+
+    def _reply(self, data, now):
+        latency = self.device.fault('latency', now)
+        release = now + (latency.value if latency is not None else 0.0)
+        if self._replies:
+            release = max(release, self._replies[-1][0])
+        self._replies.append((release, data))
+
+    def _release_replies(self, now):
+        while self._replies and self._replies[0][0] <= now:
+            self._send(self._replies.pop(0)[1])
+
+    def _connection(self):
+        disconnected = self.device.fault('disconnect') is not None
+        if disconnected and self.terminal.master is not None:
+            self.terminal.close()
+            self._input, self._replies = b'', []
+        elif not disconnected and self.terminal.master is None:
+            print(f'reconnected on {self.terminal.open()}', flush=True)
+
+    def run(self):
+        """Tick in real time until ``stopping``; end at 0 V."""
+        device = self.device
+        deadline = tick_real = time.monotonic()
+        while not self.stopping:
+            wait = deadline - time.monotonic()
+            if wait > 0.0:
+                readable = [self.terminal.master] if self.terminal.master is not None else []
+                if select.select(readable, [], [], wait)[0]:
+                    self._receive(self._now(tick_real))
+                self._release_replies(self._now(tick_real))
+                continue
+            tick_real = time.monotonic()
+            line = device.tick()
+            self._connection()
+            if line is not None and device.fault('reorder') is not None and self._held is None:
+                self._held, line = line, None
+            for data in (line, self._held if line is not None else None):
+                if data is not None:
+                    self._send(data)
+            if line is not None:
+                self._held = None
+            self._release_replies(device.time)
+            deadline += device.period
+            if time.monotonic() - deadline > 2.0 * device.period:
+                # Too late to catch up: device time runs slower than real time meanwhile.
+                deadline = time.monotonic()
+        device.shutdown()
+
+
+def _positive(text):
+    value = float(text)
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f'must be finite and positive, got {text!r}')
+    return value
+
+
+def _parser():
+    parser = arguments.parser('Emulate an amplifier and stroke sensor that speak the hasel_ros '
+                              'line protocol (doc/protocol.md) on a pseudo-terminal.')
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    kinds = '\n'.join(f'  {kind:11s}{meaning}' for kind, meaning in FAULT_KINDS.items())
+    parser.epilog = (
+        'faults (--fault KIND@START[+DURATION][:VALUE], device time in s; DURATION '
+        f'defaults to {DEFAULT_DURATION:g}):\n{kinds}\n'
+        'e.g. --fault trip@2+0.5 --fault drop@3+0.1:0.5 --fault dropout@4+0.2:absent\n\n'
+        'The first line of standard output ends with the pty path.  --log lines:\n'
+        '  t=<device time, s> voltage=<V> | armed=0|1 | tripped=0|1 | watchdog=1')
+    parser.add_argument('--max-voltage', type=_positive, default=10000.0, metavar='V',
+                        help='largest |V| the device outputs; larger V commands get ERR '
+                             '(default 10000)')
+    parser.add_argument('--max-slew', type=_positive, default=1e6, metavar='V_PER_S',
+                        help='the output ramps to a new voltage at this rate (default 1e6)')
+    parser.add_argument('--watchdog', type=_positive, default=0.25, metavar='S',
+                        help='0 V and disarmed after this long without V or PING '
+                             '(device time, default 0.25)')
+    parser.add_argument('--rate', type=_positive, default=200.0, metavar='HZ',
+                        help='samples per second (default 200)')
+    parser.add_argument('--name', default='hasel_ros emulator', help='the device name in ID')
+    parser.add_argument('--protocol-version', type=int, default=protocol.VERSION,
+                        metavar='N', help='the version ID reports (another one tests a '
+                                          "bridge's version check)")
+    parser.add_argument('--link', metavar='PATH', help='keep a symlink at PATH to the pty')
+    parser.add_argument('--log', metavar='FILE', help='log output voltage and state changes')
+    parser.add_argument('--fault', type=parse_fault, action='append', default=[],
+                        metavar='KIND@START[+DURATION][:VALUE]', help='inject a fault')
+    return parser
+
+
+def _main(argv):
+    args = _parser().parse_args(argv)
+    actuator, _ = arguments.load_settings(args)
+    name = ' '.join(args.name.split())
+    if not name or not name.isascii() or not name.isprintable():
+        raise ValueError(f'--name must be printable ASCII, got {args.name!r}')
+    identity = protocol.Identity(args.protocol_version, args.max_voltage, args.max_slew,
+                                 args.rate, args.watchdog, name)
+    if len(protocol.format_identity(identity)) > protocol.MAX_LINE:
+        raise ValueError(f'--name too long: the ID reply must fit {protocol.MAX_LINE} bytes')
+    log = open(args.log, 'w') if args.log else None
+    terminal = Terminal(args.link)
+    emulator = Emulator(Device(actuator, identity, args.fault, log), terminal)
+
+    def stop(_signal, _frame):
+        emulator.stopping = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    print(f'emulator: protocol {args.protocol_version}, {args.rate:g} Hz, device '
+          f'{terminal.path}', flush=True)
+    try:
+        emulator.run()
+    finally:
+        terminal.remove_link()
+        terminal.close()
+        if log is not None:
+            log.close()
+    return 0
+
+
+def main(argv=None):
+    """Entry point of the emulator executable."""
+    return arguments.run(_main, argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
