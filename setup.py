@@ -47,5 +47,9 @@ setup(
             'bringup = hasel_ros.nodes.bringup:main',
             'emulator = hasel_ros.cli.emulator:main',
         ],
+        'hasel_ros.backends': [
+            'simulated = hasel_ros.backend_plugins:create_simulated',
+            'serial = hasel_ros.serial_backend:create',
+        ],
     },
 )

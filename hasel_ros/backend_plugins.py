@@ -1,0 +1,71 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Backends by name: the entry-point group ``hasel_ros.backends`` (doc/backends.md).
+
+Each entry point names a callable ``create(parameters)``: it gets the plant's
+parameter values (a dict, SI units: ``device``, the actuator's parameters,
+``units_in_series``, ``noise_stddev``, ...) and returns a
+hasel_ros.backend.Backend.  This package registers ``simulated`` and
+``serial``; any installed distribution can add more without a change here.
+"""
+
+from importlib.metadata import entry_points
+
+from hasel_ros.actuator import Actuator
+from hasel_ros.backend import SimulatedBackend
+from hasel_ros.sensor import StrokeSensor
+
+GROUP = 'hasel_ros.backends'
+"""The entry-point group of backend plug-ins."""
+
+
+class PluginError(LookupError):
+    """No backend of that name, or its plug-in failed to load."""
+
+
+def available():
+    """Return the names of the installed backends, sorted."""
+    return sorted({point.name for point in entry_points(group=GROUP)})
+
+
+def load(name):
+    """Return the ``create(parameters)`` callable of the backend ``name``; PluginError if none."""
+    points = [point for point in entry_points(group=GROUP) if point.name == name]
+    if not points:
+        known = ', '.join(available()) or 'none'
+        raise PluginError(f'unknown backend {name!r}; the installed backends are: {known} '
+                          f'(entry-point group {GROUP})')
+    values = sorted({point.value for point in points})
+    if len(values) > 1:
+        raise PluginError(f'backend {name!r} is registered more than once, as '
+                          f'{", ".join(values)}; uninstall all but one')
+    point = points[0]
+    try:
+        factory = point.load()
+    except Exception as error:   # a plug-in may fail in any way; say which one failed
+        raise PluginError(f'backend plug-in {name!r} ({point.value}) failed to load: '
+                          f'{type(error).__name__}: {error}') from error
+    if not callable(factory):
+        raise PluginError(f'backend plug-in {name!r} ({point.value}) is not callable')
+    return factory
+
+
+def create_simulated(parameters):
+    """Return the simulated actuator (SimulatedBackend) for the plant's ``parameters``."""
+    sensor = StrokeSensor(parameters.get('noise_stddev', 0.0),
+                          parameters.get('quantization', 0.0), parameters.get('seed', 0))
+    return SimulatedBackend(Actuator.from_mapping(parameters),
+                            parameters.get('units_in_series', 1), sensor)

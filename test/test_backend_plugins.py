@@ -1,0 +1,91 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Backend plug-ins found through the entry-point group hasel_ros.backends."""
+
+from pathlib import Path
+import sys
+
+import pytest
+
+from hasel_ros import backend_plugins
+from hasel_ros.backend import SimulatedBackend
+from hasel_ros.backend_plugins import PluginError
+from hasel_ros.serial_backend import SerialBackend
+
+TEST_DIR = Path(__file__).resolve().parent
+
+
+@pytest.fixture
+def installed(tmp_path, monkeypatch):
+    """Install a distribution of plug-ins (a dist-info directory on sys.path)."""
+    def install(entry_points, name='hasel-example-backends'):
+        info = tmp_path / f'{name.replace("-", "_")}-1.0.dist-info'
+        info.mkdir()
+        (info / 'METADATA').write_text(f'Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n')
+        (info / 'entry_points.txt').write_text(
+            '[hasel_ros.backends]\n' + ''.join(f'{key} = {value}\n'
+                                               for key, value in entry_points.items()))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.syspath_prepend(str(TEST_DIR))
+    monkeypatch.delitem(sys.modules, 'example_backend', raising=False)
+    return install
+
+
+def test_the_built_ins_are_registered(viscous):
+    assert {'simulated', 'serial'} <= set(backend_plugins.available())
+    parameters = dict(viscous.as_dict(), units_in_series=2, noise_stddev=0.0,
+                      device='/dev/ttyACM7')
+    simulated = backend_plugins.load('simulated')(parameters)
+    assert isinstance(simulated, SimulatedBackend) and simulated.units_in_series == 2
+    serial = backend_plugins.load('serial')(parameters)
+    assert isinstance(serial, SerialBackend) and serial.device == '/dev/ttyACM7'
+    with pytest.raises(ValueError, match='needs the device parameter'):
+        backend_plugins.load('serial')(viscous.as_dict())
+
+
+def test_a_third_party_plugin_is_found_and_creates_a_backend(installed):
+    installed({'spring': 'example_backend:create'})
+    assert 'spring' in backend_plugins.available()
+    backend = backend_plugins.load('spring')({'spring_gain': 2e-11, 'max_voltage': 5000.0})
+    assert backend.configure().max_voltage == 5000.0
+    backend.activate()
+    backend.apply(3000.0)
+    assert backend.read(0.0).stroke == pytest.approx(2e-11 * 3000.0 ** 2)
+    backend.cleanup()
+    assert backend.read(0.0).stroke == 0.0
+
+
+def test_an_unknown_name_lists_the_known_ones(installed):
+    installed({'spring': 'example_backend:create'})
+    with pytest.raises(PluginError, match=r"unknown backend 'sprung'.*serial, simulated, "
+                                          r'spring'):
+        backend_plugins.load('sprung')
+
+
+@pytest.mark.parametrize('target, message', [
+    ('no_such_module_for_hasel:create', "'broken' .*failed to load: ModuleNotFoundError"),
+    ('example_backend:no_such_name', "'broken' .*failed to load: AttributeError"),
+])
+def test_a_plugin_that_fails_to_load_is_named(installed, target, message):
+    installed({'broken': target})
+    with pytest.raises(PluginError, match=message):
+        backend_plugins.load('broken')
+
+
+def test_a_name_registered_twice_is_refused(installed, tmp_path):
+    installed({'spring': 'example_backend:create'})
+    installed({'spring': 'example_backend:SpringBackend'}, name='other-backends')
+    with pytest.raises(PluginError, match='registered more than once'):
+        backend_plugins.load('spring')
