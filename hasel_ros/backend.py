@@ -13,18 +13,50 @@
 # limitations under the License.
 
 """
-Actuator backends behind the plant node: what it applies and what it reads.
+Actuator backends behind the plant node: the driver of one actuator.
 
-A backend holds the voltage it was last given and reports the stroke at a
-sample time.  The plant's safety layer (hasel_ros.safety) sits in front of
-every backend, so no backend ever sees a refused or unclamped command.
+A backend goes through the steps of a hardware driver, modelled on
+ros2_control's SystemInterface lifecycle:
+
+- ``configure()``: open the device and identify it (its DeviceInfo: limits);
+- ``activate()``: arm it; the output is 0 V until ``apply()`` says otherwise;
+- ``read(time)`` and ``apply(voltage)``: one sample, then the voltage to hold;
+- ``deactivate()``: 0 V and disarm;
+- ``cleanup()``: 0 V and close.
+
+The plant's safety layer (hasel_ros.safety) sits in front of every backend,
+so no backend ever sees a refused or unclamped command.  A backend reports a
+fault (amplifier trip, lost device, sensor dropout) by raising BackendError;
+the plant then holds 0 V, disarms, and needs an explicit re-arm.
 """
 
 import abc
 from dataclasses import dataclass
+import math
 
 from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import ActuatorSimulator
+
+
+class BackendError(RuntimeError):
+    """The actuator or its device failed: the output must go to 0 V and disarm."""
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    """What ``configure()`` identified."""
+
+    name: str
+    """The device's own name and firmware, for logs and diagnostics."""
+
+    max_voltage: float
+    """Largest |V| the device can output, V."""
+
+    max_slew_rate: float = math.inf
+    """Largest |dV/dt| the device can output, V/s."""
+
+    watchdog_period: float = math.inf
+    """s of silence after which the device itself drops to 0 V (inf: none)."""
 
 
 @dataclass(frozen=True)
@@ -37,9 +69,30 @@ class Reading:
     velocity: float
     """d stroke / dt, m/s."""
 
+    voltage: float = math.nan
+    """The amplifier's monitored output voltage, V (NaN: not monitored)."""
+
+    current: float = math.nan
+    """The amplifier's monitored output current, A (NaN: not monitored)."""
+
 
 class Backend(abc.ABC):
     """An actuator that the plant node drives."""
+
+    def configure(self):
+        """Open the device and identify it; return its DeviceInfo."""
+        return DeviceInfo(name=type(self).__name__, max_voltage=math.inf)
+
+    def activate(self):
+        """Arm the device: it may output a voltage from now on (0 V until ``apply()``)."""
+
+    def deactivate(self):
+        """Bring the output to 0 V and disarm."""
+        self.apply(0.0)
+
+    def cleanup(self):
+        """Leave the actuator at 0 V and close the device; it is not used afterwards."""
+        self.deactivate()
 
     @abc.abstractmethod
     def read(self, time):
@@ -52,10 +105,6 @@ class Backend(abc.ABC):
     @abc.abstractmethod
     def reset(self):
         """Bring the actuator back to rest at 0 V."""
-
-    def close(self):
-        """Leave the actuator at 0 V; the backend is not used afterwards."""
-        self.apply(0.0)
 
 
 class SimulatedBackend(Backend):
@@ -77,6 +126,11 @@ class SimulatedBackend(Backend):
         """The simulated pouch's parameters."""
         return self.simulator.actuator
 
+    def configure(self):
+        """Identify the model: no limits of its own beyond the safety layer's."""
+        return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.simulator)',
+                          max_voltage=math.inf)
+
     def set_actuator(self, actuator, reset):
         """Change the parameters; ``reset`` puts the actuator back at rest."""
         if reset:
@@ -90,7 +144,7 @@ class SimulatedBackend(Backend):
                  else self.simulator.state())
         units = self.units_in_series
         return Reading(stroke=self.sensor.measure(units * state.stroke),
-                       velocity=units * state.velocity)
+                       velocity=units * state.velocity, voltage=self._voltage)
 
     def apply(self, voltage):
         """Hold ``voltage`` (V) until the next one."""

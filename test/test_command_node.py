@@ -18,14 +18,17 @@
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 from std_srvs.srv import SetBool
 
 from hasel_ros import waveforms
+from hasel_ros.actuator import ParameterError
 from hasel_ros.nodes.command import CommandNode
+from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 
 
 def make_command(harness, **overrides):
@@ -173,3 +176,98 @@ def test_closed_loop_without_feedback_falls_back_to_zero(harness):
         return status is not None and status.level == status.WARN
     harness.spin_until(stale, 5.0)
     assert signal_status(arrays)[1]['controller'] == 'zero'
+
+
+def call(harness, client, data):
+    """Call ~/enable with ``data`` and return the response."""
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(SetBool.Request(data=data))
+    harness.spin_until(future.done, 5.0)
+    return future.result()
+
+
+def latch_emergency_stop(harness, stop, publisher=None):
+    """Publish /emergency_stop ``stop`` (latched); return the publisher."""
+    publisher = publisher or harness.node.create_publisher(Bool, '/emergency_stop',
+                                                           EMERGENCY_STOP_QOS)
+    publisher.publish(Bool(data=stop))
+    return publisher
+
+
+@pytest.mark.parametrize('stop', ['disable', 'emergency stop', 'shutdown'])
+def test_every_stop_publishes_zero_volts_at_once_with_a_slew_limit(harness, stop):
+    recorder = Recorder(harness)
+    command = make_command(harness, waveform='constant', amplitude=6000.0, slew_rate=60000.0)
+    harness.spin_until(lambda: recorder.values and recorder.values[-1] == 6000.0, 10.0)
+    assert 0.0 < sorted(set(recorder.values))[1] < 6000.0   # it did ramp up
+    if stop == 'disable':
+        call(harness, harness.node.create_client(SetBool, '/command/enable'), False)
+    elif stop == 'emergency stop':
+        latch_emergency_stop(harness, True)
+    else:
+        command.stop()
+    harness.spin_until(lambda: recorder.values[-1] == 0.0, 5.0)
+    stopped = recorder.values.index(0.0, recorder.values.index(6000.0))
+    assert recorder.values[stopped - 1] == 6000.0        # 6000 V -> 0 V, no ramp down
+    if stop != 'shutdown':
+        harness.spin_until(lambda: len(recorder.values) > stopped + 20, 5.0)
+        assert set(recorder.values[stopped:]) == {0.0}
+
+
+def test_emergency_stop_disables_until_enabled_after_release(harness):
+    make_command(harness, waveform='constant', amplitude=2000.0)
+    recorder = Recorder(harness)
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    client = harness.node.create_client(SetBool, '/command/enable')
+    harness.spin_until(lambda: recorder.values and recorder.values[-1] == 2000.0, 10.0)
+    latch = latch_emergency_stop(harness, True)
+    harness.spin_until(lambda: recorder.values[-1] == 0.0, 5.0)
+    refused = call(harness, client, True)
+    assert not refused.success and 'emergency stop' in refused.message
+
+    def reported():
+        """Return whether the diagnostics show the latched emergency stop as ERROR."""
+        status, values = signal_status(arrays)
+        return (status is not None and status.level == status.ERROR
+                and values.get('emergency stop') == 'True'
+                and values.get('refused enable requests') == '1')
+    harness.spin_until(reported, 5.0)
+    latch_emergency_stop(harness, False, latch)
+    count = len(recorder.values)
+    harness.spin_until(lambda: len(recorder.values) > count + 30, 5.0)
+    assert set(recorder.values[count:]) == {0.0}          # released, but still disabled
+    assert call(harness, client, True).success
+    harness.spin_until(lambda: recorder.values[-1] == 2000.0, 5.0)
+
+
+def test_a_late_command_node_gets_the_latched_emergency_stop(harness):
+    latch_emergency_stop(harness, True)
+    recorder = Recorder(harness)
+    make_command(harness, waveform='constant', amplitude=2000.0)
+    harness.spin_until(lambda: len(recorder.values) > 50, 10.0)
+    assert set(recorder.values) == {0.0}
+
+
+def test_limits_cannot_be_raised_at_runtime(harness):
+    command = make_command(harness, voltage_limit=7000.0, max_voltage=7000.0,
+                           amplitude=5000.0)
+    for name, value in (('max_voltage', 50000.0), ('max_voltage', 7000.5),
+                        ('voltage_limit', 9000.0), ('command_timeout', 0.0),
+                        ('command_timeout', 1.0)):
+        [result] = command.set_parameters([Parameter(name, value=value)])
+        assert not result.successful, (name, value)
+    values = {p.name: p.value for p in command.get_parameters(
+        ['max_voltage', 'voltage_limit', 'command_timeout'])}
+    assert values == {'max_voltage': 7000.0, 'voltage_limit': 7000.0, 'command_timeout': 0.5}
+    assert command.set_parameters([Parameter('max_voltage', value=6000.0)])[0].successful
+
+
+@pytest.mark.parametrize('overrides', [
+    {'voltage_limit': 20000.0}, {'max_voltage': 12000.0},
+    {'voltage_limit': 5000.0, 'max_voltage': 6000.0, 'amplitude': 4000.0},
+    {'command_timeout': 0.0}, {'command_timeout': 3600.0},
+    {'command_timeout': 0.015},                     # under 2 publish periods at 100 Hz
+])
+def test_unsafe_limits_refuse_to_start(harness, overrides):
+    with pytest.raises((ParameterError, InvalidParameterValueException)):
+        make_command(harness, **overrides)

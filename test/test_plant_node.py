@@ -17,12 +17,17 @@
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
+from hasel_ros.actuator import ParameterError
+from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.plant import MAX_BATCH, PlantNode
 
 
@@ -36,6 +41,26 @@ def connect(harness):
     command = harness.node.create_publisher(Float64, 'voltage_command', 10)
     harness.spin_until(lambda: command.get_subscription_count() > 0 and states, 10.0)
     return states, command
+
+
+class Commander:
+    """Republishes ``volts`` at 50 Hz from the harness, as a command node would."""
+
+    def __init__(self, harness, publisher, volts=None):
+        self.volts = volts
+        self._publisher = publisher
+        harness.node.create_timer(0.02, self._tick)
+
+    def _tick(self):
+        if self.volts is not None:
+            self._publisher.publish(Float64(data=self.volts))
+
+
+def emergency_stop(harness, stop):
+    """Publish /emergency_stop ``stop`` (latched, as the contract says)."""
+    publisher = harness.node.create_publisher(Bool, '/emergency_stop', EMERGENCY_STOP_QOS)
+    publisher.publish(Bool(data=stop))
+    return publisher
 
 
 def make_plant(harness, **overrides):
@@ -65,24 +90,25 @@ def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
 
 
 def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
-    make_plant(harness, max_voltage=8000.0, command_timeout=0.0)
+    make_plant(harness, max_voltage=8000.0)
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')
     states, command = connect(harness)
-    command.publish(Float64(data=5000.0))
+    commander = Commander(harness, command, 5000.0)
     wait_for_effort(harness, states, 5000.0)
     applied = len(states)
-    for bad in (math.nan, math.inf, -math.inf):
+    # The plant keeps only the latest command (KEEP_LAST 1): one bad value at a time.
+    for count, bad in enumerate((math.nan, math.inf, -math.inf), start=1):
         command.publish(Float64(data=bad))
-    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
-        values.get('refused commands') == '3' and status.level == status.WARN))
+        wait_for_diagnostics(harness, diagnostics, lambda status, values, count=count: (
+            values.get('refused commands') == str(count) and status.level == status.WARN))
     refused = len(states)
     harness.spin_until(lambda: len(states) > refused + 10, 5.0)
     assert {state.effort[0] for state in states[applied - 1:]} == {5000.0}
-    command.publish(Float64(data=-9000.0))
+    commander.volts = -9000.0
     wait_for_effort(harness, states, -8000.0)
     assert max(abs(state.effort[0]) for state in states) == 8000.0
     wait_for_diagnostics(harness, diagnostics, lambda status, values: (
-        values.get('refused commands') == '3' and values.get('clamped commands') == '1'))
+        values.get('refused commands') == '3' and int(values.get('clamped commands', 0)) > 0))
 
 
 def test_watchdog_brings_the_voltage_to_zero(harness):
@@ -125,9 +151,9 @@ def test_rejected_parameters_keep_the_old_value(harness):
 
 
 def test_geometry_change_resets_load_change_does_not(harness):
-    plant = make_plant(harness, command_timeout=0.0)
+    plant = make_plant(harness)
     states, command = connect(harness)
-    command.publish(Float64(data=6000.0))
+    Commander(harness, command, 6000.0)
     harness.spin_until(lambda: states and states[-1].position[0] > 5e-4, 5.0)
     # Samples published before a change may still be on their way: judge
     # 0.2 s of samples after it.
@@ -145,11 +171,11 @@ def test_geometry_change_resets_load_change_does_not(harness):
 
 
 def test_reset_service_puts_the_actuator_at_rest(harness):
-    make_plant(harness, command_timeout=0.0)
+    make_plant(harness)
     client = harness.node.create_client(Trigger, '/plant/reset')
     states, command = connect(harness)
     assert client.wait_for_service(timeout_sec=5.0)
-    command.publish(Float64(data=6000.0))
+    Commander(harness, command, 6000.0)
     harness.spin_until(lambda: states[-1].position[0] > 1e-3, 5.0)
     future = client.call_async(Trigger.Request())
     harness.spin_until(future.done, 5.0)
@@ -163,12 +189,12 @@ def collect_simulated_run(harness, seed):
     """Drive a simulated-time plant by hand: same inputs, same batches."""
     plant = PlantNode(context=harness.context, parameter_overrides=[
         Parameter('simulated_time', value=True), Parameter('noise_stddev', value=2e-5),
-        Parameter('seed', value=seed), Parameter('command_timeout', value=0.0)])
+        Parameter('seed', value=seed), Parameter('command_timeout', value=2.0)])
     states = []
     plant._joint_publisher.publish = states.append  # record without transport
     for batch in range(40):
         if batch == 2:
-            plant._on_command(Float64(data=6000.0))
+            plant._on_command(serialize_message(Float64(data=6000.0)))
         plant._on_simulated_tick()
     plant.destroy_node()
     return states
@@ -184,3 +210,96 @@ def test_simulated_time_is_deterministic_for_a_seed(harness):
     assert [s.position for s in first] != [s.position for s in other]
     assert first[-1].position[0] > 1e-3 and first[2 * MAX_BATCH - 1].effort[0] == 0.0
     assert first[2 * MAX_BATCH].effort[0] == 6000.0
+
+
+def test_limits_cannot_be_raised_at_runtime(harness):
+    plant = make_plant(harness, voltage_limit=7000.0, max_voltage=7000.0)
+    for name, value in (('max_voltage', 50000.0), ('max_voltage', 7000.5),
+                        ('max_voltage', 0.0), ('voltage_limit', 9000.0),
+                        ('command_timeout', 0.0), ('command_timeout', 1.0)):
+        [result] = plant.set_parameters([Parameter(name, value=value)])
+        assert not result.successful, (name, value)
+    assert plant.get_parameter('max_voltage').value == 7000.0
+    assert plant.get_parameter('voltage_limit').value == 7000.0
+    assert plant.get_parameter('command_timeout').value == 0.5
+    states, command = connect(harness)
+    commander = Commander(harness, command, 1e12)
+    wait_for_effort(harness, states, 7000.0)
+    assert plant.set_parameters([Parameter('max_voltage', value=3000.0)])[0].successful
+    wait_for_effort(harness, states, 3000.0)
+    commander.volts = -1e12
+    wait_for_effort(harness, states, -3000.0)
+    assert max(abs(state.effort[0]) for state in states) == 7000.0
+
+
+@pytest.mark.parametrize('overrides', [
+    {'voltage_limit': 20000.0}, {'max_voltage': 12000.0},
+    {'voltage_limit': 5000.0, 'max_voltage': 6000.0},
+    {'command_timeout': 0.0}, {'command_timeout': 3600.0},
+    {'command_timeout': 0.0015},                      # under 2 sample periods at 1 kHz
+])
+def test_unsafe_limits_refuse_to_start(harness, overrides):
+    with pytest.raises((ParameterError, InvalidParameterValueException)):
+        make_plant(harness, **overrides)
+
+
+def test_watchdog_gives_zero_volts_at_once_with_a_slew_limit(harness):
+    make_plant(harness, command_timeout=0.2, slew_rate=1e6)
+    states, command = connect(harness)
+    commander = Commander(harness, command, 6000.0)
+    wait_for_effort(harness, states, 6000.0)
+    commander.volts = None
+    wait_for_effort(harness, states, 0.0, timeout=3.0)
+    efforts = [state.effort[0] for state in states]
+    last_on = len(efforts) - 1 - efforts[::-1].index(6000.0)
+    assert efforts[last_on + 1] == 0.0
+
+
+def test_emergency_stop_holds_zero_volts_until_released(harness):
+    make_plant(harness, slew_rate=1e6)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    states, command = connect(harness)
+    Commander(harness, command, 6000.0)
+    wait_for_effort(harness, states, 6000.0)
+    latch = emergency_stop(harness, True)
+    wait_for_effort(harness, states, 0.0)
+    efforts = [state.effort[0] for state in states]
+    stop = efforts.index(0.0, efforts.index(6000.0))
+    assert efforts[stop - 1] == 6000.0                    # straight to 0 V, not slewed
+    stopped = len(states)
+    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
+        status.level == status.ERROR and values.get('emergency stop') == 'True'
+        and int(values.get('refused commands', 0)) > 0))
+    assert {state.effort[0] for state in states[stopped:]} == {0.0}
+    latch.publish(Bool(data=False))
+    wait_for_effort(harness, states, 6000.0)
+
+
+def test_a_late_plant_gets_the_latched_emergency_stop(harness):
+    emergency_stop(harness, True)
+    make_plant(harness)
+    states, command = connect(harness)
+    Commander(harness, command, 6000.0)
+    harness.spin_until(lambda: len(states) > 500, 10.0)
+    assert {state.effort[0] for state in states} == {0.0}
+
+
+def test_a_second_plant_for_the_same_joint_refuses_to_start(harness):
+    make_plant(harness)
+    states = harness.record(JointState, 'joint_states')
+    harness.spin_until(lambda: len(states) > 10, 10.0)
+    with pytest.raises(ParameterError, match="joint 'hasel' is already published"):
+        PlantNode(context=harness.context, parameter_overrides=[])
+    make_plant(harness, joint_name='other')          # another joint on the same topic is fine
+
+
+def test_another_publisher_of_the_joint_later_is_an_error(harness):
+    make_plant(harness)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    states, _ = connect(harness)
+    intruder = harness.node.create_publisher(JointState, 'joint_states', 10)
+    harness.node.create_timer(0.01, lambda: intruder.publish(JointState(
+        name=['hasel'], position=[0.0], velocity=[0.0], effort=[0.0])))
+    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
+        status.level == status.ERROR and 'another node publishes' in status.message
+        and '/harness' in status.message), timeout=10.0)

@@ -16,6 +16,7 @@
 
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -26,7 +27,7 @@ from std_msgs.msg import Float64
 
 from hasel_ros import recording
 from hasel_ros.actuator import Actuator
-from hasel_ros.nodes.parameters import FIG3_VISCOUS
+from hasel_ros.node_settings import FIG3_VISCOUS
 
 NAMESPACE = '/rig/finger1'
 
@@ -84,7 +85,7 @@ def stamp_seconds(state):
 
 
 def test_voltage_step_contracts_to_the_closed_form_equilibrium(harness, plant_process):
-    plant_process('joint_name:=finger1_hasel', 'command_timeout:=0.0')
+    plant_process('joint_name:=finger1_hasel')
     states = harness.record(JointState, f'{NAMESPACE}/joint_states')
     command = harness.node.create_publisher(Float64, f'{NAMESPACE}/voltage_command', 10)
     harness.spin_until(lambda: command.get_subscription_count() > 0 and len(states) > 10, 20.0)
@@ -116,7 +117,7 @@ def test_voltage_step_contracts_to_the_closed_form_equilibrium(harness, plant_pr
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
 def test_signals_exit_cleanly_at_zero_volts(harness, plant_process, signum):
-    process = plant_process('command_timeout:=0.0')
+    process = plant_process()
     states = harness.record(JointState, f'{NAMESPACE}/joint_states')
     command = harness.node.create_publisher(Float64, f'{NAMESPACE}/voltage_command', 10)
     harness.spin_until(lambda: command.get_subscription_count() > 0 and len(states) > 10, 20.0)
@@ -134,7 +135,8 @@ def test_bad_parameter_file_value_exits_with_a_message(plant_process):
     process = plant_process('load_mass:=-0.6')
     output, _ = process.communicate(timeout=20)
     assert process.returncode == 1
-    assert 'load_mass' in output and 'out of range' in output and 'Traceback' not in output
+    assert 'load_mass must be a finite number in [0.001, 100] kg' in output
+    assert 'Traceback' not in output
 
 
 def test_simulated_time_publishes_the_clock_with_the_samples(harness, plant_process):
@@ -150,3 +152,65 @@ def test_simulated_time_publishes_the_clock_with_the_samples(harness, plant_proc
     # gaps are whole periods and the smallest is one.
     steps = np.diff(sorted(stamp_seconds(state) for state in states)) * 1e3
     assert min(steps) == pytest.approx(1.0) and np.allclose(steps, np.round(steps))
+
+
+# The flooder runs at the lowest priority: the test judges what the commands
+# cost the plant, not the CPU that a busy loop takes from a 2-core machine.
+FLOODER = """
+import os, sys, time
+import rclpy
+os.nice(19)
+from std_msgs.msg import Float64
+rclpy.init()
+node = rclpy.create_node('flooder')
+publisher = node.create_publisher(Float64, sys.argv[1], 10)
+while publisher.get_subscription_count() == 0:
+    time.sleep(0.01)
+print('flooding', flush=True)
+deadline, count = time.monotonic() + float(sys.argv[2]), 0
+while time.monotonic() < deadline:
+    publisher.publish(Float64(data=5000.0))
+    count += 1
+print(count, flush=True)
+"""
+
+
+def samples_between(states, start, seconds):
+    """Stamps (s) of the samples in [start, start + seconds)."""
+    stamps = np.array([stamp_seconds(state) for state in states])
+    return np.sort(stamps[(stamps >= start) & (stamps < start + seconds)])
+
+
+def test_a_command_flood_does_not_starve_the_plant(harness, plant_process):
+    plant_process('command_timeout:=2.0')
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states', depth=10000)
+    harness.spin_until(lambda: len(states) > 10, 20.0)
+    window = 5.0
+    quiet_start = stamp_seconds(states[-1])
+    harness.spin_until(lambda: stamp_seconds(states[-1]) > quiet_start + window + 0.1, 30.0)
+    quiet = samples_between(states, quiet_start, window)
+    flooder = subprocess.Popen([sys.executable, '-c', FLOODER, f'{NAMESPACE}/voltage_command',
+                                str(window + 2.0)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert flooder.stdout.readline().strip() == 'flooding'
+        harness.spin_until(lambda: states[-1].effort[0] == 5000.0, 10.0)
+        flood_start = stamp_seconds(states[-1])
+        harness.spin_until(lambda: stamp_seconds(states[-1]) > flood_start + window + 0.1,
+                           30.0)
+        published = int(flooder.communicate(timeout=30)[0])
+    finally:
+        flooder.kill()
+    flooded = samples_between(states, flood_start, window)
+    assert published > 10 * len(flooded)                 # a flood: many commands per sample
+    assert len(flooded) >= 0.9 * len(quiet), (len(flooded), len(quiet))
+    assert np.diff(flooded).max() <= 0.050
+
+
+def test_a_second_plant_for_the_same_joint_exits_with_a_message(harness, plant_process):
+    plant_process()
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states')
+    harness.spin_until(lambda: len(states) > 10, 20.0)
+    second = plant_process()
+    output, _ = second.communicate(timeout=20)
+    assert second.returncode == 1, output
+    assert "joint 'hasel' is already published" in output and 'Traceback' not in output

@@ -35,13 +35,13 @@ import sys
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 
-from hasel_ros.cli.analyze import format_table
 from hasel_ros.nodes import spin
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.paramfile import ParameterFileError, preset_path
 from hasel_ros.prediction import predict
+from hasel_ros.report import format_table
 
 
 def parse(argv):
@@ -69,6 +69,11 @@ def parse(argv):
         parser.error('--simulated-time runs one actuator: a ROS graph has one /clock')
     if options.cycles is not None and options.cycles < 1:
         parser.error('--cycles must be at least 1')
+    namespaces = [namespace.strip('/') for namespace in options.actuators]
+    repeated = sorted({namespace for namespace in namespaces if namespaces.count(namespace) > 1})
+    if repeated:
+        parser.error(f'--actuators names {", ".join(repr(n) for n in repeated)} more than once: '
+                     'two plants for one actuator')
     ros_arguments = list(argv)
     if options.preset or options.params:
         try:

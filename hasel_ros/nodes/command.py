@@ -28,8 +28,13 @@ clock (so it follows /clock with use_sim_time).
   ``strain`` topic with hasel_ros.control.StrainController.
 
 Every value passes a VoltageGuard (hasel_ros.safety) before it is published:
-never above ``max_voltage``, never NaN or infinite, optionally slew-limited.
-``~/enable`` (std_srvs/SetBool) false means 0 V.  0 V on every exit path.
+never above ``max_voltage`` (itself at most the read-only ``voltage_limit``),
+never NaN or infinite, optionally slew-limited.  ``~/enable``
+(std_srvs/SetBool) false means 0 V.  ``/emergency_stop`` (std_msgs/Bool,
+reliable, transient local) ``true`` means 0 V and refuses ``~/enable``;
+after ``false`` the node stays disabled until ``~/enable true``.  Every stop
+(disable, emergency stop, end of the signal, shutdown) publishes 0 V at
+once, whatever the slew limit; 0 V on every exit path.
 """
 
 from rclpy.clock import Clock, ClockType
@@ -37,29 +42,20 @@ from rclpy.node import Node
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
-from hasel_ros import control, geometry, waveforms
+from hasel_ros import control, waveforms
 from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.nodes import diagnostics, spin
-from hasel_ros.nodes.parameters import actuator_specs, JOINT_NAME, NodeParameters, spec, specs_from
-from hasel_ros.safety import GuardLimits, VoltageGuard
+from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, SIGNAL_NAMES
+from hasel_ros.nodes import diagnostics, emergency_stop, spin
+from hasel_ros.nodes.parameters import NodeParameters, specs_from
+from hasel_ros.safety import EMERGENCY_STOP, GuardLimits, VoltageGuard
 
-SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
-CONTROL_NAMES = tuple(name for name in control.CONTROL_SETTINGS if name != 'max_voltage')
+DISABLED = 'disabled'
+FINISHED = 'signal finished'
+SIGNAL_FAULT = 'signal fault'
+"""Holds of the command node's guard besides the emergency stop."""
 
-SPECS = (actuator_specs() + specs_from(waveforms.SIGNAL_SETTINGS, SIGNAL_NAMES)
-         + specs_from(control.CONTROL_SETTINGS, CONTROL_NAMES) + [
-    JOINT_NAME,
-    spec('mode', 'open_loop', 'open_loop plays the waveform, closed_loop tracks a strain '
-         'setpoint', choices=('open_loop', 'closed_loop')),
-    spec('strain_setpoint', 0.0, 'strain to track until one arrives on strain_setpoint', '',
-         0.0, geometry.MAX_STRAIN * 0.999),
-    spec('rate', 100.0, 'publish rate of voltage_command', 'Hz', 20.0, 10000.0,
-         read_only=True),
-    spec('max_voltage', 10000.0, 'largest |V| ever published', 'V', 1.0, 5e4),
-    spec('command_timeout', 0.5, "the plant's watchdog; a longer gap between two commands "
-         'is reported', 's', 0.0, 3600.0),
-    spec('slew_rate', 0.0, 'largest |dV/dt| published (0 = unlimited)', 'V/s', 0.0, 1e9),
-])
+SPECS = specs_from(COMMAND)
+"""The command's parameters (hasel_ros.node_settings.COMMAND)."""
 
 
 class CommandNode(Node):
@@ -72,9 +68,8 @@ class CommandNode(Node):
                                       validate=self._build)
         self._signal, self._controller, self._limits = self._build(self._params.values)
         self._guard = VoltageGuard(self._limits)
-        self._enabled = True
+        self._refused_enables = 0
         self._origin = None             # the signal starts at the next tick
-        self._finished = False
         self._setpoint = self._params.values['strain_setpoint']
         self._strain = None
         self._last_publish = None
@@ -86,6 +81,8 @@ class CommandNode(Node):
         self._follow_mode()
         self.create_subscription(Float64, 'strain_setpoint', self._on_setpoint, 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
+        stop = emergency_stop.Listener(self, self._on_emergency_stop)
+        emergency_stop.settle(self, stop.settled)    # a latched stop arrives before any tick
         self.create_timer(1.0 / self._params.values['rate'], self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -93,7 +90,12 @@ class CommandNode(Node):
     @property
     def finished(self):
         """Whether a finite open-loop signal has ended (0 V from then on)."""
-        return self._finished
+        return FINISHED in self._guard.holds
+
+    @property
+    def enabled(self):
+        """Whether the node publishes its signal (not disabled, no emergency stop)."""
+        return not {DISABLED, EMERGENCY_STOP} & set(self._guard.holds)
 
     def _now(self):
         return self.get_clock().now().nanoseconds * 1e-9
@@ -103,16 +105,23 @@ class CommandNode(Node):
     @staticmethod
     def _build(values):
         """Return (Signal, StrainController, GuardLimits) for ``values``; ParameterError if bad."""
+        if values['max_voltage'] > values['voltage_limit']:
+            raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above '
+                                 f'voltage_limit {values["voltage_limit"]:g} V')
         if values['amplitude'] > values['max_voltage']:
             raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
                                  f'{values["max_voltage"]:g} V')
+        if values['command_timeout'] < 2.0 / values['rate']:
+            raise ParameterError(f'command_timeout {values["command_timeout"]:g} s is shorter '
+                                 f'than 2 publish periods ({2.0 / values["rate"]:g} s at '
+                                 f'{values["rate"]:g} Hz)')
         try:
             signal = waveforms.Signal(amplitude=values['amplitude'],
                                       **{name: values[name] for name in SIGNAL_NAMES})
             controller = control.StrainController(
                 Actuator.from_mapping(values), max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
-            limits = GuardLimits(values['max_voltage'], 0.0, values['slew_rate'])
+            limits = GuardLimits(values['max_voltage'], slew_rate=values['slew_rate'])
         except ValueError as error:
             raise ParameterError(str(error))
         return signal, controller, limits
@@ -141,20 +150,45 @@ class CommandNode(Node):
     def _restart(self):
         """Start the signal again at the next tick (on sim time: once /clock runs)."""
         self._origin = None
-        self._finished = False
+        self._guard.release(FINISHED)
+        self._guard.release(SIGNAL_FAULT)
         self._controller.reset()
 
     # inputs ----------------------------------------------------------------------
 
     def _on_enable(self, request, response):
-        self._enabled = bool(request.data)
-        if self._enabled:
-            self._restart()
+        if not request.data:
+            self._stop_output(DISABLED)
+            response.success, response.message = True, 'disabled: 0 V'
+            self.get_logger().info('disabled: 0 V')
+        elif EMERGENCY_STOP in self._guard.holds:
+            self._refused_enables += 1
+            response.success = False
+            response.message = 'emergency stop latched: release /emergency_stop first'
+            self.get_logger().warn(f'refused ~/enable: {response.message}')
         else:
-            self._publish(0.0)
-        response.success = True
-        response.message = 'enabled, signal restarted' if self._enabled else 'disabled: 0 V'
+            self._guard.release(DISABLED)
+            self._restart()
+            response.success, response.message = True, 'enabled, signal restarted'
+            self.get_logger().info(response.message)
         return response
+
+    def _on_emergency_stop(self, stop):
+        latched = EMERGENCY_STOP in self._guard.holds
+        if stop and not latched:
+            self._guard.hold(DISABLED)
+            self._stop_output(EMERGENCY_STOP)
+            self.get_logger().error(
+                f'emergency stop on {emergency_stop.TOPIC} (published by '
+                f'{emergency_stop.senders(self)}): 0 V, disabled')
+        elif not stop and latched:
+            self._guard.release(EMERGENCY_STOP)
+            self.get_logger().warn('emergency stop released: still disabled until ~/enable true')
+
+    def _stop_output(self, reason):
+        """Latch the hold ``reason`` and publish 0 V now, not at the next tick."""
+        self._guard.hold(reason)
+        self._publish(self._guard.update(self._now()))
 
     def _on_strain(self, message):
         self._strain = message.data
@@ -175,23 +209,23 @@ class CommandNode(Node):
         if self._origin is None:
             self._origin = now
         values = self._params.values
-        if not self._enabled:
-            voltage = 0.0
-        elif values['mode'] == 'closed_loop':
-            measurement, self._strain = self._strain, None
-            voltage = self._controller.update(now, measurement, self._setpoint)
-        else:
-            elapsed = now - self._origin
-            end = self._signal.end_time
-            if end is not None and elapsed >= end and not self._finished:
-                self._finished = True
-                self.get_logger().info(f'{values["waveform"]} signal finished after '
-                                       f'{values["cycles"]} cycles: holding 0 V')
-            voltage = 0.0 if self._finished else self._signal.value(elapsed)
-        if not self._guard.command(voltage, now):
-            self.get_logger().error(f'signal gave {voltage!r}: publishing 0 V instead',
-                                    throttle_duration_sec=1.0)
-            self._guard.command(0.0, now)
+        if not self._guard.holds:
+            if values['mode'] == 'closed_loop':
+                measurement, self._strain = self._strain, None
+                voltage = self._controller.update(now, measurement, self._setpoint)
+            else:
+                elapsed = now - self._origin
+                end = self._signal.end_time
+                voltage = self._signal.value(elapsed)
+                if end is not None and elapsed >= end:
+                    voltage = None
+                    self._guard.hold(FINISHED)
+                    self.get_logger().info(f'{values["waveform"]} signal finished after '
+                                           f'{values["cycles"]} cycles: holding 0 V')
+            if voltage is not None and not self._guard.command(voltage, now):
+                self._guard.hold(SIGNAL_FAULT)
+                self.get_logger().error(f'signal gave {voltage!r}: holding 0 V until the '
+                                        'signal restarts')
         self._publish(self._guard.update(now))
 
     def _publish(self, voltage):
@@ -207,17 +241,21 @@ class CommandNode(Node):
         values = self._params.values
         counters = self._guard.counters
         elapsed = 0.0 if self._origin is None else self._now() - self._origin
-        state = {'mode': values['mode'], 'enabled': self._enabled,
-                 'last value (V)': self._guard.output, 'max voltage (V)': values['max_voltage'],
+        state = {'mode': values['mode'], 'enabled': self.enabled,
+                 'emergency stop': EMERGENCY_STOP in self._guard.holds,
+                 'refused enable requests': self._refused_enables,
+                 'last value (V)': self._guard.output,
+                 'voltage limit (V)': values['voltage_limit'],
+                 'max voltage (V)': values['max_voltage'],
                  'clamped values': counters.clamped, 'refused values': counters.refused,
                  'longest gap between commands (s)': self._longest_gap}
         level, message = diagnostics.OK, 'publishing'
         if values['mode'] == 'open_loop':
             cycle = self._signal.cycle(elapsed)
-            state.update({'waveform': values['waveform'], 'finished': self._finished,
+            state.update({'waveform': values['waveform'], 'finished': self.finished,
                           'cycle': 'n/a' if cycle is None else cycle + 1,
                           'cycles': values['cycles'] or 'forever'})
-            if self._finished:
+            if self.finished:
                 message = f'{values["waveform"]} finished: holding 0 V'
         else:
             status = self._controller.status
@@ -228,14 +266,16 @@ class CommandNode(Node):
             message = status.message
             if status.stale:
                 level = diagnostics.WARN
-        if not self._enabled:
+        if not self.enabled:
             message = 'disabled: 0 V'
         timeout = values['command_timeout']
         if counters.clamped or counters.refused:
             level, message = diagnostics.WARN, f'limits hit: {message}'
-        if timeout and self._longest_gap > timeout:
+        if self._longest_gap > timeout:
             level = diagnostics.WARN
             message = f'a gap of {self._longest_gap:.3f} s between commands: {message}'
+        if EMERGENCY_STOP in self._guard.holds:
+            level, message = diagnostics.ERROR, 'emergency stop: 0 V, disabled'
         self._guard.reset_counters()
         self._longest_gap = 0.0
         self._diagnostics_publisher.publish(diagnostics.array(self, [diagnostics.status(

@@ -27,6 +27,7 @@ from the response against the regime from the parameters, and the input.
 ``~/reset`` (std_srvs/Trigger) forgets every cycle.
 """
 
+from functools import lru_cache
 import math
 import time
 
@@ -45,31 +46,13 @@ from hasel_ros.analysis import (
     CycleAnalyzer,
     filter_window_samples,
 )
+from hasel_ros.node_settings import OBSERVER
 from hasel_ros.nodes import diagnostics, spin
-from hasel_ros.nodes.parameters import (
-    actuator_specs,
-    JOINT_NAME,
-    NodeParameters,
-    spec,
-    UNITS_IN_SERIES,
-)
+from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.recording import joint_sample
 
-SPECS = actuator_specs() + [
-    JOINT_NAME, UNITS_IN_SERIES,
-    spec('rate', 1000.0, 'expected rate of joint_states (sets the filter length)', 'Hz',
-         1.0, 1e5),
-    spec('rest_length', 0.0, 'measured rest length l0 of the stack (0 = from the parameters)',
-         'm', 0.0, 10.0),
-    spec('filter_window', 0.0, 'noise filter window, centred Savitzky-Golay (0 = off)', 's',
-         0.0, 10.0),
-    spec('voltage_threshold', 0.0, '|V| at which the voltage counts as on (0 = 10 % of '
-         'amplitude)', 'V', 0.0, 5e4),
-    spec('statistics_cycles', 10, 'cycles that the statistics look back over', low=2,
-         high=1000),
-    spec('input_timeout', 1.0, 'ERROR when no joint_states sample came for this long', 's',
-         0.01, 3600.0),
-]
+SPECS = specs_from(OBSERVER)
+"""The observer's parameters (hasel_ros.node_settings.OBSERVER)."""
 
 
 class ObserverNode(Node):
@@ -181,20 +164,32 @@ class ObserverNode(Node):
             values[f'{key} mean{suffix}'] = _or_na(summary['mean'])
             values[f'{key} std{suffix}'] = _or_na(summary['std'])
         values['statistics over cycles'] = statistics['cycles']
+        message = health.message
         cycles = self._analyzer.cycles
         if cycles and cycles[-1].voltage:
             latest = cycles[-1]
-            model = prediction.predict(self._analyzer.actuator, abs(latest.voltage))
-            for key, measured in (('t_rise', latest.t_rise), ('t_fall', latest.t_fall)):
-                values[f'model {key} (s)'] = _or_na(model[key])
-                if measured is not None and model[key]:
-                    values[f'{key} deviation from model'] = f'{measured / model[key] - 1:+.3f}'
-        return diagnostics.status(self, 'cycles', hardware, level, health.message, values)
+            model, refusal = _prediction(self._analyzer.actuator, abs(latest.voltage))
+            if refusal is not None:
+                level = max(level, diagnostics.WARN)
+                message = (f'{message}; no model prediction at {abs(latest.voltage):.4g} V: '
+                           f'{refusal}')
+            else:
+                for key, measured in (('t_rise', latest.t_rise), ('t_fall', latest.t_fall)):
+                    values[f'model {key} (s)'] = _or_na(model[key])
+                    if measured is not None and model[key]:
+                        deviation = measured / model[key] - 1.0
+                        values[f'{key} deviation from model'] = f'{deviation:+.3f}'
+        return diagnostics.status(self, 'cycles', hardware, level, message, values)
 
     def _regime_status(self, hardware):
         actuator = self._analyzer.actuator
-        model = prediction.predict(actuator)
+        model, refusal = _prediction(actuator, None)
         measured = self._analyzer.regime
+        if refusal is not None:
+            return diagnostics.status(
+                self, 'regime', hardware, diagnostics.WARN, f'no model prediction: {refusal}',
+                {'from the response': measured, 'tau_v / tau_i': actuator.tau_ratio,
+                 'phi': actuator.phi()})
         values = {'from the response': measured, 'from the parameters': model['regime'],
                   'tau_v / tau_i': actuator.tau_ratio,
                   'boundary tau_v / tau_i': _or_na(model['regime_boundary']),
@@ -225,6 +220,21 @@ class ObserverNode(Node):
                 self, 'input', hardware, diagnostics.WARN,
                 f'{dropped} samples dropped, {counts["gaps"]} gaps', values)
         return diagnostics.status(self, 'input', hardware, diagnostics.OK, 'receiving', values)
+
+
+@lru_cache(maxsize=16)
+def _prediction(actuator, voltage):
+    """
+    Return (prediction.predict(actuator, voltage), None), or (None, its OutsideModelRange).
+
+    Cached by actuator and voltage (V; None: the amplitude), refusals too, so
+    the 1 Hz diagnostics predict again only when either changes: a prediction
+    outside the shipped table simulates (60 ms, up to its time limit).
+    """
+    try:
+        return prediction.predict(actuator, voltage), None
+    except prediction.OutsideModelRange as refusal:
+        return None, refusal
 
 
 def _or_na(value):

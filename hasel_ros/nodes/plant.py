@@ -16,11 +16,17 @@
 plant: the Peano-HASEL actuator on ROS 2 (simulated backend).
 
 Subscribes ``voltage_command`` (std_msgs/Float64, V) and applies the latest
-accepted value, through the safety layer, from the next sample on; publishes
-``joint_states`` (position = stroke m, velocity m/s, effort = the voltage
+accepted value, through the safety layer, from the next sample on (older ones
+are dropped unread, so a flood of commands cannot starve the samples);
+publishes ``joint_states`` (position = stroke m, velocity m/s, effort = the voltage
 applied from that sample on, V; header.stamp = the sample's time), REP 107
 ``/diagnostics`` at 1 Hz and, on simulated time, ``/clock``.  ``~/reset``
 (std_srvs/Trigger) puts the actuator back at rest.
+
+``/emergency_stop`` (std_msgs/Bool, reliable, transient local) ``true``
+holds 0 V from the next sample on and refuses commands until ``false``.
+The plant refuses to start when another node already publishes its joint on
+``joint_states``, and reports ERROR if one appears later.
 
 Real time (default): a sampling thread on the steady clock at ``rate``,
 outside the executor so that callbacks do not delay it; a sample whose
@@ -31,6 +37,7 @@ than real time (0 = as fast as it can).
 """
 
 from collections import deque
+import sys
 import threading
 import time
 
@@ -38,47 +45,28 @@ from builtin_interfaces.msg import Time as TimeMessage
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from hasel_ros.actuator import Actuator, PARAMETER_BOUNDS
+from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.backend import SimulatedBackend
-from hasel_ros.nodes import diagnostics, spin
-from hasel_ros.nodes.parameters import (
-    actuator_specs,
-    JOINT_NAME,
-    NodeParameters,
-    spec,
-    UNITS_IN_SERIES,
-)
-from hasel_ros.safety import GuardLimits, VoltageGuard
+from hasel_ros.node_settings import PLANT
+from hasel_ros.nodes import diagnostics, emergency_stop, spin
+from hasel_ros.nodes.joint_claim import JointClaim
+from hasel_ros.nodes.parameters import NodeParameters, specs_from
+from hasel_ros.safety import EMERGENCY_STOP, GuardLimits, VoltageGuard
 from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import SimulationError
 
-ACTUATOR_NAMES = tuple(name for name in PARAMETER_BOUNDS if name != 'amplitude')
-"""The actuator parameters the plant uses (the amplitude is the command's)."""
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
 
-SPECS = actuator_specs(ACTUATOR_NAMES) + [
-    JOINT_NAME, UNITS_IN_SERIES,
-    spec('rate', 1000.0, 'sample rate of joint_states', 'Hz', 1.0, 10000.0, read_only=True),
-    spec('max_voltage', 10000.0, 'largest |V| applied; larger commands are clamped', 'V',
-         1.0, 5e4),
-    spec('command_timeout', 0.5, 'watchdog: 0 V when no command came for this long (0 = off)',
-         's', 0.0, 3600.0),
-    spec('slew_rate', 0.0, 'largest |dV/dt| applied (0 = unlimited)', 'V/s', 0.0, 1e9),
-    spec('noise_stddev', 0.0, 'standard deviation of the stroke sensor noise', 'm', 0.0, 1e-2),
-    spec('quantization', 0.0, 'stroke sensor resolution (0 = exact)', 'm', 0.0, 1e-3),
-    spec('seed', 0, 'seed of the sensor noise', low=0, high=2 ** 31 - 1),
-    spec('simulated_time', False, 'own the clock: publish /clock and run on simulated time',
-         read_only=True),
-    spec('time_scale', 0.0, 'simulated seconds per real second (0 = as fast as possible)',
-         '', 0.0, 1000.0),
-]
+SPECS = specs_from(PLANT)
+"""The plant's parameters (hasel_ros.node_settings.PLANT)."""
 
 SIMULATED_TICK = 0.002
 """Real seconds between two batches of samples on simulated time."""
@@ -92,6 +80,13 @@ plant that fell behind catches up gradually and leaves the executor time for com
 
 LAG_WINDOW = 10000
 """Samples over which the lag percentiles in the diagnostics are computed."""
+
+GIL_SWITCH_INTERVAL = 1e-4
+"""s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
+
+COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE)
+"""voltage_command: only the latest command counts, so DDS drops the stale ones."""
 
 
 class PlantNode(Node):
@@ -123,19 +118,32 @@ class PlantNode(Node):
         self._stopping = threading.Event()
         self._sampler = None
 
+        self._published = 0
         self._joint_publisher = self.create_publisher(
             JointState, 'joint_states',
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        stop = emergency_stop.Listener(self, self._on_emergency_stop)
+        self._claim = JointClaim(self, 'joint_states', values['joint_name'],
+                                 lambda: self._published)
+        taken = self._claim.check_before_start(stop.settled)
+        if taken:
+            raise ParameterError(f'{taken}: one plant per actuator; give this one another '
+                                 'joint_name or namespace')
         self._diagnostics_publisher = self.create_publisher(
             diagnostics.DiagnosticArray, '/diagnostics', 10)
         self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
                                  if self._simulated else None)
-        self.create_subscription(Float64, 'voltage_command', self._on_command, 10)
+        self._pending_command = None    # serialized; taken by the next sample
+        self.create_subscription(Float64, 'voltage_command', self._on_command, COMMAND_QOS,
+                                 raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         if self._simulated:
             self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=self._steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         if not self._simulated:
+            # The sampler must get the GIL within a small part of a period, even
+            # while the executor thread is busy (a flood of commands).
+            sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
             self._sampler = threading.Thread(target=self._sample_in_real_time,
                                              name='plant sampler', daemon=True)
             self._sampler.start()
@@ -151,8 +159,18 @@ class PlantNode(Node):
 
     @staticmethod
     def _limits(values):
-        return GuardLimits(values['max_voltage'], values['command_timeout'],
-                           values['slew_rate'])
+        if values['max_voltage'] > values['voltage_limit']:
+            raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above '
+                                 f'voltage_limit {values["voltage_limit"]:g} V')
+        if values['command_timeout'] < 2.0 / values['rate']:
+            raise ParameterError(f'command_timeout {values["command_timeout"]:g} s is shorter '
+                                 f'than 2 sample periods ({2.0 / values["rate"]:g} s at '
+                                 f'{values["rate"]:g} Hz)')
+        try:
+            return GuardLimits(values['max_voltage'], values['command_timeout'],
+                               values['slew_rate'])
+        except ValueError as error:
+            raise ParameterError(str(error))
 
     @staticmethod
     def _sensor(values):
@@ -180,12 +198,34 @@ class PlantNode(Node):
 
     # commands and service --------------------------------------------------
 
-    def _on_command(self, message):
-        with self._lock:
-            accepted = self._guard.command(message.data, self._time)
-        if not accepted:
+    def _on_command(self, serialized):
+        # Only the latest command counts: keep it for the next sample, unread, so
+        # that a flood of commands costs the executor almost nothing.
+        self._pending_command = serialized
+
+    def _take_command(self):
+        """Offer the latest command to the guard, at the latest sample's time."""
+        serialized, self._pending_command = self._pending_command, None
+        if serialized is None:
+            return
+        if not self._guard.command(deserialize_message(serialized, Float64).data, self._time):
             self.get_logger().warn(f'refused voltage command: {self._guard.counters.last_refusal}',
                                    throttle_duration_sec=1.0)
+
+    def _on_emergency_stop(self, stop):
+        with self._lock:
+            latched = EMERGENCY_STOP in self._guard.holds
+            if stop:
+                self._guard.hold(EMERGENCY_STOP)
+            else:
+                self._guard.release(EMERGENCY_STOP)
+        if stop and not latched:
+            self.get_logger().error(
+                f'emergency stop on {emergency_stop.TOPIC} (published by '
+                f'{emergency_stop.senders(self)}): holding 0 V, refusing commands until it '
+                'is released')
+        elif not stop and latched:
+            self.get_logger().warn('emergency stop released: commands are accepted again')
 
     def _on_reset(self, _request, response):
         with self._lock:
@@ -199,6 +239,7 @@ class PlantNode(Node):
     def _sample(self, index):
         """Read the actuator at sample ``index``, publish it, apply the next voltage."""
         time = index * self._period_ns * 1e-9
+        self._take_command()
         if self._fault:
             voltage = self._guard.shutdown()
             reading = None
@@ -231,6 +272,7 @@ class PlantNode(Node):
         message.velocity = [velocity]
         message.effort = [voltage]
         self._joint_publisher.publish(message)
+        self._published += 1
 
     def _sample_in_real_time(self):
         """Sample at every deadline of the steady clock until stop() (sampling thread)."""
@@ -271,11 +313,12 @@ class PlantNode(Node):
     # diagnostics and exit ------------------------------------------------------
 
     def _publish_diagnostics(self):
+        conflict = self._claim.poll()
         with self._lock:
-            array = self._diagnostics()
+            array = self._diagnostics(conflict)
         self._diagnostics_publisher.publish(array)
 
-    def _diagnostics(self):
+    def _diagnostics(self, conflict):
         values = self._params.values
         hardware = diagnostics.hardware_id(self, values['joint_name'])
         counters = self._guard.counters
@@ -287,7 +330,12 @@ class PlantNode(Node):
         else:
             actuator_level, actuator_message = diagnostics.OK, 'simulating'
         safety_level, safety_message = diagnostics.OK, 'commands accepted'
-        if self._guard.watchdog_tripped:
+        if EMERGENCY_STOP in self._guard.holds:
+            safety_level = diagnostics.ERROR
+            safety_message = 'emergency stop: holding 0 V, refusing commands'
+        elif conflict:
+            safety_level, safety_message = diagnostics.ERROR, conflict
+        elif self._guard.watchdog_tripped:
             safety_level, safety_message = diagnostics.WARN, 'watchdog: no command, holding 0 V'
         elif counters.refused:
             safety_level, safety_message = diagnostics.WARN, counters.last_refusal
@@ -321,6 +369,8 @@ class PlantNode(Node):
                 'refused commands': counters.refused,
                 'clamped commands': counters.clamped,
                 'watchdog trips': counters.watchdog_trips,
+                'emergency stop': EMERGENCY_STOP in self._guard.holds,
+                'voltage limit (V)': values['voltage_limit'],
                 'max voltage (V)': values['max_voltage'],
                 'command timeout (s)': values['command_timeout']}),
             diagnostics.status(self, 'timing', hardware, timing_level, timing_message, timing),
@@ -331,7 +381,7 @@ class PlantNode(Node):
         self._stop_sampling()
         with self._lock:
             self._guard.shutdown()
-            self._backend.close()
+            self._backend.cleanup()
             if not self._fault:
                 index = self._index + 1
                 reading = self._backend.read(index * self._period_ns * 1e-9)
