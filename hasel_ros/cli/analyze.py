@@ -32,11 +32,18 @@ import numpy as np
 
 from hasel_ros import analysis
 from hasel_ros.cli import arguments
-from hasel_ros.prediction import predict
+from hasel_ros.cli.simulate import check_output
 from hasel_ros.recording import DEFAULT_TOPIC, read_recording
+from hasel_ros.report import format_summary, format_table
 
 EXIT_NO_CYCLES = 1
 """Exit status when the recording holds no cycle, or --plot cannot plot."""
+
+FEED_CHUNK = 65536
+"""Samples fed to the analyzer at a time (feed_all makes them Python floats, 100 B each)."""
+
+MAX_FILTER_SAMPLES = 1001
+"""Longest --filter-window, samples: the filter holds a matrix of its length squared (8 MB)."""
 
 
 def _finite_or_none(value):
@@ -59,52 +66,6 @@ def write_csv(path, cycles):
         for row in cycle_rows(cycles):
             row['flags'] = ';'.join(row['flags'])
             writer.writerow({key: '' if value is None else value for key, value in row.items()})
-
-
-def _scaled(value, scale, width, digits):
-    return f'{"n/a":>{width}}' if value is None else f'{value * scale:{width}.{digits}f}'
-
-
-def format_table(cycles):
-    """Return a readable per-cycle table."""
-    lines = ['  cycle    t_on (s)  V (kV)  e_eq (%)  t_R (ms)  t_F (ms)  overshoot (%)  '
-             'regime    status']
-    for cycle in cycles:
-        flags = f'  [{", ".join(cycle.flags)}]' if cycle.flags else ''
-        lines.append(
-            f'  {cycle.index:5d}  {cycle.t_on:10.4f}  {_scaled(cycle.voltage, 1e-3, 6, 2)}'
-            f'  {_scaled(cycle.e_eq, 1e2, 8, 3)}  {_scaled(cycle.t_rise, 1e3, 8, 2)}'
-            f'  {_scaled(cycle.t_fall, 1e3, 8, 2)}  {_scaled(cycle.overshoot, 1e2, 13, 1)}'
-            f'  {cycle.regime or "n/a":<8}  {cycle.status}{flags}')
-    return '\n'.join(lines)
-
-
-def format_summary(analyzer, recording):
-    """Return the header line, the model's numbers and the statistics, as lines."""
-    on, _ = analyzer.voltage_levels
-    lines = [f'{recording.source}: {len(recording)} samples, l0 = '
-             f'{analyzer.rest_length * 1e3:.3f} mm, voltage on at |V| >= {on:g} V']
-    voltages = [abs(c.voltage) for c in analyzer.cycles if c.voltage is not None]
-    if voltages:
-        voltage = float(np.median(voltages))
-        model = predict(analyzer.actuator, voltage)
-
-        def ms(value):
-            return 'n/a' if value is None else f'{value * 1e3:.2f} ms'
-
-        lines.append(f'model at {voltage / 1e3:.3g} kV: phi = {model["phi"]:.3g}, '
-                     f'e_eq = {model["e_eq"] * 100:.3f} %, t_R = {ms(model["t_rise"])}, '
-                     f't_F = {ms(model["t_fall"])}, {model["regime"]}')
-    stats = analyzer.statistics()
-    for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
-                                    ('t_fall', 't_F', 1e3, 'ms'),
-                                    ('eta_mu', 'eta*mu', 1.0, 'Pa s')):
-        entry = stats[key]
-        if entry['count']:
-            spread = '' if entry['std'] is None else f' +- {entry["std"] * scale:.4g}'
-            lines.append(f'last {stats["cycles"]} cycles: {label} = '
-                         f'{entry["mean"] * scale:.4g}{spread} {unit} ({entry["count"]} values)')
-    return lines
 
 
 def plot(path, recording, analyzer):
@@ -162,7 +123,12 @@ def _settings(args, recording):
     if args.filter_window:
         if intervals.size == 0:
             raise ValueError('--filter-window needs at least two samples with increasing times')
-        window = analysis.filter_window_samples(args.filter_window, float(np.median(intervals)))
+        period = float(np.median(intervals))
+        if args.filter_window / period > MAX_FILTER_SAMPLES:
+            raise ValueError(f'--filter-window {args.filter_window:g} s is '
+                             f'{args.filter_window / period:.3g} samples of {period:g} s, more '
+                             f'than the limit of {MAX_FILTER_SAMPLES}')
+        window = analysis.filter_window_samples(args.filter_window, period)
     return analysis.AnalysisSettings(voltage_threshold=args.voltage_threshold,
                                      filter_window=window, statistics_window=args.window)
 
@@ -183,7 +149,8 @@ def _main(argv):
                         help='|V| at or above which the voltage is on (default: 10 %% of the '
                              'amplitude)')
     parser.add_argument('--filter-window', type=float, default=0.0, metavar='S',
-                        help='noise filter window, s (centred Savitzky-Golay; default: none)')
+                        help='noise filter window, s (centred Savitzky-Golay, at most '
+                             f'{MAX_FILTER_SAMPLES} samples; default: none)')
     parser.add_argument('--window', type=int, default=10, metavar='N',
                         help='cycles the statistics look back over (default: %(default)s)')
     parser.add_argument('--json', action='store_true', help='print a JSON list of cycles')
@@ -196,11 +163,18 @@ def _main(argv):
         print('error: --plot needs matplotlib, which is not installed '
               '(pip install matplotlib)', file=sys.stderr)
         return EXIT_NO_CYCLES
+    for option, path in (('--csv', args.csv), ('--plot', args.plot)):
+        if path:
+            check_output(option, path)
     joint = args.joint or parameters.get('joint_name')
     recording = read_recording(args.recording, topic=args.topic, joint_name=joint)
-    analyzer = analysis.analyze(actuator, recording.time, recording.voltage, recording.stroke,
-                                settings=_settings(args, recording),
-                                rest_length=args.rest_length)
+    analyzer = analysis.CycleAnalyzer(actuator, settings=_settings(args, recording),
+                                      rest_length=args.rest_length)
+    for start in range(0, len(recording), FEED_CHUNK):
+        chunk = slice(start, start + FEED_CHUNK)
+        analyzer.feed_all(recording.time[chunk], recording.voltage[chunk],
+                          recording.stroke[chunk])
+    analyzer.finish()
     cycles = analyzer.cycles
     if args.json:
         print(json.dumps(cycle_rows(cycles), allow_nan=False))

@@ -15,13 +15,18 @@
 """The options that every command-line tool shares: which actuator, and errors."""
 
 import argparse
+import os
 import sys
 
 from hasel_ros.actuator import Actuator, check_parameter, PARAMETER_BOUNDS, ParameterError
+from hasel_ros.node_settings import JOINT_NAME
 from hasel_ros.paramfile import load_parameters, ParameterFileError, preset_path
 
 EXIT_USAGE = 2
 """Exit status for a bad parameter file, value or option."""
+
+EXIT_BROKEN_PIPE = 128 + 13
+"""Exit status when standard output is a closed pipe: the shell's for death by SIGPIPE."""
 
 
 def add_actuator_arguments(parser):
@@ -41,10 +46,13 @@ def load_settings(args):
     Return (actuator, parameters) from the parsed --preset/--params/--set options.
 
     ``parameters`` is the whole ``/**`` section with the overrides applied, so
-    tools can also read signal settings (frequency, ...) from it.
+    tools can also read signal settings (frequency, ...) from it.  A name
+    that no hasel_ros node declares, or an empty ``joint_name``, is refused.
     """
     path = preset_path(args.preset) if args.preset else args.params
     parameters = load_parameters(path)
+    if 'joint_name' in parameters:
+        parameters['joint_name'] = JOINT_NAME.check('joint_name', parameters['joint_name'])
     for assignment in args.set:
         name, separator, text = assignment.partition('=')
         if not separator or name not in PARAMETER_BOUNDS:
@@ -59,10 +67,25 @@ def load_settings(args):
 
 
 def run(main, argv=None):
-    """Call ``main(argv)``; report bad input on stderr and exit with status 2."""
+    """
+    Call ``main(argv)``; report bad input on stderr and exit with status 2.
+
+    When the reader of standard output goes away (``analyze ... | head``),
+    exit quietly with EXIT_BROKEN_PIPE, as a Unix tool killed by SIGPIPE does.
+    An OSError (a file that cannot be written) is reported as bad input.
+    """
     try:
-        return main(argv)
-    except (ParameterError, ParameterFileError, ValueError) as error:
+        status = main(argv)
+        sys.stdout.flush()      # a closed pipe fails here, not at interpreter exit
+        return status
+    except BrokenPipeError:
+        # Python's recipe: point stdout at devnull so the flush at exit is quiet.
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):   # stdout without a file descriptor (captured)
+            pass
+        return EXIT_BROKEN_PIPE
+    except (ParameterError, ParameterFileError, ValueError, OSError) as error:
         print(f'error: {error}', file=sys.stderr)
         return EXIT_USAGE
 
