@@ -31,6 +31,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import chirp as scipy_chirp
 
 from hasel_ros.settings import check_settings, Setting
 
@@ -176,20 +177,16 @@ def chirp(times, amplitude, frequency, chirp_f1, chirp_duration, chirp_method='l
 
     One cycle is one sweep of ``chirp_duration`` (s), starting at phase 0;
     the instantaneous frequency grows linearly in time (``'linear'``) or
-    geometrically (``'logarithmic'``), as scipy.signal.chirp does.
+    geometrically (``'logarithmic'``).  The sweep is scipy.signal.chirp's,
+    whose cosine a phase of -90 degrees turns into the sine.
     """
     (amplitude, f0, f1, duration, method, offset, cycles, start_delay) = _check(
         amplitude=amplitude, frequency=frequency, chirp_f1=chirp_f1,
         chirp_duration=chirp_duration, chirp_method=chirp_method, offset=offset,
         cycles=cycles, start_delay=start_delay)
     _, fraction, running = _cycle_phase(times, 1.0 / duration, cycles, start_delay)
-    into_sweep = fraction * duration
-    if method == 'linear' or f0 == f1:
-        cycles_swept = f0 * into_sweep + 0.5 * (f1 - f0) / duration * into_sweep ** 2
-    else:
-        growth = math.log(f1 / f0)
-        cycles_swept = f0 * duration / growth * np.expm1(growth * fraction)
-    return np.where(running, offset + amplitude * np.sin(2.0 * math.pi * cycles_swept), 0.0)
+    shape = scipy_chirp(fraction * duration, f0, duration, f1, method=method, phi=-90.0)
+    return np.where(running, offset + amplitude * shape, 0.0)
 
 
 def check_sequence(points, frequency):

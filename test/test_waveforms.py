@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.signal import chirp as scipy_chirp
+from scipy.integrate import cumulative_trapezoid
 
 from hasel_ros import waveforms
 from hasel_ros.waveforms import Signal
@@ -153,23 +153,45 @@ def test_sine_and_triangle_with_offset():
     assert triangle[running].min() == pytest.approx(offset - amplitude)
 
 
+def sweep_frequency(t, method, f0, f1, duration):
+    """Instantaneous frequency, Hz, ``t`` s into a sweep: linear or geometric in time."""
+    if method == 'linear':
+        return f0 + (f1 - f0) * t / duration
+    return f0 * (f1 / f0) ** (t / duration)
+
+
 @pytest.mark.parametrize('method, f0, f1', [('linear', 1.0, 20.0), ('logarithmic', 0.5, 40.0),
                                             ('linear', 30.0, 2.0), ('logarithmic', 8.0, 8.0)])
-def test_chirp_matches_scipy(method, f0, f1):
+def test_chirp_is_the_sine_of_the_integrated_frequency(method, f0, f1):
     # times exact in binary, so that no sample straddles the sweep boundary by rounding
     duration, delay, amplitude = 2.0, 0.25, 1200.0
     times = sample_times(delay + 2 * duration)
     voltages = waveforms.chirp(times, amplitude, f0, f1, duration, chirp_method=method,
                                cycles=2, start_delay=delay)
     first = (times >= delay) & (times < delay + duration)
-    # scipy's phi = -90 degrees turns its cosine into the sine, starting at 0 V
-    reference = amplitude * scipy_chirp(times[first] - delay, f0, duration, f1,
-                                        method=method, phi=-90.0)
+    # phase = 2 pi times the integral of the frequency from the sweep's start, integrated
+    # numerically on a grid ten times finer than the samples (exact for the linear law)
+    fine = sample_times(duration, rate=10 * RATE)
+    phase = 2.0 * math.pi * cumulative_trapezoid(
+        sweep_frequency(fine, method, f0, f1, duration), fine, initial=0.0)
+    reference = amplitude * np.sin(np.interp(times[first] - delay, fine, phase))
     np.testing.assert_allclose(voltages[first], reference, atol=1e-6 * amplitude)
     # the second cycle is the same sweep again
     second = (times >= delay + duration) & (times < delay + 2 * duration)
     np.testing.assert_allclose(voltages[second], reference[:second.sum()],
                                atol=1e-6 * amplitude)
+
+
+def test_chirp_at_known_instants():
+    # 1 -> 20 Hz over 2 s: t + 4.75 t^2 cycles swept, 5.75 at 1 s and 21 at the end
+    def v(t):
+        return float(waveforms.chirp(t, 1000.0, 1.0, 20.0, 2.0, start_delay=0.5))
+
+    assert v(0.5) == pytest.approx(0.0, abs=1e-9)
+    assert v(1.5) == pytest.approx(-1000.0)
+    quarter = (math.sqrt(5.75) - 1.0) / 9.5        # t + 4.75 t^2 = 1/4: the first peak
+    assert v(0.5 + quarter) == pytest.approx(1000.0)
+    assert v(2.5 - 1e-9) == pytest.approx(0.0, abs=1e-3)
 
 
 def test_chirp_offset_and_instantaneous_frequency():
