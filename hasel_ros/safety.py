@@ -168,8 +168,10 @@ class VoltageGuard:
             return self._emit(0.0, now)
         goal = self._target
         rate = self.limits.slew_rate
-        if rate > 0.0 and self._output_time is not None:
-            step = rate * max(now - self._output_time, 0.0)
+        if rate > 0.0:
+            # The first output has no elapsed time to slew over: it stays at 0 V.
+            elapsed = 0.0 if self._output_time is None else max(now - self._output_time, 0.0)
+            step = rate * elapsed
             goal = max(self._output - step, min(self._output + step, goal))
         return self._emit(goal, now)
 

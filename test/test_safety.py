@@ -65,8 +65,8 @@ def test_watchdog_trips_once_and_recovers_on_a_new_command():
 
 def test_slew_rate_limits_the_output():
     voltage_guard = guard(command_timeout=None, slew_rate=1000.0)
-    voltage_guard.update(0.0)
     voltage_guard.command(6000.0, now=0.0)
+    assert voltage_guard.update(0.0) == 0.0           # the first output does not jump
     outputs = [voltage_guard.update(0.001 * k) for k in range(1, 8001)]
     assert outputs[999] == pytest.approx(1000.0) and outputs[-1] == 6000.0
     assert max(abs(b - a) for a, b in zip(outputs, outputs[1:])) <= 1.0 + 1e-9
