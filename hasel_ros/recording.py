@@ -51,6 +51,9 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 BAG_FILE_SUFFIXES = ('.mcap', '.db3')
 """Suffixes of bare rosbag2 storage files."""
 
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+"""The 8 bytes a closed MCAP file ends with, after its summary and footer."""
+
 
 class RecordingError(ValueError):
     """A recording is missing, unreadable, truncated or lacks the samples asked for."""
@@ -207,6 +210,7 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
     path = Path(path)
     if not path.exists():
         raise RecordingError(f'{path} does not exist')
+    _check_closed(path)
     if path.is_dir() and not (path / 'metadata.yaml').is_file():
         raise RecordingError(f'{path} has no metadata.yaml: not a rosbag2 bag, or its '
                              'recording was not closed (ros2 bag reindex can rebuild it)')
@@ -251,6 +255,23 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
         raise RecordingError(f'{source}: header.stamp is zero in every message')
     _check_time_order(time, source)
     return Recording(time=time, voltage=voltage, stroke=stroke, source=source)
+
+
+def _check_closed(path):
+    """Raise RecordingError if an MCAP file of the bag ``path`` lacks its end: a cut recording."""
+    files = sorted(path.glob('*.mcap')) if path.is_dir() else [path]
+    for name in files:
+        if name.suffix != '.mcap' or not name.is_file():
+            continue
+        with name.open('rb') as stream:
+            stream.seek(max(name.stat().st_size - len(MCAP_MAGIC), 0))
+            closed = stream.read() == MCAP_MAGIC
+        if not closed:
+            raise RecordingError(
+                f'{path}: {name.name} ends without the MCAP summary and footer: the bag is '
+                'truncated or corrupt, a recording cut before it was closed (a killed '
+                'recorder?); only whole bags are read, `mcap recover` can rebuild a file from '
+                'its complete chunks')
 
 
 def _only_joint(message, path, topic):
