@@ -46,10 +46,14 @@ setup(
             'command = hasel_ros.nodes.command:main',
             'bringup = hasel_ros.nodes.bringup:main',
             'emulator = hasel_ros.cli.emulator:main',
+            'record = hasel_ros.nodes.record:main',
         ],
         'hasel_ros.backends': [
             'simulated = hasel_ros.backend_plugins:create_simulated',
             'serial = hasel_ros.serial_backend:create',
+        ],
+        'pytest11': [
+            'hasel_ros = hasel_ros.testing.plugin',
         ],
     },
 )

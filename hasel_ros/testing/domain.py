@@ -1,0 +1,61 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+ROS domains for tests: one per test, none shared by two tests on this machine.
+
+A domain is held by an exclusive lock on a file in the temporary directory,
+which the kernel releases when the holder closes it or dies, so concurrent
+pytest sessions (and a crashed one) never share or leak a domain.  Domains
+come from DOMAINS, the range that is safe on Linux (ports below the
+ephemeral range).
+"""
+
+import fcntl
+import os
+from pathlib import Path
+import tempfile
+
+DOMAINS = range(1, 102)
+"""ROS_DOMAIN_IDs handed out (0 is left to interactive use)."""
+
+LOCK_DIRECTORY = Path(tempfile.gettempdir()) / 'hasel_ros_domains'
+"""Where the lock files live, one per domain."""
+
+
+class DomainsExhausted(RuntimeError):
+    """Every domain in DOMAINS is held by another test."""
+
+
+def claim_domain():
+    """
+    Return (domain id, lock file) for a domain no other test holds.
+
+    Keep the file open while the domain is in use; closing it frees the
+    domain.  Starts at a point that depends on the process id, so parallel
+    sessions rarely contend for the same lock.
+    """
+    LOCK_DIRECTORY.mkdir(exist_ok=True)
+    start = os.getpid() % len(DOMAINS)
+    for offset in range(len(DOMAINS)):
+        domain = DOMAINS[(start + offset) % len(DOMAINS)]
+        lock = open(LOCK_DIRECTORY / f'domain_{domain}.lock', 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            continue
+        return domain, lock
+    raise DomainsExhausted(f'all {len(DOMAINS)} ROS domains are held by other tests '
+                           f'(locks in {LOCK_DIRECTORY})')
