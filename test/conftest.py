@@ -14,7 +14,6 @@
 
 """Shared fixtures: the paper's Fig. 3 actuators, the install tree, ROS test harness."""
 
-import itertools
 import os
 from pathlib import Path
 import time
@@ -26,6 +25,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
 from hasel_ros.paramfile import load_parameters, preset_path
+from hasel_ros.testing.domain import claim_domain
 
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = Path(os.environ.get('HASEL_ROS_INSTALL', REPO / 'install')) / 'hasel_ros'
@@ -72,13 +72,12 @@ def install_tree():
 @pytest.fixture
 def ros_domain(monkeypatch):
     """Give the test its own ROS_DOMAIN_ID (and localhost discovery) for every process."""
-    domain = 1 + (os.getpid() * 7 + next(_DOMAINS)) % 100
+    # The kit's domain locks: no other test on the machine, ours or hasel_domain's, shares it.
+    domain, lock = claim_domain()
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain
-
-
-_DOMAINS = itertools.count()
+    yield domain
+    lock.close()
 
 
 class Harness:
