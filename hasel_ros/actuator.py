@@ -25,30 +25,27 @@ from dataclasses import dataclass, fields, MISSING, replace
 import math
 
 from hasel_ros import dynamics, geometry
-
-
-@dataclass(frozen=True)
-class Bounds:
-    """Allowed closed range, unit and meaning of one actuator parameter."""
-
-    low: float
-    high: float
-    unit: str
-    description: str
-
+from hasel_ros.settings import Setting
 
 PARAMETER_BOUNDS = {
-    'width': Bounds(1e-3, 1.0, 'm', 'shell width w'),
-    'length': Bounds(1e-3, 1.0, 'm', 'shell length L'),
-    'film_thickness': Bounds(1e-6, 1e-3, 'm', 'shell film thickness h'),
-    'relative_permittivity': Bounds(1.0, 100.0, '-', 'film relative permittivity eps_r'),
-    'viscosity': Bounds(1e-5, 1e3, 'Pa s', 'dynamic viscosity mu of the liquid dielectric'),
-    'load_mass': Bounds(1e-3, 100.0, 'kg', 'suspended load mass M'),
-    'eta': Bounds(1e-3, 1e3, '-', 'fitting factor eta of the viscous dissipation (eq. 8)'),
-    'gravity': Bounds(0.1, 100.0, 'm/s^2', 'gravitational acceleration g'),
-    'amplitude': Bounds(1.0, 5e4, 'V', 'drive voltage amplitude Phi'),
+    'width': Setting(math.nan, 'm', 'shell width w', low=1e-3, high=1.0),
+    'length': Setting(math.nan, 'm', 'shell length L', low=1e-3, high=1.0),
+    'film_thickness': Setting(math.nan, 'm', 'shell film thickness h', low=1e-6, high=1e-3),
+    'relative_permittivity': Setting(math.nan, '-', 'film relative permittivity eps_r',
+                                     low=1.0, high=100.0),
+    'viscosity': Setting(math.nan, 'Pa s', 'dynamic viscosity mu of the liquid dielectric',
+                         low=1e-5, high=1e3),
+    'load_mass': Setting(math.nan, 'kg', 'suspended load mass M', low=1e-3, high=100.0),
+    'eta': Setting(2.85, '-', 'fitting factor eta of the viscous dissipation (eq. 8)',
+                   low=1e-3, high=1e3),
+    'gravity': Setting(9.81, 'm/s^2', 'gravitational acceleration g', low=0.1, high=100.0),
+    'amplitude': Setting(6000.0, 'V', 'drive voltage amplitude Phi', low=1.0, high=5e4),
 }
-"""Allowed range of each actuator parameter, inclusive."""
+"""
+The actuator parameters as Settings: unit, meaning, allowed closed range.
+
+Defaults are the Actuator's; NaN where it has none (the value must be given).
+"""
 
 
 class ParameterError(ValueError):
@@ -59,19 +56,13 @@ def check_parameter(name, value):
     """
     Return ``value`` as a float if it is valid for parameter ``name``.
 
-    Raises ParameterError naming the parameter, its unit and its range.
-    Integers are accepted for floats (6000 for 6000.0); booleans are not.
+    Raises ParameterError naming the parameter, its range and unit and the
+    value.  Integers are accepted for floats (6000 for 6000.0); booleans are not.
     """
-    bounds = PARAMETER_BOUNDS[name]
-    allowed = f'a number in [{bounds.low:g}, {bounds.high:g}] {bounds.unit}'
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f'{name} ({bounds.description}) must be {allowed}, '
-                             f'got {value!r}')
-    value = float(value)
-    if not math.isfinite(value) or not bounds.low <= value <= bounds.high:
-        raise ParameterError(f'{name} ({bounds.description}) must be {allowed}, '
-                             f'got {value!r}')
-    return value
+    try:
+        return PARAMETER_BOUNDS[name].check(name, value)
+    except ValueError as error:
+        raise ParameterError(str(error)) from None
 
 
 @dataclass(frozen=True)
@@ -84,9 +75,9 @@ class Actuator:
     relative_permittivity: float
     viscosity: float
     load_mass: float
-    eta: float = 2.85
-    gravity: float = 9.81
-    amplitude: float = 6000.0
+    eta: float = PARAMETER_BOUNDS['eta'].default
+    gravity: float = PARAMETER_BOUNDS['gravity'].default
+    amplitude: float = PARAMETER_BOUNDS['amplitude'].default
 
     def __post_init__(self):
         """Validate every field (ParameterError on the first bad one)."""

@@ -32,10 +32,11 @@ class Setting:
     Default, unit, meaning and allowed values of one setting.
 
     The type is the default's: bool, int, float, str (one of ``choices`` if
-    given, not empty if ``nonempty``) or tuple (a list of numbers).  Numbers
-    must be finite and lie between ``low`` and ``high``, which are excluded
-    when ``low_open`` or ``high_open`` is set.  A ``read_only`` setting is
-    fixed when a node starts.
+    given, not empty if ``nonempty``) or tuple (a list of numbers); a default
+    of None makes an optional float: None (whose meaning the description
+    gives) or a number.  Numbers must be finite and lie between ``low`` and
+    ``high``, which are excluded when ``low_open`` or ``high_open`` is set.  A
+    ``read_only`` setting is fixed when a node starts.
     """
 
     default: object
@@ -61,6 +62,8 @@ class Setting:
         if isinstance(self.default, tuple):
             return 'a list of finite numbers'
         kind = 'an integer' if isinstance(self.default, int) else 'a finite number'
+        if self.default is None:
+            kind = 'None or ' + kind
         unit = '' if self.unit in ('', '-') else ' ' + self.unit
         if self.low == -math.inf and self.high == math.inf:
             return kind + unit
@@ -75,6 +78,8 @@ class Setting:
             return ValueError(f'{name} must be {self.allowed}, got {value!r} '
                               f'({name}: {self.description})')
 
+        if self.default is None and value is None:
+            return None
         if isinstance(self.default, bool):
             if not isinstance(value, (bool, np.bool_)):
                 raise refuse()

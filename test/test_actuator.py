@@ -49,8 +49,10 @@ def test_bad_values_are_refused_with_name_unit_and_range(make_fig3, name, value)
     with pytest.raises(ParameterError) as raised:
         Actuator(**values)
     message = str(raised.value)
-    bounds = actuator_module.PARAMETER_BOUNDS[name]
-    assert name in message and bounds.unit in message and f'{bounds.low:g}' in message
+    setting = actuator_module.PARAMETER_BOUNDS[name]
+    assert message.startswith(f'{name} must be {setting.allowed}, got {value!r}')
+    assert f'{setting.low:g}, {setting.high:g}]' in message
+    assert setting.unit in ('-', '') or message.count(setting.unit) >= 1
 
 
 def test_integers_are_accepted_for_floats(make_fig3):
