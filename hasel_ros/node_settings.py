@@ -21,22 +21,28 @@ checked against KNOWN_NAMES, by the nodes and by the tools alike: a name
 that no hasel_ros node declares is a typo, and an error.
 """
 
+from dataclasses import replace
 import difflib
 
-from hasel_ros import control, geometry, waveforms
+from hasel_ros import control, geometry, paramfile, waveforms
 from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
 from hasel_ros.settings import Setting
 
-FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
-                'relative_permittivity': 3.5, 'viscosity': 0.96, 'load_mass': 0.6,
-                'eta': 2.85, 'gravity': 9.81, 'amplitude': 6000.0}
-"""Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator."""
 
-ACTUATOR = {name: Setting(FIG3_VISCOUS[name], bounds.unit, bounds.description,
-                          low=bounds.low, high=bounds.high)
-            for name, bounds in PARAMETER_BOUNDS.items()}
-"""The actuator parameters (hasel_ros.actuator), Fig. 3 defaults."""
+def _preset_actuator(name):
+    """Return the actuator parameters of preset ``name`` (its ``/**`` section), checked."""
+    given = paramfile.read_sections(paramfile.preset_path(name))[paramfile.WILDCARD]
+    return {key: setting.check(key, given.get(key, setting.default))
+            for key, setting in PARAMETER_BOUNDS.items()}
+
+
+FIG3_VISCOUS = _preset_actuator('fig3_viscous')
+"""Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator (config/)."""
+
+ACTUATOR = {name: replace(setting, default=FIG3_VISCOUS[name])
+            for name, setting in PARAMETER_BOUNDS.items()}
+"""The actuator parameters (hasel_ros.actuator.PARAMETER_BOUNDS), Fig. 3 defaults."""
 
 SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
 """The command's waveform settings (its amplitude is the actuator's)."""
@@ -62,8 +68,8 @@ PLANT = {
     **{name: ACTUATOR[name] for name in PARAMETER_BOUNDS if name != 'amplitude'},
     'joint_name': JOINT_NAME,
     'units_in_series': UNITS_IN_SERIES,
-    'rate': Setting(1000.0, 'Hz', 'sample rate of joint_states', low=1.0, high=10000.0,
-                    read_only=True),
+    'sample_rate': Setting(1000.0, 'Hz', 'sample rate of joint_states', low=1.0,
+                           high=10000.0, read_only=True),
     'voltage_limit': VOLTAGE_LIMIT,
     'max_voltage': MAX_VOLTAGE,
     'command_timeout': _command_timeout('watchdog: 0 V when no command came for this long; '
@@ -91,8 +97,8 @@ COMMAND = {
                     'strain setpoint', choices=('open_loop', 'closed_loop')),
     'strain_setpoint': Setting(0.0, '', 'strain to track until one arrives on '
                                'strain_setpoint', low=0.0, high=geometry.MAX_STRAIN * 0.999),
-    'rate': Setting(100.0, 'Hz', 'publish rate of voltage_command', low=20.0, high=10000.0,
-                    read_only=True),
+    'publish_rate': Setting(100.0, 'Hz', 'publish rate of voltage_command', low=20.0,
+                            high=10000.0, read_only=True),
     'voltage_limit': VOLTAGE_LIMIT,
     'max_voltage': MAX_VOLTAGE,
     'command_timeout': _command_timeout(
@@ -107,12 +113,13 @@ OBSERVER = {
     **ACTUATOR,
     'joint_name': JOINT_NAME,
     'units_in_series': UNITS_IN_SERIES,
-    'rate': Setting(1000.0, 'Hz', 'expected rate of joint_states (sets the filter length)',
-                    low=1.0, high=1e5),
+    'expected_rate': Setting(1000.0, 'Hz', 'expected rate of joint_states (sets the filter '
+                             'length)', low=1.0, high=1e5),
     'rest_length': Setting(0.0, 'm', 'measured rest length l0 of the stack (0 = from the '
                            'parameters)', low=0.0, high=10.0),
     'filter_window': Setting(0.0, 's', 'noise filter window, centred Savitzky-Golay '
-                             '(0 = off)', low=0.0, high=10.0),
+                             '(0 = off); at most 1001 samples at expected_rate',
+                             low=0.0, high=10.0),
     'voltage_threshold': Setting(0.0, 'V', '|V| at which the voltage counts as on (0 = 10 % '
                                  'of amplitude)', low=0.0, high=5e4),
     'statistics_cycles': Setting(10, '', 'cycles that the statistics look back over',
@@ -125,14 +132,24 @@ OBSERVER = {
 NODE_NAMES = ('plant', 'command', 'observer')
 """The hasel_ros nodes' names (bringup runs the three, in namespaces)."""
 
+DEPRECATED = {'plant': {'rate': 'sample_rate'}, 'command': {'rate': 'publish_rate'},
+              'observer': {'rate': 'expected_rate'}}
+"""
+Old parameter names that still work at start-up, per node: {old name: new name}.
+
+A node given an old name logs a WARN and takes the value for the new one
+(hasel_ros.nodes.parameters); giving both is an error.
+"""
+
 ROS_NAMES = frozenset({'use_sim_time', 'start_type_description_service'})
 """The parameters that rclpy itself declares on every node."""
 
 ROS_PREFIX = 'qos_overrides.'
 """rclpy's QoS override parameters start with this."""
 
-KNOWN_NAMES = frozenset(PLANT) | frozenset(COMMAND) | frozenset(OBSERVER) | ROS_NAMES
-"""Every name that a hasel_ros node or rclpy declares on one, besides ROS_PREFIX ones."""
+KNOWN_NAMES = (frozenset(PLANT) | frozenset(COMMAND) | frozenset(OBSERVER) | ROS_NAMES
+               | {old for aliases in DEPRECATED.values() for old in aliases})
+"""Every name that a node or rclpy declares, besides ROS_PREFIX ones, and the DEPRECATED ones."""
 
 
 def check_names(names, where=''):

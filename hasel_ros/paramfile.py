@@ -32,8 +32,6 @@ import re
 
 import yaml
 
-from hasel_ros.node_settings import check_sections
-
 WILDCARD = '/**'
 
 
@@ -102,6 +100,9 @@ def load_parameters(path):
     name that no hasel_ros node declares, in any section that applies to one,
     raises ParameterError (hasel_ros.node_settings).
     """
+    # Imported here: node_settings reads its defaults from a preset with read_sections().
+    from hasel_ros.node_settings import check_sections
+
     sections = read_sections(path)
     check_sections(sections, f'{path}: ')
     if WILDCARD in sections:

@@ -66,7 +66,7 @@ def advance_clock(harness, node, times):
 
 def test_square_wave_republishes_at_rate_on_the_node_clock(harness):
     rate, start = 20.0, 37.0
-    command = make_command(harness, use_sim_time=True, rate=rate, frequency=1.6,
+    command = make_command(harness, use_sim_time=True, publish_rate=rate, frequency=1.6,
                            amplitude=5000.0)
     recorder = Recorder(harness)
     advance_clock(harness, command, start + 0.005 * np.arange(201))
@@ -81,8 +81,8 @@ def test_square_wave_republishes_at_rate_on_the_node_clock(harness):
 
 def test_finite_signal_ends_at_zero_volts_and_says_so(harness):
     rate, start = 20.0, 37.0
-    command = make_command(harness, use_sim_time=True, rate=rate, frequency=1.6, cycles=2,
-                           amplitude=3000.0)
+    command = make_command(harness, use_sim_time=True, publish_rate=rate, frequency=1.6,
+                           cycles=2, amplitude=3000.0)
     recorder = Recorder(harness)
     arrays = harness.record(DiagnosticArray, '/diagnostics')
     advance_clock(harness, command, start + 0.005 * np.arange(301))

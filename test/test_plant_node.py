@@ -137,13 +137,13 @@ def test_watchdog_brings_the_voltage_to_zero(harness):
 def test_rejected_parameters_keep_the_old_value(harness):
     plant = make_plant(harness)
     for name, value in (('load_mass', -1.0), ('load_mass', math.nan), ('load_mass', 'heavy'),
-                        ('viscosity', 0.0), ('units_in_series', 0), ('rate', 500.0)):
+                        ('viscosity', 0.0), ('units_in_series', 0), ('sample_rate', 500.0)):
         [result] = plant.set_parameters([Parameter(name, value=value)])
         assert not result.successful
         assert name in result.reason or 'read-only' in result.reason
     assert plant.get_parameter('load_mass').value == 0.6
     assert plant.get_parameter('viscosity').value == 0.96
-    assert plant.get_parameter('rate').value == 1000.0
+    assert plant.get_parameter('sample_rate').value == 1000.0
     [result] = plant.set_parameters([Parameter('max_voltage', value=6000)])
     assert result.successful
     assert plant.get_parameter('max_voltage').type_ == Parameter.Type.DOUBLE

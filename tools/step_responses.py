@@ -52,7 +52,7 @@ def step_response(node, preset, setpoint):
     process = subprocess.Popen(
         [BIN, '--preset', preset, '--ros-args', '-p', 'mode:=closed_loop',
          '-p', 'strain_setpoint:=0.0', '-p', f'proportional_gain:={kp}',
-         '-p', f'integral_gain:={ki}', '-p', 'rate:=1000.0'],
+         '-p', f'integral_gain:={ki}', '-p', 'publish_rate:=1000.0'],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         # Step only once this node hears the strain and the commands.

@@ -29,7 +29,9 @@ as ``[]`` of any type.
 At start-up, every parameter that applies to the node (its parameter files'
 ``/**`` and node sections, ``-p`` and the constructor's overrides) must be
 known to some hasel_ros node: the node ignores names that only other nodes
-use, and refuses the others.
+use, and refuses the others.  A deprecated name (hasel_ros.node_settings.
+DEPRECATED, e.g. ``rate`` for the plant's ``sample_rate``) sets the new
+one, with a WARN; giving both is an error.  Only the new name is declared.
 """
 
 from dataclasses import dataclass
@@ -45,7 +47,7 @@ from rcl_interfaces.msg import (
 from rclpy.parameter import Parameter
 
 from hasel_ros.actuator import ParameterError
-from hasel_ros.node_settings import check_names
+from hasel_ros.node_settings import check_names, DEPRECATED
 from hasel_ros.settings import Setting
 
 ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
@@ -131,6 +133,25 @@ def specs_from(settings):
     return [Spec(name, setting) for name, setting in settings.items()]
 
 
+def _renamed(node, given, specs):
+    """
+    Return ``given`` ({name: value}) with each DEPRECATED name of ``specs`` under its new one.
+
+    Logs a WARN on ``node`` per old name; ParameterError if both names are given.
+    """
+    aliases = {old: new for renames in DEPRECATED.values() for old, new in renames.items()
+               if new in specs}
+    for old, new in aliases.items():
+        if old in given:
+            if new in given:
+                raise ParameterError(f'{node.get_fully_qualified_name()}: {old} is the '
+                                     f'deprecated name of {new}; set only {new}')
+            node.get_logger().warning(f'parameter {old!r} is deprecated: use {new!r} '
+                                      f'(taken as {new} = {given[old]!r})')
+            given[new] = given.pop(old)
+    return given
+
+
 class NodeParameters:
     """Declares a node's parameters and keeps their validated values."""
 
@@ -152,9 +173,10 @@ class NodeParameters:
         overrides = node._parameter_overrides
         check_names([name for name in overrides if name not in self._specs],
                     f'{node.get_fully_qualified_name()}: ')
+        given = _renamed(node, {name: parameter.value for name, parameter in overrides.items()},
+                         self._specs)
         for spec in specs:
-            given = overrides[spec.name].value if spec.name in overrides else spec.default
-            self.values[spec.name] = spec.check(given)
+            self.values[spec.name] = spec.check(given.get(spec.name, spec.default))
         if validate is not None:
             validate(dict(self.values))
         for spec in specs:
