@@ -68,6 +68,7 @@ from hasel_ros.cycle import (  # noqa: F401 (re-exported: the names of a Cycle's
     STATUS_TOO_LONG,
 )
 from hasel_ros.sample_input import CLOCK_RESTART, SampleInput
+from hasel_ros.settings import Setting
 from hasel_ros.transitions import FALL_FRACTION, first_crossing, RISE_FRACTION
 
 _MIN_TAIL_SAMPLES = 8
@@ -78,99 +79,106 @@ class AnalysisError(ValueError):
     """An analysis setting or input is invalid."""
 
 
+FEED_CHUNK = 65536
+"""Samples that feed_all() turns into Python floats at a time (100 bytes each)."""
+
+MAX_FILTER_SAMPLES = 1001
+"""Longest noise filter, samples: it holds a matrix of its length squared (8 MB)."""
+
+
+def _fraction(default, description):
+    return Setting(default, '', description, low=0.0, high=1.0, low_open=True)
+
+
+ANALYSIS_SETTINGS = {
+    'voltage_threshold': Setting(None, 'V', '|V| at or above which the voltage is on (None: '
+                                 '10 % of the amplitude)', low=0.0, low_open=True),
+    'hysteresis': _fraction(0.5, 'the voltage is off again below hysteresis * '
+                                 'voltage_threshold'),
+    'filter_samples': Setting(0, '', 'samples in the centred quintic Savitzky-Golay noise '
+                              'filter, odd and >= 7 (0: none)', low=0, high=MAX_FILTER_SAMPLES),
+    'max_gap': Setting(None, 's', 'longest interval between samples that is not a gap (None: '
+                       '10 x the typical one)', low=0.0, low_open=True),
+    'settle_fraction': _fraction(0.25, 'last fraction of the on-phase in which the strain is '
+                                       'judged settled'),
+    'settle_tolerance': _fraction(5e-3, 'largest relative change of the level across that '
+                                        'tail that counts as settled'),
+    'ringing_settle_tolerance': _fraction(0.02, 'the same for a ringing tail, whose decaying '
+                                                'oscillation shifts its mean level'),
+    'ringing_tolerance': _fraction(5e-3, 'relative half peak-to-peak in that tail above which '
+                                         'it still rings'),
+    'overshoot_tolerance': _fraction(0.05, 'overshoot (and dip) below which the response '
+                                           'counts as monotone, fraction of e_eq'),
+    'settling_band': _fraction(0.02, 'band about e_eq, fraction of e_eq, that the settling '
+                                     'time refers to'),
+    'contraction_fraction': _fraction(0.2, "a level below this fraction of the model's e_eq is "
+                                           'no contraction'),
+    'min_strain': Setting(1e-4, '', 'a level below this strain is no contraction, whatever the '
+                          'model says', low=0.0, high=geometry.MAX_STRAIN, low_open=True,
+                          high_open=True),
+    'drift_tolerance': _fraction(0.02, 'relative change of e_eq / e_eq_model over the '
+                                       'statistics window flagged as drift'),
+    'statistics_window': Setting(10, '', 'cycles that statistics() and the drift check look '
+                                 'back over', low=2),
+    'max_cycles': Setting(1000, '', 'completed cycles kept (the oldest are dropped)', low=1),
+    'max_phase_samples': Setting(1_000_000, '', 'samples kept for one on- or off-phase; a '
+                                 'longer on-phase is not measured', low=64),
+}
+"""The settings of the cycle analysis: default, unit, meaning, allowed values."""
+
+
+def _default(name):
+    return ANALYSIS_SETTINGS[name].default
+
+
 @dataclass(frozen=True)
 class AnalysisSettings:
-    """Tuning of the cycle analysis; SI units, fractions are dimensionless."""
+    """Tuning of the cycle analysis: the names, defaults and rules of ANALYSIS_SETTINGS."""
 
-    voltage_threshold: float = None
-    """|V| at or above which the voltage is on, V; None: 10 % of the amplitude."""
-
-    hysteresis: float = 0.5
-    """The voltage is off again below hysteresis * voltage_threshold (0-1]."""
-
-    filter_window: int = 0
-    """Samples in the centred quintic Savitzky-Golay noise filter (odd, >= 7); 0: none."""
-
-    max_gap: float = None
-    """Longest interval between samples that is not a gap, s; None: 10 x the typical one."""
-
-    settle_fraction: float = 0.25
-    """Last fraction of the on-phase in which the strain is judged settled."""
-
-    settle_tolerance: float = 5e-3
-    """Largest relative change of the level across that tail that counts as settled."""
-
-    ringing_settle_tolerance: float = 0.02
-    """The same for a ringing tail, whose decaying oscillation shifts its mean level."""
-
-    ringing_tolerance: float = 5e-3
-    """Relative half peak-to-peak in that tail above which it still rings."""
-
-    overshoot_tolerance: float = 0.05
-    """Overshoot (and dip) below which the response counts as monotone, fraction of e_eq."""
-
-    settling_band: float = 0.02
-    """Band about e_eq, fraction of e_eq, that the settling time refers to."""
-
-    contraction_fraction: float = 0.2
-    """A level below this fraction of the model's e_eq is no contraction."""
-
-    min_strain: float = 1e-4
-    """A level below this strain is no contraction, whatever the model says."""
-
-    drift_tolerance: float = 0.02
-    """Relative change of e_eq / e_eq_model over the statistics window flagged as drift."""
-
-    statistics_window: int = 10
-    """Cycles that statistics() and the drift check look back over."""
-
-    max_cycles: int = 1000
-    """Completed cycles kept (the oldest are dropped)."""
-
-    max_phase_samples: int = 1_000_000
-    """Samples kept for one on- or off-phase; a longer on-phase is not measured."""
+    voltage_threshold: float = _default('voltage_threshold')
+    hysteresis: float = _default('hysteresis')
+    filter_samples: int = _default('filter_samples')
+    max_gap: float = _default('max_gap')
+    settle_fraction: float = _default('settle_fraction')
+    settle_tolerance: float = _default('settle_tolerance')
+    ringing_settle_tolerance: float = _default('ringing_settle_tolerance')
+    ringing_tolerance: float = _default('ringing_tolerance')
+    overshoot_tolerance: float = _default('overshoot_tolerance')
+    settling_band: float = _default('settling_band')
+    contraction_fraction: float = _default('contraction_fraction')
+    min_strain: float = _default('min_strain')
+    drift_tolerance: float = _default('drift_tolerance')
+    statistics_window: int = _default('statistics_window')
+    max_cycles: int = _default('max_cycles')
+    max_phase_samples: int = _default('max_phase_samples')
 
     def __post_init__(self):
-        """Check every setting (AnalysisError naming the first bad one)."""
-        def check(name, valid, expected):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not valid(value):
-                raise AnalysisError(f'analysis setting {name} must be {expected}, '
-                                    f'got {value!r}')
-
-        def number(value):
-            return isinstance(value, (int, float)) and math.isfinite(value)
-
-        def fraction(value):
-            return number(value) and 0.0 < value <= 1.0
-
-        def positive_or_none(value):
-            return value is None or (number(value) and value > 0.0)
-
-        check('voltage_threshold', positive_or_none, 'None or a positive number of volts')
-        check('hysteresis', fraction, 'in (0, 1]')
-        check('filter_window', lambda v: isinstance(v, int) and (v == 0 or (v >= 7 and v % 2)),
-              '0 or an odd integer >= 7')
-        check('max_gap', positive_or_none, 'None or a positive number of seconds')
-        for name in ('settle_fraction', 'settle_tolerance', 'ringing_settle_tolerance',
-                     'ringing_tolerance',
-                     'overshoot_tolerance', 'settling_band', 'contraction_fraction',
-                     'drift_tolerance'):
-            check(name, fraction, 'in (0, 1]')
-        check('min_strain', lambda v: number(v) and 0.0 < v < geometry.MAX_STRAIN,
-              f'in (0, {geometry.MAX_STRAIN:.4f})')
-        for name, low in (('statistics_window', 2), ('max_cycles', 1),
-                          ('max_phase_samples', 64)):
-            check(name, lambda v, low=low: isinstance(v, int) and v >= low,
-                  f'an integer >= {low}')
+        """Check every setting (AnalysisError naming the first bad one); store it converted."""
+        for name, setting in ANALYSIS_SETTINGS.items():
+            try:
+                object.__setattr__(self, name, setting.check(name, getattr(self, name)))
+            except ValueError as error:
+                raise AnalysisError(f'analysis setting {error}') from None
+        if self.filter_samples and (self.filter_samples < 7 or not self.filter_samples % 2):
+            raise AnalysisError('analysis setting filter_samples must be 0 or odd and >= 7, '
+                                f'got {self.filter_samples!r}')
 
 
 def filter_window_samples(window, sample_period):
-    """Return the odd filter length, samples, closest to ``window`` s; 0 if shorter than 7."""
+    """
+    Return the odd filter length, samples, closest to ``window`` s; 0 if shorter than 7.
+
+    AnalysisError if ``window`` spans more than MAX_FILTER_SAMPLES sample periods (s).
+    """
     if not (math.isfinite(window) and window >= 0.0):
         raise AnalysisError(f'filter window must be finite and >= 0 s, got {window!r}')
     if not (math.isfinite(sample_period) and sample_period > 0.0):
         raise AnalysisError(f'sample period must be finite and > 0 s, got {sample_period!r}')
+    if window / sample_period > MAX_FILTER_SAMPLES:
+        raise AnalysisError(f'a filter window of {window:g} s is {window / sample_period:.3g} '
+                            f'samples of {sample_period:g} s, more than the limit of '
+                            f'{MAX_FILTER_SAMPLES} (the filter holds a matrix of its length '
+                            'squared)')
     samples = 2 * int(round(0.5 * (window / sample_period - 1.0))) + 1
     return samples if samples >= 7 else 0
 
@@ -423,7 +431,7 @@ class CycleAnalyzer:
     def reset(self):
         """Forget every sample, cycle and count."""
         self._input = SampleInput(self._rest_length, self._on_level, self._off_level,
-                                  self._settings.max_gap, self._settings.filter_window)
+                                  self._settings.max_gap, self._settings.filter_samples)
         self._cycles = deque(maxlen=self._settings.max_cycles)
         self._current = None
         self._phase = 'idle'
@@ -438,12 +446,17 @@ class CycleAnalyzer:
         return self._process_all(self._input.push(time, voltage, stroke))
 
     def feed_all(self, times, voltages, strokes):
-        """Feed whole arrays (s, V, m) in order; return the Events, as feed() would."""
+        """
+        Feed whole arrays (s, V, m) in order; return the Events, as feed() would.
+
+        The arrays become Python floats FEED_CHUNK samples at a time, not at once.
+        """
+        columns = [np.asarray(values, dtype=float) for values in (times, voltages, strokes)]
         events = []
-        for sample in zip(np.asarray(times, dtype=float).tolist(),
-                          np.asarray(voltages, dtype=float).tolist(),
-                          np.asarray(strokes, dtype=float).tolist()):
-            events += self.feed(*sample)
+        for start in range(0, len(columns[0]), FEED_CHUNK):
+            chunk = [column[start:start + FEED_CHUNK].tolist() for column in columns]
+            for sample in zip(*chunk):
+                events += self.feed(*sample)
         return events
 
     def finish(self):

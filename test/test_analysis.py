@@ -137,7 +137,7 @@ def test_the_regime_is_the_responses_not_the_predictions():
     # At phi = 4 the model's rise overshoots and rings even with the 0.96 Pa s oil,
     # although its fall-time boundary calls the actuator viscous.
     actuator, on_time, off_time = CASES['viscous oil, phi 4 (rings)']
-    assert prediction.predict(actuator)['regime'] == 'viscous'
+    assert prediction.predict(actuator).regime == 'viscous'
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time)
     (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
     assert cycle.regime == 'inertial' and cycle.overshoot > 0.3 and cycle.eta_mu is None
@@ -183,7 +183,7 @@ def test_a_response_still_ringing_is_measured_about_its_mean_and_flagged():
 
 
 @pytest.mark.parametrize('rate', [1000.0, 10000.0])
-@pytest.mark.parametrize('case, window', [('viscous phi 1.12', 0.15),
+@pytest.mark.parametrize('case, window', [('viscous phi 1.12', 0.1),
                                           ('inertial phi 1.12', 0.008)])
 def test_the_filter_does_not_bias_transition_times(case, window, rate):
     actuator, on_time, off_time = CASES[case]
@@ -191,7 +191,7 @@ def test_the_filter_does_not_bias_transition_times(case, window, rate):
     (raw,) = analysis.analyze(actuator, times, voltages, strokes).cycles
     samples = analysis.filter_window_samples(window, 1.0 / rate)
     assert samples >= 7
-    settings = analysis.AnalysisSettings(filter_window=samples)
+    settings = analysis.AnalysisSettings(filter_samples=samples)
     (filtered,) = analysis.analyze(actuator, times, voltages, strokes, settings).cycles
     assert abs(filtered.t_rise - raw.t_rise) < 1.0 / rate
     assert abs(filtered.t_fall - raw.t_fall) < 1.0 / rate
@@ -207,7 +207,7 @@ def test_noise_of_one_percent_of_e_eq_at_5_khz_within_two_percent(case, window):
     rise, fall = model_times(actuator)
     sigma = 0.01 * actuator.equilibrium_strain() * actuator.rest_length
     settings = analysis.AnalysisSettings(
-        filter_window=analysis.filter_window_samples(window, 1.0 / rate))
+        filter_samples=analysis.filter_window_samples(window, 1.0 / rate))
     unfiltered_errors = []
     for seed in range(4):
         noisy = strokes + np.random.default_rng(seed).normal(0.0, sigma, strokes.size)
@@ -562,11 +562,11 @@ def test_the_end_of_the_samples_leaves_an_incomplete_cycle(clean):
 
 # --- streaming: online and offline agree ------------------------------------
 
-@pytest.mark.parametrize('filter_window', [0, 21])
-def test_sample_by_sample_events_agree_with_the_offline_result(filter_window):
+@pytest.mark.parametrize('filter_samples', [0, 21])
+def test_sample_by_sample_events_agree_with_the_offline_result(filter_samples):
     actuator, on_time, off_time = CASES['viscous phi 1.5']
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time, 2)
-    settings = analysis.AnalysisSettings(filter_window=filter_window)
+    settings = analysis.AnalysisSettings(filter_samples=filter_samples)
     offline = analysis.analyze(actuator, times, voltages, strokes, settings).cycles
     online = analysis.CycleAnalyzer(actuator, settings)
     events = []
@@ -581,7 +581,7 @@ def test_sample_by_sample_events_agree_with_the_offline_result(filter_window):
         assert fall.t_fall == cycle.t_fall and complete == cycle
     # The fall event comes with the sample that crossed 0.1 e_eq (plus the filter's lag).
     online.reset()
-    lag = filter_window // 2
+    lag = filter_samples // 2
     for k, sample in enumerate(zip(times, voltages, strokes)):
         if any(event.kind == 'fall' for event in online.feed(*sample)):
             break
@@ -590,17 +590,42 @@ def test_sample_by_sample_events_agree_with_the_offline_result(filter_window):
 
 
 def test_settings_are_checked():
-    for bad in ({'filter_window': 6}, {'filter_window': 3}, {'hysteresis': 0.0},
+    for bad in ({'filter_samples': 6}, {'filter_samples': 3}, {'hysteresis': 0.0},
                 {'settle_fraction': 1.5}, {'voltage_threshold': -1.0},
                 {'voltage_threshold': math.nan}, {'statistics_window': 1},
-                {'max_gap': 0.0}, {'ringing_tolerance': True}):
+                {'max_gap': 0.0}, {'ringing_tolerance': True}, {'filter_samples': 1003},
+                {'max_cycles': 2.0}):
         name = next(iter(bad))
         with pytest.raises(analysis.AnalysisError, match=name):
             analysis.AnalysisSettings(**bad)
+    with pytest.raises(analysis.AnalysisError, match=r'hysteresis must be a finite number in '
+                                                     r'\(0, 1\], got 1\.5'):
+        analysis.AnalysisSettings(hysteresis=1.5)
+    assert (analysis.ANALYSIS_SETTINGS['voltage_threshold'].allowed
+            == 'None or a finite number > 0 V')
+    converted = analysis.AnalysisSettings(hysteresis=1, max_gap=None, voltage_threshold=300)
+    assert (converted.hysteresis, converted.max_gap) == (1.0, None)
+    assert isinstance(converted.voltage_threshold, float)
     with pytest.raises(analysis.AnalysisError, match='rest length'):
         analysis.CycleAnalyzer(fig3(0.96), rest_length=-0.04)
     assert analysis.filter_window_samples(0.0104, 1e-3) == 11
     assert analysis.filter_window_samples(0.0058, 1e-3) == 0
+    assert analysis.filter_window_samples(1.001, 1e-3) == analysis.MAX_FILTER_SAMPLES
+    with pytest.raises(analysis.AnalysisError, match='1e\\+03 samples of 0.001 s, more than '
+                                                     'the limit of 1001'):
+        analysis.filter_window_samples(1.002, 1e-3)
+
+
+def test_feed_all_feeds_in_chunks_what_feed_would(monkeypatch):
+    actuator, on_time, off_time = CASES['viscous phi 1.5']
+    times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time, 2)
+    one_by_one = analysis.CycleAnalyzer(actuator)
+    expected = [event for sample in zip(times, voltages, strokes)
+                for event in one_by_one.feed(*sample)]
+    monkeypatch.setattr(analysis, 'FEED_CHUNK', 7)
+    chunked = analysis.CycleAnalyzer(actuator)
+    assert chunked.feed_all(times, voltages, strokes) == expected
+    assert [event.kind for event in expected][:3] == ['rise', 'fall', 'cycle']
 
 
 def test_voltage_hysteresis_and_a_measured_rest_length(clean):
@@ -630,7 +655,7 @@ def test_garbage_never_crashes_nor_claims_a_time_without_e_eq():
                              50)[:count]
         strokes = np.cumsum(rng.normal(0.0, 1e-5, count)) + rng.choice([0.0, 1e-3], size=count)
         strokes[rng.random(count) < 0.02] = np.nan
-        settings = analysis.AnalysisSettings(filter_window=int(rng.choice([0, 7, 21])),
+        settings = analysis.AnalysisSettings(filter_samples=int(rng.choice([0, 7, 21])),
                                              max_phase_samples=int(rng.choice([64, 100_000])))
         analyzer = analysis.analyze(actuator, times, voltages, strokes, settings)
         cycles = analyzer.cycles

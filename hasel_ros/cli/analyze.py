@@ -32,18 +32,11 @@ import numpy as np
 
 from hasel_ros import analysis
 from hasel_ros.cli import arguments
-from hasel_ros.cli.simulate import check_output
 from hasel_ros.recording import DEFAULT_TOPIC, read_recording
 from hasel_ros.report import format_summary, format_table
 
 EXIT_NO_CYCLES = 1
 """Exit status when the recording holds no cycle, or --plot cannot plot."""
-
-FEED_CHUNK = 65536
-"""Samples fed to the analyzer at a time (feed_all makes them Python floats, 100 B each)."""
-
-MAX_FILTER_SAMPLES = 1001
-"""Longest --filter-window, samples: the filter holds a matrix of its length squared (8 MB)."""
 
 
 def _finite_or_none(value):
@@ -119,18 +112,13 @@ def _matplotlib_missing():
 def _settings(args, recording):
     intervals = np.diff(recording.time)
     intervals = intervals[np.isfinite(intervals) & (intervals > 0.0)]
-    window = 0
+    samples = 0
     if args.filter_window:
         if intervals.size == 0:
             raise ValueError('--filter-window needs at least two samples with increasing times')
-        period = float(np.median(intervals))
-        if args.filter_window / period > MAX_FILTER_SAMPLES:
-            raise ValueError(f'--filter-window {args.filter_window:g} s is '
-                             f'{args.filter_window / period:.3g} samples of {period:g} s, more '
-                             f'than the limit of {MAX_FILTER_SAMPLES}')
-        window = analysis.filter_window_samples(args.filter_window, period)
+        samples = analysis.filter_window_samples(args.filter_window, float(np.median(intervals)))
     return analysis.AnalysisSettings(voltage_threshold=args.voltage_threshold,
-                                     filter_window=window, statistics_window=args.window)
+                                     filter_samples=samples, statistics_window=args.window)
 
 
 def _main(argv):
@@ -150,7 +138,7 @@ def _main(argv):
                              'amplitude)')
     parser.add_argument('--filter-window', type=float, default=0.0, metavar='S',
                         help='noise filter window, s (centred Savitzky-Golay, at most '
-                             f'{MAX_FILTER_SAMPLES} samples; default: none)')
+                             f'{analysis.MAX_FILTER_SAMPLES} samples; default: none)')
     parser.add_argument('--window', type=int, default=10, metavar='N',
                         help='cycles the statistics look back over (default: %(default)s)')
     parser.add_argument('--json', action='store_true', help='print a JSON list of cycles')
@@ -165,15 +153,12 @@ def _main(argv):
         return EXIT_NO_CYCLES
     for option, path in (('--csv', args.csv), ('--plot', args.plot)):
         if path:
-            check_output(option, path)
+            arguments.check_output(option, path)
     joint = args.joint or parameters.get('joint_name')
     recording = read_recording(args.recording, topic=args.topic, joint_name=joint)
     analyzer = analysis.CycleAnalyzer(actuator, settings=_settings(args, recording),
                                       rest_length=args.rest_length)
-    for start in range(0, len(recording), FEED_CHUNK):
-        chunk = slice(start, start + FEED_CHUNK)
-        analyzer.feed_all(recording.time[chunk], recording.voltage[chunk],
-                          recording.stroke[chunk])
+    analyzer.feed_all(recording.time, recording.voltage, recording.stroke)
     analyzer.finish()
     cycles = analyzer.cycles
     if args.json:

@@ -16,6 +16,7 @@
 
 import argparse
 import os
+from pathlib import Path
 import sys
 
 from hasel_ros.actuator import Actuator, check_parameter, PARAMETER_BOUNDS, ParameterError
@@ -64,6 +65,24 @@ def load_settings(args):
             raise ParameterError(f'--set {name}: {text!r} is not a number')
         parameters[name] = check_parameter(name, value)
     return Actuator.from_mapping(parameters), parameters
+
+
+def check_output(option, path):
+    """
+    Raise ValueError unless ``path`` can be written as a file ('-' is standard output).
+
+    ``option`` names it in the message.  For checking before any work is done.
+    """
+    if path == '-':
+        return
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f'{option} {path}: is a directory, not a file')
+    directory = target.parent
+    if not directory.is_dir():
+        raise ValueError(f'{option} {path}: the directory {directory} does not exist')
+    if not os.access(target if target.exists() else directory, os.W_OK):
+        raise ValueError(f'{option} {path}: permission denied')
 
 
 def run(main, argv=None):

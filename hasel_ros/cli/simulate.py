@@ -26,8 +26,6 @@ written exits with status 2 and nothing written.
 """
 
 import math
-import os
-from pathlib import Path
 import sys
 
 import numpy as np
@@ -51,24 +49,6 @@ def _positive(name, value):
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f'{name} must be finite and positive, got {value!r}')
     return value
-
-
-def check_output(option, path):
-    """
-    Raise ValueError unless ``path`` can be written as a file ('-' is standard output).
-
-    ``option`` names it in the message.  For checking before any work is done.
-    """
-    if path == '-':
-        return
-    target = Path(path)
-    if target.is_dir():
-        raise ValueError(f'{option} {path}: is a directory, not a file')
-    directory = target.parent
-    if not directory.is_dir():
-        raise ValueError(f'{option} {path}: the directory {directory} does not exist')
-    if not os.access(target if target.exists() else directory, os.W_OK):
-        raise ValueError(f'{option} {path}: permission denied')
 
 
 def signal_settings(args, parameters):
@@ -130,16 +110,16 @@ def cycle_summary(trajectory, settings, equilibrium_strain):
 
 
 def format_summary(name, model, settings, rows):
-    """Return a readable table of the cycles beside ``model``, the actuator's prediction."""
+    """Return a readable table of the cycles beside ``model``, the actuator's Prediction."""
     def ms(value):
         return '   n/a' if value is None else f'{value * 1e3:9.2f}'
 
-    e_eq = model['e_eq']
-    lines = [f'{name}: phi = {model["phi"]:.3g}, tau_v/tau_i = {model["tau_ratio"]:.3g} '
-             f'-> {model["regime"]} (boundary {model["regime_boundary"] or float("nan"):.3g}), '
+    e_eq = model.e_eq
+    lines = [f'{name}: phi = {model.phi:.3g}, tau_v/tau_i = {model.tau_ratio:.3g} '
+             f'-> {model.regime} (boundary {model.regime_boundary or float("nan"):.3g}), '
              f'e_eq = {e_eq * 100:.3f} %, square wave {settings["frequency"]:g} Hz',
              '  cycle   t_R (ms)   t_F (ms)   peak strain / e_eq',
-             f'  model  {ms(model["t_rise"])}  {ms(model["t_fall"])}']
+             f'  model  {ms(model.t_rise)}  {ms(model.t_fall)}']
     for index, row in enumerate(rows, start=1):
         ratio = row['peak_strain'] / e_eq if e_eq > 0.0 else float('nan')
         lines.append(f'  {index:5d}  {ms(row["t_rise"])}  {ms(row["t_fall"])}   {ratio:10.3f}')
@@ -175,7 +155,7 @@ def _main(argv):
     rate = _positive('rate', args.rate)
     count = sample_count(settings, rate)
     check_model_range(actuator.phi(), actuator.eta * actuator.tau_ratio)
-    check_output('--output', args.output)
+    arguments.check_output('--output', args.output)
     model = predict(actuator) if args.summary else None
     times = np.arange(count) / rate
     voltages = waveforms.square(times, actuator.amplitude, **settings)
