@@ -67,10 +67,10 @@ def write_recording(path):
     on = (time - cycle * period) < 0.5 * period
     voltage = np.where(on, actuator.amplitude * np.where(cycle % 2, -1.0, 1.0), 0.0)
     # First-order lag towards e_eq while on, towards 0 while off, t_R = 2.2 tau.
-    rate = 2.2 / model['t_rise'] / RATE
+    rate = 2.2 / model.t_rise / RATE
     strain = np.empty(count)
     level = 0.0
-    target = np.where(on, model['e_eq'], 0.0)
+    target = np.where(on, model.e_eq, 0.0)
     for k in range(count):
         level += (target[k] - level) * rate
         strain[k] = level

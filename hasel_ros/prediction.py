@@ -28,6 +28,7 @@ t_F -> C_i(phi) tau_i as tau_v / tau_i -> 0 and t_F -> C_v(phi) tau_v as
 tau_v / tau_i -> infinity, so the boundary is tau_v / tau_i = C_i / C_v.
 """
 
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 import math
 from pathlib import Path
@@ -255,14 +256,48 @@ def shipped_table():
     return TransitionTable.load()
 
 
+@dataclass(frozen=True)
+class Prediction:
+    """The model's numbers for one actuator at one voltage (SI units)."""
+
+    phi: float
+    """Dimensionless voltage Phi^2 eps0 eps_r w / (M g h) (eq. 1)."""
+
+    tau_i: float
+    """Inertial timescale sqrt(L / g), s."""
+
+    tau_v: float
+    """Viscous timescale mu w L / (M g), s."""
+
+    tau_ratio: float
+    """Timescale ratio tau_v / tau_i, dimensionless."""
+
+    regime: str
+    """'inertial', 'viscous', or 'unknown' below the zipping threshold."""
+
+    regime_boundary: float
+    """The tau_v / tau_i at which the regimes meet at this phi; None below the threshold."""
+
+    e_eq: float
+    """Equilibrium strain, dimensionless."""
+
+    t_rise: float
+    """Rise time t_R from rest to 0.9 e_eq, s; None when the actuator does not zip."""
+
+    t_fall: float
+    """Fall time t_F from e_eq to 0.1 e_eq, s; None when the actuator does not zip."""
+
+    source: str
+    """Where t_rise and t_fall come from: 'table', 'simulation', or None (no zipping)."""
+
+    def as_dict(self):
+        """Return the fields as a plain dict (``predict --json``; SI units)."""
+        return asdict(self)
+
+
 def predict(actuator, voltage=None):
     """
-    Return the model's numbers for ``actuator`` at ``voltage`` (V, default: amplitude).
-
-    Keys: phi, tau_i, tau_v, tau_ratio (s or dimensionless), regime
-    ('inertial', 'viscous', or 'unknown' below the zipping threshold),
-    regime_boundary (tau_v / tau_i), e_eq, t_rise, t_fall (s; None when the
-    actuator does not zip) and source ('table' or 'simulation').
+    Return the model's Prediction for ``actuator`` at ``voltage`` (V, default: amplitude).
 
     Raises OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
     eta * tau_v / tau_i exceeds DAMPING_MAX, or when the direct simulation
@@ -272,9 +307,10 @@ def predict(actuator, voltage=None):
     tau_i, ratio = actuator.tau_inertial, actuator.tau_ratio
     damping = actuator.eta * ratio
     check_model_range(phi, damping)
-    result = {'phi': phi, 'tau_i': tau_i, 'tau_v': actuator.tau_viscous, 'tau_ratio': ratio,
-              'e_eq': float(geometry.equilibrium_strain(phi)), 'regime': 'unknown',
-              'regime_boundary': None, 't_rise': None, 't_fall': None, 'source': None}
+    result = Prediction(phi=phi, tau_i=tau_i, tau_v=actuator.tau_viscous, tau_ratio=ratio,
+                        regime='unknown', regime_boundary=None,
+                        e_eq=float(geometry.equilibrium_strain(phi)), t_rise=None, t_fall=None,
+                        source=None)
     if phi <= geometry.PHI_ZIPPING_THRESHOLD:
         return result
     boundary = regime_boundary(phi, actuator.eta)
@@ -285,7 +321,6 @@ def predict(actuator, voltage=None):
     else:
         rise, fall = normalized_transition_times(phi, damping)
         source = 'simulation'
-    result.update(regime='viscous' if ratio > boundary else 'inertial',
-                  regime_boundary=boundary, t_rise=rise * tau_i, t_fall=fall * tau_i,
-                  source=source)
-    return result
+    return replace(result, regime='viscous' if ratio > boundary else 'inertial',
+                   regime_boundary=boundary, t_rise=rise * tau_i, t_fall=fall * tau_i,
+                   source=source)

@@ -16,8 +16,8 @@
 What a CycleAnalyzer has found, for people and diagnostics.
 
 The statistics over the last cycles, the Health the observer publishes on
-``/diagnostics``, and the per-cycle table and summary that ``analyze`` and
-``bringup --summary`` print.
+``/diagnostics``, and the per-cycle table, the model's numbers and the
+summary that ``analyze`` and ``bringup --summary`` print.
 """
 
 from collections import namedtuple
@@ -32,7 +32,7 @@ from hasel_ros.cycle import (
     STATUS_NO_CONTRACTION,
     STATUS_OK,
 )
-from hasel_ros.prediction import predict
+from hasel_ros.prediction import OutsideModelRange, predict
 
 Health = namedtuple('Health', 'level message values')
 Health.__doc__ = """\
@@ -137,6 +137,25 @@ def format_table(cycles):
     return '\n'.join(lines)
 
 
+def _ms(seconds):
+    return 'n/a' if seconds is None else f'{seconds * 1e3:.2f} ms'
+
+
+def format_model(actuator, voltage=None):
+    """
+    Return the model's numbers at ``voltage`` (V; None: the amplitude) as one line.
+
+    Outside the model's range that is 'n/a' and the reason.
+    """
+    try:
+        model = predict(actuator, voltage)
+    except OutsideModelRange as refusal:
+        return f'n/a ({refusal})'
+    return (f'phi = {model.phi:.3g}, tau_v/tau_i = {model.tau_ratio:.3g} -> {model.regime}, '
+            f'e_eq = {model.e_eq * 100:.3f} %, t_R = {_ms(model.t_rise)}, '
+            f't_F = {_ms(model.t_fall)}')
+
+
 def format_summary(analyzer, recording):
     """Return the header line, the model's numbers and the statistics, as lines."""
     on, _ = analyzer.voltage_levels
@@ -145,14 +164,8 @@ def format_summary(analyzer, recording):
     voltages = [abs(c.voltage) for c in analyzer.cycles if c.voltage is not None]
     if voltages:
         voltage = float(np.median(voltages))
-        model = predict(analyzer.actuator, voltage)
-
-        def ms(value):
-            return 'n/a' if value is None else f'{value * 1e3:.2f} ms'
-
-        lines.append(f'model at {voltage / 1e3:.3g} kV: phi = {model["phi"]:.3g}, '
-                     f'e_eq = {model["e_eq"] * 100:.3f} %, t_R = {ms(model["t_rise"])}, '
-                     f't_F = {ms(model["t_fall"])}, {model["regime"]}')
+        lines.append(f'model at {voltage / 1e3:.3g} kV: '
+                     + format_model(analyzer.actuator, voltage))
     stats = analyzer.statistics()
     for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
                                     ('t_fall', 't_F', 1e3, 'ms'),

@@ -53,9 +53,9 @@ def test_json_cycles_match_the_model(capsys, viscous_csv, viscous):
     for cycle, t_on in zip(cycles, (0.5, 4.5)):
         assert CONTRACT_KEYS <= set(cycle)
         assert cycle['t_on'] == pytest.approx(t_on) and cycle['t_off'] == pytest.approx(t_on + 2)
-        assert cycle['t_rise'] == pytest.approx(model['t_rise'], abs=1e-3)
-        assert cycle['t_fall'] == pytest.approx(model['t_fall'], abs=1e-3)
-        assert cycle['e_eq'] == pytest.approx(model['e_eq'], rel=1e-4)
+        assert cycle['t_rise'] == pytest.approx(model.t_rise, abs=1e-3)
+        assert cycle['t_fall'] == pytest.approx(model.t_fall, abs=1e-3)
+        assert cycle['e_eq'] == pytest.approx(model.e_eq, rel=1e-4)
         assert cycle['regime'] == 'viscous' and cycle['status'] == 'ok'
     assert [np.sign(c['voltage']) for c in cycles] == [1.0, -1.0]
 
@@ -73,6 +73,17 @@ def test_table_csv_and_options(capsys, viscous_csv, tmp_path, viscous):
     # The measured rest length scales the strain: e_eq shrinks by l0 / 0.05 m.
     expected = viscous.equilibrium_strain() * viscous.rest_length / 0.05
     assert float(rows[0]['e_eq']) == pytest.approx(expected, rel=1e-4)
+
+
+def test_a_voltage_outside_the_model_is_n_a_in_the_table(capsys, viscous_csv, tmp_path):
+    data = np.genfromtxt(viscous_csv, delimiter=',', names=True)
+    absurd = tmp_path / 'absurd.csv'
+    np.savetxt(absurd, np.column_stack((data['time'], data['voltage'] * 1e5, data['stroke'])),
+               delimiter=',', header='time,voltage,stroke', comments='')
+    assert analyze.main([str(absurd), '--preset', 'fig3_viscous']) == 0
+    out = capsys.readouterr().out
+    assert "model at 6e+05 kV: n/a (phi = 1.12e+10 is outside the model's range" in out
+    assert len(run_json(capsys, absurd, '--preset', 'fig3_viscous')) == 2
 
 
 def test_a_bag_gives_the_same_cycles_as_the_csv(capsys, viscous_csv, tmp_path):

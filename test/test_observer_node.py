@@ -23,6 +23,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from hasel_ros import analysis, waveforms
+from hasel_ros.nodes.bringup import summary_of
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.recording import joint_sample
 from hasel_ros.simulator import simulate
@@ -174,4 +175,20 @@ def test_parameters_are_checked(harness):
         [result] = observer.set_parameters([Parameter(name, value=value)])
         assert not result.successful
     assert observer.set_parameters([Parameter('filter_window', value=0.02)])[0].successful
-    assert observer.analyzer.settings.filter_window == 21
+    assert observer.analyzer.settings.filter_samples == 21
+    # At most 1001 samples at the expected rate: the filter's matrix is their square.
+    [result] = observer.set_parameters([Parameter('filter_window', value=1.002)])
+    assert not result.successful
+    assert '1e+03 samples of 0.001 s, more than the limit of 1001' in result.reason
+    assert observer.set_parameters([Parameter('filter_window', value=0.2)])[0].successful
+    [result] = observer.set_parameters([Parameter('expected_rate', value=1e4)])
+    assert not result.successful and 'limit of 1001' in result.reason
+    assert observer.analyzer.settings.filter_samples == 201
+
+
+def test_the_bringup_summary_says_n_a_outside_the_model(harness):
+    # phi ~ 9.5e5: far beyond prediction.PHI_MAX.
+    observer = make_observer(harness, amplitude=5e4, load_mass=1e-3, film_thickness=1e-6)
+    summary = summary_of([''], [observer])
+    assert summary.startswith('/: measured regime unknown; model: n/a (phi = 9.477e+05 ')
+    assert "is outside the model's range" in summary and 't_R (ms)' in summary

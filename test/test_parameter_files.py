@@ -129,6 +129,22 @@ def test_an_empty_joint_name_stops_the_node(ros_domain, tmp_path, capfd):
     assert 'joint_name must be a non-empty string' in errors(stderr)[0]
 
 
+def test_the_old_name_rate_in_a_file_sets_each_nodes_new_name(ros_domain, tmp_path, capfd):
+    path = written(tmp_path, '/**:\n  ros__parameters:\n    rate: 200.0\n')
+    status, stderr = start('bringup', path, capfd)
+    assert (status, errors(stderr)) == (0, [])
+    for new in ('sample_rate', 'publish_rate', 'expected_rate'):
+        assert f"parameter 'rate' is deprecated: use {new!r} (taken as {new} = 200.0)" in stderr
+
+
+def test_the_old_and_the_new_name_together_stop_the_node(ros_domain, tmp_path, capfd):
+    path = written(tmp_path, '/**:\n  ros__parameters:\n    rate: 200.0\n'
+                             'plant:\n  ros__parameters:\n    sample_rate: 500.0\n')
+    status, stderr = start('plant', path, capfd)
+    assert status == 1
+    assert 'rate is the deprecated name of sample_rate; set only sample_rate' in errors(stderr)[0]
+
+
 # tools ------------------------------------------------------------------------------
 
 
@@ -160,7 +176,7 @@ def test_the_tools_read_an_exponent_without_a_point_as_rcl_does(tmp_path, capsys
         'viscosity: 0.96', 'viscosity: 1e-3'))
     assert predict.main(['--params', str(path), '--json']) == 0
     assert json.loads(capsys.readouterr().out)['tau_v'] == pytest.approx(
-        model_prediction(make_fig3(1e-3))['tau_v'])
+        model_prediction(make_fig3(1e-3)).tau_v)
 
 
 # parameter services -----------------------------------------------------------------
@@ -191,6 +207,19 @@ def test_every_parameter_has_a_value_and_a_description(harness, node_class, tabl
     descriptors = call(harness, DescribeParameters, f'{prefix}/describe_parameters',
                        DescribeParameters.Request(names=list(table))).descriptors
     assert [d.name for d in descriptors if not d.description] == []
+
+
+@pytest.mark.parametrize('node_class, new', [
+    (PlantNode, 'sample_rate'), (CommandNode, 'publish_rate'), (ObserverNode, 'expected_rate')])
+def test_an_override_of_rate_is_the_new_name(harness, capfd, node_class, new):
+    node = harness.add(node_class(context=harness.context,
+                                  parameter_overrides=[Parameter('rate', value=200)]))
+    assert f"parameter 'rate' is deprecated: use {new!r}" in capfd.readouterr().err
+    assert not node.has_parameter('rate')
+    get = GetParameters.Request(names=[new])
+    [value] = call(harness, GetParameters, f'{node.get_fully_qualified_name()}/get_parameters',
+                   get).values
+    assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 200.0)
 
 
 def test_no_sequence_points_is_an_empty_double_array(harness):

@@ -14,6 +14,8 @@
 
 """Model predictions: the shipped table, its accuracy, predict() and the regime."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -52,24 +54,27 @@ def test_predict_fig3(viscous, inertial):
     for actuator, regime in ((viscous, 'viscous'), (inertial, 'inertial')):
         result = prediction.predict(actuator)
         assert {'phi', 'tau_i', 'tau_v', 'tau_ratio', 'regime', 'e_eq', 't_rise',
-                't_fall'} <= set(result)
-        assert result['regime'] == regime and result['source'] == 'table'
+                't_fall'} <= set(result.as_dict())
+        assert result.as_dict()['t_rise'] == result.t_rise
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            result.phi = 0.0
+        assert result.regime == regime and result.source == 'table'
         rise, fall = prediction.normalized_transition_times(
             actuator.phi(), actuator.eta * actuator.tau_ratio)
-        assert result['t_rise'] == pytest.approx(rise * actuator.tau_inertial, rel=1e-3)
-        assert result['t_fall'] == pytest.approx(fall * actuator.tau_inertial, rel=1e-3)
-        assert result['e_eq'] == pytest.approx(geometry.equilibrium_strain(actuator.phi()))
+        assert result.t_rise == pytest.approx(rise * actuator.tau_inertial, rel=1e-3)
+        assert result.t_fall == pytest.approx(fall * actuator.tau_inertial, rel=1e-3)
+        assert result.e_eq == pytest.approx(geometry.equilibrium_strain(actuator.phi()))
 
 
 def test_predict_outside_the_table_simulates(viscous):
     result = prediction.predict(viscous, voltage=viscous.voltage_for_phi(20.0))
-    assert result['source'] == 'simulation' and result['t_rise'] > 0.0
+    assert result.source == 'simulation' and result.t_rise > 0.0
 
 
 def test_predict_below_the_zipping_threshold(viscous):
     result = prediction.predict(viscous, voltage=100.0)
-    assert result['e_eq'] == 0.0 and result['regime'] == 'unknown'
-    assert result['t_rise'] is None and result['t_fall'] is None
+    assert result.e_eq == 0.0 and result.regime == 'unknown'
+    assert result.t_rise is None and result.t_fall is None
     with pytest.raises(prediction.BelowZippingThreshold):
         prediction.normalized_transition_times(0.1, 1e-3)
 
@@ -80,8 +85,8 @@ def test_regime_follows_the_boundary(viscous):
     scale = viscous.viscosity / viscous.tau_ratio
     just_viscous = viscous.with_values(viscosity=1.05 * boundary * scale)
     just_inertial = viscous.with_values(viscosity=0.95 * boundary * scale)
-    assert prediction.predict(just_viscous)['regime'] == 'viscous'
-    assert prediction.predict(just_inertial)['regime'] == 'inertial'
+    assert prediction.predict(just_viscous).regime == 'viscous'
+    assert prediction.predict(just_inertial).regime == 'inertial'
 
 
 def test_predict_refuses_voltages_beyond_the_model_range(viscous):
@@ -95,7 +100,7 @@ def test_predict_refuses_voltages_beyond_the_model_range(viscous):
         prediction.predict(viscous, voltage=just_beyond)
     # At the limit the direct simulation still answers.
     at_limit = prediction.predict(viscous, voltage=viscous.voltage_for_phi(prediction.PHI_MAX))
-    assert at_limit['source'] == 'simulation' and 0.0 < at_limit['t_rise'] < at_limit['t_fall']
+    assert at_limit.source == 'simulation' and 0.0 < at_limit.t_rise < at_limit.t_fall
 
 
 def test_predict_refuses_damping_beyond_the_model_range(viscous):
@@ -106,7 +111,7 @@ def test_predict_refuses_damping_beyond_the_model_range(viscous):
         prediction.predict(treacle, voltage=treacle.voltage_for_phi(1.0))
     below_the_table = viscous.with_values(viscosity=1e-5, eta=1e-3)     # damping 1.3e-10
     result = prediction.predict(below_the_table)
-    assert result['source'] == 'simulation' and result['regime'] == 'inertial'
+    assert result.source == 'simulation' and result.regime == 'inertial'
 
 
 def test_direct_simulation_has_a_time_limit(monkeypatch):

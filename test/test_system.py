@@ -81,8 +81,8 @@ def test_summary_run_measures_the_models_times(install_tree, processes):
     assert len(rows) == 2 and all(row[-1] == 'ok' for row in rows), output
     model = prediction.predict(preset_actuator('fig3_viscous'))
     for row in rows:
-        assert float(row[4]) * 1e-3 == pytest.approx(model['t_rise'], rel=0.01)
-        assert float(row[5]) * 1e-3 == pytest.approx(model['t_fall'], rel=0.01)
+        assert float(row[4]) * 1e-3 == pytest.approx(model.t_rise, rel=0.01)
+        assert float(row[5]) * 1e-3 == pytest.approx(model.t_fall, rel=0.01)
         assert row[7] == 'viscous'
 
 
@@ -132,7 +132,7 @@ def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, 
         install_tree, '--preset', preset, '--simulated-time', '--ros-args',
         '-p', 'mode:=closed_loop', '-p', f'strain_setpoint:={setpoint}',
         '-p', f'proportional_gain:={gains[0]}', '-p', f'integral_gain:={gains[1]}',
-        '-p', 'rate:=1000.0'))
+        '-p', 'publish_rate:=1000.0'))
     harness.spin_until(lambda: len(strain) > 100, 20.0)
     harness.spin_until(lambda: len(strain) > 100 + 1000 * seconds, 20.0 + 4 * seconds)
     settled = np.array([m.data for m in strain[-1000:]])

@@ -42,10 +42,10 @@ _ROWS = (
 
 
 def format_table(result):
-    """Return the prediction as aligned, human-readable lines."""
+    """Return the Prediction as aligned, human-readable lines."""
     lines = []
     for key, label, unit, scale in _ROWS:
-        value = result[key]
+        value = getattr(result, key)
         if value is None:
             text = 'n/a'
         elif scale is None:
@@ -68,7 +68,7 @@ def _main(argv):
         raise ValueError(f'--voltage must be finite, got {args.voltage!r}')
     result = predict(actuator, args.voltage)
     if args.json:
-        print(json.dumps(result))
+        print(json.dumps(result.as_dict()))
     else:
         print(format_table(result))
     return 0

@@ -40,8 +40,7 @@ from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.paramfile import ParameterFileError, preset_path
-from hasel_ros.prediction import predict
-from hasel_ros.report import format_table
+from hasel_ros.report import format_model, format_table
 
 
 def parse(argv):
@@ -114,17 +113,9 @@ def summary_of(namespaces, nodes):
     for namespace, observer in zip(namespaces, observers):
         analyzer = observer.analyzer
         analyzer.finish()
-        model = predict(analyzer.actuator)
-        blocks.append(
-            f'{namespace or "/"}: measured regime {analyzer.regime}; model: phi = '
-            f'{model["phi"]:.3g}, tau_v/tau_i = {model["tau_ratio"]:.3g} -> {model["regime"]}, '
-            f'e_eq = {model["e_eq"] * 100:.3f} %, t_R = {_ms(model["t_rise"])}, '
-            f't_F = {_ms(model["t_fall"])}\n' + format_table(analyzer.cycles))
+        blocks.append(f'{namespace or "/"}: measured regime {analyzer.regime}; model: '
+                      f'{format_model(analyzer.actuator)}\n' + format_table(analyzer.cycles))
     return '\n'.join(blocks)
-
-
-def _ms(seconds):
-    return 'n/a' if seconds is None else f'{seconds * 1e3:.2f} ms'
 
 
 def main(argv=None):
