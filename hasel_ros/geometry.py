@@ -46,7 +46,7 @@ REST_LENGTH = math.sin(ALPHA_UNZIPPED) / ALPHA_UNZIPPED
 """Rest length l0 of the unzipped actuator along the load, in units of L."""
 
 PHI_ZIPPING_THRESHOLD = 4.0 * (1.0 - math.cos(ALPHA_UNZIPPED)) / math.cos(ALPHA_UNZIPPED)
-"""Dimensionless voltage below which the electrodes do not zip (0.1197)."""
+"""Dimensionless voltage below which the electrodes do not zip (0.11958)."""
 
 
 def arc_length(alpha):

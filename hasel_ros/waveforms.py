@@ -31,7 +31,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import chirp as scipy_chirp
 
 from hasel_ros.settings import check_settings, Setting
 
@@ -178,8 +177,11 @@ def chirp(times, amplitude, frequency, chirp_f1, chirp_duration, chirp_method='l
     One cycle is one sweep of ``chirp_duration`` (s), starting at phase 0;
     the instantaneous frequency grows linearly in time (``'linear'``) or
     geometrically (``'logarithmic'``).  The sweep is scipy.signal.chirp's,
-    whose cosine a phase of -90 degrees turns into the sine.
+    whose cosine a phase of -90 degrees turns into the sine; scipy.signal is
+    imported here, on the first call, since it takes 0.3-0.5 s to import.
     """
+    from scipy.signal import chirp as scipy_chirp
+
     (amplitude, f0, f1, duration, method, offset, cycles, start_delay) = _check(
         amplitude=amplitude, frequency=frequency, chirp_f1=chirp_f1,
         chirp_duration=chirp_duration, chirp_method=chirp_method, offset=offset,

@@ -15,6 +15,8 @@
 """Waveforms against their analytic definitions, and the validated Signal."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -390,3 +392,15 @@ def test_with_settings_is_all_or_nothing():
     with pytest.raises(ValueError, match='duty_cycle'):
         signal.with_settings(frequency=4.0, duty_cycle=2.0)
     assert signal.settings['frequency'] == 1.0 and signal.end_time == 2.0
+
+
+def test_scipy_signal_is_imported_by_the_first_chirp_only(repo):
+    # scipy.signal takes 0.3-0.5 s to import: not at every node's and tool's start.
+    code = ('import sys\nfrom hasel_ros import waveforms\n'
+            'waveforms.Signal(waveform="square").value(0.0)\n'
+            'before = "scipy.signal" in sys.modules\n'
+            'waveforms.Signal(waveform="chirp").value(0.0)\n'
+            'print(before, "scipy.signal" in sys.modules)')
+    result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
+                            text=True, timeout=120)
+    assert result.stdout.split() == ['False', 'True'], result.stderr
