@@ -1,0 +1,559 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The compiled integrator of the equation of motion (eqs. 6-8), for any voltage history.
+
+Method: RODAS4 (Hairer and Wanner, Solving ODEs II, sec. IV.7), a 6-stage
+Rosenbrock method of order 4 with an embedded order-3 error estimate, with
+the analytic 2x2 Jacobian of (alpha, alpha'), so each stage is one closed-form
+2x2 solve and no Newton iteration.  It is L-stable and stiffly accurate: the
+viscous regime, where the velocity relaxes up to ~1e5 times faster than the
+stroke moves, takes steps sized by the motion, not by the relaxation.  Its
+fourth order keeps the ringing of the inertial regime in phase at a few
+steps per period.  The step size is controlled to a local error target and
+carried from sample to sample, so a new voltage at every sample costs no
+restart: a step is only cut short at the end of a sample.
+
+Stops: a step that leaves [alpha0, pi/2] is cut back to the impact, found on
+the step's cubic Hermite interpolant and refined by Newton on the step
+length; the shell then rests (alpha' = 0) until the static force under the
+held voltage pulls it away from the stop.
+
+Everything here is compiled with numba (cache=True: compiled once per
+machine and kept on disk) and releases the GIL (nogil), so that threads run
+kernels on several cores at once (hasel_ros.batch); call warm_up() before
+the first time-critical sample.  State and parameters of one actuator are
+float64 arrays laid out as the STATE_* and PARAM_* indices say.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from hasel_ros import geometry
+
+_LOW = geometry.ALPHA_UNZIPPED
+_HIGH = geometry.ALPHA_ZIPPED
+_REST_LENGTH = geometry.REST_LENGTH
+# Stage states may leave [alpha0, pi/2] within a step; the geometry is
+# evaluated inside this wider, well-defined interval meanwhile.
+_EVAL_LOW = 0.5 * _LOW
+_EVAL_HIGH = _HIGH + 0.5
+
+STATE_TIME, STATE_ALPHA, STATE_RATE, STATE_STROKE, STATE_VELOCITY, STATE_STRAIN, \
+    STATE_STEP, STATE_CONTACT = range(8)
+"""
+Indices of the state array: time s, alpha rad, alpha' rad/s, then the outputs
+stroke m, velocity m/s and strain, then the next trial step s and the stop.
+"""
+STATE_SIZE = 8
+
+CONTACT_NONE, CONTACT_LOW, CONTACT_HIGH = 0.0, -1.0, 1.0
+"""Values of state[STATE_CONTACT]: free, resting unzipped (alpha0), resting zipped (pi/2)."""
+
+PARAM_GRAVITY, PARAM_ELECTROSTATIC, PARAM_VISCOUS, PARAM_RTOL, PARAM_ATOL, PARAM_LENGTH = \
+    range(6)
+"""
+Indices of the parameter array: k_g 1/s^2, k_e per squared volt 1/(s V)^2, k_v 1/s,
+relative tolerance, absolute tolerance (rad), shell length L m.
+"""
+PARAM_SIZE = 6
+
+RTOL = 1e-6
+"""Default relative local error target of a step."""
+
+ATOL = 1e-10
+"""Default absolute local error target, rad of alpha (see _attempt for alpha')."""
+
+OK, FAILED = 0, 1
+"""Status returned by advance()."""
+
+_MAX_STEPS = 10_000_000
+"""Steps, accepted or not, after which one advance() gives up."""
+
+# RODAS4: Y_i = y + sum_j A_ij K_j; (I / (h GAMMA) - J) K_i = f(Y_i) + sum_j C_ij K_j / h;
+# y_new = y + sum_j M_j K_j with M = (A_6j, 1), and the error estimate is K_6.
+_GAMMA = 0.25
+_A21 = 1.544
+_A31, _A32 = 0.9466785280815826, 0.2557011698983284
+_A41, _A42, _A43 = 3.314825187068521, 2.896124015972201, 0.9986419139977817
+_A51, _A52, _A53, _A54 = (1.221224509226641, 6.019134481288629, 12.53708332932087,
+                          -0.6878860361058950)
+_C21 = -5.6688
+_C31, _C32 = -2.430093356833875, -0.2063599157091915
+_C41, _C42, _C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
+_C51, _C52, _C53, _C54 = (7.496443313967647, -10.24680431464352, -33.99990352819905,
+                          11.70890893206160)
+_C61, _C62, _C63, _C64, _C65 = (8.083246795921522, -7.981132988064893, -31.52159432874371,
+                                16.31930543123136, -6.058818238834054)
+
+_jit = numba.njit(cache=True, nogil=True, error_model='numpy')
+
+
+@_jit
+def shape(alpha):
+    """
+    Return (x', x'', x''', z', z'', s, s') at ``alpha`` (rad), lengths in units of L.
+
+    s(alpha) is the dissipation shape factor of eq. 8 (s = D' / 2D with
+    D = 2 alpha - sin 2 alpha); primes are d/d alpha.
+    """
+    alpha = min(max(alpha, _EVAL_LOW), _EVAL_HIGH)
+    sin_a = math.sin(alpha)
+    cos_a = math.cos(alpha)
+    sin_2a = 2.0 * sin_a * cos_a
+    cos_2a = cos_a * cos_a - sin_a * sin_a
+    d = 2.0 * alpha - sin_2a
+    d1 = 4.0 * sin_a * sin_a
+    d2 = 4.0 * sin_2a
+    d3 = 8.0 * cos_2a
+    # u = (pi D)^(-1/2) and g = D'/D: u' = -u g / 2, g' = D''/D - g^2
+    u = 1.0 / math.sqrt(math.pi * d)
+    g = d1 / d
+    g1 = d2 / d - g * g
+    g2 = d3 / d - g * d2 / d - 2.0 * g * g1
+    u1 = -0.5 * u * g
+    u2 = u * (0.25 * g * g - 0.5 * g1)
+    u3 = u * (-0.125 * g * g * g + 0.75 * g * g1 - 0.5 * g2)
+    # p = l / L = alpha u, and q = 1 - sin(alpha)/alpha, so that x = p q + const
+    p = alpha * u
+    p1 = u + alpha * u1
+    p2 = 2.0 * u1 + alpha * u2
+    p3 = 3.0 * u2 + alpha * u3
+    inv = 1.0 / alpha
+    q = 1.0 - sin_a * inv
+    q1 = (sin_a - alpha * cos_a) * inv * inv
+    q2 = (alpha * alpha * sin_a - 2.0 * sin_a + 2.0 * alpha * cos_a) * inv ** 3
+    q3 = (alpha ** 3 * cos_a - 3.0 * alpha * alpha * sin_a - 6.0 * alpha * cos_a
+          + 6.0 * sin_a) * inv ** 4
+    x1 = p1 * q + p * q1
+    x2 = p2 * q + 2.0 * p1 * q1 + p * q2
+    x3 = p3 * q + 3.0 * p2 * q1 + 3.0 * p1 * q2 + p * q3
+    return x1, x2, x3, -p1, -p2, 0.5 * g, 0.5 * g1
+
+
+@_jit
+def acceleration(alpha, rate, k_e, k_g, k_v):
+    """Return alpha'' in rad/s^2 at (alpha rad, alpha' rad/s); rate constants as in dynamics."""
+    x1, x2, _, z1, _, s, _ = shape(alpha)
+    force = k_e * z1 - k_g * x1 - x1 * x2 * rate * rate - k_v * s * z1 * z1 * rate
+    return force / (x1 * x1)
+
+
+@_jit
+def jacobian(alpha, rate, k_e, k_g, k_v):
+    """
+    Return (alpha'', d alpha''/d alpha, d alpha''/d alpha'), analytic.
+
+    Units rad/s^2, 1/s^2 and 1/s at (alpha rad, alpha' rad/s).
+    """
+    x1, x2, x3, z1, z2, s, s1 = shape(alpha)
+    force = k_e * z1 - k_g * x1 - x1 * x2 * rate * rate - k_v * s * z1 * z1 * rate
+    force_alpha = (k_e * z2 - k_g * x2 - (x2 * x2 + x1 * x3) * rate * rate
+                   - k_v * (s1 * z1 * z1 + 2.0 * s * z1 * z2) * rate)
+    inv = 1.0 / (x1 * x1)
+    return (force * inv, (force_alpha - 2.0 * force * x2 / x1) * inv,
+            (-2.0 * x1 * x2 * rate - k_v * s * z1 * z1) * inv)
+
+
+@_jit
+def _stage(r0, r1, c, f_alpha, f_rate, det):
+    # Solves [[c, -1], [-f_alpha, c - f_rate]] K = r.
+    return ((c - f_rate) * r0 + r1) / det, (f_alpha * r0 + c * r1) / det
+
+
+@_jit
+def rodas4_step(alpha, rate, h, k_e, k_g, k_v):
+    """
+    One RODAS4 step of length ``h`` (s) from (alpha, alpha').
+
+    Returns (alpha, alpha', error of alpha, error of alpha', nu) at the end,
+    with nu = |d alpha''/d alpha'| + |d alpha''/d alpha|^(1/2) (1/s), the rate at
+    which a velocity error turns into an error of alpha.
+    """
+    accel, f_alpha, f_rate = jacobian(alpha, rate, k_e, k_g, k_v)
+    c = 1.0 / (h * _GAMMA)
+    det = c * (c - f_rate) - f_alpha
+    inv_h = 1.0 / h
+    # stage 1
+    a1, b1 = _stage(rate, accel, c, f_alpha, f_rate, det)
+    # stage 2
+    ya = alpha + _A21 * a1
+    yb = rate + _A21 * b1
+    a2, b2 = _stage(yb + _C21 * a1 * inv_h,
+                    acceleration(ya, yb, k_e, k_g, k_v) + _C21 * b1 * inv_h,
+                    c, f_alpha, f_rate, det)
+    # stage 3
+    ya = alpha + _A31 * a1 + _A32 * a2
+    yb = rate + _A31 * b1 + _A32 * b2
+    a3, b3 = _stage(yb + (_C31 * a1 + _C32 * a2) * inv_h,
+                    acceleration(ya, yb, k_e, k_g, k_v) + (_C31 * b1 + _C32 * b2) * inv_h,
+                    c, f_alpha, f_rate, det)
+    # stage 4
+    ya = alpha + _A41 * a1 + _A42 * a2 + _A43 * a3
+    yb = rate + _A41 * b1 + _A42 * b2 + _A43 * b3
+    a4, b4 = _stage(yb + (_C41 * a1 + _C42 * a2 + _C43 * a3) * inv_h,
+                    acceleration(ya, yb, k_e, k_g, k_v)
+                    + (_C41 * b1 + _C42 * b2 + _C43 * b3) * inv_h,
+                    c, f_alpha, f_rate, det)
+    # stage 5
+    ya = alpha + _A51 * a1 + _A52 * a2 + _A53 * a3 + _A54 * a4
+    yb = rate + _A51 * b1 + _A52 * b2 + _A53 * b3 + _A54 * b4
+    a5, b5 = _stage(yb + (_C51 * a1 + _C52 * a2 + _C53 * a3 + _C54 * a4) * inv_h,
+                    acceleration(ya, yb, k_e, k_g, k_v)
+                    + (_C51 * b1 + _C52 * b2 + _C53 * b3 + _C54 * b4) * inv_h,
+                    c, f_alpha, f_rate, det)
+    # stage 6 (stiffly accurate: its state is the embedded solution)
+    ya = ya + a5
+    yb = yb + b5
+    a6, b6 = _stage(yb + (_C61 * a1 + _C62 * a2 + _C63 * a3 + _C64 * a4 + _C65 * a5) * inv_h,
+                    acceleration(ya, yb, k_e, k_g, k_v)
+                    + (_C61 * b1 + _C62 * b2 + _C63 * b3 + _C64 * b4 + _C65 * b5) * inv_h,
+                    c, f_alpha, f_rate, det)
+    return ya + a6, yb + b6, a6, b6, abs(f_rate) + math.sqrt(abs(f_alpha))
+
+
+@_jit
+def _attempt(alpha, rate, h, k_e, k_g, k_v, params):
+    """
+    One step of length h (s): (alpha, alpha', error norm; <= 1 to accept).
+
+    The norm measures both errors in radians of alpha: the velocity's divided
+    by nu, so that the fast, stiff relaxation of the velocity in the viscous
+    regime is not resolved for its own sake, while the ringing inertial
+    regime is held to an energy-like norm (alpha, alpha' / omega).
+    """
+    alpha_new, rate_new, err_alpha, err_rate, nu = rodas4_step(alpha, rate, h, k_e, k_g, k_v)
+    scale = params[PARAM_ATOL] + params[PARAM_RTOL] * max(abs(alpha), abs(alpha_new))
+    ea = err_alpha / scale
+    eb = err_rate / (scale * nu)
+    return alpha_new, rate_new, math.sqrt(0.5 * (ea * ea + eb * eb))
+
+
+@_jit
+def _factor(error, after_rejection):
+    """Factor on the step length for the next step, from this step's error norm."""
+    if not error == error:      # NaN: the step blew up
+        return 0.1
+    factor = 6.0 if error < 1e-10 else min(6.0, max(0.2, 0.9 * error ** -0.25))
+    return min(factor, 1.0) if after_rejection else factor
+
+
+@_jit
+def _hermite(alpha, rate, alpha_end, rate_end, h, theta):
+    """Return the cubic Hermite interpolant of a step of length h (s) at a fraction theta, rad."""
+    t2 = theta * theta
+    t3 = t2 * theta
+    return ((2.0 * t3 - 3.0 * t2 + 1.0) * alpha + (t3 - 2.0 * t2 + theta) * h * rate
+            + (3.0 * t2 - 2.0 * t3) * alpha_end + (t3 - t2) * h * rate_end)
+
+
+@_jit
+def _turning_point(alpha, rate, alpha_end, rate_end, h):
+    """Fraction of a step at which the interpolant turns (alpha' changes sign over it)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        theta = 0.5 * (lo + hi)
+        t2 = theta * theta
+        slope = ((6.0 * t2 - 6.0 * theta) * (alpha - alpha_end)
+                 + (3.0 * t2 - 4.0 * theta + 1.0) * h * rate
+                 + (3.0 * t2 - 2.0 * theta) * h * rate_end)
+        if slope * rate > 0.0:
+            lo = theta
+        else:
+            hi = theta
+    return 0.5 * (lo + hi)
+
+
+@_jit
+def _crossing(alpha, rate, alpha_end, rate_end, h, level, beyond, k_e, k_g, k_v):
+    """
+    Step length (s) from (alpha, rate) to the first crossing of ``level`` (rad).
+
+    The step of length h ends at (alpha_end, rate_end); its interpolant is
+    past the level at the fraction ``beyond`` and not at 0.  The root on the
+    interpolant is refined by Newton on the step length with the method itself.
+    """
+    side = _hermite(alpha, rate, alpha_end, rate_end, h, beyond) - level
+    lo, hi = 0.0, beyond
+    for _ in range(60):
+        theta = 0.5 * (lo + hi)
+        if (_hermite(alpha, rate, alpha_end, rate_end, h, theta) - level) * side > 0.0:
+            hi = theta
+        else:
+            lo = theta
+    length = 0.5 * (lo + hi) * h
+    for _ in range(8):
+        a, b, _, _, _ = rodas4_step(alpha, rate, length, k_e, k_g, k_v)
+        miss = a - level
+        if abs(miss) <= 1e-14 or b == 0.0:
+            break
+        length = min(max(length - miss / b, 1e-3 * length), h)
+    return length
+
+
+@_jit
+def _stop_crossed(alpha, rate, alpha_new, rate_new, h):
+    """
+    Return (stop rad, fraction of the step beyond it) that a step crossed, or (0, 0).
+
+    Catches a step that ends beyond a stop and one that ends inside but
+    whose interpolant turned beyond it (a grazing impact).
+    """
+    if alpha_new < _LOW:
+        return _LOW, 1.0
+    if alpha_new > _HIGH:
+        return _HIGH, 1.0
+    if rate < 0.0 < rate_new or rate > 0.0 > rate_new:
+        theta = _turning_point(alpha, rate, alpha_new, rate_new, h)
+        turn = _hermite(alpha, rate, alpha_new, rate_new, h, theta)
+        if turn < _LOW:
+            return _LOW, theta
+        if turn > _HIGH:
+            return _HIGH, theta
+    return 0.0, 0.0
+
+
+@_jit
+def advance(state, params, dt, squared_voltage):
+    """
+    Advance ``state`` by ``dt`` (s) under a held voltage with this square (V^2).
+
+    The state array is updated in place only on success; returns OK or
+    FAILED (no finite step could be taken).
+    """
+    t = state[STATE_TIME]
+    alpha = state[STATE_ALPHA]
+    rate = state[STATE_RATE]
+    h = state[STATE_STEP]
+    contact = state[STATE_CONTACT]
+    k_g = params[PARAM_GRAVITY]
+    k_e = params[PARAM_ELECTROSTATIC] * squared_voltage
+    k_v = params[PARAM_VISCOUS]
+    target = t + dt
+    rejected = False
+    steps = 0
+    while t < target:
+        if contact != CONTACT_NONE:
+            x1, _, _, z1, _, _, _ = shape(alpha)
+            force = k_e * z1 - k_g * x1
+            if force <= 0.0 if contact == CONTACT_LOW else force >= 0.0:
+                t = target
+                break
+            contact = CONTACT_NONE
+        steps += 1
+        if steps > _MAX_STEPS or not h > 0.0:
+            return FAILED
+        remaining = target - t
+        clipped = h >= remaining
+        length = remaining if clipped else h
+        alpha_new, rate_new, error = _attempt(alpha, rate, length, k_e, k_g, k_v, params)
+        if not error <= 1.0:        # also NaN
+            h = length * _factor(error, False)
+            rejected = True
+            continue
+        factor = _factor(error, rejected)
+        rejected = False
+        proposal = length * factor
+        h = max(h, proposal) if clipped and factor >= 1.0 else proposal
+        stop, beyond = _stop_crossed(alpha, rate, alpha_new, rate_new, length)
+        if stop == 0.0:
+            t = target if clipped else t + length
+            alpha, rate = alpha_new, rate_new
+            continue
+        if alpha == stop:
+            # Pulled away, yet back on the stop within the step: shorter steps,
+            # down to a rounding error, then it stays on the stop.
+            if length > 1e-12 * (1.0 + abs(t)):
+                h = 0.5 * length
+                continue
+            t = target
+        else:
+            impact = _crossing(alpha, rate, alpha_new, rate_new, length, stop, beyond, k_e,
+                               k_g, k_v)
+            t = target if clipped and impact >= length else t + impact
+        alpha, rate = stop, 0.0
+        contact = CONTACT_LOW if stop == _LOW else CONTACT_HIGH
+    state[STATE_TIME] = t
+    state[STATE_ALPHA] = alpha
+    state[STATE_RATE] = rate
+    state[STATE_STEP] = h
+    state[STATE_CONTACT] = contact
+    return OK
+
+
+@_jit
+def outputs(alpha, rate, length):
+    """Return (stroke m, velocity m/s, strain) at (alpha rad, alpha' rad/s), shell length L m."""
+    if alpha == _LOW:
+        return 0.0, 0.0, 0.0
+    sin_a = math.sin(alpha)
+    d = 2.0 * alpha - 2.0 * sin_a * math.cos(alpha)
+    x1 = shape(alpha)[0]
+    # x = l0 - lambda = l (1 - sin(alpha)/alpha) + l0 - 1, with l = alpha / sqrt(pi D)
+    stroke = alpha / math.sqrt(math.pi * d) * (1.0 - sin_a / alpha) + _REST_LENGTH - 1.0
+    return length * stroke, length * x1 * rate, stroke / _REST_LENGTH
+
+
+@_jit
+def update_outputs(state, params):
+    """Write stroke, velocity and strain of the state's (alpha, alpha') into ``state``."""
+    state[STATE_STROKE], state[STATE_VELOCITY], state[STATE_STRAIN] = outputs(
+        state[STATE_ALPHA], state[STATE_RATE], params[PARAM_LENGTH])
+
+
+@_jit
+def advance_sample(state, params, dt, squared_voltage):
+    """Call advance(), then update_outputs(); return advance()'s status."""
+    status = advance(state, params, dt, squared_voltage)
+    update_outputs(state, params)
+    return status
+
+
+@_jit
+def run_history(state, params, times, squared_voltages, stroke, velocity, strain):
+    """
+    Sample the model at ``times`` (s), holding squared_voltages[k] (V^2) over [t_k, t_k+1).
+
+    Writes stroke (m), velocity (m/s) and strain at every time, starting from
+    ``state`` at times[0]; returns -1, or the sample k whose advance failed.
+    """
+    update_outputs(state, params)
+    for k in range(times.size):
+        if k > 0 and advance_sample(state, params, times[k] - times[k - 1],
+                                    squared_voltages[k - 1]) != OK:
+            return k - 1
+        stroke[k] = state[STATE_STROKE]
+        velocity[k] = state[STATE_VELOCITY]
+        strain[k] = state[STATE_STRAIN]
+    return -1
+
+
+@_jit
+def run_histories(states, params, times, squared_voltages, stroke, velocity, strain,
+                  failures):
+    """run_history() for every actuator (row); failures[i] is its return."""
+    for i in range(states.shape[0]):
+        failures[i] = run_history(states[i], params[i], times, squared_voltages[i],
+                                  stroke[i], velocity[i], strain[i])
+
+
+@_jit
+def advance_each(states, params, dt, squared_voltages):
+    """advance_sample() for every actuator (row) on one core; returns how many failed."""
+    failed = 0
+    for i in range(states.shape[0]):
+        failed += advance_sample(states[i], params[i], dt, squared_voltages[i])
+    return failed
+
+
+@_jit
+def first_passage(alpha, params, squared_voltage, level, time_limit, first_step):
+    """
+    Time (s) from rest at ``alpha`` (rad) to the first crossing of ``level`` (rad).
+
+    The voltage (its square, V^2) is held; NaN when the crossing is not reached
+    within ``time_limit`` s.  The level must lie between alpha and the stop
+    that the motion heads for, so no stop is met on the way.
+    """
+    k_g = params[PARAM_GRAVITY]
+    k_e = params[PARAM_ELECTROSTATIC] * squared_voltage
+    k_v = params[PARAM_VISCOUS]
+    rising = level > alpha
+    rate = 0.0
+    t = 0.0
+    h = first_step
+    rejected = False
+    for _ in range(_MAX_STEPS):
+        if not (t < time_limit and h > 0.0):
+            break
+        alpha_new, rate_new, error = _attempt(alpha, rate, h, k_e, k_g, k_v, params)
+        if not error <= 1.0:
+            h *= _factor(error, False)
+            rejected = True
+            continue
+        if alpha_new >= level if rising else alpha_new <= level:
+            return t + _crossing(alpha, rate, alpha_new, rate_new, h, level, 1.0, k_e, k_g,
+                                 k_v)
+        t += h
+        alpha, rate = alpha_new, rate_new
+        h *= _factor(error, rejected)
+        rejected = False
+    return math.nan
+
+
+@_jit
+def transition_times(params, squared_voltages, alpha_eq, rise_levels, fall_levels,
+                     time_limits, first_steps, out):
+    """
+    Rise and fall times (s) of every actuator (row of params).
+
+    The rise runs from rest, unzipped, under the voltage to rise_levels; the
+    fall from rest at alpha_eq, at 0 V, down to fall_levels (rad).  Row i of
+    ``out`` gets (t_R, t_F); NaN past time_limits[i].
+    """
+    for i in range(params.shape[0]):
+        out[i, 0] = first_passage(_LOW, params[i], squared_voltages[i], rise_levels[i],
+                                  time_limits[i], first_steps[i])
+        out[i, 1] = first_passage(alpha_eq[i], params[i], 0.0, fall_levels[i],
+                                  time_limits[i], first_steps[i])
+
+
+def parameters(actuator, rtol=RTOL, atol=ATOL):
+    """Return the parameter array of ``actuator`` (hasel_ros.actuator.Actuator)."""
+    unit = actuator.coefficients(1.0)
+    result = np.empty(PARAM_SIZE)
+    result[PARAM_GRAVITY] = unit.gravity
+    result[PARAM_ELECTROSTATIC] = unit.electrostatic
+    result[PARAM_VISCOUS] = unit.viscous
+    result[PARAM_RTOL] = rtol
+    result[PARAM_ATOL] = atol
+    result[PARAM_LENGTH] = actuator.length
+    return result
+
+
+def rest_state(first_step):
+    """Return the state at rest, unzipped, at time 0; ``first_step`` s is the first trial."""
+    result = np.zeros(STATE_SIZE)
+    result[STATE_ALPHA] = _LOW
+    result[STATE_STEP] = first_step
+    result[STATE_CONTACT] = CONTACT_LOW
+    return result
+
+
+def warm_up(batch=False):
+    """
+    Compile, or load from the on-disk cache, the kernels of the stepper (and of the batch).
+
+    The first call of a kernel in a process otherwise does it: seconds with a
+    cold cache, a fraction of a second with a warm one.  Call it before the
+    first time-critical sample.
+    """
+    params = np.array([[245.0, 1e-5, 10.0, RTOL, ATOL, 0.04]])
+    states = rest_state(1e-4)[np.newaxis, :]
+    times = np.array([0.0, 1e-3])
+    squared = np.full((1, 2), 3.6e7)
+    out = np.empty((3, 1, 2))
+    outputs(_LOW, 0.0, 0.04)
+    run_history(states[0], params[0], times, squared[0], out[0, 0], out[1, 0], out[2, 0])
+    advance_sample(states[0], params[0], 1e-3, 3.6e7)
+    if batch:
+        failures = np.empty(1, dtype=np.int64)
+        run_histories(states, params, times, squared, out[0], out[1], out[2], failures)
+        advance_each(states, params, 1e-3, squared[:, 0])
+        level = np.array([0.5])
+        transition_times(params, squared[:, 0], level, level, level, level, level,
+                         np.empty((1, 2)))

@@ -1,0 +1,124 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The reference integrator of the tests and benchmarks: the original LSODA stepper.
+
+hasel_ros.simulator once stepped the model with LSODA (scipy.integrate.ode),
+restarted at every change of Phi^2; that code is kept here, at a tight
+tolerance, to check the compiled integrator (hasel_ros.integrator) against.
+Not part of the package.
+"""
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from hasel_ros import dynamics, geometry
+from hasel_ros.simulator import Sample
+
+REFERENCE_RTOL = 1e-10
+"""Relative tolerance of the reference (hasel_ros.prediction's)."""
+
+_LOW = geometry.ALPHA_UNZIPPED
+_HIGH = geometry.ALPHA_ZIPPED
+_EVAL_LOW = 0.5 * _LOW
+_EVAL_HIGH = _HIGH + 0.5
+
+
+class LsodaSimulator:
+    """
+    The reference: the model stepped sample by sample with LSODA (scipy solve_ivp).
+
+    Starts at rest, unzipped, at time 0.  ``advance(dt, voltage)`` holds the
+    voltage (V, either sign) over the next ``dt`` seconds and returns the state
+    at the end.  Every sample is a fresh LSODA solve, with the impacts on the
+    stops located as events (also one that the solution grazes within a step);
+    there the shell rests until the static force pulls it away.
+    """
+
+    def __init__(self, actuator, rtol=REFERENCE_RTOL):
+        """Create a simulator of ``actuator`` (hasel_ros.actuator.Actuator), at rest."""
+        self._actuator = actuator
+        self._rtol = rtol
+        self._atol = [1e-2 * rtol, rtol]
+        self._time = 0.0
+        self._alpha = _LOW
+        self._alpha_rate = 0.0
+        self._coefficients = actuator.coefficients(0.0)
+        self._contact = _LOW
+
+    def state(self):
+        """Return the present state as a Sample."""
+        x1, _, _ = geometry.derivatives(self._alpha)
+        length = self._actuator.length
+        return Sample(time=self._time, alpha=self._alpha, alpha_rate=self._alpha_rate,
+                      stroke=length * float(geometry.stroke(self._alpha)),
+                      velocity=length * x1 * self._alpha_rate,
+                      strain=float(geometry.strain(self._alpha)))
+
+    def advance(self, dt, voltage):
+        """Hold ``voltage`` (V) for ``dt`` (s, > 0) and return the state at the end."""
+        self._coefficients = self._actuator.coefficients(voltage)
+        target = self._time + dt
+        while self._time < target:
+            if self._contact is not None:
+                if self._pressed_into_contact():
+                    self._time = target
+                    break
+                self._contact = None
+            self._integrate_to(target)
+        return self.state()
+
+    def _pressed_into_contact(self):
+        force = dynamics.static_force(self._contact, self._coefficients)
+        return force <= 0.0 if self._contact == _LOW else force >= 0.0
+
+    def _rhs(self, _t, y):
+        alpha = min(max(y[0], _EVAL_LOW), _EVAL_HIGH)
+        return [y[1], dynamics.acceleration(alpha, y[1], self._coefficients)]
+
+    def _integrate_to(self, target):
+        """Integrate to ``target``, or to the first impact on a stop before it."""
+        def hits_low(_t, y):
+            return y[0] - _LOW
+
+        def hits_high(_t, y):
+            return y[0] - _HIGH
+
+        hits_low.terminal = hits_high.terminal = True
+        hits_low.direction, hits_high.direction = -1.0, 1.0
+        solution = solve_ivp(self._rhs, (self._time, target), [self._alpha, self._alpha_rate],
+                             method='LSODA', rtol=self._rtol, atol=self._atol,
+                             events=(hits_low, hits_high))
+        if solution.status == -1:
+            raise RuntimeError(f'LSODA failed at t = {self._time:.6g} s: {solution.message}')
+        if solution.status == 1:
+            low_hit = len(solution.t_events[0]) > 0
+            self._time = float(solution.t_events[0 if low_hit else 1][0])
+            self._contact = _LOW if low_hit else _HIGH
+            self._alpha, self._alpha_rate = self._contact, 0.0
+        else:
+            self._time = target
+            self._alpha, self._alpha_rate = (float(v) for v in solution.y[:, -1])
+
+
+def reference_strokes(actuator, times, voltages, rtol=REFERENCE_RTOL):
+    """Return (stroke m, velocity m/s) at ``times`` (s) under ``voltages`` (V, zero-order hold)."""
+    simulator = LsodaSimulator(actuator, rtol=rtol)
+    stroke = np.zeros(len(times))
+    velocity = np.zeros(len(times))
+    for k in range(len(times) - 1):
+        state = simulator.advance(times[k + 1] - times[k], voltages[k])
+        stroke[k + 1], velocity[k + 1] = state.stroke, state.velocity
+    return stroke, velocity

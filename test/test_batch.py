@@ -1,0 +1,78 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The batch model: many actuators, each its own parameters and voltage history."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hasel_ros import batch, geometry
+from hasel_ros.actuator import compose, FILMS, SHELLS
+from hasel_ros.simulator import ActuatorSimulator, simulate
+
+
+def random_actuators(count, seed=0):
+    """Actuators of random film, shell, oil (4.6 mPa s - 9.5 Pa s), load and voltage."""
+    rng = np.random.default_rng(seed)
+    return [compose(rng.choice(sorted(FILMS)), rng.choice(sorted(SHELLS)), '0.96Pas',
+                    load_mass=float(rng.uniform(0.05, 2.0)),
+                    amplitude=float(rng.uniform(500.0, 10000.0))).with_values(
+                        viscosity=float(np.exp(rng.uniform(np.log(4.6e-3), np.log(9.5)))))
+            for _ in range(count)]
+
+
+@pytest.mark.parametrize('count', [3, batch.PARALLEL_MIN + 6])
+def test_batch_equals_the_stepper_actuator_by_actuator(count):
+    actuators = random_actuators(count, seed=count)
+    times = np.arange(300) * 1e-3
+    rng = np.random.default_rng(1)
+    voltages = rng.uniform(-1.0, 1.0, (count, times.size)) * [[a.amplitude] for a in actuators]
+    whole = batch.simulate_batch(actuators, times, voltages)
+    stepped = batch.BatchSimulator(actuators)
+    assert stepped.state().stroke.shape == (count,)
+    rows = [stepped.advance(1e-3, voltages[:, k]).stroke for k in range(times.size - 1)]
+    for i in range(0, count, max(1, count // 4)):
+        single = ActuatorSimulator(actuators[i])
+        strokes = [0.0] + [single.advance(1e-3, v).stroke for v in voltages[i, :-1]]
+        np.testing.assert_allclose(whole.stroke[i], strokes, rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose([r[i] for r in rows], strokes[1:], rtol=0.0, atol=1e-9)
+        np.testing.assert_allclose(whole.stroke[i], simulate(actuators[i], times,
+                                                             voltages[i]).stroke, atol=1e-9)
+    assert np.max(whole.strain) > 0.01 and np.all(whole.strain <= geometry.MAX_STRAIN)
+    assert stepped.time == pytest.approx(times[-1])
+    stepped.reset()
+    assert stepped.time == 0.0 and np.all(stepped.state().stroke == 0.0)
+
+
+def test_batch_checks_its_input():
+    actuators = random_actuators(2)
+    stepper = batch.BatchSimulator(actuators)
+    before = stepper.state()
+    for dt, voltages in ((1e-3, [1.0]), (0.0, [1.0, 1.0]), (1e-3, [math.nan, 1.0])):
+        with pytest.raises(ValueError):
+            stepper.advance(dt, voltages)
+    assert stepper.state().time == before.time
+    with pytest.raises(ValueError, match='one row per actuator'):
+        batch.simulate_batch(actuators, [0.0, 1e-3], [[0.0, 0.0]])
+    with pytest.raises(ValueError, match='at least one'):
+        batch.BatchSimulator([])
+
+
+def test_transition_times_are_nan_below_the_zipping_threshold(viscous):
+    weak = viscous.voltage_for_phi(0.9 * geometry.PHI_ZIPPING_THRESHOLD)
+    rise, fall = batch.transition_times([viscous, viscous], [weak, viscous.amplitude])
+    assert math.isnan(rise[0]) and math.isnan(fall[0])
+    assert 0.4 < rise[1] < 0.5 and 0.6 < fall[1] < 0.7
