@@ -1,0 +1,220 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+sweep: t_R, t_F, e_eq and the regime over a grid of two parameters, no ROS needed.
+
+    sweep --preset fig3_viscous --x viscosity:1e-3:10:40:log
+          --y load_mass:0.05:2:40:log [--json] [--output FILE] [--plot FILE.png]
+
+An axis is NAME:LOW:HIGH:COUNT[:log|lin]; NAME is an actuator parameter or
+phi (sets the amplitude) or tau_ratio (sets the viscosity), applied after
+the plain parameters.  The times come from the compiled model on all cores
+(hasel_ros.batch.transition_times), the regime from the model's boundary
+(hasel_ros.prediction.regime_boundary).  A grid of more than MAX_POINTS
+points, or a point outside the model's range, exits with status 2.
+"""
+
+import csv
+import json
+import math
+import sys
+
+import numpy as np
+
+from hasel_ros import batch, geometry, prediction
+from hasel_ros.actuator import check_parameter, PARAMETER_BOUNDS
+from hasel_ros.cli import arguments
+
+MAX_POINTS = 40_000
+"""Largest grid sweep accepts (200 x 200): up to about a minute on two cores."""
+
+MAX_AXIS = 1000
+"""Largest number of values along one axis."""
+
+DERIVED = ('tau_ratio', 'phi')
+"""Axes that are not actuator parameters, in the order they are applied."""
+
+COLUMNS = ('phi', 'tau_ratio', 'regime_boundary', 'regime', 'e_eq', 't_rise', 't_fall')
+"""Output columns after the two axes: -, -, -, text, -, s, s."""
+
+
+def parse_axis(text):
+    """Return (name, values) from NAME:LOW:HIGH:COUNT[:log|lin]."""
+    parts = text.split(':')
+    if len(parts) not in (4, 5):
+        raise ValueError(f'an axis is NAME:LOW:HIGH:COUNT[:log|lin], got {text!r}')
+    name, low, high, count = parts[:4]
+    spacing = parts[4] if len(parts) == 5 else 'lin'
+    if name not in PARAMETER_BOUNDS and name not in DERIVED:
+        raise ValueError(f'axis {name!r}: choose an actuator parameter '
+                         f'({", ".join(PARAMETER_BOUNDS)}) or {" or ".join(DERIVED)}')
+    try:
+        low, high, count = float(low), float(high), int(count)
+    except ValueError:
+        raise ValueError(f'axis {text!r}: LOW and HIGH must be numbers, COUNT a whole number')
+    if not 1 <= count <= MAX_AXIS:
+        raise ValueError(f'axis {name}: COUNT must be 1-{MAX_AXIS}, got {count}')
+    if spacing not in ('log', 'lin'):
+        raise ValueError(f'axis {name}: spacing must be log or lin, got {spacing!r}')
+    if not (math.isfinite(low) and math.isfinite(high) and low < high or count == 1):
+        raise ValueError(f'axis {name}: need finite LOW < HIGH, got {low:g}, {high:g}')
+    if spacing == 'log':
+        if low <= 0.0:
+            raise ValueError(f'axis {name}: a log axis needs LOW > 0, got {low:g}')
+        return name, spacing, np.geomspace(low, high, count)
+    return name, spacing, np.linspace(low, high, count)
+
+
+def _with(actuator, values):
+    """Return ``actuator`` with the (name, value) pairs applied, derived ones last."""
+    plain = {n: check_parameter(n, v) for n, v in values if n not in DERIVED}
+    actuator = actuator.with_values(**plain)
+    derived = dict(values)
+    if 'tau_ratio' in derived:
+        viscosity = derived['tau_ratio'] * actuator.viscosity / actuator.tau_ratio
+        actuator = actuator.with_values(viscosity=check_parameter('viscosity', viscosity))
+    if 'phi' in derived:
+        voltage = actuator.voltage_for_phi(derived['phi'])
+        actuator = actuator.with_values(amplitude=check_parameter('amplitude', voltage))
+    return actuator
+
+
+def axis_value(actuator, name):
+    """Return the value of axis ``name`` for ``actuator``."""
+    if name == 'phi':
+        return actuator.phi()
+    if name == 'tau_ratio':
+        return actuator.tau_ratio
+    return getattr(actuator, name)
+
+
+def sweep(actuator, x_name, x_values, y_name, y_values):
+    """
+    Return one dict per grid point (y slowest), with the two axes and COLUMNS.
+
+    Raises ValueError for a grid over MAX_POINTS, a parameter out of bounds
+    or a point outside the model's range (prediction.OutsideModelRange).
+    """
+    count = len(x_values) * len(y_values)
+    if count > MAX_POINTS:
+        raise ValueError(f'the grid has {count} points, more than MAX_POINTS = {MAX_POINTS}')
+    if x_name == y_name:
+        raise ValueError(f'--x and --y are both {x_name}')
+    points = [_with(actuator, ((x_name, x), (y_name, y))) for y in y_values for x in x_values]
+    boundaries = {}
+    rows = []
+    for point in points:
+        phi, ratio = point.phi(), point.tau_ratio
+        prediction.check_model_range(phi, point.eta * ratio)
+        key = (phi, point.eta)
+        if key not in boundaries:
+            boundaries[key] = (prediction.regime_boundary(phi, point.eta)
+                               if phi > geometry.PHI_ZIPPING_THRESHOLD else None)
+        boundary = boundaries[key]
+        rows.append({x_name: axis_value(point, x_name), y_name: axis_value(point, y_name),
+                     'phi': phi, 'tau_ratio': ratio, 'regime_boundary': boundary,
+                     'regime': 'unknown' if boundary is None else
+                     ('viscous' if ratio > boundary else 'inertial'),
+                     'e_eq': float(point.equilibrium_strain()), 'tau_i': point.tau_inertial})
+    rise, fall = batch.transition_times(points)
+    for row, t_rise, t_fall in zip(rows, rise, fall):
+        row['t_rise'] = None if math.isnan(t_rise) else float(t_rise)
+        row['t_fall'] = None if math.isnan(t_fall) else float(t_fall)
+    return rows
+
+
+def plot(rows, x, y, actuator, path):
+    """Write a Fig. 5-style map: t_F / tau_i over the grid, the regime boundary, the actuator."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot
+    from matplotlib.colors import LogNorm
+
+    (x_name, x_spacing, x_values), (y_name, y_spacing, y_values) = x, y
+    shape = (len(y_values), len(x_values))
+    fall = np.array([math.nan if r['t_fall'] is None else r['t_fall'] / r['tau_i']
+                     for r in rows]).reshape(shape)
+    ratio = np.array([math.nan if r['regime_boundary'] is None
+                      else r['tau_ratio'] / r['regime_boundary'] for r in rows]).reshape(shape)
+    figure, axes = pyplot.subplots(figsize=(7.0, 5.5), layout='constrained')
+    mesh = axes.pcolormesh(x_values, y_values, fall, shading='nearest', cmap='viridis',
+                           norm=LogNorm() if np.nanmax(fall) > 0 else None)
+    figure.colorbar(mesh, ax=axes, label='fall time $t_F / \\tau_i$')
+    if len(x_values) > 1 and len(y_values) > 1 and np.nanmin(ratio) < 1.0 < np.nanmax(ratio):
+        axes.contour(x_values, y_values, ratio, levels=[1.0], colors='white',
+                     linewidths=2.0)
+        axes.plot([], [], color='white', linewidth=2.0,
+                  label='regime boundary (model): inertial | viscous')
+    axes.plot(axis_value(actuator, x_name), axis_value(actuator, y_name), marker='*',
+              markersize=16, color='red', markeredgecolor='black', linestyle='none',
+              label='the actuator')
+    axes.set_xscale('log' if x_spacing == 'log' else 'linear')
+    axes.set_yscale('log' if y_spacing == 'log' else 'linear')
+    units = {name: f' ({b.unit})' if b.unit != '-' else ''
+             for name, b in PARAMETER_BOUNDS.items()}
+    labels = {'phi': 'dimensionless voltage $\\phi$', 'tau_ratio': '$\\tau_v / \\tau_i$'}
+    axes.set_xlabel(labels.get(x_name, x_name + units.get(x_name, '')))
+    axes.set_ylabel(labels.get(y_name, y_name + units.get(y_name, '')))
+    axes.set_title(f'model fall time over {x_name} and {y_name}')
+    legend = axes.legend(loc='best', framealpha=0.8)
+    legend.get_frame().set_facecolor('lightgrey')
+    figure.savefig(path, dpi=120)
+    pyplot.close(figure)
+
+
+def _main(argv):
+    parser = arguments.parser('Rise and fall times and regime of the model over a grid of '
+                              'two parameters (SI units).')
+    for flag in ('--x', '--y'):
+        parser.add_argument(flag, required=True, metavar='NAME:LOW:HIGH:COUNT[:log|lin]',
+                            help='a grid axis: an actuator parameter, phi or tau_ratio')
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object instead of CSV')
+    parser.add_argument('--output', metavar='FILE', help='write the CSV or JSON here')
+    parser.add_argument('--plot', metavar='FILE.png', help='write a Fig. 5-style map')
+    args = parser.parse_args(argv)
+    actuator, _ = arguments.load_settings(args)
+    x, y = parse_axis(args.x), parse_axis(args.y)
+    for path in (args.output, args.plot):
+        if path is not None:
+            open(path, 'a').close()     # an unwritable output fails before the work
+    rows = sweep(actuator, x[0], x[2], y[0], y[2])
+    out = open(args.output, 'w', newline='') if args.output else sys.stdout
+    try:
+        fields = (x[0], y[0]) + COLUMNS
+        if args.json:
+            json.dump({'x': x[0], 'y': y[0], 'units': 'SI',
+                       'points': [{k: r[k] for k in fields} for r in rows]}, out)
+            out.write('\n')
+        else:
+            writer = csv.writer(out, lineterminator='\n')
+            writer.writerow(fields)
+            for row in rows:
+                writer.writerow(['' if row[k] is None else row[k] for k in fields])
+    finally:
+        if out is not sys.stdout:
+            out.close()
+    if args.plot:
+        plot(rows, x, y, actuator, args.plot)
+    return 0
+
+
+def main(argv=None):
+    """Entry point of the sweep executable."""
+    return arguments.run(_main, argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
