@@ -75,6 +75,9 @@ class Reading:
     current: float = math.nan
     """The amplifier's monitored output current, A (NaN: not monitored)."""
 
+    time: float = math.nan
+    """The device's own time of the sample, s (NaN: the backend has no clock of its own)."""
+
 
 class Backend(abc.ABC):
     """An actuator that the plant node drives."""
@@ -144,7 +147,7 @@ class SimulatedBackend(Backend):
                  else self.simulator.state())
         units = self.units_in_series
         return Reading(stroke=self.sensor.measure(units * state.stroke),
-                       velocity=units * state.velocity, voltage=self._voltage)
+                       velocity=units * state.velocity)
 
     def apply(self, voltage):
         """Hold ``voltage`` (V) until the next one."""

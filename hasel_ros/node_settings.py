@@ -85,6 +85,11 @@ PLANT = {
                               'time', read_only=True),
     'time_scale': Setting(0.0, '', 'simulated seconds per real second (0 = as fast as '
                           'possible)', low=0.0, high=1000.0),
+    'backend': Setting('simulated', '', 'the actuator: simulated, serial (a device on '
+                       'doc/protocol.md) or a plug-in of the hasel_ros.backends entry points',
+                       nonempty=True, read_only=True),
+    'device': Setting('', '', 'the serial port of the serial backend, e.g. /dev/ttyACM0',
+                      read_only=True),
 }
 """The plant's parameters (the amplitude is the command's)."""
 

@@ -121,7 +121,7 @@ class SerialBackend(Backend):
                           watchdog_period=identity.watchdog_period)
 
     def activate(self):
-        """Arm the device (reopening the port if it was lost); the output is 0 V."""
+        """Arm the device (reopening a lost port, else resyncing); the output is 0 V."""
         if self.identity is None:
             raise BackendError('activate() before configure()')
         if self._port is None:
@@ -130,7 +130,11 @@ class SerialBackend(Backend):
                 self._close()
                 raise BackendError(f'{self.device}: another device answers now '
                                    f'({identity.name!r}, not {self.identity.name!r})')
-        elif self._faulted:
+        else:
+            # Whatever came while the bridge was not reading (after a fault, or
+            # while configured but inactive) is stale and may have overflowed.
+            self._guarded(self._port.reset_input_buffer)
+            self._buffer, self._partial = b'', True
             self._resync()
         self._command = self._expected = 0.0
         self._departed_since = None
@@ -156,7 +160,7 @@ class SerialBackend(Backend):
         velocity = 0.0 if before is None else (
             (latest.stroke - before.stroke) / (latest.time - before.time))
         return Reading(stroke=latest.stroke, velocity=velocity, voltage=latest.voltage,
-                       current=latest.current)
+                       current=latest.current, time=latest.time)
 
     def apply(self, voltage):
         """Send ``voltage`` (V) as the set-voltage, which also feeds the device watchdog."""

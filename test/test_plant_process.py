@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
@@ -206,11 +207,27 @@ def test_a_command_flood_does_not_starve_the_plant(harness, plant_process):
     assert np.diff(flooded).max() <= 0.050
 
 
-def test_a_second_plant_for_the_same_joint_exits_with_a_message(harness, plant_process):
+def test_a_second_plant_for_the_same_joint_is_refused_or_reported(harness, plant_process):
+    """
+    A second plant for the same joint exits 1 at start, or reports ERROR later.
+
+    Which one depends on discovery: the plant listens for EMERGENCY_STOP's
+    settle time before it starts, and on this machine, with localhost-only
+    discovery, a new process is sometimes discovered only after ~1-3 s.
+    """
     plant_process()
     states = harness.record(JointState, f'{NAMESPACE}/joint_states')
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
     harness.spin_until(lambda: len(states) > 10, 20.0)
     second = plant_process()
-    output, _ = second.communicate(timeout=20)
-    assert second.returncode == 1, output
-    assert "joint 'hasel' is already published" in output and 'Traceback' not in output
+
+    def refused_or_reported():
+        """Return whether the second plant exited or a plant reports the other as ERROR."""
+        return second.poll() is not None or any(
+            status.level == status.ERROR and "another node publishes joint 'hasel'" in
+            status.message for array in arrays for status in array.status)
+    harness.spin_until(refused_or_reported, 20.0)
+    if second.poll() is not None:
+        output, _ = second.communicate(timeout=10)
+        assert second.returncode == 1, output
+        assert "joint 'hasel' is already published" in output and 'Traceback' not in output

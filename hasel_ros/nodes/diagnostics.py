@@ -12,9 +12,17 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""REP 107 diagnostics: one DiagnosticStatus per part of a node."""
+"""
+REP 107 diagnostics: one DiagnosticStatus per part of a node.
+
+Updater is shaped like diagnostic_updater's (that package is not on PyPI):
+``add(part, task)`` registers a function that fills in a Status, and the
+updater publishes every part on /diagnostics once a ``period`` (steady time),
+named ``<node>: <part>`` with the actuator as hardware_id.
+"""
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -50,3 +58,56 @@ def _text(value):
     if isinstance(value, float):
         return f'{value:.6g}'
     return str(value)
+
+
+class Status:
+    """One part's level, message and key-values while its task fills them in."""
+
+    def __init__(self):
+        """Start OK with no message and no values."""
+        self.level = OK
+        self.message = ''
+        self.values = {}
+
+    def summary(self, level, message):
+        """Set the level and the message."""
+        self.level, self.message = level, message
+
+    def merge_summary(self, level, message):
+        """Raise the level to ``level`` if higher (its message first); join equal ones."""
+        if level > self.level:
+            self.level = level
+            self.message = f'{message}; {self.message}' if self.message else message
+        elif level == self.level and message:
+            self.message = f'{self.message}; {message}' if self.message else message
+
+    def add(self, key, value):
+        """Add one key-value (floats are shown with 6 significant digits)."""
+        self.values[key] = value
+
+
+class Updater:
+    """Publishes a node's parts on /diagnostics every ``period`` s of steady time."""
+
+    def __init__(self, node, joint_name, period=1.0):
+        """``joint_name()`` names the actuator (the hardware_id follows its changes)."""
+        self._node = node
+        self._joint_name = joint_name
+        self._tasks = []
+        self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        node.create_timer(period, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def add(self, part, task):
+        """Call ``task(status)`` for ``part`` at every update."""
+        self._tasks.append((part, task))
+
+    def update(self):
+        """Run every task and publish the result now."""
+        hardware = hardware_id(self._node, self._joint_name())
+        statuses = []
+        for part, task in self._tasks:
+            result = Status()
+            task(result)
+            statuses.append(status(self._node, part, hardware, result.level, result.message,
+                                   result.values))
+        self._publisher.publish(array(self._node, statuses))

@@ -13,47 +13,61 @@
 # limitations under the License.
 
 """
-plant: the Peano-HASEL actuator on ROS 2 (simulated backend).
+plant: one Peano-HASEL actuator on ROS 2, simulated or on a real amplifier.
 
 Subscribes ``voltage_command`` (std_msgs/Float64, V) and applies the latest
 accepted value, through the safety layer, from the next sample on (older ones
 are dropped unread, so a flood of commands cannot starve the samples);
-publishes ``joint_states`` (position = stroke m, velocity m/s, effort = the voltage
-applied from that sample on, V; header.stamp = the sample's time), REP 107
+publishes ``joint_states`` (position = stroke m, velocity m/s, effort = the
+voltage applied at that sample, V: the amplifier's monitored output where
+the backend monitors it; header.stamp = the sample's time, on the device's
+own clock, offset to ROS time once, where the backend has one),
+``amplifier_monitor`` (sensor_msgs/BatteryState: monitored voltage V and
+current A, stamped like the sample) where the backend monitors them, REP 107
 ``/diagnostics`` at 1 Hz and, on simulated time, ``/clock``.  ``~/reset``
-(std_srvs/Trigger) puts the actuator back at rest.
+(std_srvs/Trigger) puts a simulated actuator back at rest.
+
+A managed (lifecycle) node, as ROS drivers are: configure opens and
+identifies the backend (``backend``: simulated, serial or a plug-in of the
+``hasel_ros.backends`` entry points), activate arms it, deactivate and
+cleanup return it to 0 V.  The simulated actuator, with nothing to arm,
+configures and activates itself at start; a hardware backend starts
+unconfigured, at 0 V, and waits for the transitions.
 
 ``/emergency_stop`` (std_msgs/Bool, reliable, transient local) ``true``
-holds 0 V from the next sample on and refuses commands until ``false``.
+holds 0 V from the next sample on and refuses commands until ``false``; on
+hardware it also disarms, and re-arming needs an activate transition after
+the release.  A hardware fault (trip, lost device, sensor dropout), the
+watchdog or a change of the voltage limits on hardware gives 0 V and disarms
+at once, is an ERROR in /diagnostics, and needs an activate transition.
 The plant refuses to start when another node already publishes its joint on
 ``joint_states``, and reports ERROR if one appears later.
 
-Real time (default): a sampling thread on the steady clock at ``rate``,
-outside the executor so that callbacks do not delay it; a sample whose
-deadline passed by a whole period is not published late but counted as
-missed, and the model still advances over the gap.  Simulated time (``simulated_time: true``): the
-plant owns the clock, starting at 0 s, and runs ``time_scale`` times faster
-than real time (0 = as fast as it can).
+Real time (default): a sampling thread on the steady clock at ``sample_rate``,
+outside the executor so that callbacks do not delay it (hasel_ros.timing).
+Simulated time (``simulated_time: true``, simulated backend only): the plant
+owns the clock, starting at 0 s, and runs ``time_scale`` times faster than
+real time (0 = as fast as it can).
 """
 
-from collections import deque
+import math
 import sys
 import threading
 import time
 
 from builtin_interfaces.msg import Time as TimeMessage
-import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMessage
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from hasel_ros import backend_plugins
 from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.backend import SimulatedBackend
+from hasel_ros.backend import BackendError, SimulatedBackend
 from hasel_ros.node_settings import PLANT
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.joint_claim import JointClaim
@@ -61,12 +75,16 @@ from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.safety import EMERGENCY_STOP, GuardLimits, VoltageGuard
 from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import SimulationError
+from hasel_ros.timing import RealTimeSchedule, SimulatedSchedule, TimingWindow
+
+SPECS = specs_from(PLANT)
+"""The plant's parameters (hasel_ros.node_settings.PLANT)."""
 
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
 
-SPECS = specs_from(PLANT)
-"""The plant's parameters (hasel_ros.node_settings.PLANT)."""
+LIMITS = {'voltage_limit', 'max_voltage', 'command_timeout', 'slew_rate'}
+"""Parameters whose change disarms a hardware backend."""
 
 SIMULATED_TICK = 0.002
 """Real seconds between two batches of samples on simulated time."""
@@ -74,44 +92,54 @@ SIMULATED_TICK = 0.002
 MAX_BATCH = 50
 """Most samples simulated in one batch, so commands are taken between batches."""
 
-CATCH_UP = 2.0
-"""On a time scale, a batch simulates at most this many ticks' worth of samples, so a
-plant that fell behind catches up gradually and leaves the executor time for commands."""
-
-LAG_WINDOW = 10000
-"""Samples over which the lag percentiles in the diagnostics are computed."""
-
 GIL_SWITCH_INTERVAL = 1e-4
 """s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
+
+FAULT_CHECK_PERIOD = 0.02
+"""s between the executor's checks for a fault that the sampler found."""
 
 COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
 """voltage_command: only the latest command counts, so DDS drops the stale ones."""
 
+INACTIVE = 'not active'
+FAULT = 'fault'
+"""Holds of the plant's guard besides the emergency stop."""
 
-class PlantNode(Node):
-    """The simulated Peano-HASEL actuator behind the safety layer."""
+
+class PlantNode(LifecycleNode):
+    """A Peano-HASEL actuator behind the safety layer, as a managed node."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, create the backend, topics, service and timers."""
+        """Declare parameters, create topics, service and timers; a simulated one starts."""
         super().__init__('plant', **kwargs)
+        self._started = False           # no transition while it settles (see on_configure)
         self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
                                       validate=self._validate)
         values = self._params.values
-        self._guard = VoltageGuard(self._limits(values))
-        self._backend = SimulatedBackend(self._actuator(values), values['units_in_series'],
-                                         self._sensor(values))
-        self._fault = ''
-        self._period_ns = int(round(1e9 / values['rate']))
-        self._index = -1
-        self._time = 0.0
+        self._hardware = values['backend'] != 'simulated'
         self._simulated = values['simulated_time']
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._start_ns = time.monotonic_ns()
+        if self._hardware and self._simulated:
+            raise ParameterError(f'simulated_time needs the simulated backend, not '
+                                 f'{values["backend"]!r}: a real actuator runs in real time')
+        self._guard = VoltageGuard(self._limits(values))
+        self._guard.hold(INACTIVE)
+        self._backend = None
+        self._device = None
+        self._fault = ''
+        self._fault_pending = False
+        self._active = False
+        self._period_ns = int(round(1e9 / values['sample_rate']))
+        self._time = 0.0
+        self._reading = None
+        self._device_offset_ns = None   # stamp - device time of a backend with a clock
+        self._device_time = None        # of the last sample published
+        start_ns = time.monotonic_ns()
+        self._schedule = (SimulatedSchedule(self._period_ns, start_ns, SIMULATED_TICK * 1e9,
+                                            MAX_BATCH) if self._simulated
+                          else RealTimeSchedule(self._period_ns, start_ns))
+        self._window = TimingWindow(start_ns)
         self._stamp_origin_ns = 0 if self._simulated else self.get_clock().now().nanoseconds
-        self._missed = 0
-        self._lags = deque(maxlen=LAG_WINDOW)
-        self._window = {'samples': 0, 'missed': 0, 'start_ns': self._start_ns}
         # The sampling thread and the executor's callbacks share the guard
         # and the backend.
         self._lock = threading.Lock()
@@ -122,6 +150,9 @@ class PlantNode(Node):
         self._joint_publisher = self.create_publisher(
             JointState, 'joint_states',
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self._monitor_publisher = self.create_publisher(BatteryState, 'amplifier_monitor', 100)
+        self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
+                                 if self._simulated else None)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         self._claim = JointClaim(self, 'joint_states', values['joint_name'],
                                  lambda: self._published)
@@ -129,27 +160,138 @@ class PlantNode(Node):
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
                                  'joint_name or namespace')
-        self._diagnostics_publisher = self.create_publisher(
-            diagnostics.DiagnosticArray, '/diagnostics', 10)
-        self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
-                                 if self._simulated else None)
         self._pending_command = None    # serialized; taken by the next sample
         self.create_subscription(Float64, 'voltage_command', self._on_command, COMMAND_QOS,
                                  raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self._simulated:
-            self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=self._steady)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+            self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=steady)
+        self.create_timer(FAULT_CHECK_PERIOD, self._on_fault_check, clock=steady)
+        self._diagnostics = diagnostics.Updater(self, lambda: self._params.values['joint_name'])
+        self._diagnostics.add('actuator', self._actuator_status)
+        self._diagnostics.add('safety', self._safety_status)
+        self._diagnostics.add('timing', self._timing_status)
+        self._started = True
+        if not self._hardware:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS or (
+                    self.trigger_activate() != TransitionCallbackReturn.SUCCESS):
+                raise spin.StartupError('the simulated actuator did not start (see the log)')
+        else:
+            self.get_logger().info(
+                f'{values["backend"]} backend on {values["device"] or "(no device)"}: '
+                'unconfigured at 0 V; configure, then activate to arm')
+
+    @property
+    def active(self):
+        """Whether the plant samples and may output a voltage (the active lifecycle state)."""
+        return self._active
+
+    # lifecycle -------------------------------------------------------------
+
+    def on_configure(self, state):
+        """Create the backend, open and identify the device, check its limits."""
+        if not self._started:
+            self.get_logger().warn('configure refused: the plant is still starting')
+            return TransitionCallbackReturn.FAILURE
+        values = self._params.values
+        backend = None
+        try:
+            backend = backend_plugins.load(values['backend'])(dict(values))
+            device = backend.configure()
+        except Exception as error:  # rclpy would turn it into a silent ERROR
+            self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
+            if backend is not None:
+                self._cleanup_quietly(backend)
+            return TransitionCallbackReturn.FAILURE
+        if values['max_voltage'] > device.max_voltage:
+            self.get_logger().error(
+                f'configure failed: max_voltage {values["max_voltage"]:g} V is above the '
+                f"device's limit of {device.max_voltage:g} V ({device.name})")
+            self._cleanup_quietly(backend)
+            return TransitionCallbackReturn.FAILURE
+        with self._lock:
+            self._backend, self._device = backend, device
+        self.get_logger().info(f'configured {device.name}: up to {device.max_voltage:g} V')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Arm the backend and start sampling; hardware is not armed during an emergency stop."""
+        if self._hardware and EMERGENCY_STOP in self._guard.holds:
+            self.get_logger().error('activate refused: the emergency stop is latched')
+            return TransitionCallbackReturn.FAILURE
+        try:
+            self._backend.activate()
+        except BackendError as error:
+            self.get_logger().error(f'activate failed, holding 0 V: {error}')
+            return TransitionCallbackReturn.FAILURE
+        with self._lock:
+            self._fault, self._fault_pending = '', False
+            self._pending_command = None        # a command from before arming is stale
+            self._guard.release(FAULT)
+            self._guard.release(INACTIVE)
+            self._schedule.index = max(self._schedule.index, self._due_index())
+            self._active = True
         if not self._simulated:
-            # The sampler must get the GIL within a small part of a period, even
-            # while the executor thread is busy (a flood of commands).
-            sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
-            self._sampler = threading.Thread(target=self._sample_in_real_time,
-                                             name='plant sampler', daemon=True)
-            self._sampler.start()
+            self._start_sampling()
+        values = self._params.values
         self.get_logger().info(
-            f'{"simulated" if self._simulated else "real"} time at {values["rate"]:g} Hz, '
-            f'max {values["max_voltage"]:g} V, watchdog {values["command_timeout"]:g} s')
+            f'active: {"simulated" if self._simulated else "real"} time at '
+            f'{values["sample_rate"]:g} Hz, max {values["max_voltage"]:g} V, watchdog '
+            f'{values["command_timeout"]:g} s')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state):
+        """Stop sampling, 0 V and disarm."""
+        self._disarm()
+        self.get_logger().info('inactive: 0 V, disarmed')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state):
+        """0 V and close the device."""
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        """0 V, disarm and close, from any state."""
+        self._disarm()
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state):
+        """Leave the device at 0 V and closed after a transition raised."""
+        self._disarm()
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _disarm(self):
+        self._stop_sampling()
+        with self._lock:
+            self._active = False
+            self._guard.hold(INACTIVE)
+            if self._backend is not None:
+                try:
+                    self._backend.deactivate()
+                except BackendError as error:
+                    self.get_logger().error(f'disarming failed: {error}')
+
+    def _close(self):
+        with self._lock:
+            backend, self._backend = self._backend, None
+        if backend is not None:
+            self._cleanup_quietly(backend)
+
+    def _cleanup_quietly(self, backend):
+        """Close ``backend`` at 0 V; a failure is logged, not raised."""
+        try:
+            backend.cleanup()
+        except (BackendError, OSError) as error:
+            self.get_logger().error(f'closing the device failed: {error}')
+
+    def _due_index(self):
+        if self._simulated:
+            return self._schedule.index
+        return (time.monotonic_ns() - self._schedule.start_ns) // self._period_ns
 
     # parameters ----------------------------------------------------------
 
@@ -162,10 +304,10 @@ class PlantNode(Node):
         if values['max_voltage'] > values['voltage_limit']:
             raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above '
                                  f'voltage_limit {values["voltage_limit"]:g} V')
-        if values['command_timeout'] < 2.0 / values['rate']:
+        if values['command_timeout'] < 2.0 / values['sample_rate']:
             raise ParameterError(f'command_timeout {values["command_timeout"]:g} s is shorter '
-                                 f'than 2 sample periods ({2.0 / values["rate"]:g} s at '
-                                 f'{values["rate"]:g} Hz)')
+                                 f'than 2 sample periods ({2.0 / values["sample_rate"]:g} s at '
+                                 f'{values["sample_rate"]:g} Hz)')
         try:
             return GuardLimits(values['max_voltage'], values['command_timeout'],
                                values['slew_rate'])
@@ -179,6 +321,10 @@ class PlantNode(Node):
     def _validate(self, values):
         self._actuator(values)
         self._limits(values)
+        device = getattr(self, '_device', None)
+        if device is not None and values['max_voltage'] > device.max_voltage:
+            raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above the '
+                                 f"device's limit of {device.max_voltage:g} V")
 
     def _on_parameters_changed(self, names):
         with self._lock:
@@ -188,15 +334,19 @@ class PlantNode(Node):
         values = self._params.values
         names = set(names)
         self._guard.set_limits(self._limits(values))
-        if names & {'noise_stddev', 'quantization', 'seed'}:
-            self._backend.sensor = self._sensor(values)
-        if names & RESETTING:
-            self._backend.units_in_series = values['units_in_series']
-        self._backend.set_actuator(self._actuator(values), reset=bool(names & RESETTING))
+        if self._hardware and names & LIMITS and self._active:
+            self._raise_fault(f'voltage limits changed ({", ".join(sorted(names & LIMITS))}): '
+                              'disarmed; activate to re-arm')
+        if isinstance(self._backend, SimulatedBackend):
+            if names & {'noise_stddev', 'quantization', 'seed'}:
+                self._backend.sensor = self._sensor(values)
+            if names & RESETTING:
+                self._backend.units_in_series = values['units_in_series']
+            self._backend.set_actuator(self._actuator(values), reset=bool(names & RESETTING))
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (' (actuator reset)' if names & RESETTING else ''))
 
-    # commands and service --------------------------------------------------
+    # commands, emergency stop, service ------------------------------------------
 
     def _on_command(self, serialized):
         # Only the latest command counts: keep it for the next sample, unread, so
@@ -217,6 +367,9 @@ class PlantNode(Node):
             latched = EMERGENCY_STOP in self._guard.holds
             if stop:
                 self._guard.hold(EMERGENCY_STOP)
+                if self._hardware and self._active:
+                    self._raise_fault('emergency stop: disarmed; activate to re-arm after '
+                                      'it is released')
             else:
                 self._guard.release(EMERGENCY_STOP)
         if stop and not latched:
@@ -225,174 +378,210 @@ class PlantNode(Node):
                 f'{emergency_stop.senders(self)}): holding 0 V, refusing commands until it '
                 'is released')
         elif not stop and latched:
-            self.get_logger().warn('emergency stop released: commands are accepted again')
+            self.get_logger().warn('emergency stop released: commands are accepted again'
+                                   + (' once activated' if self._hardware else ''))
 
     def _on_reset(self, _request, response):
         with self._lock:
-            self._backend.reset()
-        response.success = True
-        response.message = f'actuator at rest at t = {self._time:.6f} s'
+            if isinstance(self._backend, SimulatedBackend):
+                self._backend.reset()
+                response.success = True
+                response.message = f'actuator at rest at t = {self._time:.6f} s'
+            else:
+                response.success = False
+                response.message = 'only a simulated actuator can be reset'
         return response
+
+    # faults --------------------------------------------------------------------
+
+    def _raise_fault(self, cause):
+        """0 V and disarm now (the lock is held); the executor deactivates the node."""
+        if self._fault:
+            return
+        self._fault, self._fault_pending = cause, True
+        self._guard.hold(FAULT)
+        if self._backend is not None:
+            try:
+                self._backend.deactivate()
+            except BackendError as error:
+                cause = f'{cause}; disarming failed too: {error}'
+        self.get_logger().error(f'{cause}: holding 0 V')
+
+    def _on_fault_check(self):
+        if self._fault_pending and self._active:
+            self._fault_pending = False
+            self.trigger_deactivate()
 
     # sampling ----------------------------------------------------------------
 
     def _sample(self, index):
         """Read the actuator at sample ``index``, publish it, apply the next voltage."""
-        time = index * self._period_ns * 1e-9
+        sample_time = index * self._period_ns * 1e-9
         self._take_command()
-        if self._fault:
-            voltage = self._guard.shutdown()
-            reading = None
-        else:
-            try:
-                reading = self._backend.read(time)
-            except SimulationError as error:
-                self._fault = str(error)
-                self.get_logger().error(f'simulation failed, holding 0 V: {error}')
-                reading = None
+        if self._fault or not self._active:
+            return
+        try:
+            reading = self._backend.read(sample_time)
             trips = self._guard.counters.watchdog_trips
-            voltage = self._guard.update(time) if reading is not None else self._guard.shutdown()
+            voltage = self._guard.update(sample_time)
             if self._guard.counters.watchdog_trips > trips:
-                self.get_logger().warn(f'no voltage command for over '
-                                       f'{self._guard.limits.command_timeout:g} s at t = '
-                                       f'{time:.3f} s: watchdog holds 0 V')
-        self._backend.apply(voltage)
-        self._index, self._time = index, time
-        if reading is not None:
-            self._publish_sample(index, reading.stroke, reading.velocity, voltage)
+                message = (f'no voltage command for over {self._guard.limits.command_timeout:g}'
+                           f' s at t = {sample_time:.3f} s: watchdog holds 0 V')
+                if self._hardware:
+                    self._raise_fault(message + ', disarmed; activate to re-arm')
+                    return
+                self.get_logger().warn(message)
+            self._backend.apply(voltage)
+        except (BackendError, SimulationError) as error:
+            self._raise_fault(f'{"backend" if self._hardware else "simulation"} failed: '
+                              f'{error}')
+            return
+        self._time, self._reading = sample_time, reading
+        stamp_ns = self._stamp_ns(index)
+        if math.isfinite(reading.time):
+            # A device with a clock: stamp its samples on its time, each once.
+            if reading.time == self._device_time:
+                return
+            device_ns = round(reading.time * 1e9)
+            if self._device_offset_ns is None:
+                self._device_offset_ns = stamp_ns - device_ns
+            stamp_ns, self._device_time = self._device_offset_ns + device_ns, reading.time
+        self._publish_sample(stamp_ns, reading, voltage)
 
-    def _stamp(self, index):
-        return _time_message(self._stamp_origin_ns + index * self._period_ns)
+    def _stamp_ns(self, index):
+        return self._stamp_origin_ns + index * self._period_ns
 
-    def _publish_sample(self, index, stroke, velocity, voltage):
+    def _publish_sample(self, stamp_ns, reading, voltage):
         message = JointState()
-        message.header.stamp = self._stamp(index)
+        message.header.stamp = _time_message(stamp_ns)
         message.name = [self._params.values['joint_name']]
-        message.position = [stroke]
-        message.velocity = [velocity]
-        message.effort = [voltage]
+        message.position = [reading.stroke]
+        message.velocity = [reading.velocity]
+        message.effort = [reading.voltage if math.isfinite(reading.voltage) else voltage]
         self._joint_publisher.publish(message)
         self._published += 1
+        if math.isfinite(reading.voltage) or math.isfinite(reading.current):
+            self._monitor_publisher.publish(BatteryState(
+                header=message.header, voltage=reading.voltage, current=reading.current,
+                charge=math.nan, capacity=math.nan, design_capacity=math.nan,
+                percentage=math.nan, present=True))
+
+    def _last_stamp_ns(self, index, reading):
+        """Stamp the last sample after every one before it, on the device's time if any."""
+        if self._device_offset_ns is None or not math.isfinite(reading.time):
+            return self._stamp_ns(index)
+        return self._device_offset_ns + max(round(reading.time * 1e9),
+                                            round(self._device_time * 1e9) + 1)
+
+    def _start_sampling(self):
+        # The sampler must get the GIL within a small part of a period, even
+        # while the executor thread is busy (a flood of commands).
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
+        self._stopping.clear()
+        self._sampler = threading.Thread(target=self._sample_in_real_time,
+                                         name='plant sampler', daemon=True)
+        self._sampler.start()
 
     def _sample_in_real_time(self):
-        """Sample at every deadline of the steady clock until stop() (sampling thread)."""
+        """Sample at every deadline of the steady clock until stopped (sampling thread)."""
         while not self._stopping.is_set():
-            deadline = self._start_ns + (self._index + 1) * self._period_ns
-            wait = deadline - time.monotonic_ns()
+            wait = self._schedule.wait_ns(time.monotonic_ns())
             if wait > 0 and self._stopping.wait(wait * 1e-9):
                 break
-            elapsed = time.monotonic_ns() - self._start_ns
-            index = elapsed // self._period_ns
             with self._lock:
-                missed = index - self._index - 1 if self._index >= 0 else 0
-                self._missed += missed
-                self._window['missed'] += missed
-                self._window['samples'] += 1
-                self._lags.append((elapsed - index * self._period_ns) * 1e-9)
-                self._sample(index)
+                due = self._schedule.take(time.monotonic_ns())
+                self._window.count(1, due.missed, due.lag_ns)
+                self._sample(due.index)
 
     def _on_simulated_tick(self):
         with self._lock:
-            self._simulate_batch()
-
-    def _simulate_batch(self):
-        scale = self._params.values['time_scale']
-        if scale > 0.0:
-            elapsed = time.monotonic_ns() - self._start_ns
-            due = min(int(elapsed * scale) // self._period_ns, self._index + max(1, int(
-                CATCH_UP * scale * SIMULATED_TICK * 1e9) // self._period_ns))
-        else:
-            due = self._index + MAX_BATCH
-        first, last = self._index + 1, min(due, self._index + MAX_BATCH)
-        for index in range(first, last + 1):
-            self._sample(index)
-        self._window['samples'] += max(last - first + 1, 0)
-        if last >= first:
-            self._clock_publisher.publish(ClockMessage(clock=self._stamp(last)))
+            if not self._active:
+                return
+            batch = self._schedule.batch(time.monotonic_ns(), self._params.values['time_scale'])
+            for index in batch:
+                self._sample(index)
+            self._window.count(len(batch))
+            if batch:
+                self._clock_publisher.publish(ClockMessage(
+                    clock=_time_message(self._stamp_ns(batch[-1]))))
 
     # diagnostics and exit ------------------------------------------------------
 
-    def _publish_diagnostics(self):
-        conflict = self._claim.poll()
-        with self._lock:
-            array = self._diagnostics(conflict)
-        self._diagnostics_publisher.publish(array)
-
-    def _diagnostics(self, conflict):
-        values = self._params.values
-        hardware = diagnostics.hardware_id(self, values['joint_name'])
-        counters = self._guard.counters
-        state = self._backend.simulator.state()
-        now_ns = time.monotonic_ns()
-        window_s = max((now_ns - self._window['start_ns']) * 1e-9, 1e-9)
+    def _actuator_status(self, status):
+        reading = self._reading
         if self._fault:
-            actuator_level, actuator_message = diagnostics.ERROR, self._fault
+            status.summary(diagnostics.ERROR, self._fault)
+        elif not self._active:
+            status.summary(diagnostics.OK, 'inactive: 0 V, disarmed')
         else:
-            actuator_level, actuator_message = diagnostics.OK, 'simulating'
-        safety_level, safety_message = diagnostics.OK, 'commands accepted'
+            status.summary(diagnostics.OK, 'hardware' if self._hardware else 'simulating')
+        status.add('backend', self._params.values['backend'])
+        status.add('device', self._device.name if self._device else 'not configured')
+        status.add('applied voltage (V)', self._guard.output)
+        status.add('commanded voltage (V)', self._guard.target)
+        if reading is not None:
+            status.add('stroke (m)', reading.stroke)
+            status.add('monitored voltage (V)', reading.voltage)
+            status.add('monitored current (A)', reading.current)
+
+    def _safety_status(self, status):
+        values = self._params.values
+        conflict = self._claim.poll()
+        counters = self._guard.counters
+        status.summary(diagnostics.OK, 'commands accepted')
         if EMERGENCY_STOP in self._guard.holds:
-            safety_level = diagnostics.ERROR
-            safety_message = 'emergency stop: holding 0 V, refusing commands'
+            status.summary(diagnostics.ERROR, 'emergency stop: holding 0 V, refusing commands')
         elif conflict:
-            safety_level, safety_message = diagnostics.ERROR, conflict
+            status.summary(diagnostics.ERROR, conflict)
         elif self._guard.watchdog_tripped:
-            safety_level, safety_message = diagnostics.WARN, 'watchdog: no command, holding 0 V'
+            status.summary(diagnostics.WARN, 'watchdog: no command, holding 0 V')
         elif counters.refused:
-            safety_level, safety_message = diagnostics.WARN, counters.last_refusal
-        timing = {'mode': 'simulated' if self._simulated else 'real time',
-                  'sample time (s)': self._time,
-                  'achieved rate (samples/s of real time)': self._window['samples'] / window_s}
-        timing_level, timing_message = diagnostics.OK, 'on time'
-        if not self._simulated:
-            lags = np.array(self._lags) if self._lags else np.zeros(1)
-            timing.update({'samples': self._index + 1 - self._missed,
-                           'missed deadlines': self._missed,
-                           'missed deadlines, last period': self._window['missed'],
-                           'lag p50 (s)': float(np.percentile(lags, 50)),
-                           'lag p99 (s)': float(np.percentile(lags, 99)),
-                           'worst lag (s)': float(lags.max())})
-            if self._window['missed']:
-                timing_level = diagnostics.WARN
-                timing_message = f'{self._window["missed"]} missed deadlines'
-        else:
-            timing['time scale (simulated s per real s)'] = (
-                self._window['samples'] * self._period_ns * 1e-9 / window_s)
-        self._window = {'samples': 0, 'missed': 0, 'start_ns': now_ns}
-        return diagnostics.array(self, [
-            diagnostics.status(self, 'actuator', hardware, actuator_level, actuator_message, {
-                'applied voltage (V)': self._guard.output,
-                'commanded voltage (V)': self._guard.target,
-                'stroke (m)': state.stroke * self._backend.units_in_series,
-                'strain': state.strain}),
-            diagnostics.status(self, 'safety', hardware, safety_level, safety_message, {
-                'accepted commands': counters.accepted,
-                'refused commands': counters.refused,
-                'clamped commands': counters.clamped,
-                'watchdog trips': counters.watchdog_trips,
-                'emergency stop': EMERGENCY_STOP in self._guard.holds,
-                'voltage limit (V)': values['voltage_limit'],
-                'max voltage (V)': values['max_voltage'],
-                'command timeout (s)': values['command_timeout']}),
-            diagnostics.status(self, 'timing', hardware, timing_level, timing_message, timing),
-        ])
+            status.summary(diagnostics.WARN, counters.last_refusal)
+        for key, value in (('accepted commands', counters.accepted),
+                           ('refused commands', counters.refused),
+                           ('clamped commands', counters.clamped),
+                           ('watchdog trips', counters.watchdog_trips),
+                           ('emergency stop', EMERGENCY_STOP in self._guard.holds),
+                           ('voltage limit (V)', values['voltage_limit']),
+                           ('max voltage (V)', values['max_voltage']),
+                           ('command timeout (s)', values['command_timeout'])):
+            status.add(key, value)
+
+    def _timing_status(self, status):
+        with self._lock:
+            scale = self._params.values['time_scale'] if self._simulated else None
+            warn, message, values = self._window.close(time.monotonic_ns(), self._period_ns,
+                                                       scale)
+        status.summary(diagnostics.WARN if warn else diagnostics.OK, message)
+        status.add('mode', 'simulated' if self._simulated else 'real time')
+        status.add('sample time (s)', self._time)
+        for key, value in values.items():
+            status.add(key, value)
 
     def stop(self):
         """Stop sampling, bring the actuator to 0 V and publish that as one last sample."""
         self._stop_sampling()
         with self._lock:
             self._guard.shutdown()
-            self._backend.cleanup()
-            if not self._fault:
-                index = self._index + 1
-                reading = self._backend.read(index * self._period_ns * 1e-9)
-                self._publish_sample(index, reading.stroke, reading.velocity, 0.0)
+            self._active = False
+            if self._backend is not None and not self._fault:
+                try:
+                    self._backend.apply(0.0)
+                    index = self._schedule.index + 1
+                    reading = self._backend.read(index * self._period_ns * 1e-9)
+                    self._publish_sample(self._last_stamp_ns(index, reading), reading, 0.0)
+                except (BackendError, SimulationError) as error:
+                    self.get_logger().error(f'last sample failed: {error}')
+        self._disarm()
+        self._close()
         # Let the subscribers have the last, 0 V sample before the node goes.
         spin.deliver_last_message(self._joint_publisher)
         self.get_logger().info('stopped at 0 V')
 
     def destroy_node(self):
-        """Join the sampling thread before the publishers go away."""
-        self._stop_sampling()
+        """Stop sampling and release the device (0 V, closed) before the node goes."""
+        self._disarm()
+        self._close()
         super().destroy_node()
 
     def _stop_sampling(self):

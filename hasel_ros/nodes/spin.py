@@ -43,6 +43,10 @@ from hasel_ros.paramfile import ParameterFileError, read_sections
 SPIN_TIMEOUT = 0.1
 """s between checks for a signal while no callback is ready."""
 
+class StartupError(RuntimeError):
+    """A node cannot start (e.g. its actuator failed to configure): exit 1 with the reason."""
+
+
 LAST_MESSAGE_TIMEOUT = 0.5
 """s a node's stop() waits for its subscribers to acknowledge its last message."""
 
@@ -89,7 +93,7 @@ def run(factories, args=None, until=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (InvalidParameterTypeException, InvalidParameterValueException,
-            ParameterError) as error:
+            ParameterError, StartupError) as error:
         print(f'error: {error}', file=sys.stderr)
         status = 1
     finally:
