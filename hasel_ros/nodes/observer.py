@@ -93,8 +93,8 @@ class ObserverNode(Node):
         try:
             settings = AnalysisSettings(
                 voltage_threshold=values['voltage_threshold'] or None,
-                filter_window=filter_window_samples(values['filter_window'],
-                                                    1.0 / values['rate']),
+                filter_samples=filter_window_samples(values['filter_window'],
+                                                     1.0 / values['expected_rate']),
                 statistics_window=values['statistics_cycles'])
             return CycleAnalyzer(actuator, settings, rest_length=rest_length)
         except AnalysisError as error:
@@ -174,10 +174,11 @@ class ObserverNode(Node):
                 message = (f'{message}; no model prediction at {abs(latest.voltage):.4g} V: '
                            f'{refusal}')
             else:
-                for key, measured in (('t_rise', latest.t_rise), ('t_fall', latest.t_fall)):
-                    values[f'model {key} (s)'] = _or_na(model[key])
-                    if measured is not None and model[key]:
-                        deviation = measured / model[key] - 1.0
+                for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
+                                                 ('t_fall', latest.t_fall, model.t_fall)):
+                    values[f'model {key} (s)'] = _or_na(predicted)
+                    if measured is not None and predicted:
+                        deviation = measured / predicted - 1.0
                         values[f'{key} deviation from model'] = f'{deviation:+.3f}'
         return diagnostics.status(self, 'cycles', hardware, level, message, values)
 
@@ -190,17 +191,17 @@ class ObserverNode(Node):
                 self, 'regime', hardware, diagnostics.WARN, f'no model prediction: {refusal}',
                 {'from the response': measured, 'tau_v / tau_i': actuator.tau_ratio,
                  'phi': actuator.phi()})
-        values = {'from the response': measured, 'from the parameters': model['regime'],
+        values = {'from the response': measured, 'from the parameters': model.regime,
                   'tau_v / tau_i': actuator.tau_ratio,
-                  'boundary tau_v / tau_i': _or_na(model['regime_boundary']),
-                  'phi': model['phi']}
-        if measured == 'unknown' or model['regime'] == 'unknown':
+                  'boundary tau_v / tau_i': _or_na(model.regime_boundary),
+                  'phi': model.phi}
+        if measured == 'unknown' or model.regime == 'unknown':
             return diagnostics.status(self, 'regime', hardware, diagnostics.OK,
                                       f'{measured} (no evidence yet)', values)
-        if measured != model['regime']:
+        if measured != model.regime:
             return diagnostics.status(
                 self, 'regime', hardware, diagnostics.WARN,
-                f'the response looks {measured}, the parameters say {model["regime"]}', values)
+                f'the response looks {measured}, the parameters say {model.regime}', values)
         return diagnostics.status(self, 'regime', hardware, diagnostics.OK, measured, values)
 
     def _input_status(self, hardware):
