@@ -94,16 +94,17 @@ def health(analyzer):
         latest = current
     else:
         latest = cycles[-1] if cycles else None
-    values = {key: str(value) for key, value in analyzer.counts.items()}
+    values = {key.replace('_', ' '): str(value) for key, value in analyzer.counts.items()}
     values.update(state=analyzer.state, regime=analyzer.regime, cycles=str(len(cycles)))
     if latest is None:
         on, _ = analyzer.voltage_levels
         message = ('waiting for the voltage to turn off' if analyzer.state == 'waiting'
                    else f'no cycle yet (voltage on at |V| >= {on:g} V)')
         return Health('OK', message, values)
-    for key in ('e_eq', 't_rise', 't_fall', 'overshoot'):
+    for key, label in (('e_eq', 'e_eq'), ('t_rise', 't_rise (s)'), ('t_fall', 't_fall (s)'),
+                       ('overshoot', 'overshoot')):
         value = getattr(latest, key)
-        values[key] = 'n/a' if value is None else f'{value:.6g}'
+        values[label] = 'n/a' if value is None else f'{value:.6g}'
     values.update(status=latest.status, flags=','.join(latest.flags) or 'none')
     if latest.status == STATUS_NO_CONTRACTION:
         return Health('ERROR', f'cycle {latest.index}: voltage applied but no contraction '

@@ -192,3 +192,50 @@ def test_the_bringup_summary_says_n_a_outside_the_model(harness):
     summary = summary_of([''], [observer])
     assert summary.startswith('/: measured regime unknown; model: n/a (phi = 9.477e+05 ')
     assert "is outside the model's range" in summary and 't_R (ms)' in summary
+
+
+def input_status(arrays):
+    for array in reversed(arrays):
+        for status in array.status:
+            if status.name.endswith(': input'):
+                return status
+    return None
+
+
+def test_a_wrong_joint_name_is_reported_with_the_names_seen(harness):
+    make_observer(harness, joint_name='finger1')
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    publisher = harness.node.create_publisher(JointState, 'joint_states', 10)
+    harness.node.create_timer(0.01, lambda: publisher.publish(joint_state(1.0, 0.0, 0.0)))
+
+    def reported():
+        """Return whether the input status names the joint it wants and the ones it saw."""
+        status = input_status(arrays)
+        return status is not None and status.level == status.ERROR and (
+            "joint_states without joint 'finger1' (seen: hasel)" in status.message)
+    harness.spin_until(reported, 10.0)
+
+
+def test_the_input_stopping_and_resuming_is_logged_once_each(harness):
+    from rcl_interfaces.msg import Log
+    make_observer(harness, input_timeout=0.3)
+    logs = harness.record(Log, '/rosout')
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    feeder = Feeder(harness, harness.executor.get_nodes()[-1])
+    feeder.feed([joint_state(1.0 + 1e-3 * k, 0.0, 0.0) for k in range(10)])
+
+    def stopped():
+        """Return whether the input status went ERROR."""
+        status = input_status(arrays)
+        return status is not None and status.level == status.ERROR
+    harness.spin_until(stopped, 10.0)
+    harness.spin_for(2.5)                           # more diagnostics, no more logs
+    feeder.feed([joint_state(2.0 + 1e-3 * k, 0.0, 0.0) for k in range(10)])
+
+    def resumed():
+        """Return whether the resumption was logged."""
+        return any('resumed' in log.msg for log in logs if log.name == 'observer')
+    harness.spin_until(resumed, 10.0)
+    texts = [log.msg for log in logs if log.name == 'observer']
+    assert sum('stopped' in text for text in texts) == 1
+    assert sum('resumed' in text for text in texts) == 1

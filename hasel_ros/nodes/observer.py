@@ -31,7 +31,6 @@ from functools import lru_cache
 import math
 import time
 
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -51,6 +50,9 @@ from hasel_ros.nodes import diagnostics, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.recording import joint_sample
 
+MAX_OTHER_JOINTS = 20
+"""Names of other joints kept to report a joint_name that does not match."""
+
 SPECS = specs_from(OBSERVER)
 """The observer's parameters (hasel_ros.node_settings.OBSERVER)."""
 
@@ -66,19 +68,22 @@ class ObserverNode(Node):
         self._analyzer = self._make_analyzer(self._params.values)
         self._regime = None
         self._last_input = None
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._input_stopped = False
+        self._other_joints = set()      # in joint_states without this node's joint
+        self._summarized = 0            # cycles covered by the last INFO summary
         self._strain_publisher = self.create_publisher(Float64, 'strain', 100)
         self._rise_publisher = self.create_publisher(Float64, 'rise_time', 10)
         self._fall_publisher = self.create_publisher(Float64, 'fall_time', 10)
         self._regime_publisher = self.create_publisher(
             String, 'regime', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self._diagnostics_publisher = self.create_publisher(
-            diagnostics.DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(
             JointState, 'joint_states', self._on_joint_states,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self._diagnostics = diagnostics.Updater(self, lambda: self._params.values['joint_name'])
+        self._diagnostics.add('cycles', self._cycles_status)
+        self._diagnostics.add('regime', self._regime_status)
+        self._diagnostics.add('input', self._input_status)
         self._publish_regime()
 
     @property
@@ -115,8 +120,14 @@ class ObserverNode(Node):
     def _on_joint_states(self, message):
         sample = joint_sample(message, self._params.values['joint_name'])
         if sample is None:
+            if len(self._other_joints) < MAX_OTHER_JOINTS:
+                self._other_joints.update(message.name)
             return
         self._last_input = time.monotonic()
+        if self._input_stopped:
+            self._input_stopped = False
+            self.get_logger().info(f'joint_states of {self._params.values["joint_name"]!r} '
+                                   'resumed')
         before = self._analyzer.strain
         for event in self._analyzer.feed(*sample):
             self._on_event(event)
@@ -132,10 +143,27 @@ class ObserverNode(Node):
         elif event.kind == 'fall' and cycle.t_fall is not None:
             self._fall_publisher.publish(Float64(data=cycle.t_fall))
         elif event.kind == 'cycle':
-            self.get_logger().info(
+            self.get_logger().debug(
                 f'cycle {cycle.index}: {cycle.status}, e_eq {_text(cycle.e_eq, 1e2, "%")}, '
                 f't_R {_text(cycle.t_rise, 1e3, "ms")}, t_F {_text(cycle.t_fall, 1e3, "ms")}, '
                 f'{cycle.regime or "regime unknown"}')
+            self._log_summary()
+
+    def _log_summary(self):
+        """Log the statistics once every ``statistics_cycles`` cycles (INFO)."""
+        count = len(self._analyzer.cycles)
+        if count - self._summarized < self._params.values['statistics_cycles']:
+            return
+        self._summarized = count
+        statistics = self._analyzer.statistics()
+        parts = [f'{statistics["cycles"]} cycles to {count}']
+        for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
+                                        ('t_fall', 't_F', 1e3, 'ms')):
+            entry = statistics[key]
+            if entry['count']:
+                spread = '' if entry['std'] is None else f' +- {entry["std"] * scale:.3g}'
+                parts.append(f'{label} {entry["mean"] * scale:.4g}{spread} {unit}')
+        self.get_logger().info(', '.join(parts) + f', {self._analyzer.regime}')
 
     def _publish_regime(self):
         regime = self._analyzer.regime
@@ -145,82 +173,79 @@ class ObserverNode(Node):
 
     # diagnostics ---------------------------------------------------------------
 
-    def _publish_diagnostics(self):
-        values = self._params.values
-        hardware = diagnostics.hardware_id(self, values['joint_name'])
-        self._diagnostics_publisher.publish(diagnostics.array(self, [
-            self._cycles_status(hardware), self._regime_status(hardware),
-            self._input_status(hardware)]))
-
-    def _cycles_status(self, hardware):
+    def _cycles_status(self, status):
         health = self._analyzer.health()
-        level = {'OK': diagnostics.OK, 'WARN': diagnostics.WARN,
-                 'ERROR': diagnostics.ERROR}[health.level]
-        values = dict(health.values)
+        status.summary({'OK': diagnostics.OK, 'WARN': diagnostics.WARN,
+                        'ERROR': diagnostics.ERROR}[health.level], health.message)
+        status.values.update(health.values)
         statistics = self._analyzer.statistics()
         for key, unit in (('t_rise', 's'), ('t_fall', 's'), ('e_eq', ''), ('eta_mu', 'Pa s')):
             summary = statistics[key]
             suffix = f' ({unit})' if unit else ''
-            values[f'{key} mean{suffix}'] = _or_na(summary['mean'])
-            values[f'{key} std{suffix}'] = _or_na(summary['std'])
-        values['statistics over cycles'] = statistics['cycles']
-        message = health.message
+            status.add(f'{key} mean{suffix}', _or_na(summary['mean']))
+            status.add(f'{key} std{suffix}', _or_na(summary['std']))
+        status.add('statistics over cycles', statistics['cycles'])
         cycles = self._analyzer.cycles
-        if cycles and cycles[-1].voltage:
-            latest = cycles[-1]
-            model, refusal = _prediction(self._analyzer.actuator, abs(latest.voltage))
-            if refusal is not None:
-                level = max(level, diagnostics.WARN)
-                message = (f'{message}; no model prediction at {abs(latest.voltage):.4g} V: '
-                           f'{refusal}')
-            else:
-                for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
-                                                 ('t_fall', latest.t_fall, model.t_fall)):
-                    values[f'model {key} (s)'] = _or_na(predicted)
-                    if measured is not None and predicted:
-                        deviation = measured / predicted - 1.0
-                        values[f'{key} deviation from model'] = f'{deviation:+.3f}'
-        return diagnostics.status(self, 'cycles', hardware, level, message, values)
+        if not (cycles and cycles[-1].voltage):
+            return
+        latest = cycles[-1]
+        model, refusal = _prediction(self._analyzer.actuator, abs(latest.voltage))
+        if refusal is not None:
+            status.merge_summary(diagnostics.WARN, f'no model prediction at '
+                                 f'{abs(latest.voltage):.4g} V: {refusal}')
+            return
+        for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
+                                         ('t_fall', latest.t_fall, model.t_fall)):
+            status.add(f'model {key} (s)', _or_na(predicted))
+            if measured is not None and predicted:
+                status.add(f'{key} deviation from model', f'{measured / predicted - 1.0:+.3f}')
 
-    def _regime_status(self, hardware):
+    def _regime_status(self, status):
         actuator = self._analyzer.actuator
         model, refusal = _prediction(actuator, None)
         measured = self._analyzer.regime
+        status.add('from the response', measured)
+        status.add('tau_v / tau_i', actuator.tau_ratio)
         if refusal is not None:
-            return diagnostics.status(
-                self, 'regime', hardware, diagnostics.WARN, f'no model prediction: {refusal}',
-                {'from the response': measured, 'tau_v / tau_i': actuator.tau_ratio,
-                 'phi': actuator.phi()})
-        values = {'from the response': measured, 'from the parameters': model.regime,
-                  'tau_v / tau_i': actuator.tau_ratio,
-                  'boundary tau_v / tau_i': _or_na(model.regime_boundary),
-                  'phi': model.phi}
+            status.summary(diagnostics.WARN, f'no model prediction: {refusal}')
+            status.add('phi', actuator.phi())
+            return
+        status.add('from the parameters', model.regime)
+        status.add('boundary tau_v / tau_i', _or_na(model.regime_boundary))
+        status.add('phi', model.phi)
         if measured == 'unknown' or model.regime == 'unknown':
-            return diagnostics.status(self, 'regime', hardware, diagnostics.OK,
-                                      f'{measured} (no evidence yet)', values)
-        if measured != model.regime:
-            return diagnostics.status(
-                self, 'regime', hardware, diagnostics.WARN,
-                f'the response looks {measured}, the parameters say {model.regime}', values)
-        return diagnostics.status(self, 'regime', hardware, diagnostics.OK, measured, values)
+            status.summary(diagnostics.OK, f'{measured} (no evidence yet)')
+        elif measured != model.regime:
+            status.summary(diagnostics.WARN, f'the response looks {measured}, the parameters '
+                                             f'say {model.regime}')
+        else:
+            status.summary(diagnostics.OK, measured)
 
-    def _input_status(self, hardware):
+    def _input_status(self, status):
         counts = self._analyzer.counts
-        values = {key.replace('_', ' '): value for key, value in counts.items()}
+        for key, value in counts.items():
+            status.add(key.replace('_', ' '), value)
+        joint = self._params.values['joint_name']
         if self._last_input is None:
-            return diagnostics.status(self, 'input', hardware, diagnostics.OK,
-                                      'waiting for joint_states', values)
+            if self._other_joints:
+                status.summary(diagnostics.ERROR, f'joint_states without joint {joint!r} '
+                               f'(seen: {", ".join(sorted(self._other_joints))})')
+            else:
+                status.summary(diagnostics.OK, 'waiting for joint_states')
+            return
         age = time.monotonic() - self._last_input
-        values['seconds since the last sample'] = age
-        if age > self._params.values['input_timeout']:
-            return diagnostics.status(self, 'input', hardware, diagnostics.ERROR,
-                                      f'no joint_states for {age:.1f} s', values)
+        status.add('seconds since the last sample (s)', age)
+        stopped = age > self._params.values['input_timeout']
+        if stopped and not self._input_stopped:
+            self._input_stopped = True
+            self.get_logger().warn(f'joint_states of {joint!r} stopped: none for {age:.1f} s')
         dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
-        if dropped or counts['gaps']:
-            return diagnostics.status(
-                self, 'input', hardware, diagnostics.WARN,
-                f'{dropped} samples dropped, {counts["gaps"]} gaps', values)
-        return diagnostics.status(self, 'input', hardware, diagnostics.OK, 'receiving', values)
+        if stopped:
+            status.summary(diagnostics.ERROR, f'no joint_states for {age:.1f} s')
+        elif dropped or counts['gaps']:
+            status.summary(diagnostics.WARN, f'{dropped} samples dropped, {counts["gaps"]} gaps')
+        else:
+            status.summary(diagnostics.OK, 'receiving')
 
 
 @lru_cache(maxsize=16)
