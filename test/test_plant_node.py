@@ -303,3 +303,9 @@ def test_another_publisher_of_the_joint_later_is_an_error(harness):
     wait_for_diagnostics(harness, diagnostics, lambda status, values: (
         status.level == status.ERROR and 'another node publishes' in status.message
         and '/harness' in status.message), timeout=10.0)
+
+
+def test_use_sim_time_without_simulated_time_is_refused(harness):
+    with pytest.raises(ParameterError, match='use_sim_time needs simulated_time'):
+        make_plant(harness, use_sim_time=True)
+    make_plant(harness, use_sim_time=True, simulated_time=True)

@@ -47,7 +47,8 @@ Real time (default): a sampling thread on the steady clock at ``sample_rate``,
 outside the executor so that callbacks do not delay it (hasel_ros.timing).
 Simulated time (``simulated_time: true``, simulated backend only): the plant
 owns the clock, starting at 0 s, and runs ``time_scale`` times faster than
-real time (0 = as fast as it can).
+real time (0 = as fast as it can).  It never follows another node's /clock:
+``use_sim_time`` without ``simulated_time`` is refused at start.
 """
 
 import math
@@ -119,6 +120,10 @@ class PlantNode(LifecycleNode):
         values = self._params.values
         self._hardware = values['backend'] != 'simulated'
         self._simulated = values['simulated_time']
+        if self.get_parameter('use_sim_time').value and not self._simulated:
+            raise ParameterError('use_sim_time needs simulated_time: true. The plant does not '
+                                 'follow an external /clock; on simulated time it is the '
+                                 'clock (it publishes /clock)')
         if self._hardware and self._simulated:
             raise ParameterError(f'simulated_time needs the simulated backend, not '
                                  f'{values["backend"]!r}: a real actuator runs in real time')

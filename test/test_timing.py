@@ -1,0 +1,79 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The sampler's timing (hasel_ros.timing) on made-up clocks, without ROS."""
+
+import pytest
+
+from hasel_ros.timing import (
+    MISSED_SHARE_WARN,
+    RealTimeSchedule,
+    SimulatedSchedule,
+    TimingWindow,
+)
+
+MS = 1_000_000
+
+
+def test_real_time_takes_each_deadline_and_counts_the_skipped_ones():
+    schedule = RealTimeSchedule(MS, start_ns=10 * MS)
+    assert schedule.wait_ns(9 * MS) == MS
+    first = schedule.take(10 * MS + 200_000)
+    assert (first.index, first.missed, first.lag_ns) == (0, 0, 200_000)
+    assert schedule.wait_ns(10 * MS + 300_000) == 700_000
+    late = schedule.take(14 * MS + 50_000)       # deadlines 1, 2 and 3 passed unseen
+    assert (late.index, late.missed, late.lag_ns) == (4, 3, 50_000)
+    early = schedule.take(14 * MS + 60_000)      # never the same index twice
+    assert early.index == 5 and early.missed == 0
+
+
+def test_a_non_positive_period_is_refused():
+    with pytest.raises(ValueError):
+        RealTimeSchedule(0, 0)
+
+
+def test_simulated_batches_follow_the_time_scale_and_are_bounded():
+    schedule = SimulatedSchedule(MS, start_ns=0, tick_ns=2 * MS, max_batch=50)
+    assert list(schedule.batch(now_ns=10 * MS, scale=1.0)) == [0, 1, 2, 3]
+    # 10x: 100 samples are due after 10 ms, but a batch catches up at most
+    # 2 ticks' worth (40 samples) and never more than max_batch.
+    assert len(schedule.batch(now_ns=10 * MS, scale=10.0)) == 40
+    assert schedule.index == 43
+    assert list(schedule.batch(now_ns=0, scale=10.0)) == []     # nothing due: empty
+    assert len(schedule.batch(now_ns=0, scale=0.0)) == 50       # as fast as it can
+    assert schedule.index == 93
+
+
+def test_the_window_warns_above_the_missed_share_and_restarts():
+    window = TimingWindow(start_ns=0)
+    window.count(990, missed=10, lag_ns=100_000)
+    warn, message, values = window.close(now_ns=1000 * MS, period_ns=MS)
+    assert 10 / 1000 <= MISSED_SHARE_WARN and not warn and message == 'on time'
+    assert values['missed share, last period'] == pytest.approx(0.01)
+    assert values['lag p99 (s)'] == pytest.approx(1e-4)
+    window.count(980, missed=20)
+    warn, message, values = window.close(now_ns=2000 * MS, period_ns=MS)
+    assert warn and '20 of 1000 deadlines missed' in message
+    assert values['missed deadlines'] == 30 and values['samples'] == 1970
+    assert values['achieved rate (samples/s of real time)'] == pytest.approx(980.0)
+
+
+def test_a_time_scale_not_reached_is_a_warning_with_both_numbers():
+    window = TimingWindow(start_ns=0)
+    window.count(4200)                            # 4.2 simulated s in 1 real s
+    warn, message, values = window.close(now_ns=1000 * MS, period_ns=MS, scale=5.0)
+    assert warn and '4.2' in message and '5' in message
+    assert values['time scale (simulated s per real s)'] == pytest.approx(4.2)
+    window.count(4900)
+    assert not window.close(now_ns=2000 * MS, period_ns=MS, scale=5.0)[0]
