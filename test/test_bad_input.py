@@ -297,3 +297,39 @@ def test_observer_diagnostics_say_why_there_is_no_prediction(harness, viscous):
     assert status.level >= diagnostics.WARN
     assert 'no model prediction at 1e+100 V' in status.message and limit in status.message
     assert 'no model prediction' not in observer._regime_status('hasel').message
+
+
+YAML_VALUES = st.one_of(
+    st.sampled_from(['0.96', '1e-3', '"1e-3"', '-1', 'nan', '.inf', '1e400', 'true', 'null',
+                     '[]', '[1, 2]', '{a: 1}', "'x'", '""', '0x10', '6000']),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6).map(repr))
+"""YAML scalars and collections of every kind, as text."""
+
+YAML_NAMES = st.sampled_from(sorted(PARAMETER_BOUNDS) + [
+    'viscocity', 'joint_name', 'rate', 'sample_rate', 'waveform', 'frequency', 'cycles',
+    'bogus', 'qos_overrides', 'use_sim_time', ''])
+
+
+@CASES
+@given(pairs=st.lists(st.tuples(YAML_NAMES, YAML_VALUES), max_size=6),
+       layout=st.sampled_from(['wildcard', 'node', 'bare', 'empty', 'list', 'broken']))
+def test_parameter_files_exit_0_or_2_with_a_reason(tmp_path_factory, capsys, pairs, layout):
+    body = ''.join(f'    {name or "x"}: {value}\n' for name, value in pairs)
+    text = {'wildcard': f'/**:\n  ros__parameters:\n{body}',
+            'node': f'/**:\n  ros__parameters:\n    viscosity: 0.96\nplant:\n'
+                    f'  ros__parameters:\n{body}',
+            'bare': body, 'empty': '', 'list': '- 1\n- 2\n',
+            'broken': '/**:\n  ros__parameters: [\n'}[layout]
+    path = tmp_path_factory.mktemp('params') / 'actuator.yaml'
+    path.write_text(text)
+    event(layout)
+    call(predict.main, ['--params', str(path)], capsys)
+
+
+@pytest.mark.parametrize('namespaces', [['a1', 'a1'], ['a1', '/a1/'], ['', '/']])
+def test_bringup_refuses_two_plants_for_one_actuator(capsys, namespaces):
+    from hasel_ros.nodes import bringup
+    with pytest.raises(SystemExit) as exit_status:
+        bringup.parse(['bringup', '--preset', 'fig3_viscous', '--actuators', *namespaces])
+    assert exit_status.value.code == 2
+    assert 'more than once: two plants for one actuator' in capsys.readouterr().err

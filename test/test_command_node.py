@@ -271,3 +271,17 @@ def test_limits_cannot_be_raised_at_runtime(harness):
 def test_unsafe_limits_refuse_to_start(harness, overrides):
     with pytest.raises((ParameterError, InvalidParameterValueException)):
         make_command(harness, **overrides)
+
+
+def test_waiting_for_the_clock_is_a_warning(harness):
+    make_command(harness, use_sim_time=True)
+    recorder = Recorder(harness)
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+
+    def warned():
+        """Return whether the diagnostics say the node waits for /clock."""
+        status, _ = signal_status(arrays)
+        return status is not None and status.level == status.WARN and (
+            'waiting for /clock' in status.message)
+    harness.spin_until(warned, 10.0)
+    assert recorder.values == []
