@@ -68,6 +68,7 @@ def test_plot_is_written(capsys, tmp_path):
 
 @pytest.mark.parametrize('argv, message', [
     (['--x', 'viscosity:1e-3:10:201:log', '--y', 'load_mass:0.05:2:200'], 'MAX_POINTS'),
+    (['--x', 'amplitude:1e3:1e4:50', '--y', 'load_mass:0.05:2:50'], 'MAX_BOUNDARIES'),
     (['--x', 'viscosity:1e-3:10:2000', '--y', 'load_mass:0.05:2:2'], 'COUNT must be'),
     (['--x', 'colour:1:2:3', '--y', 'load_mass:0.05:2:2'], 'actuator parameter'),
     (['--x', 'viscosity:0:10:3:log', '--y', 'load_mass:0.05:2:2'], 'LOW > 0'),

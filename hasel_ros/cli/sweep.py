@@ -23,7 +23,8 @@ phi (sets the amplitude) or tau_ratio (sets the viscosity), applied after
 the plain parameters.  The times come from the compiled model on all cores
 (hasel_ros.batch.transition_times), the regime from the model's boundary
 (hasel_ros.prediction.regime_boundary).  A grid of more than MAX_POINTS
-points, or a point outside the model's range, exits with status 2.
+points or MAX_BOUNDARIES distinct (phi, eta), or a point outside the
+model's range, exits with status 2.
 """
 
 import csv
@@ -38,7 +39,10 @@ from hasel_ros.actuator import check_parameter, PARAMETER_BOUNDS
 from hasel_ros.cli import arguments
 
 MAX_POINTS = 40_000
-"""Largest grid sweep accepts (200 x 200): up to about a minute on two cores."""
+"""Largest grid sweep accepts (200 x 200; 40 x 40 takes about 0.5 s on two cores)."""
+
+MAX_BOUNDARIES = 2000
+"""Most distinct (phi, eta) pairs, each a regime boundary of about 6 ms to compute."""
 
 MAX_AXIS = 1000
 """Largest number of values along one axis."""
@@ -104,8 +108,9 @@ def sweep(actuator, x_name, x_values, y_name, y_values):
     """
     Return one dict per grid point (y slowest), with the two axes and COLUMNS.
 
-    Raises ValueError for a grid over MAX_POINTS, a parameter out of bounds
-    or a point outside the model's range (prediction.OutsideModelRange).
+    Raises ValueError for a grid over MAX_POINTS or MAX_BOUNDARIES, a
+    parameter out of bounds or a point outside the model's range
+    (prediction.OutsideModelRange).
     """
     count = len(x_values) * len(y_values)
     if count > MAX_POINTS:
@@ -113,6 +118,10 @@ def sweep(actuator, x_name, x_values, y_name, y_values):
     if x_name == y_name:
         raise ValueError(f'--x and --y are both {x_name}')
     points = [_with(actuator, ((x_name, x), (y_name, y))) for y in y_values for x in x_values]
+    distinct = len({(p.phi(), p.eta) for p in points})
+    if distinct > MAX_BOUNDARIES:
+        raise ValueError(f'the grid has {distinct} distinct (phi, eta), more than '
+                         f'MAX_BOUNDARIES = {MAX_BOUNDARIES}')
     boundaries = {}
     rows = []
     for point in points:
