@@ -13,121 +13,231 @@
 # limitations under the License.
 
 """
-Benchmark of the physics core: the stepping simulator and the prediction table.
+Benchmark of the physics core: the compiled integrator, the batch model, the sweep, the table.
 
     python bench/bench_core.py [--quick]
 
-Prints, for 10 square-wave cycles of each Fig. 3 actuator at 1 kHz output,
-the stepping simulator's real-time factor and its speed against a baseline
-measured in the same run (scipy solve_ivp called once per output sample,
-from the previous sample's state), with both methods' t_R and t_F against
-an event-located reference; then the table lookup's time per query and its
-worst error against direct simulation over phi 0.3-5, tau_v/tau_i 1e-6-1e-1.
-Goals (issue 2): >= 50x real time, >= 20x the baseline, < 50 us per query,
-< 1 % error.
+Prints (ratios are against baselines measured in the same run):
+
+- the stepping model (ActuatorSimulator.advance once per sample, and
+  simulate() over the whole history) at 1 kHz for square, sine, chirp and a
+  random voltage that changes every sample, 20 s each, on the Fig. 3
+  actuators (0.96 Pa s, 4.6 mPa s) and the 9.5 Pa s oil, as real-time
+  factors and against the LSODA stepper (rtol 1e-8, what the simulator used
+  before; timed on the first 2 s);
+- the sine at 10 kHz;
+- accuracy against the tight reference (LSODA rtol 1e-10, event-located
+  stops): t_R, t_F and ringing phase on the square wave, stroke RMS on all;
+- 1000 random actuators over 1 s at 1 kHz: simulate_batch and
+  BatchSimulator against 1000 single steppers;
+- the sweep's 40 x 40 grid against a plain loop of solve_ivp calls
+  (prediction.normalized_transition_times, timed on every 10th point);
+- the first call (compile) with a cold and a warm cache, in fresh processes;
+- the prediction table's time per query and worst error (issue 2).
+
+Goals (issue 10): >= 200x real time at 1 kHz, >= 50x at 10 kHz, t_R and t_F
+within 0.1 %, RMS < 0.1 % of e_eq l0, ringing in phase for 10 periods,
+batch >= 100x the single steppers, sweep >= 20x the loop and within 1 %.
 """
 
 import argparse
 import math
+import os
 from pathlib import Path
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'test'))
 
-from hasel_ros import dynamics, geometry, transitions, waveforms  # noqa: E402
-from hasel_ros.actuator import Actuator  # noqa: E402
+from lsoda_reference import LsodaSimulator, reference_strokes  # noqa: E402
+from voltage_histories import history, NAMES  # noqa: E402
+
+from hasel_ros import batch, integrator, transitions  # noqa: E402
+from hasel_ros.actuator import Actuator, compose, FILMS, SHELLS  # noqa: E402
+from hasel_ros.cli import sweep  # noqa: E402
 from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
 from hasel_ros.prediction import normalized_transition_times, shipped_table  # noqa: E402
-from hasel_ros.simulator import ActuatorSimulator  # noqa: E402
+from hasel_ros.simulator import ActuatorSimulator, simulate  # noqa: E402
 
-RATE = 1000.0
-
-
-def baseline_stroke(actuator, times, voltages, rtol=1e-8):
-    """Stroke from one solve_ivp (LSODA) call per output sample, clamped at the stops."""
-    state = [geometry.ALPHA_UNZIPPED, 0.0]
-    alphas = np.empty(times.size)
-    alphas[0] = state[0]
-    for k in range(times.size - 1):
-        coefficients = actuator.coefficients(voltages[k])
-        solution = solve_ivp(
-            lambda _t, y: [y[1], dynamics.acceleration(y[0], y[1], coefficients)],
-            (times[k], times[k + 1]), state, method='LSODA', rtol=rtol, atol=[1e-10, 1e-8])
-        alpha, rate = solution.y[:, -1]
-        if alpha < geometry.ALPHA_UNZIPPED:
-            alpha, rate = geometry.ALPHA_UNZIPPED, 0.0
-        elif alpha > geometry.ALPHA_ZIPPED:
-            alpha, rate = geometry.ALPHA_ZIPPED, 0.0
-        state = [alpha, rate]
-        alphas[k + 1] = alpha
-    return actuator.length * geometry.stroke(alphas)
+OILS = (('0.96 Pa s', 0.96), ('4.6 mPa s', 4.6e-3), ('9.5 Pa s', 9.5))
 
 
-def stepping_stroke(actuator, times, voltages):
-    """Stroke from the stepping simulator, one advance() per output sample."""
-    simulator = ActuatorSimulator(actuator)
-    stroke = np.empty(times.size)
-    stroke[0] = 0.0
-    for k in range(times.size - 1):
-        stroke[k + 1] = simulator.advance(times[k + 1] - times[k], voltages[k]).stroke
-    return stroke
+def fig3(viscosity):
+    """Return the Fig. 3 actuator with an oil, Pa s."""
+    return Actuator.from_mapping(load_parameters(preset_path('fig3_viscous'))).with_values(
+        viscosity=viscosity)
 
 
-def first_cycle_times(actuator, times, strain, settings):
-    """t_R and t_F of the first square-wave cycle, s."""
-    e_eq = actuator.equilibrium_strain()
-    t_on = settings['start_delay']
-    t_off = t_on + settings['duty_cycle'] / settings['frequency']
-    return (transitions.rise_time(times, strain, t_on, e_eq),
-            transitions.fall_time(times, strain, t_off, e_eq))
+def step_all(simulator, times, voltages):
+    """Advance ``simulator`` once per sample; return the strokes, m."""
+    dts, values = np.diff(times).tolist(), voltages.tolist()
+    advance = simulator.advance
+    return np.array([0.0] + [advance(dt, v).stroke for dt, v in zip(dts, values)])
 
 
-def bench_simulator(preset, cycles):
-    """Print the simulator's speed and accuracy on a preset's square wave."""
-    parameters = load_parameters(preset_path(preset))
-    actuator = Actuator.from_mapping(parameters)
-    settings = {name: parameters[name] for name in ('frequency', 'duty_cycle',
-                                                    'polarity_reversal', 'start_delay')}
-    duration = settings['start_delay'] + cycles / settings['frequency']
-    times = np.arange(int(duration * RATE) + 1) / RATE
-    voltages = waveforms.square(times, actuator.amplitude, cycles=cycles, **settings)
-
+def timed(function, *args):
+    """Return (result, wall seconds) of one call."""
     start = time.perf_counter()
-    stroke = stepping_stroke(actuator, times, voltages)
-    stepping_seconds = time.perf_counter() - start
+    result = function(*args)
+    return result, time.perf_counter() - start
 
-    # The baseline over the first cycle only: the whole run would take minutes.
-    first_cycle = settings['start_delay'] + 1.0 / settings['frequency']
-    window = int(first_cycle * RATE) + 1
-    start = time.perf_counter()
-    baseline = baseline_stroke(actuator, times[:window], voltages[:window])
-    baseline_per_sample = (time.perf_counter() - start) / (window - 1)
-    start = time.perf_counter()
-    stepping_stroke(actuator, times[:window], voltages[:window])
-    stepping_per_sample = (time.perf_counter() - start) / (window - 1)
 
-    reference = np.array(normalized_transition_times(
-        actuator.phi(), actuator.eta * actuator.tau_ratio)) * actuator.tau_inertial
-    measured = first_cycle_times(actuator, times, stroke / actuator.rest_length, settings)
-    base = first_cycle_times(actuator, times[:window], baseline / actuator.rest_length,
-                             settings)
-    print(f'{preset}: {cycles} cycles, {duration:.0f} s simulated, {times.size} samples')
-    print(f'  stepping simulator  {stepping_seconds:8.3f} s  real-time factor '
-          f'{duration / stepping_seconds:7.1f}x (goal >= 50x)')
-    print(f'  first cycle ({window - 1} samples): stepping '
-          f'{stepping_per_sample * 1e6:8.1f} us/sample, baseline '
-          f'{baseline_per_sample * 1e6:8.1f} us/sample -> '
-          f'{baseline_per_sample / stepping_per_sample:6.1f}x faster (goal >= 20x)')
-    for label, values in (('stepping', measured), ('baseline', base)):
-        errors = [abs(v / r - 1) * 100 if v is not None else math.nan
-                  for v, r in zip(values, reference)]
-        print(f'  {label:9s} t_R {values[0] * 1e3:9.3f} ms ({errors[0]:.3f} %), '
-              f't_F {values[1] * 1e3:9.3f} ms ({errors[1]:.3f} %) vs reference '
-              f'{reference[0] * 1e3:.3f} / {reference[1] * 1e3:.3f} ms (goal < 0.5 %)')
+def bench_speed(duration, baseline_window):
+    """Print the real-time factors of the stepper and simulate() at 1 kHz and 10 kHz."""
+    print(f'stepping model, {duration:g} s histories (real-time factor; x = faster than '
+          f'the LSODA stepper on the first {baseline_window:g} s)')
+    print(f'  {"oil":10s} {"history":8s} {"rate":>6s} {"advance()":>10s} {"simulate()":>11s} '
+          f'{"LSODA":>7s} {"ratio":>7s}')
+    worst = math.inf
+    for label, viscosity in OILS:
+        actuator = fig3(viscosity)
+        for name, rate in [(n, 1000.0) for n in NAMES] + [('sine', 10000.0)]:
+            times, voltages = history(name, duration, rate)
+            _, stepping = timed(step_all, ActuatorSimulator(actuator), times, voltages)
+            _, whole = timed(simulate, actuator, times, voltages)
+            window = int(baseline_window * rate) + 1
+            _, base = timed(step_all, LsodaSimulator(actuator, rtol=1e-8), times[:window],
+                            voltages[:window])
+            base_factor = baseline_window / base
+            factor = duration / stepping
+            if rate == 1000.0:
+                worst = min(worst, factor)
+            print(f'  {label:10s} {name:8s} {rate / 1e3:4.0f}kHz {factor:9.0f}x '
+                  f'{duration / whole:10.0f}x {base_factor:6.1f}x {factor / base_factor:6.0f}x')
+    print(f'  slowest advance() at 1 kHz: {worst:.0f}x real time (goal >= 200x); '
+          '10 kHz sine goal >= 50x')
+
+
+def _ring(times, strain, level, periods=10):
+    above = strain >= level
+    k = np.flatnonzero(~above[:-1] & above[1:])[:periods + 1]
+    return times[k] + (level - strain[k]) / (strain[k + 1] - strain[k]) * (times[k + 1] - times[k])
+
+
+def bench_accuracy(duration):
+    """Print the accuracy against the LSODA rtol 1e-10 reference."""
+    print(f'accuracy against LSODA rtol 1e-10 with event-located stops ({duration:g} s '
+          'histories; square: 3.4 s)')
+    for label, viscosity in OILS:
+        actuator = fig3(viscosity)
+        scale = actuator.equilibrium_strain() * actuator.rest_length
+        e_eq = actuator.equilibrium_strain()
+        for name in NAMES:
+            times, voltages = history(name, 3.4 if name == 'square' else duration, 1000.0)
+            ours = simulate(actuator, times, voltages)
+            reference, _ = reference_strokes(actuator, times, voltages)
+            rms = np.sqrt(np.mean((ours.stroke - reference) ** 2)) / scale
+            text = f'  {label:10s} {name:7s} stroke RMS {rms * 100:.2e} % of e_eq l0'
+            if name == 'square':
+                theirs = reference / actuator.rest_length
+                for what, function, start in (('t_R', transitions.rise_time, 0.5),
+                                              ('t_F', transitions.fall_time, 2.5)):
+                    a, b = function(times, ours.strain, start, e_eq), function(
+                        times, theirs, start, e_eq)
+                    text += (f', {what} {abs(a / b - 1) * 100:.2e} %' if None not in (a, b)
+                             else f', {what} n/a within 3.4 s')
+                ring, ring_ref = _ring(times, ours.strain, e_eq), _ring(times, theirs, e_eq)
+                if ring_ref.size == 11 and ring.size == 11:
+                    period = np.mean(np.diff(ring_ref))
+                    text += (f', ringing phase over 10 periods '
+                             f'{np.max(np.abs(ring - ring_ref)) / period * 360:.1e} deg')
+            print(text)
+    print('  goals: t_R, t_F within 0.1 %; RMS < 0.1 %; ringing in phase for 10 periods')
+
+
+def random_actuators(count, seed=0):
+    """Random film, shell, oil (4.6 mPa s - 9.5 Pa s), load (0.05-2 kg) and voltage."""
+    rng = np.random.default_rng(seed)
+    return [compose(rng.choice(sorted(FILMS)), rng.choice(sorted(SHELLS)), '0.96Pas',
+                    load_mass=float(rng.uniform(0.05, 2.0)),
+                    amplitude=float(rng.uniform(500.0, 10000.0))).with_values(
+                        viscosity=float(np.exp(rng.uniform(np.log(4.6e-3), np.log(9.5)))))
+            for _ in range(count)]
+
+
+def bench_batch(count):
+    """Print the batch model's speed against single steppers, 1 s at 1 kHz."""
+    actuators = random_actuators(count)
+    times = np.arange(1001) * 1e-3
+    rng = np.random.default_rng(2)
+    # Each its own square wave of random frequency and phase, and a random
+    # piecewise-constant voltage changing every sample.
+    for label, voltages in (
+            ('square waves', np.array([a.amplitude * (np.sin(2 * np.pi * f * times + p) > 0)
+                                       for a, f, p in zip(actuators, rng.uniform(1, 20, count),
+                                                          rng.uniform(0, 6, count))])),
+            ('random every sample', rng.uniform(0.0, 1.0, (count, times.size))
+             * [[a.amplitude] for a in actuators])):
+        _, single = timed(lambda: [step_all(ActuatorSimulator(a), times, v)
+                                   for a, v in zip(actuators, voltages)])
+        few = 10
+        _, lsoda = timed(lambda: [step_all(LsodaSimulator(a, rtol=1e-8), times, v)
+                                  for a, v in zip(actuators[:few], voltages[:few])])
+        lsoda *= count / few
+        _, whole = timed(batch.simulate_batch, actuators, times, voltages)
+
+        def stepping():
+            stepper = batch.BatchSimulator(actuators)
+            for k in range(times.size - 1):
+                stepper.advance(1e-3, voltages[:, k])
+        _, stepped = timed(stepping)
+        print(f'batch of {count} random actuators, 1 s at 1 kHz, {label}:')
+        print(f'  {count} single steppers (advance() per sample) {single:.2f} s; '
+              f'{count} LSODA steppers {lsoda:.0f} s (from {few})')
+        for what, seconds in (('simulate_batch', whole), ('BatchSimulator.advance', stepped)):
+            print(f'  {what:22s} {seconds:.3f} s: {single / seconds:5.1f}x the single '
+                  f'steppers (goal >= 100x), {lsoda / seconds:5.0f}x the LSODA steppers')
+
+
+def bench_sweep(points_per_axis, every):
+    """Print the sweep's speed and agreement against a loop of solve_ivp calls."""
+    actuator = fig3(0.96)
+    x_values = np.geomspace(1e-3, 10.0, points_per_axis)
+    y_values = np.geomspace(0.05, 2.0, points_per_axis)
+    rows, seconds = timed(sweep.sweep, actuator, 'viscosity', x_values, 'load_mass', y_values)
+    sample = rows[::every]
+    start = time.perf_counter()
+    worst = 0.0
+    for row in sample:
+        point = actuator.with_values(viscosity=row['viscosity'], load_mass=row['load_mass'])
+        rise, fall = (t * point.tau_inertial for t in normalized_transition_times(
+            point.phi(), point.eta * point.tau_ratio, rtol=1e-8))
+        worst = max(worst, abs(row['t_rise'] / rise - 1), abs(row['t_fall'] / fall - 1))
+    loop = (time.perf_counter() - start) / len(sample) * len(rows)
+    print(f'sweep {points_per_axis}x{points_per_axis} (viscosity x load): {seconds:.2f} s; a '
+          f'loop of solve_ivp calls {loop:.1f} s (from {len(sample)} points) -> '
+          f'{loop / seconds:.0f}x (goal >= 20x); worst difference {worst * 100:.3f} % '
+          '(goal < 1 %)')
+
+
+_FIRST_CALL = """
+import time
+start = time.perf_counter()
+from hasel_ros import integrator
+imported = time.perf_counter()
+integrator.warm_up()
+stepper = time.perf_counter()
+integrator.warm_up(batch=True)
+print(imported - start, stepper - imported, time.perf_counter() - stepper)
+"""
+
+
+def bench_first_call():
+    """Print import and warm-up times in fresh processes, cold and warm compiled-code cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        environment = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
+        for label in ('cold', 'warm'):
+            out = subprocess.run([sys.executable, '-c', _FIRST_CALL], env=environment,
+                                 capture_output=True, text=True, check=True).stdout
+            imported, stepper, rest = (float(v) for v in out.split())
+            print(f'first call, {label} cache: import {imported:.2f} s, warm_up() (stepper) '
+                  f'{stepper:.2f} s, warm_up(batch=True) {rest:.2f} s more')
 
 
 def bench_table(points_per_axis):
@@ -156,13 +266,17 @@ def bench_table(points_per_axis):
 
 
 def main():
-    """Run both benchmarks."""
+    """Run the benchmarks."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--quick', action='store_true', help='2 cycles, coarse table check')
+    parser.add_argument('--quick', action='store_true',
+                        help='shorter histories, a smaller batch and grid')
     args = parser.parse_args()
-    cycles = 2 if args.quick else 10
-    for preset in ('fig3_viscous', 'fig3_inertial'):
-        bench_simulator(preset, cycles)
+    bench_first_call()
+    integrator.warm_up(batch=True)
+    bench_speed(4.0 if args.quick else 20.0, 1.0 if args.quick else 2.0)
+    bench_accuracy(1.0 if args.quick else 2.0)
+    bench_batch(100 if args.quick else 1000)
+    bench_sweep(20 if args.quick else 40, 10)
     bench_table(6 if args.quick else 14)
     return 0
 
