@@ -15,51 +15,64 @@
 """
 Closed-loop strain control of a Peano-HASEL actuator, stepped by the command node.
 
-``StrainController.update(t, strain, setpoint)`` returns the voltage, V, to
-hold until the next update.  The command is built on the dimensionless
-voltage phi, which goes with Phi^2 as the electrostatic force does:
+``StrainController.update(t, strain, setpoint, strain_rate, measured_at)``
+returns the voltage, V, to hold until the next update.  The command is built
+on the dimensionless voltage phi, which goes with Phi^2 as the electrostatic
+force does (doc/control.md has the derivation and how to tune it):
 
-    phi_command = g phi_ff(r) + kp S(r) (r - e)
+    phi_command = g phi_ref(t) + S (kp (e_ref(t_m) - e) + kd (de_ref/dt(t_m) - de/dt))
 
-- ``r`` is the reference strain: the setpoint, or a smooth move to it over
-  ``setpoint_transition_time``; ``e`` is the last measured strain.
-- ``phi_ff(r) = geometry.phi_for_strain(r)`` is the feedforward: the inverse
-  of the closed-form equilibrium, computed with the shared actuator
-  parameters.
-- ``S(r) = d phi / d e_eq`` at ``r`` is the static sensitivity, so that
-  ``kp`` (``proportional_gain``) is a dimensionless loop gain at every setpoint.
+- A new setpoint starts a *move*: a quintic (rest-to-rest, or from the
+  reference's present motion) of the shell half-angle alpha from where the
+  reference is to the setpoint's equilibrium.  ``phi_ref(t)`` is the voltage
+  that the model needs to follow it exactly: the equation of motion solved
+  for phi (model inversion; the model is differentially flat in alpha), with
+  the actuator's parameters.  The move lasts ``setpoint_transition_time`` or
+  longer: the shortest duration over which phi_ref stays within
+  [LOW_HEADROOM phi_lo, HIGH_HEADROOM phi(max_voltage)] (phi_lo the smaller of
+  the two end points' phi), so the feedback keeps room on both sides and the
+  actuator, which can only pull, is never asked to push.  At the end the
+  reference rests at the setpoint, where phi_ref is the inverse of the
+  closed-form equilibrium.  A zero setpoint gives 0 V at once.
+- ``e`` and ``de/dt`` are the measured strain and strain rate, taken at
+  ``t_m`` (``measured_at``: the sample's stamp); their deviation from the
+  reference *at t_m* is carried forward to when the output acts (``t`` plus
+  ``output_delay``) by the model linearized about the setpoint, driven by the
+  outputs since (DeviationPredictor), so a delayed, jittery measurement
+  neither turns the planned motion into an error nor the feedback into an
+  oscillation.  phi_ref is taken at ``t + output_delay`` too.
+  ``S = d phi / d e_eq`` at the reference makes ``kp``
+  (``proportional_gain``) a dimensionless loop gain; ``kd``
+  (``derivative_gain``, s) is velocity feedback, the damping the inertial
+  actuator's oil does not give.  Both act on phi, which is limited to
+  [0, phi(max_voltage)]: the derivative action can brake only down to 0 V.
 - ``g`` is the integral action: a factor on the feedforward, 1 at the start,
-  with ``dg/dt = ki S(r) clip(r - e, +-limit r) / phi_ff(r)`` (``ki`` =
-  ``integral_gain``, 1/s; ``limit`` = ``integral_error_limit``).  For a fixed
-  setpoint that is PI feedback on Phi^2.  Every error in the static
-  parameters (load, film thickness, permittivity, width) is a factor on
-  phi, so the factor learnt at one setpoint serves the others.  Clipping the
-  error fed to it keeps a step's transient from winding it up (which an
-  overshoot of the same area would have to unwind); anti-windup: it does
-  not integrate while the output is limited (0 V, max_voltage) in the
-  error's direction, and never raises ``g phi_ff`` beyond phi(max_voltage).
+  with ``dg/dt = ki S clip(e_ref - e, +-limit r) / phi_eq(r)`` (``ki`` =
+  ``integral_gain``, 1/s; ``limit`` = ``integral_error_limit``).  Every error
+  in the static parameters (load, film thickness, permittivity, width) is a
+  factor on phi, so the factor learnt at one setpoint serves the others.
+  Anti-windup: it does not integrate while the output is limited (0 V,
+  max_voltage) in the error's direction, and never raises ``g phi_ref``
+  beyond phi(max_voltage).
 - The output is ``sqrt`` of the limited phi_command in volts, never above
   ``max_voltage``; its sign alternates every ``polarity_reversal_interval``
   with the magnitude unchanged, so Phi^2 and the force run through a
   reversal without a transient.
-- Without a measurement for longer than ``feedback_timeout`` the output
+- Without a measurement taken within the last ``feedback_timeout`` the output
   falls back to 0 V, or to the feedforward alone (``stale_feedback``), and
   ``status`` says so.
 
-Gains (measured at 1 kHz on the paper's Fig. 3 actuators).  The defaults,
-kp = 0 and ki = 0.2 1/s, are safe on both.  The viscous one (0.96 Pa s)
-takes more and settles 4-5 times faster with kp = 2, ki = 4 1/s (1 %
-strain: 2.6 s instead of 13 s).  The inertial model (4.6 mPa s) is damped
-by the oil alone and rings for seconds after a step; proportional and
-integral action on the strain add no damping, and the half-sample delay of
-the held output makes a proportional gain destabilizing: with kp = 0.05 a
-5 % step no longer settles within 30 s, with kp = 0.2 it still rings by
-37 % of the setpoint after 30 s.  There kp stays 0 and ki small.  A ``setpoint_transition_time`` of
-about 1 s keeps the inertial actuator from ringing at all.
+``autotune(actuator)`` derives the gains from the model's linearization about
+the equilibria of the operating range; config/fig3_*.yaml carry its gains.
 """
 
+from collections import deque
 from dataclasses import dataclass
+import functools
 import math
+
+import numpy as np
+from scipy.linalg import expm
 
 from hasel_ros import geometry
 from hasel_ros.settings import check_settings, Setting
@@ -70,6 +83,8 @@ CONTROL_SETTINGS = {
     'proportional_gain': Setting(0.0, '-', 'dimensionless loop gain kp on the strain error',
                                  low=0.0),
     'integral_gain': Setting(0.2, '1/s', 'integral gain ki on the strain error', low=0.0),
+    'derivative_gain': Setting(0.0, 's', 'velocity feedback kd on the strain-rate error',
+                               low=0.0),
     'integral_error_limit': Setting(0.1, '-', 'largest strain error fed to the integrator, '
                                     'as a fraction of the setpoint', low=0.0, low_open=True),
     'polarity_reversal_interval': Setting(1.0, 's', 'time between reversals of the output '
@@ -78,10 +93,32 @@ CONTROL_SETTINGS = {
                                 'the feedback is stale', low=0.0, low_open=True),
     'stale_feedback': Setting('zero', '', 'output while the feedback is stale: 0 V or the '
                               'feedforward alone', choices=('zero', 'feedforward')),
-    'setpoint_transition_time': Setting(0.0, 's', 'duration of the smooth move of the '
-                                        'reference to a new setpoint, 0 = a step', low=0.0),
+    'output_delay': Setting(0.0, 's', 'time from an output to the actuator applying it, '
+                            'plus half an output period; the feedforward and the prediction '
+                            'lead by it', low=0.0, high=0.1),
+    'setpoint_transition_time': Setting(0.0, 's', 'shortest move of the reference to a new '
+                                        'setpoint; 0 = as fast as the model can follow '
+                                        'within the voltage limits', low=0.0),
 }
 """Every setting of a StrainController: default, unit, meaning and allowed range."""
+
+LOW_HEADROOM = 0.3
+"""A move's phi_ref stays above this fraction of the smaller end point's phi."""
+
+HIGH_HEADROOM = 0.8
+"""A move's phi_ref stays below this fraction of phi(max_voltage)."""
+
+MOVE_CHECK_POINTS = 24
+"""Points of a move at which its phi_ref is checked against the headroom."""
+
+MAX_STRAIN_RATE = 1e3
+"""1/s: a measured strain rate beyond this (or non-finite) is ignored."""
+
+ASTRAY = 0.2
+"""A new move starts from the measurement, not the reference, when they differ by this."""
+
+PREDICTION_STEP = 2.5e-4
+"""s, the step of the prediction of the deviation over the measurement's delay."""
 
 
 def check_setpoint(setpoint):
@@ -95,6 +132,185 @@ def check_setpoint(setpoint):
     return setpoint
 
 
+@functools.lru_cache(maxsize=1)
+def _shape_table():
+    """Return alpha (rad) and x', x'', z', s(alpha) on a fine grid over [alpha0, pi/2]."""
+    alpha = np.linspace(geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, 2001)
+    x1, x2, z1 = np.array([geometry.derivatives(a) for a in alpha]).T
+    return alpha, x1, x2, z1, geometry.dissipation_shape(alpha)
+
+
+def strain_alpha(strain):
+    """Return the half-angle alpha, rad, at which the shell has ``strain`` (clipped to range)."""
+    strain = min(max(float(strain), 0.0), geometry.MAX_STRAIN * (1.0 - 1e-12))
+    if strain == 0.0:
+        return geometry.ALPHA_UNZIPPED
+    return float(geometry.equilibrium_alpha(geometry.phi_for_strain(strain)))
+
+
+def equilibrium_phi(alpha):
+    """Return the phi whose closed-form equilibrium is at ``alpha`` (rad)."""
+    return 4.0 * (1.0 - np.cos(alpha)) / np.cos(alpha)
+
+
+def sensitivity(alpha):
+    """Return d phi / d e_eq, the static loop gain's inverse, at the equilibrium ``alpha``."""
+    x1, _, _ = geometry.derivatives(alpha)
+    return 4.0 * math.sin(alpha) / math.cos(alpha) ** 2 * geometry.REST_LENGTH / x1
+
+
+def model_phi(actuator, alpha, alpha_rate, alpha_acceleration):
+    """
+    Return the phi under which the model moves with (alpha rad, rad/s, rad/s^2).
+
+    The equation of motion (doc/model.md) solved for the electrostatic term,
+    whose static part 4 x' / z' is the closed-form equilibrium's phi; numpy
+    arrays or floats (alpha within [alpha0, pi/2]; huge near pi/2).
+    """
+    table_alpha, *shapes = _shape_table()
+    x1, x2, z1, s = (np.interp(alpha, table_alpha, shape) for shape in shapes)
+    z1 = np.maximum(z1, 1e-9)           # 0 fully zipped, where no voltage holds the shell
+    k_g = actuator.gravity / actuator.length
+    k_v = 24.0 * actuator.eta * actuator.viscosity * actuator.width / actuator.load_mass
+    return equilibrium_phi(alpha) + 4.0 / k_g * (
+        x1 * x1 * alpha_acceleration + x1 * x2 * alpha_rate * alpha_rate
+        + k_v * s * z1 * z1 * alpha_rate) / z1
+
+
+def linearization(actuator, strain):
+    """
+    Return (f, zeta) of the model linearized about the equilibrium at ``strain``.
+
+    f (Hz) is the undamped natural frequency of small motions about it, zeta
+    the damping ratio that the liquid's viscosity gives them.
+    """
+    alpha = strain_alpha(strain)
+    stiffness = 4.0 * math.sin(alpha) / math.cos(alpha) ** 2
+    static = model_phi(actuator, alpha, 0.0, 0.0)
+    inertia = model_phi(actuator, alpha, 0.0, 1.0) - static
+    damping = 0.5 * (model_phi(actuator, alpha, 1.0, 0.0) - model_phi(actuator, alpha, -1.0, 0.0))
+    omega = math.sqrt(stiffness / inertia)
+    return omega / (2.0 * math.pi), float(damping / (2.0 * omega * inertia))
+
+
+class DeviationPredictor:
+    """
+    The linearized model of the deviation d = e - e_ref about an equilibrium, stepped exactly.
+
+    d'' = -w^2 d - 2 zeta w d' + (w^2 / S) u, with u = phi / g - phi_ref (the
+    command beyond the feedforward, in the model's terms: g is the learnt
+    factor on phi), held over steps of PREDICTION_STEP s.
+    """
+
+    def __init__(self, actuator, strain):
+        """Linearize ``actuator``'s model about the equilibrium at ``strain``."""
+        frequency, zeta = linearization(actuator, strain)
+        omega = 2.0 * math.pi * frequency
+        system = np.array([[0.0, 1.0, 0.0], [-omega * omega, -2.0 * zeta * omega,
+                                             omega * omega / sensitivity(strain_alpha(strain))],
+                           [0.0, 0.0, 0.0]])
+        step = expm(system * PREDICTION_STEP)
+        self._step = [[float(v) for v in row] for row in step[:2]]
+
+    def predict(self, deviation, rate, inputs, start, end):
+        """
+        Return (d, d') at ``end`` from (d, d' 1/s) at ``start`` (s).
+
+        ``inputs`` is a sequence of (time s, u) in time order, each u held
+        from its time until the next one's.
+        """
+        (a, b, c), (d, e, f) = self._step
+        steps = int(round((end - start) / PREDICTION_STEP))
+        held, index = 0.0, 0
+        for k in range(steps):
+            now = start + k * PREDICTION_STEP
+            while index < len(inputs) and inputs[index][0] <= now + 1e-9:
+                held = inputs[index][1]
+                index += 1
+            deviation, rate = (a * deviation + b * rate + c * held,
+                               d * deviation + e * rate + f * held)
+        return deviation, rate
+
+
+@dataclass(frozen=True)
+class Move:
+    """
+    The reference's move: alpha(t) a quintic over [start, start + duration] (s), then at rest.
+
+    ``coefficients`` are those of alpha (rad) in u = (t - start) / duration.
+    """
+
+    start: float
+    duration: float
+    coefficients: tuple
+
+    @classmethod
+    def plan(cls, start, alpha, alpha_rate, alpha_acceleration, target, duration):
+        """Return the move from (rad, rad/s, rad/s^2) at ``start`` to rest at ``target``."""
+        d = target - alpha
+        p = alpha_rate * duration
+        q = alpha_acceleration * duration * duration
+        return cls(start, duration, (alpha, p, 0.5 * q, 10 * d - 6 * p - 1.5 * q,
+                                     -15 * d + 8 * p + 1.5 * q, 6 * d - 3 * p - 0.5 * q))
+
+    @classmethod
+    def rest(cls, start, alpha):
+        """Return the reference at rest at ``alpha`` (rad) from ``start`` on."""
+        return cls(start, 0.0, (alpha, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+    @property
+    def target(self):
+        """The half-angle at the end, rad."""
+        return sum(self.coefficients)
+
+    def at(self, t):
+        """Return (alpha rad, rad/s, rad/s^2) at ``t`` (s; floats or a numpy array)."""
+        if self.duration == 0.0:
+            return self.coefficients[0] + 0.0 * t, 0.0 * t, 0.0 * t
+        u = np.clip((t - self.start) / self.duration, 0.0, 1.0)
+        c0, c1, c2, c3, c4, c5 = self.coefficients
+        alpha = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+        rate = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
+        acceleration = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
+        inside = (u > 0.0) & (u < 1.0) if np.ndim(u) else 0.0 < u < 1.0
+        return (alpha, np.where(inside, rate / self.duration, 0.0),
+                np.where(inside, acceleration / self.duration ** 2, 0.0))
+
+
+def fastest_move(actuator, start, alpha, alpha_rate, alpha_acceleration, target, phi_max,
+                 shortest=0.0):
+    """
+    Return the shortest Move to ``target`` that the model follows within the headroom.
+
+    From (alpha rad, rad/s, rad/s^2) at ``start`` (s) to rest at ``target``
+    (rad), at least ``shortest`` s long; phi_ref stays within
+    [LOW_HEADROOM phi_lo, HIGH_HEADROOM phi_max] inside the move.
+    """
+    low = LOW_HEADROOM * min(equilibrium_phi(alpha), equilibrium_phi(target))
+    high = max(HIGH_HEADROOM * phi_max, equilibrium_phi(alpha), equilibrium_phi(target))
+    u = (np.arange(MOVE_CHECK_POINTS) + 0.5) / MOVE_CHECK_POINTS
+
+    def fits(duration):
+        move = Move.plan(start, alpha, alpha_rate, alpha_acceleration, target, duration)
+        angles, rates, accelerations = move.at(start + u * duration)
+        if np.any(angles < geometry.ALPHA_UNZIPPED) or np.any(angles > geometry.ALPHA_ZIPPED):
+            return False
+        phi = model_phi(actuator, angles, rates, accelerations)
+        return bool(np.all(phi >= low) and np.all(phi <= high))
+
+    fast, slow = max(shortest, 1e-3), max(shortest, 1e-3)
+    if not fits(fast):
+        while not fits(slow) and slow < 1e3:
+            fast, slow = slow, 2.0 * slow
+        if slow >= 1e3 and (alpha_rate or alpha_acceleration):
+            # No move from this motion stays within range and headroom: from rest.
+            return fastest_move(actuator, start, alpha, 0.0, 0.0, target, phi_max, shortest)
+        for _ in range(8):
+            middle = math.sqrt(fast * slow)
+            fast, slow = (fast, middle) if fits(middle) else (middle, slow)
+    return Move.plan(start, alpha, alpha_rate, alpha_acceleration, target, slow)
+
+
 @dataclass(frozen=True)
 class ControlStatus:
     """What the controller did at its last update, for diagnostics."""
@@ -106,10 +322,13 @@ class ControlStatus:
     """'closed_loop', or with stale feedback 'feedforward' or 'zero' (0 V)."""
 
     feedback_age: float
-    """s since the last strain measurement; None if none has arrived."""
+    """s from when the last strain measurement was taken to the update; None if none came."""
 
     reference: float
     """Strain the loop steers to (the setpoint, or on its way there)."""
+
+    move_duration: float
+    """s, the duration of the reference's latest move to a setpoint (0 for a zero setpoint)."""
 
     error: float
     """Reference minus the last measured strain; None unless in closed loop."""
@@ -135,9 +354,14 @@ class ControlStatus:
         return self.mode != 'closed_loop'
 
 
+@functools.lru_cache(maxsize=64)
+def _predictor(actuator, strain):
+    return DeviationPredictor(actuator, strain)
+
+
 class StrainController:
     """
-    Feedforward plus PI strain controller of one actuator (see the module docstring).
+    Model-based feedforward plus PID strain controller of one actuator (module docstring).
 
     ``StrainController(actuator, **settings)`` takes an
     hasel_ros.actuator.Actuator (the model parameters) and the names of
@@ -151,8 +375,6 @@ class StrainController:
         self._settings = check_settings(CONTROL_SETTINGS, settings)
         self._actuator = actuator
         self._phi_max = actuator.phi(self._settings['max_voltage'])
-        self._operating_reference = None
-        self._operating_point = (0.0, 0.0)
         self.reset()
 
     @property
@@ -174,23 +396,27 @@ class StrainController:
         """Forget the measurements, the integral action and the reference; output 0 V."""
         self._origin = None
         self._last_time = None
-        self._measured = None
-        self._measured_at = None
+        self._measured = None           # (time s, strain, strain rate 1/s or None)
+        self._previous = None           # the measurement before, for a rate by difference
         self._gain = 1.0
         self._target = None
-        self._transition_from = 0.0
-        self._transition_start = 0.0
+        self._move = None
+        self._predictor = None
+        self._inputs = deque()          # (time s, phi - phi_ref) of each output
         self._status = ControlStatus(
-            time=None, mode='zero', feedback_age=None, reference=0.0, error=None,
-            gain_correction=1.0, saturated=False, polarity=1, voltage=0.0,
+            time=None, mode='zero', feedback_age=None, reference=0.0, move_duration=0.0,
+            error=None, gain_correction=1.0, saturated=False, polarity=1, voltage=0.0,
             message='not started')
 
-    def update(self, t, strain, setpoint):
+    def update(self, t, strain, setpoint, strain_rate=None, measured_at=None):
         """
         Return the voltage, V, to hold from time ``t`` (s) until the next update.
 
-        ``strain`` is a measurement taken at ``t`` (dimensionless), or None
-        if none arrived since the last update; a non-finite one is ignored.
+        ``strain`` is a measurement (dimensionless) taken at ``measured_at``
+        (s, default ``t``; at most ``t``) with its rate ``strain_rate`` (1/s,
+        default: by difference with the previous measurement), or None if
+        none arrived since the last update; a non-finite one, or one beyond
+        +-1 (+-MAX_STRAIN_RATE), is ignored.
         ``setpoint`` is the wanted strain (ValueError outside [0, MAX_STRAIN)).
         """
         t = float(t)
@@ -203,78 +429,134 @@ class StrainController:
             self._origin = t
         dt = 0.0 if self._last_time is None else t - self._last_time
         self._last_time = t
-        if strain is not None and math.isfinite(strain):
-            self._measured = float(strain)
-            self._measured_at = t
-        reference = self._reference(t, setpoint)
-        phi_ff, sensitivity = self._operating(reference)
-        age = None if self._measured_at is None else t - self._measured_at
+        self._take(t, strain, strain_rate, measured_at)
+        age = None if self._measured is None else t - self._measured[0]
+        fresh = age is not None and age <= self._settings['feedback_timeout']
+        if setpoint != self._target or (fresh and self._status.mode == 'zero'):
+            # A new setpoint, or feedback back after 0 V: move from where the actuator is.
+            self._start_move(t, setpoint, restart=self._status.mode == 'zero')
+        alpha, _, _ = self._move.at(t)
+        reference = float(geometry.strain(alpha))
+        lead = self._settings['output_delay']
+        phi_ref = self._feedforward(t + lead)
         error = None
-        if age is not None and age <= self._settings['feedback_timeout']:
+        if fresh and self._target == 0.0:
+            mode, command = 'closed_loop', 0.0
+        elif fresh:
             mode = 'closed_loop'
-            error = reference - self._measured
-            command = self._closed_loop(error, reference, phi_ff, sensitivity, dt)
+            error, command = self._closed_loop(t + lead, phi_ref, alpha, dt)
         elif self._settings['stale_feedback'] == 'feedforward':
-            mode, command = 'feedforward', phi_ff
+            mode, command = 'feedforward', self._gain * phi_ref
         else:
             mode, command = 'zero', 0.0
+        if not math.isfinite(command):
+            command = 0.0
         saturated = command > self._phi_max
         max_voltage = self._settings['max_voltage']
-        magnitude = min(self._actuator.voltage_for_phi(min(max(command, 0.0), self._phi_max)),
-                        max_voltage)
+        applied = min(max(command, 0.0), self._phi_max)
+        self._remember(t + lead, applied / self._gain - phi_ref if self._gain > 0.0 else 0.0)
+        magnitude = min(self._actuator.voltage_for_phi(applied), max_voltage)
         polarity = self._polarity(t)
         voltage = polarity * magnitude if magnitude > 0.0 else 0.0
         self._status = ControlStatus(
-            time=t, mode=mode, feedback_age=age, reference=reference, error=error,
-            gain_correction=self._gain, saturated=saturated, polarity=polarity,
-            voltage=voltage, message=self._message(mode, age, saturated))
+            time=t, mode=mode, feedback_age=age, reference=reference,
+            move_duration=self._move.duration, error=error, gain_correction=self._gain,
+            saturated=saturated, polarity=polarity, voltage=voltage,
+            message=self._message(mode, age, saturated))
         return voltage
 
-    def _closed_loop(self, error, reference, phi_ff, sensitivity, dt):
-        """Advance the integral action over ``dt`` and return the unlimited phi command."""
-        proportional = self._settings['proportional_gain'] * sensitivity * error
-        if phi_ff > 0.0 and dt > 0.0:
-            command = self._gain * phi_ff + proportional
-            limited = ((command >= self._phi_max and error > 0.0)
-                       or (command <= 0.0 and error < 0.0))
-            if not limited:
-                limit = self._settings['integral_error_limit'] * reference
-                fed = min(max(error, -limit), limit)
-                increment = self._settings['integral_gain'] * sensitivity * fed / phi_ff * dt
-                if increment > 0.0:
-                    ceiling = self._phi_max / phi_ff
-                    self._gain = max(self._gain, min(self._gain + increment, ceiling))
-                else:
-                    self._gain = max(self._gain + increment, 0.0)
-        return self._gain * phi_ff + proportional
+    def _take(self, t, strain, strain_rate, measured_at):
+        """Keep a finite measurement taken at ``measured_at`` (default ``t``)."""
+        if strain is None or not abs(strain) <= 1.0:
+            return          # none, non-finite, or no strain of a shell
+        taken = t if measured_at is None else min(float(measured_at), t)
+        if not math.isfinite(taken) or (self._measured and taken <= self._measured[0]):
+            return
+        if strain_rate is not None and not abs(strain_rate) <= MAX_STRAIN_RATE:
+            strain_rate = None
+        self._previous, self._measured = self._measured, (
+            taken, float(strain), None if strain_rate is None else float(strain_rate))
 
-    def _reference(self, t, setpoint):
-        """Return the reference strain at ``t``, on a smoothstep to ``setpoint``."""
-        duration = self._settings['setpoint_transition_time']
-        if setpoint != self._target:
-            self._transition_from = (0.0 if self._target is None
-                                     else self._transition_value(t, duration))
-            self._transition_start = t
-            self._target = setpoint
-        return self._transition_value(t, duration)
+    def _remember(self, t, beyond):
+        """Keep the output beyond the feedforward for predictions over the feedback_timeout."""
+        self._inputs.append((t, beyond))
+        horizon = t - self._settings['feedback_timeout']
+        while len(self._inputs) > 1 and self._inputs[1][0] <= horizon:
+            self._inputs.popleft()
 
-    def _transition_value(self, t, duration):
-        if duration == 0.0:
-            return self._target
-        u = min(max((t - self._transition_start) / duration, 0.0), 1.0)
-        return self._transition_from + (self._target - self._transition_from) * u * u * (
-            3.0 - 2.0 * u)
+    def _measured_rate(self):
+        """Return the measured strain rate, 1/s: given, or by difference (0 with one sample)."""
+        taken, strain, rate = self._measured
+        if rate is not None:
+            return rate
+        if self._previous is None:
+            return 0.0
+        return (strain - self._previous[1]) / (taken - self._previous[0])
 
-    def _operating(self, reference):
-        """Return (phi_ff, d phi / d e_eq) at the reference strain (cached)."""
-        if reference != self._operating_reference:
-            phi_ff = geometry.phi_for_strain(reference)
-            alpha = geometry.equilibrium_alpha(phi_ff)
-            x1, _, _ = geometry.derivatives(alpha)
-            phi_per_alpha = 4.0 * math.sin(alpha) / math.cos(alpha) ** 2
-            self._operating_point = (phi_ff, phi_per_alpha * geometry.REST_LENGTH / x1)
-            self._operating_reference = reference
-        return self._operating_point
+    def _start_move(self, t, setpoint, restart=False):
+        """Plan the reference's move from where it is (or from the measurement) to ``setpoint``."""
+        self._target = setpoint
+        if (restart or self._move is None or self._move.target == geometry.ALPHA_UNZIPPED
+                or self._astray()):
+            # From rest, after a zero setpoint or when the actuator did not follow
+            # (the output was limited): from the actuator as it was measured.
+            alpha = (geometry.ALPHA_UNZIPPED if self._measured is None
+                     else strain_alpha(self._measured[1]))
+            state = (alpha, 0.0, 0.0)
+        else:
+            state = tuple(float(value) for value in self._move.at(t))
+        if setpoint == 0.0:
+            self._move = Move.rest(t, geometry.ALPHA_UNZIPPED)
+            return
+        self._predictor = _predictor(self._actuator, setpoint)
+        self._move = fastest_move(self._actuator, t, *state, strain_alpha(setpoint),
+                                  self._phi_max, self._settings['setpoint_transition_time'])
+
+    def _astray(self):
+        """Whether the last measurement is off the reference by more than ASTRAY of it."""
+        if self._measured is None:
+            return False
+        taken, strain, _ = self._measured
+        alpha, _, _ = self._move.at(max(taken, self._move.start))
+        reference = float(geometry.strain(alpha))
+        return abs(strain - reference) > ASTRAY * reference
+
+    def _feedforward(self, t):
+        """Return phi_ref at ``t``: what the model needs to follow the move."""
+        if self._target == 0.0:
+            return 0.0
+        alpha, rate, acceleration = self._move.at(t)
+        return float(model_phi(self._actuator, alpha, rate, acceleration))
+
+    def _closed_loop(self, t, phi_ref, alpha, dt):
+        """Advance the integral action over ``dt``; return (strain error, unlimited phi)."""
+        taken, strain, _ = self._measured
+        then, rate_then, _ = self._move.at(max(taken, self._move.start))
+        x1, _, _ = geometry.derivatives(float(then))
+        deviation, rate = self._predictor.predict(
+            strain - float(geometry.strain(then)),
+            self._measured_rate() - x1 * float(rate_then) / geometry.REST_LENGTH,
+            self._inputs, taken, t)
+        error, rate_error = -deviation, -rate
+        gain = sensitivity(float(alpha))
+        feedback = gain * (self._settings['proportional_gain'] * error
+                           + self._settings['derivative_gain'] * rate_error)
+        command = self._gain * phi_ref + feedback
+        if not math.isfinite(command):
+            return error, command
+        phi_eq = equilibrium_phi(self._move.target)
+        limited = ((command >= self._phi_max and error > 0.0)
+                   or (command <= 0.0 and error < 0.0))
+        if dt > 0.0 and not limited:
+            limit = self._settings['integral_error_limit'] * self._target
+            fed = min(max(error, -limit), limit)
+            increment = self._settings['integral_gain'] * gain * fed / phi_eq * dt
+            if increment > 0.0:
+                ceiling = self._phi_max / max(phi_ref, phi_eq)
+                self._gain = max(self._gain, min(self._gain + increment, ceiling))
+            else:
+                self._gain = max(self._gain + increment, 0.0)
+        return error, self._gain * phi_ref + feedback
 
     def _polarity(self, t):
         interval = self._settings['polarity_reversal_interval']
@@ -290,3 +572,27 @@ class StrainController:
                  f'no strain measurement for {age:.3g} s '
                  f'(feedback_timeout {self._settings["feedback_timeout"]:g} s)')
         return since + (': feedforward only' if mode == 'feedforward' else ': 0 V')
+
+
+AUTOTUNE_STRAINS = (0.01, 0.05)
+"""The operating range, strain, that autotune() designs for by default."""
+
+
+def autotune(actuator, strains=AUTOTUNE_STRAINS, bandwidth=1.0):
+    """
+    Return the gains (CONTROL_SETTINGS names) that the model suggests for ``actuator``.
+
+    The deviation from the reference obeys, linearized about the equilibrium
+    at the middle of ``strains``, d'' + 2 zeta w d' + w^2 d = (w^2 / S) u; with
+    u = S (kp e + kd e' + ki integral of e), the closed loop has the
+    characteristic polynomial s^3 + (2 zeta w + w^2 kd) s^2 + w^2 (1 + kp) s
+    + w^2 ki.  The gains put its three roots at -p, p = ``bandwidth`` w,
+    as far as the gains can (none is negative: an overdamped actuator keeps
+    its own damping, kd = 0).
+    """
+    frequency, zeta = linearization(actuator, 0.5 * (strains[0] + strains[-1]))
+    omega = 2.0 * math.pi * frequency
+    pole = bandwidth * omega
+    return {'proportional_gain': max(3.0 * pole * pole / (omega * omega) - 1.0, 0.0),
+            'derivative_gain': max(3.0 * pole - 2.0 * zeta * omega, 0.0) / (omega * omega),
+            'integral_gain': pole ** 3 / (omega * omega)}
