@@ -18,8 +18,8 @@ Closed-loop step responses over topics: plant, observer and command (bringup).
     python tools/step_responses.py
 
 For each Fig. 3 actuator and strain setpoints of 1 %, 3 % and 5 %, runs
-bringup on real time with the command node in closed loop (gains as
-hasel_ros/control.py recommends for that actuator), publishes the setpoint
+bringup on real time with the command node in closed loop (the preset's
+gains, doc/control.md), publishes the setpoint
 on ``strain_setpoint`` once it hears the nodes, and measures, on the
 observer's ``strain`` topic: the rise time (from the first non-zero voltage
 command to the first strain >= 0.9 setpoint), the overshoot (peak / setpoint
@@ -36,13 +36,13 @@ import rclpy
 from std_msgs.msg import Float64
 
 BIN = 'install/hasel_ros/lib/hasel_ros/bringup'
-GAINS = {'fig3_viscous': (2.0, 4.0, 8.0), 'fig3_inertial': (0.0, 0.2, 30.0)}
-"""Per preset: proportional gain, integral gain (1/s), run time (s)."""
+SECONDS = {'fig3_viscous': 4.0, 'fig3_inertial': 2.0}
+"""Per preset: run time, s."""
 
 
 def step_response(node, preset, setpoint):
     """Return (rise time s, overshoot, steady-state error) of one closed-loop step."""
-    kp, ki, seconds = GAINS[preset]
+    seconds = SECONDS[preset]
     strain, commands = [], []
     node.create_subscription(Float64, 'strain',
                              lambda m: strain.append((time.monotonic(), m.data)), 1000)
@@ -51,8 +51,7 @@ def step_response(node, preset, setpoint):
     setpoints = node.create_publisher(Float64, 'strain_setpoint', 10)
     process = subprocess.Popen(
         [BIN, '--preset', preset, '--ros-args', '-p', 'mode:=closed_loop',
-         '-p', 'strain_setpoint:=0.0', '-p', f'proportional_gain:={kp}',
-         '-p', f'integral_gain:={ki}', '-p', 'publish_rate:=1000.0'],
+         '-p', 'strain_setpoint:=0.0'],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         # Step only once this node hears the strain and the commands.
@@ -81,7 +80,7 @@ def main():
     rclpy.init()
     print(f'{"actuator":15s} {"setpoint":>8s} {"t_R (ms)":>9s} {"overshoot":>9s} '
           f'{"steady error":>13s}')
-    for preset in GAINS:
+    for preset in SECONDS:
         for setpoint in (0.01, 0.03, 0.05):
             node = rclpy.create_node('step_response')
             rise, overshoot, error = step_response(node, preset, setpoint)

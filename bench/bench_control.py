@@ -1,0 +1,240 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Closed-loop control over topics in real time, and sine tracking in the core.
+
+    python bench/bench_control.py [--presets fig3_inertial fig3_viscous]
+    python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
+
+Over topics: plant, command (mode closed_loop, the preset's gains) and
+observer run as three processes on real time; for steps to 1, 3 and 5 %
+strain from rest it prints the overshoot and the 2 % settling time (from
+the first sample with a voltage, on the plant's stamps), then, with the
+setpoint held, the same after the plant's load_mass goes up by 20 %, and
+the command node's measured feedback delay (its diagnostics: from the
+joint_states stamp to the voltage's publication).  ``--tracking`` runs the
+controller on the simulator (no ROS) with sine setpoints of 0.5-5 Hz on the
+inertial Fig. 3 actuator and prints the tracking error and phase lag.
+Needs the environment of tools/env.sh (source it first).
+"""
+
+import argparse
+import math
+import os
+import random
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from hasel_ros.actuator import Actuator
+from hasel_ros.control import StrainController
+from hasel_ros.paramfile import load_parameters, preset_path
+from hasel_ros.prediction import predict
+from hasel_ros.simulator import ActuatorSimulator
+
+SETPOINTS = (0.01, 0.03, 0.05)
+BAND = 0.02
+SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
+TRACKING_FREQUENCIES = (0.5, 1.0, 2.0, 3.0, 5.0)
+"""Hz; the sine setpoint is 3 % +- 1 % strain."""
+
+
+def settling(times, strains, setpoint, start):
+    """Return (overshoot, 2 % settling time s) of the samples after ``start`` (s)."""
+    after = times >= start
+    late, values = times[after] - start, strains[after]
+    outside = np.flatnonzero(np.abs(values - setpoint) > BAND * setpoint)
+    settle = (0.0 if outside.size == 0 else
+              math.inf if outside[-1] + 1 >= late.size else late[outside[-1] + 1])
+    return (values.max() - setpoint) / setpoint, settle
+
+
+class Rig:
+    """Plant, command and observer as processes, and a node that listens and commands."""
+
+    def __init__(self, preset):
+        """Start the three processes on a domain of their own and wait for the samples."""
+        os.environ['ROS_DOMAIN_ID'] = str(random.randint(120, 200))
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
+        params = str(preset_path(preset))
+        self.processes = [subprocess.Popen(
+            [binary.format(name), '--ros-args', '--params-file', params, *extra],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            for name, extra in (('plant', []), ('observer', []),
+                                ('command', ['-p', 'mode:=closed_loop']))]
+        rclpy.init()
+        self.node = rclpy.create_node('bench_control')
+        self.samples, self.delays = [], []
+        self.node.create_subscription(JointState, 'joint_states', self._on_sample, 1000)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.setpoint = self.node.create_publisher(Float64, 'strain_setpoint', 10)
+        self.plant = AsyncParameterClient(self.node, 'plant')
+        self.rest_length = Actuator.from_mapping(load_parameters(params)).rest_length
+        self.spin_until(lambda: len(self.samples) > 500 and self.setpoint.get_subscription_count())
+
+    def _on_sample(self, message):
+        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        self.samples.append((stamp, message.position[0] / self.rest_length, message.effort[0]))
+
+    def _on_diagnostics(self, message):
+        for status in message.status:
+            values = {pair.key: pair.value for pair in status.values}
+            if 'feedback delay mean (s)' in values and values['controller'] == 'closed_loop':
+                self.delays.append((float(values['feedback delay mean (s)']),
+                                    float(values['feedback delay max (s)'])))
+
+    def spin_until(self, condition, timeout=30.0):
+        """Spin until ``condition()``; RuntimeError after ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                raise RuntimeError('the rig did not come up')
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def spin_for(self, seconds):
+        """Spin for ``seconds`` of wall time."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def set_load(self, load_mass):
+        """Set the plant's load_mass, kg; return the wall time of the answer, s."""
+        future = self.plant.set_parameters([Parameter('load_mass', value=load_mass)])
+        self.spin_until(future.done)
+        return time.time()
+
+    def close(self):
+        """Stop the processes and the node."""
+        for process in self.processes:
+            process.send_signal(subprocess.signal.SIGINT)
+        for process in self.processes:
+            process.wait(timeout=20)
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def over_topics(preset):
+    """Print the steps and the load disturbances of ``preset`` over topics."""
+    actuator = Actuator.from_mapping(load_parameters(preset_path(preset)))
+    goal = SETTLING_FACTOR[preset] * predict(actuator).t_rise
+    window = max(1.0, 4.0 * goal)
+    rig = Rig(preset)
+    try:
+        for setpoint in SETPOINTS:
+            rig.setpoint.publish(Float64(data=0.0))
+            rig.spin_for(max(2.0, 3.0 * goal))
+            rig.samples.clear()
+            rig.setpoint.publish(Float64(data=setpoint))
+            rig.spin_for(window)
+            disturbed = rig.set_load(1.2 * actuator.load_mass)
+            rig.spin_for(window)
+            rig.set_load(actuator.load_mass)
+            samples = np.array(rig.samples)
+            start = samples[np.flatnonzero(samples[:, 2] != 0.0)[0], 0]
+            before = samples[samples[:, 0] < disturbed]
+            step = settling(before[:, 0], before[:, 1], setpoint, start)
+            load = settling(samples[:, 0], samples[:, 1], setpoint, disturbed)
+            print(f'{preset:14s} {setpoint * 100:4.0f} % | step: overshoot {step[0] * 100:6.1f} %'
+                  f' settling {step[1] * 1e3:7.1f} ms | load +20 %: overshoot '
+                  f'{load[0] * 100:6.1f} % settling {load[1] * 1e3:7.1f} ms '
+                  f'| goal {goal * 1e3:.0f} ms', flush=True)
+    finally:
+        rig.close()
+    if rig.delays:
+        means, maxima = np.array(rig.delays).T
+        print(f'{preset:14s} feedback delay (joint_states stamp to publication): mean '
+              f'{means.mean() * 1e3:.2f} ms, largest {maxima.max() * 1e3:.2f} ms')
+
+
+def tracking(plot=None):
+    """Print (and plot) sine tracking of the inertial Fig. 3 actuator on the simulator."""
+    actuator = Actuator.from_mapping(load_parameters(preset_path('fig3_inertial')))
+    gains = {name: value for name, value in load_parameters(preset_path('fig3_inertial')).items()
+             if name.endswith('_gain')}
+    rate, rows = 1000.0, []
+    for frequency in TRACKING_FREQUENCIES:
+        controller = StrainController(actuator, **gains)
+        simulator = ActuatorSimulator(actuator)
+        duration = 1.0 + 3.0 / frequency
+        times = np.arange(int(duration * rate)) / rate
+        reference = 0.03 + 0.01 * np.sin(2 * np.pi * frequency * (times - 1.0)) * (times >= 1.0)
+        strains = np.empty(times.size)
+        state = simulator.state()
+        started = time.perf_counter()
+        for k, t in enumerate(times):
+            strains[k] = state.strain
+            voltage = controller.update(t, state.strain, float(reference[k]),
+                                        state.velocity / actuator.rest_length)
+            state = simulator.advance(1.0 / rate, voltage)
+        cost = (time.perf_counter() - started) / times.size
+        late = times >= 1.0 + 1.0 / frequency
+        basis = np.exp(-2j * np.pi * frequency * times[late])
+        gain = np.sum((strains[late] - 0.03) * basis) / np.sum((reference[late] - 0.03) * basis)
+        error = np.max(np.abs(strains[late] - reference[late]))
+        rows.append((frequency, abs(gain), -np.degrees(np.angle(gain)), error, times, strains,
+                     reference))
+        print(f'sine {frequency:4.1f} Hz, 3 +- 1 %: amplitude ratio {abs(gain):5.3f}, phase lag '
+              f'{rows[-1][2]:6.1f} deg, largest error {error * 100:5.3f} % strain, '
+              f'{cost * 1e6:.0f} us per update', flush=True)
+    if plot:
+        import matplotlib
+        matplotlib.use('Agg')
+        from matplotlib import pyplot
+        figure, (top, left, right) = pyplot.subplots(3, 1, figsize=(7, 8))
+        for frequency, _, _, _, times, strains, reference in rows[::2]:
+            shown = (times >= 1.0) & (times <= 1.0 + 2.0 / frequency)
+            top.plot((times[shown] - 1.0) * frequency, strains[shown] * 100,
+                     label=f'{frequency:g} Hz')
+        top.plot((times[shown] - 1.0) * frequency, reference[shown] * 100, 'k--',
+                 label='setpoint')
+        top.set(xlabel='periods', ylabel='strain (%)',
+                title='inertial Fig. 3 actuator, sine setpoint')
+        top.legend()
+        frequencies = [row[0] for row in rows]
+        left.plot(frequencies, [row[2] for row in rows], 'o-')
+        left.set(xlabel='frequency (Hz)', ylabel='phase lag (deg)')
+        right.plot(frequencies, [row[3] * 100 for row in rows], 'o-')
+        right.set(xlabel='frequency (Hz)', ylabel='largest error (% strain)')
+        figure.tight_layout()
+        figure.savefig(plot, dpi=90)
+        print(f'plot: {plot}')
+
+
+def main():
+    """Run the benchmarks that the arguments ask for."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--presets', nargs='+', default=list(SETTLING_FACTOR))
+    parser.add_argument('--tracking', action='store_true')
+    parser.add_argument('--plot')
+    options = parser.parse_args()
+    if options.tracking:
+        tracking(options.plot)
+        return 0
+    for preset in options.presets:
+        over_topics(preset)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
