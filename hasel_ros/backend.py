@@ -34,6 +34,7 @@ import abc
 from dataclasses import dataclass
 import math
 
+from hasel_ros import integrator
 from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import ActuatorSimulator
 
@@ -130,7 +131,8 @@ class SimulatedBackend(Backend):
         return self.simulator.actuator
 
     def configure(self):
-        """Identify the model: no limits of its own beyond the safety layer's."""
+        """Compile (or load) the model's integrator now, not at the first sample; identify it."""
+        integrator.warm_up()
         return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.simulator)',
                           max_voltage=math.inf)
 

@@ -100,6 +100,7 @@ class VoltageGuard:
         self._watchdog_tripped = False
         self._holds = set()
         self._shut_down = False
+        self._stop = False
 
     @property
     def target(self):
@@ -144,10 +145,17 @@ class VoltageGuard:
             self.counters.clamped += 1
             voltage = math.copysign(limit, voltage)
         self.counters.accepted += 1
+        self._stop = False
         self._target = float(voltage)
         self._last_command_time = now
         self._watchdog_tripped = False
         return True
+
+    def stop(self, now):
+        """Command 0 V at ``now`` (s), reached at the next update whatever the slew limit."""
+        accepted = self.command(0.0, now)
+        self._stop = accepted
+        return accepted
 
     def _refuse(self, reason):
         self.counters.refused += 1
@@ -161,7 +169,7 @@ class VoltageGuard:
                 now - self._last_command_time > timeout) and not self._watchdog_tripped:
             self.counters.watchdog_trips += 1
             self._watchdog_tripped = True
-        if self._shut_down or self._holds or self._watchdog_tripped or (
+        if self._shut_down or self._holds or self._watchdog_tripped or self._stop or (
                 timeout is not None and self._last_command_time is None):
             # A stop: 0 V at once, whatever the slew limit.
             self._target = 0.0

@@ -180,11 +180,12 @@ class SerialBackend(Backend):
         self._send(protocol.encode_disarm(), 'DISARM')
         self._armed = False
         self._command = 0.0
-        if self._faulted:
-            self._resync()
-            self._call(protocol.encode_disarm(), 'DISARM')
-        else:
-            self._wait(lambda: not self._outstanding, 'the replies to V 0 and DISARM')
+        # What came before (maybe an overflow while nobody read) is not trusted:
+        # find the stream again, then check a fresh DISARM.
+        self._guarded(self._port.reset_input_buffer)
+        self._buffer, self._partial = b'', True
+        self._resync()
+        self._call(protocol.encode_disarm(), 'DISARM')
 
     def cleanup(self):
         """Send 0 V and disarm if the port is open, then close it."""

@@ -282,21 +282,24 @@ def test_observer_predicts_once_per_actuator_and_voltage(harness, viscous, monke
     voltage = viscous.voltage_for_phi(20.0)       # outside the table: simulated, 60 ms
     feed_one_cycle(observer, viscous, voltage)
     for _ in range(3):
-        status = observer._cycles_status('hasel')
-        observer._regime_status('hasel')
+        status = diagnostics.Status()
+        observer._cycles_status(status)
+        observer._regime_status(diagnostics.Status())
     assert calls.count((observer.analyzer.actuator, voltage)) <= 1
     assert calls.count((observer.analyzer.actuator, None)) <= 1
-    assert float(dict((v.key, v.value) for v in status.values)['model t_rise (s)']) > 0.0
+    assert float(status.values['model t_rise (s)']) > 0.0
 
 
 def test_observer_diagnostics_say_why_there_is_no_prediction(harness, viscous):
     limit = f'at most {prediction.PHI_MAX:g}'
     observer = harness.add(ObserverNode(context=harness.context))
     feed_one_cycle(observer, viscous, 1e100)
-    status = observer._cycles_status('hasel')
+    status, regime = diagnostics.Status(), diagnostics.Status()
+    observer._cycles_status(status)
+    observer._regime_status(regime)
     assert status.level >= diagnostics.WARN
     assert 'no model prediction at 1e+100 V' in status.message and limit in status.message
-    assert 'no model prediction' not in observer._regime_status('hasel').message
+    assert 'no model prediction' not in regime.message
 
 
 YAML_VALUES = st.one_of(

@@ -173,7 +173,8 @@ def test_duration_ends_the_recording_by_itself(hasel_stack, hasel_probe, recorde
     stack = hasel_stack(NAMESPACE, preset='fig3_viscous', nodes=('plant',))
     stack.wait_for_topics(['joint_states'])
     bag = tmp_path / 'bag'
-    recorders.append(start_record(JOINT_STATES, '--output', bag, '--duration', '2'))
+    # Long enough for localhost-only discovery, which sometimes takes 1-3 s here.
+    recorders.append(start_record(JOINT_STATES, '--output', bag, '--duration', '6'))
     output, _ = recorders[0].communicate(timeout=60)
     assert recorders[0].returncode == 0, output
     assert len(read_recording(bag, topic=JOINT_STATES)) > 0

@@ -168,3 +168,11 @@ def test_backend_reset_restarts_from_rest_on_the_same_clock(viscous):
     assert backend.read(0.5).stroke == 0.0
     backend.apply(6000.0)
     assert backend.read(1.0).stroke == pytest.approx(moved, rel=1e-9)
+
+
+def test_a_commanded_stop_is_not_slewed_and_the_next_command_ramps_from_zero():
+    voltage_guard = slewed_guard_at(6000.0)
+    assert voltage_guard.stop(now=100.0)
+    assert voltage_guard.update(100.001) == 0.0 and voltage_guard.counters.watchdog_trips == 0
+    assert voltage_guard.command(6000.0, now=100.002)
+    assert voltage_guard.update(100.011) == pytest.approx(1.0)      # 100 V/s from 0 V

@@ -122,7 +122,7 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
 
 
 @pytest.mark.parametrize('preset, setpoint, gains, seconds', [
-    ('fig3_viscous', 0.03, (2.0, 4.0), 6.0), ('fig3_inertial', 0.01, (0.0, 0.2), 4.0)])
+    ('fig3_viscous', 0.03, (2.0, 97.8), 6.0), ('fig3_inertial', 0.01, (2.0, 97.8), 4.0)])
 def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, preset,
                                               setpoint, gains, seconds):
     # On simulated time at 1x: a stalled machine stops plant, observer and

@@ -15,7 +15,7 @@
 """
 command: voltage commands for one actuator, open loop or closed loop.
 
-Publishes ``voltage_command`` (std_msgs/Float64, V) at ``rate`` on the node's
+Publishes ``voltage_command`` (std_msgs/Float64, V) at ``publish_rate`` on the node's
 clock (so it follows /clock with use_sim_time).
 
 - ``mode: open_loop`` plays a waveform of hasel_ros.waveforms (square with
@@ -24,8 +24,10 @@ clock (so it follows /clock with use_sim_time).
   a change of its parameters (on sim time: once /clock runs); when a finite
   signal ends it publishes 0 V and says so.
 - ``mode: closed_loop`` tracks a strain setpoint (``strain_setpoint`` topic,
-  std_msgs/Float64, or the parameter of that name) on the observer's
-  ``strain`` topic with hasel_ros.control.StrainController.
+  std_msgs/Float64, or the parameter of that name) on the plant's
+  ``joint_states`` (strain = stroke / l0 of one pouch, its rate from the
+  velocity, and the sample's stamp, from which the controller predicts over
+  the delay and the diagnostics report it) with hasel_ros.control.StrainController.
 
 Every value passes a VoltageGuard (hasel_ros.safety) before it is published:
 never above ``max_voltage`` (itself at most the read-only ``voltage_limit``),
@@ -39,6 +41,7 @@ once, whatever the slew limit; 0 V on every exit path.
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
@@ -47,6 +50,7 @@ from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, SIGNAL_NAMES
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
+from hasel_ros.recording import stamp_seconds
 from hasel_ros.safety import EMERGENCY_STOP, GuardLimits, VoltageGuard
 
 DISABLED = 'disabled'
@@ -83,9 +87,19 @@ class CommandNode(Node):
         self.create_service(SetBool, '~/enable', self._on_enable)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         emergency_stop.settle(self, stop.settled)    # a latched stop arrives before any tick
-        self.create_timer(1.0 / self._params.values['rate'], self._on_tick)
+        self.create_timer(1.0 / self._params.values['publish_rate'], self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._clock_warned = False
+        values = self._params.values
+        signal = (f'{values["waveform"]} {values["amplitude"]:g} V at {values["frequency"]:g} Hz'
+                  if values['mode'] == 'open_loop'
+                  else f'strain setpoint {values["strain_setpoint"]:g}')
+        self.get_logger().info(
+            f'{values["mode"]}: {signal}, {values["publish_rate"]:g} Hz, max '
+            f'{values["max_voltage"]:g} V (limit {values["voltage_limit"]:g} V), slew '
+            f'{values["slew_rate"] or "unlimited"} V/s'
+            + (', on /clock' if self.get_parameter('use_sim_time').value else ''))
 
     @property
     def finished(self):
@@ -111,13 +125,14 @@ class CommandNode(Node):
         if values['amplitude'] > values['max_voltage']:
             raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
                                  f'{values["max_voltage"]:g} V')
-        if values['command_timeout'] < 2.0 / values['rate']:
+        if values['command_timeout'] < 2.0 / values['publish_rate']:
             raise ParameterError(f'command_timeout {values["command_timeout"]:g} s is shorter '
-                                 f'than 2 publish periods ({2.0 / values["rate"]:g} s at '
-                                 f'{values["rate"]:g} Hz)')
+                                 f'than 2 publish periods ({2.0 / values["publish_rate"]:g} s at '
+                                 f'{values["publish_rate"]:g} Hz)')
         try:
             signal = waveforms.Signal(amplitude=values['amplitude'],
                                       **{name: values[name] for name in SIGNAL_NAMES})
+            signal.value(0.0)   # imports what the waveform needs now, not at the first tick
             controller = control.StrainController(
                 Actuator.from_mapping(values), max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
@@ -137,11 +152,12 @@ class CommandNode(Node):
                                + '): signal restarted')
 
     def _follow_mode(self):
-        """Subscribe to the observer's strain only in closed loop (it comes at 1 kHz)."""
+        """Subscribe to the plant's joint_states only in closed loop (they come at 1 kHz)."""
         closed = self._params.values['mode'] == 'closed_loop'
+        self._feedback_delays = []
         if closed and self._strain_subscription is None:
             self._strain_subscription = self.create_subscription(
-                Float64, 'strain', self._on_strain, 10)
+                JointState, 'joint_states', self._on_strain, 10)
         elif not closed and self._strain_subscription is not None:
             self.destroy_subscription(self._strain_subscription)
             self._strain_subscription = None
@@ -191,7 +207,14 @@ class CommandNode(Node):
         self._publish(self._guard.update(self._now()))
 
     def _on_strain(self, message):
-        self._strain = message.data
+        """Keep (stamp s, strain, strain rate 1/s) of the joint from a joint_states sample."""
+        names = list(message.name)
+        joint = self._params.values['joint_name']
+        if joint in names and (k := names.index(joint)) < len(message.position):
+            rest_length = self._controller.actuator.rest_length
+            rate = message.velocity[k] / rest_length if k < len(message.velocity) else None
+            self._strain = (stamp_seconds(message.header.stamp),
+                            message.position[k] / rest_length, rate)
 
     def _on_setpoint(self, message):
         try:
@@ -212,7 +235,13 @@ class CommandNode(Node):
         if not self._guard.holds:
             if values['mode'] == 'closed_loop':
                 measurement, self._strain = self._strain, None
-                voltage = self._controller.update(now, measurement, self._setpoint)
+                taken, strain, rate = measurement or (None, None, None)
+                voltage = self._controller.update(now, strain, self._setpoint, rate, taken)
+                if taken is not None:
+                    self._feedback_delays.append(now - taken)
+                if voltage == 0.0 and self._controller.status.stale:
+                    self._guard.stop(now)           # the fallback is a stop: not slewed
+                    voltage = None
             else:
                 elapsed = now - self._origin
                 end = self._signal.end_time
@@ -259,15 +288,26 @@ class CommandNode(Node):
                 message = f'{values["waveform"]} finished: holding 0 V'
         else:
             status = self._controller.status
+            delays = self._feedback_delays or [float('nan')]
             state.update({'setpoint': self._setpoint, 'controller': status.mode,
                           'error': 'n/a' if status.error is None else status.error,
                           'gain correction': status.gain_correction,
-                          'saturated': status.saturated, 'polarity': status.polarity})
+                          'saturated': status.saturated, 'polarity': status.polarity,
+                          'move duration (s)': status.move_duration,
+                          'feedback delay mean (s)': sum(delays) / len(delays),
+                          'feedback delay max (s)': max(delays)})
+            self._feedback_delays = []
             message = status.message
             if status.stale:
                 level = diagnostics.WARN
         if not self.enabled:
             message = 'disabled: 0 V'
+        if self.get_parameter('use_sim_time').value and self.get_clock().now().nanoseconds == 0:
+            level = diagnostics.WARN
+            message = 'waiting for /clock (use_sim_time): publishing nothing'
+            if not self._clock_warned:
+                self._clock_warned = True
+                self.get_logger().warn(message)
         timeout = values['command_timeout']
         if counters.clamped or counters.refused:
             level, message = diagnostics.WARN, f'limits hit: {message}'

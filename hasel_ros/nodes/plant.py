@@ -236,6 +236,7 @@ class PlantNode(LifecycleNode):
             self._guard.release(FAULT)
             self._guard.release(INACTIVE)
             self._schedule.index = max(self._schedule.index, self._due_index())
+            self._time = self._schedule.index * self._period_ns * 1e-9
             self._active = True
         if not self._simulated:
             self._start_sampling()
