@@ -56,10 +56,10 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'test'))
 
 from lsoda_reference import LsodaSimulator, reference_strokes  # noqa: E402
-from voltage_histories import history, NAMES  # noqa: E402
+from voltage_histories import history, NAMES, random_actuators  # noqa: E402
 
 from hasel_ros import batch, integrator, transitions  # noqa: E402
-from hasel_ros.actuator import Actuator, compose, FILMS, SHELLS  # noqa: E402
+from hasel_ros.actuator import Actuator  # noqa: E402
 from hasel_ros.cli import sweep  # noqa: E402
 from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
 from hasel_ros.prediction import normalized_transition_times, shipped_table  # noqa: E402
@@ -149,16 +149,6 @@ def bench_accuracy(duration):
                              f'{np.max(np.abs(ring - ring_ref)) / period * 360:.1e} deg')
             print(text)
     print('  goals: t_R, t_F within 0.1 %; RMS < 0.1 %; ringing in phase for 10 periods')
-
-
-def random_actuators(count, seed=0):
-    """Random film, shell, oil (4.6 mPa s - 9.5 Pa s), load (0.05-2 kg) and voltage."""
-    rng = np.random.default_rng(seed)
-    return [compose(rng.choice(sorted(FILMS)), rng.choice(sorted(SHELLS)), '0.96Pas',
-                    load_mass=float(rng.uniform(0.05, 2.0)),
-                    amplitude=float(rng.uniform(500.0, 10000.0))).with_values(
-                        viscosity=float(np.exp(rng.uniform(np.log(4.6e-3), np.log(9.5)))))
-            for _ in range(count)]
 
 
 def bench_batch(count):

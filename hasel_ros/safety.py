@@ -75,6 +75,23 @@ class GuardLimits:
             raise ValueError(f'slew_rate must be finite and >= 0, got {self.slew_rate!r}')
 
 
+def node_limits(values, rate, periods):
+    """
+    Return the GuardLimits of a node's parameter ``values``; ValueError if unsafe.
+
+    ``values`` has max_voltage, voltage_limit, command_timeout and slew_rate;
+    ``rate`` (Hz) is the node's own, of which the watchdog must span at least
+    two ``periods`` (e.g. 'sample periods').
+    """
+    if values['max_voltage'] > values['voltage_limit']:
+        raise ValueError(f'max_voltage {values["max_voltage"]:g} V is above voltage_limit '
+                         f'{values["voltage_limit"]:g} V')
+    if values['command_timeout'] < 2.0 / rate:
+        raise ValueError(f'command_timeout {values["command_timeout"]:g} s is shorter than 2 '
+                         f'{periods} ({2.0 / rate:g} s at {rate:g} Hz)')
+    return GuardLimits(values['max_voltage'], values['command_timeout'], values['slew_rate'])
+
+
 @dataclass
 class GuardCounters:
     """What the guard has done since it was created or reset."""

@@ -25,7 +25,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
 from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.testing.domain import claim_domain
 
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = Path(os.environ.get('HASEL_ROS_INSTALL', REPO / 'install')) / 'hasel_ros'
@@ -70,14 +69,11 @@ def install_tree():
 
 
 @pytest.fixture
-def ros_domain(monkeypatch):
+def ros_domain(hasel_domain):
     """Give the test its own ROS_DOMAIN_ID (and localhost discovery) for every process."""
-    # The kit's domain locks: no other test on the machine, ours or hasel_domain's, shares it.
-    domain, lock = claim_domain()
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    yield domain
-    lock.close()
+    # The test kit's fixture (hasel_ros.testing): its domain locks keep every test
+    # on the machine, ours or a downstream package's, on a domain of its own.
+    return hasel_domain
 
 
 class Harness:

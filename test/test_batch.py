@@ -18,20 +18,10 @@ import math
 
 import numpy as np
 import pytest
+from voltage_histories import random_actuators
 
 from hasel_ros import batch, geometry
-from hasel_ros.actuator import compose, FILMS, SHELLS
 from hasel_ros.simulator import ActuatorSimulator, simulate
-
-
-def random_actuators(count, seed=0):
-    """Actuators of random film, shell, oil (4.6 mPa s - 9.5 Pa s), load and voltage."""
-    rng = np.random.default_rng(seed)
-    return [compose(rng.choice(sorted(FILMS)), rng.choice(sorted(SHELLS)), '0.96Pas',
-                    load_mass=float(rng.uniform(0.05, 2.0)),
-                    amplitude=float(rng.uniform(500.0, 10000.0))).with_values(
-                        viscosity=float(np.exp(rng.uniform(np.log(4.6e-3), np.log(9.5)))))
-            for _ in range(count)]
 
 
 @pytest.mark.parametrize('count', [3, batch.PARALLEL_MIN + 6])

@@ -186,12 +186,18 @@ def test_max_voltage_above_the_device_limit_is_refused(emulator, harness):
     assert not result.successful and '5000' in result.reason
 
 
-def test_emergency_stop_disarms_and_re_arming_needs_release_and_activate(emulator, harness):
-    device = emulator()
+def armed_at_3000_volts(harness, device):
+    """Return a plant on ``device``, configured, active and commanded to 3000 V."""
     plant = serial_plant(harness, device.link)
     assert plant.trigger_configure() == SUCCESS and plant.trigger_activate() == SUCCESS
     Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10), 3000.0)
     harness.spin_until(lambda: 3000.0 in voltages(device), 15.0)
+    return plant
+
+
+def test_emergency_stop_disarms_and_re_arming_needs_release_and_activate(emulator, harness):
+    device = emulator()
+    plant = armed_at_3000_volts(harness, device)
     latch = harness.node.create_publisher(Bool, '/emergency_stop', EMERGENCY_STOP_QOS)
     latch.publish(Bool(data=True))
     harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 10.0)
@@ -206,10 +212,7 @@ def test_emergency_stop_disarms_and_re_arming_needs_release_and_activate(emulato
 
 def test_a_limit_change_on_hardware_disarms(emulator, harness):
     device = emulator()
-    plant = serial_plant(harness, device.link)
-    assert plant.trigger_configure() == SUCCESS and plant.trigger_activate() == SUCCESS
-    Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10), 3000.0)
-    harness.spin_until(lambda: 3000.0 in voltages(device), 15.0)
+    plant = armed_at_3000_volts(harness, device)
     assert plant.set_parameters([Parameter('max_voltage', value=4000.0)])[0].successful
     harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 15.0)
 

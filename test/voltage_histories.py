@@ -17,6 +17,7 @@
 import numpy as np
 
 from hasel_ros import waveforms
+from hasel_ros.actuator import compose, FILMS, SHELLS
 
 NAMES = ('square', 'sine', 'chirp', 'random')
 """The histories that history() makes."""
@@ -43,3 +44,13 @@ def history(name, duration, rate, seed=0):
     else:
         raise ValueError(f'unknown history {name!r}; one of {", ".join(NAMES)}')
     return times, voltages
+
+
+def random_actuators(count, seed=0):
+    """Random film, shell, oil (4.6 mPa s - 9.5 Pa s), load (0.05-2 kg) and voltage."""
+    rng = np.random.default_rng(seed)
+    return [compose(rng.choice(sorted(FILMS)), rng.choice(sorted(SHELLS)), '0.96Pas',
+                    load_mass=float(rng.uniform(0.05, 2.0)),
+                    amplitude=float(rng.uniform(500.0, 10000.0))).with_values(
+                        viscosity=float(np.exp(rng.uniform(np.log(4.6e-3), np.log(9.5)))))
+            for _ in range(count)]

@@ -39,6 +39,8 @@ after ``false`` the node stays disabled until ``~/enable true``.  Every stop
 once, whatever the slew limit; 0 V on every exit path.
 """
 
+from dataclasses import replace
+
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -51,7 +53,7 @@ from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, SIGNAL_NAMES
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.recording import stamp_seconds
-from hasel_ros.safety import EMERGENCY_STOP, GuardLimits, VoltageGuard
+from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
 
 DISABLED = 'disabled'
 FINISHED = 'signal finished'
@@ -119,24 +121,19 @@ class CommandNode(Node):
     @staticmethod
     def _build(values):
         """Return (Signal, StrainController, GuardLimits) for ``values``; ParameterError if bad."""
-        if values['max_voltage'] > values['voltage_limit']:
-            raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above '
-                                 f'voltage_limit {values["voltage_limit"]:g} V')
         if values['amplitude'] > values['max_voltage']:
             raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
                                  f'{values["max_voltage"]:g} V')
-        if values['command_timeout'] < 2.0 / values['publish_rate']:
-            raise ParameterError(f'command_timeout {values["command_timeout"]:g} s is shorter '
-                                 f'than 2 publish periods ({2.0 / values["publish_rate"]:g} s at '
-                                 f'{values["publish_rate"]:g} Hz)')
         try:
+            # The command node has no watchdog of its own: its guard has none.
+            limits = replace(node_limits(values, values['publish_rate'], 'publish periods'),
+                             command_timeout=None)
             signal = waveforms.Signal(amplitude=values['amplitude'],
                                       **{name: values[name] for name in SIGNAL_NAMES})
             signal.value(0.0)   # imports what the waveform needs now, not at the first tick
             controller = control.StrainController(
                 Actuator.from_mapping(values), max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
-            limits = GuardLimits(values['max_voltage'], slew_rate=values['slew_rate'])
         except ValueError as error:
             raise ParameterError(str(error))
         return signal, controller, limits

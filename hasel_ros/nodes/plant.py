@@ -73,7 +73,7 @@ from hasel_ros.node_settings import PLANT
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.safety import EMERGENCY_STOP, GuardLimits, VoltageGuard
+from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
 from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import SimulationError
 from hasel_ros.timing import RealTimeSchedule, SimulatedSchedule, TimingWindow
@@ -307,16 +307,8 @@ class PlantNode(LifecycleNode):
 
     @staticmethod
     def _limits(values):
-        if values['max_voltage'] > values['voltage_limit']:
-            raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above '
-                                 f'voltage_limit {values["voltage_limit"]:g} V')
-        if values['command_timeout'] < 2.0 / values['sample_rate']:
-            raise ParameterError(f'command_timeout {values["command_timeout"]:g} s is shorter '
-                                 f'than 2 sample periods ({2.0 / values["sample_rate"]:g} s at '
-                                 f'{values["sample_rate"]:g} Hz)')
         try:
-            return GuardLimits(values['max_voltage'], values['command_timeout'],
-                               values['slew_rate'])
+            return node_limits(values, values['sample_rate'], 'sample periods')
         except ValueError as error:
             raise ParameterError(str(error))
 
