@@ -81,6 +81,22 @@ def read_sections(path):
     return sections
 
 
+def parse_value(text):
+    """
+    Return one parameter value written as in a file: a YAML scalar or list (``--set``).
+
+    Raises ParameterFileError when ``text`` is not YAML or is a mapping.
+    """
+    try:
+        value = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as error:
+        raise ParameterFileError(f'{text!r} is not a YAML value: '
+                                 f'{getattr(error, "problem", None) or error}') from None
+    if isinstance(value, dict):
+        raise ParameterFileError(f'{text!r} is a mapping, not a parameter value')
+    return value
+
+
 def _flatten(parameters, prefix=''):
     flat = {}
     for name, value in parameters.items():

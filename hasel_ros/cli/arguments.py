@@ -19,15 +19,18 @@ import os
 from pathlib import Path
 import sys
 
-from hasel_ros.actuator import Actuator, check_parameter, PARAMETER_BOUNDS, ParameterError
-from hasel_ros.node_settings import JOINT_NAME
-from hasel_ros.paramfile import load_parameters, ParameterFileError, preset_path
+from hasel_ros import node_settings
+from hasel_ros.actuator import Actuator, ParameterError
+from hasel_ros.paramfile import load_parameters, ParameterFileError, parse_value, preset_path
 
 EXIT_USAGE = 2
 """Exit status for a bad parameter file, value or option."""
 
 EXIT_BROKEN_PIPE = 128 + 13
 """Exit status when standard output is a closed pipe: the shell's for death by SIGPIPE."""
+
+SETTINGS = {**node_settings.OBSERVER, **node_settings.COMMAND, **node_settings.PLANT}
+"""The rule of each node parameter that --set checks (the plant's where nodes share a name)."""
 
 
 def add_actuator_arguments(parser):
@@ -39,7 +42,8 @@ def add_actuator_arguments(parser):
     source.add_argument('--params', metavar='FILE',
                         help='a ROS 2 parameter YAML file ("/**: ros__parameters: ...")')
     parser.add_argument('--set', metavar='NAME=VALUE', action='append', default=[],
-                        help='override one actuator parameter (SI units); repeatable')
+                        help='override one parameter of the file (SI units; a YAML value '
+                             'as in the file: 6000, true, sine, [0, 0, 1, 3000]); repeatable')
 
 
 def load_settings(args):
@@ -53,18 +57,36 @@ def load_settings(args):
     path = preset_path(args.preset) if args.preset else args.params
     parameters = load_parameters(path)
     if 'joint_name' in parameters:
-        parameters['joint_name'] = JOINT_NAME.check('joint_name', parameters['joint_name'])
+        parameters['joint_name'] = node_settings.JOINT_NAME.check('joint_name',
+                                                                  parameters['joint_name'])
     for assignment in args.set:
-        name, separator, text = assignment.partition('=')
-        if not separator or name not in PARAMETER_BOUNDS:
-            raise ParameterError(f'--set takes NAME=VALUE with NAME one of '
-                                 f'{", ".join(PARAMETER_BOUNDS)}; got {assignment!r}')
-        try:
-            value = float(text)
-        except ValueError:
-            raise ParameterError(f'--set {name}: {text!r} is not a number')
-        parameters[name] = check_parameter(name, value)
+        name, value = parse_assignment(assignment)
+        parameters[name] = value
     return Actuator.from_mapping(parameters), parameters
+
+
+def parse_assignment(assignment):
+    """
+    Return (name, value) of one ``--set NAME=VALUE``; ParameterError if it is bad.
+
+    NAME is any parameter that a hasel_ros node declares
+    (node_settings.KNOWN_NAMES); VALUE is read as the parameter file reads it
+    and checked by that parameter's Setting.
+    """
+    name, separator, text = assignment.partition('=')
+    if not separator:
+        raise ParameterError(f'--set takes NAME=VALUE; got {assignment!r}')
+    node_settings.check_names([name], '--set takes NAME=VALUE with NAME a node parameter: ')
+    try:
+        value = parse_value(text)
+    except ParameterFileError as error:
+        raise ParameterError(f'--set {name}: {error}') from None
+    if name in SETTINGS:
+        try:
+            value = SETTINGS[name].check(name, value)
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
+    return name, value
 
 
 def check_output(option, path):
