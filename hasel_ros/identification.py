@@ -1,0 +1,547 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+System identification: the actuator parameters that make the model fit a recording.
+
+identify() drives the model (hasel_ros.simulator) with the recording's own
+voltage history and minimises the stroke error, a stack of units_in_series
+pouches giving units x one pouch's stroke, over a few parameters in log space
+(scipy.optimize.least_squares; the Jacobian by central differences, all the
+perturbed parameter sets in one hasel_ros.batch.simulate_batch call).  The
+start: the given parameters, the strain scale set from the measured plateau
+and the time scale from a coarse grid, so a guess off by 10x still converges.
+``units_in_series`` is an integer: it is fitted by trying integers around the
+best.  The result carries standard errors (cov = s^2 (J^T J)^-1 at the
+optimum), the RMS residual, per phase (rise, plateau, fall) as well, and the
+measured and fitted t_R, t_F and e_eq (hasel_ros.analysis on both).  A phase
+whose systematic residual exceeds MISFIT_THRESHOLD makes the fit poor: the
+model cannot follow the recording there.  See doc/identify.md.
+"""
+
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+from scipy.optimize import least_squares
+import yaml
+
+from hasel_ros import analysis, geometry
+from hasel_ros.actuator import PARAMETER_BOUNDS
+from hasel_ros.batch import simulate_batch
+from hasel_ros.node_settings import UNITS_IN_SERIES
+from hasel_ros.paramfile import WILDCARD
+from hasel_ros.simulator import check_history, SimulationError
+
+CONTINUOUS = ('viscosity', 'relative_permittivity', 'load_mass', 'eta')
+"""Actuator parameters that can be fitted by least squares (positive, fitted in log space)."""
+
+FITTABLE = CONTINUOUS + ('units_in_series',)
+"""Everything --fit accepts."""
+
+DEFAULT_FIT = ('viscosity', 'relative_permittivity')
+"""The time scale and the strain: what a recording identifies best."""
+
+PHASES = ('rise', 'plateau', 'fall')
+"""The phases judged separately: after voltage-on, the rest of the on-phase, after voltage-off."""
+
+MISFIT_THRESHOLD = 0.02
+"""
+Largest systematic RMS residual of a phase, share of the measured stroke range.
+
+Systematic: sqrt(rms^2 - noise^2), the noise estimated from the recording's
+second differences, so sensor noise alone never makes a fit poor.
+"""
+
+PHASE_SPAN = 2.0
+"""The rise (fall) phase lasts this many times the longer of the measured and fitted t_R (t_F)."""
+
+MAX_NAN_RUN = 5
+"""Longest run of consecutive non-finite strokes left out of the fit, samples; longer: refused."""
+
+MAX_SAMPLES = 2_000_000
+"""Most samples one fit takes (about 30 MB for each simulated parameter set at a time)."""
+
+STEP = 1e-3
+"""Finite-difference step of the Jacobian, in log parameter (0.1 %)."""
+
+GRIDS = (
+    (10.0 ** np.linspace(-0.3, 0.3, 7), 10.0 ** np.linspace(-1.5, 1.5, 13)),
+    (10.0 ** np.linspace(-0.12, 0.12, 9), 10.0 ** np.linspace(-0.25, 0.25, 5)),
+)
+"""
+The start grids, coarse then fine about the coarse one's best: factors on
+the strain-scale parameter (relative_permittivity, load_mass) and on the
+time-scale parameter (viscosity, eta).
+"""
+
+GRID_SAMPLES = 2000
+"""About the samples the start grid simulates: every k-th, and every voltage change."""
+
+# The model depends on the continuous parameters only through eps_r / M and
+# eta mu / M (hasel_ros.dynamics): rows are those two in log space.
+_IDENTIFIABLE = {'relative_permittivity': (1.0, 0.0), 'load_mass': (-1.0, -1.0),
+                 'viscosity': (0.0, 1.0), 'eta': (0.0, 1.0)}
+
+
+class IdentificationError(ValueError):
+    """A recording or a choice of parameters that cannot be fitted (why, in the message)."""
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The result of identify(); SI units, shares of the measured stroke range."""
+
+    actuator: object
+    """The fitted hasel_ros.actuator.Actuator (one pouch)."""
+
+    units_in_series: int
+    """Pouches in the stack (fitted, or as given)."""
+
+    fitted: dict
+    """Fitted name -> value (SI units)."""
+
+    standard_error: dict
+    """Fitted name -> standard error, SI units (None for units_in_series; inf if unidentified)."""
+
+    rms_residual: float
+    """RMS of model - measured stroke, share of the measured stroke range."""
+
+    phase_rms: dict
+    """Phase (PHASES) -> RMS residual there, share of the range (None: no sample)."""
+
+    noise: float
+    """Estimated sensor noise (standard deviation), share of the range."""
+
+    misfit_phases: tuple
+    """Phases whose systematic residual exceeds MISFIT_THRESHOLD (empty: a good fit)."""
+
+    measured: dict
+    """t_rise, t_fall (s), e_eq of the recording: means over its cycles (None: not measured)."""
+
+    model: dict
+    """The same of the fitted model under the recorded voltage."""
+
+    initial_stroke: np.ndarray
+    """The model's stroke before the fit, m (the stack)."""
+
+    fitted_stroke: np.ndarray
+    """The fitted model's stroke, m (the stack)."""
+
+    evaluations: int
+    """Model evaluations (simulated parameter sets) the fit took."""
+
+    @property
+    def poor(self):
+        """Whether some phase misfits (the model cannot follow the recording)."""
+        return bool(self.misfit_phases)
+
+    def as_dict(self):
+        """Return the JSON contract of ``identify --json`` (doc/identify.md)."""
+        return {'fitted': dict(self.fitted), 'standard_error': dict(self.standard_error),
+                'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
+                'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
+                'poor': self.poor, 'measured': dict(self.measured), 'model': dict(self.model)}
+
+
+def check_fit_names(names):
+    """
+    Return ``names`` as a tuple if they can be fitted together; else IdentificationError.
+
+    Refused: names that are not parameters of the model, fixed ones, repeats,
+    and sets the model cannot tell apart (it sees eps_r / M and eta mu / M only).
+    """
+    names = tuple(names)
+    if not names:
+        raise IdentificationError('--fit needs at least one parameter; choose from '
+                                  + ', '.join(FITTABLE))
+    for name in names:
+        if name not in FITTABLE:
+            kind = ('is fixed in the fit (geometry, gravity, amplitude)'
+                    if name in PARAMETER_BOUNDS else 'is not a parameter of the model')
+            raise IdentificationError(f'--fit {name}: {kind}; choose from '
+                                      + ', '.join(FITTABLE))
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise IdentificationError('--fit names ' + ', '.join(repeated) + ' more than once')
+    continuous = [name for name in names if name in CONTINUOUS]
+    matrix = np.array([_IDENTIFIABLE[name] for name in continuous]).reshape(-1, 2)
+    if np.linalg.matrix_rank(matrix) < len(continuous):
+        raise IdentificationError(
+            'cannot fit ' + ', '.join(continuous) + ' together: the model depends on them '
+            'only through eps_r / load_mass and eta * viscosity / load_mass, so their fits '
+            'are not unique; fit at most one of viscosity and eta, and load_mass with at '
+            'most one other of them')
+    return names
+
+
+def check_recording(actuator, times, voltages, strokes):
+    """
+    Return (times, voltages, strokes, usable) as float arrays, or IdentificationError.
+
+    Times must strictly increase and times and voltages be finite (the model
+    needs the whole voltage history); runs of up to MAX_NAN_RUN non-finite
+    strokes are left out (``usable`` is False there).  The voltage must turn
+    on (|V| from below the analysis's off level to its on level) and the stroke
+    must change.
+    """
+    times = np.asarray(times, dtype=float)
+    voltages = np.asarray(voltages, dtype=float)
+    strokes = np.asarray(strokes, dtype=float)
+    if not times.shape == voltages.shape == strokes.shape or times.ndim != 1:
+        raise IdentificationError('time, voltage and stroke must be 1-D and of one length')
+    if times.size < 10:
+        raise IdentificationError(f'{times.size} samples are too few to fit (at least 10)')
+    if times.size > MAX_SAMPLES:
+        raise IdentificationError(f'{times.size} samples are more than the {MAX_SAMPLES} '
+                                  'one fit takes; fit a part of the recording')
+    for name, values in (('time', times), ('voltage', voltages)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise IdentificationError(f'{bad.size} samples have a non-finite {name} (the '
+                                      f'first is sample {bad[0]}): the model needs the '
+                                      'voltage at every sample')
+    try:
+        check_history(times, voltages)
+    except ValueError:
+        step = int(np.flatnonzero(np.diff(times) <= 0.0)[0])
+        raise IdentificationError(f'times must strictly increase; sample {step + 1} '
+                                  f'({times[step + 1]:.6g} s) is not after the one before')
+    usable = np.isfinite(strokes)
+    longest, start = _longest_run(~usable)
+    if longest > MAX_NAN_RUN:
+        raise IdentificationError(
+            f'the stroke is NaN for {longest} samples in a row from {times[start]:.6g} s '
+            f'(at most {MAX_NAN_RUN} are left out): the fit would not see that stretch')
+    if not usable.any() or np.ptp(strokes[usable]) == 0.0:
+        level = strokes[usable][0] if usable.any() else math.nan
+        raise IdentificationError(f'the stroke is constant ({level:.6g} m): nothing to fit')
+    on, off = analysis.CycleAnalyzer(actuator).voltage_levels
+    magnitude = np.abs(voltages)
+    first_off = np.flatnonzero(magnitude < off)
+    if not first_off.size or not np.any(magnitude[first_off[0]:] >= on):
+        raise IdentificationError(
+            f'no voltage edge: |V| never rises from below {off:g} V to {on:g} V or more; '
+            'the fit needs the response to a voltage step')
+    return times, voltages, strokes, usable
+
+
+def _longest_run(flags):
+    """Return (length, start index) of the longest run of True in ``flags`` ((0, 0): none)."""
+    padded = np.concatenate(([0], flags.astype(np.int8), [0]))
+    edges = np.flatnonzero(np.diff(padded))
+    if not edges.size:
+        return 0, 0
+    lengths = edges[1::2] - edges[0::2]
+    best = int(np.argmax(lengths))
+    return int(lengths[best]), int(edges[2 * best])
+
+
+class _Problem:
+    """The residual of one choice of fitted names and units, with evaluation counting."""
+
+    def __init__(self, base, names, units, times, voltages, strokes, usable):
+        self.base, self.names, self.units = base, names, units
+        self.times, self.voltages = times, voltages
+        self.measured = strokes[usable]
+        self.usable = usable
+        self.scale = float(np.ptp(self.measured))
+        self.evaluations = 0
+        bounds = [PARAMETER_BOUNDS[name] for name in names]
+        self.lower = np.log([b.low for b in bounds]) + 2.0 * STEP
+        self.upper = np.log([b.high for b in bounds]) - 2.0 * STEP
+        self._last = (None, None)
+
+    def thinned(self, samples):
+        """Return the problem on every k-th sample (about ``samples``) and every voltage change."""
+        step = max(1, self.times.size // samples)
+        keep = np.zeros(self.times.size, dtype=bool)
+        keep[::step] = True
+        keep[1:] |= self.voltages[1:] != self.voltages[:-1]
+        strokes = np.full(self.times.size, np.nan)
+        strokes[self.usable] = self.measured
+        return _Problem(self.base, self.names, self.units, self.times[keep],
+                        self.voltages[keep], strokes[keep], self.usable[keep])
+
+    def actuator(self, x):
+        """Return the actuator with the fitted names at exp(x)."""
+        return self.base.with_values(**{n: float(math.exp(v)) for n, v in zip(self.names, x)})
+
+    def strokes(self, points):
+        """Simulate the stack at every row of ``points`` (log parameters) in one batch, m."""
+        actuators = [self.actuator(x) for x in points]
+        self.evaluations += len(actuators)
+        try:
+            trajectory = simulate_batch(actuators, self.times,
+                                        np.broadcast_to(self.voltages,
+                                                        (len(actuators), self.times.size)))
+        except SimulationError as error:
+            raise IdentificationError(f'the model failed during the fit: {error}')
+        return self.units * trajectory.stroke
+
+    def residuals_of(self, strokes):
+        """Residuals (share of the range) of simulated stack strokes, one row per set."""
+        return (strokes[..., self.usable] - self.measured) / self.scale
+
+    def residuals(self, x):
+        """Return the residual vector at log parameters ``x``."""
+        if self._last[0] is None or not np.array_equal(self._last[0], x):
+            self._last = (np.array(x), self.residuals_of(self.strokes([x]))[0])
+        return self._last[1]
+
+    def jacobian(self, x):
+        """Return d residuals / d x by central differences, the 2 k sets in one batch."""
+        steps = STEP * np.eye(len(x))
+        rows = self.residuals_of(self.strokes(np.concatenate((x + steps, x - steps))))
+        return ((rows[:len(x)] - rows[len(x):]) / (2.0 * STEP)).T
+
+    def clip(self, x):
+        """Return ``x`` within the bounds."""
+        return np.clip(x, self.lower, self.upper)
+
+
+def _on_segments(voltages, on):
+    """Return (start, stop) index pairs of the stretches with |V| >= on."""
+    padded = np.concatenate(([0], (np.abs(voltages) >= on).astype(np.int8), [0]))
+    edges = np.flatnonzero(np.diff(padded))
+    return list(zip(edges[0::2], edges[1::2]))
+
+
+def _plateau(actuator, voltages, strokes, usable, units):
+    """Return (one pouch's plateau strain, |V| there): means over the on-phases' second halves."""
+    on, _ = analysis.CycleAnalyzer(actuator).voltage_levels
+    levels, applied = [], []
+    for start, stop in _on_segments(voltages, on):
+        tail = slice((start + stop) // 2, stop)
+        finite = usable[tail]
+        if finite.any():
+            levels.append(np.mean(strokes[tail][finite]))
+            applied.append(np.median(np.abs(voltages[tail])))
+    if not levels:
+        return None, None
+    return float(np.median(levels)) / (units * actuator.rest_length), float(np.median(applied))
+
+
+def _grid_points(problem, x, axes):
+    """Return every combination of log(factors) added to ``x``; ``axes``: [(index, factors)]."""
+    points = np.tile(x, (1, 1))
+    for index, factors in axes:
+        points = np.repeat(points, len(factors), axis=0)
+        points[:, index] += np.tile(np.log(factors), len(points) // len(factors))
+    return np.unique(np.array([problem.clip(p) for p in points]), axis=0)
+
+
+def _start(problem, strokes):
+    """
+    Return the log parameters to start from.
+
+    The strain scale (relative_permittivity or load_mass) is set from the
+    plateau; then the best point of a grid over it and the time scale
+    (viscosity or eta), simulated in one batch on a thinned copy of the
+    recording (a ringing response fits only within a few per cent of its
+    strain scale, so a local fit needs a start that close).
+    """
+    base, names = problem.base, problem.names
+    x = np.log([getattr(base, name) for name in names])
+    strain, voltage = _plateau(base, problem.voltages, strokes, problem.usable, problem.units)
+    scale = [names.index(n) for n in ('relative_permittivity', 'load_mass') if n in names]
+    timescale = [names.index(n) for n in ('viscosity', 'eta') if n in names]
+    if scale and strain is not None and 0.0 < strain < geometry.MAX_STRAIN:
+        wanted, now = geometry.phi_for_strain(strain), base.phi(voltage)
+        if wanted > 0.0 and now > 0.0:
+            sign = -1.0 if names[scale[0]] == 'load_mass' else 1.0
+            x[scale[0]] += sign * math.log(wanted / now)
+    x = problem.clip(x)
+    coarse = problem.thinned(GRID_SAMPLES)
+    for strain_factors, time_factors in GRIDS:
+        axes = ([(i, strain_factors) for i in scale[:1]]
+                + [(i, time_factors) for i in timescale[:1]])
+        points = _grid_points(problem, x, axes)
+        if len(points) > 1:
+            costs = np.sum(coarse.residuals_of(coarse.strokes(points)) ** 2, axis=1)
+            x = points[int(np.argmin(costs))]
+    problem.evaluations += coarse.evaluations
+    return x
+
+
+def _fit(problem, strokes):
+    """Fit one choice of units: return (x, residuals, jacobian or None)."""
+    if not problem.names:
+        return np.empty(0), problem.residuals(np.empty(0)), None
+    result = least_squares(problem.residuals, _start(problem, strokes), jac=problem.jacobian,
+                           bounds=(problem.lower, problem.upper), method='trf',
+                           x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=100)
+    return result.x, problem.residuals(result.x), result.jac
+
+
+def _standard_errors(names, x, residuals, jac):
+    """Delta-method standard errors (SI units) from cov = s^2 (J^T J)^-1 in log space."""
+    if jac is None:
+        return {}
+    dof = max(residuals.size - len(names), 1)
+    variance = float(residuals @ residuals) / dof
+    try:
+        covariance = variance * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return {name: math.inf for name in names}
+    return {name: float(math.exp(value) * math.sqrt(max(covariance[i, i], 0.0)))
+            for i, (name, value) in enumerate(zip(names, x))}
+
+
+def noise_level(strokes, usable):
+    """Estimate the sensor noise of ``strokes`` (m) from robust second differences, m."""
+    values = strokes[usable]
+    if values.size < 5:
+        return 0.0
+    second = np.diff(values, 2)
+    spread = np.median(np.abs(second - np.median(second)))
+    return float(1.4826 * spread / math.sqrt(6.0))
+
+
+def _cycle_means(analyzer):
+    """Mean t_rise, t_fall (s) and e_eq over the analysed cycles (None where none)."""
+    result = {}
+    for key in ('t_rise', 't_fall', 'e_eq'):
+        values = [getattr(c, key) for c in analyzer.cycles if getattr(c, key) is not None]
+        result[key] = float(np.mean(values)) if values else None
+    return result
+
+
+def _phases(times, measured, model):
+    """Return {phase: boolean mask} of the samples after voltage-on, on, and after voltage-off."""
+    masks = {phase: np.zeros(times.size, dtype=bool) for phase in PHASES}
+    for cycle, fitted in zip(measured.cycles, model.cycles):
+        end = cycle.t_end if cycle.t_end is not None else times[-1]
+        off = cycle.t_off if cycle.t_off is not None else end
+        rise = [t for t in (cycle.t_rise, fitted.t_rise) if t is not None]
+        span = PHASE_SPAN * max(rise) if rise else 0.25 * (off - cycle.t_on)
+        on_phase = (times >= cycle.t_on) & (times < off)
+        masks['rise'] |= on_phase & (times < cycle.t_on + span)
+        masks['plateau'] |= on_phase & (times >= cycle.t_on + span)
+        if cycle.t_off is not None:
+            fall = [t for t in (cycle.t_fall, fitted.t_fall) if t is not None]
+            span = PHASE_SPAN * max(fall) if fall else end - off
+            masks['fall'] |= (times >= off) & (times < min(end, off + span))
+    return masks
+
+
+def _fit_units(actuator, names, units, times, voltages, strokes, usable):
+    """Fit the continuous names for ``units`` pouches: (problem, x, residuals, jac)."""
+    problem = _Problem(actuator, [n for n in names if n in CONTINUOUS], units, times,
+                       voltages, strokes, usable)
+    return (problem, *_fit(problem, strokes))
+
+
+def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_series=1):
+    """
+    Fit ``fit`` (names of FITTABLE) so the model, driven by ``voltages``, gives ``strokes``.
+
+    ``actuator`` (hasel_ros.actuator.Actuator) is the start and holds the
+    fixed parameters; times s, voltages V, strokes m (of the stack of
+    ``units_in_series`` pouches, zero at rest, the model starting at rest at
+    times[0]).  Returns an Identification; IdentificationError for a recording
+    or a choice of names that cannot be fitted.
+    """
+    names = check_fit_names(fit)
+    times, voltages, strokes, usable = check_recording(actuator, times, voltages, strokes)
+    units = UNITS_IN_SERIES.check('units_in_series', units_in_series)
+    if 'units_in_series' in names:
+        if not ({'relative_permittivity', 'load_mass'} & set(names)):
+            strain, voltage = _plateau(actuator, voltages, strokes, usable, 1)
+            if strain is not None and strain > 0.0:
+                units = int(np.clip(round(strain / actuator.equilibrium_strain(voltage)),
+                                    UNITS_IN_SERIES.low, UNITS_IN_SERIES.high))
+        tried = _search_units(actuator, names, units, times, voltages, strokes, usable)
+    else:
+        tried = [_fit_units(actuator, names, units, times, voltages, strokes, usable)]
+    problem, x, residuals, jac = min(tried, key=lambda fit: float(fit[2] @ fit[2]))
+    result = _result(problem, x, residuals, jac, strokes)
+    evaluations = sum(fit[0].evaluations for fit in tried)
+    if 'units_in_series' not in names:
+        return replace(result, evaluations=evaluations)
+    return replace(result, evaluations=evaluations,
+                   fitted={**result.fitted, 'units_in_series': problem.units},
+                   standard_error={**result.standard_error, 'units_in_series': None})
+
+
+def _search_units(actuator, names, start, times, voltages, strokes, usable):
+    """Fit at ``start`` pouches, step to neighbouring integers while the cost falls; return all."""
+    def cost(fit):
+        return float(fit[2] @ fit[2])
+
+    tried = {}
+
+    def at(units):
+        if units not in tried:
+            tried[units] = _fit_units(actuator, names, units, times, voltages, strokes, usable)
+        return tried[units]
+
+    best = start
+    for direction in (1, -1):
+        while UNITS_IN_SERIES.low <= best + direction <= UNITS_IN_SERIES.high and \
+                cost(at(best + direction)) < cost(at(best)):
+            best += direction
+    return list(tried.values())
+
+
+def _result(problem, x, residuals, jac, strokes):
+    """Assemble the Identification of the fit at ``x``."""
+    names = problem.names
+    fitted_actuator = problem.actuator(x)
+    rest_length = problem.units * fitted_actuator.rest_length
+    fitted_stroke = problem.strokes([x])[0]
+    initial_stroke = problem.strokes([np.log([getattr(problem.base, n) for n in names])])[0]
+    fitted = {name: float(math.exp(value)) for name, value in zip(names, x)}
+    errors = _standard_errors(names, x, residuals, jac)
+    measured = analysis.analyze(fitted_actuator, problem.times, problem.voltages, strokes,
+                                rest_length=rest_length)
+    model = analysis.analyze(fitted_actuator, problem.times, problem.voltages, fitted_stroke,
+                             rest_length=rest_length)
+    noise = noise_level(strokes, problem.usable) / problem.scale
+    full = np.zeros(problem.times.size)
+    full[problem.usable] = residuals
+    phase_rms, misfits = {}, []
+    for phase, mask in _phases(problem.times, measured, model).items():
+        mask &= problem.usable
+        if not mask.any():
+            phase_rms[phase] = None
+            continue
+        rms = float(np.sqrt(np.mean(full[mask] ** 2)))
+        phase_rms[phase] = rms
+        if math.sqrt(max(rms * rms - noise * noise, 0.0)) > MISFIT_THRESHOLD:
+            misfits.append(phase)
+    return Identification(
+        actuator=fitted_actuator, units_in_series=problem.units, fitted=fitted,
+        standard_error=errors, rms_residual=float(np.sqrt(np.mean(residuals ** 2))),
+        phase_rms=phase_rms, noise=noise, misfit_phases=tuple(misfits),
+        measured=_cycle_means(measured), model=_cycle_means(model),
+        initial_stroke=initial_stroke, fitted_stroke=fitted_stroke,
+        evaluations=problem.evaluations)
+
+
+def fitted_parameters(parameters, identification):
+    """Return ``parameters`` (a parameter file's names and values) with the fitted values."""
+    result = dict(parameters)
+    result.update(identification.fitted)
+    return result
+
+
+def write_parameters(path, parameters, comment=''):
+    """Write ``parameters`` as a ROS 2 parameter file ("/**: ros__parameters:"), with a comment."""
+    plain = {name: value.item() if isinstance(value, np.generic) else value
+             for name, value in parameters.items()}
+    header = ''.join(f'# {line}\n' for line in comment.splitlines())
+    text = yaml.safe_dump({WILDCARD: {'ros__parameters': plain}}, sort_keys=False)
+    with open(path, 'w') as stream:
+        stream.write(header + text)
