@@ -41,6 +41,7 @@ setup(
             'predict = hasel_ros.cli.predict:main',
             'simulate = hasel_ros.cli.simulate:main',
             'analyze = hasel_ros.cli.analyze:main',
+            'identify = hasel_ros.cli.identify:main',
             'sweep = hasel_ros.cli.sweep:main',
             'plant = hasel_ros.nodes.plant:main',
             'observer = hasel_ros.nodes.observer:main',

@@ -22,7 +22,8 @@ import subprocess
 
 import pytest
 
-EXECUTABLES = ('predict', 'simulate', 'analyze', 'plant', 'command', 'observer', 'bringup')
+EXECUTABLES = ('predict', 'simulate', 'analyze', 'identify', 'plant', 'command', 'observer',
+               'bringup')
 """The console entry points that must land in lib/hasel_ros (doc/interface.md)."""
 
 

@@ -1,0 +1,179 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+identify: fit the model to a recording and write the fitted parameter file, no ROS needed.
+
+    identify run.csv --preset fig3_viscous [--fit viscosity relative_permittivity]
+                     [--output fitted.yaml] [--json] [--plot fit.png]
+
+RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
+fit is hasel_ros.identification's.  Exit status: 0 for a good fit, 1 for a
+poor one (some phase misfits; the table is printed, --output is not written)
+or when --plot lacks matplotlib, 2 for bad input.  See doc/identify.md.
+"""
+
+import json
+import math
+import sys
+
+from hasel_ros import identification
+from hasel_ros.cli import arguments
+from hasel_ros.recording import DEFAULT_TOPIC, read_recording
+
+EXIT_POOR_FIT = 1
+"""Exit status when the model cannot follow the recording (or --plot cannot plot)."""
+
+UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'eta': '',
+         'units_in_series': ''}
+
+
+def _finite_or_none(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def json_object(result):
+    """Return the ``--json`` object: the Identification's as_dict(), non-finite as null."""
+    def clean(value):
+        if isinstance(value, dict):
+            return {key: clean(item) for key, item in value.items()}
+        return _finite_or_none(value)
+
+    return clean(result.as_dict())
+
+
+def _number(value, scale=1.0, digits=5):
+    return 'n/a' if value is None else f'{value * scale:.{digits}g}'
+
+
+def format_report(source, samples, start, result):
+    """Return the table: fitted values with standard errors, residuals, measured vs model."""
+    lines = [f'{source}: {samples} samples, {result.evaluations} model runs',
+             f'  {"parameter":<28}{"start":>12}{"fitted":>14}{"std. error":>14}']
+    for name, value in result.fitted.items():
+        unit = f' ({UNITS[name]})' if UNITS[name] else ''
+        error = result.standard_error[name]
+        share = '' if error is None or not value else f'  ({error / value * 1e2:.2g} %)'
+        lines.append(f'  {name + unit:<28}{_number(start[name]):>12}{_number(value, digits=6):>14}'
+                     f'{_number(error, digits=3):>14}{share}')
+    phases = ', '.join(f'{phase} {_number(rms, 1e2, 3)} %'
+                       for phase, rms in result.phase_rms.items())
+    lines += [f'  rms residual {result.rms_residual * 1e2:.3g} % of the stroke range '
+              f'(noise {result.noise * 1e2:.3g} %); {phases}',
+              f'  {"":<12}{"measured":>12}{"model":>12}']
+    for key, label, scale in (('t_rise', 't_R (ms)', 1e3), ('t_fall', 't_F (ms)', 1e3),
+                              ('e_eq', 'e_eq (%)', 1e2)):
+        lines.append(f'  {label:<12}{_number(result.measured[key], scale):>12}'
+                     f'{_number(result.model[key], scale):>12}')
+    if result.poor:
+        threshold = identification.MISFIT_THRESHOLD * 1e2
+        lines.append('  poor fit: the model cannot follow the ' + ', '.join(result.misfit_phases)
+                     + f' (systematic residual above {threshold:g} % of the stroke range)')
+    return '\n'.join(lines)
+
+
+def plot(path, recording, result):
+    """Draw the measured stroke, the fitted model and the model before the fit, to ``path``."""
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot
+
+    time = recording.time - recording.time[0]
+    figure, axis = pyplot.subplots(figsize=(10, 5))
+    axis.plot(time, recording.stroke * 1e3, color='tab:gray', lw=0.8, label='measured')
+    axis.plot(time, result.initial_stroke * 1e3, color='tab:orange', ls='dashed', lw=1.2,
+              label='model before the fit')
+    axis.plot(time, result.fitted_stroke * 1e3, color='tab:blue', lw=1.5, label='fitted model')
+    fitted = ', '.join(f'{name} = {value:.4g}' for name, value in result.fitted.items())
+    axis.set_title(f'{recording.source}: {fitted}', fontsize=10)
+    axis.set_xlabel('time since the first sample (s)')
+    axis.set_ylabel('stroke (mm)')
+    axis.legend(loc='upper right')
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    pyplot.close(figure)
+
+
+def _matplotlib_missing():
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return True
+    return False
+
+
+def _main(argv):
+    parser = arguments.parser('Fit actuator parameters to a recording: the model driven by '
+                              "the recording's voltage against its stroke (SI units).")
+    parser.add_argument('recording', help='CSV file (time,voltage,stroke columns), rosbag2 bag '
+                                          'directory, or .mcap/.db3 file')
+    parser.add_argument('--fit', metavar='NAME', nargs='+', action='extend',
+                        help='parameters to fit, from ' + ', '.join(identification.FITTABLE)
+                             + ' (default: ' + ' '.join(identification.DEFAULT_FIT) + ')')
+    parser.add_argument('--topic', default=DEFAULT_TOPIC,
+                        help='JointState topic in a bag (default: %(default)s)')
+    parser.add_argument('--joint', metavar='NAME',
+                        help="joint name in a bag (default: the parameter file's joint_name, "
+                             'or the only joint)')
+    parser.add_argument('--output', metavar='FITTED.yaml',
+                        help='write the parameter file with the fitted values (a good fit only)')
+    parser.add_argument('--json', action='store_true', help='print the result as JSON')
+    parser.add_argument('--plot', metavar='FILE.png',
+                        help='draw measured, fitted and unfitted stroke against time')
+    args = parser.parse_args(argv)
+    names = identification.check_fit_names(args.fit or identification.DEFAULT_FIT)
+    actuator, parameters = arguments.load_settings(args)
+    if args.plot and _matplotlib_missing():
+        print('error: --plot needs matplotlib, which is not installed '
+              '(pip install matplotlib)', file=sys.stderr)
+        return EXIT_POOR_FIT
+    for option, path in (('--output', args.output), ('--plot', args.plot)):
+        if path:
+            if path == '-':
+                raise ValueError(f'{option} takes a file name, not -')
+            arguments.check_output(option, path)
+    joint = args.joint or parameters.get('joint_name')
+    recording = read_recording(args.recording, topic=args.topic, joint_name=joint)
+    units = parameters.get('units_in_series', 1)
+    start = {**actuator.as_dict(), 'units_in_series': units}
+    result = identification.identify(actuator, recording.time, recording.voltage,
+                                     recording.stroke, fit=names, units_in_series=units)
+    if args.json:
+        print(json.dumps(json_object(result), allow_nan=False))
+    else:
+        print(format_report(recording.source, len(recording), start, result))
+    if args.plot:
+        plot(args.plot, recording, result)
+    if result.poor:
+        if args.output:
+            print(f'--output {args.output} not written: the fit is poor', file=sys.stderr)
+        return EXIT_POOR_FIT
+    if args.output:
+        fitted = ', '.join(f'{name} {value:.6g}' for name, value in result.fitted.items())
+        identification.write_parameters(
+            args.output, identification.fitted_parameters(parameters, result),
+            comment=f'Fitted by identify to {recording.source}: {fitted} '
+                    f'(rms residual {result.rms_residual * 1e2:.3g} % of the stroke range)')
+    return 0
+
+
+def main(argv=None):
+    """Entry point of the identify executable."""
+    return arguments.run(_main, argv)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
