@@ -131,6 +131,8 @@ OBSERVER = {
                                  low=2, high=1000),
     'input_timeout': Setting(1.0, 's', 'ERROR when no joint_states sample came for this long',
                              low=0.01, high=3600.0),
+    'identify_output': Setting('', '', "parameter file that a good ~/identify fit writes "
+                               "(doc/identify.md; '' = none)"),
 }
 """The observer's parameters."""
 

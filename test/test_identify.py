@@ -16,8 +16,17 @@
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
+from std_srvs.srv import Trigger
+from test_observer_node import (
+    diagnostics_of,
+    Feeder,
+    joint_state,
+    make_observer,
+    square_trajectory,
+)
 
 from hasel_ros import identification, prediction
 from hasel_ros.identification import IdentificationError, identify
@@ -181,3 +190,34 @@ def test_standard_errors_shrink_with_less_noise(make_fig3):
         errors.append(result.standard_error['viscosity'])
     assert errors[1] < 0.5 * errors[0]
     assert all(math.isfinite(e) and e > 0.0 for e in errors)
+
+
+def test_the_observer_fits_its_recent_cycles_on_request(harness, make_fig3, tmp_path):
+    output = tmp_path / 'fitted.yaml'
+    observer = make_observer(harness, identify_output=str(output))
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    client = harness.node.create_client(Trigger, '/observer/identify')
+    assert client.wait_for_service(timeout_sec=5.0)
+
+    def call():
+        future = client.call_async(Trigger.Request())
+        harness.spin_until(future.done, 5.0)
+        return future.result()
+
+    early = call()
+    assert not early.success and 'no completed cycle' in early.message
+    trajectory = square_trajectory(make_fig3(1.3), cycles=2, frequency=0.25)
+    Feeder(harness, observer).feed([joint_state(t, x, v) for t, x, v in zip(
+        trajectory.time, trajectory.stroke, trajectory.voltage)])
+    answer = call()
+    assert answer.success and 'started on 1 cycles' in answer.message
+
+    def fitted():
+        """Return whether the diagnostics report a finished fit."""
+        status, values = diagnostics_of(arrays, 'identification')
+        return status is not None and values.get('state') == 'done'
+    harness.spin_until(fitted, 30.0)
+    status, values = diagnostics_of(arrays, 'identification')
+    assert status.level == status.OK
+    assert float(values['viscosity']) == pytest.approx(1.3, rel=1e-3)
+    assert load_parameters(output)['viscosity'] == pytest.approx(1.3, rel=1e-3)

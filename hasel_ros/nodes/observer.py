@@ -24,20 +24,27 @@ per completed transition, ``regime`` (std_msgs/String, latched: inertial,
 viscous or unknown) when it changes, and REP 107 ``/diagnostics`` at 1 Hz:
 the cycles and their statistics beside the model's predictions, the regime
 from the response against the regime from the parameters, and the input.
-``~/reset`` (std_srvs/Trigger) forgets every cycle.
+``~/reset`` (std_srvs/Trigger) forgets every cycle.  ``~/identify``
+(std_srvs/Trigger) fits the model to the last ``statistics_cycles`` cycles
+(hasel_ros.identification) in a worker thread: it answers at once that the
+fit started, and the result is the diagnostics' 'identification' part (and,
+for a good fit, the parameter file ``identify_output``).
 """
 
+from collections import deque
 from functools import lru_cache
 import math
+import threading
 import time
 
+import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from hasel_ros import prediction
+from hasel_ros import identification, prediction
 from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.analysis import (
     AnalysisError,
@@ -54,6 +61,9 @@ MAX_OTHER_JOINTS = 20
 """Names of other joints kept to report a joint_name that does not match."""
 
 SPECS = specs_from(OBSERVER)
+
+IDENTIFY_SAMPLES = 120_000
+"""Recent samples kept for ~/identify (2 min at 1 kHz, about 16 MB)."""
 """The observer's parameters (hasel_ros.node_settings.OBSERVER)."""
 
 
@@ -80,10 +90,15 @@ class ObserverNode(Node):
             JointState, 'joint_states', self._on_joint_states,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self._samples = deque(maxlen=IDENTIFY_SAMPLES)   # (time s, voltage V, stroke m)
+        self._identification = ('not run', None)          # (state, result or message)
+        self._identify_lock = threading.Lock()
+        self.create_service(Trigger, '~/identify', self._on_identify)
         self._diagnostics = diagnostics.Updater(self, lambda: self._params.values['joint_name'])
         self._diagnostics.add('cycles', self._cycles_status)
         self._diagnostics.add('regime', self._regime_status)
         self._diagnostics.add('input', self._input_status)
+        self._diagnostics.add('identification', self._identification_status)
         self._publish_regime()
 
     @property
@@ -124,6 +139,7 @@ class ObserverNode(Node):
                 self._other_joints.update(message.name)
             return
         self._last_input = time.monotonic()
+        self._samples.append(sample)
         if self._input_stopped:
             self._input_stopped = False
             self.get_logger().info(f'joint_states of {self._params.values["joint_name"]!r} '
@@ -170,6 +186,86 @@ class ObserverNode(Node):
         if regime != self._regime:
             self._regime = regime
             self._regime_publisher.publish(String(data=regime))
+
+    # identification --------------------------------------------------------------
+
+    def _on_identify(self, _request, response):
+        """Start the fit of the last statistics_cycles cycles in a worker thread."""
+        with self._identify_lock:
+            running = self._identification[0] == 'running'
+        cycles = [c for c in self._analyzer.cycles
+                  if self._samples and c.t_on > self._samples[0][0]]
+        cycles = cycles[-self._params.values['statistics_cycles']:]
+        response.success = not running and bool(cycles)
+        if running:
+            response.message = 'an identification is already running'
+            return response
+        if not cycles:
+            response.message = 'no completed cycle among the recent samples to fit yet'
+            return response
+        samples = np.array(self._samples)
+        first = max(int(np.searchsorted(samples[:, 0], cycles[0].t_on)) - 1, 0)
+        samples = samples[first:]
+        with self._identify_lock:
+            self._identification = ('running', f'{len(cycles)} cycles, {len(samples)} samples')
+        threading.Thread(target=self._identify, args=(samples, dict(self._params.values)),
+                         name='observer.identify', daemon=True).start()
+        response.message = (f'identification started on {len(cycles)} cycles '
+                            f'({len(samples)} samples); the result follows in the diagnostics '
+                            '(identification)')
+        return response
+
+    def _identify(self, samples, values):
+        """Fit and record the result (the worker thread); write identify_output if good."""
+        try:
+            result = identification.identify(
+                Actuator.from_mapping(values), samples[:, 0], samples[:, 1], samples[:, 2],
+                units_in_series=values['units_in_series'])
+            outcome = ('done', result)
+            fitted = ', '.join(f'{k} {v:.6g}' for k, v in result.fitted.items())
+            if result.poor:
+                self.get_logger().warn(f'identification: poor fit ({fitted}): the model '
+                                       'cannot follow the ' + ', '.join(result.misfit_phases))
+            else:
+                self.get_logger().info(f'identification: {fitted}, rms residual '
+                                       f'{result.rms_residual * 1e2:.3g} % of the stroke range')
+            path = values['identify_output']
+            if path and not result.poor:
+                given = {name: values[name] for name in (*Actuator.from_mapping(values)
+                                                         .as_dict(), 'joint_name',
+                                                         'units_in_series')}
+                identification.write_parameters(
+                    path, identification.fitted_parameters(given, result),
+                    comment=f'Fitted by the observer ~/identify: {fitted}')
+        except (identification.IdentificationError, OSError) as error:
+            outcome = ('failed', str(error))
+            self.get_logger().warn(f'identification failed: {error}')
+        with self._identify_lock:
+            self._identification = outcome
+
+    def _identification_status(self, status):
+        with self._identify_lock:
+            state, result = self._identification
+        status.add('state', state)
+        if state == 'not run':
+            status.summary(diagnostics.OK, 'not run (call ~/identify)')
+        elif state == 'running':
+            status.summary(diagnostics.OK, f'running on {result}')
+        elif state == 'failed':
+            status.summary(diagnostics.WARN, f'identification failed: {result}')
+        else:
+            for name, value in result.fitted.items():
+                status.add(name, value)
+                status.add(f'{name} standard error', _or_na(result.standard_error[name]))
+            status.add('rms residual (share of the stroke range)', result.rms_residual)
+            for phase, rms in result.phase_rms.items():
+                status.add(f'{phase} rms residual', _or_na(rms))
+            fitted = ', '.join(f'{k} {v:.4g}' for k, v in result.fitted.items())
+            if result.poor:
+                status.summary(diagnostics.WARN, f'poor fit ({fitted}): the model cannot '
+                               'follow the ' + ', '.join(result.misfit_phases))
+            else:
+                status.summary(diagnostics.OK, fitted)
 
     # diagnostics ---------------------------------------------------------------
 
