@@ -218,10 +218,10 @@ def test_a_wrong_joint_name_is_reported_with_the_names_seen(harness):
 
 def test_the_input_stopping_and_resuming_is_logged_once_each(harness):
     from rcl_interfaces.msg import Log
-    make_observer(harness, input_timeout=0.3)
+    observer = make_observer(harness, input_timeout=0.3)
     logs = harness.record(Log, '/rosout')
     arrays = harness.record(DiagnosticArray, '/diagnostics')
-    feeder = Feeder(harness, harness.executor.get_nodes()[-1])
+    feeder = Feeder(harness, observer)
     feeder.feed([joint_state(1.0 + 1e-3 * k, 0.0, 0.0) for k in range(10)])
 
     def stopped():
