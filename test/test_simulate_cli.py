@@ -135,7 +135,7 @@ def test_a_simulate_output_replays_to_the_same_strain(capsys, tmp_path):
 
 
 @pytest.mark.parametrize('argv, message', [
-    (['--set', 'waveform=sawtooth'], "waveform must be one of"),
+    (['--set', 'waveform=sawtooth'], 'waveform must be one of'),
     (['--set', 'wavefrom=sine'], 'did you mean waveform'),
     (['--set', 'offset=abc'], 'offset must be a finite number'),
     (['--set', 'cycles=1.5'], 'cycles must be an integer'),
