@@ -18,7 +18,7 @@ When a sampler takes its samples: deadlines, lag and missed deadlines.
 Sample k is due at ``start + k * period`` on a monotonic clock (integer ns).
 In real time a sample whose deadline passed by a whole period is not taken
 late but counted as missed (RealTimeSchedule); on simulated time the samples
-come in batches, sized so that commands are taken between batches
+come in batches sized by real time, with commands taken between batches
 (SimulatedSchedule).  TimingWindow keeps the statistics that diagnostics
 report.  No ROS here: the plant node drives these from its sampling thread or
 its timer.
@@ -76,37 +76,60 @@ class RealTimeSchedule:
 
 
 class SimulatedSchedule:
-    """Batches of samples on simulated time, ``scale`` simulated s per real s."""
+    """
+    Batches of samples on simulated time, ``scale`` simulated s per real s, sized by real time.
 
-    def __init__(self, period_ns, start_ns, tick_ns, max_batch, catch_up=2.0):
+    A batch runs until a real-time budget is used, the samples due at the
+    time scale are taken, or a count is reached.  The sampler publishes its
+    clock at the end of each batch and, while a node commands it, starts the
+    next one when a command came in answer to that clock or after a wait, so
+    that a command computed on that clock applies from the sample it is for.
+    """
+
+    def __init__(self, period_ns, start_ns, budget_ns, catch_up_ns, wait_ns):
         """
-        Schedule simulated sample k at real ``start_ns + k * period_ns / scale``.
+        Schedule simulated sample k at real ``start_ns + k * period_ns / scale`` (ns).
 
-        A batch holds at most ``max_batch`` samples, and on a time scale at
-        most ``catch_up`` ticks (``tick_ns``, the real time between batches)
-        worth of them, so a sampler that fell behind catches up gradually and
-        commands are taken between batches.
+        A batch lasts about ``budget_ns`` of real time at most; on a time scale
+        it catches up at most ``catch_up_ns`` of real time's worth of samples
+        that fell behind.  ``wait_ns``: the longest wait for a command.
         """
         self.period_ns = int(period_ns)
         self.start_ns = int(start_ns)
-        self.tick_ns = int(tick_ns)
-        self.max_batch = int(max_batch)
-        self.catch_up = catch_up
+        self.budget_ns = int(budget_ns)
+        self.catch_up_ns = int(catch_up_ns)
+        self.wait_ns = int(wait_ns)
         self.index = -1
         """The last sample simulated (-1 before the first)."""
+        self.ended_ns = None
+        """When the last batch ended (its clock was published), ns; None before the first."""
 
-    def batch(self, now_ns, scale):
-        """Return the range of sample indices to simulate now (0 = as fast as possible)."""
+    def ready(self, now_ns, commanded):
+        """Return whether the next batch may start: ``commanded`` since its end, or waited."""
+        return commanded or self.ended_ns is None or now_ns - self.ended_ns >= self.wait_ns
+
+    def batch(self, clock, scale, most):
+        """
+        Yield the sample indices to simulate now, each counted in ``index`` as it is yielded.
+
+        ``clock()`` is the monotonic clock, ns; ``scale`` 0 is as fast as
+        possible; at most ``most`` samples, and always the first one due.  A
+        batch of samples ends (``ended_ns``) when the generator is exhausted.
+        """
+        start = clock()
+        last = self.index + max(1, int(most))
         if scale > 0.0:
-            due = int((now_ns - self.start_ns) * scale) // self.period_ns
-            most = max(1, int(self.catch_up * scale * self.tick_ns) // self.period_ns)
-            due = min(due, self.index + most)
-        else:
-            due = self.index + self.max_batch
-        last = min(due, self.index + self.max_batch)
-        batch = range(self.index + 1, last + 1)
-        self.index = max(self.index, last)
-        return batch
+            due = int((start - self.start_ns) * scale) // self.period_ns
+            behind = max(1, int(self.catch_up_ns * scale) // self.period_ns)
+            last = min(last, due, self.index + behind)
+        first = self.index + 1
+        while self.index < last:
+            if self.index >= first and clock() - start >= self.budget_ns:
+                break
+            self.index += 1
+            yield self.index
+        if self.index >= first:
+            self.ended_ns = clock()
 
 
 class TimingWindow:

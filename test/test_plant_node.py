@@ -27,8 +27,9 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from hasel_ros.actuator import ParameterError
+from hasel_ros.nodes import plant as plant_module
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
-from hasel_ros.nodes.plant import MAX_BATCH, PlantNode
+from hasel_ros.nodes.plant import BATCH_TIMEOUT_SHARE, PlantNode
 
 
 def stamp_nanoseconds(state):
@@ -185,31 +186,42 @@ def test_reset_service_puts_the_actuator_at_rest(harness):
     assert states[after].position[0] < 1e-4
 
 
+BATCH = int(2.0 * BATCH_TIMEOUT_SHARE * 1000)
+"""Samples per batch of collect_simulated_run: command_timeout 2 s at 1 kHz, no time budget."""
+
+
 def collect_simulated_run(harness, seed):
     """Drive a simulated-time plant by hand: same inputs, same batches."""
     plant = PlantNode(context=harness.context, parameter_overrides=[
         Parameter('simulated_time', value=True), Parameter('noise_stddev', value=2e-5),
         Parameter('seed', value=seed), Parameter('command_timeout', value=2.0)])
-    states = []
+    states, clock = [], []
     plant._joint_publisher.publish = states.append  # record without transport
-    for batch in range(40):
-        if batch == 2:
+    plant._clock_publisher.publish = clock.append
+    for batch in range(6):
+        if batch >= 2:
             plant._on_command(serialize_message(Float64(data=6000.0)))
         plant._on_simulated_tick()
     plant.destroy_node()
-    return states
+    return states, clock
 
 
-def test_simulated_time_is_deterministic_for_a_seed(harness):
-    first = collect_simulated_run(harness, seed=3)
-    second = collect_simulated_run(harness, seed=3)
-    other = collect_simulated_run(harness, seed=4)
-    assert len(first) == len(second) == 40 * MAX_BATCH
+def test_simulated_time_is_deterministic_for_a_seed(harness, monkeypatch):
+    # Batches bounded by the watchdog's share alone, not by real time.
+    monkeypatch.setattr(plant_module, 'BATCH_BUDGET', 3600.0)
+    first, clock = collect_simulated_run(harness, seed=3)
+    second, _ = collect_simulated_run(harness, seed=3)
+    other, _ = collect_simulated_run(harness, seed=4)
+    assert len(first) == len(second) == 6 * BATCH
     assert [s.position for s in first] == [s.position for s in second]
     assert [s.header.stamp for s in first] == [s.header.stamp for s in second]
     assert [s.position for s in first] != [s.position for s in other]
-    assert first[-1].position[0] > 1e-3 and first[2 * MAX_BATCH - 1].effort[0] == 0.0
-    assert first[2 * MAX_BATCH].effort[0] == 6000.0
+    assert first[-1].position[0] > 1e-3 and first[2 * BATCH - 1].effort[0] == 0.0
+    assert first[2 * BATCH].effort[0] == 6000.0
+    # /clock after each batch: the time of the sample after it, which a command
+    # computed on that clock applies from.
+    assert [c.clock.sec * 10 ** 9 + c.clock.nanosec for c in clock] == [
+        batch * BATCH * 10 ** 6 for batch in range(1, 7)]
 
 
 def test_limits_cannot_be_raised_at_runtime(harness):

@@ -43,16 +43,53 @@ def test_a_non_positive_period_is_refused():
         RealTimeSchedule(0, 0)
 
 
-def test_simulated_batches_follow_the_time_scale_and_are_bounded():
-    schedule = SimulatedSchedule(MS, start_ns=0, tick_ns=2 * MS, max_batch=50)
-    assert list(schedule.batch(now_ns=10 * MS, scale=1.0)) == [0, 1, 2, 3]
-    # 10x: 100 samples are due after 10 ms, but a batch catches up at most
-    # 2 ticks' worth (40 samples) and never more than max_batch.
-    assert len(schedule.batch(now_ns=10 * MS, scale=10.0)) == 40
+class FakeClock:
+    """A monotonic clock, ns, that advances ``step_ns`` at every reading."""
+
+    def __init__(self, now_ns, step_ns=0):
+        self.now_ns, self.step_ns = now_ns, step_ns
+
+    def __call__(self):
+        """Return the time after one more step, ns."""
+        self.now_ns += self.step_ns
+        return self.now_ns
+
+
+def test_simulated_batches_follow_the_time_scale_and_catch_up_gradually():
+    schedule = SimulatedSchedule(MS, start_ns=0, budget_ns=5 * MS, catch_up_ns=4 * MS,
+                                 wait_ns=MS)
+    # 1x: 11 samples are due after 10 ms, but a batch catches up at most 4 ms' worth.
+    assert list(schedule.batch(FakeClock(10 * MS), scale=1.0, most=1000)) == [0, 1, 2, 3]
+    # 10x: 100 samples are due, 40 taken (4 ms' worth), and at most ``most``.
+    assert len(list(schedule.batch(FakeClock(10 * MS), scale=10.0, most=1000))) == 40
     assert schedule.index == 43
-    assert list(schedule.batch(now_ns=0, scale=10.0)) == []     # nothing due: empty
-    assert len(schedule.batch(now_ns=0, scale=0.0)) == 50       # as fast as it can
-    assert schedule.index == 93
+    assert list(schedule.batch(FakeClock(10 * MS), scale=10.0, most=7)) == list(range(44, 51))
+    assert list(schedule.batch(FakeClock(0), scale=10.0, most=1000)) == []   # nothing due
+
+
+def test_as_fast_as_possible_a_batch_runs_until_its_real_time_budget():
+    schedule = SimulatedSchedule(MS, start_ns=0, budget_ns=5 * MS, catch_up_ns=4 * MS,
+                                 wait_ns=MS)
+    # 0.1 ms of real time per sample: 50 samples use up the 5 ms budget.
+    clock = FakeClock(0, step_ns=100_000)
+    assert len(list(schedule.batch(clock, scale=0.0, most=1000))) == 50
+    assert schedule.ended_ns == clock.now_ns
+    assert len(list(schedule.batch(FakeClock(0), scale=0.0, most=30))) == 30
+    # A batch over its budget at the first sample still takes that sample.
+    assert list(schedule.batch(FakeClock(0, step_ns=10 * MS), scale=0.0, most=30)) == [80]
+
+
+def test_the_next_batch_waits_for_a_command_or_the_wait():
+    schedule = SimulatedSchedule(MS, start_ns=0, budget_ns=5 * MS, catch_up_ns=4 * MS,
+                                 wait_ns=MS)
+    assert schedule.ready(0, commanded=False)         # nothing simulated yet: start
+    list(schedule.batch(FakeClock(0), scale=0.0, most=10))
+    ended = schedule.ended_ns
+    assert not schedule.ready(ended + MS // 2, commanded=False)
+    assert schedule.ready(ended + MS // 2, commanded=True)
+    assert schedule.ready(ended + MS, commanded=False)
+    list(schedule.batch(FakeClock(0), scale=10.0, most=10))   # nothing due: no batch end
+    assert schedule.ended_ns == ended
 
 
 def test_the_window_warns_above_the_missed_share_and_restarts():

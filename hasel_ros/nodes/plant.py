@@ -47,7 +47,10 @@ Real time (default): a sampling thread on the steady clock at ``sample_rate``,
 outside the executor so that callbacks do not delay it (hasel_ros.timing).
 Simulated time (``simulated_time: true``, simulated backend only): the plant
 owns the clock, starting at 0 s, and runs ``time_scale`` times faster than
-real time (0 = as fast as it can).  It never follows another node's /clock:
+real time (0 = as fast as it can), in batches sized by real time; while a
+node publishes voltage_command, each batch waits (COMMAND_WAIT at most) for
+a command computed on the previous batch's /clock, which applies from the
+sample of that clock's time.  It never follows another node's /clock:
 ``use_sim_time`` without ``simulated_time`` is refused at start.
 """
 
@@ -87,11 +90,21 @@ RESETTING = {'width', 'length', 'units_in_series'}
 LIMITS = {'voltage_limit', 'max_voltage', 'command_timeout', 'slew_rate'}
 """Parameters whose change disarms a hardware backend."""
 
-SIMULATED_TICK = 0.002
-"""Real seconds between two batches of samples on simulated time."""
+SIMULATED_TICK = 5e-4
+"""Real seconds between two looks at whether the next batch of simulated samples may run."""
 
-MAX_BATCH = 50
-"""Most samples simulated in one batch, so commands are taken between batches."""
+BATCH_BUDGET = 5e-3
+"""Real seconds that one batch of simulated samples may take (other callbacks wait)."""
+
+BATCH_TIMEOUT_SHARE = 0.5
+"""Most simulated time in one batch, as a share of command_timeout: one command per batch
+keeps the watchdog quiet."""
+
+CATCH_UP = 0.01
+"""Real seconds' worth of samples at time_scale that one batch catches up when behind."""
+
+COMMAND_WAIT = 5e-3
+"""Real seconds that a batch waits for a command in answer to the previous batch's /clock."""
 
 GIL_SWITCH_INTERVAL = 1e-4
 """s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
@@ -140,8 +153,9 @@ class PlantNode(LifecycleNode):
         self._device_offset_ns = None   # stamp - device time of a backend with a clock
         self._device_time = None        # of the last sample published
         start_ns = time.monotonic_ns()
-        self._schedule = (SimulatedSchedule(self._period_ns, start_ns, SIMULATED_TICK * 1e9,
-                                            MAX_BATCH) if self._simulated
+        self._schedule = (SimulatedSchedule(self._period_ns, start_ns, BATCH_BUDGET * 1e9,
+                                            CATCH_UP * 1e9, COMMAND_WAIT * 1e9)
+                          if self._simulated
                           else RealTimeSchedule(self._period_ns, start_ns))
         self._window = TimingWindow(start_ns)
         self._stamp_origin_ns = 0 if self._simulated else self.get_clock().now().nanoseconds
@@ -492,16 +506,35 @@ class PlantNode(LifecycleNode):
                 self._sample(due.index)
 
     def _on_simulated_tick(self):
+        """
+        Simulate the next batch of samples; publish /clock at the time of the sample after it.
+
+        While a node publishes voltage_command, a batch starts only once a
+        command came after the previous /clock, or COMMAND_WAIT after it: so a
+        command computed on that clock applies from the sample of its time.
+        """
         with self._lock:
-            if not self._active:
+            if not self._active or (
+                    not self._schedule.ready(time.monotonic_ns(),
+                                             self._pending_command is not None)
+                    and self._command_publishers()):
                 return
-            batch = self._schedule.batch(time.monotonic_ns(), self._params.values['time_scale'])
-            for index in batch:
+            values = self._params.values
+            most = values['command_timeout'] * BATCH_TIMEOUT_SHARE * values['sample_rate']
+            count = 0
+            for index in self._schedule.batch(time.monotonic_ns, values['time_scale'], most):
                 self._sample(index)
-            self._window.count(len(batch))
-            if batch:
+                count += 1
+            self._window.count(count)
+            if count:
                 self._clock_publisher.publish(ClockMessage(
-                    clock=_time_message(self._stamp_ns(batch[-1]))))
+                    clock=_time_message(self._stamp_ns(self._schedule.index + 1))))
+
+    def _command_publishers(self):
+        """Return how many nodes publish on the (remapped) voltage_command topic."""
+        topic = next(subscription.topic_name for subscription in self.subscriptions
+                     if subscription.callback == self._on_command)
+        return self.count_publishers(topic)
 
     # diagnostics and exit ------------------------------------------------------
 
