@@ -51,6 +51,9 @@ from hasel_ros.backend import Backend, BackendError, DeviceInfo, Reading
 READ_BOUND = 0.002
 """Longest that ``read()`` spends draining pending lines, s."""
 
+SYNC_INTERVAL = 0.05
+"""s between SYNCs while finding the stream: a reply may be cut off with what is flushed."""
+
 MONITOR_SHARE = 0.05
 """Default monitor tolerance: this share of the device's maximum voltage."""
 
@@ -281,7 +284,7 @@ class SerialBackend(Backend):
             self._sync_number = (self._sync_number + 1) % protocol.COUNTER_MODULUS
             self._sync_numbers.add(self._sync_number)
             self._guarded(self._port.write, protocol.encode_sync(self._sync_number))
-            end = min(deadline, monotonic() + self.reply_timeout)
+            end = min(deadline, monotonic() + min(self.reply_timeout, SYNC_INTERVAL))
             while self._syncing and monotonic() < end:
                 self._guarded(select.select, [self._port.fileno()], [], [],
                               end - monotonic())

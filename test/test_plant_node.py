@@ -49,11 +49,14 @@ class Commander:
 
     def __init__(self, harness, publisher, volts=None):
         self.volts = volts
+        self.instead = []               # values published once each, in place of volts
         self._publisher = publisher
         harness.node.create_timer(0.02, self._tick)
 
     def _tick(self):
-        if self.volts is not None:
+        if self.instead:
+            self._publisher.publish(Float64(data=self.instead.pop(0)))
+        elif self.volts is not None:
             self._publisher.publish(Float64(data=self.volts))
 
 
@@ -97,11 +100,11 @@ def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
     commander = Commander(harness, command, 5000.0)
     wait_for_effort(harness, states, 5000.0)
     applied = len(states)
-    # The plant keeps only the latest command (KEEP_LAST 1): one bad value at a time.
-    for count, bad in enumerate((math.nan, math.inf, -math.inf), start=1):
-        command.publish(Float64(data=bad))
-        wait_for_diagnostics(harness, diagnostics, lambda status, values, count=count: (
-            values.get('refused commands') == str(count) and status.level == status.WARN))
+    # The plant takes only the latest command at each sample (KEEP_LAST 1): each
+    # bad value goes out alone, 20 ms before and after the good ones.
+    commander.instead = [math.nan, 5000.0, math.inf, 5000.0, -math.inf]
+    wait_for_diagnostics(harness, diagnostics, lambda status, values: (
+        values.get('refused commands') == '3' and status.level == status.WARN))
     refused = len(states)
     harness.spin_until(lambda: len(states) > refused + 10, 5.0)
     assert {state.effort[0] for state in states[applied - 1:]} == {5000.0}

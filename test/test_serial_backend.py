@@ -83,7 +83,8 @@ def test_identify_arm_and_a_step_that_matches_the_model(emulator, viscous):
 BRIDGE = """
 import sys, time
 from hasel_ros.serial_backend import SerialBackend
-backend = SerialBackend(sys.argv[1])
+# Generous timeouts: this bridge must live until it is killed, on a loaded machine too.
+backend = SerialBackend(sys.argv[1], reply_timeout=2.0, sample_timeout=2.0)
 backend.configure()
 backend.activate()
 seen = None
@@ -100,18 +101,20 @@ while True:
 def test_a_killed_bridge_leaves_the_device_at_0_V_within_its_watchdog(emulator):
     device = emulator()
     bridge = subprocess.Popen([sys.executable, '-c', BRIDGE, device.path],
-                              cwd=emulator_process.REPO, stdout=subprocess.PIPE, text=True)
+                              cwd=emulator_process.REPO, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)
     try:
         at_6000 = 0
         while at_6000 < 20:
             line = bridge.stdout.readline()
-            assert line, 'the bridge ended before it was killed'
+            assert line, f'the bridge ended before it was killed: {bridge.stderr.read()}'
             at_6000 += line.split()[1] == '6000.0'
     finally:
         os.kill(bridge.pid, signal.SIGKILL)
         bridge.wait(timeout=15)
     last_seen = float((line + bridge.stdout.read()).splitlines()[-1].split()[0])
     bridge.stdout.close()
+    bridge.stderr.close()
     device.wait_for(lambda log: any(n == 'watchdog' for _, n, _ in log), 'the watchdog')
     log = device.entries()
     expired = next(t for t, n, _ in log if n == 'watchdog')
