@@ -62,8 +62,10 @@ def test_the_teardown_fails_a_test_that_leaves_voltage_on(install_tree, tmp_path
     assert result.returncode == 1, result.stdout + result.stderr
     assert re.search(r'\b1 passed\b.* 1 error\b', result.stdout), result.stdout
     assert 'plant exited with status -9' in result.stdout
-    assert re.search(r'joint_states effort are \[0\.0, 6000\.0\] V, not 0 V', result.stdout), \
-        result.stdout
+    # The command node's last 0 V may or may not reach the kit before the session
+    # ends; the killed plant's 6 kV always stands.
+    assert re.search(r'joint_states effort are \[(0\.0, )?6000\.0\] V, not 0 V',
+                     result.stdout), result.stdout
 
 
 def test_executables_are_found_through_the_ament_index(tmp_path, monkeypatch):
