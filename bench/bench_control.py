@@ -33,7 +33,6 @@ Needs the environment of tools/env.sh (source it first).
 import argparse
 import math
 import os
-import random
 import subprocess
 import sys
 import time
@@ -51,6 +50,7 @@ from hasel_ros.control import StrainController
 from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.prediction import predict
 from hasel_ros.simulator import ActuatorSimulator
+from hasel_ros.testing.domain import claim_isolated_domain
 
 SETPOINTS = (0.01, 0.03, 0.05)
 BAND = 0.02
@@ -74,8 +74,7 @@ class Rig:
 
     def __init__(self, preset):
         """Start the three processes on a domain of their own and wait for the samples."""
-        os.environ['ROS_DOMAIN_ID'] = str(random.randint(120, 200))
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
         params = str(preset_path(preset))
         self.processes = [subprocess.Popen(

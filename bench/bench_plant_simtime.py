@@ -32,7 +32,6 @@ Needs the environment of tools/env.sh (source it first) and a rebuilt install.
 """
 
 import argparse
-import os
 from pathlib import Path
 import struct
 import subprocess
@@ -44,6 +43,8 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+
+from hasel_ros.testing.domain import claim_isolated_domain
 
 REPO = Path(__file__).resolve().parent.parent
 PLANT = REPO / 'install' / 'hasel_ros' / 'lib' / 'hasel_ros' / 'plant'
@@ -136,8 +137,7 @@ def main():
     parser.add_argument('--seconds', type=float, default=8.0)
     parser.add_argument('--scales', type=float, nargs='+', default=[0.0, 50.0, 200.0])
     args = parser.parse_args()
-    os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 60))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    _domain, lock = claim_isolated_domain()     # held until the process ends
     rclpy.init()
     node = rclpy.create_node('bench_plant_simtime')
     rows = [('plant alone (baseline)', 0.0, run(node, args.seconds, 0.0, driven=False))]

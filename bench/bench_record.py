@@ -50,7 +50,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
-from hasel_ros.testing.domain import claim_domain
+from hasel_ros.testing.domain import claim_isolated_domain
 from hasel_ros.testing.stack import executable
 
 TOPIC = '/bench/joint_states'
@@ -101,8 +101,7 @@ def main():
     parser.add_argument('--duration', type=float, default=600.0, metavar='S',
                         help='seconds of recording (default: 600)')
     options = parser.parse_args()
-    domain, lock = claim_domain()
-    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    domain, lock = claim_isolated_domain()
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('bench_record', context=context)

@@ -41,6 +41,8 @@ import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from hasel_ros.testing.domain import claim_isolated_domain
+
 REPO = Path(__file__).resolve().parent.parent
 PLANT = REPO / 'install' / 'hasel_ros' / 'lib' / 'hasel_ros' / 'plant'
 
@@ -87,8 +89,7 @@ def main():
     parser = argparse.ArgumentParser(description='Benchmark the start-up of the plant.')
     parser.add_argument('--runs', type=int, default=3)
     args = parser.parse_args()
-    os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 60))
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    _domain, lock = claim_isolated_domain()     # held until the process ends
     rclpy.init()
     node = rclpy.create_node('bench_startup')
     warm_environment = {k: v for k, v in os.environ.items() if k != 'NUMBA_CACHE_DIR'}

@@ -101,14 +101,6 @@ def plot(path, recording, analyzer):
     pyplot.close(figure)
 
 
-def _matplotlib_missing():
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        return True
-    return False
-
-
 def _settings(args, recording):
     intervals = np.diff(recording.time)
     intervals = intervals[np.isfinite(intervals) & (intervals > 0.0)]
@@ -147,9 +139,7 @@ def _main(argv):
                         help='also draw strain and voltage with e_eq, t_R and t_F marked')
     args = parser.parse_args(argv)
     actuator, parameters = arguments.load_settings(args)
-    if args.plot and _matplotlib_missing():
-        print('error: --plot needs matplotlib, which is not installed '
-              '(pip install matplotlib)', file=sys.stderr)
+    if args.plot and arguments.matplotlib_missing():
         return EXIT_NO_CYCLES
     for option, path in (('--csv', args.csv), ('--plot', args.plot)):
         if path:

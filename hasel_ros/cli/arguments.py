@@ -136,3 +136,14 @@ def parser(description):
     result = argparse.ArgumentParser(description=description)
     add_actuator_arguments(result)
     return result
+
+
+def matplotlib_missing():
+    """Return whether --plot cannot draw (no matplotlib), having said so on stderr."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        print('error: --plot needs matplotlib, which is not installed '
+              '(pip install matplotlib)', file=sys.stderr)
+        return True
+    return False

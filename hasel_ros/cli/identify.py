@@ -107,14 +107,6 @@ def plot(path, recording, result):
     pyplot.close(figure)
 
 
-def _matplotlib_missing():
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        return True
-    return False
-
-
 def _main(argv):
     parser = arguments.parser('Fit actuator parameters to a recording: the model driven by '
                               "the recording's voltage against its stroke (SI units).")
@@ -136,9 +128,7 @@ def _main(argv):
     args = parser.parse_args(argv)
     names = identification.check_fit_names(args.fit or identification.DEFAULT_FIT)
     actuator, parameters = arguments.load_settings(args)
-    if args.plot and _matplotlib_missing():
-        print('error: --plot needs matplotlib, which is not installed '
-              '(pip install matplotlib)', file=sys.stderr)
+    if args.plot and arguments.matplotlib_missing():
         return EXIT_POOR_FIT
     for option, path in (('--output', args.output), ('--plot', args.plot)):
         if path:

@@ -59,3 +59,15 @@ def claim_domain():
         return domain, lock
     raise DomainsExhausted(f'all {len(DOMAINS)} ROS domains are held by other tests '
                            f'(locks in {LOCK_DIRECTORY})')
+
+
+def claim_isolated_domain():
+    """
+    Claim a domain (claim_domain) for this process and the processes it starts.
+
+    Sets ROS_DOMAIN_ID and localhost-only discovery in os.environ and returns
+    (domain id, lock file), for a benchmark or a script outside pytest.
+    """
+    domain, lock = claim_domain()
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    return domain, lock
