@@ -19,6 +19,10 @@ PLANT, COMMAND and OBSERVER map each node's parameter names to Settings; the
 nodes declare them (hasel_ros.nodes.parameters).  A parameter file is
 checked against KNOWN_NAMES, by the nodes and by the tools alike: a name
 that no hasel_ros node declares is a typo, and an error.
+
+A node given ``joints`` drives several actuators (doc/multi.md): each joint
+has its own copy of the node's PER_JOINT parameters, ``<joint>.<name>``
+(a section ``<joint>:`` in the file), which defaults to the node's ``<name>``.
 """
 
 from dataclasses import replace
@@ -27,7 +31,7 @@ import difflib
 from hasel_ros import control, geometry, paramfile, waveforms
 from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
-from hasel_ros.settings import Setting
+from hasel_ros.settings import NAME, Setting
 
 
 def _preset_actuator(name):
@@ -55,6 +59,9 @@ UNITS_IN_SERIES = Setting(1, '', 'identical pouches stacked under one load', low
 VOLTAGE_LIMIT = Setting(VOLTAGE_CEILING, 'V', 'hard limit on |V|, fixed at start-up; '
                         'max_voltage stays within (0, voltage_limit]',
                         low=0.0, high=VOLTAGE_CEILING, low_open=True, read_only=True)
+JOINTS = Setting((), '', 'the joints of a node for several actuators, each with its own '
+                 'parameters <joint>.<name> (doc/multi.md); [] = one actuator, joint_name',
+                 names=True, read_only=True)
 MAX_VOLTAGE = Setting(VOLTAGE_CEILING, 'V', 'largest |V| applied (plant) / published '
                       '(command); larger commands are clamped; at most voltage_limit',
                       low=0.0, high=VOLTAGE_CEILING, low_open=True)
@@ -67,6 +74,7 @@ def _command_timeout(description):
 PLANT = {
     **{name: ACTUATOR[name] for name in PARAMETER_BOUNDS if name != 'amplitude'},
     'joint_name': JOINT_NAME,
+    'joints': JOINTS,
     'units_in_series': UNITS_IN_SERIES,
     'sample_rate': Setting(1000.0, 'Hz', 'sample rate of joint_states', low=1.0,
                            high=10000.0, read_only=True),
@@ -98,6 +106,7 @@ COMMAND = {
     **{name: waveforms.SIGNAL_SETTINGS[name] for name in SIGNAL_NAMES},
     **{name: control.CONTROL_SETTINGS[name] for name in CONTROL_NAMES},
     'joint_name': JOINT_NAME,
+    'joints': JOINTS,
     'mode': Setting('open_loop', '', 'open_loop plays the waveform, closed_loop tracks a '
                     'strain setpoint', choices=('open_loop', 'closed_loop')),
     'strain_setpoint': Setting(0.0, '', 'strain to track until one arrives on '
@@ -117,6 +126,7 @@ COMMAND = {
 OBSERVER = {
     **ACTUATOR,
     'joint_name': JOINT_NAME,
+    'joints': JOINTS,
     'units_in_series': UNITS_IN_SERIES,
     'expected_rate': Setting(1000.0, 'Hz', 'expected rate of joint_states (sets the filter '
                              'length)', low=1.0, high=1e5),
@@ -135,6 +145,15 @@ OBSERVER = {
                                "(doc/identify.md; '' = none)"),
 }
 """The observer's parameters."""
+
+PER_JOINT = {
+    'plant': (*(name for name in PARAMETER_BOUNDS if name != 'amplitude'), 'units_in_series'),
+    'command': (*PARAMETER_BOUNDS, *SIGNAL_NAMES, *CONTROL_NAMES, 'mode', 'strain_setpoint'),
+    'observer': (*PARAMETER_BOUNDS, 'units_in_series', 'rest_length', 'voltage_threshold'),
+}
+"""The parameters that each joint of a node with ``joints`` has its own copy of."""
+
+PER_JOINT_NAMES = frozenset(name for names in PER_JOINT.values() for name in names)
 
 NODE_NAMES = ('plant', 'command', 'observer')
 """The hasel_ros nodes' names (bringup runs the three, in namespaces)."""
@@ -167,13 +186,37 @@ def check_names(names, where=''):
     closest known one.
     """
     unknown = [name for name in names
-               if name not in KNOWN_NAMES and not name.startswith(ROS_PREFIX)]
+               if name not in KNOWN_NAMES and not name.startswith(ROS_PREFIX)
+               and not _is_joint_parameter(name)]
     if unknown:
         raise ParameterError(where + '; '.join(_unknown(name) for name in unknown))
 
 
+def _is_joint_parameter(name):
+    joint, _, own = name.partition('.')
+    return own in PER_JOINT_NAMES and NAME.fullmatch(joint) is not None
+
+
+def split_joint_parameter(name):
+    """Return (joint, name) of a joint's own parameter ``<joint>.<name>``, else None."""
+    return tuple(name.split('.', 1)) if _is_joint_parameter(name) else None
+
+
+def joint_values(values, joint):
+    """Return a node's ``values`` as they apply to ``joint``: its own ``<joint>.<name>`` win."""
+    prefix = joint + '.'
+    own = {name[len(prefix):]: value for name, value in values.items()
+           if name.startswith(prefix)}
+    return {**values, **own, 'joint_name': joint}
+
+
 def _unknown(name):
-    close = difflib.get_close_matches(name, sorted(KNOWN_NAMES), n=1)
+    joint, dot, own = name.rpartition('.')
+    if dot and NAME.fullmatch(joint):
+        close = [f'{joint}.{match}' for match in
+                 difflib.get_close_matches(own, sorted(PER_JOINT_NAMES), n=1)]
+    else:
+        close = difflib.get_close_matches(name, sorted(KNOWN_NAMES), n=1)
     hint = f'; did you mean {close[0]}?' if close else ''
     return f'unknown parameter {name!r}: no hasel_ros node declares it{hint}'
 

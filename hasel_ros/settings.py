@@ -22,8 +22,12 @@ nodes' parameters, which are declared from the same Settings.
 from dataclasses import dataclass
 import math
 import numbers
+import re
 
 import numpy as np
+
+NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
+"""A name in a ``names`` setting: one ROS name token, usable in topic and parameter names."""
 
 
 @dataclass(frozen=True)
@@ -32,7 +36,8 @@ class Setting:
     Default, unit, meaning and allowed values of one setting.
 
     The type is the default's: bool, int, float, str (one of ``choices`` if
-    given, not empty if ``nonempty``) or tuple (a list of numbers); a default
+    given, not empty if ``nonempty``) or tuple (a list of numbers, or with
+    ``names`` a list of distinct names: letters, digits and _); a default
     of None makes an optional float: None (whose meaning the description
     gives) or a number.  Numbers must be finite and lie between ``low`` and
     ``high``, which are excluded when ``low_open`` or ``high_open`` is set.  A
@@ -49,6 +54,7 @@ class Setting:
     choices: tuple = ()
     nonempty: bool = False
     read_only: bool = False
+    names: bool = False
 
     @property
     def allowed(self):
@@ -60,6 +66,8 @@ class Setting:
                 return 'one of ' + ', '.join(repr(c) for c in self.choices)
             return 'a non-empty string' if self.nonempty else 'a string'
         if isinstance(self.default, tuple):
+            if self.names:
+                return 'a list of distinct names (a letter, then letters, digits or _)'
             return 'a list of finite numbers'
         kind = 'an integer' if isinstance(self.default, int) else 'a finite number'
         if self.default is None:
@@ -92,6 +100,12 @@ class Setting:
         if isinstance(self.default, tuple):
             if isinstance(value, (str, bytes)):
                 raise refuse()
+            if self.names:
+                names_given = tuple(value)
+                if (not all(isinstance(v, str) and NAME.fullmatch(v) for v in names_given)
+                        or len(set(names_given)) < len(names_given)):
+                    raise refuse()
+                return names_given
             try:
                 numbers_given = np.asarray(list(value), dtype=float).ravel()
             except (TypeError, ValueError):

@@ -32,9 +32,14 @@ known to some hasel_ros node: the node ignores names that only other nodes
 use, and refuses the others.  A deprecated name (hasel_ros.node_settings.
 DEPRECATED, e.g. ``rate`` for the plant's ``sample_rate``) sets the new
 one, with a WARN; giving both is an error.  Only the new name is declared.
+
+A node with ``joints`` also declares, per joint, its own copy of each of
+its per-joint parameters, ``<joint>.<name>``, defaulting to ``<name>``
+(hasel_ros.node_settings.PER_JOINT).  Such a name for a joint that the node
+does not have is an error; a node without ``joints`` ignores them.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 from rcl_interfaces.msg import (
@@ -47,7 +52,7 @@ from rcl_interfaces.msg import (
 from rclpy.parameter import Parameter
 
 from hasel_ros.actuator import ParameterError
-from hasel_ros.node_settings import check_names, DEPRECATED
+from hasel_ros.node_settings import check_names, DEPRECATED, split_joint_parameter
 from hasel_ros.settings import Setting
 
 ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
@@ -78,6 +83,8 @@ class Spec:
 
     def parameter(self, value):
         """Return the rclpy Parameter that stores ``value``, which check() returned."""
+        if self.setting.names:
+            return Parameter(self.name, Parameter.Type.STRING_ARRAY, list(value))
         if isinstance(self.default, tuple):
             return Parameter(self.name, Parameter.Type.DOUBLE_ARRAY, list(value))
         return Parameter(self.name, value=value)
@@ -87,6 +94,8 @@ class Spec:
         kind = parameter.type_
         if isinstance(self.default, float) and kind == Parameter.Type.INTEGER:
             return Parameter(self.name, Parameter.Type.DOUBLE, float(parameter.value))
+        if self.setting.names and kind in ARRAY_TYPES and not parameter.value:
+            return Parameter(self.name, Parameter.Type.STRING_ARRAY, [])
         if isinstance(self.default, tuple) and (
                 kind in (Parameter.Type.INTEGER_ARRAY, Parameter.Type.NOT_SET)
                 or kind in ARRAY_TYPES and not parameter.value):
@@ -99,7 +108,7 @@ class Spec:
         descriptor = self.descriptor()
         if value == ():
             # rclpy infers no type from an empty list: declare the type, then set the value.
-            node.declare_parameter(self.name, Parameter.Type.DOUBLE_ARRAY, descriptor,
+            node.declare_parameter(self.name, self.parameter(value).type_, descriptor,
                                    ignore_override=True)
             node.set_parameters([self.parameter(value)])
         else:
@@ -155,9 +164,9 @@ def _renamed(node, given, specs):
 class NodeParameters:
     """Declares a node's parameters and keeps their validated values."""
 
-    def __init__(self, node, specs, on_change=None, validate=None):
+    def __init__(self, node, specs, on_change=None, validate=None, per_joint=()):
         """
-        Declare ``specs`` on ``node``.
+        Declare ``specs`` on ``node``, and ``<joint>.<name>`` for each name in ``per_joint``.
 
         ``validate(values)`` may raise ParameterError to refuse a combination;
         ``on_change(names)`` is called after accepted changes, with the new
@@ -171,12 +180,27 @@ class NodeParameters:
         # rclpy keeps what applies to this node from the parameter files (after
         # /** and node-name matching), -p and the constructor, and declares none of it.
         overrides = node._parameter_overrides
-        check_names([name for name in overrides if name not in self._specs],
-                    f'{node.get_fully_qualified_name()}: ')
+        where = f'{node.get_fully_qualified_name()}: '
+        check_names([name for name in overrides if name not in self._specs], where)
         given = _renamed(node, {name: parameter.value for name, parameter in overrides.items()},
                          self._specs)
         for spec in specs:
             self.values[spec.name] = spec.check(given.get(spec.name, spec.default))
+        joints = self.values.get('joints', ())
+        strays = [name for name in given
+                  if joints and (split := split_joint_parameter(name)) and split[0] not in joints]
+        if strays:
+            raise ParameterError(where + '; '.join(
+                f'{name}: no joint {name.split(".")[0]!r} among joints {list(joints)}'
+                for name in strays))
+        specs = list(specs)
+        for joint in joints:
+            for name in per_joint:
+                spec = Spec(f'{joint}.{name}',
+                            replace(self._specs[name].setting, default=self.values[name]))
+                self._specs[spec.name] = spec
+                specs.append(spec)
+                self.values[spec.name] = spec.check(given.get(spec.name, spec.default))
         if validate is not None:
             validate(dict(self.values))
         for spec in specs:
