@@ -20,7 +20,9 @@ ros2_control's SystemInterface lifecycle:
 
 - ``configure()``: open the device and identify it (its DeviceInfo: limits);
 - ``activate()``: arm it; the output is 0 V until ``apply()`` says otherwise;
-- ``read(time)`` and ``apply(voltage)``: one sample, then the voltage to hold;
+- ``read(time)`` and ``apply(voltage)``: one sample, then the voltage to hold
+  (``read_all`` and ``apply_all``: the same for every actuator of a backend
+  with several, one Reading and one voltage per actuator, in order);
 - ``deactivate()``: 0 V and disarm;
 - ``cleanup()``: 0 V and close.
 
@@ -34,9 +36,11 @@ import abc
 from dataclasses import dataclass
 import math
 
+import numpy as np
+
 from hasel_ros import integrator
+from hasel_ros.batch import BatchSimulator
 from hasel_ros.sensor import StrokeSensor
-from hasel_ros.simulator import ActuatorSimulator
 
 
 class BackendError(RuntimeError):
@@ -110,53 +114,105 @@ class Backend(abc.ABC):
     def reset(self):
         """Bring the actuator back to rest at 0 V."""
 
+    def read_all(self, time):
+        """Return the Readings of every actuator at ``time``, a list (here: one)."""
+        return [self.read(time)]
+
+    def apply_all(self, voltages):
+        """Hold voltages[i] (V) on actuator i from now on (here: one)."""
+        (voltage,) = voltages
+        self.apply(voltage)
+
 
 class SimulatedBackend(Backend):
-    """The model of hasel_ros.simulator, for a stack of identical pouches under one load."""
+    """
+    The model of hasel_ros.batch for one or several actuators (joints), stepped together.
 
-    def __init__(self, actuator, units_in_series=1, sensor=None):
-        """``units_in_series`` pouches share the load, so the strokes add up."""
-        if int(units_in_series) != units_in_series or units_in_series < 1:
-            raise ValueError(f'units_in_series must be a whole number >= 1, got '
-                             f'{units_in_series!r}')
-        self.units_in_series = int(units_in_series)
-        self.sensor = sensor or StrokeSensor()
-        self.simulator = ActuatorSimulator(actuator)
-        self._voltage = 0.0
+    Each actuator is a stack of ``units_in_series`` identical pouches under one
+    load, so the strokes add up, seen through its own StrokeSensor.
+    """
+
+    def __init__(self, actuators, units_in_series=1, sensors=None):
+        """
+        ``actuators``: one hasel_ros.actuator.Actuator, or a sequence of them.
+
+        ``units_in_series`` and ``sensors`` (StrokeSensor): one for all, or one
+        per actuator.
+        """
+        self._actuators = [actuators] if not isinstance(actuators, (list, tuple)) \
+            else list(actuators)
+        count = len(self._actuators)
+        units = units_in_series if isinstance(units_in_series, (list, tuple)) \
+            else [units_in_series] * count
+        for value in units:
+            _check_units(value)
+        if len(units) != count:
+            raise ValueError(f'units_in_series must be one number or {count}, got {len(units)}')
+        self.units_in_series = np.array(units, dtype=float)
+        sensors = sensors if isinstance(sensors, (list, tuple)) else [sensors] * count
+        self.sensors = [sensor or StrokeSensor() for sensor in sensors]
+        self.simulator = BatchSimulator(self._actuators)
+        self._voltages = np.zeros(count)
         self._origin = 0.0
 
     @property
     def actuator(self):
-        """The simulated pouch's parameters."""
-        return self.simulator.actuator
+        """The first (or only) simulated pouch's parameters."""
+        return self._actuators[0]
+
+    @property
+    def actuators(self):
+        """Every simulated pouch's parameters, a tuple."""
+        return tuple(self._actuators)
 
     def configure(self):
         """Compile (or load) the model's integrator now, not at the first sample; identify it."""
-        integrator.warm_up()
-        return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.simulator)',
-                          max_voltage=math.inf)
+        integrator.warm_up(batch=True)
+        return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.batch)', max_voltage=math.inf)
 
-    def set_actuator(self, actuator, reset):
-        """Change the parameters; ``reset`` puts the actuator back at rest."""
-        if reset:
-            self._origin += self.simulator.time
-        self.simulator.set_actuator(actuator, reset=reset)
+    def set_actuator(self, actuator, reset, index=0):
+        """Change actuator ``index``'s parameters; ``reset`` puts it back at rest."""
+        self._actuators[index] = actuator
+        self.simulator.set_actuator(index, actuator, reset=reset)
+
+    def set_units_in_series(self, index, units):
+        """Stack ``units`` pouches (a whole number >= 1) for actuator ``index``."""
+        self.units_in_series[index] = _check_units(units)
 
     def read(self, time):
-        """Advance the model under the held voltage to ``time`` and sample it."""
+        """Advance the model under the held voltage to ``time`` and sample the first actuator."""
+        return self.read_all(time)[0]
+
+    def read_all(self, time):
+        """Advance the model under the held voltages to ``time`` and sample every actuator."""
         elapsed = time - self._origin - self.simulator.time
-        state = (self.simulator.advance(elapsed, self._voltage) if elapsed > 0.0
+        state = (self.simulator.advance(elapsed, self._voltages) if elapsed > 0.0
                  else self.simulator.state())
-        units = self.units_in_series
-        return Reading(stroke=self.sensor.measure(units * state.stroke),
-                       velocity=units * state.velocity)
+        strokes = (self.units_in_series * state.stroke).tolist()
+        velocities = (self.units_in_series * state.velocity).tolist()
+        return [Reading(stroke=sensor.measure(stroke), velocity=velocity)
+                for sensor, stroke, velocity in zip(self.sensors, strokes, velocities)]
 
     def apply(self, voltage):
-        """Hold ``voltage`` (V) until the next one."""
-        self._voltage = voltage
+        """Hold ``voltage`` (V) on the first actuator until the next one."""
+        self._voltages[0] = voltage
 
-    def reset(self):
-        """Put the pouches back at rest, unzipped, at 0 V."""
-        self._origin += self.simulator.time
-        self.simulator.reset()
-        self._voltage = 0.0
+    def apply_all(self, voltages):
+        """Hold voltages[i] (V) on actuator i until the next ones."""
+        self._voltages[:] = voltages
+
+    def reset(self, index=None):
+        """Put the pouches (of actuator ``index`` only, if given) at rest, unzipped, at 0 V."""
+        if index is None:
+            self._origin += self.simulator.time
+            self.simulator.reset()
+            self._voltages[:] = 0.0
+        else:
+            self.simulator.reset(index)
+            self._voltages[index] = 0.0
+
+
+def _check_units(units):
+    if int(units) != units or units < 1:
+        raise ValueError(f'units_in_series must be a whole number >= 1, got {units!r}')
+    return int(units)

@@ -26,6 +26,7 @@ from importlib.metadata import entry_points
 
 from hasel_ros.actuator import Actuator
 from hasel_ros.backend import SimulatedBackend
+from hasel_ros.node_settings import joint_values
 from hasel_ros.sensor import StrokeSensor
 
 GROUP = 'hasel_ros.backends'
@@ -64,8 +65,17 @@ def load(name):
 
 
 def create_simulated(parameters):
-    """Return the simulated actuator (SimulatedBackend) for the plant's ``parameters``."""
-    sensor = StrokeSensor(parameters.get('noise_stddev', 0.0),
-                          parameters.get('quantization', 0.0), parameters.get('seed', 0))
-    return SimulatedBackend(Actuator.from_mapping(parameters),
-                            parameters.get('units_in_series', 1), sensor)
+    """
+    Return the simulated actuator (SimulatedBackend) for the plant's ``parameters``.
+
+    With ``joints``, one actuator per joint, each with its own parameters
+    (hasel_ros.node_settings.joint_values) and its own sensor noise (seed + its index).
+    """
+    joints = parameters.get('joints') or ()
+    per_joint = [joint_values(parameters, joint) for joint in joints] or [parameters]
+    return SimulatedBackend(
+        [Actuator.from_mapping(values) for values in per_joint],
+        [values.get('units_in_series', 1) for values in per_joint],
+        [StrokeSensor(values.get('noise_stddev', 0.0), values.get('quantization', 0.0),
+                      values.get('seed', 0) + index)
+         for index, values in enumerate(per_joint)])

@@ -26,12 +26,16 @@ warm_up(batch=True) (hasel_ros.integrator) before time-critical use.
 
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
+import math
 import os
 
 import numpy as np
 
 from hasel_ros import geometry, integrator, transitions
 from hasel_ros.simulator import check_history, FIRST_STEP, Sample, SimulationError, Trajectory
+
+_SAMPLE_FIELDS = len(Sample._fields)
+# The state array starts with the fields of a Sample, in order.
 
 PARALLEL_MIN = 64
 """From this many actuators on, BatchSimulator.advance() uses all cores."""
@@ -86,6 +90,7 @@ class BatchSimulator:
         self._actuators = list(actuators)
         if not self._actuators:
             raise ValueError('a batch needs at least one actuator')
+        self._rtol = rtol
         self._params = _parameters(self._actuators, rtol)
         self.reset()
 
@@ -99,26 +104,54 @@ class BatchSimulator:
         """Simulated time, s (the same for every actuator)."""
         return float(self._states[0, integrator.STATE_TIME])
 
-    def reset(self):
-        """Return every actuator to rest (unzipped, zero velocity, 0 V) at time 0."""
-        self._states = _rest_states(self._actuators)
+    def reset(self, index=None):
+        """
+        Return every actuator to rest (unzipped, zero velocity, 0 V) at time 0.
+
+        With ``index``, only that actuator, and the time goes on.
+        """
+        if index is None:
+            self._states = _rest_states(self._actuators)
+            return
+        time = self.time
+        self._states[index] = integrator.rest_state(
+            FIRST_STEP * self._actuators[index].tau_inertial)
+        self._states[index, integrator.STATE_TIME] = time
+
+    def set_actuator(self, index, actuator, reset=True):
+        """
+        Change actuator ``index``'s parameters; with ``reset`` it returns to rest.
+
+        Without reset its motion goes on from the present state (meant for a
+        new load mass, which leaves the geometry as it is).
+        """
+        self._actuators[index] = actuator
+        self._params[index] = integrator.parameters(actuator, self._rtol)
+        if reset:
+            self.reset(index)
+        else:
+            integrator.update_outputs(self._states[index], self._params[index])
 
     def state(self):
         """Return the present state as a Sample of arrays (one entry per actuator); time is s."""
-        columns = self._states.T
-        return Sample(self.time, *(columns[k].copy() for k in range(1, 6)))
+        time, *fields = self._states[:, :_SAMPLE_FIELDS].T.copy()
+        return Sample(float(time[0]), *fields)
 
     def advance(self, dt, voltages):
         """Hold voltages[i] (V) on actuator i for ``dt`` (s, > 0); return the state at the end."""
         dt = float(dt)
         voltages = np.asarray(voltages, dtype=float)
-        if not (np.isfinite(dt) and dt > 0.0):
+        if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'time step must be finite and positive, got {dt!r} s')
-        if voltages.shape != (len(self._actuators),) or not np.all(np.isfinite(voltages)):
+        if voltages.shape != (len(self._actuators),) or not np.isfinite(voltages).all():
             raise ValueError(f'voltages must be {len(self._actuators)} finite values, V')
         states = self._states.copy()
-        if sum(_on_all_cores(integrator.advance_each, len(states), states, self._params, dt,
-                             voltages * voltages)):
+        squared = voltages * voltages
+        failed = (integrator.advance_each(states, self._params, dt, squared)
+                  if len(states) < PARALLEL_MIN else
+                  sum(_on_all_cores(integrator.advance_each, len(states), states,
+                                    self._params, dt, squared)))
+        if failed:
             raise SimulationError(f'integrator failed after t = {self.time:.6g} s')
         self._states = states
         return self.state()
