@@ -283,8 +283,8 @@ def test_observer_predicts_once_per_actuator_and_voltage(harness, viscous, monke
     feed_one_cycle(observer, viscous, voltage)
     for _ in range(3):
         status = diagnostics.Status()
-        observer._cycles_status(status)
-        observer._regime_status(diagnostics.Status())
+        observer._cycles_status(status, observer._joints[0])
+        observer._regime_status(diagnostics.Status(), observer._joints[0])
     assert calls.count((observer.analyzer.actuator, voltage)) <= 1
     assert calls.count((observer.analyzer.actuator, None)) <= 1
     assert float(status.values['model t_rise (s)']) > 0.0
@@ -295,8 +295,8 @@ def test_observer_diagnostics_say_why_there_is_no_prediction(harness, viscous):
     observer = harness.add(ObserverNode(context=harness.context))
     feed_one_cycle(observer, viscous, 1e100)
     status, regime = diagnostics.Status(), diagnostics.Status()
-    observer._cycles_status(status)
-    observer._regime_status(regime)
+    observer._cycles_status(status, observer._joints[0])
+    observer._regime_status(regime, observer._joints[0])
     assert status.level >= diagnostics.WARN
     assert 'no model prediction at 1e+100 V' in status.message and limit in status.message
     assert 'no model prediction' not in regime.message
@@ -329,10 +329,13 @@ def test_parameter_files_exit_0_or_2_with_a_reason(tmp_path_factory, capsys, pai
     call(predict.main, ['--params', str(path)], capsys)
 
 
-@pytest.mark.parametrize('namespaces', [['a1', 'a1'], ['a1', '/a1/'], ['', '/']])
-def test_bringup_refuses_two_plants_for_one_actuator(capsys, namespaces):
+@pytest.mark.parametrize('joints, message', [
+    (['a1', 'a1'], "names 'a1' more than once: two actuators for one joint"),
+    (['a1', '/a1/'], "'/a1/' is not a joint name"),
+    (['1st'], "'1st' is not a joint name")])
+def test_bringup_refuses_bad_and_repeated_joints(capsys, joints, message):
     from hasel_ros.nodes import bringup
     with pytest.raises(SystemExit) as exit_status:
-        bringup.parse(['bringup', '--preset', 'fig3_viscous', '--actuators', *namespaces])
+        bringup.parse(['bringup', '--preset', 'fig3_viscous', '--actuators', *joints])
     assert exit_status.value.code == 2
-    assert 'more than once: two plants for one actuator' in capsys.readouterr().err
+    assert message in capsys.readouterr().err

@@ -189,8 +189,8 @@ def test_parameters_are_checked(harness):
 def test_the_bringup_summary_says_n_a_outside_the_model(harness):
     # phi ~ 9.5e5: far beyond prediction.PHI_MAX.
     observer = make_observer(harness, amplitude=5e4, load_mass=1e-3, film_thickness=1e-6)
-    summary = summary_of([''], [observer])
-    assert summary.startswith('/: measured regime unknown; model: n/a (phi = 9.477e+05 ')
+    summary = summary_of(observer)
+    assert summary.startswith('hasel: measured regime unknown; model: n/a (phi = 9.477e+05 ')
     assert "is outside the model's range" in summary and 't_R (ms)' in summary
 
 

@@ -37,7 +37,7 @@ NAMESPACE = '/rig'
 
 def bringup(install_tree, *arguments):
     return subprocess.Popen(
-        [str(install_tree / 'lib' / 'hasel_ros' / 'bringup'), '--actuators', NAMESPACE,
+        [str(install_tree / 'lib' / 'hasel_ros' / 'bringup'), '--namespace', NAMESPACE,
          *arguments], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 

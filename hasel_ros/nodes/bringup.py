@@ -15,18 +15,21 @@
 """
 bringup: plant, command and observer of one or several actuators in one process.
 
-    bringup --preset fig3_viscous [--actuators finger1 finger2] [--simulated-time]
-            [--time-scale 10] [--cycles 3 --summary] [--ros-args ...]
+    bringup --preset fig3_viscous [--actuators finger1 finger2] [--namespace hand]
+            [--simulated-time] [--time-scale 10] [--cycles 3 --summary] [--ros-args ...]
 
 rclpy has no component container, so composition is nodes added to one
-executor.  Each actuator gets its own namespace (``--actuators``), and every
-node takes the same parameter file (``--preset`` or ``--params`` adds it as
-``--params-file``; sections named after a node or a namespaced node override
-``/**``, and ``--ros-args -p name:=value`` overrides the file).  With
-``--simulated-time`` the plant owns /clock and the command and observer
-follow it (one actuator only: a graph has one clock).  With ``--cycles N
---summary`` the command plays N cycles, and when they are done the process
-prints the observer's cycle table and exits.
+executor.  ``--actuators`` names the joints of one plant, one command and
+one observer for all of them (their ``joints`` parameter, doc/multi.md:
+one JointState, one voltage_commands array); without it the three drive
+one actuator, ``joint_name``.  Every node takes the same parameter file
+(``--preset`` or ``--params`` adds it as ``--params-file``; sections named
+after a node or a namespaced node override ``/**``, a joint's section
+``<joint>:`` sets its own parameters, and ``--ros-args -p name:=value``
+overrides the file).  With ``--simulated-time`` the plant owns /clock and
+the command and observer follow it.  With ``--cycles N --summary`` the
+command plays N cycles, and when they are done the process prints the
+observer's cycle table, one per joint, and exits.
 """
 
 import argparse
@@ -41,6 +44,7 @@ from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.paramfile import ParameterFileError, preset_path
 from hasel_ros.report import format_model, format_table
+from hasel_ros.settings import NAME
 
 
 def parse(argv):
@@ -49,8 +53,11 @@ def parse(argv):
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--preset', metavar='NAME', help='one of the presets in config/')
     source.add_argument('--params', metavar='FILE', help='a ROS 2 parameter file')
-    parser.add_argument('--actuators', nargs='+', metavar='NAMESPACE', default=[''],
-                        help='one namespace per actuator (default: the root namespace)')
+    parser.add_argument('--actuators', nargs='+', metavar='JOINT',
+                        help="the joints of several actuators (default: one, the file's "
+                             'joint_name)')
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='the namespace of the three nodes (default: the root one)')
     parser.add_argument('--simulated-time', action='store_true',
                         help='the plant owns /clock; command and observer follow it')
     parser.add_argument('--time-scale', type=float, default=1.0, metavar='X',
@@ -64,15 +71,17 @@ def parse(argv):
     options = parser.parse_args(remove_ros_args(argv)[1:])
     if options.summary and not options.cycles:
         parser.error('--summary needs --cycles N')
-    if options.simulated_time and len(options.actuators) > 1:
-        parser.error('--simulated-time runs one actuator: a ROS graph has one /clock')
     if options.cycles is not None and options.cycles < 1:
         parser.error('--cycles must be at least 1')
-    namespaces = [namespace.strip('/') for namespace in options.actuators]
-    repeated = sorted({namespace for namespace in namespaces if namespaces.count(namespace) > 1})
+    joints = options.actuators or []
+    bad = [joint for joint in joints if not NAME.fullmatch(joint)]
+    if bad:
+        parser.error(f'--actuators: {", ".join(map(repr, bad))} is not a joint name (a letter, '
+                     'then letters, digits or _)')
+    repeated = sorted({joint for joint in joints if joints.count(joint) > 1})
     if repeated:
         parser.error(f'--actuators names {", ".join(repr(n) for n in repeated)} more than once: '
-                     'two plants for one actuator')
+                     'two actuators for one joint')
     ros_arguments = list(argv)
     if options.preset or options.params:
         try:
@@ -86,34 +95,29 @@ def parse(argv):
 
 
 def node_factories(options):
-    """Return, per actuator, the callables that create its plant, command and observer."""
+    """Return the callables that create the plant, the observer and the command."""
     simulated = options.simulated_time
-    plant_overrides = [Parameter('simulated_time', value=simulated)]
+    shared = [Parameter('joints', value=options.actuators)] if options.actuators else []
+    plant_overrides = [*shared, Parameter('simulated_time', value=simulated)]
     if simulated:
         plant_overrides.append(Parameter('time_scale', value=float(options.time_scale)))
-    follower_overrides = [Parameter('use_sim_time', value=simulated)]
+    follower_overrides = [*shared, Parameter('use_sim_time', value=simulated)]
     command_overrides = list(follower_overrides)
     if options.cycles:
         command_overrides.append(Parameter('cycles', value=options.cycles))
-    factories = []
-    for namespace in options.actuators:
-        for node_class, overrides in ((PlantNode, plant_overrides),
-                                      (ObserverNode, follower_overrides),
-                                      (CommandNode, command_overrides)):
-            factories.append(lambda node_class=node_class, overrides=overrides,
-                             namespace=namespace: node_class(
-                                 namespace=namespace, parameter_overrides=overrides))
-    return factories
+    return [lambda node_class=node_class, overrides=overrides: node_class(
+                namespace=options.namespace, parameter_overrides=overrides)
+            for node_class, overrides in ((PlantNode, plant_overrides),
+                                          (ObserverNode, follower_overrides),
+                                          (CommandNode, command_overrides))]
 
 
-def summary_of(namespaces, nodes):
-    """Return the observers' cycle tables, one block per actuator namespace."""
-    observers = [node for node in nodes if isinstance(node, ObserverNode)]
+def summary_of(observer):
+    """Return the observer's cycle tables, one block per joint."""
     blocks = []
-    for namespace, observer in zip(namespaces, observers):
-        analyzer = observer.analyzer
+    for joint, analyzer in observer.analyzers.items():
         analyzer.finish()
-        blocks.append(f'{namespace or "/"}: measured regime {analyzer.regime}; model: '
+        blocks.append(f'{joint}: measured regime {analyzer.regime}; model: '
                       f'{format_model(analyzer.actuator)}\n' + format_table(analyzer.cycles))
     return '\n'.join(blocks)
 
@@ -134,7 +138,7 @@ def main(argv=None):
 
     status = spin.run(factories, args=ros_arguments, until=finished)
     if status == 0:
-        print(summary_of(options.actuators, running))
+        print(summary_of(next(node for node in running if isinstance(node, ObserverNode))))
     return status
 
 

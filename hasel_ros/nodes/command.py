@@ -13,10 +13,14 @@
 # limitations under the License.
 
 """
-command: voltage commands for one actuator, open loop or closed loop.
+command: voltage commands for actuators, open loop or closed loop.
 
 Publishes ``voltage_command`` (std_msgs/Float64, V) at ``publish_rate`` on the node's
-clock (so it follows /clock with use_sim_time).
+clock (so it follows /clock with use_sim_time).  With ``joints`` (doc/multi.md)
+it drives several actuators, each with its own signal or setpoint
+(``<joint>.<name>`` parameters, ``<joint>/strain_setpoint``), and publishes
+``voltage_commands`` (std_msgs/Float64MultiArray, V, one per joint, in the
+order of ``joints``) instead.
 
 - ``mode: open_loop`` plays a waveform of hasel_ros.waveforms (square with
   polarity reversal, ramped_square, sine, triangle, chirp, sequence,
@@ -44,12 +48,12 @@ from dataclasses import replace
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
 from hasel_ros import control, waveforms
 from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, SIGNAL_NAMES
+from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, joint_values, PER_JOINT, SIGNAL_NAMES
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.recording import stamp_seconds
@@ -58,91 +62,222 @@ from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
 DISABLED = 'disabled'
 FINISHED = 'signal finished'
 SIGNAL_FAULT = 'signal fault'
-"""Holds of the command node's guard besides the emergency stop."""
+"""Holds of the command node's guards besides the emergency stop."""
 
 SPECS = specs_from(COMMAND)
 """The command's parameters (hasel_ros.node_settings.COMMAND)."""
 
 
+class JointCommand:
+    """One joint's signal or controller, its guard, setpoint and latest measurement."""
+
+    def __init__(self, values):
+        """Build from the joint's parameter values; ParameterError if they are bad."""
+        self.name = values['joint_name']
+        self.values = values
+        if values['amplitude'] > values['max_voltage']:
+            raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
+                                 f'{values["max_voltage"]:g} V')
+        try:
+            # The command node has no watchdog of its own: its guard has none.
+            self.limits = replace(node_limits(values, values['publish_rate'], 'publish periods'),
+                                  command_timeout=None)
+            self.signal = waveforms.Signal(amplitude=values['amplitude'],
+                                           **{name: values[name] for name in SIGNAL_NAMES})
+            self.signal.value(0.0)  # imports what the waveform needs now, not at the first tick
+            self.controller = control.StrainController(
+                Actuator.from_mapping(values), max_voltage=values['max_voltage'],
+                **{name: values[name] for name in CONTROL_NAMES})
+        except ValueError as error:
+            raise ParameterError(str(error))
+        self.guard = VoltageGuard(self.limits)
+        self.setpoint = values['strain_setpoint']
+        self.measurement = None         # (stamp s, strain, strain rate 1/s)
+        self.feedback_delays = []
+
+    @property
+    def closed_loop(self):
+        """Whether this joint tracks a strain setpoint."""
+        return self.values['mode'] == 'closed_loop'
+
+    @property
+    def finished(self):
+        """Whether its finite open-loop signal has ended (0 V from then on)."""
+        return FINISHED in self.guard.holds
+
+    def adopt(self, previous):
+        """Carry on from ``previous`` (the same joint, rebuilt): its guard, its setpoint."""
+        self.guard = previous.guard
+        self.guard.set_limits(self.limits)
+        if self.values['strain_setpoint'] == previous.values['strain_setpoint']:
+            self.setpoint = previous.setpoint
+
+    def restart(self):
+        """Start the signal or the move again."""
+        self.guard.release(FINISHED)
+        self.guard.release(SIGNAL_FAULT)
+        self.controller.reset()
+
+    def take_measurement(self, message, index):
+        """Keep (stamp s, strain, strain rate 1/s) of entry ``index`` of a JointState."""
+        if index < len(message.position):
+            rest_length = self.controller.actuator.rest_length
+            rate = (message.velocity[index] / rest_length if index < len(message.velocity)
+                    else None)
+            self.measurement = (stamp_seconds(message.header.stamp),
+                                message.position[index] / rest_length, rate)
+
+    def next_value(self, now, elapsed, logger):
+        """Offer this tick's value to the guard and return the guard's output, V."""
+        if not self.guard.holds:
+            if self.closed_loop:
+                measurement, self.measurement = self.measurement, None
+                taken, strain, rate = measurement or (None, None, None)
+                voltage = self.controller.update(now, strain, self.setpoint, rate, taken)
+                if taken is not None:
+                    self.feedback_delays.append(now - taken)
+                if voltage == 0.0 and self.controller.status.stale:
+                    self.guard.stop(now)            # the fallback is a stop: not slewed
+                    voltage = None
+            else:
+                end = self.signal.end_time
+                voltage = self.signal.value(elapsed)
+                if end is not None and elapsed >= end:
+                    voltage = None
+                    self.guard.hold(FINISHED)
+                    logger.info(f'{self._label}{self.values["waveform"]} signal finished after '
+                                f'{self.values["cycles"]} cycles: holding 0 V')
+            if voltage is not None and not self.guard.command(voltage, now):
+                self.guard.hold(SIGNAL_FAULT)
+                logger.error(f'{self._label}signal gave {voltage!r}: holding 0 V until the '
+                             'signal restarts')
+        return self.guard.update(now)
+
+    @property
+    def _label(self):
+        return f'{self.name}: ' if self.values['joints'] else ''
+
+    def status(self, elapsed):
+        """Return (level, message, key-values) of this joint's signal or controller."""
+        values = self.values
+        counters = self.guard.counters
+        state = {'mode': values['mode'], 'last value (V)': self.guard.output,
+                 'clamped values': counters.clamped, 'refused values': counters.refused}
+        level, message = diagnostics.OK, 'publishing'
+        if not self.closed_loop:
+            cycle = self.signal.cycle(elapsed)
+            state.update({'waveform': values['waveform'], 'finished': self.finished,
+                          'cycle': 'n/a' if cycle is None else cycle + 1,
+                          'cycles': values['cycles'] or 'forever'})
+            if self.finished:
+                message = f'{values["waveform"]} finished: holding 0 V'
+        else:
+            status = self.controller.status
+            delays = self.feedback_delays or [float('nan')]
+            state.update({'setpoint': self.setpoint, 'controller': status.mode,
+                          'error': 'n/a' if status.error is None else status.error,
+                          'gain correction': status.gain_correction,
+                          'saturated': status.saturated, 'polarity': status.polarity,
+                          'move duration (s)': status.move_duration,
+                          'feedback delay mean (s)': sum(delays) / len(delays),
+                          'feedback delay max (s)': max(delays)})
+            self.feedback_delays = []
+            message = status.message
+            if status.stale:
+                level = diagnostics.WARN
+        if counters.clamped or counters.refused:
+            level, message = diagnostics.WARN, f'limits hit: {message}'
+        self.guard.reset_counters()
+        return level, message, state
+
+
 class CommandNode(Node):
-    """Voltage waveforms and closed-loop strain control for one actuator."""
+    """Voltage waveforms and closed-loop strain control for one actuator or several."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, build signal and controller, create topics and timers."""
+        """Declare parameters, build signals and controllers, create topics and timers."""
         super().__init__('command', **kwargs)
         self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=self._build)
-        self._signal, self._controller, self._limits = self._build(self._params.values)
-        self._guard = VoltageGuard(self._limits)
+                                      validate=self._build, per_joint=PER_JOINT['command'])
+        values = self._params.values
+        self._several = bool(values['joints'])
+        self._joints = self._build(values)
         self._refused_enables = 0
-        self._origin = None             # the signal starts at the next tick
-        self._setpoint = self._params.values['strain_setpoint']
-        self._strain = None
+        self._origin = None             # the signals start at the next tick
         self._last_publish = None
         self._longest_gap = 0.0
-        self._publisher = self.create_publisher(Float64, 'voltage_command', 10)
+        self._feedback_names = None     # joint_states' names, and each joint's index in them
+        self._feedback_index = []
+        self._publisher = (self.create_publisher(Float64MultiArray, 'voltage_commands', 10)
+                           if self._several
+                           else self.create_publisher(Float64, 'voltage_command', 10))
         self._diagnostics_publisher = self.create_publisher(
             diagnostics.DiagnosticArray, '/diagnostics', 10)
         self._strain_subscription = None
         self._follow_mode()
-        self.create_subscription(Float64, 'strain_setpoint', self._on_setpoint, 10)
+        for index, joint in enumerate(self._joints):
+            topic = f'{joint.name}/strain_setpoint' if self._several else 'strain_setpoint'
+            self.create_subscription(Float64, topic, lambda message, index=index:
+                                     self._on_setpoint(index, message), 10)
         self.create_service(SetBool, '~/enable', self._on_enable)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         emergency_stop.settle(self, stop.settled)    # a latched stop arrives before any tick
-        self.create_timer(1.0 / self._params.values['publish_rate'], self._on_tick)
+        self.create_timer(1.0 / values['publish_rate'], self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._clock_warned = False
-        values = self._params.values
-        signal = (f'{values["waveform"]} {values["amplitude"]:g} V at {values["frequency"]:g} Hz'
-                  if values['mode'] == 'open_loop'
-                  else f'strain setpoint {values["strain_setpoint"]:g}')
         self.get_logger().info(
-            f'{values["mode"]}: {signal}, {values["publish_rate"]:g} Hz, max '
+            f'{self._describe()}, {values["publish_rate"]:g} Hz, max '
             f'{values["max_voltage"]:g} V (limit {values["voltage_limit"]:g} V), slew '
             f'{values["slew_rate"] or "unlimited"} V/s'
             + (', on /clock' if self.get_parameter('use_sim_time').value else ''))
 
     @property
     def finished(self):
-        """Whether a finite open-loop signal has ended (0 V from then on)."""
-        return FINISHED in self._guard.holds
+        """Whether every joint's finite open-loop signal has ended (0 V from then on)."""
+        return all(joint.finished for joint in self._joints)
 
     @property
     def enabled(self):
-        """Whether the node publishes its signal (not disabled, no emergency stop)."""
-        return not {DISABLED, EMERGENCY_STOP} & set(self._guard.holds)
+        """Whether the node publishes its signals (not disabled, no emergency stop)."""
+        return not {DISABLED, EMERGENCY_STOP} & set(self._joints[0].guard.holds)
 
     def _now(self):
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _describe(self):
+        joints = self._joints
+        if self._several:
+            modes = [joint.values['mode'] for joint in joints]
+            return (f'{len(joints)} joints ({", ".join(joint.name for joint in joints)}): '
+                    f'{modes.count("open_loop")} open loop, {modes.count("closed_loop")} '
+                    'closed loop')
+        values = joints[0].values
+        signal = (f'{values["waveform"]} {values["amplitude"]:g} V at {values["frequency"]:g} Hz'
+                  if values['mode'] == 'open_loop'
+                  else f'strain setpoint {values["strain_setpoint"]:g}')
+        return f'{values["mode"]}: {signal}'
 
     # parameters ------------------------------------------------------------------
 
     @staticmethod
     def _build(values):
-        """Return (Signal, StrainController, GuardLimits) for ``values``; ParameterError if bad."""
-        if values['amplitude'] > values['max_voltage']:
-            raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
-                                 f'{values["max_voltage"]:g} V')
-        try:
-            # The command node has no watchdog of its own: its guard has none.
-            limits = replace(node_limits(values, values['publish_rate'], 'publish periods'),
-                             command_timeout=None)
-            signal = waveforms.Signal(amplitude=values['amplitude'],
-                                      **{name: values[name] for name in SIGNAL_NAMES})
-            signal.value(0.0)   # imports what the waveform needs now, not at the first tick
-            controller = control.StrainController(
-                Actuator.from_mapping(values), max_voltage=values['max_voltage'],
-                **{name: values[name] for name in CONTROL_NAMES})
-        except ValueError as error:
-            raise ParameterError(str(error))
-        return signal, controller, limits
+        """Return a JointCommand per joint for ``values``; ParameterError if one is bad."""
+        if not values['joints']:
+            return [JointCommand(values)]
+        joints = []
+        for joint in values['joints']:
+            try:
+                joints.append(JointCommand(joint_values(values, joint)))
+            except ParameterError as error:
+                raise ParameterError(f'joint {joint!r}: {error}')
+        return joints
 
     def _on_parameters_changed(self, names):
-        self._signal, self._controller, self._limits = self._build(self._params.values)
-        self._guard.set_limits(self._limits)
-        if 'strain_setpoint' in names:
-            self._setpoint = self._params.values['strain_setpoint']
+        joints = self._build(self._params.values)
+        for joint, previous in zip(joints, self._joints):
+            joint.adopt(previous)
+        self._joints = joints
         self._follow_mode()
         self._restart()
         self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
@@ -150,22 +285,24 @@ class CommandNode(Node):
 
     def _follow_mode(self):
         """Subscribe to the plant's joint_states only in closed loop (they come at 1 kHz)."""
-        closed = self._params.values['mode'] == 'closed_loop'
-        self._feedback_delays = []
+        closed = any(joint.closed_loop for joint in self._joints)
+        self._feedback_names = None
         if closed and self._strain_subscription is None:
             self._strain_subscription = self.create_subscription(
-                JointState, 'joint_states', self._on_strain, 10)
+                JointState, 'joint_states', self._on_joint_states, 10)
         elif not closed and self._strain_subscription is not None:
             self.destroy_subscription(self._strain_subscription)
             self._strain_subscription = None
-            self._strain = None
 
     def _restart(self):
-        """Start the signal again at the next tick (on sim time: once /clock runs)."""
+        """Start the signals again at the next tick (on sim time: once /clock runs)."""
         self._origin = None
-        self._guard.release(FINISHED)
-        self._guard.release(SIGNAL_FAULT)
-        self._controller.reset()
+        for joint in self._joints:
+            joint.restart()
+
+    def _hold(self, reason):
+        for joint in self._joints:
+            joint.guard.hold(reason)
 
     # inputs ----------------------------------------------------------------------
 
@@ -174,48 +311,52 @@ class CommandNode(Node):
             self._stop_output(DISABLED)
             response.success, response.message = True, 'disabled: 0 V'
             self.get_logger().info('disabled: 0 V')
-        elif EMERGENCY_STOP in self._guard.holds:
+        elif EMERGENCY_STOP in self._joints[0].guard.holds:
             self._refused_enables += 1
             response.success = False
             response.message = 'emergency stop latched: release /emergency_stop first'
             self.get_logger().warn(f'refused ~/enable: {response.message}')
         else:
-            self._guard.release(DISABLED)
+            for joint in self._joints:
+                joint.guard.release(DISABLED)
             self._restart()
             response.success, response.message = True, 'enabled, signal restarted'
             self.get_logger().info(response.message)
         return response
 
     def _on_emergency_stop(self, stop):
-        latched = EMERGENCY_STOP in self._guard.holds
+        latched = EMERGENCY_STOP in self._joints[0].guard.holds
         if stop and not latched:
-            self._guard.hold(DISABLED)
+            self._hold(DISABLED)
             self._stop_output(EMERGENCY_STOP)
             self.get_logger().error(
                 f'emergency stop on {emergency_stop.TOPIC} (published by '
                 f'{emergency_stop.senders(self)}): 0 V, disabled')
         elif not stop and latched:
-            self._guard.release(EMERGENCY_STOP)
+            for joint in self._joints:
+                joint.guard.release(EMERGENCY_STOP)
             self.get_logger().warn('emergency stop released: still disabled until ~/enable true')
 
     def _stop_output(self, reason):
         """Latch the hold ``reason`` and publish 0 V now, not at the next tick."""
-        self._guard.hold(reason)
-        self._publish(self._guard.update(self._now()))
+        self._hold(reason)
+        now = self._now()
+        self._publish([joint.guard.update(now) for joint in self._joints])
 
-    def _on_strain(self, message):
-        """Keep (stamp s, strain, strain rate 1/s) of the joint from a joint_states sample."""
-        names = list(message.name)
-        joint = self._params.values['joint_name']
-        if joint in names and (k := names.index(joint)) < len(message.position):
-            rest_length = self._controller.actuator.rest_length
-            rate = message.velocity[k] / rest_length if k < len(message.velocity) else None
-            self._strain = (stamp_seconds(message.header.stamp),
-                            message.position[k] / rest_length, rate)
+    def _on_joint_states(self, message):
+        """Give each closed-loop joint its entry of a joint_states sample."""
+        names = tuple(message.name)
+        if names != self._feedback_names:
+            self._feedback_names = names
+            self._feedback_index = [names.index(joint.name) if joint.name in names else None
+                                    for joint in self._joints]
+        for joint, index in zip(self._joints, self._feedback_index):
+            if index is not None and joint.closed_loop:
+                joint.take_measurement(message, index)
 
-    def _on_setpoint(self, message):
+    def _on_setpoint(self, index, message):
         try:
-            self._setpoint = control.check_setpoint(message.data)
+            self._joints[index].setpoint = control.check_setpoint(message.data)
         except ValueError as error:
             self.get_logger().warn(f'refused strain setpoint: {error}',
                                    throttle_duration_sec=1.0)
@@ -228,101 +369,58 @@ class CommandNode(Node):
             self._restart()             # the clock went back: a restarted simulation
         if self._origin is None:
             self._origin = now
-        values = self._params.values
-        if not self._guard.holds:
-            if values['mode'] == 'closed_loop':
-                measurement, self._strain = self._strain, None
-                taken, strain, rate = measurement or (None, None, None)
-                voltage = self._controller.update(now, strain, self._setpoint, rate, taken)
-                if taken is not None:
-                    self._feedback_delays.append(now - taken)
-                if voltage == 0.0 and self._controller.status.stale:
-                    self._guard.stop(now)           # the fallback is a stop: not slewed
-                    voltage = None
-            else:
-                elapsed = now - self._origin
-                end = self._signal.end_time
-                voltage = self._signal.value(elapsed)
-                if end is not None and elapsed >= end:
-                    voltage = None
-                    self._guard.hold(FINISHED)
-                    self.get_logger().info(f'{values["waveform"]} signal finished after '
-                                           f'{values["cycles"]} cycles: holding 0 V')
-            if voltage is not None and not self._guard.command(voltage, now):
-                self._guard.hold(SIGNAL_FAULT)
-                self.get_logger().error(f'signal gave {voltage!r}: holding 0 V until the '
-                                        'signal restarts')
-        self._publish(self._guard.update(now))
+        elapsed = now - self._origin
+        logger = self.get_logger()
+        self._publish([joint.next_value(now, elapsed, logger) for joint in self._joints])
 
-    def _publish(self, voltage):
+    def _publish(self, voltages):
         now = self._now()
         if self._last_publish is not None:
             self._longest_gap = max(self._longest_gap, now - self._last_publish)
         self._last_publish = now
-        self._publisher.publish(Float64(data=voltage))
+        self._publisher.publish(Float64MultiArray(data=voltages) if self._several
+                                else Float64(data=voltages[0]))
 
     # diagnostics and exit ------------------------------------------------------------
 
     def _publish_diagnostics(self):
         values = self._params.values
-        counters = self._guard.counters
         elapsed = 0.0 if self._origin is None else self._now() - self._origin
-        state = {'mode': values['mode'], 'enabled': self.enabled,
-                 'emergency stop': EMERGENCY_STOP in self._guard.holds,
-                 'refused enable requests': self._refused_enables,
-                 'last value (V)': self._guard.output,
-                 'voltage limit (V)': values['voltage_limit'],
-                 'max voltage (V)': values['max_voltage'],
-                 'clamped values': counters.clamped, 'refused values': counters.refused,
-                 'longest gap between commands (s)': self._longest_gap}
-        level, message = diagnostics.OK, 'publishing'
-        if values['mode'] == 'open_loop':
-            cycle = self._signal.cycle(elapsed)
-            state.update({'waveform': values['waveform'], 'finished': self.finished,
-                          'cycle': 'n/a' if cycle is None else cycle + 1,
-                          'cycles': values['cycles'] or 'forever'})
-            if self.finished:
-                message = f'{values["waveform"]} finished: holding 0 V'
-        else:
-            status = self._controller.status
-            delays = self._feedback_delays or [float('nan')]
-            state.update({'setpoint': self._setpoint, 'controller': status.mode,
-                          'error': 'n/a' if status.error is None else status.error,
-                          'gain correction': status.gain_correction,
-                          'saturated': status.saturated, 'polarity': status.polarity,
-                          'move duration (s)': status.move_duration,
-                          'feedback delay mean (s)': sum(delays) / len(delays),
-                          'feedback delay max (s)': max(delays)})
-            self._feedback_delays = []
-            message = status.message
-            if status.stale:
+        estop = EMERGENCY_STOP in self._joints[0].guard.holds
+        waiting = (self.get_parameter('use_sim_time').value
+                   and self.get_clock().now().nanoseconds == 0)
+        if waiting and not self._clock_warned:
+            self._clock_warned = True
+            self.get_logger().warn('waiting for /clock (use_sim_time): publishing nothing')
+        statuses = []
+        for joint in self._joints:
+            level, message, state = joint.status(elapsed)
+            state = {'enabled': self.enabled, 'emergency stop': estop,
+                     'refused enable requests': self._refused_enables,
+                     'voltage limit (V)': values['voltage_limit'],
+                     'max voltage (V)': values['max_voltage'],
+                     'longest gap between commands (s)': self._longest_gap, **state}
+            if not self.enabled:
+                message = 'disabled: 0 V'
+            if waiting:
                 level = diagnostics.WARN
-        if not self.enabled:
-            message = 'disabled: 0 V'
-        if self.get_parameter('use_sim_time').value and self.get_clock().now().nanoseconds == 0:
-            level = diagnostics.WARN
-            message = 'waiting for /clock (use_sim_time): publishing nothing'
-            if not self._clock_warned:
-                self._clock_warned = True
-                self.get_logger().warn(message)
-        timeout = values['command_timeout']
-        if counters.clamped or counters.refused:
-            level, message = diagnostics.WARN, f'limits hit: {message}'
-        if self._longest_gap > timeout:
-            level = diagnostics.WARN
-            message = f'a gap of {self._longest_gap:.3f} s between commands: {message}'
-        if EMERGENCY_STOP in self._guard.holds:
-            level, message = diagnostics.ERROR, 'emergency stop: 0 V, disabled'
-        self._guard.reset_counters()
+                message = 'waiting for /clock (use_sim_time): publishing nothing'
+            if self._longest_gap > values['command_timeout']:
+                level = diagnostics.WARN
+                message = f'a gap of {self._longest_gap:.3f} s between commands: {message}'
+            if estop:
+                level, message = diagnostics.ERROR, 'emergency stop: 0 V, disabled'
+            part = f'{joint.name}: signal' if self._several else 'signal'
+            statuses.append(diagnostics.status(
+                self, part, diagnostics.hardware_id(self, joint.name), level, message, state))
         self._longest_gap = 0.0
-        self._diagnostics_publisher.publish(diagnostics.array(self, [diagnostics.status(
-            self, 'signal', diagnostics.hardware_id(self, values['joint_name']), level,
-            message, state)]))
+        self._diagnostics_publisher.publish(diagnostics.array(self, statuses))
 
     def stop(self):
         """Publish 0 V as the last command and make sure it was delivered."""
-        self._guard.shutdown()
-        self._publisher.publish(Float64(data=0.0))
+        for joint in self._joints:
+            joint.guard.shutdown()
+        self._publish([0.0] * len(self._joints))
         spin.deliver_last_message(self._publisher)
         self.get_logger().info('stopped at 0 V')
 

@@ -18,7 +18,9 @@ REP 107 diagnostics: one DiagnosticStatus per part of a node.
 Updater is shaped like diagnostic_updater's (that package is not on PyPI):
 ``add(part, task)`` registers a function that fills in a Status, and the
 updater publishes every part on /diagnostics once a ``period`` (steady time),
-named ``<node>: <part>`` with the actuator as hardware_id.
+named ``<node>: <part>`` with the actuator as hardware_id; a part of one
+joint of a node with several is ``<node>: <joint>: <part>``, that joint its
+hardware_id.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -97,17 +99,19 @@ class Updater:
         self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         node.create_timer(period, self.update, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def add(self, part, task):
-        """Call ``task(status)`` for ``part`` at every update."""
-        self._tasks.append((part, task))
+    def add(self, part, task, joint=None):
+        """Call ``task(status)`` for ``part`` (of ``joint``, if given) at every update."""
+        self._tasks.append((part, task, joint))
 
     def update(self):
         """Run every task and publish the result now."""
-        hardware = hardware_id(self._node, self._joint_name())
+        node_hardware = hardware_id(self._node, self._joint_name())
         statuses = []
-        for part, task in self._tasks:
+        for part, task, joint in self._tasks:
             result = Status()
             task(result)
-            statuses.append(status(self._node, part, hardware, result.level, result.message,
+            hardware = node_hardware if joint is None else hardware_id(self._node, joint)
+            name = part if joint is None else f'{joint}: {part}'
+            statuses.append(status(self._node, name, hardware, result.level, result.message,
                                    result.values))
         self._publisher.publish(array(self._node, statuses))

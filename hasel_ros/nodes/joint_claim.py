@@ -13,14 +13,14 @@
 # limitations under the License.
 
 """
-One plant per actuator: notice another node publishing the same joint.
+One plant per actuator: notice another node publishing one of the same joints.
 
 Before the plant publishes anything, every joint_states message that names
-its joint comes from another node, so the plant refuses to start when one
+one of its joints comes from another node, so the plant refuses to start when one
 arrives while it settles (hasel_ros.nodes.emergency_stop.settle).  Later, a
 new publisher on the topic is probed for PROBE_TIME: if more messages name
-the joint than the plant itself published meanwhile, another node publishes
-it too.
+one of the joints than the plant itself published meanwhile, another node
+publishes it too.
 """
 
 import time
@@ -39,13 +39,14 @@ TOLERANCE = 3
 
 
 class JointClaim:
-    """Watches ``topic`` for other publishers of ``joint_name``."""
+    """Watches ``topic`` for other publishers of any of ``joints``."""
 
-    def __init__(self, node, topic, joint_name, published):
-        """Watch for ``joint_name``; ``published()`` counts the node's own messages."""
+    def __init__(self, node, topic, joints, published):
+        """Watch for the names ``joints``; ``published()`` counts the node's own messages."""
         self._node = node
         self._topic = node.resolve_topic_name(topic)
-        self._joint = joint_name
+        self._joints = frozenset(joints)
+        self._taken = set()             # of the joints, those heard from another node
         self._published = published
         self._listening = False
         self._heard = 0
@@ -65,8 +66,11 @@ class JointClaim:
         self._listening = True
 
     def _on_message(self, serialized):
-        if self._listening and self._joint in deserialize_message(serialized, JointState).name:
-            self._heard += 1
+        if self._listening:
+            taken = self._joints.intersection(deserialize_message(serialized, JointState).name)
+            if taken:
+                self._heard += 1
+                self._taken |= taken
 
     def _publishers(self):
         return {bytes(info.endpoint_gid): f'{info.node_namespace.rstrip("/")}/{info.node_name}'
@@ -89,7 +93,8 @@ class JointClaim:
         self._known = set(publishers)
         if not self._heard:
             return ''
-        return (f'joint {self._joint!r} is already published on {self._topic} (publishers: '
+        verb = 'is' if len(self._taken) == 1 else 'are'
+        return (f'{_joints(self._taken)} {verb} already published on {self._topic} (publishers: '
                 f'{", ".join(sorted(set(publishers.values())))})')
 
     def poll(self):
@@ -109,6 +114,12 @@ class JointClaim:
             if self._heard - (self._published() - own) > TOLERANCE:
                 self._intruders |= probed & set(publishers)
         names = sorted({publishers[gid] for gid in self._intruders})
-        self.conflict = (f'another node publishes joint {self._joint!r} on {self._topic}: '
-                         f'{", ".join(names)}' if names else '')
+        self.conflict = (f'another node publishes {_joints(self._taken or self._joints)} on '
+                         f'{self._topic}: {", ".join(names)}' if names else '')
         return self.conflict
+
+
+def _joints(names):
+    """'joint 'a'' or 'joints 'a', 'b''."""
+    names = sorted(names)
+    return ('joint ' if len(names) == 1 else 'joints ') + ', '.join(map(repr, names))

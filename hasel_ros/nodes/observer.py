@@ -29,6 +29,13 @@ from the response against the regime from the parameters, and the input.
 (hasel_ros.identification) in a worker thread: it answers at once that the
 fit started, and the result is the diagnostics' 'identification' part (and,
 for a good fit, the parameter file ``identify_output``).
+
+With ``joints`` (doc/multi.md) it analyses each of those joints with its own
+parameters (``<joint>.<name>``): ``<joint>/rise_time``, ``<joint>/fall_time``
+and ``<joint>/regime`` per joint, ``strains`` (std_msgs/Float64MultiArray, the
+latest strain of every joint, NaN before the first, in the order of
+``joints``) per joint_states message, diagnostics parts per joint; no
+~/identify (fit a recording with the identify executable).
 """
 
 from collections import deque
@@ -41,7 +48,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from hasel_ros import identification, prediction
@@ -52,59 +59,113 @@ from hasel_ros.analysis import (
     CycleAnalyzer,
     filter_window_samples,
 )
-from hasel_ros.node_settings import OBSERVER
+from hasel_ros.node_settings import joint_values, OBSERVER, PER_JOINT
 from hasel_ros.nodes import diagnostics, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.recording import joint_sample
+from hasel_ros.recording import stamp_seconds
 
 MAX_OTHER_JOINTS = 20
 """Names of other joints kept to report a joint_name that does not match."""
 
 SPECS = specs_from(OBSERVER)
+"""The observer's parameters (hasel_ros.node_settings.OBSERVER)."""
 
 IDENTIFY_SAMPLES = 120_000
 """Recent samples kept for ~/identify (2 min at 1 kHz, about 16 MB)."""
-"""The observer's parameters (hasel_ros.node_settings.OBSERVER)."""
+
+REGIME_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class JointObserver:
+    """One joint's analysis and its topics (``prefix``: '' or '<joint>/')."""
+
+    def __init__(self, node, analyzer, prefix, strain_topic):
+        """Create the joint's publishers on ``node`` (``strain_topic``: its strain too)."""
+        self.analyzer = analyzer
+        self.regime = None
+        self.last_input = None          # time.monotonic() of the latest sample
+        self.stopped = False            # input_timeout passed without a sample
+        self.other_joints = set()       # in joint_states without this joint
+        self.summarized = 0             # cycles covered by the last INFO summary
+        self.strain_publisher = (node.create_publisher(Float64, 'strain', 100)
+                                 if strain_topic else None)
+        self.rise_publisher = node.create_publisher(Float64, prefix + 'rise_time', 10)
+        self.fall_publisher = node.create_publisher(Float64, prefix + 'fall_time', 10)
+        self.regime_publisher = node.create_publisher(String, prefix + 'regime', REGIME_QOS)
+
+    def publish_regime(self):
+        """Publish the measured regime if it changed."""
+        regime = self.analyzer.regime
+        if regime != self.regime:
+            self.regime = regime
+            self.regime_publisher.publish(String(data=regime))
 
 
 class ObserverNode(Node):
-    """Online cycle analysis of one actuator."""
+    """Online cycle analysis of one actuator, or of several (``joints``)."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, build the analyzer, create topics, service and timer."""
+        """Declare parameters, build the analyzers, create topics, services and timer."""
         super().__init__('observer', **kwargs)
         self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=self._make_analyzer)
-        self._analyzer = self._make_analyzer(self._params.values)
-        self._regime = None
-        self._last_input = None
-        self._input_stopped = False
-        self._other_joints = set()      # in joint_states without this node's joint
-        self._summarized = 0            # cycles covered by the last INFO summary
-        self._strain_publisher = self.create_publisher(Float64, 'strain', 100)
-        self._rise_publisher = self.create_publisher(Float64, 'rise_time', 10)
-        self._fall_publisher = self.create_publisher(Float64, 'fall_time', 10)
-        self._regime_publisher = self.create_publisher(
-            String, 'regime', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                                      validate=self._make_analyzers,
+                                      per_joint=PER_JOINT['observer'])
+        values = self._params.values
+        self._several = bool(values['joints'])
+        self._joints = [JointObserver(self, analyzer, f'{name}/' if self._several else '',
+                                      strain_topic=not self._several)
+                        for name, analyzer in zip(self._names(values),
+                                                  self._make_analyzers(values))]
+        self._strains_publisher = (self.create_publisher(Float64MultiArray, 'strains', 100)
+                                   if self._several else None)
+        self._message_names = None      # joint_states' names, and each joint's index in them
+        self._message_index = []
         self.create_subscription(
             JointState, 'joint_states', self._on_joint_states,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self._diagnostics = diagnostics.Updater(self, lambda: ','.join(self._names()))
+        for joint, name in zip(self._joints, self._names(values)):
+            for part, task in (('cycles', self._cycles_status), ('regime', self._regime_status),
+                               ('input', self._input_status)):
+                self._diagnostics.add(part, lambda status, task=task, joint=joint:
+                                      task(status, joint),
+                                      joint=name if self._several else None)
         self._samples = deque(maxlen=IDENTIFY_SAMPLES)   # (time s, voltage V, stroke m)
-        self._identification = ('not run', None)          # (state, result or message)
-        self._identify_lock = threading.Lock()
-        self.create_service(Trigger, '~/identify', self._on_identify)
-        self._diagnostics = diagnostics.Updater(self, lambda: self._params.values['joint_name'])
-        self._diagnostics.add('cycles', self._cycles_status)
-        self._diagnostics.add('regime', self._regime_status)
-        self._diagnostics.add('input', self._input_status)
-        self._diagnostics.add('identification', self._identification_status)
-        self._publish_regime()
+        if not self._several:
+            self._identification = ('not run', None)      # (state, result or message)
+            self._identify_lock = threading.Lock()
+            self.create_service(Trigger, '~/identify', self._on_identify)
+            self._diagnostics.add('identification', self._identification_status)
+        for joint in self._joints:
+            joint.publish_regime()
 
     @property
     def analyzer(self):
-        """The CycleAnalyzer fed by joint_states (its cycles, statistics, health)."""
-        return self._analyzer
+        """The CycleAnalyzer of the (first) joint, fed by joint_states."""
+        return self._joints[0].analyzer
+
+    @property
+    def analyzers(self):
+        """Every joint's CycleAnalyzer, by joint name."""
+        return {name: joint.analyzer for name, joint in zip(self._names(), self._joints)}
+
+    def _names(self, values=None):
+        values = values or self._params.values
+        return list(values['joints']) or [values['joint_name']]
+
+    @classmethod
+    def _make_analyzers(cls, values):
+        """Return a CycleAnalyzer per joint; ParameterError if the values of one are bad."""
+        if not values['joints']:
+            return [cls._make_analyzer(values)]
+        analyzers = []
+        for joint in values['joints']:
+            try:
+                analyzers.append(cls._make_analyzer(joint_values(values, joint)))
+            except ParameterError as error:
+                raise ParameterError(f'joint {joint!r}: {error}')
+        return analyzers
 
     @staticmethod
     def _make_analyzer(values):
@@ -121,57 +182,86 @@ class ObserverNode(Node):
             raise ParameterError(str(error))
 
     def _on_parameters_changed(self, names):
-        self._analyzer = self._make_analyzer(self._params.values)
+        for joint, analyzer in zip(self._joints, self._make_analyzers(self._params.values)):
+            joint.analyzer = analyzer
+            joint.publish_regime()
+        self._message_names = None      # joint_name may have changed
         self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
                                + '): analysis restarted')
 
     def _on_reset(self, _request, response):
-        self._analyzer.reset()
-        self._publish_regime()
+        for joint in self._joints:
+            joint.analyzer.reset()
+            joint.publish_regime()
         response.success = True
         response.message = 'cycles and statistics cleared'
         return response
 
     def _on_joint_states(self, message):
-        sample = joint_sample(message, self._params.values['joint_name'])
-        if sample is None:
-            if len(self._other_joints) < MAX_OTHER_JOINTS:
-                self._other_joints.update(message.name)
-            return
-        self._last_input = time.monotonic()
-        self._samples.append(sample)
-        if self._input_stopped:
-            self._input_stopped = False
-            self.get_logger().info(f'joint_states of {self._params.values["joint_name"]!r} '
-                                   'resumed')
-        before = self._analyzer.strain
-        for event in self._analyzer.feed(*sample):
-            self._on_event(event)
-        latest = self._analyzer.strain
-        if latest is not None and latest is not before:
-            self._strain_publisher.publish(Float64(data=latest[1]))
-        self._publish_regime()
+        names = tuple(message.name)
+        if names != self._message_names:
+            self._message_names = names
+            self._message_index = [names.index(name) if name in names else None
+                                   for name in self._names()]
+        stamp = stamp_seconds(message.header.stamp)
+        position, effort = message.position, message.effort
+        strains = []
+        for joint, index in zip(self._joints, self._message_index):
+            if index is None:
+                if len(joint.other_joints) < MAX_OTHER_JOINTS:
+                    joint.other_joints.update(names)
+                strains.append(math.nan)
+                continue
+            sample = (stamp, float(effort[index]) if index < len(effort) else math.nan,
+                      float(position[index]) if index < len(position) else math.nan)
+            strains.append(self._feed(joint, sample))
+        if self._several and any(index is not None for index in self._message_index):
+            self._strains_publisher.publish(Float64MultiArray(data=strains))
 
-    def _on_event(self, event):
+    def _feed(self, joint, sample):
+        """Analyse one (time s, voltage V, stroke m) of ``joint``; return its latest strain."""
+        joint.last_input = time.monotonic()
+        if not self._several:
+            self._samples.append(sample)
+        if joint.stopped:
+            joint.stopped = False
+            self.get_logger().info(f'joint_states of {self._name_of(joint)!r} resumed')
+        analyzer = joint.analyzer
+        before = analyzer.strain
+        events = analyzer.feed(*sample)
+        for event in events:
+            self._on_event(joint, event)
+        latest = analyzer.strain
+        if latest is not None and latest is not before and joint.strain_publisher:
+            joint.strain_publisher.publish(Float64(data=latest[1]))
+        if events:                      # the regime changes only with a measurement
+            joint.publish_regime()
+        return math.nan if latest is None else latest[1]
+
+    def _name_of(self, joint):
+        return self._names()[self._joints.index(joint)]
+
+    def _on_event(self, joint, event):
         cycle = event.cycle
         if event.kind == 'rise' and cycle.t_rise is not None:
-            self._rise_publisher.publish(Float64(data=cycle.t_rise))
+            joint.rise_publisher.publish(Float64(data=cycle.t_rise))
         elif event.kind == 'fall' and cycle.t_fall is not None:
-            self._fall_publisher.publish(Float64(data=cycle.t_fall))
+            joint.fall_publisher.publish(Float64(data=cycle.t_fall))
         elif event.kind == 'cycle':
+            label = f'{self._name_of(joint)}: ' if self._several else ''
             self.get_logger().debug(
-                f'cycle {cycle.index}: {cycle.status}, e_eq {_text(cycle.e_eq, 1e2, "%")}, '
-                f't_R {_text(cycle.t_rise, 1e3, "ms")}, t_F {_text(cycle.t_fall, 1e3, "ms")}, '
-                f'{cycle.regime or "regime unknown"}')
-            self._log_summary()
+                f'{label}cycle {cycle.index}: {cycle.status}, e_eq '
+                f'{_text(cycle.e_eq, 1e2, "%")}, t_R {_text(cycle.t_rise, 1e3, "ms")}, '
+                f't_F {_text(cycle.t_fall, 1e3, "ms")}, {cycle.regime or "regime unknown"}')
+            self._log_summary(joint, label)
 
-    def _log_summary(self):
+    def _log_summary(self, joint, label):
         """Log the statistics once every ``statistics_cycles`` cycles (INFO)."""
-        count = len(self._analyzer.cycles)
-        if count - self._summarized < self._params.values['statistics_cycles']:
+        count = len(joint.analyzer.cycles)
+        if count - joint.summarized < self._params.values['statistics_cycles']:
             return
-        self._summarized = count
-        statistics = self._analyzer.statistics()
+        joint.summarized = count
+        statistics = joint.analyzer.statistics()
         parts = [f'{statistics["cycles"]} cycles to {count}']
         for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
                                         ('t_fall', 't_F', 1e3, 'ms')):
@@ -179,13 +269,7 @@ class ObserverNode(Node):
             if entry['count']:
                 spread = '' if entry['std'] is None else f' +- {entry["std"] * scale:.3g}'
                 parts.append(f'{label} {entry["mean"] * scale:.4g}{spread} {unit}')
-        self.get_logger().info(', '.join(parts) + f', {self._analyzer.regime}')
-
-    def _publish_regime(self):
-        regime = self._analyzer.regime
-        if regime != self._regime:
-            self._regime = regime
-            self._regime_publisher.publish(String(data=regime))
+        self.get_logger().info(label + ', '.join(parts) + f', {joint.analyzer.regime}')
 
     # identification --------------------------------------------------------------
 
@@ -193,7 +277,7 @@ class ObserverNode(Node):
         """Start the fit of the last statistics_cycles cycles in a worker thread."""
         with self._identify_lock:
             running = self._identification[0] == 'running'
-        cycles = [c for c in self._analyzer.cycles
+        cycles = [c for c in self.analyzer.cycles
                   if self._samples and c.t_on > self._samples[0][0]]
         cycles = cycles[-self._params.values['statistics_cycles']:]
         response.success = not running and bool(cycles)
@@ -269,23 +353,23 @@ class ObserverNode(Node):
 
     # diagnostics ---------------------------------------------------------------
 
-    def _cycles_status(self, status):
-        health = self._analyzer.health()
+    def _cycles_status(self, status, joint):
+        health = joint.analyzer.health()
         status.summary({'OK': diagnostics.OK, 'WARN': diagnostics.WARN,
                         'ERROR': diagnostics.ERROR}[health.level], health.message)
         status.values.update(health.values)
-        statistics = self._analyzer.statistics()
+        statistics = joint.analyzer.statistics()
         for key, unit in (('t_rise', 's'), ('t_fall', 's'), ('e_eq', ''), ('eta_mu', 'Pa s')):
             summary = statistics[key]
             suffix = f' ({unit})' if unit else ''
             status.add(f'{key} mean{suffix}', _or_na(summary['mean']))
             status.add(f'{key} std{suffix}', _or_na(summary['std']))
         status.add('statistics over cycles', statistics['cycles'])
-        cycles = self._analyzer.cycles
+        cycles = joint.analyzer.cycles
         if not (cycles and cycles[-1].voltage):
             return
         latest = cycles[-1]
-        model, refusal = _prediction(self._analyzer.actuator, abs(latest.voltage))
+        model, refusal = _prediction(joint.analyzer.actuator, abs(latest.voltage))
         if refusal is not None:
             status.merge_summary(diagnostics.WARN, f'no model prediction at '
                                  f'{abs(latest.voltage):.4g} V: {refusal}')
@@ -296,10 +380,10 @@ class ObserverNode(Node):
             if measured is not None and predicted:
                 status.add(f'{key} deviation from model', f'{measured / predicted - 1.0:+.3f}')
 
-    def _regime_status(self, status):
-        actuator = self._analyzer.actuator
+    def _regime_status(self, status, joint):
+        actuator = joint.analyzer.actuator
         model, refusal = _prediction(actuator, None)
-        measured = self._analyzer.regime
+        measured = joint.analyzer.regime
         status.add('from the response', measured)
         status.add('tau_v / tau_i', actuator.tau_ratio)
         if refusal is not None:
@@ -317,24 +401,24 @@ class ObserverNode(Node):
         else:
             status.summary(diagnostics.OK, measured)
 
-    def _input_status(self, status):
-        counts = self._analyzer.counts
+    def _input_status(self, status, joint):
+        counts = joint.analyzer.counts
         for key, value in counts.items():
             status.add(key.replace('_', ' '), value)
-        joint = self._params.values['joint_name']
-        if self._last_input is None:
-            if self._other_joints:
-                status.summary(diagnostics.ERROR, f'joint_states without joint {joint!r} '
-                               f'(seen: {", ".join(sorted(self._other_joints))})')
+        name = self._name_of(joint)
+        if joint.last_input is None:
+            if joint.other_joints:
+                status.summary(diagnostics.ERROR, f'joint_states without joint {name!r} '
+                               f'(seen: {", ".join(sorted(joint.other_joints))})')
             else:
                 status.summary(diagnostics.OK, 'waiting for joint_states')
             return
-        age = time.monotonic() - self._last_input
+        age = time.monotonic() - joint.last_input
         status.add('seconds since the last sample (s)', age)
         stopped = age > self._params.values['input_timeout']
-        if stopped and not self._input_stopped:
-            self._input_stopped = True
-            self.get_logger().warn(f'joint_states of {joint!r} stopped: none for {age:.1f} s')
+        if stopped and not joint.stopped:
+            joint.stopped = True
+            self.get_logger().warn(f'joint_states of {name!r} stopped: none for {age:.1f} s')
         dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
         if stopped:
             status.summary(diagnostics.ERROR, f'no joint_states for {age:.1f} s')

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-plant: one Peano-HASEL actuator on ROS 2, simulated or on a real amplifier.
+plant: Peano-HASEL actuators on ROS 2, simulated or on a real amplifier.
 
 Subscribes ``voltage_command`` (std_msgs/Float64, V) and applies the latest
 accepted value, through the safety layer, from the next sample on (older ones
@@ -43,6 +43,12 @@ at once, is an ERROR in /diagnostics, and needs an activate transition.
 The plant refuses to start when another node already publishes its joint on
 ``joint_states``, and reports ERROR if one appears later.
 
+Several simulated actuators (``joints``: their names, each with its own
+parameters ``<joint>.<name>``, doc/multi.md): one JointState per sample names
+them all, in that order, and ``voltage_commands`` (std_msgs/Float64MultiArray,
+V, one per joint in that order, as ros2_control's forward command controller)
+replaces voltage_command; each joint has its own guard and watchdog.
+
 Real time (default): a sampling thread on the steady clock at ``sample_rate``,
 outside the executor so that callbacks do not delay it (hasel_ros.timing).
 Simulated time (``simulated_time: true``, simulated backend only): the plant
@@ -66,13 +72,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import BatteryState, JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from hasel_ros import backend_plugins
 from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.backend import BackendError, SimulatedBackend
-from hasel_ros.node_settings import PLANT
+from hasel_ros.node_settings import joint_values, PER_JOINT, PLANT, split_joint_parameter
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
@@ -83,6 +89,11 @@ from hasel_ros.timing import RealTimeSchedule, SimulatedSchedule, TimingWindow
 
 SPECS = specs_from(PLANT)
 """The plant's parameters (hasel_ros.node_settings.PLANT)."""
+
+ACTUATOR_NAMES = frozenset(PER_JOINT['plant'])
+"""Parameters of one simulated actuator (each joint's own, with joints)."""
+
+SENSOR_NAMES = frozenset({'noise_stddev', 'quantization', 'seed'})
 
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
@@ -122,17 +133,23 @@ FAULT = 'fault'
 
 
 class PlantNode(LifecycleNode):
-    """A Peano-HASEL actuator behind the safety layer, as a managed node."""
+    """Peano-HASEL actuators (one per joint) behind the safety layer, as a managed node."""
 
     def __init__(self, **kwargs):
         """Declare parameters, create topics, service and timers; a simulated one starts."""
         super().__init__('plant', **kwargs)
         self._started = False           # no transition while it settles (see on_configure)
         self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=self._validate)
+                                      validate=self._validate, per_joint=PER_JOINT['plant'])
         values = self._params.values
         self._hardware = values['backend'] != 'simulated'
         self._simulated = values['simulated_time']
+        self._several = bool(values['joints'])
+        self._joints = values['joints'] or (values['joint_name'],)
+        if self._several and self._hardware:
+            raise ParameterError(f'joints needs the simulated backend, not '
+                                 f'{values["backend"]!r}: a hardware backend drives one '
+                                 'amplifier channel; run one plant per channel')
         if self.get_parameter('use_sim_time').value and not self._simulated:
             raise ParameterError('use_sim_time needs simulated_time: true. The plant does not '
                                  'follow an external /clock; on simulated time it is the '
@@ -140,8 +157,8 @@ class PlantNode(LifecycleNode):
         if self._hardware and self._simulated:
             raise ParameterError(f'simulated_time needs the simulated backend, not '
                                  f'{values["backend"]!r}: a real actuator runs in real time')
-        self._guard = VoltageGuard(self._limits(values))
-        self._guard.hold(INACTIVE)
+        self._joint_guards = [VoltageGuard(self._limits(values)) for _ in self._joints]
+        self._hold(INACTIVE)
         self._backend = None
         self._device = None
         self._fault = ''
@@ -149,7 +166,7 @@ class PlantNode(LifecycleNode):
         self._active = False
         self._period_ns = int(round(1e9 / values['sample_rate']))
         self._time = 0.0
-        self._reading = None
+        self._readings = None
         self._device_offset_ns = None   # stamp - device time of a backend with a clock
         self._device_time = None        # of the last sample published
         start_ns = time.monotonic_ns()
@@ -173,22 +190,30 @@ class PlantNode(LifecycleNode):
         self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
                                  if self._simulated else None)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
-        self._claim = JointClaim(self, 'joint_states', values['joint_name'],
-                                 lambda: self._published)
+        self._claim = JointClaim(self, 'joint_states', self._joints, lambda: self._published)
         taken = self._claim.check_before_start(stop.settled)
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
                                  'joint_name or namespace')
         self._pending_command = None    # serialized; taken by the next sample
-        self.create_subscription(Float64, 'voltage_command', self._on_command, COMMAND_QOS,
-                                 raw=True)
+        self._refused_messages = 0      # voltage_commands of the wrong length
+        self._reported_messages = 0     # of those, the ones in /diagnostics already
+        self._command_type = Float64MultiArray if self._several else Float64
+        self.create_subscription(self._command_type,
+                                 'voltage_commands' if self._several else 'voltage_command',
+                                 self._on_command, COMMAND_QOS, raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self._simulated:
             self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=steady)
         self.create_timer(FAULT_CHECK_PERIOD, self._on_fault_check, clock=steady)
-        self._diagnostics = diagnostics.Updater(self, lambda: self._params.values['joint_name'])
-        self._diagnostics.add('actuator', self._actuator_status)
+        self._diagnostics = diagnostics.Updater(self, lambda: ','.join(self._names()))
+        if self._several:
+            for index, joint in enumerate(self._joints):
+                self._diagnostics.add('actuator', lambda status, index=index:
+                                      self._actuator_status(status, index), joint=joint)
+        else:
+            self._diagnostics.add('actuator', lambda status: self._actuator_status(status, 0))
         self._diagnostics.add('safety', self._safety_status)
         self._diagnostics.add('timing', self._timing_status)
         self._started = True
@@ -236,7 +261,7 @@ class PlantNode(LifecycleNode):
 
     def on_activate(self, state):
         """Arm the backend and start sampling; hardware is not armed during an emergency stop."""
-        if self._hardware and EMERGENCY_STOP in self._guard.holds:
+        if self._hardware and EMERGENCY_STOP in self._holds:
             self.get_logger().error('activate refused: the emergency stop is latched')
             return TransitionCallbackReturn.FAILURE
         try:
@@ -247,8 +272,8 @@ class PlantNode(LifecycleNode):
         with self._lock:
             self._fault, self._fault_pending = '', False
             self._pending_command = None        # a command from before arming is stale
-            self._guard.release(FAULT)
-            self._guard.release(INACTIVE)
+            self._release(FAULT)
+            self._release(INACTIVE)
             self._schedule.index = max(self._schedule.index, self._due_index())
             self._time = self._schedule.index * self._period_ns * 1e-9
             self._active = True
@@ -288,7 +313,7 @@ class PlantNode(LifecycleNode):
         self._stop_sampling()
         with self._lock:
             self._active = False
-            self._guard.hold(INACTIVE)
+            self._hold(INACTIVE)
             if self._backend is not None:
                 try:
                     self._backend.deactivate()
@@ -313,7 +338,32 @@ class PlantNode(LifecycleNode):
             return self._schedule.index
         return (time.monotonic_ns() - self._schedule.start_ns) // self._period_ns
 
+    # holds ---------------------------------------------------------------
+
+    @property
+    def _holds(self):
+        """The holds latched on every joint's guard (they are held and released together)."""
+        return self._joint_guards[0].holds
+
+    def _hold(self, reason):
+        for guard in self._joint_guards:
+            guard.hold(reason)
+
+    def _release(self, reason):
+        for guard in self._joint_guards:
+            guard.release(reason)
+
+    def _names(self):
+        """Return the joints' names, in the order of joint_states."""
+        values = self._params.values
+        return list(values['joints']) or [values['joint_name']]
+
     # parameters ----------------------------------------------------------
+
+    @staticmethod
+    def _per_joint(values):
+        """Each joint's parameter values, in order (one for a plant without joints)."""
+        return [joint_values(values, joint) for joint in values['joints']] or [values]
 
     @staticmethod
     def _actuator(values):
@@ -331,7 +381,12 @@ class PlantNode(LifecycleNode):
         return StrokeSensor(values['noise_stddev'], values['quantization'], values['seed'])
 
     def _validate(self, values):
-        self._actuator(values)
+        for own in self._per_joint(values):
+            try:
+                self._actuator(own)
+            except ParameterError as error:
+                raise ParameterError(f'joint {own["joint_name"]!r}: {error}'
+                                     if values['joints'] else str(error))
         self._limits(values)
         device = getattr(self, '_device', None)
         if device is not None and values['max_voltage'] > device.max_voltage:
@@ -345,18 +400,37 @@ class PlantNode(LifecycleNode):
     def _apply_parameters(self, names):
         values = self._params.values
         names = set(names)
-        self._guard.set_limits(self._limits(values))
+        limits = self._limits(values)
+        for guard in self._joint_guards:
+            guard.set_limits(limits)
         if self._hardware and names & LIMITS and self._active:
             self._raise_fault(f'voltage limits changed ({", ".join(sorted(names & LIMITS))}): '
                               'disarmed; activate to re-arm')
+        reset = []
         if isinstance(self._backend, SimulatedBackend):
-            if names & {'noise_stddev', 'quantization', 'seed'}:
-                self._backend.sensor = self._sensor(values)
-            if names & RESETTING:
-                self._backend.units_in_series = values['units_in_series']
-            self._backend.set_actuator(self._actuator(values), reset=bool(names & RESETTING))
+            if names & SENSOR_NAMES:
+                self._backend.sensors = [self._sensor({**values, 'seed': values['seed'] + index})
+                                         for index in range(len(self._joints))]
+            for index, own in self._changed_per_joint(names).items():
+                joint = self._per_joint(values)[index]
+                if own & RESETTING:
+                    self._backend.set_units_in_series(index, joint['units_in_series'])
+                    reset.append(self._joints[index])
+                self._backend.set_actuator(self._actuator(joint), reset=bool(own & RESETTING),
+                                           index=index)
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
-                               + (' (actuator reset)' if names & RESETTING else ''))
+                               + (f' (reset: {", ".join(reset)})' if reset else ''))
+
+    def _changed_per_joint(self, names):
+        """Return {joint index: the actuator parameters of that joint among ``names``}."""
+        changed = {}
+        for name in names:
+            joint, own = split_joint_parameter(name) or (None, name)
+            if self._several and joint in self._joints:
+                changed.setdefault(self._joints.index(joint), set()).add(own)
+            elif not self._several and own in ACTUATOR_NAMES:
+                changed.setdefault(0, set()).add(own)
+        return changed
 
     # commands, emergency stop, service ------------------------------------------
 
@@ -366,24 +440,36 @@ class PlantNode(LifecycleNode):
         self._pending_command = serialized
 
     def _take_command(self):
-        """Offer the latest command to the guard, at the latest sample's time."""
+        """Offer the latest command to the guards, at the latest sample's time."""
         serialized, self._pending_command = self._pending_command, None
         if serialized is None:
             return
-        if not self._guard.command(deserialize_message(serialized, Float64).data, self._time):
-            self.get_logger().warn(f'refused voltage command: {self._guard.counters.last_refusal}',
+        data = deserialize_message(serialized, self._command_type).data
+        if not self._several:
+            data = (data,)
+        elif len(data) != len(self._joint_guards):
+            self._refused_messages += 1
+            self.get_logger().warn(f'refused voltage_commands: {len(data)} values for '
+                                   f'{len(self._joint_guards)} joints', throttle_duration_sec=1.0)
+            return
+        elif not all(map(math.isfinite, data)):
+            data = [math.nan] * len(data)      # all or none: each guard refuses it
+        refusals = [guard.counters.last_refusal for guard, voltage in zip(self._joint_guards, data)
+                    if not guard.command(voltage, self._time)]
+        if refusals:
+            self.get_logger().warn(f'refused voltage command: {refusals[0]}',
                                    throttle_duration_sec=1.0)
 
     def _on_emergency_stop(self, stop):
         with self._lock:
-            latched = EMERGENCY_STOP in self._guard.holds
+            latched = EMERGENCY_STOP in self._holds
             if stop:
-                self._guard.hold(EMERGENCY_STOP)
+                self._hold(EMERGENCY_STOP)
                 if self._hardware and self._active:
                     self._raise_fault('emergency stop: disarmed; activate to re-arm after '
                                       'it is released')
             else:
-                self._guard.release(EMERGENCY_STOP)
+                self._release(EMERGENCY_STOP)
         if stop and not latched:
             self.get_logger().error(
                 f'emergency stop on {emergency_stop.TOPIC} (published by '
@@ -398,7 +484,8 @@ class PlantNode(LifecycleNode):
             if isinstance(self._backend, SimulatedBackend):
                 self._backend.reset()
                 response.success = True
-                response.message = f'actuator at rest at t = {self._time:.6f} s'
+                response.message = (f'{"actuators" if self._several else "actuator"} at rest at '
+                                    f't = {self._time:.6f} s')
             else:
                 response.success = False
                 response.message = 'only a simulated actuator can be reset'
@@ -411,7 +498,7 @@ class PlantNode(LifecycleNode):
         if self._fault:
             return
         self._fault, self._fault_pending = cause, True
-        self._guard.hold(FAULT)
+        self._hold(FAULT)
         if self._backend is not None:
             try:
                 self._backend.deactivate()
@@ -433,23 +520,25 @@ class PlantNode(LifecycleNode):
         if self._fault or not self._active:
             return
         try:
-            reading = self._backend.read(sample_time)
-            trips = self._guard.counters.watchdog_trips
-            voltage = self._guard.update(sample_time)
-            if self._guard.counters.watchdog_trips > trips:
-                message = (f'no voltage command for over {self._guard.limits.command_timeout:g}'
-                           f' s at t = {sample_time:.3f} s: watchdog holds 0 V')
+            readings = self._backend.read_all(sample_time)
+            trips = self._watchdog_trips()
+            voltages = [guard.update(sample_time) for guard in self._joint_guards]
+            if self._watchdog_trips() > trips:
+                message = (f'no voltage command for over '
+                           f'{self._joint_guards[0].limits.command_timeout:g} s at t = '
+                           f'{sample_time:.3f} s: watchdog holds 0 V')
                 if self._hardware:
                     self._raise_fault(message + ', disarmed; activate to re-arm')
                     return
                 self.get_logger().warn(message)
-            self._backend.apply(voltage)
+            self._backend.apply_all(voltages)
         except (BackendError, SimulationError) as error:
             self._raise_fault(f'{"backend" if self._hardware else "simulation"} failed: '
                               f'{error}')
             return
-        self._time, self._reading = sample_time, reading
+        self._time, self._readings = sample_time, readings
         stamp_ns = self._stamp_ns(index)
+        reading = readings[0]           # a backend with a clock has one actuator
         if math.isfinite(reading.time):
             # A device with a clock: stamp its samples on its time, each once.
             if reading.time == self._device_time:
@@ -458,20 +547,25 @@ class PlantNode(LifecycleNode):
             if self._device_offset_ns is None:
                 self._device_offset_ns = stamp_ns - device_ns
             stamp_ns, self._device_time = self._device_offset_ns + device_ns, reading.time
-        self._publish_sample(stamp_ns, reading, voltage)
+        self._publish_sample(stamp_ns, readings, voltages)
+
+    def _watchdog_trips(self):
+        return sum(guard.counters.watchdog_trips for guard in self._joint_guards)
 
     def _stamp_ns(self, index):
         return self._stamp_origin_ns + index * self._period_ns
 
-    def _publish_sample(self, stamp_ns, reading, voltage):
+    def _publish_sample(self, stamp_ns, readings, voltages):
         message = JointState()
         message.header.stamp = _time_message(stamp_ns)
-        message.name = [self._params.values['joint_name']]
-        message.position = [reading.stroke]
-        message.velocity = [reading.velocity]
-        message.effort = [reading.voltage if math.isfinite(reading.voltage) else voltage]
+        message.name = self._names()
+        message.position = [reading.stroke for reading in readings]
+        message.velocity = [reading.velocity for reading in readings]
+        message.effort = [reading.voltage if math.isfinite(reading.voltage) else voltage
+                          for reading, voltage in zip(readings, voltages)]
         self._joint_publisher.publish(message)
         self._published += 1
+        reading = readings[0]           # a monitoring backend has one actuator
         if math.isfinite(reading.voltage) or math.isfinite(reading.current):
             self._monitor_publisher.publish(BatteryState(
                 header=message.header, voltage=reading.voltage, current=reading.current,
@@ -538,8 +632,9 @@ class PlantNode(LifecycleNode):
 
     # diagnostics and exit ------------------------------------------------------
 
-    def _actuator_status(self, status):
-        reading = self._reading
+    def _actuator_status(self, status, index):
+        reading = None if self._readings is None else self._readings[index]
+        guard = self._joint_guards[index]
         if self._fault:
             status.summary(diagnostics.ERROR, self._fault)
         elif not self._active:
@@ -548,8 +643,8 @@ class PlantNode(LifecycleNode):
             status.summary(diagnostics.OK, 'hardware' if self._hardware else 'simulating')
         status.add('backend', self._params.values['backend'])
         status.add('device', self._device.name if self._device else 'not configured')
-        status.add('applied voltage (V)', self._guard.output)
-        status.add('commanded voltage (V)', self._guard.target)
+        status.add('applied voltage (V)', guard.output)
+        status.add('commanded voltage (V)', guard.target)
         if reading is not None:
             status.add('stroke (m)', reading.stroke)
             status.add('monitored voltage (V)', reading.voltage)
@@ -558,21 +653,32 @@ class PlantNode(LifecycleNode):
     def _safety_status(self, status):
         values = self._params.values
         conflict = self._claim.poll()
-        counters = self._guard.counters
+        counters = [guard.counters for guard in self._joint_guards]
+        refusals = [c.last_refusal for c in counters if c.refused]
+        tripped = [joint for joint, guard in zip(self._joints, self._joint_guards)
+                   if guard.watchdog_tripped]
         status.summary(diagnostics.OK, 'commands accepted')
-        if EMERGENCY_STOP in self._guard.holds:
+        if EMERGENCY_STOP in self._holds:
             status.summary(diagnostics.ERROR, 'emergency stop: holding 0 V, refusing commands')
         elif conflict:
             status.summary(diagnostics.ERROR, conflict)
-        elif self._guard.watchdog_tripped:
-            status.summary(diagnostics.WARN, 'watchdog: no command, holding 0 V')
-        elif counters.refused:
-            status.summary(diagnostics.WARN, counters.last_refusal)
-        for key, value in (('accepted commands', counters.accepted),
-                           ('refused commands', counters.refused),
-                           ('clamped commands', counters.clamped),
-                           ('watchdog trips', counters.watchdog_trips),
-                           ('emergency stop', EMERGENCY_STOP in self._guard.holds),
+        elif tripped:
+            status.summary(diagnostics.WARN, 'watchdog: no command, holding 0 V'
+                           + (f' ({", ".join(tripped)})' if self._several else ''))
+        elif self._refused_messages > self._reported_messages:
+            status.summary(diagnostics.WARN, f'{self._refused_messages - self._reported_messages}'
+                           f' voltage_commands of the wrong length (not {len(self._joints)} '
+                           'values)')
+        elif refusals:
+            status.summary(diagnostics.WARN, refusals[-1])
+        self._reported_messages = self._refused_messages
+        if self._several:
+            status.add('refused voltage_commands of the wrong length', self._refused_messages)
+        for key, value in (('accepted commands', sum(c.accepted for c in counters)),
+                           ('refused commands', sum(c.refused for c in counters)),
+                           ('clamped commands', sum(c.clamped for c in counters)),
+                           ('watchdog trips', sum(c.watchdog_trips for c in counters)),
+                           ('emergency stop', EMERGENCY_STOP in self._holds),
                            ('voltage limit (V)', values['voltage_limit']),
                            ('max voltage (V)', values['max_voltage']),
                            ('command timeout (s)', values['command_timeout'])):
@@ -593,14 +699,17 @@ class PlantNode(LifecycleNode):
         """Stop sampling, bring the actuator to 0 V and publish that as one last sample."""
         self._stop_sampling()
         with self._lock:
-            self._guard.shutdown()
+            for guard in self._joint_guards:
+                guard.shutdown()
             self._active = False
             if self._backend is not None and not self._fault:
                 try:
-                    self._backend.apply(0.0)
+                    zeros = [0.0] * len(self._joints)
+                    self._backend.apply_all(zeros)
                     index = self._schedule.index + 1
-                    reading = self._backend.read(index * self._period_ns * 1e-9)
-                    self._publish_sample(self._last_stamp_ns(index, reading), reading, 0.0)
+                    readings = self._backend.read_all(index * self._period_ns * 1e-9)
+                    self._publish_sample(self._last_stamp_ns(index, readings[0]), readings,
+                                         zeros)
                 except (BackendError, SimulationError) as error:
                     self.get_logger().error(f'last sample failed: {error}')
         self._disarm()

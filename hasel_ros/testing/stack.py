@@ -107,7 +107,7 @@ class Stack:
         parameters = dict(self.parameters)
         arguments = []
         if node == 'bringup':
-            arguments = ['--actuators', self.namespace or '/']
+            arguments = ['--namespace', self.namespace or '/']
             if self.simulated_time:
                 arguments += ['--simulated-time', '--time-scale', str(self.time_scale)]
         elif node == 'plant':
