@@ -14,6 +14,7 @@
 
 """Several actuators in one plant, one command and one observer (``joints``)."""
 
+import argparse
 from dataclasses import replace
 import math
 import subprocess
@@ -28,6 +29,7 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 from hasel_ros import analysis, prediction, waveforms
 from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.batch import simulate_batch
+from hasel_ros.cli import arguments
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.observer import ObserverNode
@@ -220,3 +222,18 @@ def test_bringup_runs_several_actuators_each_with_its_own_parameters(install_tre
         assert t_rise == pytest.approx(model.t_rise, rel=0.01), joint
         assert t_fall == pytest.approx(model.t_fall, rel=0.01), joint
         assert 'viscous' in blocks[joint] and row[-1] == 'ok'
+
+
+def test_the_documented_parameter_file_gives_each_joint_its_values(repo, tmp_path):
+    text = (repo / 'doc' / 'multi.md').read_text()
+    path = tmp_path / 'hand.yaml'
+    path.write_text(text.split('```yaml\n', 1)[1].split('```', 1)[0])
+    values = {}
+    for joint in ('thumb', 'index', 'middle'):
+        options = argparse.Namespace(preset=None, params=str(path), set=[], joint=joint)
+        actuator, parameters = arguments.load_settings(options)
+        values[joint] = (actuator.load_mass, actuator.viscosity, parameters['waveform'],
+                         parameters.get('mode', 'open_loop'))
+    assert values == {'thumb': (0.2, 0.96, 'square', 'open_loop'),
+                      'index': (0.6, 4.6e-3, 'sine', 'open_loop'),
+                      'middle': (0.6, 0.96, 'square', 'closed_loop')}

@@ -51,8 +51,10 @@ def load_settings(args):
     Return (actuator, parameters) from the parsed --preset/--params/--set options.
 
     ``parameters`` is the whole ``/**`` section with the overrides applied, so
-    tools can also read signal settings (frequency, ...) from it.  A name
-    that no hasel_ros node declares, or an empty ``joint_name``, is refused.
+    tools can also read signal settings (frequency, ...) from it; for a
+    ``--joint`` among the file's ``joints``, with that joint's own
+    ``<joint>.<name>`` values (doc/multi.md).  A name that no hasel_ros node
+    declares, or an empty ``joint_name``, is refused.
     """
     path = preset_path(args.preset) if args.preset else args.params
     parameters = load_parameters(path)
@@ -62,6 +64,9 @@ def load_settings(args):
     for assignment in args.set:
         name, value = parse_assignment(assignment)
         parameters[name] = value
+    joint = getattr(args, 'joint', None)
+    if joint and joint in (parameters.get('joints') or ()):
+        parameters = node_settings.joint_values(parameters, joint)
     return Actuator.from_mapping(parameters), parameters
 
 
