@@ -35,6 +35,7 @@ the plant then holds 0 V, disarms, and needs an explicit re-arm.
 import abc
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,9 +65,8 @@ class DeviceInfo:
     """s of silence after which the device itself drops to 0 V (inf: none)."""
 
 
-@dataclass(frozen=True)
-class Reading:
-    """One sample of the actuator."""
+class Reading(NamedTuple):
+    """One sample of the actuator (a named tuple: the plant makes one per joint per sample)."""
 
     stroke: float
     """Contraction of the whole stack as the sensor reports it, m."""

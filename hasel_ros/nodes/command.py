@@ -85,6 +85,8 @@ class JointCommand:
             self.signal = waveforms.Signal(amplitude=values['amplitude'],
                                            **{name: values[name] for name in SIGNAL_NAMES})
             self.signal.value(0.0)  # imports what the waveform needs now, not at the first tick
+            # Joints with the same signal share one evaluation per tick (next_value).
+            self.signal_key = tuple(sorted(self.signal.settings.items()))
             self.controller = control.StrainController(
                 Actuator.from_mapping(values), max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
@@ -127,8 +129,13 @@ class JointCommand:
             self.measurement = (stamp_seconds(message.header.stamp),
                                 message.position[index] / rest_length, rate)
 
-    def next_value(self, now, elapsed, logger):
-        """Offer this tick's value to the guard and return the guard's output, V."""
+    def next_value(self, now, elapsed, logger, signal_values):
+        """
+        Offer this tick's value to the guard and return the guard's output, V.
+
+        ``signal_values`` maps signal_key to this tick's signal value, for the
+        joints with the same signal to share.
+        """
         if not self.guard.holds:
             if self.closed_loop:
                 measurement, self.measurement = self.measurement, None
@@ -141,7 +148,9 @@ class JointCommand:
                     voltage = None
             else:
                 end = self.signal.end_time
-                voltage = self.signal.value(elapsed)
+                voltage = signal_values.get(self.signal_key)
+                if voltage is None:
+                    voltage = signal_values[self.signal_key] = self.signal.value(elapsed)
                 if end is not None and elapsed >= end:
                     voltage = None
                     self.guard.hold(FINISHED)
@@ -370,8 +379,9 @@ class CommandNode(Node):
         if self._origin is None:
             self._origin = now
         elapsed = now - self._origin
-        logger = self.get_logger()
-        self._publish([joint.next_value(now, elapsed, logger) for joint in self._joints])
+        logger, signal_values = self.get_logger(), {}
+        self._publish([joint.next_value(now, elapsed, logger, signal_values)
+                       for joint in self._joints])
 
     def _publish(self, voltages):
         now = self._now()
