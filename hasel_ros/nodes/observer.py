@@ -131,8 +131,8 @@ class ObserverNode(Node):
                 self._diagnostics.add(part, lambda status, task=task, joint=joint:
                                       task(status, joint),
                                       joint=name if self._several else None)
-        self._samples = deque(maxlen=IDENTIFY_SAMPLES)   # (time s, voltage V, stroke m)
         if not self._several:
+            self._samples = deque(maxlen=IDENTIFY_SAMPLES)   # (time s, voltage V, stroke m)
             self._identification = ('not run', None)      # (state, result or message)
             self._identify_lock = threading.Lock()
             self.create_service(Trigger, '~/identify', self._on_identify)

@@ -94,6 +94,7 @@ ACTUATOR_NAMES = frozenset(PER_JOINT['plant'])
 """Parameters of one simulated actuator (each joint's own, with joints)."""
 
 SENSOR_NAMES = frozenset({'noise_stddev', 'quantization', 'seed'})
+"""Parameters of the simulated stroke sensors (one per joint, seeds seed, seed + 1, ...)."""
 
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
