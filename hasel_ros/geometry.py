@@ -28,7 +28,6 @@ Functions take floats or numpy arrays.
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 ALPHA_ZIPPED = 0.5 * math.pi
 """Half-angle of the fully zipped shell (circular cross-section), rad."""
@@ -39,7 +38,20 @@ def _unzipped_residual(alpha):
     return alpha * alpha - math.pi * (2.0 * alpha - math.sin(2.0 * alpha))
 
 
-ALPHA_UNZIPPED = brentq(_unzipped_residual, 0.1, 1.0, xtol=1e-15)
+def _bisect(function, low, high):
+    """Return the root of ``function`` between ``low`` and ``high`` (a sign change), to 1 ulp."""
+    low_sign = function(low) > 0.0
+    while True:
+        middle = 0.5 * (low + high)
+        if middle in (low, high):
+            return middle
+        if (function(middle) > 0.0) == low_sign:
+            low = middle
+        else:
+            high = middle
+
+
+ALPHA_UNZIPPED = _bisect(_unzipped_residual, 0.1, 1.0)
 """Half-angle of the taut, unzipped shell (z = 0), rad (0.241535...)."""
 
 REST_LENGTH = math.sin(ALPHA_UNZIPPED) / ALPHA_UNZIPPED
@@ -139,6 +151,7 @@ def phi_for_strain(target_strain):
             f'strain {target!r} is outside the reachable range [0, {MAX_STRAIN:.4f})')
     if target == 0.0:
         return 0.0
+    from scipy.optimize import brentq  # here: scipy.optimize takes 0.5 s to import
     alpha = brentq(lambda a: float(strain(a)) - target, ALPHA_UNZIPPED, ALPHA_ZIPPED,
                    xtol=1e-14)
     return 4.0 * (1.0 - math.cos(alpha)) / math.cos(alpha)
