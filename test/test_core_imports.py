@@ -51,3 +51,14 @@ def test_the_core_imports_without_rclpy(repo):
     assert found['source'] == str(repo / 'hasel_ros' / '__init__.py')
     assert found['rclpy_available'], 'rclpy is not importable here: the check proves nothing'
     assert found['rclpy'] == [], f'the ROS-free core imported {found["rclpy"]}'
+
+
+def test_the_plant_starts_without_the_slow_scipy_modules(repo):
+    # scipy.optimize alone took 0.57 s to import here: the plant's start-up
+    # (doc/benchmarks.md, bench_startup) must not wait for it.
+    code = ('import sys, hasel_ros.nodes.plant; '
+            'print(sorted(m for m in sys.modules if m.startswith("scipy.optimize")))')
+    result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '[]'
