@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The ROS-free core (hasel_ros/ and hasel_ros/cli/) imports without rclpy."""
+"""Imports: the ROS-free core without rclpy, the plant without the slow scipy modules."""
 
 import json
 import subprocess
