@@ -167,7 +167,7 @@ class SimulatedBackend(Backend):
 
     def configure(self):
         """Compile (or load) the model's integrator now, not at the first sample; identify it."""
-        integrator.warm_up(batch=True)
+        integrator.warm_up_batch_stepper()
         return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.batch)', max_voltage=math.inf)
 
     def set_actuator(self, actuator, reset, index=0):

@@ -557,3 +557,15 @@ def warm_up(batch=False):
         level = np.array([0.5])
         transition_times(params, squared[:, 0], level, level, level, level, level,
                          np.empty((1, 2)))
+
+
+def warm_up_batch_stepper():
+    """
+    Compile (or load) only the kernels that hasel_ros.batch.BatchSimulator steps with.
+
+    What the plant needs before its first sample: a fraction of warm_up(batch=True).
+    """
+    params = np.array([[245.0, 1e-5, 10.0, RTOL, ATOL, 0.04]])
+    states = rest_state(1e-4)[np.newaxis, :]
+    update_outputs(states[0], params[0])
+    advance_each(states, params, 1e-3, np.array([3.6e7]))
