@@ -75,7 +75,7 @@ from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from hasel_ros import backend_plugins
+from hasel_ros import backend_plugins, integrator
 from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.backend import BackendError, SimulatedBackend
 from hasel_ros.node_settings import joint_values, PER_JOINT, PLANT, split_joint_parameter
@@ -190,6 +190,11 @@ class PlantNode(LifecycleNode):
         self._monitor_publisher = self.create_publisher(BatteryState, 'amplifier_monitor', 100)
         self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
                                  if self._simulated else None)
+        if not self._hardware:
+            # Load the model's compiled kernels while the node listens for a latched
+            # emergency stop (0.5 s at least); configure then finds them loaded.
+            threading.Thread(target=integrator.warm_up_batch_stepper, name='plant warm-up',
+                             daemon=True).start()
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         self._claim = JointClaim(self, 'joint_states', self._joints, lambda: self._published)
         taken = self._claim.check_before_start(stop.settled)
