@@ -19,6 +19,7 @@ import json
 import shutil
 import signal
 import subprocess
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -27,6 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 import yaml
 
+from hasel_ros.nodes.record import RecorderNode
 from hasel_ros.recording import read_recording
 from hasel_ros.testing.stack import executable
 
@@ -228,3 +230,14 @@ def test_ros2_bag_record_gives_a_bag_analyze_reads(hasel_stack, hasel_probe, rec
     status, report = analyze(bag)
     assert status == 0, report
     assert [c['t_fall'] for c in json.loads(report)] == [m.data for m in falls[:2]]
+
+
+@pytest.mark.parametrize('name, types, recorded', [
+    ('/hand/voltage_commands', ['std_msgs/msg/Float64MultiArray'], True),
+    ('/hand/strains', ['std_msgs/msg/Float64MultiArray'], True),
+    ('/hand/thumb/rise_time', ['std_msgs/msg/Float64'], True),
+    ('/hand/voltage_commands', ['std_msgs/msg/Float64'], False),
+    ('/hand/camera', ['sensor_msgs/msg/Image'], False)])
+def test_the_multi_actuator_topics_are_discovered(name, types, recorded):
+    wanted = RecorderNode._wanted(SimpleNamespace(_topics=None), name, types)
+    assert (wanted == types[0]) if recorded else wanted is None

@@ -64,12 +64,15 @@ from hasel_ros.nodes import spin
 HASEL_TOPICS = {
     'joint_states': 'sensor_msgs/msg/JointState',
     'voltage_command': 'std_msgs/msg/Float64',
+    'voltage_commands': 'std_msgs/msg/Float64MultiArray',
     'strain': 'std_msgs/msg/Float64',
+    'strains': 'std_msgs/msg/Float64MultiArray',
     'rise_time': 'std_msgs/msg/Float64',
     'fall_time': 'std_msgs/msg/Float64',
     'regime': 'std_msgs/msg/String',
 }
-"""Relative hasel_ros topics (last name component) and their types, recorded in any namespace."""
+"""Relative hasel_ros topics (last name component) and their types, recorded in any namespace
+(a joint's own ``<joint>/rise_time`` too; doc/multi.md)."""
 
 GLOBAL_TOPICS = {
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
