@@ -27,7 +27,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros.node_settings import ACTUATOR, COMMAND, OBSERVER, PLANT  # noqa: E402
+from hasel_ros.node_settings import ACTUATOR, COMMAND, OBSERVER, PER_JOINT, PLANT  # noqa: E402
 
 NODES = {'plant': PLANT, 'command': COMMAND, 'observer': OBSERVER}
 """Each node's parameter table, by node name."""
@@ -66,6 +66,10 @@ def tables():
         lines += ['', f'`{node}`, besides the actuator parameters:', '',
                   '| parameter | default | unit | allowed | meaning |', '|---|---|---|---|---|']
         lines += [_row(name, setting) for name, setting in table.items() if name not in ACTUATOR]
+    lines += ['', 'With `joints`, each joint has its own `<joint>.<name>` of these '
+              '([multi.md](multi.md)):', '']
+    lines += [f'- {node}: ' + ', '.join(f'`{name}`' for name in PER_JOINT[node])
+              for node in NODES]
     return '\n'.join(lines) + '\n'
 
 
