@@ -33,7 +33,13 @@ force does (doc/control.md has the derivation and how to tune it):
   the two end points' phi), so the feedback keeps room on both sides and the
   actuator, which can only pull, is never asked to push.  At the end the
   reference rests at the setpoint, where phi_ref is the inverse of the
-  closed-form equilibrium.  A zero setpoint gives 0 V at once.
+  closed-form equilibrium.  A zero setpoint gives 0 V at once.  A move from
+  rest (the actuator at rest or astray) waits at its start, where phi_ref
+  holds the actuator still, until a measurement's applied voltage (the
+  plant's joint_states effort) shows the actuator applying it: planning the
+  move, or a starved process, may delay the first voltage by tens of ms, and
+  a reference that ran ahead of an actuator at rest makes the feedback kick
+  it (an overshoot of 28-247 % over topics before).
 - ``e`` and ``de/dt`` are the measured strain and strain rate, taken at
   ``t_m`` (``measured_at``: the sample's stamp); their deviation from the
   reference *at t_m* is carried forward to when the output acts (``t`` plus
@@ -67,7 +73,7 @@ the equilibria of the operating range; config/fig3_*.yaml carry its gains.
 """
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import functools
 import math
 
@@ -116,6 +122,9 @@ MAX_STRAIN_RATE = 1e3
 
 ASTRAY = 0.2
 """A new move starts from the measurement, not the reference, when they differ by this."""
+
+APPLIED_SHARE = 0.5
+"""A move from rest starts once the actuator applies this share of its first voltage."""
 
 PREDICTION_STEP = 2.5e-4
 """s, the step of the prediction of the deviation over the measurement's delay."""
@@ -375,6 +384,7 @@ class StrainController:
         self._settings = check_settings(CONTROL_SETTINGS, settings)
         self._actuator = actuator
         self._phi_max = actuator.phi(self._settings['max_voltage'])
+        _shape_table()      # now, not in the update that plans the first move (a few ms)
         self.reset()
 
     @property
@@ -403,12 +413,15 @@ class StrainController:
         self._move = None
         self._predictor = None
         self._inputs = deque()          # (time s, phi - phi_ref) of each output
+        self._applied = None            # |voltage| V the actuator applied at the measurement
+        self._waiting = None            # [planned at s, first |voltage| V] of a move from rest
         self._status = ControlStatus(
             time=None, mode='zero', feedback_age=None, reference=0.0, move_duration=0.0,
             error=None, gain_correction=1.0, saturated=False, polarity=1, voltage=0.0,
             message='not started')
 
-    def update(self, t, strain, setpoint, strain_rate=None, measured_at=None):
+    def update(self, t, strain, setpoint, strain_rate=None, measured_at=None,
+               applied_voltage=None):
         """
         Return the voltage, V, to hold from time ``t`` (s) until the next update.
 
@@ -416,7 +429,10 @@ class StrainController:
         (s, default ``t``; at most ``t``) with its rate ``strain_rate`` (1/s,
         default: by difference with the previous measurement), or None if
         none arrived since the last update; a non-finite one, or one beyond
-        +-1 (+-MAX_STRAIN_RATE), is ignored.
+        +-1 (+-MAX_STRAIN_RATE), is ignored.  ``applied_voltage`` (V, or None
+        if unknown) is the voltage the actuator applied at that measurement
+        (joint_states effort): a move from rest starts once it shows that the
+        actuator applies the move's first voltage.
         ``setpoint`` is the wanted strain (ValueError outside [0, MAX_STRAIN)).
         """
         t = float(t)
@@ -429,12 +445,14 @@ class StrainController:
             self._origin = t
         dt = 0.0 if self._last_time is None else t - self._last_time
         self._last_time = t
-        self._take(t, strain, strain_rate, measured_at)
+        self._take(t, strain, strain_rate, measured_at, applied_voltage)
         age = None if self._measured is None else t - self._measured[0]
         fresh = age is not None and age <= self._settings['feedback_timeout']
         if setpoint != self._target or (fresh and self._status.mode == 'zero'):
             # A new setpoint, or feedback back after 0 V: move from where the actuator is.
             self._start_move(t, setpoint, restart=self._status.mode == 'zero')
+        if self._waiting is not None:
+            self._hold_or_start(t)
         alpha, _, _ = self._move.at(t)
         reference = float(geometry.strain(alpha))
         lead = self._settings['output_delay']
@@ -456,6 +474,8 @@ class StrainController:
         applied = min(max(command, 0.0), self._phi_max)
         self._remember(t + lead, applied / self._gain - phi_ref if self._gain > 0.0 else 0.0)
         magnitude = min(self._actuator.voltage_for_phi(applied), max_voltage)
+        if self._waiting is not None and self._waiting[1] is None:
+            self._waiting[1] = magnitude
         polarity = self._polarity(t)
         voltage = polarity * magnitude if magnitude > 0.0 else 0.0
         self._status = ControlStatus(
@@ -465,7 +485,7 @@ class StrainController:
             message=self._message(mode, age, saturated))
         return voltage
 
-    def _take(self, t, strain, strain_rate, measured_at):
+    def _take(self, t, strain, strain_rate, measured_at, applied_voltage):
         """Keep a finite measurement taken at ``measured_at`` (default ``t``)."""
         if strain is None or not abs(strain) <= 1.0:
             return          # none, non-finite, or no strain of a shell
@@ -476,6 +496,28 @@ class StrainController:
             strain_rate = None
         self._previous, self._measured = self._measured, (
             taken, float(strain), None if strain_rate is None else float(strain_rate))
+        self._applied = (abs(float(applied_voltage)) if applied_voltage is not None
+                         and math.isfinite(applied_voltage) else None)
+
+    def _hold_or_start(self, t):
+        """
+        Hold a move from rest at its start until the actuator applies its first voltage.
+
+        The move was planned at an earlier update, whose output (the move's
+        first voltage, which holds the actuator at rest) may reach the
+        actuator late: the planning took time, or the way there stalled.  It
+        starts at the first later update whose measurement shows the actuator
+        applying APPLIED_SHARE of that voltage (at once if the measurements
+        stop carrying an applied voltage), or ``feedback_timeout`` after
+        planning.  Without applied voltages it starts at once, where planned.
+        """
+        planned, first = self._waiting
+        if t > planned and (self._applied is None or self._applied >= APPLIED_SHARE * first
+                            or t - planned >= self._settings['feedback_timeout']):
+            self._move, self._waiting = replace(self._move, start=t), None
+        else:
+            # at rest until the output acts: phi_ref is the move's first, the rest voltage
+            self._move = replace(self._move, start=t + self._settings['output_delay'])
 
     def _remember(self, t, beyond):
         """Keep the output beyond the feedforward for predictions over the feedback_timeout."""
@@ -496,8 +538,10 @@ class StrainController:
     def _start_move(self, t, setpoint, restart=False):
         """Plan the reference's move from where it is (or from the measurement) to ``setpoint``."""
         self._target = setpoint
-        if (restart or self._move is None or self._move.target == geometry.ALPHA_UNZIPPED
-                or self._astray()):
+        from_rest = (restart or self._move is None or self._waiting is not None
+                     or self._move.target == geometry.ALPHA_UNZIPPED or self._astray())
+        self._waiting = None
+        if from_rest:
             # From rest, after a zero setpoint or when the actuator did not follow
             # (the output was limited): from the actuator as it was measured.
             alpha = (geometry.ALPHA_UNZIPPED if self._measured is None
@@ -511,6 +555,8 @@ class StrainController:
         self._predictor = _predictor(self._actuator, setpoint)
         self._move = fastest_move(self._actuator, t, *state, strain_alpha(setpoint),
                                   self._phi_max, self._settings['setpoint_transition_time'])
+        if from_rest and self._applied is not None:
+            self._waiting = [t, None]
 
     def _astray(self):
         """Whether the last measurement is off the reference by more than ASTRAY of it."""

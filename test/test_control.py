@@ -173,6 +173,80 @@ def test_goals_hold_within_a_factor_2_with_a_wrong_model(request, name, setpoint
     assert settling <= 2.0 * goal
 
 
+def over_a_link(actuator, setpoint, duration, hold=0, stall=0, applied=True, **settings):
+    """
+    Run a StrainController on a simulator that behaves like the plant node, from rest.
+
+    Like the plant over topics: each 1 / RATE s sample reads the actuator
+    and reports the voltage it applies from then on (joint_states effort),
+    which is the latest command that reached it before the sample; a
+    command applies from the next sample on (output_delay 1.5 ms).  The
+    controller updates on each sample as it is taken, given its applied
+    voltage unless ``applied`` is false.  The setpoint comes at 0 s.  The
+    update then takes ``stall`` samples (as the planning of the move did):
+    no update and no command out until it ends; and for ``hold`` samples
+    after 0 s no command reaches the actuator (the way there stalls).
+    Returns (times s from the first sample with a voltage, strains, voltages
+    applied V).
+    """
+    controller = StrainController(actuator, output_delay=1.5 / RATE, **settings)
+    simulator = ActuatorSimulator(actuator)
+    count = int(round(duration * RATE))
+    strains, applied_voltages = np.empty(count), np.empty(count)
+    state, command, on = simulator.state(), 0.0, 0.0
+    for k in range(count):
+        if k > max(hold, stall):
+            on = command                # the latest command, from this sample on
+        strains[k], applied_voltages[k] = state.strain, on
+        if not 0 < k <= stall:
+            command = controller.update(k / RATE, state.strain, setpoint,
+                                        state.velocity / actuator.rest_length, k / RATE,
+                                        on if applied else None)
+        state = simulator.advance(1.0 / RATE, on)
+    first = np.flatnonzero(applied_voltages != 0.0)[0]
+    return (np.arange(count) - first) / RATE, strains, applied_voltages
+
+
+@pytest.mark.parametrize('setpoint', [0.01, 0.03, 0.05])
+def test_a_move_from_rest_starts_when_the_actuator_applies_it(inertial, setpoint):
+    # Over topics the move's first voltage reached the actuator 3-27 ms after the move
+    # had started (the planning took that long in the update, or a process starved), so
+    # the reference ran ahead of an actuator at rest and the feedback kicked it: 28-247 %
+    # overshoot.  The move waits until the measurement shows its first voltage applied.
+    goal = goal_time(inertial, 'inertial')
+    for hold, stall in ((0, 0), (12, 0), (27, 0), (0, 15), (0, 27), (12, 15)):
+        times, strains, voltages = over_a_link(inertial, setpoint, 2.0 * goal, hold, stall,
+                                               **INERTIAL_GAINS)
+        overshoot, settling = overshoot_and_settling(times, strains, setpoint)
+        assert overshoot <= 0.05 and settling <= goal, (hold, stall)
+        # the first voltage holds the actuator at rest (below the zipping threshold)
+        assert voltages[times >= 0.0][0] < inertial.voltage_for_phi(
+            geometry.PHI_ZIPPING_THRESHOLD) * 1.1
+    # without the applied voltage the move starts where it is planned: it overshoots
+    worst = max(overshoot_and_settling(*over_a_link(
+        inertial, setpoint, 2.0 * goal, hold, stall, applied=False, **INERTIAL_GAINS)[:2],
+        setpoint)[0] for hold, stall in ((27, 0), (0, 27)))
+    assert worst > 0.15
+
+
+def test_a_move_does_not_wait_forever_for_the_applied_voltage(inertial):
+    # an actuator that never reports the voltage (a monitor reading 0 V): the move
+    # starts feedback_timeout after it was planned
+    controller = StrainController(inertial, output_delay=1.5e-3, feedback_timeout=0.05,
+                                  **INERTIAL_GAINS)
+    simulator = ActuatorSimulator(inertial)
+    state, command, strains = simulator.state(), 0.0, []
+    for k in range(200):
+        strains.append(state.strain)
+        command = controller.update(k / RATE, state.strain, 0.03,
+                                    state.velocity / inertial.rest_length, k / RATE, 0.0)
+        state = simulator.advance(1.0 / RATE, command)
+    strains = np.array(strains)
+    assert np.all(strains[:45] < 0.001)          # held at rest: waiting
+    assert strains[120:].min() > 0.9 * 0.03      # then moved
+    assert controller.status.mode == 'closed_loop'
+
+
 @pytest.mark.parametrize('delay, jitter', [(5, 5), (20, 20)])
 @pytest.mark.parametrize('setpoint', [0.01, 0.03, 0.05])
 def test_a_delayed_jittery_measurement_does_not_matter_with_the_right_model(

@@ -204,14 +204,15 @@ class CommandNode(Node):
         self._publish(self._guard.update(self._now()))
 
     def _on_strain(self, message):
-        """Keep (stamp s, strain, strain rate 1/s) of the joint from a joint_states sample."""
+        """Keep (stamp s, strain, strain rate 1/s, applied V) of the joint from joint_states."""
         names = list(message.name)
         joint = self._params.values['joint_name']
         if joint in names and (k := names.index(joint)) < len(message.position):
             rest_length = self._controller.actuator.rest_length
             rate = message.velocity[k] / rest_length if k < len(message.velocity) else None
+            applied = message.effort[k] if k < len(message.effort) else None
             self._strain = (stamp_seconds(message.header.stamp),
-                            message.position[k] / rest_length, rate)
+                            message.position[k] / rest_length, rate, applied)
 
     def _on_setpoint(self, message):
         try:
@@ -232,8 +233,9 @@ class CommandNode(Node):
         if not self._guard.holds:
             if values['mode'] == 'closed_loop':
                 measurement, self._strain = self._strain, None
-                taken, strain, rate = measurement or (None, None, None)
-                voltage = self._controller.update(now, strain, self._setpoint, rate, taken)
+                taken, strain, rate, applied = measurement or (None, None, None, None)
+                voltage = self._controller.update(now, strain, self._setpoint, rate, taken,
+                                                  applied)
                 if taken is not None:
                     self._feedback_delays.append(now - taken)
                 if voltage == 0.0 and self._controller.status.stale:
