@@ -27,3 +27,4 @@
     integral_gain: 97.8         # 1/s
     derivative_gain: 0.0304     # s
     output_delay: 0.0015           # s: the plant applies a command from its next sample
+    setpoint_transition_time: 0.03 # s: shortest move: tolerates late commands (doc/control.md)

@@ -22,6 +22,7 @@ and 2 % settling of steps, of a load disturbance, with a wrong model and
 with a delayed, jittery measurement.
 """
 
+from collections import deque
 import math
 
 import numpy as np
@@ -50,8 +51,14 @@ def preset_gains(name):
     return {gain: values[gain] for gain in GAIN_NAMES}
 
 
-VISCOUS_GAINS = preset_gains('fig3_viscous')
-INERTIAL_GAINS = preset_gains('fig3_inertial')
+def preset_settings(name):
+    """Return the closed-loop settings that config/<name>.yaml ships: gains, shortest move."""
+    values = load_parameters(preset_path(name))
+    return {key: values[key] for key in (*GAIN_NAMES, 'setpoint_transition_time')}
+
+
+VISCOUS_GAINS = preset_settings('fig3_viscous')
+INERTIAL_GAINS = preset_settings('fig3_inertial')
 
 BAND = 0.02
 """The settling band of the goals, as a fraction of the setpoint."""
@@ -167,41 +174,45 @@ def test_goals_hold_within_a_factor_2_with_a_wrong_model(request, name, setpoint
     goal = goal_time(plant, name)
     times, strains, _, _, _ = closed_loop(model, plant, setpoint, 3.0 * goal, **GAINS[name])
     overshoot, settling = overshoot_and_settling(times, strains, setpoint)
-    # the viscous actuator at 1 % with a model 20 % less viscous overshoots by 11 %
-    assert overshoot <= (0.12 if (name, setpoint, error) == (
-        'viscous', 0.01, {'viscosity': 0.8}) else 0.1)
+    # the viscous actuator at 1 % with a model 20 % less viscous overshoots by 8 %
+    # (11 % with moves of 184 ms instead of the preset's shortest, 300 ms)
+    assert overshoot <= 0.1
     assert settling <= 2.0 * goal
 
 
-def over_a_link(actuator, setpoint, duration, hold=0, stall=0, applied=True, **settings):
+def over_a_link(actuator, setpoint, duration, hold=0, stall=0, applied=True, every=1, lag=0,
+                **settings):
     """
     Run a StrainController on a simulator that behaves like the plant node, from rest.
 
     Like the plant over topics: each 1 / RATE s sample reads the actuator
     and reports the voltage it applies from then on (joint_states effort),
     which is the latest command that reached it before the sample; a
-    command applies from the next sample on (output_delay 1.5 ms).  The
-    controller updates on each sample as it is taken, given its applied
-    voltage unless ``applied`` is false.  The setpoint comes at 0 s.  The
-    update then takes ``stall`` samples (as the planning of the move did):
-    no update and no command out until it ends; and for ``hold`` samples
-    after 0 s no command reaches the actuator (the way there stalls).
-    Returns (times s from the first sample with a voltage, strains, voltages
-    applied V).
+    command applies from the next sample on (output_delay 1.5 ms), or
+    ``lag`` samples later.  The controller updates on every ``every``-th
+    sample as it is taken, given its applied voltage unless ``applied`` is
+    false.  The setpoint comes at 0 s.  The update then takes ``stall``
+    samples (as the planning of the move did): no update and no command out
+    until it ends; and for ``hold`` samples after 0 s no command reaches the
+    actuator (the way there stalls).  Returns (times s from the first sample
+    with a voltage, strains, voltages applied V).
     """
     controller = StrainController(actuator, output_delay=1.5 / RATE, **settings)
     simulator = ActuatorSimulator(actuator)
     count = int(round(duration * RATE))
     strains, applied_voltages = np.empty(count), np.empty(count)
-    state, command, on = simulator.state(), 0.0, 0.0
+    state, latest, on, on_the_way = simulator.state(), 0.0, 0.0, deque()
     for k in range(count):
-        if k > max(hold, stall):
-            on = command                # the latest command, from this sample on
+        while on_the_way and on_the_way[0][0] <= k:
+            latest = on_the_way.popleft()[1]
+        if k > hold:
+            on = latest                 # the latest command, from this sample on
         strains[k], applied_voltages[k] = state.strain, on
-        if not 0 < k <= stall:
+        if k % every == 0 and not 0 < k <= stall:
             command = controller.update(k / RATE, state.strain, setpoint,
                                         state.velocity / actuator.rest_length, k / RATE,
                                         on if applied else None)
+            on_the_way.append((k + 1 + lag + (stall if k == 0 else 0), command))
         state = simulator.advance(1.0 / RATE, on)
     first = np.flatnonzero(applied_voltages != 0.0)[0]
     return (np.arange(count) - first) / RATE, strains, applied_voltages
@@ -227,6 +238,22 @@ def test_a_move_from_rest_starts_when_the_actuator_applies_it(inertial, setpoint
         inertial, setpoint, 2.0 * goal, hold, stall, applied=False, **INERTIAL_GAINS)[:2],
         setpoint)[0] for hold, stall in ((27, 0), (0, 27)))
     assert worst > 0.15
+
+
+def test_the_presets_shortest_move_tolerates_late_commands(inertial):
+    # A starved node updates every 2 ms and its commands act 1 ms later than
+    # output_delay says: the fastest move to 1 % (16 ms) overshoots by 13 %,
+    # the preset's shortest move (30 ms) by about 1 %.
+    goal = goal_time(inertial, 'inertial')
+    assert INERTIAL_GAINS['setpoint_transition_time'] == 0.03
+    for setpoint in (0.01, 0.03, 0.05):
+        times, strains, _ = over_a_link(inertial, setpoint, 2.0 * goal, every=2, lag=1,
+                                        **INERTIAL_GAINS)
+        overshoot, settling = overshoot_and_settling(times, strains, setpoint)
+        assert overshoot <= 0.05 and settling <= goal
+    fastest = dict(INERTIAL_GAINS, setpoint_transition_time=0.0)
+    times, strains, _ = over_a_link(inertial, 0.01, 2.0 * goal, every=2, lag=1, **fastest)
+    assert overshoot_and_settling(times, strains, 0.01)[0] > 0.1
 
 
 def test_a_move_does_not_wait_forever_for_the_applied_voltage(inertial):
