@@ -52,6 +52,11 @@ force does (doc/control.md has the derivation and how to tune it):
   (``derivative_gain``, s) is velocity feedback, the damping the inertial
   actuator's oil does not give.  Both act on phi, which is limited to
   [0, phi(max_voltage)]: the derivative action can brake only down to 0 V.
+  The feedback adds or takes away at most FEEDBACK_AUTHORITY g phi_eq (phi_eq
+  the setpoint's): a starved loop whose outputs act late, which the
+  prediction cannot know, makes the feedback kick far harder than the model
+  ever needs (zipping the inertial actuator fully); the integral stands still
+  while it is limited.
 - ``g`` is the integral action: a factor on the feedforward, 1 at the start,
   with ``dg/dt = ki S clip(e_ref - e, +-limit r) / phi_eq(r)`` (``ki`` =
   ``integral_gain``, 1/s; ``limit`` = ``integral_error_limit``).  Every error
@@ -125,6 +130,9 @@ ASTRAY = 0.2
 
 APPLIED_SHARE = 0.5
 """A move from rest starts once the actuator applies this share of its first voltage."""
+
+FEEDBACK_AUTHORITY = 0.5
+"""The feedback's share of the setpoint's phi, g phi_eq, that it may add or take away."""
 
 PREDICTION_STEP = 2.5e-4
 """s, the step of the prediction of the deviation over the measurement's delay."""
@@ -587,12 +595,14 @@ class StrainController:
         gain = sensitivity(float(alpha))
         feedback = gain * (self._settings['proportional_gain'] * error
                            + self._settings['derivative_gain'] * rate_error)
-        command = self._gain * phi_ref + feedback
+        phi_eq = equilibrium_phi(self._move.target)
+        bound = FEEDBACK_AUTHORITY * self._gain * phi_eq
+        clipped = min(max(feedback, -bound), bound)
+        command = self._gain * phi_ref + clipped
         if not math.isfinite(command):
             return error, command
-        phi_eq = equilibrium_phi(self._move.target)
         limited = ((command >= self._phi_max and error > 0.0)
-                   or (command <= 0.0 and error < 0.0))
+                   or (command <= 0.0 and error < 0.0) or clipped != feedback)
         if dt > 0.0 and not limited:
             limit = self._settings['integral_error_limit'] * self._target
             fed = min(max(error, -limit), limit)
@@ -602,7 +612,7 @@ class StrainController:
                 self._gain = max(self._gain, min(self._gain + increment, ceiling))
             else:
                 self._gain = max(self._gain + increment, 0.0)
-        return error, self._gain * phi_ref + feedback
+        return error, self._gain * phi_ref + clipped
 
     def _polarity(self, t):
         interval = self._settings['polarity_reversal_interval']

@@ -237,7 +237,7 @@ def test_a_move_from_rest_starts_when_the_actuator_applies_it(inertial, setpoint
     worst = max(overshoot_and_settling(*over_a_link(
         inertial, setpoint, 2.0 * goal, hold, stall, applied=False, **INERTIAL_GAINS)[:2],
         setpoint)[0] for hold, stall in ((27, 0), (0, 27)))
-    assert worst > 0.15
+    assert worst > 0.05
 
 
 def test_the_presets_shortest_move_tolerates_late_commands(inertial):
@@ -254,6 +254,25 @@ def test_the_presets_shortest_move_tolerates_late_commands(inertial):
     fastest = dict(INERTIAL_GAINS, setpoint_transition_time=0.0)
     times, strains, _ = over_a_link(inertial, 0.01, 2.0 * goal, every=2, lag=1, **fastest)
     assert overshoot_and_settling(times, strains, 0.01)[0] > 0.1
+
+
+def test_the_feedback_adds_at_most_half_the_setpoints_phi(inertial):
+    # A starved loop: the measurement says the actuator is far behind, or far
+    # ahead, of where the model puts it (its outputs acted late).  The
+    # feedback may add or take away half of phi_eq, no more: without the
+    # bound kp and kd would ask for the full 10 kV, which zips the inertial
+    # actuator fully if it is held.
+    setpoint = 0.03
+    phi_eq = geometry.phi_for_strain(setpoint)
+    for measured, rate, bound in ((0.0, -5.0, 1.5), (0.06, 5.0, 0.5)):
+        controller = StrainController(inertial, output_delay=1.5e-3, **INERTIAL_GAINS)
+        voltages = [controller.update(k / RATE, setpoint, setpoint, 0.0, k / RATE)
+                    for k in range(200)]         # at rest at the setpoint
+        assert inertial.phi(abs(voltages[-1])) == pytest.approx(phi_eq, rel=1e-3)
+        for k in range(200, 205):
+            voltage = controller.update(k / RATE, measured, setpoint, rate, k / RATE)
+            assert inertial.phi(abs(voltage)) == pytest.approx(bound * phi_eq, rel=1e-3)
+        assert controller.status.gain_correction == pytest.approx(1.0, abs=1e-3)
 
 
 def test_a_move_does_not_wait_forever_for_the_applied_voltage(inertial):
