@@ -15,7 +15,7 @@
 """
 Closed-loop control over topics in real time, and sine tracking in the core.
 
-    python bench/bench_control.py [--presets fig3_inertial fig3_viscous]
+    python bench/bench_control.py [--presets fig3_inertial fig3_viscous] [--model-errors]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
 Over topics: plant, command (mode closed_loop, the preset's gains) and
@@ -24,7 +24,9 @@ strain from rest it prints the overshoot and the 2 % settling time (from
 the first sample with a voltage, on the plant's stamps), then, with the
 setpoint held, the same after the plant's load_mass goes up by 20 %, and
 the command node's measured feedback delay (its diagnostics: from the
-joint_states stamp to the voltage's publication).  ``--tracking`` runs the
+joint_states stamp to the voltage's publication).  ``--model-errors``: the
+steps only, with the command node's model off by +-20 % (viscosity, load,
+permittivity), the plant as the preset says.  ``--tracking`` runs the
 controller on the simulator (no ROS) with sine setpoints of 0.5-5 Hz on the
 inertial Fig. 3 actuator and prints the tracking error and phase lag.
 Needs the environment of tools/env.sh (source it first).
@@ -55,6 +57,9 @@ from hasel_ros.testing.domain import claim_isolated_domain
 SETPOINTS = (0.01, 0.03, 0.05)
 BAND = 0.02
 SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
+MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
+                for factor in (0.8, 1.2)]
+"""--model-errors: the command node's model parameter and its factor."""
 TRACKING_FREQUENCIES = (0.5, 1.0, 2.0, 3.0, 5.0)
 """Hz; the sine setpoint is 3 % +- 1 % strain."""
 
@@ -63,6 +68,8 @@ def settling(times, strains, setpoint, start):
     """Return (overshoot, 2 % settling time s) of the samples after ``start`` (s)."""
     after = times >= start
     late, values = times[after] - start, strains[after]
+    if not late.size:
+        return math.nan, math.nan       # no sample came (a starved machine)
     outside = np.flatnonzero(np.abs(values - setpoint) > BAND * setpoint)
     settle = (0.0 if outside.size == 0 else
               math.inf if outside[-1] + 1 >= late.size else late[outside[-1] + 1])
@@ -72,7 +79,7 @@ def settling(times, strains, setpoint, start):
 class Rig:
     """Plant, command and observer as processes, and a node that listens and commands."""
 
-    def __init__(self, preset):
+    def __init__(self, preset, command_overrides=()):
         """Start the three processes on a domain of their own and wait for the samples."""
         _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
@@ -81,7 +88,7 @@ class Rig:
             [binary.format(name), '--ros-args', '--params-file', params, *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for name, extra in (('plant', []), ('observer', []),
-                                ('command', ['-p', 'mode:=closed_loop']))]
+                                ('command', ['-p', 'mode:=closed_loop', *command_overrides]))]
         rclpy.init()
         self.node = rclpy.create_node('bench_control')
         self.samples, self.delays = [], []
@@ -118,10 +125,11 @@ class Rig:
             rclpy.spin_once(self.node, timeout_sec=0.01)
 
     def set_load(self, load_mass):
-        """Set the plant's load_mass, kg; return the wall time of the answer, s."""
+        """Set the plant's load_mass, kg, and wait for the answer; return the request's time, s."""
+        asked = time.time()
         future = self.plant.set_parameters([Parameter('load_mass', value=load_mass)])
         self.spin_until(future.done)
-        return time.time()
+        return asked
 
     def close(self):
         """Stop the processes and the node."""
@@ -133,12 +141,23 @@ class Rig:
         rclpy.try_shutdown()
 
 
-def over_topics(preset):
-    """Print the steps and the load disturbances of ``preset`` over topics."""
+def over_topics(preset, error=None):
+    """
+    Print the steps and the load disturbances of ``preset`` over topics.
+
+    ``error`` (name, factor): the command node's model has that actuator
+    parameter off by the factor (the plant keeps the preset's); then only
+    the steps run.
+    """
     actuator = Actuator.from_mapping(load_parameters(preset_path(preset)))
     goal = SETTLING_FACTOR[preset] * predict(actuator).t_rise
     window = max(1.0, 4.0 * goal)
-    rig = Rig(preset)
+    overrides, label = (), preset
+    if error:
+        name, factor = error
+        overrides = ('-p', f'{name}:={getattr(actuator, name) * factor!r}')
+        label = f'{preset} model {name} {factor:g}x'
+    rig = Rig(preset, overrides)
     try:
         for setpoint in SETPOINTS:
             rig.setpoint.publish(Float64(data=0.0))
@@ -146,23 +165,28 @@ def over_topics(preset):
             rig.samples.clear()
             rig.setpoint.publish(Float64(data=setpoint))
             rig.spin_for(window)
-            disturbed = rig.set_load(1.2 * actuator.load_mass)
-            rig.spin_for(window)
-            rig.set_load(actuator.load_mass)
+            if error:
+                disturbed = math.inf
+            else:
+                disturbed = rig.set_load(1.2 * actuator.load_mass)
+                rig.spin_for(window)
+                rig.set_load(actuator.load_mass)
             samples = np.array(rig.samples)
             start = samples[np.flatnonzero(samples[:, 2] != 0.0)[0], 0]
             before = samples[samples[:, 0] < disturbed]
             step = settling(before[:, 0], before[:, 1], setpoint, start)
-            load = settling(samples[:, 0], samples[:, 1], setpoint, disturbed)
-            print(f'{preset:14s} {setpoint * 100:4.0f} % | step: overshoot {step[0] * 100:6.1f} %'
-                  f' settling {step[1] * 1e3:7.1f} ms | load +20 %: overshoot '
-                  f'{load[0] * 100:6.1f} % settling {load[1] * 1e3:7.1f} ms '
-                  f'| goal {goal * 1e3:.0f} ms', flush=True)
+            line = (f'{label:14s} {setpoint * 100:4.0f} % | step: overshoot '
+                    f'{step[0] * 100:6.1f} % settling {step[1] * 1e3:7.1f} ms')
+            if not error:
+                load = settling(samples[:, 0], samples[:, 1], setpoint, disturbed)
+                line += (f' | load +20 %: overshoot {load[0] * 100:6.1f} % settling '
+                         f'{load[1] * 1e3:7.1f} ms')
+            print(f'{line} | goal {goal * 1e3:.0f} ms', flush=True)
     finally:
         rig.close()
     if rig.delays:
         means, maxima = np.array(rig.delays).T
-        print(f'{preset:14s} feedback delay (joint_states stamp to publication): mean '
+        print(f'{label:14s} feedback delay (joint_states stamp to publication): mean '
               f'{means.mean() * 1e3:.2f} ms, largest {maxima.max() * 1e3:.2f} ms')
 
 
@@ -225,13 +249,20 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--presets', nargs='+', default=list(SETTLING_FACTOR))
     parser.add_argument('--tracking', action='store_true')
+    parser.add_argument('--model-errors', action='store_true',
+                        help='the steps with the model of the command node off by +-20 %% '
+                        '(viscosity, load_mass, relative_permittivity), instead of the goals')
     parser.add_argument('--plot')
     options = parser.parse_args()
     if options.tracking:
         tracking(options.plot)
         return 0
     for preset in options.presets:
-        over_topics(preset)
+        if options.model_errors:
+            for error in MODEL_ERRORS:
+                over_topics(preset, error)
+        else:
+            over_topics(preset)
     return 0
 
 
