@@ -27,8 +27,10 @@ force does (doc/control.md has the derivation and how to tune it):
   reference is to the setpoint's equilibrium.  ``phi_ref(t)`` is the voltage
   that the model needs to follow it exactly: the equation of motion solved
   for phi (model inversion; the model is differentially flat in alpha), with
-  the actuator's parameters.  The move lasts ``setpoint_transition_time`` or
-  longer: the shortest duration over which phi_ref stays within
+  the actuator's parameters.  The move lasts ``setpoint_transition_time``
+  or longer (a step of less than ASTRAY of the setpoint, as a sine's
+  samples are, that share of it): the shortest duration over which phi_ref
+  stays within
   [LOW_HEADROOM phi_lo, HIGH_HEADROOM phi(max_voltage)] (phi_lo the smaller of
   the two end points' phi), so the feedback keeps room on both sides and the
   actuator, which can only pull, is never asked to push.  At the end the
@@ -108,7 +110,8 @@ CONTROL_SETTINGS = {
                             'plus half an output period; the feedforward and the prediction '
                             'lead by it', low=0.0, high=0.1),
     'setpoint_transition_time': Setting(0.0, 's', 'shortest move of the reference to a new '
-                                        'setpoint; 0 = as fast as the model can follow '
+                                        'setpoint 20 % or more away (a smaller step: in '
+                                        'proportion); 0 = as fast as the model can follow '
                                         'within the voltage limits', low=0.0),
 }
 """Every setting of a StrainController: default, unit, meaning and allowed range."""
@@ -561,8 +564,12 @@ class StrainController:
             self._move = Move.rest(t, geometry.ALPHA_UNZIPPED)
             return
         self._predictor = _predictor(self._actuator, setpoint)
+        # setpoint_transition_time is the shortest move of a step of ASTRAY of the
+        # setpoint or more, smaller steps (a sine's samples) in proportion
+        step = abs(setpoint - float(geometry.strain(state[0]))) / (ASTRAY * setpoint)
+        shortest = self._settings['setpoint_transition_time'] * min(step, 1.0)
         self._move = fastest_move(self._actuator, t, *state, strain_alpha(setpoint),
-                                  self._phi_max, self._settings['setpoint_transition_time'])
+                                  self._phi_max, shortest)
         if from_rest and self._applied is not None:
             self._waiting = [t, None]
 
