@@ -256,6 +256,25 @@ def test_the_presets_shortest_move_tolerates_late_commands(inertial):
     assert overshoot_and_settling(times, strains, 0.01)[0] > 0.1
 
 
+def test_the_shortest_move_does_not_slow_a_sine(inertial):
+    # A sine setpoint is a new small move every sample: the preset's shortest
+    # move (30 ms) is for steps, in proportion for smaller ones.  In full for
+    # every sample it lagged 43 degrees at 5 Hz; it lags 14, as without it.
+    frequency = 5.0
+
+    def setpoint(t):
+        return 0.03 + 0.01 * math.sin(2.0 * math.pi * frequency * (t - 0.2)) * (t >= 0.2)
+
+    times, strains, _, _, _ = closed_loop(inertial, inertial, setpoint, 0.2 + 3.0 / frequency,
+                                          **INERTIAL_GAINS)
+    late = times >= 0.2 + 1.0 / frequency
+    basis = np.exp(-2j * np.pi * frequency * times[late])
+    reference = np.array([setpoint(t) for t in times[late]])
+    gain = np.sum((strains[late] - 0.03) * basis) / np.sum((reference - 0.03) * basis)
+    assert -np.degrees(np.angle(gain)) < 20.0
+    assert np.max(np.abs(strains[late] - reference)) < 0.005
+
+
 def test_the_feedback_adds_at_most_half_the_setpoints_phi(inertial):
     # A starved loop: the measurement says the actuator is far behind, or far
     # ahead, of where the model puts it (its outputs acted late).  The
