@@ -22,6 +22,7 @@ and 2 % settling of steps, of a load disturbance, with a wrong model and
 with a delayed, jittery measurement.
 """
 
+from collections import deque
 import math
 
 import numpy as np
@@ -50,8 +51,14 @@ def preset_gains(name):
     return {gain: values[gain] for gain in GAIN_NAMES}
 
 
-VISCOUS_GAINS = preset_gains('fig3_viscous')
-INERTIAL_GAINS = preset_gains('fig3_inertial')
+def preset_settings(name):
+    """Return the closed-loop settings that config/<name>.yaml ships: gains, shortest move."""
+    values = load_parameters(preset_path(name))
+    return {key: values[key] for key in (*GAIN_NAMES, 'setpoint_transition_time')}
+
+
+VISCOUS_GAINS = preset_settings('fig3_viscous')
+INERTIAL_GAINS = preset_settings('fig3_inertial')
 
 BAND = 0.02
 """The settling band of the goals, as a fraction of the setpoint."""
@@ -167,10 +174,142 @@ def test_goals_hold_within_a_factor_2_with_a_wrong_model(request, name, setpoint
     goal = goal_time(plant, name)
     times, strains, _, _, _ = closed_loop(model, plant, setpoint, 3.0 * goal, **GAINS[name])
     overshoot, settling = overshoot_and_settling(times, strains, setpoint)
-    # the viscous actuator at 1 % with a model 20 % less viscous overshoots by 11 %
-    assert overshoot <= (0.12 if (name, setpoint, error) == (
-        'viscous', 0.01, {'viscosity': 0.8}) else 0.1)
+    # the viscous actuator at 1 % with a model 20 % less viscous overshoots by 8 %
+    # (11 % with moves of 184 ms instead of the preset's shortest, 300 ms)
+    assert overshoot <= 0.1
     assert settling <= 2.0 * goal
+
+
+def over_a_link(actuator, setpoint, duration, hold=0, stall=0, applied=True, every=1, lag=0,
+                **settings):
+    """
+    Run a StrainController on a simulator that behaves like the plant node, from rest.
+
+    Like the plant over topics: each 1 / RATE s sample reads the actuator
+    and reports the voltage it applies from then on (joint_states effort),
+    which is the latest command that reached it before the sample; a
+    command applies from the next sample on (output_delay 1.5 ms), or
+    ``lag`` samples later.  The controller updates on every ``every``-th
+    sample as it is taken, given its applied voltage unless ``applied`` is
+    false.  The setpoint comes at 0 s.  The update then takes ``stall``
+    samples (as the planning of the move did): no update and no command out
+    until it ends; and for ``hold`` samples after 0 s no command reaches the
+    actuator (the way there stalls).  Returns (times s from the first sample
+    with a voltage, strains, voltages applied V).
+    """
+    controller = StrainController(actuator, output_delay=1.5 / RATE, **settings)
+    simulator = ActuatorSimulator(actuator)
+    count = int(round(duration * RATE))
+    strains, applied_voltages = np.empty(count), np.empty(count)
+    state, latest, on, on_the_way = simulator.state(), 0.0, 0.0, deque()
+    for k in range(count):
+        while on_the_way and on_the_way[0][0] <= k:
+            latest = on_the_way.popleft()[1]
+        if k > hold:
+            on = latest                 # the latest command, from this sample on
+        strains[k], applied_voltages[k] = state.strain, on
+        if k % every == 0 and not 0 < k <= stall:
+            command = controller.update(k / RATE, state.strain, setpoint,
+                                        state.velocity / actuator.rest_length, k / RATE,
+                                        on if applied else None)
+            on_the_way.append((k + 1 + lag + (stall if k == 0 else 0), command))
+        state = simulator.advance(1.0 / RATE, on)
+    first = np.flatnonzero(applied_voltages != 0.0)[0]
+    return (np.arange(count) - first) / RATE, strains, applied_voltages
+
+
+@pytest.mark.parametrize('setpoint', [0.01, 0.03, 0.05])
+def test_a_move_from_rest_starts_when_the_actuator_applies_it(inertial, setpoint):
+    # Over topics the move's first voltage reached the actuator 3-27 ms after the move
+    # had started (the planning took that long in the update, or a process starved), so
+    # the reference ran ahead of an actuator at rest and the feedback kicked it: 28-247 %
+    # overshoot.  The move waits until the measurement shows its first voltage applied.
+    goal = goal_time(inertial, 'inertial')
+    for hold, stall in ((0, 0), (12, 0), (27, 0), (0, 15), (0, 27), (12, 15)):
+        times, strains, voltages = over_a_link(inertial, setpoint, 2.0 * goal, hold, stall,
+                                               **INERTIAL_GAINS)
+        overshoot, settling = overshoot_and_settling(times, strains, setpoint)
+        assert overshoot <= 0.05 and settling <= goal, (hold, stall)
+        # the first voltage holds the actuator at rest (below the zipping threshold)
+        assert voltages[times >= 0.0][0] < inertial.voltage_for_phi(
+            geometry.PHI_ZIPPING_THRESHOLD) * 1.1
+    # without the applied voltage the move starts where it is planned: it overshoots
+    worst = max(overshoot_and_settling(*over_a_link(
+        inertial, setpoint, 2.0 * goal, hold, stall, applied=False, **INERTIAL_GAINS)[:2],
+        setpoint)[0] for hold, stall in ((27, 0), (0, 27)))
+    assert worst > 0.05
+
+
+def test_the_presets_shortest_move_tolerates_late_commands(inertial):
+    # A starved node updates every 2 ms and its commands act 1 ms later than
+    # output_delay says: the fastest move to 1 % (16 ms) overshoots by 13 %,
+    # the preset's shortest move (30 ms) by about 1 %.
+    goal = goal_time(inertial, 'inertial')
+    assert INERTIAL_GAINS['setpoint_transition_time'] == 0.03
+    for setpoint in (0.01, 0.03, 0.05):
+        times, strains, _ = over_a_link(inertial, setpoint, 2.0 * goal, every=2, lag=1,
+                                        **INERTIAL_GAINS)
+        overshoot, settling = overshoot_and_settling(times, strains, setpoint)
+        assert overshoot <= 0.05 and settling <= goal
+    fastest = dict(INERTIAL_GAINS, setpoint_transition_time=0.0)
+    times, strains, _ = over_a_link(inertial, 0.01, 2.0 * goal, every=2, lag=1, **fastest)
+    assert overshoot_and_settling(times, strains, 0.01)[0] > 0.1
+
+
+def test_the_shortest_move_does_not_slow_a_sine(inertial):
+    # A sine setpoint is a new small move every sample: the preset's shortest
+    # move (30 ms) is for steps, in proportion for smaller ones.  In full for
+    # every sample it lagged 43 degrees at 5 Hz; it lags 14, as without it.
+    frequency = 5.0
+
+    def setpoint(t):
+        return 0.03 + 0.01 * math.sin(2.0 * math.pi * frequency * (t - 0.2)) * (t >= 0.2)
+
+    times, strains, _, _, _ = closed_loop(inertial, inertial, setpoint, 0.2 + 3.0 / frequency,
+                                          **INERTIAL_GAINS)
+    late = times >= 0.2 + 1.0 / frequency
+    basis = np.exp(-2j * np.pi * frequency * times[late])
+    reference = np.array([setpoint(t) for t in times[late]])
+    gain = np.sum((strains[late] - 0.03) * basis) / np.sum((reference - 0.03) * basis)
+    assert -np.degrees(np.angle(gain)) < 20.0
+    assert np.max(np.abs(strains[late] - reference)) < 0.005
+
+
+def test_the_feedback_adds_at_most_half_the_setpoints_phi(inertial):
+    # A starved loop: the measurement says the actuator is far behind, or far
+    # ahead, of where the model puts it (its outputs acted late).  The
+    # feedback may add or take away half of phi_eq, no more: without the
+    # bound kp and kd would ask for the full 10 kV, which zips the inertial
+    # actuator fully if it is held.
+    setpoint = 0.03
+    phi_eq = geometry.phi_for_strain(setpoint)
+    for measured, rate, bound in ((0.0, -5.0, 1.5), (0.06, 5.0, 0.5)):
+        controller = StrainController(inertial, output_delay=1.5e-3, **INERTIAL_GAINS)
+        voltages = [controller.update(k / RATE, setpoint, setpoint, 0.0, k / RATE)
+                    for k in range(200)]         # at rest at the setpoint
+        assert inertial.phi(abs(voltages[-1])) == pytest.approx(phi_eq, rel=1e-3)
+        for k in range(200, 205):
+            voltage = controller.update(k / RATE, measured, setpoint, rate, k / RATE)
+            assert inertial.phi(abs(voltage)) == pytest.approx(bound * phi_eq, rel=1e-3)
+        assert controller.status.gain_correction == pytest.approx(1.0, abs=1e-3)
+
+
+def test_a_move_does_not_wait_forever_for_the_applied_voltage(inertial):
+    # an actuator that never reports the voltage (a monitor reading 0 V): the move
+    # starts feedback_timeout after it was planned
+    controller = StrainController(inertial, output_delay=1.5e-3, feedback_timeout=0.05,
+                                  **INERTIAL_GAINS)
+    simulator = ActuatorSimulator(inertial)
+    state, command, strains = simulator.state(), 0.0, []
+    for k in range(200):
+        strains.append(state.strain)
+        command = controller.update(k / RATE, state.strain, 0.03,
+                                    state.velocity / inertial.rest_length, k / RATE, 0.0)
+        state = simulator.advance(1.0 / RATE, command)
+    strains = np.array(strains)
+    assert np.all(strains[:45] < 0.001)          # held at rest: waiting
+    assert strains[120:].min() > 0.9 * 0.03      # then moved
+    assert controller.status.mode == 'closed_loop'
 
 
 @pytest.mark.parametrize('delay, jitter', [(5, 5), (20, 20)])

@@ -69,10 +69,10 @@ def plant_topics(harness):
 
 def test_each_joint_is_its_own_actuator_with_its_own_parameters(harness, viscous, plant_topics):
     _, states, commands = plant_topics
-    start = len(states)
+    start = len(states)             # >= 1: the fixture waited for a sample at 0 V
     commands.publish(Float64MultiArray(data=[6000.0, 6000.0, -3000.0]))
     harness.spin_for(0.25)
-    taken = states[start:]
+    taken = states[start - 1:]
     assert all(list(message.name) == JOINTS for message in taken)
     stamps = np.array([m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec for m in taken])
     assert np.all(np.diff(stamps) > 0)

@@ -94,7 +94,7 @@ class JointCommand:
             raise ParameterError(str(error))
         self.guard = VoltageGuard(self.limits)
         self.setpoint = values['strain_setpoint']
-        self.measurement = None         # (stamp s, strain, strain rate 1/s)
+        self.measurement = None         # (stamp s, strain, strain rate 1/s, applied V)
         self.feedback_delays = []
 
     @property
@@ -121,13 +121,14 @@ class JointCommand:
         self.controller.reset()
 
     def take_measurement(self, message, index):
-        """Keep (stamp s, strain, strain rate 1/s) of entry ``index`` of a JointState."""
+        """Keep (stamp s, strain, strain rate 1/s, applied V) of joint_states entry ``index``."""
         if index < len(message.position):
             rest_length = self.controller.actuator.rest_length
             rate = (message.velocity[index] / rest_length if index < len(message.velocity)
                     else None)
+            applied = message.effort[index] if index < len(message.effort) else None
             self.measurement = (stamp_seconds(message.header.stamp),
-                                message.position[index] / rest_length, rate)
+                                message.position[index] / rest_length, rate, applied)
 
     def next_value(self, now, elapsed, logger, signal_values):
         """
@@ -139,8 +140,9 @@ class JointCommand:
         if not self.guard.holds:
             if self.closed_loop:
                 measurement, self.measurement = self.measurement, None
-                taken, strain, rate = measurement or (None, None, None)
-                voltage = self.controller.update(now, strain, self.setpoint, rate, taken)
+                taken, strain, rate, applied = measurement or (None, None, None, None)
+                voltage = self.controller.update(now, strain, self.setpoint, rate, taken,
+                                                 applied)
                 if taken is not None:
                     self.feedback_delays.append(now - taken)
                 if voltage == 0.0 and self.controller.status.stale:
