@@ -85,7 +85,6 @@ import functools
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from hasel_ros import geometry
 from hasel_ros.settings import check_settings, Setting
@@ -229,7 +228,7 @@ class DeviationPredictor:
         system = np.array([[0.0, 1.0, 0.0], [-omega * omega, -2.0 * zeta * omega,
                                              omega * omega / sensitivity(strain_alpha(strain))],
                            [0.0, 0.0, 0.0]])
-        step = expm(system * PREDICTION_STEP)
+        step = _linalg().expm(system * PREDICTION_STEP)
         self._step = [[float(v) for v in row] for row in step[:2]]
 
     def predict(self, deviation, rate, inputs, start, end):
@@ -379,6 +378,17 @@ def _predictor(actuator, strain):
     return DeviationPredictor(actuator, strain)
 
 
+@functools.lru_cache(maxsize=1)
+def _linalg():
+    """
+    Return scipy.linalg, imported on first use.
+
+    Its 0.2 s of import are not for the plant, which only reads CONTROL_SETTINGS.
+    """
+    import scipy.linalg
+    return scipy.linalg
+
+
 class StrainController:
     """
     Model-based feedforward plus PID strain controller of one actuator (module docstring).
@@ -396,6 +406,7 @@ class StrainController:
         self._actuator = actuator
         self._phi_max = actuator.phi(self._settings['max_voltage'])
         _shape_table()      # now, not in the update that plans the first move (a few ms)
+        _linalg()           # likewise, for the first move's DeviationPredictor
         self.reset()
 
     @property

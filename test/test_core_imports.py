@@ -54,10 +54,11 @@ def test_the_core_imports_without_rclpy(repo):
 
 
 def test_the_plant_starts_without_the_slow_scipy_modules(repo):
-    # scipy.optimize alone took 0.57 s to import here: the plant's start-up
+    # scipy.optimize took 0.57 s to import here, scipy.linalg 0.18 s: the plant's start-up
     # (doc/benchmarks.md, bench_startup) must not wait for it.
     code = ('import sys, hasel_ros.nodes.plant; '
-            'print(sorted(m for m in sys.modules if m.startswith("scipy.optimize")))')
+            'print(sorted(m for m in sys.modules if m.startswith(("scipy.optimize", '
+            '"scipy.linalg"))))')
     result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
