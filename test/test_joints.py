@@ -207,7 +207,7 @@ def test_the_observer_reports_each_joint_under_its_name(harness, viscous):
 def test_bringup_runs_several_actuators_each_with_its_own_parameters(install_tree, ros_domain):
     result = subprocess.run(
         [str(install_tree / 'lib' / 'hasel_ros' / 'bringup'), '--preset', 'fig3_viscous',
-         '--actuators', 'a', 'b', '--simulated-time', '--time-scale', '0', '--cycles', '1',
+         '--actuators', 'a', 'b', '--simulated-time', '--time-scale', '5', '--cycles', '1',
          '--summary', '--ros-args', '-p', 'frequency:=0.25', '-p', 'b.load_mass:=0.3'],
         capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -135,8 +135,15 @@ def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, 
         '-p', 'publish_rate:=1000.0'))
     harness.spin_until(lambda: len(strain) > 100, 20.0)
     harness.spin_until(lambda: len(strain) > 100 + 1000 * seconds, 20.0 + 4 * seconds)
-    settled = np.array([m.data for m in strain[-1000:]])
-    assert np.max(np.abs(settled - setpoint)) < 0.005 * setpoint
+
+    def settled():
+        """One second of strain samples within 0.5 % of the setpoint."""
+        last = np.array([m.data for m in strain[-1000:]])
+        return np.max(np.abs(last - setpoint)) < 0.005 * setpoint
+    # How fast it settles is bench_control's (doc/control.md); a loaded machine
+    # slows the loop's updates, so here it gets up to three times as long.
+    harness.spin_until(settled, 20.0 + 12 * seconds)
+    assert len(strain) < 100 + 3000 * seconds
 
 
 def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harness):
