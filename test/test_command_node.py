@@ -22,6 +22,7 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import SetBool
 
@@ -176,6 +177,23 @@ def test_closed_loop_without_feedback_falls_back_to_zero(harness):
         return status is not None and status.level == status.WARN
     harness.spin_until(stale, 5.0)
     assert signal_status(arrays)[1]['controller'] == 'zero'
+
+
+def test_closed_loop_gives_the_controller_the_applied_voltage(harness):
+    # joint_states effort is the voltage the plant applied at the sample: a
+    # move from rest waits for it (hasel_ros.control), so the node passes it on.
+    command = make_command(harness, use_sim_time=True, mode='closed_loop',
+                           strain_setpoint=0.03)
+    calls = []
+    update = command._controller.update
+    command._controller.update = lambda *args: calls.append(args) or update(*args)
+    for effort, expected in (([1960.0], 1960.0), ([], None)):
+        sample = JointState(name=[command._params.values['joint_name']], position=[0.0],
+                            velocity=[0.0], effort=effort)
+        sample.header.stamp.sec = 0
+        command._on_strain(sample)
+        command._on_tick()
+        assert calls[-1][2:] == (0.03, 0.0, 0.0, expected)
 
 
 def call(harness, client, data):
