@@ -185,13 +185,13 @@ def test_closed_loop_gives_the_controller_the_applied_voltage(harness):
     command = make_command(harness, use_sim_time=True, mode='closed_loop',
                            strain_setpoint=0.03)
     calls = []
-    update = command._controller.update
-    command._controller.update = lambda *args: calls.append(args) or update(*args)
+    [joint] = command._joints
+    update = joint.controller.update
+    joint.controller.update = lambda *args: calls.append(args) or update(*args)
     for effort, expected in (([1960.0], 1960.0), ([], None)):
-        sample = JointState(name=[command._params.values['joint_name']], position=[0.0],
-                            velocity=[0.0], effort=effort)
+        sample = JointState(name=[joint.name], position=[0.0], velocity=[0.0], effort=effort)
         sample.header.stamp.sec = 0
-        command._on_strain(sample)
+        command._on_joint_states(sample)
         command._on_tick()
         assert calls[-1][2:] == (0.03, 0.0, 0.0, expected)
 
