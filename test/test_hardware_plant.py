@@ -243,6 +243,7 @@ def activate_remotely(harness, process):
     get = harness.node.create_client(GetState, '/plant/get_state')
     change = harness.node.create_client(ChangeState, '/plant/change_state')
     deadline = time.monotonic() + 30.0
+    label = 'never answered'
     while time.monotonic() < deadline:
         harness.spin_for(0.1)
         if process.poll() is not None:
@@ -250,13 +251,16 @@ def activate_remotely(harness, process):
         state = call(harness, get, GetState.Request())
         if state is None:
             continue
-        if state.current_state.label == 'active':
+        label = state.current_state.label
+        if label == 'active':
             return
         transition = (Transition.TRANSITION_CONFIGURE
                       if state.current_state.label == 'unconfigured'
                       else Transition.TRANSITION_ACTIVATE)
         call(harness, change, ChangeState.Request(transition=Transition(id=transition)))
-    pytest.fail('the plant did not become active')
+    process.kill()
+    pytest.fail(f'the plant did not become active (last state: {label}); its log:\n'
+                f'{process.communicate(timeout=10)[0][-3000:]}')
 
 
 @pytest.mark.parametrize('signum', [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])
