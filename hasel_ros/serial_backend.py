@@ -285,9 +285,10 @@ class SerialBackend(Backend):
             self._sync_numbers.add(self._sync_number)
             self._guarded(self._port.write, protocol.encode_sync(self._sync_number))
             end = min(deadline, monotonic() + min(self.reply_timeout, SYNC_INTERVAL))
-            while self._syncing and monotonic() < end:
-                self._guarded(select.select, [self._port.fileno()], [], [],
-                              end - monotonic())
+            while self._syncing and (left := end - monotonic()) > 0.0:
+                # One reading of the clock: a second one could give select() a
+                # negative timeout, a ValueError in the middle of a disarm.
+                self._guarded(select.select, [self._port.fileno()], [], [], left)
                 self._guarded(self._drain, 0.0)
             if self._syncing and monotonic() >= deadline:
                 self._fail(f'reply timeout: {self.device} did not answer SYNC within '
