@@ -76,6 +76,10 @@ def create_simulated(parameters):
     return SimulatedBackend(
         [Actuator.from_mapping(values) for values in per_joint],
         [values.get('units_in_series', 1) for values in per_joint],
-        [StrokeSensor(values.get('noise_stddev', 0.0), values.get('quantization', 0.0),
-                      values.get('seed', 0) + index)
-         for index, values in enumerate(per_joint)])
+        simulated_sensors(parameters, len(per_joint)))
+
+
+def simulated_sensors(parameters, count):
+    """Return ``count`` StrokeSensors of the plant's ``parameters``, seeded seed, seed + 1, ..."""
+    return [StrokeSensor(parameters.get('noise_stddev', 0.0), parameters.get('quantization', 0.0),
+                         parameters.get('seed', 0) + index) for index in range(count)]

@@ -315,6 +315,10 @@ class CommandNode(Node):
         for joint in self._joints:
             joint.guard.hold(reason)
 
+    def _release(self, reason):
+        for joint in self._joints:
+            joint.guard.release(reason)
+
     # inputs ----------------------------------------------------------------------
 
     def _on_enable(self, request, response):
@@ -328,8 +332,7 @@ class CommandNode(Node):
             response.message = 'emergency stop latched: release /emergency_stop first'
             self.get_logger().warn(f'refused ~/enable: {response.message}')
         else:
-            for joint in self._joints:
-                joint.guard.release(DISABLED)
+            self._release(DISABLED)
             self._restart()
             response.success, response.message = True, 'enabled, signal restarted'
             self.get_logger().info(response.message)
@@ -344,8 +347,7 @@ class CommandNode(Node):
                 f'emergency stop on {emergency_stop.TOPIC} (published by '
                 f'{emergency_stop.senders(self)}): 0 V, disabled')
         elif not stop and latched:
-            for joint in self._joints:
-                joint.guard.release(EMERGENCY_STOP)
+            self._release(EMERGENCY_STOP)
             self.get_logger().warn('emergency stop released: still disabled until ~/enable true')
 
     def _stop_output(self, reason):

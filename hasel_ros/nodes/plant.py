@@ -83,7 +83,6 @@ from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
-from hasel_ros.sensor import StrokeSensor
 from hasel_ros.simulator import SimulationError
 from hasel_ros.timing import RealTimeSchedule, SimulatedSchedule, TimingWindow
 
@@ -382,10 +381,6 @@ class PlantNode(LifecycleNode):
         except ValueError as error:
             raise ParameterError(str(error))
 
-    @staticmethod
-    def _sensor(values):
-        return StrokeSensor(values['noise_stddev'], values['quantization'], values['seed'])
-
     def _validate(self, values):
         for own in self._per_joint(values):
             try:
@@ -415,10 +410,11 @@ class PlantNode(LifecycleNode):
         reset = []
         if isinstance(self._backend, SimulatedBackend):
             if names & SENSOR_NAMES:
-                self._backend.sensors = [self._sensor({**values, 'seed': values['seed'] + index})
-                                         for index in range(len(self._joints))]
+                self._backend.sensors = backend_plugins.simulated_sensors(values,
+                                                                          len(self._joints))
+            per_joint = self._per_joint(values)
             for index, own in self._changed_per_joint(names).items():
-                joint = self._per_joint(values)[index]
+                joint = per_joint[index]
                 if own & RESETTING:
                     self._backend.set_units_in_series(index, joint['units_in_series'])
                     reset.append(self._joints[index])
