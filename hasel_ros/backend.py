@@ -22,7 +22,7 @@ ros2_control's SystemInterface lifecycle:
 - ``activate()``: arm it; the output is 0 V until ``apply()`` says otherwise;
 - ``read(time)`` and ``apply(voltage)``: one sample, then the voltage to hold
   (``read_all`` and ``apply_all``: the same for every actuator of a backend
-  with several, one Reading and one voltage per actuator, in order);
+  with several, as Readings of arrays and one voltage per actuator, in order);
 - ``deactivate()``: 0 V and disarm;
 - ``cleanup()``: 0 V and close.
 
@@ -66,7 +66,7 @@ class DeviceInfo:
 
 
 class Reading(NamedTuple):
-    """One sample of the actuator (a named tuple: the plant makes one per joint per sample)."""
+    """One sample of the actuator."""
 
     stroke: float
     """Contraction of the whole stack as the sensor reports it, m."""
@@ -82,6 +82,25 @@ class Reading(NamedTuple):
 
     time: float = math.nan
     """The device's own time of the sample, s (NaN: the backend has no clock of its own)."""
+
+
+class Readings(NamedTuple):
+    """One sample of every actuator of a backend: the fields of Reading as arrays, in order."""
+
+    stroke: np.ndarray
+    velocity: np.ndarray
+    voltage: np.ndarray
+    current: np.ndarray
+    time: np.ndarray
+
+    @classmethod
+    def gather(cls, readings):
+        """Return the Readings of a sequence of Reading (one per actuator)."""
+        return cls(*(np.array(field, dtype=float) for field in zip(*readings)))
+
+    def reading(self, index):
+        """Return actuator ``index``'s Reading."""
+        return Reading(*(float(field[index]) for field in self))
 
 
 class Backend(abc.ABC):
@@ -115,8 +134,8 @@ class Backend(abc.ABC):
         """Bring the actuator back to rest at 0 V."""
 
     def read_all(self, time):
-        """Return the Readings of every actuator at ``time``, a list (here: one)."""
-        return [self.read(time)]
+        """Return the Readings of every actuator at ``time`` (here: one)."""
+        return Readings.gather([self.read(time)])
 
     def apply_all(self, voltages):
         """Hold voltages[i] (V) on actuator i from now on (here: one)."""
@@ -151,9 +170,22 @@ class SimulatedBackend(Backend):
         self.units_in_series = np.array(units, dtype=float)
         sensors = sensors if isinstance(sensors, (list, tuple)) else [sensors] * count
         self.sensors = [sensor or StrokeSensor() for sensor in sensors]
+        self._nan = np.full(count, math.nan)       # not monitored, no device clock
+        self._nan.flags.writeable = False
         self.simulator = BatchSimulator(self._actuators)
         self._voltages = np.zeros(count)
         self._origin = 0.0
+
+    @property
+    def sensors(self):
+        """Each actuator's StrokeSensor, a list."""
+        return self._sensors
+
+    @sensors.setter
+    def sensors(self, sensors):
+        self._sensors = list(sensors)
+        self._measured = [index for index, sensor in enumerate(self._sensors)
+                          if not sensor.ideal]
 
     @property
     def actuator(self):
@@ -181,17 +213,18 @@ class SimulatedBackend(Backend):
 
     def read(self, time):
         """Advance the model under the held voltage to ``time`` and sample the first actuator."""
-        return self.read_all(time)[0]
+        return self.read_all(time).reading(0)
 
     def read_all(self, time):
         """Advance the model under the held voltages to ``time`` and sample every actuator."""
         elapsed = time - self._origin - self.simulator.time
         state = (self.simulator.advance(elapsed, self._voltages) if elapsed > 0.0
                  else self.simulator.state())
-        strokes = (self.units_in_series * state.stroke).tolist()
-        velocities = (self.units_in_series * state.velocity).tolist()
-        return [Reading(stroke=sensor.measure(stroke), velocity=velocity)
-                for sensor, stroke, velocity in zip(self.sensors, strokes, velocities)]
+        strokes = self.units_in_series * state.stroke
+        for index in self._measured:
+            strokes[index] = self._sensors[index].measure(float(strokes[index]))
+        return Readings(stroke=strokes, velocity=self.units_in_series * state.velocity,
+                        voltage=self._nan, current=self._nan, time=self._nan)
 
     def apply(self, voltage):
         """Hold ``voltage`` (V) on the first actuator until the next one."""

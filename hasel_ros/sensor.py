@@ -35,6 +35,11 @@ class StrokeSensor:
         self.resolution = float(resolution)
         self._random = np.random.default_rng(seed)
 
+    @property
+    def ideal(self):
+        """Whether it reports the true stroke (no noise, no quantization)."""
+        return self.noise_stddev == 0.0 and self.resolution == 0.0
+
     def measure(self, stroke):
         """Return the reported stroke, m."""
         if self.noise_stddev > 0.0:

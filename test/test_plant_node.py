@@ -20,7 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
@@ -199,7 +199,9 @@ def collect_simulated_run(harness, seed):
         Parameter('simulated_time', value=True), Parameter('noise_stddev', value=2e-5),
         Parameter('seed', value=seed), Parameter('command_timeout', value=2.0)])
     states, clock = [], []
-    plant._joint_publisher.publish = states.append  # record without transport
+    # Record without transport: the plant publishes serialized JointStates.
+    plant._joint_publisher.publish = lambda serialized: states.append(
+        deserialize_message(serialized, JointState))
     plant._clock_publisher.publish = clock.append
     for batch in range(6):
         if batch >= 2:

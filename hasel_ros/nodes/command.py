@@ -43,6 +43,7 @@ after ``false`` the node stays disabled until ``~/enable true``.  Every stop
 once, whatever the slew limit; 0 V on every exit path.
 """
 
+from array import array
 from dataclasses import replace
 
 from rclpy.clock import Clock, ClockType
@@ -392,7 +393,7 @@ class CommandNode(Node):
         if self._last_publish is not None:
             self._longest_gap = max(self._longest_gap, now - self._last_publish)
         self._last_publish = now
-        self._publisher.publish(Float64MultiArray(data=voltages) if self._several
+        self._publisher.publish(Float64MultiArray(data=array('d', voltages)) if self._several
                                 else Float64(data=voltages[0]))
 
     # diagnostics and exit ------------------------------------------------------------

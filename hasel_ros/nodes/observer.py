@@ -38,6 +38,7 @@ latest strain of every joint, NaN before the first, in the order of
 ~/identify (fit a recording with the identify executable).
 """
 
+from array import array
 from collections import deque
 from functools import lru_cache
 import math
@@ -216,7 +217,7 @@ class ObserverNode(Node):
                       float(position[index]) if index < len(position) else math.nan)
             strains.append(self._feed(joint, sample))
         if self._several and any(index is not None for index in self._message_index):
-            self._strains_publisher.publish(Float64MultiArray(data=strains))
+            self._strains_publisher.publish(Float64MultiArray(data=array('d', strains)))
 
     def _feed(self, joint, sample):
         """Analyse one (time s, voltage V, stroke m) of ``joint``; return its latest strain."""

@@ -66,13 +66,14 @@ import threading
 import time
 
 from builtin_interfaces.msg import Time as TimeMessage
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import BatteryState, JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from hasel_ros import backend_plugins, integrator
@@ -81,6 +82,7 @@ from hasel_ros.backend import BackendError, SimulatedBackend
 from hasel_ros.node_settings import joint_values, PER_JOINT, PLANT, split_joint_parameter
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.joint_claim import JointClaim
+from hasel_ros.nodes.joint_state_frame import JointStateFrame
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
 from hasel_ros.simulator import SimulationError
@@ -183,6 +185,7 @@ class PlantNode(LifecycleNode):
         self._sampler = None
 
         self._published = 0
+        self._frame = JointStateFrame(self._names())
         self._joint_publisher = self.create_publisher(
             JointState, 'joint_states',
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
@@ -404,6 +407,8 @@ class PlantNode(LifecycleNode):
         limits = self._limits(values)
         for guard in self._joint_guards:
             guard.set_limits(limits)
+        if 'joint_name' in names:
+            self._frame = JointStateFrame(self._names())
         if self._hardware and names & LIMITS and self._active:
             self._raise_fault(f'voltage limits changed ({", ".join(sorted(names & LIMITS))}): '
                               'disarmed; activate to re-arm')
@@ -540,15 +545,15 @@ class PlantNode(LifecycleNode):
             return
         self._time, self._readings = sample_time, readings
         stamp_ns = self._stamp_ns(index)
-        reading = readings[0]           # a backend with a clock has one actuator
-        if math.isfinite(reading.time):
+        device_time = float(readings.time[0])   # a backend with a clock has one actuator
+        if math.isfinite(device_time):
             # A device with a clock: stamp its samples on its time, each once.
-            if reading.time == self._device_time:
+            if device_time == self._device_time:
                 return
-            device_ns = round(reading.time * 1e9)
+            device_ns = round(device_time * 1e9)
             if self._device_offset_ns is None:
                 self._device_offset_ns = stamp_ns - device_ns
-            stamp_ns, self._device_time = self._device_offset_ns + device_ns, reading.time
+            stamp_ns, self._device_time = self._device_offset_ns + device_ns, device_time
         self._publish_sample(stamp_ns, readings, voltages)
 
     def _watchdog_trips(self):
@@ -558,21 +563,17 @@ class PlantNode(LifecycleNode):
         return self._stamp_origin_ns + index * self._period_ns
 
     def _publish_sample(self, stamp_ns, readings, voltages):
-        message = JointState()
-        message.header.stamp = _time_message(stamp_ns)
-        message.name = self._names()
-        message.position = [reading.stroke for reading in readings]
-        message.velocity = [reading.velocity for reading in readings]
-        message.effort = [reading.voltage if math.isfinite(reading.voltage) else voltage
-                          for reading, voltage in zip(readings, voltages)]
-        self._joint_publisher.publish(message)
+        """Publish one JointState (effort: the monitored voltage, else the applied one)."""
+        effort = np.where(np.isfinite(readings.voltage), readings.voltage, voltages)
+        self._joint_publisher.publish(self._frame.serialize(stamp_ns, readings.stroke,
+                                                            readings.velocity, effort))
         self._published += 1
-        reading = readings[0]           # a monitoring backend has one actuator
+        reading = readings.reading(0)   # a monitoring backend has one actuator
         if math.isfinite(reading.voltage) or math.isfinite(reading.current):
             self._monitor_publisher.publish(BatteryState(
-                header=message.header, voltage=reading.voltage, current=reading.current,
-                charge=math.nan, capacity=math.nan, design_capacity=math.nan,
-                percentage=math.nan, present=True))
+                header=Header(stamp=_time_message(stamp_ns)), voltage=reading.voltage,
+                current=reading.current, charge=math.nan, capacity=math.nan,
+                design_capacity=math.nan, percentage=math.nan, present=True))
 
     def _last_stamp_ns(self, index, reading):
         """Stamp the last sample after every one before it, on the device's time if any."""
@@ -635,7 +636,7 @@ class PlantNode(LifecycleNode):
     # diagnostics and exit ------------------------------------------------------
 
     def _actuator_status(self, status, index):
-        reading = None if self._readings is None else self._readings[index]
+        reading = None if self._readings is None else self._readings.reading(index)
         guard = self._joint_guards[index]
         if self._fault:
             status.summary(diagnostics.ERROR, self._fault)
@@ -710,8 +711,8 @@ class PlantNode(LifecycleNode):
                     self._backend.apply_all(zeros)
                     index = self._schedule.index + 1
                     readings = self._backend.read_all(index * self._period_ns * 1e-9)
-                    self._publish_sample(self._last_stamp_ns(index, readings[0]), readings,
-                                         zeros)
+                    self._publish_sample(self._last_stamp_ns(index, readings.reading(0)),
+                                         readings, zeros)
                 except (BackendError, SimulationError) as error:
                     self.get_logger().error(f'last sample failed: {error}')
         self._disarm()
