@@ -26,6 +26,7 @@ its timer.
 
 from collections import deque
 from dataclasses import dataclass
+import os
 
 import numpy as np
 
@@ -130,6 +131,22 @@ class SimulatedSchedule:
             yield self.index
         if self.index >= first:
             self.ended_ns = clock()
+
+
+def scheduling():
+    """
+    Return the calling thread's Linux scheduling policy and priority, e.g. 'SCHED_FIFO 50'.
+
+    'SCHED_OTHER' is the normal time-shared policy (doc/realtime.md).
+    """
+    policy = os.sched_getscheduler(0)
+    names = {getattr(os, name): name for name in ('SCHED_OTHER', 'SCHED_BATCH', 'SCHED_IDLE',
+                                                  'SCHED_FIFO', 'SCHED_RR')
+             if hasattr(os, name)}
+    name = names.get(policy, f'policy {policy}')
+    if policy in (getattr(os, 'SCHED_FIFO', None), getattr(os, 'SCHED_RR', None)):
+        return f'{name} {os.sched_getparam(0).sched_priority}'
+    return name
 
 
 class TimingWindow:

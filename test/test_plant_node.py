@@ -93,6 +93,20 @@ def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
     harness.spin_until(arrived, timeout)
 
 
+def test_timing_reports_how_the_sampler_is_scheduled(harness):
+    make_plant(harness)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+
+    def timing():
+        """Return the latest timing key-values, or None before the first."""
+        statuses = [status for array in diagnostics for status in array.status
+                    if status.name.endswith(': timing')]
+        return {pair.key: pair.value for pair in statuses[-1].values} if statuses else None
+    harness.spin_until(lambda: timing() is not None, 5.0)
+    # the sampling thread's policy (doc/realtime.md); pytest runs time-shared
+    assert timing()['mode'] == 'real time' and timing()['scheduling'] == 'SCHED_OTHER'
+
+
 def test_refuses_non_finite_commands_and_clamps_large_ones(harness):
     make_plant(harness, max_voltage=8000.0)
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')

@@ -14,11 +14,15 @@
 
 """The sampler's timing (hasel_ros.timing) on made-up clocks, without ROS."""
 
+import subprocess
+import sys
+
 import pytest
 
 from hasel_ros.timing import (
     MISSED_SHARE_WARN,
     RealTimeSchedule,
+    scheduling,
     SimulatedSchedule,
     TimingWindow,
 )
@@ -114,3 +118,14 @@ def test_a_time_scale_not_reached_is_a_warning_with_both_numbers():
     assert values['time scale (simulated s per real s)'] == pytest.approx(4.2)
     window.count(4900)
     assert not window.close(now_ns=2000 * MS, period_ns=MS, scale=5.0)[0]
+
+
+def test_scheduling_names_the_policy_of_the_thread():
+    assert scheduling() == 'SCHED_OTHER'
+    code = 'from hasel_ros.timing import scheduling; print(scheduling())'
+    try:
+        output = subprocess.run(['chrt', '--fifo', '7', sys.executable, '-c', code], check=True,
+                                capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError) as error:
+        pytest.skip(f'no real-time scheduling here: {error}')
+    assert output.strip() == 'SCHED_FIFO 7'

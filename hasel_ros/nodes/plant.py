@@ -86,7 +86,7 @@ from hasel_ros.nodes.joint_state_frame import JointStateFrame
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
 from hasel_ros.simulator import SimulationError
-from hasel_ros.timing import RealTimeSchedule, SimulatedSchedule, TimingWindow
+from hasel_ros.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
 
 SPECS = specs_from(PLANT)
 """The plant's parameters (hasel_ros.node_settings.PLANT)."""
@@ -177,6 +177,7 @@ class PlantNode(LifecycleNode):
                           if self._simulated
                           else RealTimeSchedule(self._period_ns, start_ns))
         self._window = TimingWindow(start_ns)
+        self._scheduling = scheduling()  # of the thread that samples (simulated: this one)
         self._stamp_origin_ns = 0 if self._simulated else self.get_clock().now().nanoseconds
         # The sampling thread and the executor's callbacks share the guard
         # and the backend.
@@ -593,6 +594,7 @@ class PlantNode(LifecycleNode):
 
     def _sample_in_real_time(self):
         """Sample at every deadline of the steady clock until stopped (sampling thread)."""
+        self._scheduling = scheduling()
         while not self._stopping.is_set():
             wait = self._schedule.wait_ns(time.monotonic_ns())
             if wait > 0 and self._stopping.wait(wait * 1e-9):
@@ -694,6 +696,7 @@ class PlantNode(LifecycleNode):
                                                        scale)
         status.summary(diagnostics.WARN if warn else diagnostics.OK, message)
         status.add('mode', 'simulated' if self._simulated else 'real time')
+        status.add('scheduling', self._scheduling)
         status.add('sample time (s)', self._time)
         for key, value in values.items():
             status.add(key, value)
