@@ -16,15 +16,20 @@
 Closed-loop control over topics in real time, and sine tracking in the core.
 
     python bench/bench_control.py [--presets fig3_inertial fig3_viscous] [--model-errors]
+        [--realtime 50]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
 Over topics: plant, command (mode closed_loop, the preset's gains) and
 observer run as three processes on real time; for steps to 1, 3 and 5 %
 strain from rest it prints the overshoot and the 2 % settling time (from
 the first sample with a voltage, on the plant's stamps), then, with the
-setpoint held, the same after the plant's load_mass goes up by 20 %, and
-the command node's measured feedback delay (its diagnostics: from the
-joint_states stamp to the voltage's publication).  ``--model-errors``: the
+setpoint held, the same after the plant's load_mass goes up by 20 % (from
+the stamp of the plant's parameter event: when it took the new load), the
+settling after it goes back (still with the setpoint held, so that the next
+step starts from a loop adapted to the preset's load), and the command
+node's measured feedback delay (its diagnostics: from the joint_states
+stamp to the voltage's publication).  ``--realtime PRIORITY`` runs the
+three nodes at that SCHED_FIFO priority (doc/realtime.md).  ``--model-errors``: the
 steps only, with the command node's model off by +-20 % (viscosity, load,
 permittivity), the plant as the preset says.  ``--tracking`` runs the
 controller on the simulator (no ROS) with sine setpoints of 0.5-5 Hz on the
@@ -41,9 +46,11 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
+from rcl_interfaces.msg import ParameterEvent
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import qos_profile_parameter_events
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -53,6 +60,9 @@ from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.prediction import predict
 from hasel_ros.simulator import ActuatorSimulator
 from hasel_ros.testing.domain import claim_isolated_domain
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_plant import realtime_prefix  # noqa: E402
 
 SETPOINTS = (0.01, 0.03, 0.05)
 BAND = 0.02
@@ -79,13 +89,13 @@ def settling(times, strains, setpoint, start):
 class Rig:
     """Plant, command and observer as processes, and a node that listens and commands."""
 
-    def __init__(self, preset, command_overrides=()):
-        """Start the three processes on a domain of their own and wait for the samples."""
+    def __init__(self, preset, command_overrides=(), prefix=()):
+        """Start the three processes (after ``prefix``) on a domain of their own; await samples."""
         _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
         params = str(preset_path(preset))
         self.processes = [subprocess.Popen(
-            [binary.format(name), '--ros-args', '--params-file', params, *extra],
+            [*prefix, binary.format(name), '--ros-args', '--params-file', params, *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for name, extra in (('plant', []), ('observer', []),
                                 ('command', ['-p', 'mode:=closed_loop', *command_overrides]))]
@@ -94,6 +104,9 @@ class Rig:
         self.samples, self.delays = [], []
         self.node.create_subscription(JointState, 'joint_states', self._on_sample, 1000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+        self.load_changes = []
+        self.node.create_subscription(ParameterEvent, '/parameter_events',
+                                      self._on_parameter_event, qos_profile_parameter_events)
         self.setpoint = self.node.create_publisher(Float64, 'strain_setpoint', 10)
         self.plant = AsyncParameterClient(self.node, 'plant')
         self.rest_length = Actuator.from_mapping(load_parameters(params)).rest_length
@@ -124,12 +137,17 @@ class Rig:
         while time.monotonic() < end:
             rclpy.spin_once(self.node, timeout_sec=0.01)
 
+    def _on_parameter_event(self, event):
+        if event.node == '/plant' and any(parameter.name == 'load_mass'
+                                          for parameter in event.changed_parameters):
+            self.load_changes.append(event.stamp.sec + 1e-9 * event.stamp.nanosec)
+
     def set_load(self, load_mass):
-        """Set the plant's load_mass, kg, and wait for the answer; return the request's time, s."""
-        asked = time.time()
+        """Set the plant's load_mass, kg; return the stamp of its parameter event, s."""
+        changes = len(self.load_changes)
         future = self.plant.set_parameters([Parameter('load_mass', value=load_mass)])
-        self.spin_until(future.done)
-        return asked
+        self.spin_until(lambda: future.done() and len(self.load_changes) > changes)
+        return self.load_changes[-1]
 
     def close(self):
         """Stop the processes and the node."""
@@ -141,13 +159,13 @@ class Rig:
         rclpy.try_shutdown()
 
 
-def over_topics(preset, error=None):
+def over_topics(preset, error=None, prefix=()):
     """
     Print the steps and the load disturbances of ``preset`` over topics.
 
     ``error`` (name, factor): the command node's model has that actuator
     parameter off by the factor (the plant keeps the preset's); then only
-    the steps run.
+    the steps run.  ``prefix``: the command that runs each node (chrt).
     """
     actuator = Actuator.from_mapping(load_parameters(preset_path(preset)))
     goal = SETTLING_FACTOR[preset] * predict(actuator).t_rise
@@ -157,7 +175,7 @@ def over_topics(preset, error=None):
         name, factor = error
         overrides = ('-p', f'{name}:={getattr(actuator, name) * factor!r}')
         label = f'{preset} model {name} {factor:g}x'
-    rig = Rig(preset, overrides)
+    rig = Rig(preset, overrides, prefix)
     try:
         for setpoint in SETPOINTS:
             rig.setpoint.publish(Float64(data=0.0))
@@ -166,21 +184,30 @@ def over_topics(preset, error=None):
             rig.setpoint.publish(Float64(data=setpoint))
             rig.spin_for(window)
             if error:
-                disturbed = math.inf
+                disturbed = restored = math.inf
             else:
                 disturbed = rig.set_load(1.2 * actuator.load_mass)
                 rig.spin_for(window)
-                rig.set_load(actuator.load_mass)
+                # The load back, with the setpoint held: the next step then starts
+                # from a loop adapted to the preset's load, not to the heavier one.
+                restored = rig.set_load(actuator.load_mass)
+                rig.spin_for(window)
             samples = np.array(rig.samples)
-            start = samples[np.flatnonzero(samples[:, 2] != 0.0)[0], 0]
+            applied = np.flatnonzero(samples[:, 2] != 0.0) if samples.size else []
+            if not len(applied):
+                print(f'{label:14s} {setpoint * 100:4.0f} % | no voltage was applied', flush=True)
+                continue
+            start = samples[applied[0], 0]
             before = samples[samples[:, 0] < disturbed]
             step = settling(before[:, 0], before[:, 1], setpoint, start)
             line = (f'{label:14s} {setpoint * 100:4.0f} % | step: overshoot '
                     f'{step[0] * 100:6.1f} % settling {step[1] * 1e3:7.1f} ms')
             if not error:
-                load = settling(samples[:, 0], samples[:, 1], setpoint, disturbed)
+                loaded = samples[samples[:, 0] < restored]
+                load = settling(loaded[:, 0], loaded[:, 1], setpoint, disturbed)
+                back = settling(samples[:, 0], samples[:, 1], setpoint, restored)
                 line += (f' | load +20 %: overshoot {load[0] * 100:6.1f} % settling '
-                         f'{load[1] * 1e3:7.1f} ms')
+                         f'{load[1] * 1e3:7.1f} ms | load back: settling {back[1] * 1e3:6.1f} ms')
             print(f'{line} | goal {goal * 1e3:.0f} ms', flush=True)
     finally:
         rig.close()
@@ -252,17 +279,21 @@ def main():
     parser.add_argument('--model-errors', action='store_true',
                         help='the steps with the model of the command node off by +-20 %% '
                         '(viscosity, load_mass, relative_permittivity), instead of the goals')
+    parser.add_argument('--realtime', type=int, default=0, metavar='PRIORITY',
+                        help='run the three nodes at SCHED_FIFO PRIORITY (doc/realtime.md); '
+                        'default 0: normal scheduling')
     parser.add_argument('--plot')
     options = parser.parse_args()
     if options.tracking:
         tracking(options.plot)
         return 0
+    prefix = realtime_prefix(options.realtime)
     for preset in options.presets:
         if options.model_errors:
             for error in MODEL_ERRORS:
-                over_topics(preset, error)
+                over_topics(preset, error, prefix)
         else:
-            over_topics(preset)
+            over_topics(preset, prefix=prefix)
     return 0
 
 

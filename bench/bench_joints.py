@@ -15,7 +15,7 @@
 """
 How many simulated actuators one process keeps at 1 kHz in real time.
 
-    python bench/bench_joints.py [--counts 10 25 50 75 100] [--seconds 20]
+    python bench/bench_joints.py [--counts 10 25 50 75 100] [--seconds 20] [--realtime 50]
 
 For each count N, runs the installed ``bringup --preset fig3_inertial
 --actuators j0 ... j(N-1)``: one plant, one command and one observer for N
@@ -31,7 +31,9 @@ process's CPU share; beside a plain Python sleep loop at 1 kHz run in the
 same session (the floor of missed deadlines this machine allows).  A count
 holds when the rate is within 1 % of 1 kHz, the missed deadlines are no
 worse than the sleep loop's (within 1 per 10,000), no watchdog tripped and
-every joint's rise time was measured.  Goal (issue 10): N >= 50.
+every joint's rise time was measured.  ``--realtime PRIORITY`` runs both the
+process and the sleep loop at that SCHED_FIFO priority (doc/realtime.md).
+Goal (issue 10): N >= 50.
 
 Needs the environment of tools/env.sh (source it first).
 """
@@ -54,7 +56,7 @@ REPO = Path(__file__).resolve().parent.parent
 BRINGUP = REPO / 'install' / 'hasel_ros' / 'lib' / 'hasel_ros' / 'bringup'
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_plant import BARE_LOOP, cpu_seconds, run_baseline  # noqa: E402
+from bench_plant import BARE_LOOP, cpu_seconds, realtime_prefix, run_baseline  # noqa: E402
 
 START_TIME = 3.0
 """s given to the process to start before the measurement."""
@@ -100,12 +102,13 @@ class Listener:
             self.node.destroy_subscription(subscription)
 
 
-def run(node, count, seconds, publish_rate):
-    """Run N joints for ``seconds``; return the measured figures."""
+def run(node, count, seconds, publish_rate, prefix):
+    """Run N joints for ``seconds`` (the process after ``prefix``); return the measured figures."""
     joints = [f'j{i}' for i in range(count)]
     listener = Listener(node, joints)
-    process = subprocess.Popen([str(BRINGUP), '--preset', 'fig3_inertial', '--actuators',
-                                *joints, '--ros-args', '-p', f'publish_rate:={publish_rate}'],
+    process = subprocess.Popen([*prefix, str(BRINGUP), '--preset', 'fig3_inertial',
+                                '--actuators', *joints, '--ros-args', '-p',
+                                f'publish_rate:={publish_rate}'],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + START_TIME
@@ -143,20 +146,26 @@ def main():
     parser.add_argument('--seconds', type=float, default=20.0)
     parser.add_argument('--publish-rate', type=float, default=100.0, metavar='HZ',
                         help="the command node's rate (default: 100)")
+    parser.add_argument('--realtime', type=int, default=0, metavar='PRIORITY',
+                        help='run the process and the sleep loop at SCHED_FIFO PRIORITY '
+                        '(doc/realtime.md); default 0: normal scheduling')
     arguments = parser.parse_args()
+    prefix = realtime_prefix(arguments.realtime)
     _domain, lock = claim_isolated_domain()      # held until the process ends
-    floor = run_baseline(BARE_LOOP, arguments.seconds, 'sleep')
+    floor = run_baseline(BARE_LOOP, arguments.seconds, 'sleep', prefix=prefix)
     floor_missed = 1e4 * floor['missed'] / (floor['samples'] + floor['missed'])
     rclpy.init()
     node = rclpy.create_node('bench_joints')
-    print(f'{os.cpu_count()} cores; sleep loop at 1 kHz, {arguments.seconds:g} s: '
+    scheduling = (f'SCHED_FIFO {arguments.realtime}' if arguments.realtime
+                  else 'normal scheduling')
+    print(f'{os.cpu_count()} cores, {scheduling}; sleep loop at 1 kHz, {arguments.seconds:g} s: '
           f'{floor_missed:.2f} missed deadlines per 10,000; commands at '
           f'{arguments.publish_rate:g} Hz')
     print(f'{"joints":>7s} {"states/s":>9s} {"missed/10k":>11s} {"trips":>6s} '
           f'{"command gap":>12s} {"rise times (first, last joint)":>31s} {"CPU":>6s}  holds')
     largest = 0
     for count in arguments.counts:
-        result = run(node, count, arguments.seconds, arguments.publish_rate)
+        result = run(node, count, arguments.seconds, arguments.publish_rate, prefix)
         rises = ', '.join(str(n) for n in result['rises'].values())
         holds = (abs(result['rate'] - 1000.0) <= 10.0 and result['trips'] == 0
                  and result['missed'] <= floor_missed + 1.0

@@ -102,10 +102,28 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def run_baseline(code, seconds, *arguments):
-    """Lag statistics of a bare 1 kHz loop: samples, missed, p50, p99, worst."""
+def realtime_prefix(priority):
+    """
+    Return the command prefix that runs a process at SCHED_FIFO ``priority`` (0: none).
+
+    Exits with a message if this machine does not allow it (CAP_SYS_NICE, or
+    an rtprio limit, is needed; doc/realtime.md).
+    """
+    if not priority:
+        return []
+    prefix = ['chrt', '--fifo', str(priority)]
+    try:
+        subprocess.run([*prefix, 'true'], check=True, stderr=subprocess.PIPE)
+    except (OSError, subprocess.CalledProcessError) as error:
+        sys.exit(f'--realtime {priority}: cannot run at real-time priority here ({error}); '
+                 'see doc/realtime.md')
+    return prefix
+
+
+def run_baseline(code, seconds, *arguments, prefix=()):
+    """Lag statistics of a bare 1 kHz loop after ``prefix``: samples, missed, p50, p99, worst."""
     start_cpu = time.monotonic()
-    process = subprocess.Popen([sys.executable, '-c', code, str(seconds), *arguments],
+    process = subprocess.Popen([*prefix, sys.executable, '-c', code, str(seconds), *arguments],
                                stdout=subprocess.PIPE, text=True)
     output, _ = process.communicate()
     wall = time.monotonic() - start_cpu
