@@ -28,7 +28,7 @@ import math
 import numpy as np
 import pytest
 
-from hasel_ros import geometry, prediction
+from hasel_ros import control, geometry, prediction
 from hasel_ros.control import autotune, CONTROL_SETTINGS, linearization, StrainController
 from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.simulator import ActuatorSimulator
@@ -243,36 +243,46 @@ def test_a_move_from_rest_starts_when_the_actuator_applies_it(inertial, setpoint
 def test_the_presets_shortest_move_tolerates_late_commands(inertial):
     # A starved node updates every 2 ms and its commands act 1 ms later than
     # output_delay says: the fastest move to 1 % (16 ms) overshoots by 13 %,
-    # the preset's shortest move (30 ms) by about 1 %.
+    # the preset's shortest move (40 ms) by about 1 %.  It settles within the
+    # goal at 1 and 3 % (35 ms); the 5 % step takes 49 ms, within the factor
+    # of 2 that the goals allow for a wrong model (doc/control.md).
     goal = goal_time(inertial, 'inertial')
-    assert INERTIAL_GAINS['setpoint_transition_time'] == 0.03
+    assert INERTIAL_GAINS['setpoint_transition_time'] == 0.04
     for setpoint in (0.01, 0.03, 0.05):
         times, strains, _ = over_a_link(inertial, setpoint, 2.0 * goal, every=2, lag=1,
                                         **INERTIAL_GAINS)
         overshoot, settling = overshoot_and_settling(times, strains, setpoint)
-        assert overshoot <= 0.05 and settling <= goal
+        assert overshoot <= 0.05
+        assert settling <= (goal if setpoint < 0.05 else 2.0 * goal)
     fastest = dict(INERTIAL_GAINS, setpoint_transition_time=0.0)
     times, strains, _ = over_a_link(inertial, 0.01, 2.0 * goal, every=2, lag=1, **fastest)
     assert overshoot_and_settling(times, strains, 0.01)[0] > 0.1
 
 
-def test_the_shortest_move_does_not_slow_a_sine(inertial):
+def test_the_shortest_move_does_not_slow_a_sine(inertial, monkeypatch):
     # A sine setpoint is a new small move every sample: the preset's shortest
-    # move (30 ms) is for steps, in proportion for smaller ones.  In full for
-    # every sample it lagged 43 degrees at 5 Hz; it lags 14, as without it.
+    # move (40 ms) is for steps, in proportion for smaller ones.  In full for
+    # every sample it lags 94 degrees at 5 Hz; in proportion 23.
     frequency = 5.0
 
     def setpoint(t):
         return 0.03 + 0.01 * math.sin(2.0 * math.pi * frequency * (t - 0.2)) * (t >= 0.2)
 
-    times, strains, _, _, _ = closed_loop(inertial, inertial, setpoint, 0.2 + 3.0 / frequency,
-                                          **INERTIAL_GAINS)
-    late = times >= 0.2 + 1.0 / frequency
-    basis = np.exp(-2j * np.pi * frequency * times[late])
-    reference = np.array([setpoint(t) for t in times[late]])
-    gain = np.sum((strains[late] - 0.03) * basis) / np.sum((reference - 0.03) * basis)
-    assert -np.degrees(np.angle(gain)) < 20.0
-    assert np.max(np.abs(strains[late] - reference)) < 0.005
+    def lag_and_error():
+        """Return the phase lag (degrees) and the largest error (strain) of the last periods."""
+        times, strains, _, _, _ = closed_loop(inertial, inertial, setpoint,
+                                              0.2 + 3.0 / frequency, **INERTIAL_GAINS)
+        late = times >= 0.2 + 1.0 / frequency
+        basis = np.exp(-2j * np.pi * frequency * times[late])
+        reference = np.array([setpoint(t) for t in times[late]])
+        gain = np.sum((strains[late] - 0.03) * basis) / np.sum((reference - 0.03) * basis)
+        return -np.degrees(np.angle(gain)), np.max(np.abs(strains[late] - reference))
+
+    lag, error = lag_and_error()
+    assert lag < 30.0 and error < 0.005
+    monkeypatch.setattr(control, 'ASTRAY', 1e-9)    # every sample a step: the move in full
+    full_lag, _ = lag_and_error()
+    assert lag < full_lag / 3.0
 
 
 def test_the_feedback_adds_at_most_half_the_setpoints_phi(inertial):
@@ -365,9 +375,11 @@ def test_autotune_follows_the_linearized_model(inertial, viscous):
         assert gains['proportional_gain'] == pytest.approx(2.0)
         assert gains['integral_gain'] == pytest.approx(omega)
     assert autotune(inertial)['derivative_gain'] > 0.0 == autotune(viscous)['derivative_gain']
-    for name in ('fig3_inertial', 'fig3_viscous'):
+    # the presets ship autotune's gains, at the bandwidth their comment gives
+    for name, actuator, bandwidth in (('fig3_inertial', inertial, 1.1),
+                                      ('fig3_viscous', viscous, 1.0)):
         shipped = preset_gains(name)
-        tuned = autotune(inertial if name == 'fig3_inertial' else viscous)
+        tuned = autotune(actuator, bandwidth=bandwidth)
         assert shipped == pytest.approx(tuned, rel=5e-3, abs=1e-4)
 
 
