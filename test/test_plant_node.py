@@ -93,6 +93,17 @@ def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
     harness.spin_until(arrived, timeout)
 
 
+def test_a_new_joint_name_names_the_next_samples(harness):
+    plant = make_plant(harness)
+    states, _ = connect(harness)
+    assert states[-1].name == ['hasel']
+    assert plant.set_parameters([Parameter('joint_name', value='finger_2')])[0].successful
+    before = len(states)
+    harness.spin_until(lambda: len(states) > before + 50, 5.0)
+    # samples published before the change may still be on their way
+    assert {tuple(state.name) for state in states[before + 20:]} == {('finger_2',)}
+
+
 def test_timing_reports_how_the_sampler_is_scheduled(harness):
     make_plant(harness)
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')
