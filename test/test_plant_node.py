@@ -72,9 +72,10 @@ def make_plant(harness, **overrides):
     return harness.add(PlantNode(context=harness.context, parameter_overrides=parameters))
 
 
-def safety_values(array):
+def part_values(array, part='safety'):
+    """Return (status, key-values) of the plant's diagnostics ``part`` in ``array``."""
     for status in array.status:
-        if status.name.endswith(': safety'):
+        if status.name.endswith(f': {part}'):
             return status, {pair.key: pair.value for pair in status.values}
     return None, {}
 
@@ -89,7 +90,7 @@ def wait_for_effort(harness, states, volts, timeout=5.0):
 def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
     def arrived():
         """Return whether a diagnostics message satisfies the check."""
-        return any(check(*safety_values(array)) for array in diagnostics)
+        return any(check(*part_values(array)) for array in diagnostics)
     harness.spin_until(arrived, timeout)
 
 
@@ -109,11 +110,10 @@ def test_timing_reports_how_the_sampler_is_scheduled(harness):
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')
 
     def timing():
-        """Return the latest timing key-values, or None before the first."""
-        statuses = [status for array in diagnostics for status in array.status
-                    if status.name.endswith(': timing')]
-        return {pair.key: pair.value for pair in statuses[-1].values} if statuses else None
-    harness.spin_until(lambda: timing() is not None, 5.0)
+        """Return the latest timing key-values ({} before the first)."""
+        found = [part_values(array, 'timing')[1] for array in diagnostics]
+        return next((values for values in reversed(found) if values), {})
+    harness.spin_until(timing, 5.0)
     # the sampling thread's policy (doc/realtime.md); pytest runs time-shared
     assert timing()['mode'] == 'real time' and timing()['scheduling'] == 'SCHED_OTHER'
 

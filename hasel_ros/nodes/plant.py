@@ -569,11 +569,11 @@ class PlantNode(LifecycleNode):
         self._joint_publisher.publish(self._frame.serialize(stamp_ns, readings.stroke,
                                                             readings.velocity, effort))
         self._published += 1
-        reading = readings.reading(0)   # a monitoring backend has one actuator
-        if math.isfinite(reading.voltage) or math.isfinite(reading.current):
+        voltage, current = float(readings.voltage[0]), float(readings.current[0])
+        if math.isfinite(voltage) or math.isfinite(current):  # a monitor: one actuator
             self._monitor_publisher.publish(BatteryState(
-                header=Header(stamp=_time_message(stamp_ns)), voltage=reading.voltage,
-                current=reading.current, charge=math.nan, capacity=math.nan,
+                header=Header(stamp=_time_message(stamp_ns)), voltage=voltage,
+                current=current, charge=math.nan, capacity=math.nan,
                 design_capacity=math.nan, percentage=math.nan, present=True))
 
     def _last_stamp_ns(self, index, reading):
