@@ -151,7 +151,7 @@ def phi_for_strain(target_strain):
             f'strain {target!r} is outside the reachable range [0, {MAX_STRAIN:.4f})')
     if target == 0.0:
         return 0.0
-    from scipy.optimize import brentq  # here: scipy.optimize takes 0.5 s to import
-    alpha = brentq(lambda a: float(strain(a)) - target, ALPHA_UNZIPPED, ALPHA_ZIPPED,
-                   xtol=1e-14)
+    # Bisection, not scipy's brentq: the controller's first move would wait 0.15-0.5 s for
+    # scipy.optimize's import (doc/control.md); strain(alpha) increases monotonically.
+    alpha = _bisect(lambda a: float(strain(a)) - target, ALPHA_UNZIPPED, ALPHA_ZIPPED)
     return 4.0 * (1.0 - math.cos(alpha)) / math.cos(alpha)

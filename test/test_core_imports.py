@@ -63,3 +63,22 @@ def test_the_plant_starts_without_the_slow_scipy_modules(repo):
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == '[]'
+
+
+def test_the_first_move_of_a_controller_imports_nothing(repo):
+    # The controller's first move once waited 150-250 ms for scipy.optimize (brentq in
+    # geometry.phi_for_strain): the first step of a closed-loop run overshot (doc/control.md).
+    code = ('import sys\n'
+            'from hasel_ros.actuator import Actuator\n'
+            'from hasel_ros.control import StrainController\n'
+            'from hasel_ros.paramfile import load_parameters, preset_path\n'
+            'values = load_parameters(preset_path("fig3_inertial"))\n'
+            'controller = StrainController(Actuator.from_mapping(values))\n'
+            'before = set(sys.modules)\n'
+            'voltages = [controller.update(k * 1e-3, 0.0, 0.03) for k in range(5)]\n'
+            'assert max(abs(v) for v in voltages) > 0.0, voltages\n'
+            'print(sorted(set(sys.modules) - before))')
+    result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '[]'
