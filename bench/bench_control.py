@@ -29,7 +29,9 @@ settling after it goes back (still with the setpoint held, so that the next
 step starts from a loop adapted to the preset's load), and the command
 node's measured feedback delay (its diagnostics: from the joint_states
 stamp to the voltage's publication).  ``--realtime PRIORITY`` runs the
-three nodes at that SCHED_FIFO priority (doc/realtime.md).  ``--model-errors``: the
+three nodes at that SCHED_FIFO priority (doc/realtime.md); the bench's own
+listener stays time-shared, and a line says what share of the plant's
+samples it got when it missed more than MISSED_SHARE of them.  ``--model-errors``: the
 steps only, with the command node's model off by +-20 % (viscosity, load,
 permittivity), the plant as the preset says.  ``--tracking`` runs the
 controller on the simulator (no ROS) with sine setpoints of 0.5-5 Hz on the
@@ -56,6 +58,7 @@ from std_msgs.msg import Float64
 
 from hasel_ros.actuator import Actuator
 from hasel_ros.control import StrainController
+from hasel_ros.node_settings import PLANT
 from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.prediction import predict
 from hasel_ros.simulator import ActuatorSimulator
@@ -70,6 +73,8 @@ SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
 MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
                 for factor in (0.8, 1.2)]
 """--model-errors: the command node's model parameter and its factor."""
+MISSED_SHARE = 0.01
+"""A line reports the share of samples received when the listener missed more than this."""
 TRACKING_FREQUENCIES = (0.5, 1.0, 2.0, 3.0, 5.0)
 """Hz; the sine setpoint is 3 % +- 1 % strain."""
 
@@ -167,7 +172,9 @@ def over_topics(preset, error=None, prefix=()):
     parameter off by the factor (the plant keeps the preset's); then only
     the steps run.  ``prefix``: the command that runs each node (chrt).
     """
-    actuator = Actuator.from_mapping(load_parameters(preset_path(preset)))
+    values = load_parameters(preset_path(preset))
+    actuator = Actuator.from_mapping(values)
+    sample_rate = values.get('sample_rate', PLANT['sample_rate'].default)
     goal = SETTLING_FACTOR[preset] * predict(actuator).t_rise
     window = max(1.0, 4.0 * goal)
     overrides, label = (), preset
@@ -208,6 +215,9 @@ def over_topics(preset, error=None, prefix=()):
                 back = settling(samples[:, 0], samples[:, 1], setpoint, restored)
                 line += (f' | load +20 %: overshoot {load[0] * 100:6.1f} % settling '
                          f'{load[1] * 1e3:7.1f} ms | load back: settling {back[1] * 1e3:6.1f} ms')
+            received = len(samples) / (sample_rate * (samples[-1, 0] - samples[0, 0]) + 1.0)
+            if received < 1.0 - MISSED_SHARE:
+                line += f' | received {received:.0%} of the samples'
             print(f'{line} | goal {goal * 1e3:.0f} ms', flush=True)
     finally:
         rig.close()
