@@ -21,8 +21,18 @@ here; the spin loop sees it within SPIN_TIMEOUT, each node's ``stop()`` runs
 while the context is still valid, and ``rclpy.try_shutdown()`` ends it.  (A
 handler that raised would surface inside an executor callback, as an error
 rather than an interrupt.)
+
+Two guards for nodes that run fast loops, at real-time priority too
+(doc/realtime.md).  The objects made at start-up are frozen out of the
+garbage collector: without that, the observer made a full pass over them
+(26-64 ms, holding the GIL) about 7 s after it started.  The teardown after
+the nodes' last 0 V is bounded by SHUTDOWN_TIMEOUT: rclpy's EventsExecutor
+once kept a command node at SCHED_FIFO spinning a core in
+``executor.shutdown()`` for good.
 """
 
+import faulthandler
+import gc
 import re
 import signal
 import sys
@@ -42,6 +52,9 @@ from hasel_ros.paramfile import ParameterFileError, read_sections
 
 SPIN_TIMEOUT = 0.1
 """s between checks for a signal while no callback is ready."""
+
+SHUTDOWN_TIMEOUT = 5.0
+"""s the teardown after the nodes' stop() may take; then the process dumps its stacks, exits 1."""
 
 class StartupError(RuntimeError):
     """A node cannot start (e.g. its actuator failed to configure): exit 1 with the reason."""
@@ -87,6 +100,8 @@ def run(factories, args=None, until=None):
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
+        gc.collect()
+        gc.freeze()     # what exists now lives as long as the process: no more full passes over it
         while rclpy.ok() and not stopping.is_set() and not (until is not None
                                                              and until(nodes)):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
@@ -100,8 +115,12 @@ def run(factories, args=None, until=None):
         # The signal handlers stay: a second Ctrl-C must not cut the way to 0 V short.
         for node in reversed(nodes):
             status = max(status, _stop(node, executor))
+        # a watchdog thread of faulthandler's, which needs no GIL: the hang held it
+        faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT, exit=True)
         executor.shutdown()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
+        gc.unfreeze()
         for number, handler in previous.items():
             signal.signal(number, handler)
     return status
