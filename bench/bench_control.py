@@ -29,9 +29,11 @@ settling after it goes back (still with the setpoint held, so that the next
 step starts from a loop adapted to the preset's load), and the command
 node's measured feedback delay (its diagnostics: from the joint_states
 stamp to the voltage's publication).  ``--realtime PRIORITY`` runs the
-three nodes at that SCHED_FIFO priority (doc/realtime.md); the bench's own
-listener stays time-shared, and a line says what share of the plant's
-samples it got when it missed more than MISSED_SHARE of them.  ``--model-errors``: the
+three nodes at that SCHED_FIFO priority (doc/realtime.md) and the bench's
+own listener one below them: time-shared, it lost whole steps' samples to
+them (which read as "no voltage was applied").  A line says what share of
+the plant's samples the listener got when it missed more than
+MISSED_SHARE of them.  ``--model-errors``: the
 steps only, with the command node's model off by +-20 % (viscosity, load,
 permittivity), the plant as the preset says.  ``--tracking`` runs the
 controller on the simulator (no ROS) with sine setpoints of 0.5-5 Hz on the
@@ -298,6 +300,9 @@ def main():
         tracking(options.plot)
         return 0
     prefix = realtime_prefix(options.realtime)
+    if options.realtime:
+        # before rclpy starts the listener's threads, which inherit the policy
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(options.realtime - 1, 1)))
     for preset in options.presets:
         if options.model_errors:
             for error in MODEL_ERRORS:
