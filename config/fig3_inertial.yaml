@@ -20,11 +20,11 @@
     start_delay: 0.5               # s
     max_voltage: 10000.0           # V
     command_timeout: 0.5           # s
-    # closed loop (mode: closed_loop): gains of control.autotune(bandwidth=1.1), doc/control.md;
-    # it needs publish_rate >= 500 Hz
+    # closed loop (mode: closed_loop): kd of control.autotune(bandwidth=1.1), kp and ki raised
+    # for the load disturbance at 1 % (doc/control.md); it needs publish_rate >= 500 Hz
     publish_rate: 1000.0           # Hz
-    proportional_gain: 2.63
-    integral_gain: 130.2        # 1/s
+    proportional_gain: 4.0
+    integral_gain: 160.0        # 1/s
     derivative_gain: 0.0334     # s
     output_delay: 0.0015           # s: the plant applies a command from its next sample
     setpoint_transition_time: 0.04 # s: shortest move: tolerates late commands (doc/control.md)

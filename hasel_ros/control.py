@@ -670,3 +670,17 @@ def autotune(actuator, strains=AUTOTUNE_STRAINS, bandwidth=1.0):
     return {'proportional_gain': max(3.0 * pole * pole / (omega * omega) - 1.0, 0.0),
             'derivative_gain': max(3.0 * pole - 2.0 * zeta * omega, 0.0) / (omega * omega),
             'integral_gain': pole ** 3 / (omega * omega)}
+
+
+def closed_loop_poles(actuator, proportional_gain, integral_gain, derivative_gain,
+                      strains=AUTOTUNE_STRAINS):
+    """
+    Return the roots, 1/s, of the closed loop that autotune() designs with these gains.
+
+    The characteristic polynomial of autotune()'s docstring, linearized about
+    the middle of ``strains``: a check of gains set by hand (doc/control.md).
+    """
+    frequency, zeta = linearization(actuator, 0.5 * (strains[0] + strains[-1]))
+    omega = 2.0 * math.pi * frequency
+    return np.roots([1.0, 2.0 * zeta * omega + omega * omega * derivative_gain,
+                     omega * omega * (1.0 + proportional_gain), omega * omega * integral_gain])

@@ -29,7 +29,13 @@ import numpy as np
 import pytest
 
 from hasel_ros import control, geometry, prediction
-from hasel_ros.control import autotune, CONTROL_SETTINGS, linearization, StrainController
+from hasel_ros.control import (
+    autotune,
+    closed_loop_poles,
+    CONTROL_SETTINGS,
+    linearization,
+    StrainController,
+)
 from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.simulator import ActuatorSimulator
 
@@ -155,9 +161,7 @@ def test_a_heavier_load_is_rejected(request, name, setpoint):
         disturbance=(start, 1.2 * actuator.load_mass), **GAINS[name])
     overshoot, settling = overshoot_and_settling(times, strains, setpoint, start)
     assert overshoot <= 0.1
-    # the goal (back within the step's settling time) is missed by the inertial
-    # actuator at 1 %: 52 ms for 44.5 (doc/control.md)
-    assert settling <= goal * (1.2 if (name, setpoint) == ('inertial', 0.01) else 1.0)
+    assert settling <= goal
     assert controller.status.gain_correction == pytest.approx(1.2, rel=0.02)
 
 
@@ -375,12 +379,21 @@ def test_autotune_follows_the_linearized_model(inertial, viscous):
         assert gains['proportional_gain'] == pytest.approx(2.0)
         assert gains['integral_gain'] == pytest.approx(omega)
     assert autotune(inertial)['derivative_gain'] > 0.0 == autotune(viscous)['derivative_gain']
-    # the presets ship autotune's gains, at the bandwidth their comment gives
-    for name, actuator, bandwidth in (('fig3_inertial', inertial, 1.1),
-                                      ('fig3_viscous', viscous, 1.0)):
-        shipped = preset_gains(name)
-        tuned = autotune(actuator, bandwidth=bandwidth)
-        assert shipped == pytest.approx(tuned, rel=5e-3, abs=1e-4)
+    # autotune places a triple root at -bandwidth w
+    omega = 2.0 * math.pi * linearization(inertial, 0.03)[0]
+    assert closed_loop_poles(inertial, **autotune(inertial, bandwidth=1.1)) == pytest.approx(
+        [-1.1 * omega] * 3, rel=1e-3)
+    # the viscous preset ships autotune's gains; the inertial one its kd at bandwidth 1.1,
+    # with kp and ki raised (doc/control.md): a damped pair and a slower integral root
+    assert preset_gains('fig3_viscous') == pytest.approx(autotune(viscous), rel=5e-3, abs=1e-4)
+    shipped = preset_gains('fig3_inertial')
+    tuned = autotune(inertial, bandwidth=1.1)
+    assert shipped['derivative_gain'] == pytest.approx(tuned['derivative_gain'], rel=5e-3)
+    assert shipped['proportional_gain'] > tuned['proportional_gain']
+    pair, (integral,) = ([p for p in closed_loop_poles(inertial, **shipped) if p.imag != 0.0],
+                         [p for p in closed_loop_poles(inertial, **shipped) if p.imag == 0.0])
+    assert len(pair) == 2 and -pair[0].real / abs(pair[0]) > 0.7         # damping ratio
+    assert 0.0 < -integral.real < 0.5 * abs(pair[0])
 
 
 @pytest.mark.parametrize('name, load_mass, setpoint', [
