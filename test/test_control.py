@@ -246,7 +246,7 @@ def test_a_move_from_rest_starts_when_the_actuator_applies_it(inertial, setpoint
 
 def test_the_presets_shortest_move_tolerates_late_commands(inertial):
     # A starved node updates every 2 ms and its commands act 1 ms later than
-    # output_delay says: the fastest move to 1 % (16 ms) overshoots by 13 %,
+    # output_delay says: the fastest move to 1 % (16 ms) overshoots by 18 %,
     # the preset's shortest move (40 ms) by about 1 %.  It settles within the
     # goal at 1 and 3 % (35 ms); the 5 % step takes 49 ms, within the factor
     # of 2 that the goals allow for a wrong model (doc/control.md).

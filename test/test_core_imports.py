@@ -53,16 +53,21 @@ def test_the_core_imports_without_rclpy(repo):
     assert found['rclpy'] == [], f'the ROS-free core imported {found["rclpy"]}'
 
 
+def printed_by(repo, code):
+    """Return what Python ``code`` prints, run in a new interpreter in ``repo``."""
+    result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    return result.stdout.strip()
+
+
 def test_the_plant_starts_without_the_slow_scipy_modules(repo):
     # scipy.optimize took 0.57 s to import here, scipy.linalg 0.18 s: the plant's start-up
     # (doc/benchmarks.md, bench_startup) must not wait for it.
     code = ('import sys, hasel_ros.nodes.plant; '
             'print(sorted(m for m in sys.modules if m.startswith(("scipy.optimize", '
             '"scipy.linalg"))))')
-    result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
-                            text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == '[]'
+    assert printed_by(repo, code) == '[]'
 
 
 def test_the_first_move_of_a_controller_imports_nothing(repo):
@@ -78,7 +83,4 @@ def test_the_first_move_of_a_controller_imports_nothing(repo):
             'voltages = [controller.update(k * 1e-3, 0.0, 0.03) for k in range(5)]\n'
             'assert max(abs(v) for v in voltages) > 0.0, voltages\n'
             'print(sorted(set(sys.modules) - before))')
-    result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
-                            text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == '[]'
+    assert printed_by(repo, code) == '[]'
