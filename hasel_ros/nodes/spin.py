@@ -56,6 +56,7 @@ SPIN_TIMEOUT = 0.1
 SHUTDOWN_TIMEOUT = 5.0
 """s the teardown after the nodes' stop() may take; then the process dumps its stacks, exits 1."""
 
+
 class StartupError(RuntimeError):
     """A node cannot start (e.g. its actuator failed to configure): exit 1 with the reason."""
 
@@ -101,7 +102,7 @@ def run(factories, args=None, until=None):
             nodes.append(factory())
             executor.add_node(nodes[-1])
         gc.collect()
-        gc.freeze()     # what exists now lives as long as the process: no more full passes over it
+        gc.freeze()     # the collector no longer passes over the start-up objects
         while rclpy.ok() and not stopping.is_set() and not (until is not None
                                                              and until(nodes)):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
