@@ -30,6 +30,7 @@ from hasel_ros import waveforms
 from hasel_ros.actuator import ParameterError
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
+from hasel_ros.testing.probe import latest_status
 
 
 def make_command(harness, **overrides):
@@ -46,14 +47,6 @@ class Recorder:
 
     def _take(self, message):
         self.values.append(message.data)
-
-
-def signal_status(arrays):
-    for array in reversed(arrays):
-        for status in array.status:
-            if status.name.endswith(': signal'):
-                return status, {pair.key: pair.value for pair in status.values}
-    return None, {}
 
 
 def advance_clock(harness, node, times):
@@ -98,10 +91,10 @@ def test_finite_signal_ends_at_zero_volts_and_says_so(harness):
 
     def reported():
         """Return whether the diagnostics say the signal finished."""
-        status, values = signal_status(arrays)
+        status, values = latest_status(arrays, 'signal')
         return status is not None and values.get('finished') == 'True'
     harness.spin_until(reported, 5.0)
-    assert 'finished' in signal_status(arrays)[0].message
+    assert 'finished' in latest_status(arrays, 'signal')[0].message
 
 
 def test_never_above_max_voltage(harness):
@@ -114,10 +107,10 @@ def test_never_above_max_voltage(harness):
 
     def clamped():
         """Return whether the diagnostics report clamped values."""
-        status, values = signal_status(arrays)
+        status, values = latest_status(arrays, 'signal')
         return status is not None and int(values.get('clamped values', 0)) > 0
     harness.spin_until(clamped, 5.0)
-    assert signal_status(arrays)[0].level == signal_status(arrays)[0].WARN
+    assert latest_status(arrays, 'signal')[0].level == latest_status(arrays, 'signal')[0].WARN
 
 
 def test_disable_means_zero_volts(harness):
@@ -173,10 +166,10 @@ def test_closed_loop_without_feedback_falls_back_to_zero(harness):
 
     def stale():
         """Return whether the diagnostics warn about stale feedback."""
-        status, values = signal_status(arrays)
+        status, values = latest_status(arrays, 'signal')
         return status is not None and status.level == status.WARN
     harness.spin_until(stale, 5.0)
-    assert signal_status(arrays)[1]['controller'] == 'zero'
+    assert latest_status(arrays, 'signal')[1]['controller'] == 'zero'
 
 
 def test_closed_loop_gives_the_controller_the_applied_voltage(harness):
@@ -245,7 +238,7 @@ def test_emergency_stop_disables_until_enabled_after_release(harness):
 
     def reported():
         """Return whether the diagnostics show the latched emergency stop as ERROR."""
-        status, values = signal_status(arrays)
+        status, values = latest_status(arrays, 'signal')
         return (status is not None and status.level == status.ERROR
                 and values.get('emergency stop') == 'True'
                 and values.get('refused enable requests') == '1')
@@ -298,7 +291,7 @@ def test_waiting_for_the_clock_is_a_warning(harness):
 
     def warned():
         """Return whether the diagnostics say the node waits for /clock."""
-        status, _ = signal_status(arrays)
+        status, _ = latest_status(arrays, 'signal')
         return status is not None and status.level == status.WARN and (
             'waiting for /clock' in status.message)
     harness.spin_until(warned, 10.0)

@@ -35,6 +35,7 @@ from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.prediction import predict
+from hasel_ros.testing.probe import latest_status
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 
@@ -66,14 +67,6 @@ def armed(device):
     """Whether the device's log ends armed."""
     states = [value for _, name, value in device.entries() if name == 'armed']
     return bool(states and states[-1])
-
-
-def actuator_status(arrays):
-    for array in reversed(arrays):
-        for status in array.status:
-            if status.name.endswith(': actuator'):
-                return status
-    return None
 
 
 def test_starts_disarmed_and_arms_only_when_activated(emulator, harness):
@@ -142,7 +135,7 @@ def test_a_fault_is_zero_volts_error_and_needs_a_re_arm(emulator, harness, fault
 
     def reported():
         """Return whether the actuator's diagnostics are ERROR naming the cause."""
-        status = actuator_status(arrays)
+        status, _ = latest_status(arrays, 'actuator')
         return status is not None and status.level == status.ERROR and cause in status.message
     harness.spin_until(reported, 20.0)
     harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 15.0)

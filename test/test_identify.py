@@ -21,7 +21,6 @@ import numpy as np
 import pytest
 from std_srvs.srv import Trigger
 from test_observer_node import (
-    diagnostics_of,
     Feeder,
     joint_state,
     make_observer,
@@ -32,6 +31,7 @@ from hasel_ros import identification, prediction
 from hasel_ros.identification import IdentificationError, identify
 from hasel_ros.paramfile import load_parameters
 from hasel_ros.simulator import simulate
+from hasel_ros.testing.probe import latest_status
 
 VISCOSITY_RANGE = (4.6e-3, 9.5)
 """The paper's oils, Pa s."""
@@ -214,10 +214,10 @@ def test_the_observer_fits_its_recent_cycles_on_request(harness, make_fig3, tmp_
 
     def fitted():
         """Return whether the diagnostics report a finished fit."""
-        status, values = diagnostics_of(arrays, 'identification')
+        status, values = latest_status(arrays, 'identification')
         return status is not None and values.get('state') == 'done'
     harness.spin_until(fitted, 30.0)
-    status, values = diagnostics_of(arrays, 'identification')
+    status, values = latest_status(arrays, 'identification')
     assert status.level == status.OK
     assert float(values['viscosity']) == pytest.approx(1.3, rel=1e-3)
     assert load_parameters(output)['viscosity'] == pytest.approx(1.3, rel=1e-3)

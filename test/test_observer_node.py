@@ -27,6 +27,7 @@ from hasel_ros.nodes.bringup import summary_of
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.recording import joint_sample
 from hasel_ros.simulator import simulate
+from hasel_ros.testing.probe import latest_status
 
 
 def make_observer(harness, **overrides):
@@ -110,14 +111,6 @@ def test_regime_is_latched_and_follows_the_response(harness, inertial):
     harness.spin_until(lambda: regimes[-1] == 'inertial', 5.0)
 
 
-def diagnostics_of(arrays, part):
-    for array in reversed(arrays):
-        for status in array.status:
-            if status.name.endswith(f': {part}'):
-                return status, {pair.key: pair.value for pair in status.values}
-    return None, {}
-
-
 def test_no_contraction_under_voltage_is_an_error(harness, viscous):
     observer = make_observer(harness)
     arrays = harness.record(DiagnosticArray, '/diagnostics')
@@ -127,10 +120,10 @@ def test_no_contraction_under_voltage_is_an_error(harness, viscous):
 
     def reported():
         """Return whether the cycles status is ERROR."""
-        status, _ = diagnostics_of(arrays, 'cycles')
+        status, _ = latest_status(arrays, 'cycles')
         return status is not None and status.level == status.ERROR
     harness.spin_until(reported, 5.0)
-    status, _ = diagnostics_of(arrays, 'cycles')
+    status, _ = latest_status(arrays, 'cycles')
     assert 'no contraction' in status.message
     assert observer.analyzer.current.t_rise is None
 
@@ -148,10 +141,10 @@ def test_bad_samples_and_silence_are_reported(harness, viscous):
 
     def silent():
         """Return whether the input status is ERROR."""
-        status, _ = diagnostics_of(arrays, 'input')
+        status, _ = latest_status(arrays, 'input')
         return status is not None and status.level == status.ERROR
     harness.spin_until(silent, 5.0)
-    status, values = diagnostics_of(arrays, 'input')
+    status, values = latest_status(arrays, 'input')
     assert 'no joint_states' in status.message and values['nan'] == '1'
 
 
@@ -194,14 +187,6 @@ def test_the_bringup_summary_says_n_a_outside_the_model(harness):
     assert "is outside the model's range" in summary and 't_R (ms)' in summary
 
 
-def input_status(arrays):
-    for array in reversed(arrays):
-        for status in array.status:
-            if status.name.endswith(': input'):
-                return status
-    return None
-
-
 def test_a_wrong_joint_name_is_reported_with_the_names_seen(harness):
     make_observer(harness, joint_name='finger1')
     arrays = harness.record(DiagnosticArray, '/diagnostics')
@@ -210,7 +195,7 @@ def test_a_wrong_joint_name_is_reported_with_the_names_seen(harness):
 
     def reported():
         """Return whether the input status names the joint it wants and the ones it saw."""
-        status = input_status(arrays)
+        status, _ = latest_status(arrays, 'input')
         return status is not None and status.level == status.ERROR and (
             "joint_states without joint 'finger1' (seen: hasel)" in status.message)
     harness.spin_until(reported, 10.0)
@@ -226,7 +211,7 @@ def test_the_input_stopping_and_resuming_is_logged_once_each(harness):
 
     def stopped():
         """Return whether the input status went ERROR."""
-        status = input_status(arrays)
+        status, _ = latest_status(arrays, 'input')
         return status is not None and status.level == status.ERROR
     harness.spin_until(stopped, 10.0)
     harness.spin_for(2.5)                           # more diagnostics, no more logs

@@ -30,6 +30,7 @@ from hasel_ros.actuator import ParameterError
 from hasel_ros.nodes import plant as plant_module
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.plant import BATCH_TIMEOUT_SHARE, PlantNode
+from hasel_ros.testing.probe import latest_status
 
 
 def stamp_nanoseconds(state):
@@ -111,8 +112,7 @@ def test_timing_reports_how_the_sampler_is_scheduled(harness):
 
     def timing():
         """Return the latest timing key-values ({} before the first)."""
-        found = [part_values(array, 'timing')[1] for array in diagnostics]
-        return next((values for values in reversed(found) if values), {})
+        return latest_status(diagnostics, 'timing')[1]
     harness.spin_until(timing, 5.0)
     # the sampling thread's policy (doc/realtime.md); pytest runs time-shared
     assert timing()['mode'] == 'real time' and timing()['scheduling'] == 'SCHED_OTHER'

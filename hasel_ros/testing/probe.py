@@ -36,6 +36,20 @@ SPIN_STEP = 0.01
 """s the executor waits for work before a condition is checked again."""
 
 
+def latest_status(arrays, part):
+    """
+    Return (status, {key: value}) of the newest ``<node>: <part>`` status in ``arrays``.
+
+    ``arrays`` are recorded diagnostic_msgs/DiagnosticArray messages, oldest
+    first; (None, {}) if none of them has that part yet.
+    """
+    for array in reversed(arrays):
+        for status in array.status:
+            if status.name.endswith(f': {part}'):
+                return status, {pair.key: pair.value for pair in status.values}
+    return None, {}
+
+
 class Probe:
     """A test-side node on ``domain``: ``record`` topics, ``spin_until`` conditions."""
 
