@@ -16,6 +16,8 @@
 
 import os
 from pathlib import Path
+import signal
+import subprocess
 import time
 
 import pytest
@@ -28,6 +30,9 @@ from hasel_ros.paramfile import load_parameters, preset_path
 
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = Path(os.environ.get('HASEL_ROS_INSTALL', REPO / 'install')) / 'hasel_ros'
+
+STOP_TIMEOUT = 10.0
+"""s a node process started by a test gets to end after SIGINT before it is killed."""
 
 FIG3 = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
 """The paper's Fig. 3 actuator as config/fig3_viscous.yaml gives it."""
@@ -74,6 +79,28 @@ def ros_domain(hasel_domain):
     # The test kit's fixture (hasel_ros.testing): its domain locks keep every test
     # on the machine, ours or a downstream package's, on a domain of its own.
     return hasel_domain
+
+
+@pytest.fixture
+def processes(ros_domain):
+    """
+    Yield a list for the test's node processes; stop those still running at the end.
+
+    SIGINT first, as Ctrl-C would: a node killed outright leaves its DDS
+    participant and its Fast DDS shared-memory segments behind for the
+    processes of later tests.  SIGKILL only after STOP_TIMEOUT s.
+    """
+    started = []
+    yield started
+    for process in started:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    for process in started:
+        try:
+            process.communicate(timeout=STOP_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.communicate()
 
 
 class Harness:

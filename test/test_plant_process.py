@@ -42,18 +42,12 @@ def start_plant(install_tree, *parameters):
 
 
 @pytest.fixture
-def plant_process(install_tree, ros_domain):
-    processes = []
-
+def plant_process(install_tree, processes):
+    """Return start(*parameters): a plant in NAMESPACE that the test's end stops."""
     def start(*parameters):
         processes.append(start_plant(install_tree, *parameters))
         return processes[-1]
-
-    yield start
-    for process in processes:
-        if process.poll() is None:
-            process.kill()
-        process.wait(timeout=10)
+    return start
 
 
 def hold(harness, publisher, states, volts, seconds, timeout=20.0):

@@ -43,14 +43,9 @@ def start_record(*arguments):
 
 
 @pytest.fixture
-def recorders(hasel_domain):
-    """Collect record processes; kill any a test left running."""
-    started = []
-    yield started
-    for process in started:
-        if process.poll() is None:
-            process.kill()
-        process.communicate(timeout=20)
+def recorders(processes):
+    """Collect record processes; the processes fixture stops any a test left running."""
+    return processes
 
 
 def wait_until_recording(probe, topics, timeout=30.0):

@@ -41,16 +41,6 @@ def bringup(install_tree, *arguments):
          *arguments], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-@pytest.fixture
-def processes(ros_domain):
-    started = []
-    yield started
-    for process in started:
-        if process.poll() is None:
-            process.kill()
-        process.communicate(timeout=10)
-
-
 def preset_actuator(name):
     return Actuator.from_mapping(load_parameters(preset_path(name)))
 
