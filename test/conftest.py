@@ -22,7 +22,7 @@ import time
 
 import pytest
 import rclpy
-from rclpy.experimental import EventsExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
@@ -110,7 +110,10 @@ class Harness:
         """Create the node in ``context`` under ``namespace``."""
         self.context = context
         self.node = rclpy.create_node('harness', namespace=namespace, context=context)
-        self.executor = EventsExecutor(context=context)
+        # Not rclpy's experimental EventsExecutor, which the nodes spin for speed: with
+        # it here the pytest process died of SIGSEGV in three runs of the suite (cause
+        # not found; doc/testing.md).
+        self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.received = {}
 
