@@ -27,7 +27,7 @@ import time
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hasel_ros.nodes.record import message_class
@@ -58,9 +58,7 @@ class Probe:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(name, context=self.context)
-        # The waitset executor, not the nodes' experimental EventsExecutor: a test's
-        # process must not crash, and the probe needs no speed (doc/testing.md).
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
 
     def record(self, topic, message_type=None, depth=10000, keep=None, timeout=30.0):
