@@ -97,6 +97,19 @@ def test_a_held_domain_is_not_handed_out_again(tmp_path, monkeypatch):
     second_lock.close()
 
 
+def test_consecutive_claims_rotate_through_the_domains(tmp_path, monkeypatch):
+    # A freed domain is handed out again only after every other one.
+    monkeypatch.setattr(domain, 'LOCK_DIRECTORY', tmp_path)
+    monkeypatch.setattr(domain, 'DOMAINS', range(5, 8))
+    monkeypatch.setattr(domain, '_next_start', None)
+    claimed = []
+    for _ in range(6):
+        number, lock = domain.claim_domain()
+        claimed.append(number)
+        lock.close()
+    assert sorted(claimed[:3]) == [5, 6, 7] and claimed[3:] == claimed[:3]
+
+
 def fixture_names(path):
     """Return the names of the functions decorated with pytest.fixture in ``path``."""
     names = set()

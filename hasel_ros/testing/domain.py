@@ -33,6 +33,9 @@ DOMAINS = range(1, 102)
 LOCK_DIRECTORY = Path(tempfile.gettempdir()) / 'hasel_ros_domains'
 """Where the lock files live, one per domain."""
 
+_next_start = None
+"""Index in DOMAINS where this process's next claim starts looking (None: none yet)."""
+
 
 class DomainsExhausted(RuntimeError):
     """Every domain in DOMAINS is held by another test."""
@@ -43,20 +46,26 @@ def claim_domain():
     Return (domain id, lock file) for a domain no other test holds.
 
     Keep the file open while the domain is in use; closing it frees the
-    domain.  Starts at a point that depends on the process id, so parallel
-    sessions rarely contend for the same lock.
+    domain.  The first claim starts at a point that depends on the process
+    id, so parallel sessions rarely contend for the same lock; each later
+    one starts after the domain claimed before it.  Consecutive tests thus
+    get different domains, and a process that a test left running, or a
+    participant that a killed process left in discovery, is not in the next
+    test's domain.
     """
+    global _next_start
     LOCK_DIRECTORY.mkdir(exist_ok=True)
-    start = os.getpid() % len(DOMAINS)
+    start = os.getpid() % len(DOMAINS) if _next_start is None else _next_start
     for offset in range(len(DOMAINS)):
-        domain = DOMAINS[(start + offset) % len(DOMAINS)]
-        lock = open(LOCK_DIRECTORY / f'domain_{domain}.lock', 'w')
+        index = (start + offset) % len(DOMAINS)
+        lock = open(LOCK_DIRECTORY / f'domain_{DOMAINS[index]}.lock', 'w')
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             lock.close()
             continue
-        return domain, lock
+        _next_start = index + 1
+        return DOMAINS[index], lock
     raise DomainsExhausted(f'all {len(DOMAINS)} ROS domains are held by other tests '
                            f'(locks in {LOCK_DIRECTORY})')
 
