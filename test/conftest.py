@@ -111,8 +111,8 @@ class Harness:
         self.context = context
         self.node = rclpy.create_node('harness', namespace=namespace, context=context)
         # Not rclpy's experimental EventsExecutor, which the nodes spin for speed: with
-        # it here the pytest process died of SIGSEGV in three runs of the suite (cause
-        # not found; doc/testing.md).
+        # it here the pytest process died of SIGSEGV in three runs of the suite, two of
+        # them at the end of test_plant_process.py (cause not found).
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.received = {}
