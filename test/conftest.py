@@ -22,7 +22,7 @@ import time
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
@@ -110,10 +110,7 @@ class Harness:
         """Create the node in ``context`` under ``namespace``."""
         self.context = context
         self.node = rclpy.create_node('harness', namespace=namespace, context=context)
-        # Not rclpy's experimental EventsExecutor, which the nodes spin for speed: with
-        # it here the pytest process died of SIGSEGV in three runs of the suite, two of
-        # them at the end of test_plant_process.py (cause not found).
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.received = {}
 
