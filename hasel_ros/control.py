@@ -652,6 +652,12 @@ AUTOTUNE_STRAINS = (0.01, 0.05)
 """The operating range, strain, that autotune() designs for by default."""
 
 
+def _design_point(actuator, strains):
+    """Return (w rad/s, zeta) of the linearized actuator at the middle of ``strains``."""
+    frequency, zeta = linearization(actuator, 0.5 * (strains[0] + strains[-1]))
+    return 2.0 * math.pi * frequency, zeta
+
+
 def autotune(actuator, strains=AUTOTUNE_STRAINS, bandwidth=1.0):
     """
     Return the gains (CONTROL_SETTINGS names) that the model suggests for ``actuator``.
@@ -664,8 +670,7 @@ def autotune(actuator, strains=AUTOTUNE_STRAINS, bandwidth=1.0):
     as far as the gains can (none is negative: an overdamped actuator keeps
     its own damping, kd = 0).
     """
-    frequency, zeta = linearization(actuator, 0.5 * (strains[0] + strains[-1]))
-    omega = 2.0 * math.pi * frequency
+    omega, zeta = _design_point(actuator, strains)
     pole = bandwidth * omega
     return {'proportional_gain': max(3.0 * pole * pole / (omega * omega) - 1.0, 0.0),
             'derivative_gain': max(3.0 * pole - 2.0 * zeta * omega, 0.0) / (omega * omega),
@@ -680,7 +685,6 @@ def closed_loop_poles(actuator, proportional_gain, integral_gain, derivative_gai
     The characteristic polynomial of autotune()'s docstring, linearized about
     the middle of ``strains``: a check of gains set by hand (doc/control.md).
     """
-    frequency, zeta = linearization(actuator, 0.5 * (strains[0] + strains[-1]))
-    omega = 2.0 * math.pi * frequency
+    omega, zeta = _design_point(actuator, strains)
     return np.roots([1.0, 2.0 * zeta * omega + omega * omega * derivative_gain,
                      omega * omega * (1.0 + proportional_gain), omega * omega * integral_gain])

@@ -390,8 +390,8 @@ def test_autotune_follows_the_linearized_model(inertial, viscous):
     tuned = autotune(inertial, bandwidth=1.1)
     assert shipped['derivative_gain'] == pytest.approx(tuned['derivative_gain'], rel=5e-3)
     assert shipped['proportional_gain'] > tuned['proportional_gain']
-    pair, (integral,) = ([p for p in closed_loop_poles(inertial, **shipped) if p.imag != 0.0],
-                         [p for p in closed_loop_poles(inertial, **shipped) if p.imag == 0.0])
+    poles = closed_loop_poles(inertial, **shipped)
+    pair, (integral,) = [p for p in poles if p.imag != 0.0], [p for p in poles if p.imag == 0.0]
     assert len(pair) == 2 and -pair[0].real / abs(pair[0]) > 0.7         # damping ratio
     assert 0.0 < -integral.real < 0.5 * abs(pair[0])
 
