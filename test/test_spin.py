@@ -70,6 +70,46 @@ def test_a_teardown_that_hangs_after_the_last_zero_volts_is_cut(repo):
     assert elapsed < 20.0
 
 
+FAILING_TEARDOWN = '''
+import time
+from rclpy.node import Node
+from hasel_ros.nodes import spin
+
+spin.SHUTDOWN_TIMEOUT = 0.5
+events_executor = spin.EventsExecutor
+
+
+class FailingExecutor:
+    """The EventsExecutor, except that its shutdown() raises."""
+
+    def __init__(self):
+        self._executor = events_executor()
+
+    def __getattr__(self, name):
+        return getattr(self._executor, name)
+
+    def shutdown(self):
+        raise RuntimeError('shutdown failed')
+
+
+spin.EventsExecutor = FailingExecutor
+try:
+    spin.run([lambda: Node('failing_teardown')], args=['failing_teardown'],
+             until=lambda nodes: True)
+except RuntimeError as error:
+    print(error, flush=True)
+time.sleep(1.5)          # past SHUTDOWN_TIMEOUT: the bound must not fire on the caller
+print('alive', flush=True)
+'''
+
+
+def test_a_teardown_that_raises_leaves_no_bound_behind(repo):
+    result = subprocess.run([sys.executable, '-c', FAILING_TEARDOWN], cwd=repo,
+                            capture_output=True, text=True, timeout=30)
+    assert result.stdout.split() == ['shutdown', 'failed', 'alive'], result.stderr
+    assert result.returncode == 0
+
+
 class Counting(Node):
     """A node that only exists."""
 

@@ -118,10 +118,12 @@ def run(factories, args=None, until=None):
             status = max(status, _stop(node, executor))
         # a watchdog thread of faulthandler's, which needs no GIL: the hang held it
         faulthandler.dump_traceback_later(SHUTDOWN_TIMEOUT, exit=True)
-        executor.shutdown()
-        rclpy.try_shutdown()
-        faulthandler.cancel_dump_traceback_later()
-        gc.unfreeze()
+        try:
+            executor.shutdown()
+            rclpy.try_shutdown()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
+            gc.unfreeze()
         for number, handler in previous.items():
             signal.signal(number, handler)
     return status
