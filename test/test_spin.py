@@ -23,7 +23,7 @@ from rclpy.node import Node
 
 from hasel_ros.nodes import spin
 
-STUCK_TEARDOWN = '''
+TEARDOWN = '''
 import sys, time
 from rclpy.node import Node
 from hasel_ros.nodes import spin
@@ -32,8 +32,8 @@ spin.SHUTDOWN_TIMEOUT = 1.0
 events_executor = spin.EventsExecutor
 
 
-class StuckExecutor:
-    """The EventsExecutor, except that its shutdown() never returns."""
+class BrokenExecutor:
+    """The EventsExecutor, except that shutdown() hangs or raises (sys.argv[1])."""
 
     def __init__(self):
         self._executor = events_executor()
@@ -42,71 +42,50 @@ class StuckExecutor:
         return getattr(self._executor, name)
 
     def shutdown(self):
-        time.sleep(60.0)
+        if sys.argv[1] == 'hang':
+            time.sleep(60.0)
+        raise RuntimeError('shutdown failed')
 
 
 class Stopping(Node):
     def __init__(self):
-        super().__init__('stuck_teardown')
+        super().__init__('broken_teardown')
 
     def stop(self):
         print('stopped at 0 V', flush=True)
 
 
-spin.EventsExecutor = StuckExecutor
-sys.exit(spin.run([Stopping], args=['stuck_teardown'], until=lambda nodes: True))
+spin.EventsExecutor = BrokenExecutor
+try:
+    spin.run([Stopping], args=['broken_teardown'], until=lambda nodes: True)
+except RuntimeError as error:
+    print(error, flush=True)
+time.sleep(2.0)          # past SHUTDOWN_TIMEOUT
+print('alive', flush=True)
 '''
+
+
+def broken_teardown(repo, how):
+    """Run TEARDOWN with shutdown() that does ``how`` ('hang', 'raise'); return (result, s)."""
+    started = time.monotonic()
+    result = subprocess.run([sys.executable, '-c', TEARDOWN, how], cwd=repo,
+                            capture_output=True, text=True, timeout=30)
+    return result, time.monotonic() - started
 
 
 def test_a_teardown_that_hangs_after_the_last_zero_volts_is_cut(repo):
     # Seen at SCHED_FIFO: a command node spun a core in executor.shutdown() for good.
-    started = time.monotonic()
-    result = subprocess.run([sys.executable, '-c', STUCK_TEARDOWN], cwd=repo,
-                            capture_output=True, text=True, timeout=30)
-    elapsed = time.monotonic() - started
+    result, elapsed = broken_teardown(repo, 'hang')
     assert result.stdout.strip() == 'stopped at 0 V'    # the nodes stopped first
     assert result.returncode == 1
     assert 'Timeout' in result.stderr and 'shutdown' in result.stderr   # where it hung
     assert elapsed < 20.0
 
 
-FAILING_TEARDOWN = '''
-import time
-from rclpy.node import Node
-from hasel_ros.nodes import spin
-
-spin.SHUTDOWN_TIMEOUT = 0.5
-events_executor = spin.EventsExecutor
-
-
-class FailingExecutor:
-    """The EventsExecutor, except that its shutdown() raises."""
-
-    def __init__(self):
-        self._executor = events_executor()
-
-    def __getattr__(self, name):
-        return getattr(self._executor, name)
-
-    def shutdown(self):
-        raise RuntimeError('shutdown failed')
-
-
-spin.EventsExecutor = FailingExecutor
-try:
-    spin.run([lambda: Node('failing_teardown')], args=['failing_teardown'],
-             until=lambda nodes: True)
-except RuntimeError as error:
-    print(error, flush=True)
-time.sleep(1.5)          # past SHUTDOWN_TIMEOUT: the bound must not fire on the caller
-print('alive', flush=True)
-'''
-
-
 def test_a_teardown_that_raises_leaves_no_bound_behind(repo):
-    result = subprocess.run([sys.executable, '-c', FAILING_TEARDOWN], cwd=repo,
-                            capture_output=True, text=True, timeout=30)
-    assert result.stdout.split() == ['shutdown', 'failed', 'alive'], result.stderr
+    result, _ = broken_teardown(repo, 'raise')
+    assert result.stdout.splitlines() == ['stopped at 0 V', 'shutdown failed', 'alive'], (
+        result.stderr)
     assert result.returncode == 0
 
 
