@@ -27,12 +27,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from hasel_ros.actuator import Actuator
 from hasel_ros.paramfile import load_parameters, preset_path
+from hasel_ros.testing.stack import STOP_TIMEOUT
 
 REPO = Path(__file__).resolve().parent.parent
 INSTALL = Path(os.environ.get('HASEL_ROS_INSTALL', REPO / 'install')) / 'hasel_ros'
-
-STOP_TIMEOUT = 10.0
-"""s a node process started by a test gets to end after SIGINT before it is killed."""
 
 FIG3 = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
 """The paper's Fig. 3 actuator as config/fig3_viscous.yaml gives it."""
@@ -88,7 +86,8 @@ def processes(ros_domain):
 
     SIGINT first, as Ctrl-C would: a node killed outright leaves its DDS
     participant and its Fast DDS shared-memory segments behind for the
-    processes of later tests.  SIGKILL only after STOP_TIMEOUT s.
+    processes of later tests.  SIGKILL only after the testing kit's
+    STOP_TIMEOUT s, as its stacks do.
     """
     started = []
     yield started
