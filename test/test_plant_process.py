@@ -176,9 +176,27 @@ def samples_between(states, start, seconds):
     return np.sort(stamps[(stamps >= start) & (stamps < start + seconds)])
 
 
+def taken_share(arrays, start, seconds):
+    """
+    Share of its deadlines that the plant met in [start, start + seconds) (s), by its diagnostics.
+
+    From the totals of ``samples`` and ``missed deadlines`` in the first and
+    the last ``timing`` status stamped within the window: the plant's own
+    count, which samples that a subscriber failed to take do not change.
+    """
+    totals = [(float(values['samples']), float(values['missed deadlines']))
+              for array in arrays if start <= stamp_seconds(array) < start + seconds
+              for status in array.status if status.name.endswith(': timing')
+              for values in [{pair.key: pair.value for pair in status.values}]]
+    assert len(totals) >= 3, f'{len(totals)} timing statuses in the window'
+    samples, missed = np.subtract(totals[-1], totals[0])
+    return samples / (samples + missed)
+
+
 def test_a_command_flood_does_not_starve_the_plant(harness, plant_process):
     plant_process('command_timeout:=2.0')
     states = harness.record(JointState, f'{NAMESPACE}/joint_states', depth=10000)
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
     harness.spin_until(lambda: len(states) > 10, 20.0)
     window = 5.0
     quiet_start = stamp_seconds(states[-1])
@@ -196,8 +214,9 @@ def test_a_command_flood_does_not_starve_the_plant(harness, plant_process):
     finally:
         flooder.kill()
     flooded = samples_between(states, flood_start, window)
+    shares = taken_share(arrays, quiet_start, window), taken_share(arrays, flood_start, window)
     assert published > 10 * len(flooded)                 # a flood: many commands per sample
-    assert len(flooded) >= 0.9 * len(quiet), (len(flooded), len(quiet))
+    assert shares[1] >= 0.9 * shares[0], (shares, len(flooded), len(quiet))
     assert np.diff(flooded).max() <= 0.050
 
 
