@@ -16,7 +16,7 @@
 Closed-loop control over topics in real time, and sine tracking in the core.
 
     python bench/bench_control.py [--presets fig3_inertial fig3_viscous] [--model-errors]
-        [--realtime 50]
+        [--realtime 50 | --priorities PLANT COMMAND OBSERVER LISTENER]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
 Over topics: plant, command (mode closed_loop, the preset's gains) and
@@ -28,11 +28,18 @@ the stamp of the plant's parameter event: when it took the new load), the
 settling after it goes back (still with the setpoint held, so that the next
 step starts from a loop adapted to the preset's load), and the command
 node's measured feedback delay (its diagnostics: from the joint_states
-stamp to the voltage's publication).  ``--realtime PRIORITY`` runs the
-three nodes at that SCHED_FIFO priority (doc/realtime.md) and the bench's
-own listener one below them: time-shared, it lost whole steps' samples to
-them (which read as "no voltage was applied").  A line says what share of
-the plant's samples the listener got when it missed more than
+stamp to the voltage's publication).  Each step's line also gives, over
+its first 2 goals, the longest time between two samples received (a
+deadline the plant missed, or a sample the listener lost) and the longest
+time the applied voltage did not change (no new command reached the
+plant), and, over the diagnostics periods around it, the deadlines that
+the plant missed and the largest feedback delay.  ``--realtime PRIORITY``
+runs the three nodes at that SCHED_FIFO priority (doc/realtime.md) and the
+bench's own listener one below them: time-shared, it lost whole steps'
+samples to them (which read as "no voltage was applied").
+``--priorities`` gives each node, and the listener, a priority of its own
+(0: time-shared).  A line says what share of the plant's samples the
+listener got when it missed more than
 MISSED_SHARE of them.  ``--model-errors``: the
 steps only, with the command node's model off by +-20 % (viscosity, load,
 permittivity), the plant as the preset says.  ``--tracking`` runs the
@@ -52,6 +59,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
 import rclpy
+from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_parameter_events
@@ -75,6 +83,7 @@ SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
 MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
                 for factor in (0.8, 1.2)]
 """--model-errors: the command node's model parameter and its factor."""
+NODES = ('plant', 'command', 'observer')
 MISSED_SHARE = 0.01
 """A line reports the share of samples received when the listener missed more than this."""
 TRACKING_FREQUENCIES = (0.5, 1.0, 2.0, 3.0, 5.0)
@@ -93,22 +102,52 @@ def settling(times, strains, setpoint, start):
     return (values.max() - setpoint) / setpoint, settle
 
 
+def largest_gap(stamps, start, seconds):
+    """Return the longest time (s) between two received samples within [start, start + seconds]."""
+    within = stamps[(stamps >= start) & (stamps <= start + seconds)]
+    return float(np.diff(within).max()) if within.size > 1 else math.nan
+
+
+def longest_hold(samples, start, seconds):
+    """
+    Return the longest time (s) between changes of the applied voltage in [start, start + seconds].
+
+    ``samples``: rows of (stamp s, strain, applied voltage V).  While the
+    loop runs every command differs from the last, so 1 ms at 1 kHz: a
+    longer hold is a stretch in which no new command reached the plant.
+    """
+    within = samples[(samples[:, 0] >= start) & (samples[:, 0] <= start + seconds)]
+    changes = within[np.flatnonzero(np.diff(within[:, 2]) != 0.0) + 1, 0]
+    edges = np.concatenate(([within[0, 0]], changes, [within[-1, 0]])) if within.size else []
+    return float(np.diff(edges).max()) if len(edges) > 1 else math.nan
+
+
 class Rig:
     """Plant, command and observer as processes, and a node that listens and commands."""
 
-    def __init__(self, preset, command_overrides=(), prefix=()):
-        """Start the three processes (after ``prefix``) on a domain of their own; await samples."""
+    def __init__(self, preset, command_overrides=(), prefixes=None):
+        """
+        Start the three processes on a domain of their own; await samples.
+
+        ``prefixes``: node name -> the command that runs it (chrt), if any.
+        """
         _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
         params = str(preset_path(preset))
+        prefixes = prefixes or {}
         self.processes = [subprocess.Popen(
-            [*prefix, binary.format(name), '--ros-args', '--params-file', params, *extra],
+            [*prefixes.get(name, ()), binary.format(name), '--ros-args', '--params-file', params,
+             *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             for name, extra in (('plant', []), ('observer', []),
                                 ('command', ['-p', 'mode:=closed_loop', *command_overrides]))]
         rclpy.init()
         self.node = rclpy.create_node('bench_control')
-        self.samples, self.delays = [], []
+        # Taking 1 kHz joint_states, rclpy.spin_once(node) took 46 % of a core and
+        # this executor 15 %: the former, at SCHED_FIFO below the nodes, lost samples.
+        self.executor = EventsExecutor()
+        self.executor.add_node(self.node)
+        self.samples, self.delays, self.missed = [], [], []
         self.node.create_subscription(JointState, 'joint_states', self._on_sample, 1000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.load_changes = []
@@ -124,11 +163,31 @@ class Rig:
         self.samples.append((stamp, message.position[0] / self.rest_length, message.effort[0]))
 
     def _on_diagnostics(self, message):
+        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
         for status in message.status:
             values = {pair.key: pair.value for pair in status.values}
             if 'feedback delay mean (s)' in values and values['controller'] == 'closed_loop':
-                self.delays.append((float(values['feedback delay mean (s)']),
+                self.delays.append((stamp, float(values['feedback delay mean (s)']),
                                     float(values['feedback delay max (s)'])))
+            elif status.name == 'plant: timing':
+                self.missed.append((stamp, int(values['missed deadlines'])))
+
+    def timing_around(self, start, seconds):
+        """
+        Return (missed deadlines, largest feedback delay s) around [start, start + seconds].
+
+        Over the diagnostics periods (1 s) that hold that span: the plant's
+        count from its last timing status before the span to its first one
+        after it, and the command node's statuses up to its first one after it
+        (all since the span's start, if that one has not come yet).
+        """
+        end = start + seconds
+        before = [total for stamp, total in self.missed if stamp <= start]
+        after = [total for stamp, total in self.missed if stamp >= end]
+        closing = min((stamp for stamp, _, _ in self.delays if stamp >= end), default=math.inf)
+        delays = [largest for stamp, _, largest in self.delays if start < stamp <= closing]
+        missed = after[0] - before[-1] if before and after else math.nan
+        return missed, max(delays, default=math.nan)
 
     def spin_until(self, condition, timeout=30.0):
         """Spin until ``condition()``; RuntimeError after ``timeout`` s."""
@@ -136,13 +195,13 @@ class Rig:
         while not condition():
             if time.monotonic() > deadline:
                 raise RuntimeError('the rig did not come up')
-            rclpy.spin_once(self.node, timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=0.01)
 
     def spin_for(self, seconds):
         """Spin for ``seconds`` of wall time."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            rclpy.spin_once(self.node, timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=0.01)
 
     def _on_parameter_event(self, event):
         if event.node == '/plant' and any(parameter.name == 'load_mass'
@@ -162,17 +221,18 @@ class Rig:
             process.send_signal(subprocess.signal.SIGINT)
         for process in self.processes:
             process.wait(timeout=20)
+        self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown()
 
 
-def over_topics(preset, error=None, prefix=()):
+def over_topics(preset, error=None, prefixes=None):
     """
     Print the steps and the load disturbances of ``preset`` over topics.
 
     ``error`` (name, factor): the command node's model has that actuator
     parameter off by the factor (the plant keeps the preset's); then only
-    the steps run.  ``prefix``: the command that runs each node (chrt).
+    the steps run.  ``prefixes``: node name -> the command that runs it (chrt).
     """
     values = load_parameters(preset_path(preset))
     actuator = Actuator.from_mapping(values)
@@ -184,7 +244,7 @@ def over_topics(preset, error=None, prefix=()):
         name, factor = error
         overrides = ('-p', f'{name}:={getattr(actuator, name) * factor!r}')
         label = f'{preset} model {name} {factor:g}x'
-    rig = Rig(preset, overrides, prefix)
+    rig = Rig(preset, overrides, prefixes)
     try:
         for setpoint in SETPOINTS:
             rig.setpoint.publish(Float64(data=0.0))
@@ -208,9 +268,14 @@ def over_topics(preset, error=None, prefix=()):
                 continue
             start = samples[applied[0], 0]
             before = samples[samples[:, 0] < disturbed]
+            missed, delay = rig.timing_around(start, 2.0 * goal)
             step = settling(before[:, 0], before[:, 1], setpoint, start)
+            gap = largest_gap(before[:, 0], start, 2.0 * goal)
+            hold = longest_hold(before, start, 2.0 * goal)
             line = (f'{label:14s} {setpoint * 100:4.0f} % | step: overshoot '
-                    f'{step[0] * 100:6.1f} % settling {step[1] * 1e3:7.1f} ms')
+                    f'{step[0] * 100:6.1f} % settling {step[1] * 1e3:7.1f} ms (largest gap '
+                    f'{gap * 1e3:.0f} ms, voltage unchanged up to {hold * 1e3:.0f} ms; around '
+                    f'it: {missed:g} missed deadlines, feedback delay up to {delay * 1e3:.1f} ms)')
             if not error:
                 loaded = samples[samples[:, 0] < restored]
                 load = settling(loaded[:, 0], loaded[:, 1], setpoint, disturbed)
@@ -224,7 +289,7 @@ def over_topics(preset, error=None, prefix=()):
     finally:
         rig.close()
     if rig.delays:
-        means, maxima = np.array(rig.delays).T
+        _, means, maxima = np.array(rig.delays).T
         print(f'{label:14s} feedback delay (joint_states stamp to publication): mean '
               f'{means.mean() * 1e3:.2f} ms, largest {maxima.max() * 1e3:.2f} ms')
 
@@ -291,24 +356,31 @@ def main():
     parser.add_argument('--model-errors', action='store_true',
                         help='the steps with the model of the command node off by +-20 %% '
                         '(viscosity, load_mass, relative_permittivity), instead of the goals')
-    parser.add_argument('--realtime', type=int, default=0, metavar='PRIORITY',
-                        help='run the three nodes at SCHED_FIFO PRIORITY (doc/realtime.md); '
-                        'default 0: normal scheduling')
+    scheduling = parser.add_mutually_exclusive_group()
+    scheduling.add_argument('--realtime', type=int, default=0, metavar='PRIORITY',
+                            help='run the three nodes at SCHED_FIFO PRIORITY (doc/realtime.md); '
+                            'default 0: normal scheduling')
+    scheduling.add_argument('--priorities', type=int, nargs=4,
+                            metavar=('PLANT', 'COMMAND', 'OBSERVER', 'LISTENER'),
+                            help="SCHED_FIFO priorities of each node and of the bench's "
+                            'listener (0: normal scheduling)')
     parser.add_argument('--plot')
     options = parser.parse_args()
     if options.tracking:
         tracking(options.plot)
         return 0
-    prefix = realtime_prefix(options.realtime)
-    if options.realtime:
+    *nodes, listener = options.priorities or (
+        [options.realtime] * len(NODES) + [max(options.realtime - 1, 0)])
+    prefixes = {name: realtime_prefix(priority) for name, priority in zip(NODES, nodes)}
+    if listener:
         # before rclpy starts the listener's threads, which inherit the policy
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(options.realtime - 1, 1)))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(listener))
     for preset in options.presets:
         if options.model_errors:
             for error in MODEL_ERRORS:
-                over_topics(preset, error, prefix)
+                over_topics(preset, error, prefixes)
         else:
-            over_topics(preset, prefix=prefix)
+            over_topics(preset, prefixes=prefixes)
     return 0
 
 
