@@ -73,7 +73,9 @@ force does (doc/control.md has the derivation and how to tune it):
   reversal without a transient.
 - Without a measurement taken within the last ``feedback_timeout`` the output
   falls back to 0 V, or to the feedforward alone (``stale_feedback``), and
-  ``status`` says so.
+  ``status`` says so.  A measurement older than ``feedback_delay_limit`` is
+  too late for the feedback to act on: the output is the feedforward alone
+  (mode 'late'), the integral holds, until a newer one comes.
 
 ``autotune(actuator)`` derives the gains from the model's linearization about
 the equilibria of the operating range; config/fig3_*.yaml carry its gains.
@@ -105,6 +107,10 @@ CONTROL_SETTINGS = {
                                 'the feedback is stale', low=0.0, low_open=True),
     'stale_feedback': Setting('zero', '', 'output while the feedback is stale: 0 V or the '
                               'feedforward alone', choices=('zero', 'feedforward')),
+    'feedback_delay_limit': Setting(0.1, 's', 'age of the last strain measurement beyond which '
+                                    'it is too late to act on: the output is the feedforward '
+                                    'alone (stale beyond feedback_timeout)',
+                                    low=0.0, low_open=True),
     'output_delay': Setting(0.0, 's', 'time from an output to the actuator applying it, '
                             'plus half an output period; the feedforward and the prediction '
                             'lead by it', low=0.0, high=0.1),
@@ -338,7 +344,8 @@ class ControlStatus:
     """s, the update's time (None before the first update)."""
 
     mode: str
-    """'closed_loop', or with stale feedback 'feedforward' or 'zero' (0 V)."""
+    """'closed_loop'; 'late' (feedforward alone: the feedback is too late); with stale
+    feedback 'feedforward' or 'zero' (0 V)."""
 
     feedback_age: float
     """s from when the last strain measurement was taken to the update; None if none came."""
@@ -369,7 +376,7 @@ class ControlStatus:
 
     @property
     def stale(self):
-        """Whether the output ignores the feedback because it is stale."""
+        """Whether the output ignores the feedback because it is stale or late."""
         return self.mode != 'closed_loop'
 
 
@@ -470,6 +477,7 @@ class StrainController:
         self._take(t, strain, strain_rate, measured_at, applied_voltage)
         age = None if self._measured is None else t - self._measured[0]
         fresh = age is not None and age <= self._settings['feedback_timeout']
+        timely = fresh and age <= self._settings['feedback_delay_limit']
         if setpoint != self._target or (fresh and self._status.mode == 'zero'):
             # A new setpoint, or feedback back after 0 V: move from where the actuator is.
             self._start_move(t, setpoint, restart=self._status.mode == 'zero')
@@ -482,9 +490,11 @@ class StrainController:
         error = None
         if fresh and self._target == 0.0:
             mode, command = 'closed_loop', 0.0
-        elif fresh:
+        elif timely:
             mode = 'closed_loop'
             error, command = self._closed_loop(t + lead, phi_ref, alpha, dt)
+        elif fresh:
+            mode, command = 'late', self._gain * phi_ref
         elif self._settings['stale_feedback'] == 'feedforward':
             mode, command = 'feedforward', self._gain * phi_ref
         else:
@@ -642,6 +652,9 @@ class StrainController:
         if mode == 'closed_loop':
             return 'closed loop' + (f', output limited to max_voltage = '
                                     f'{self._settings["max_voltage"]:g} V' if saturated else '')
+        if mode == 'late':
+            return (f'strain measurement {age * 1e3:.3g} ms old (feedback_delay_limit '
+                    f'{self._settings["feedback_delay_limit"] * 1e3:g} ms): feedforward only')
         since = ('no strain measurement yet' if age is None else
                  f'no strain measurement for {age:.3g} s '
                  f'(feedback_timeout {self._settings["feedback_timeout"]:g} s)')

@@ -58,9 +58,10 @@ def preset_gains(name):
 
 
 def preset_settings(name):
-    """Return the closed-loop settings that config/<name>.yaml ships: gains, shortest move."""
+    """Return the closed-loop settings of config/<name>.yaml: gains, shortest move, delay limit."""
     values = load_parameters(preset_path(name))
-    return {key: values[key] for key in (*GAIN_NAMES, 'setpoint_transition_time')}
+    return {key: values[key] for key in (*GAIN_NAMES, 'setpoint_transition_time',
+                                         'feedback_delay_limit') if key in values}
 
 
 VISCOUS_GAINS = preset_settings('fig3_viscous')
@@ -339,6 +340,23 @@ def test_a_delayed_jittery_measurement_does_not_matter_with_the_right_model(
     assert overshoot <= 0.05 and settling <= goal
 
 
+def test_a_measurement_too_late_to_act_on_leaves_the_feedforward_alone(inertial):
+    # 20-40 ms late through a 1 s run: with the preset's feedback_delay_limit
+    # (10 ms) the output is the feedforward, which the right model makes
+    # exact; acting on such late feedback makes the 1 % step unstable.
+    goal = goal_time(inertial, 'inertial')
+    times, strains, _, statuses, controller = closed_loop(inertial, inertial, 0.01, 1.0, 20, 20,
+                                                          **INERTIAL_GAINS)
+    overshoot, settling = overshoot_and_settling(times, strains, 0.01)
+    assert overshoot <= 0.05 and settling <= goal
+    assert controller.status.mode == 'late' and controller.status.stale
+    assert 'feedback_delay_limit 10 ms' in controller.status.message
+    assert controller.status.gain_correction == statuses[100].gain_correction  # integral holds
+    acting = dict(INERTIAL_GAINS, feedback_delay_limit=0.1)
+    times, strains, _, _, _ = closed_loop(inertial, inertial, 0.01, 1.0, 20, 20, **acting)
+    assert overshoot_and_settling(times, strains, 0.01)[0] > 1.0
+
+
 def test_without_velocity_feedback_a_wrong_model_rings(inertial):
     model = inertial.with_values(load_mass=1.2 * inertial.load_mass)
     gains = dict(INERTIAL_GAINS, derivative_gain=0.0)
@@ -567,6 +585,7 @@ def test_time_going_back_starts_over(viscous):
     ({'polarity_reversal_interval': -1.0}, 'polarity_reversal_interval'),
     ({'feedback_timeout': 0.0}, 'feedback_timeout'),
     ({'stale_feedback': 'hold'}, 'stale_feedback'),
+    ({'feedback_delay_limit': 0.0}, 'feedback_delay_limit'),
     ({'setpoint_transition_time': '1'}, 'setpoint_transition_time'),
     ({'gain': 1.0}, 'gain'),
 ])
