@@ -166,7 +166,7 @@ class Rig:
         stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
         for status in message.status:
             values = {pair.key: pair.value for pair in status.values}
-            if 'feedback delay mean (s)' in values and values['controller'] == 'closed_loop':
+            if 'feedback delay mean (s)' in values:         # a closed-loop command node
                 self.delays.append((stamp, float(values['feedback delay mean (s)']),
                                     float(values['feedback delay max (s)'])))
             elif status.name == 'plant: timing':
