@@ -24,12 +24,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 import yaml
 
 from hasel_ros.nodes.record import RecorderNode
-from hasel_ros.recording import read_recording
+from hasel_ros.recording import read_recording, stamp_seconds
 from hasel_ros.testing.stack import executable
 
 NAMESPACE = 'rig'
@@ -83,6 +84,7 @@ def test_analyze_of_a_recorded_run_gives_the_observers_cycles(hasel_stack, hasel
                         parameters={'start_delay': 3600.0, 'cycles': 2})
     rises = hasel_probe.record(stack.topic('rise_time'), Float64)
     falls = hasel_probe.record(stack.topic('fall_time'), Float64)
+    clocks = hasel_probe.record('/clock', Clock)
     stack.wait_for_topics(['joint_states', 'voltage_command', 'rise_time', 'fall_time',
                            'regime', '/clock'])
     bag = tmp_path / 'bag'
@@ -95,6 +97,14 @@ def test_analyze_of_a_recorded_run_gives_the_observers_cycles(hasel_stack, hasel
         """Return whether the observer published two rise and two fall times."""
         return len(rises) >= 2 and len(falls) >= 2
     hasel_probe.spin_until(both_cycles_measured, 120.0)
+    # The observer times the last fall at the sample that ends it; analyze
+    # needs the samples after it too, so the recorder stops a second later.
+    measured = stamp_seconds(clocks[-1].clock)
+
+    def a_second_later():
+        """Return whether /clock is a simulated second past the last fall's measurement."""
+        return stamp_seconds(clocks[-1].clock) >= measured + 1.0
+    hasel_probe.spin_until(a_second_later, 30.0)
     recorders[0].send_signal(signal.SIGINT)
     output, _ = recorders[0].communicate(timeout=30)
     assert recorders[0].returncode == 0, output
