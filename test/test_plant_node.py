@@ -30,7 +30,7 @@ from hasel_ros.actuator import ParameterError
 from hasel_ros.nodes import plant as plant_module
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.plant import BATCH_TIMEOUT_SHARE, PlantNode
-from hasel_ros.testing.probe import latest_status
+from hasel_ros.testing.probe import latest_status, status_in
 
 
 def stamp_nanoseconds(state):
@@ -73,14 +73,6 @@ def make_plant(harness, **overrides):
     return harness.add(PlantNode(context=harness.context, parameter_overrides=parameters))
 
 
-def part_values(array, part='safety'):
-    """Return (status, key-values) of the plant's diagnostics ``part`` in ``array``."""
-    for status in array.status:
-        if status.name.endswith(f': {part}'):
-            return status, {pair.key: pair.value for pair in status.values}
-    return None, {}
-
-
 def wait_for_effort(harness, states, volts, timeout=5.0):
     def effort_reached():
         """Return whether the plant applies the expected voltage."""
@@ -91,7 +83,7 @@ def wait_for_effort(harness, states, volts, timeout=5.0):
 def wait_for_diagnostics(harness, diagnostics, check, timeout=5.0):
     def arrived():
         """Return whether a diagnostics message satisfies the check."""
-        return any(check(*part_values(array)) for array in diagnostics)
+        return any(check(*status_in(array, 'safety')) for array in diagnostics)
     harness.spin_until(arrived, timeout)
 
 

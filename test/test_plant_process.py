@@ -29,6 +29,7 @@ from std_msgs.msg import Float64
 from hasel_ros import recording
 from hasel_ros.actuator import Actuator
 from hasel_ros.node_settings import FIG3_VISCOUS
+from hasel_ros.testing.probe import status_in
 
 NAMESPACE = '/rig/finger1'
 
@@ -184,10 +185,10 @@ def taken_share(arrays, start, seconds):
     the last ``timing`` status stamped within the window: the plant's own
     count, which samples that a subscriber failed to take do not change.
     """
+    timing = [status_in(array, 'timing')[1] for array in arrays
+              if start <= stamp_seconds(array) < start + seconds]
     totals = [(float(values['samples']), float(values['missed deadlines']))
-              for array in arrays if start <= stamp_seconds(array) < start + seconds
-              for status in array.status if status.name.endswith(': timing')
-              for values in [{pair.key: pair.value for pair in status.values}]]
+              for values in timing if values]
     assert len(totals) >= 3, f'{len(totals)} timing statuses in the window'
     samples, missed = np.subtract(totals[-1], totals[0])
     return samples / (samples + missed)

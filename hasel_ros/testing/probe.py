@@ -36,6 +36,14 @@ SPIN_STEP = 0.01
 """s the executor waits for work before a condition is checked again."""
 
 
+def status_in(array, part):
+    """Return (status, {key: value}) of the ``<node>: <part>`` status of one DiagnosticArray."""
+    for status in array.status:
+        if status.name.endswith(f': {part}'):
+            return status, {pair.key: pair.value for pair in status.values}
+    return None, {}
+
+
 def latest_status(arrays, part):
     """
     Return (status, {key: value}) of the newest ``<node>: <part>`` status in ``arrays``.
@@ -44,9 +52,9 @@ def latest_status(arrays, part):
     first; (None, {}) if none of them has that part yet.
     """
     for array in reversed(arrays):
-        for status in array.status:
-            if status.name.endswith(f': {part}'):
-                return status, {pair.key: pair.value for pair in status.values}
+        status, values = status_in(array, part)
+        if status is not None:
+            return status, values
     return None, {}
 
 
