@@ -107,10 +107,17 @@ class Spec:
         """Declare the parameter on ``node`` holding ``value``, which check() returned."""
         descriptor = self.descriptor()
         if value == ():
-            # rclpy infers no type from an empty list: declare the type, then set the value.
-            node.declare_parameter(self.name, self.parameter(value).type_, descriptor,
-                                   ignore_override=True)
-            node.set_parameters([self.parameter(value)])
+            # rclpy infers no type from an empty list: declare the type, set the value
+            # (which a read-only parameter would refuse), then give the real descriptor.
+            # Without the value it stays NOT_SET, and GetParameters for it answers nothing.
+            kind = self.parameter(value).type_
+            descriptor.type = kind.value
+            node.declare_parameter(self.name, kind, ParameterDescriptor(
+                description=descriptor.description), ignore_override=True)
+            result, = node.set_parameters([self.parameter(value)])
+            if not result.successful:
+                raise ParameterError(f'{self.name}: {result.reason}')
+            node.set_descriptor(self.name, descriptor)
         else:
             node.declare_parameter(self.name, self.parameter(value).value, descriptor,
                                    ignore_override=True)
