@@ -37,7 +37,7 @@ import numpy as np
 from scipy.optimize import least_squares
 import yaml
 
-from hasel_ros import analysis, geometry
+from hasel_ros import analysis, cycle, geometry, prediction
 from hasel_ros.actuator import PARAMETER_BOUNDS
 from hasel_ros.batch import simulate_batch
 from hasel_ros.node_settings import UNITS_IN_SERIES
@@ -131,7 +131,14 @@ class Identification:
     """t_rise, t_fall (s), e_eq of the recording: means over its cycles (None: not measured)."""
 
     model: dict
-    """The same of the fitted model under the recorded voltage."""
+    """
+    The same of the fitted model: under the recorded voltage where the
+    analysis measures it there, else its step response from rest to the
+    recording's plateau voltage (None: the fitted model has none; see model_basis).
+    """
+
+    model_basis: dict
+    """Key of ``model`` -> where its value comes from, or why there is none, in words."""
 
     initial_stroke: np.ndarray
     """The model's stroke before the fit, m (the stack)."""
@@ -152,7 +159,8 @@ class Identification:
         return {'fitted': dict(self.fitted), 'standard_error': dict(self.standard_error),
                 'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
                 'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
-                'poor': self.poor, 'measured': dict(self.measured), 'model': dict(self.model)}
+                'poor': self.poor, 'measured': dict(self.measured), 'model': dict(self.model),
+                'model_basis': dict(self.model_basis)}
 
 
 def check_fit_names(names):
@@ -418,6 +426,67 @@ def _cycle_means(analyzer):
     return result
 
 
+UNDER_RECORDING = 'the model under the recorded voltage'
+"""The model_basis of a value measured, as the recording's, on the model driven by its voltage."""
+
+_UNMEASURED = {
+    cycle.STATUS_NOT_SETTLED: 'its strain still drifted when the voltage turned off',
+    cycle.STATUS_NO_CONTRACTION: 'it did not contract',
+    cycle.STATUS_BELOW_ZIPPING: 'the voltage is below the zipping threshold',
+    cycle.STATUS_NO_FALL: 'it did not fall to 0.1 e_eq before the next voltage-on',
+    cycle.STATUS_TOO_LONG: 'the on-phase has more samples than the analysis takes',
+    cycle.STATUS_INCOMPLETE: 'the recording ends before the cycle does',
+}
+"""Why the analysis of a cycle with that status gives no t_R, t_F or e_eq."""
+
+
+def _why_unmeasured(analyzer, key):
+    """Return why no cycle of ``analyzer`` gives ``key``, in words."""
+    if not analyzer.cycles:
+        return 'the voltage never turns on and off again'
+    first = analyzer.cycles[0]
+    if first.status != cycle.STATUS_OK:
+        return _UNMEASURED.get(first.status, first.status.replace('_', ' '))
+    if key == 't_fall' and first.t_fall is None:
+        return ('the recording ends before the strain falls to 0.1 e_eq'
+                if first.t_off is not None else 'the voltage never turns off')
+    return ', '.join(flag.replace('_', ' ') for flag in first.flags) or 'not measured'
+
+
+def _model_times(fitted_actuator, under_recording, voltage):
+    """
+    Return (t_rise, t_fall, e_eq of the fitted model, where each comes from).
+
+    From the analysis of the model under the recorded voltage; what that
+    does not measure, from the model's own step from rest to ``voltage`` (V,
+    the recording's plateau; None: no plateau), or why it does not exist.
+    """
+    values = _cycle_means(under_recording)
+    basis = {key: UNDER_RECORDING for key in values}
+    missing = [key for key, value in values.items() if value is None]
+    if not missing:
+        return values, basis
+    why = {key: _why_unmeasured(under_recording, key) for key in missing}
+    step = None
+    if voltage is None:
+        reason = 'the recording has no voltage plateau to step to'
+    else:
+        try:
+            step = prediction.predict(fitted_actuator, voltage)
+        except prediction.OutsideModelRange as error:
+            reason = str(error)
+        else:
+            reason = (f'the fitted model does not zip at {voltage:g} V (phi = {step.phi:.3g} '
+                      f'<= {geometry.PHI_ZIPPING_THRESHOLD:.4f})')
+    for key in missing:
+        value = None if step is None else getattr(step, key)
+        values[key] = value
+        basis[key] = (f'none: {reason}' if value is None else
+                      f'a step from rest to {voltage:g} V (under the recorded voltage, '
+                      f'{why[key]})')
+    return values, basis
+
+
 def _phases(times, measured, model):
     """Return {phase: boolean mask} of the samples after voltage-on, on, and after voltage-off."""
     masks = {phase: np.zeros(times.size, dtype=bool) for phase in PHASES}
@@ -521,11 +590,14 @@ def _result(problem, x, residuals, jac, strokes):
         phase_rms[phase] = rms
         if math.sqrt(max(rms * rms - noise * noise, 0.0)) > MISFIT_THRESHOLD:
             misfits.append(phase)
+    _, plateau_voltage = _plateau(fitted_actuator, problem.voltages, strokes, problem.usable,
+                                  problem.units)
+    model_values, model_basis = _model_times(fitted_actuator, model, plateau_voltage)
     return Identification(
         actuator=fitted_actuator, units_in_series=problem.units, fitted=fitted,
         standard_error=errors, rms_residual=float(np.sqrt(np.mean(residuals ** 2))),
         phase_rms=phase_rms, noise=noise, misfit_phases=tuple(misfits),
-        measured=_cycle_means(measured), model=_cycle_means(model),
+        measured=_cycle_means(measured), model=model_values, model_basis=model_basis,
         initial_stroke=initial_stroke, fitted_stroke=fitted_stroke,
         evaluations=problem.evaluations)
 

@@ -27,7 +27,8 @@ from test_observer_node import (
     square_trajectory,
 )
 
-from hasel_ros import identification, prediction
+from hasel_ros import analysis, identification, prediction
+from hasel_ros.cli.identify import format_report
 from hasel_ros.identification import IdentificationError, identify
 from hasel_ros.paramfile import load_parameters
 from hasel_ros.simulator import simulate
@@ -221,3 +222,32 @@ def test_the_observer_fits_its_recent_cycles_on_request(harness, make_fig3, tmp_
     assert status.level == status.OK
     assert float(values['viscosity']) == pytest.approx(1.3, rel=1e-3)
     assert load_parameters(output)['viscosity'] == pytest.approx(1.3, rel=1e-3)
+
+
+def test_the_fitted_models_times_are_given_when_the_recording_cuts_the_fall(make_fig3):
+    truth = make_fig3(0.96)
+    model = prediction.predict(truth)
+    times = np.arange(int(3.2 * 1000.0)) / 1000.0      # ends 0.15 s after voltage-off
+    voltages = np.where((times >= 0.05) & (times < 3.05), truth.amplitude, 0.0)
+    stroke = simulate(truth, times, voltages).stroke
+    stroke = stroke + np.random.default_rng(12).normal(0.0, 0.002 * np.ptp(stroke), stroke.size)
+    result = identify(truth.with_values(viscosity=0.5), times, voltages, stroke)
+    assert result.measured['t_fall'] is None
+    assert result.model['t_fall'] == pytest.approx(model.t_fall, rel=0.02)
+    assert result.model_basis['t_fall'].startswith('a step from rest to 6000 V')
+    assert 'the recording ends' in result.model_basis['t_fall']
+    assert result.model_basis['t_rise'] == identification.UNDER_RECORDING
+    report = format_report('cut.csv', times.size, truth.as_dict(), result)
+    fall, = [line.split() for line in report.splitlines() if line.strip().startswith('t_F')]
+    assert fall[2:] == ['n/a', f'{result.model["t_fall"] * 1e3:.5g}*']
+    assert report.splitlines()[-1].startswith('  * model: a step from rest to 6000 V')
+
+
+def test_a_fitted_model_that_does_not_zip_says_why_it_has_no_times(make_fig3):
+    heavy = make_fig3(0.96).with_values(load_mass=100.0)
+    times = np.arange(3000) / 1000.0
+    voltages = np.where((times >= 0.05) & (times < 2.0), heavy.amplitude, 0.0)
+    values, basis = identification._model_times(
+        heavy, analysis.analyze(heavy, times, voltages, np.zeros(times.size)), heavy.amplitude)
+    assert values['t_rise'] is None and values['t_fall'] is None
+    assert basis['t_rise'].startswith('none: the fitted model does not zip at 6000 V')

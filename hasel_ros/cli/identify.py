@@ -74,10 +74,18 @@ def format_report(source, samples, start, result):
     lines += [f'  rms residual {result.rms_residual * 1e2:.3g} % of the stroke range '
               f'(noise {result.noise * 1e2:.3g} %); {phases}',
               f'  {"":<12}{"measured":>12}{"model":>12}']
+    notes = []
     for key, label, scale in (('t_rise', 't_R (ms)', 1e3), ('t_fall', 't_F (ms)', 1e3),
                               ('e_eq', 'e_eq (%)', 1e2)):
+        basis = result.model_basis[key]
+        mark = ''
+        if basis != identification.UNDER_RECORDING:
+            if basis not in notes:
+                notes.append(basis)
+            mark = '*' * (notes.index(basis) + 1)
         lines.append(f'  {label:<12}{_number(result.measured[key], scale):>12}'
-                     f'{_number(result.model[key], scale):>12}')
+                     f'{_number(result.model[key], scale):>12}{mark}')
+    lines += [f'  {"*" * number} model: {note}' for number, note in enumerate(notes, start=1)]
     if result.poor:
         threshold = identification.MISFIT_THRESHOLD * 1e2
         lines.append('  poor fit: the model cannot follow the ' + ', '.join(result.misfit_phases)
