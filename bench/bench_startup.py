@@ -22,8 +22,10 @@ that publishes a JointState at once (the baseline: Python, rclpy and DDS
 discovery, nothing of hasel_ros), the plant with a warm compiled-code cache
 (numba's, in the install tree's __pycache__, filled by one run first), and
 the plant with a cold one (NUMBA_CACHE_DIR set to a new empty directory per
-run, so the integrator compiles).  Goals (issue 10): <= 1.5 s warm, <= 5 s
-cold.  Runs on a ROS domain of its own.
+run, so the integrator compiles; with the ahead-of-time build of
+tools/build_kernels.py, which tools/setup.sh makes, neither case loads numba
+and the two agree).  Goals (issue 10): <= 1.5 s warm, <= 5 s cold.  Runs on
+a ROS domain of its own.
 
 Needs the environment of tools/env.sh (source it first) and a built install.
 """

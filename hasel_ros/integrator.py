@@ -36,14 +36,41 @@ machine and kept on disk) and releases the GIL (nogil), so that threads run
 kernels on several cores at once (hasel_ros.batch); call warm_up() before
 the first time-critical sample.  State and parameters of one actuator are
 float64 arrays laid out as the STATE_* and PARAM_* indices say.
+
+The kernels that Python calls (ENTRY_POINTS) are also compiled ahead of
+time, by tools/build_kernels.py, which tools/setup.sh runs on the install
+tree, into the extension module compiled_module_name() names after this
+source.  A process that finds it imports neither numba nor the scipy that
+numba loads, and calls the kernels at once; the other functions here stay
+plain Python then.  Without it, numba compiles them at the first call, or
+loads them from its cache.
 """
 
+import hashlib
+import importlib
 import math
+from pathlib import Path
 
-import numba
 import numpy as np
 
 from hasel_ros import geometry
+
+
+def compiled_module_name():
+    """Return the name of the ahead-of-time build of this source: hasel_ros._kernels_<digest>."""
+    digest = hashlib.sha256()
+    for source in (__file__, geometry.__file__):    # the geometry's constants are compiled in
+        digest.update(Path(source).read_bytes())
+    return f'hasel_ros._kernels_{digest.hexdigest()[:16]}'
+
+
+try:
+    _compiled = importlib.import_module(compiled_module_name())
+except ImportError:
+    _compiled = None
+
+AHEAD_OF_TIME = _compiled is not None
+"""Whether the ENTRY_POINTS are the ahead-of-time build (else numba's, compiled at run time)."""
 
 _LOW = geometry.ALPHA_UNZIPPED
 _HIGH = geometry.ALPHA_ZIPPED
@@ -100,7 +127,16 @@ _C51, _C52, _C53, _C54 = (7.496443313967647, -10.24680431464352, -33.99990352819
 _C61, _C62, _C63, _C64, _C65 = (8.083246795921522, -7.981132988064893, -31.52159432874371,
                                 16.31930543123136, -6.058818238834054)
 
-_jit = numba.njit(cache=True, nogil=True, error_model='numpy')
+JIT_OPTIONS = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+"""numba's options for every kernel; the ahead-of-time build compiles the entry points alike."""
+
+if AHEAD_OF_TIME:
+    def _jit(function):
+        """Leave ``function`` plain Python: the ahead-of-time build replaces the entry points."""
+        return function
+else:
+    import numba
+    _jit = numba.njit(**JIT_OPTIONS)
 
 
 @_jit
@@ -512,6 +548,21 @@ def transition_times(params, squared_voltages, alpha_eq, rise_levels, fall_level
                                   time_limits[i], first_steps[i])
 
 
+_ONE, _TWO = 'f8[:]', 'f8[:, :]'
+ENTRY_POINTS = {
+    'run_history': f'i8({_ONE}, {_ONE}, {_ONE}, {_ONE}, {_ONE}, {_ONE}, {_ONE})',
+    'run_histories': f'void({_TWO}, {_TWO}, {_ONE}, {_TWO}, {_TWO}, {_TWO}, {_TWO}, i8[:])',
+    'advance_sample': f'i8({_ONE}, {_ONE}, f8, f8)',
+    'advance_each': f'i8({_TWO}, {_TWO}, f8, {_ONE})',
+    'update_outputs': f'void({_ONE}, {_ONE})',
+    'transition_times': f'void({_TWO}, {_ONE}, {_ONE}, {_ONE}, {_ONE}, {_ONE}, {_ONE}, {_TWO})',
+}
+"""The kernels that Python calls, and their numba signatures: what the ahead-of-time build has."""
+
+if AHEAD_OF_TIME:
+    globals().update({name: getattr(_compiled, name) for name in ENTRY_POINTS})
+
+
 def parameters(actuator, rtol=RTOL, atol=ATOL):
     """Return the parameter array of ``actuator`` (hasel_ros.actuator.Actuator)."""
     unit = actuator.coefficients(1.0)
@@ -539,8 +590,9 @@ def warm_up(batch=False):
     Compile, or load from the on-disk cache, the kernels of the stepper (and of the batch).
 
     The first call of a kernel in a process otherwise does it: seconds with a
-    cold cache, a fraction of a second with a warm one.  Call it before the
-    first time-critical sample.
+    cold cache, a fraction of a second with a warm one, nothing with the
+    ahead-of-time build (AHEAD_OF_TIME).  Call it before the first
+    time-critical sample.
     """
     params = np.array([[245.0, 1e-5, 10.0, RTOL, ATOL, 0.04]])
     states = rest_state(1e-4)[np.newaxis, :]

@@ -23,6 +23,9 @@ times come from direct simulation, within the model's range (PHI_MAX,
 DAMPING_MAX) and a wall-clock limit (SIMULATION_TIME_LIMIT); beyond them
 predict() refuses with OutsideModelRange rather than integrate for ever.
 
+scipy is imported by the first prediction, not with the module, so that a
+tool that only checks the range (check_model_range) does not wait 0.4 s for it.
+
 The regime boundary is where the model's two fall-time asymptotes meet:
 t_F -> C_i(phi) tau_i as tau_v / tau_i -> 0 and t_F -> C_v(phi) tau_v as
 tau_v / tau_i -> infinity, so the boundary is tau_v / tau_i = C_i / C_v.
@@ -36,9 +39,6 @@ import time
 import warnings
 
 import numpy as np
-from scipy.integrate import quad, solve_ivp
-from scipy.interpolate import RectBivariateSpline
-from scipy.optimize import brentq
 
 from hasel_ros import dynamics, geometry
 from hasel_ros.transitions import FALL_FRACTION, RISE_FRACTION
@@ -119,6 +119,8 @@ def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, r
 
     Raises _OutOfTime once time.monotonic() passes ``deadline`` (s).
     """
+    from scipy.integrate import solve_ivp
+
     def rhs(_t, y):
         if time.monotonic() > deadline:
             raise _OutOfTime
@@ -145,6 +147,7 @@ def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, r
 
 
 def _alpha_at_strain(target_strain):
+    from scipy.optimize import brentq
     return brentq(lambda a: float(geometry.strain(a)) - target_strain,
                   geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, xtol=1e-15)
 
@@ -190,6 +193,7 @@ def viscous_limit(phi, eta):
     Without inertia the equation of motion is first order,
     24 eta r s Z'^2 alpha_T = (phi/4) Z' - X', so each time is a quadrature.
     """
+    from scipy.integrate import quad
     _check_phi(phi)
     e_eq = float(geometry.equilibrium_strain(phi))
 
@@ -217,6 +221,7 @@ class TransitionTable:
 
     def __init__(self, phi, damping, rise, fall):
         """Build from the grid axes and the tabulated normalized times (2-D, phi first)."""
+        from scipy.interpolate import RectBivariateSpline
         self.phi = np.asarray(phi, dtype=float)
         self.damping = np.asarray(damping, dtype=float)
         self.rise = np.asarray(rise, dtype=float)

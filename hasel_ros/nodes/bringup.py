@@ -29,22 +29,15 @@ after a node or a namespaced node override ``/**``, a joint's section
 overrides the file).  With ``--simulated-time`` the plant owns /clock and
 the command and observer follow it.  With ``--cycles N --summary`` the
 command plays N cycles, and when they are done the process prints the
-observer's cycle table, one per joint, and exits.
+observer's cycle table, one per joint, and exits.  rclpy, the nodes and
+the model are imported once the options are parsed, so that ``--help``
+answers at once.
 """
 
 import argparse
 import sys
 
-from rclpy.parameter import Parameter
-from rclpy.utilities import remove_ros_args
-
-from hasel_ros.nodes import spin
-from hasel_ros.nodes.command import CommandNode
-from hasel_ros.nodes.observer import ObserverNode
-from hasel_ros.nodes.plant import PlantNode
-from hasel_ros.paramfile import ParameterFileError, preset_path
-from hasel_ros.report import format_model, format_table
-from hasel_ros.settings import NAME
+from hasel_ros.nodes.executables import user_arguments
 
 
 def parse(argv):
@@ -68,7 +61,9 @@ def parse(argv):
     parser.add_argument('--summary', action='store_true',
                         help='after the N cycles, print the cycle table and exit')
     argv = sys.argv if argv is None else argv
-    options = parser.parse_args(remove_ros_args(argv)[1:])
+    options = parser.parse_args(user_arguments(argv)[1:])
+    from hasel_ros.paramfile import ParameterFileError, preset_path
+    from hasel_ros.settings import NAME
     if options.summary and not options.cycles:
         parser.error('--summary needs --cycles N')
     if options.cycles is not None and options.cycles < 1:
@@ -96,6 +91,11 @@ def parse(argv):
 
 def node_factories(options):
     """Return the callables that create the plant, the observer and the command."""
+    from rclpy.parameter import Parameter
+
+    from hasel_ros.nodes.command import CommandNode
+    from hasel_ros.nodes.observer import ObserverNode
+    from hasel_ros.nodes.plant import PlantNode
     simulated = options.simulated_time
     shared = [Parameter('joints', value=options.actuators)] if options.actuators else []
     plant_overrides = [*shared, Parameter('simulated_time', value=simulated)]
@@ -114,6 +114,7 @@ def node_factories(options):
 
 def summary_of(observer):
     """Return the observer's cycle tables, one block per joint."""
+    from hasel_ros.report import format_model, format_table
     blocks = []
     for joint, analyzer in observer.analyzers.items():
         analyzer.finish()
@@ -125,6 +126,9 @@ def summary_of(observer):
 def main(argv=None):
     """Entry point of the bringup executable."""
     options, ros_arguments = parse(argv)
+    from hasel_ros.nodes import spin
+    from hasel_ros.nodes.command import CommandNode
+    from hasel_ros.nodes.observer import ObserverNode
     factories = node_factories(options)
     if not options.summary:
         return spin.run(factories, args=ros_arguments)
