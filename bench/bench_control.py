@@ -66,7 +66,7 @@ from rclpy.qos import qos_profile_parameter_events
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from hasel_ros.actuator import Actuator
+from hasel_ros.actuator import Actuator, PouchStack
 from hasel_ros.control import StrainController
 from hasel_ros.node_settings import PLANT
 from hasel_ros.paramfile import load_parameters, preset_path
@@ -155,7 +155,7 @@ class Rig:
                                       self._on_parameter_event, qos_profile_parameter_events)
         self.setpoint = self.node.create_publisher(Float64, 'strain_setpoint', 10)
         self.plant = AsyncParameterClient(self.node, 'plant')
-        self.rest_length = Actuator.from_mapping(load_parameters(params)).rest_length
+        self.rest_length = PouchStack.from_mapping(load_parameters(params)).rest_length
         self.spin_until(lambda: len(self.samples) > 500 and self.setpoint.get_subscription_count())
 
     def _on_sample(self, message):

@@ -155,6 +155,72 @@ class Actuator:
             viscous=24.0 * self.eta * self.viscosity * self.width / self.load_mass)
 
 
+UNITS_IN_SERIES = Setting(1, '', 'identical pouches stacked under one load', low=1, high=100)
+"""Pouches of one joint (a stack); one rule for the nodes, the backends and the tools."""
+
+STACK_REST_LENGTH = Setting(0.0, 'm', 'measured rest length l0 of the stack (0 = from the '
+                      'parameters)', low=0.0, high=10.0)
+"""A stack's measured rest length, which the strain divides by (0: units x the pouch's l0)."""
+
+
+@dataclass(frozen=True)
+class PouchStack:
+    """
+    ``units_in_series`` identical pouches (each ``pouch``) under one load: one joint.
+
+    The plant's rule: every pouch moves as the model's one pouch does, so the
+    stack's stroke is ``units_in_series`` times the pouch's and its strain is
+    the stack's stroke over its rest length, ``measured_rest_length`` if given
+    (m; 0: ``units_in_series`` times the pouch's l0, where the strain equals
+    the pouch's).  Times, e_eq and the regime are the pouch's.
+    """
+
+    pouch: Actuator
+    units_in_series: int = 1
+    measured_rest_length: float = 0.0
+
+    def __post_init__(self):
+        """Validate the counts (ParameterError)."""
+        for name, setting, value in (
+                ('units_in_series', UNITS_IN_SERIES, self.units_in_series),
+                ('rest_length', STACK_REST_LENGTH, self.measured_rest_length)):
+            try:
+                checked = setting.check(name, value)
+            except ValueError as error:
+                raise ParameterError(str(error)) from None
+            object.__setattr__(self, 'measured_rest_length' if name == 'rest_length' else name,
+                               checked)
+
+    @classmethod
+    def from_mapping(cls, values):
+        """
+        Build the stack from a parameter file's names and values (nodes and tools alike).
+
+        The pouch from the actuator parameters; ``units_in_series`` (default 1)
+        and ``rest_length`` (m, default 0 = from the pouch) from the file.
+        """
+        return cls(Actuator.from_mapping(values), values.get('units_in_series', 1),
+                   values.get('rest_length', 0.0))
+
+    @property
+    def rest_length(self):
+        """Rest length of the stack along the load, m."""
+        return self.measured_rest_length or self.units_in_series * self.pouch.rest_length
+
+    def stroke(self, pouch_stroke):
+        """Return the stack's stroke, m, for one pouch's ``pouch_stroke`` (m; arrays too)."""
+        return self.units_in_series * pouch_stroke
+
+    def strain(self, pouch_stroke):
+        """Return the stack's strain for one pouch's ``pouch_stroke`` (m; arrays too)."""
+        return self.stroke(pouch_stroke) / self.rest_length
+
+    def describe(self):
+        """Return 'one pouch' or 'a stack of N pouches', for the tools' output."""
+        count = self.units_in_series
+        return 'one pouch' if count == 1 else f'a stack of {count} pouches'
+
+
 FILMS = {
     'L0WS': {'film_thickness': 20.3e-6, 'relative_permittivity': 3.5},
     'Mylar850H': {'film_thickness': 12.0e-6, 'relative_permittivity': 3.7},

@@ -40,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hasel_ros import integrator
+from hasel_ros.actuator import UNITS_IN_SERIES
 from hasel_ros.batch import BatchSimulator
 from hasel_ros.sensor import StrokeSensor
 
@@ -246,6 +247,4 @@ class SimulatedBackend(Backend):
 
 
 def _check_units(units):
-    if int(units) != units or units < 1:
-        raise ValueError(f'units_in_series must be a whole number >= 1, got {units!r}')
-    return int(units)
+    return UNITS_IN_SERIES.check('units_in_series', units)

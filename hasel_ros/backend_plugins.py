@@ -24,7 +24,7 @@ hasel_ros.backend.Backend.  This package registers ``simulated`` and
 
 from importlib.metadata import entry_points
 
-from hasel_ros.actuator import Actuator
+from hasel_ros.actuator import PouchStack
 from hasel_ros.backend import SimulatedBackend
 from hasel_ros.node_settings import joint_values
 from hasel_ros.sensor import StrokeSensor
@@ -73,10 +73,10 @@ def create_simulated(parameters):
     """
     joints = parameters.get('joints') or ()
     per_joint = [joint_values(parameters, joint) for joint in joints] or [parameters]
-    return SimulatedBackend(
-        [Actuator.from_mapping(values) for values in per_joint],
-        [values.get('units_in_series', 1) for values in per_joint],
-        simulated_sensors(parameters, len(per_joint)))
+    stacks = [PouchStack.from_mapping(values) for values in per_joint]
+    return SimulatedBackend([stack.pouch for stack in stacks],
+                            [stack.units_in_series for stack in stacks],
+                            simulated_sensors(parameters, len(per_joint)))
 
 
 def simulated_sensors(parameters, count):

@@ -37,10 +37,18 @@ import numpy as np
 from scipy.optimize import least_squares
 import yaml
 
-from hasel_ros import analysis, cycle, geometry, prediction
-from hasel_ros.actuator import PARAMETER_BOUNDS
+from hasel_ros import analysis, geometry, prediction
+from hasel_ros.actuator import PARAMETER_BOUNDS, PouchStack, UNITS_IN_SERIES
 from hasel_ros.batch import simulate_batch
-from hasel_ros.node_settings import UNITS_IN_SERIES
+from hasel_ros.cycle import (
+    STATUS_BELOW_ZIPPING,
+    STATUS_INCOMPLETE,
+    STATUS_NO_CONTRACTION,
+    STATUS_NO_FALL,
+    STATUS_NOT_SETTLED,
+    STATUS_OK,
+    STATUS_TOO_LONG,
+)
 from hasel_ros.paramfile import WILDCARD
 from hasel_ros.simulator import check_history, SimulationError
 
@@ -430,12 +438,12 @@ UNDER_RECORDING = 'the model under the recorded voltage'
 """The model_basis of a value measured, as the recording's, on the model driven by its voltage."""
 
 _UNMEASURED = {
-    cycle.STATUS_NOT_SETTLED: 'its strain still drifted when the voltage turned off',
-    cycle.STATUS_NO_CONTRACTION: 'it did not contract',
-    cycle.STATUS_BELOW_ZIPPING: 'the voltage is below the zipping threshold',
-    cycle.STATUS_NO_FALL: 'it did not fall to 0.1 e_eq before the next voltage-on',
-    cycle.STATUS_TOO_LONG: 'the on-phase has more samples than the analysis takes',
-    cycle.STATUS_INCOMPLETE: 'the recording ends before the cycle does',
+    STATUS_NOT_SETTLED: 'its strain still drifted when the voltage turned off',
+    STATUS_NO_CONTRACTION: 'it did not contract',
+    STATUS_BELOW_ZIPPING: 'the voltage is below the zipping threshold',
+    STATUS_NO_FALL: 'it did not fall to 0.1 e_eq before the next voltage-on',
+    STATUS_TOO_LONG: 'the on-phase has more samples than the analysis takes',
+    STATUS_INCOMPLETE: 'the recording ends before the cycle does',
 }
 """Why the analysis of a cycle with that status gives no t_R, t_F or e_eq."""
 
@@ -445,7 +453,7 @@ def _why_unmeasured(analyzer, key):
     if not analyzer.cycles:
         return 'the voltage never turns on and off again'
     first = analyzer.cycles[0]
-    if first.status != cycle.STATUS_OK:
+    if first.status != STATUS_OK:
         return _UNMEASURED.get(first.status, first.status.replace('_', ' '))
     if key == 't_fall' and first.t_fall is None:
         return ('the recording ends before the strain falls to 0.1 e_eq'
@@ -512,15 +520,18 @@ def _fit_units(actuator, names, units, times, voltages, strokes, usable):
     return (problem, *_fit(problem, strokes))
 
 
-def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_series=1):
+def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_series=1,
+             rest_length=0.0):
     """
     Fit ``fit`` (names of FITTABLE) so the model, driven by ``voltages``, gives ``strokes``.
 
     ``actuator`` (hasel_ros.actuator.Actuator) is the start and holds the
     fixed parameters; times s, voltages V, strokes m (of the stack of
     ``units_in_series`` pouches, zero at rest, the model starting at rest at
-    times[0]).  Returns an Identification; IdentificationError for a recording
-    or a choice of names that cannot be fitted.
+    times[0]).  ``rest_length`` (m; 0: the stack's from the model) is what
+    the reported strains divide by, as the observer's.  Returns an
+    Identification; IdentificationError for a recording or a choice of
+    names that cannot be fitted.
     """
     names = check_fit_names(fit)
     times, voltages, strokes, usable = check_recording(actuator, times, voltages, strokes)
@@ -535,7 +546,7 @@ def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_serie
     else:
         tried = [_fit_units(actuator, names, units, times, voltages, strokes, usable)]
     problem, x, residuals, jac = min(tried, key=lambda fit: float(fit[2] @ fit[2]))
-    result = _result(problem, x, residuals, jac, strokes)
+    result = _result(problem, x, residuals, jac, strokes, rest_length)
     evaluations = sum(fit[0].evaluations for fit in tried)
     if 'units_in_series' not in names:
         return replace(result, evaluations=evaluations)
@@ -564,11 +575,11 @@ def _search_units(actuator, names, start, times, voltages, strokes, usable):
     return list(tried.values())
 
 
-def _result(problem, x, residuals, jac, strokes):
+def _result(problem, x, residuals, jac, strokes, measured_rest_length):
     """Assemble the Identification of the fit at ``x``."""
     names = problem.names
     fitted_actuator = problem.actuator(x)
-    rest_length = problem.units * fitted_actuator.rest_length
+    rest_length = PouchStack(fitted_actuator, problem.units, measured_rest_length).rest_length
     fitted_stroke = problem.strokes([x])[0]
     initial_stroke = problem.strokes([np.log([getattr(problem.base, n) for n in names])])[0]
     fitted = {name: float(math.exp(value)) for name, value in zip(names, x)}

@@ -29,7 +29,7 @@ from dataclasses import replace
 import difflib
 
 from hasel_ros import control, geometry, paramfile, waveforms
-from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError
+from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError, STACK_REST_LENGTH, UNITS_IN_SERIES
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
 from hasel_ros.settings import NAME, Setting
 
@@ -55,7 +55,6 @@ CONTROL_NAMES = tuple(name for name in control.CONTROL_SETTINGS if name != 'max_
 """The command's controller settings (its max_voltage is the node's own)."""
 
 JOINT_NAME = Setting('hasel', '', 'name of the actuator in joint_states', nonempty=True)
-UNITS_IN_SERIES = Setting(1, '', 'identical pouches stacked under one load', low=1, high=100)
 VOLTAGE_LIMIT = Setting(VOLTAGE_CEILING, 'V', 'hard limit on |V|, fixed at start-up; '
                         'max_voltage stays within (0, voltage_limit]',
                         low=0.0, high=VOLTAGE_CEILING, low_open=True, read_only=True)
@@ -107,6 +106,7 @@ COMMAND = {
     **{name: control.CONTROL_SETTINGS[name] for name in CONTROL_NAMES},
     'joint_name': JOINT_NAME,
     'joints': JOINTS,
+    'units_in_series': UNITS_IN_SERIES,
     'mode': Setting('open_loop', '', 'open_loop plays the waveform, closed_loop tracks a '
                     'strain setpoint', choices=('open_loop', 'closed_loop')),
     'strain_setpoint': Setting(0.0, '', 'strain to track until one arrives on '
@@ -130,8 +130,7 @@ OBSERVER = {
     'units_in_series': UNITS_IN_SERIES,
     'expected_rate': Setting(1000.0, 'Hz', 'expected rate of joint_states (sets the filter '
                              'length)', low=1.0, high=1e5),
-    'rest_length': Setting(0.0, 'm', 'measured rest length l0 of the stack (0 = from the '
-                           'parameters)', low=0.0, high=10.0),
+    'rest_length': STACK_REST_LENGTH,
     'filter_window': Setting(0.0, 's', 'noise filter window, centred Savitzky-Golay '
                              '(0 = off); at most 1001 samples at expected_rate',
                              low=0.0, high=10.0),
@@ -148,7 +147,8 @@ OBSERVER = {
 
 PER_JOINT = {
     'plant': (*(name for name in PARAMETER_BOUNDS if name != 'amplitude'), 'units_in_series'),
-    'command': (*PARAMETER_BOUNDS, *SIGNAL_NAMES, *CONTROL_NAMES, 'mode', 'strain_setpoint'),
+    'command': (*PARAMETER_BOUNDS, *SIGNAL_NAMES, *CONTROL_NAMES, 'units_in_series', 'mode',
+                'strain_setpoint'),
     'observer': (*PARAMETER_BOUNDS, 'units_in_series', 'rest_length', 'voltage_threshold'),
 }
 """The parameters that each joint of a node with ``joints`` has its own copy of."""

@@ -157,10 +157,14 @@ def format_model(actuator, voltage=None):
             f't_F = {_ms(model.t_fall)}')
 
 
-def format_summary(analyzer, recording):
-    """Return the header line, the model's numbers and the statistics, as lines."""
+def format_summary(analyzer, recording, joint='one pouch'):
+    """
+    Return the header line, the model's numbers and the statistics, as lines.
+
+    ``joint`` says what the recording's stroke is of ('a stack of 14 pouches').
+    """
     on, _ = analyzer.voltage_levels
-    lines = [f'{recording.source}: {len(recording)} samples, l0 = '
+    lines = [f'{recording.source}: {len(recording)} samples of {joint}, l0 = '
              f'{analyzer.rest_length * 1e3:.3f} mm, voltage on at |V| >= {on:g} V']
     voltages = [abs(c.voltage) for c in analyzer.cycles if c.voltage is not None]
     if voltages:

@@ -231,8 +231,8 @@ def test_the_documented_parameter_file_gives_each_joint_its_values(repo, tmp_pat
     values = {}
     for joint in ('thumb', 'index', 'middle'):
         options = argparse.Namespace(preset=None, params=str(path), set=[], joint=joint)
-        actuator, parameters = arguments.load_settings(options)
-        values[joint] = (actuator.load_mass, actuator.viscosity, parameters['waveform'],
+        stack, parameters = arguments.load_settings(options)
+        values[joint] = (stack.pouch.load_mass, stack.pouch.viscosity, parameters['waveform'],
                          parameters.get('mode', 'open_loop'))
     assert values == {'thumb': (0.2, 0.96, 'square', 'open_loop'),
                       'index': (0.6, 4.6e-3, 'sine', 'open_loop'),

@@ -23,9 +23,9 @@ The CLI gives up unless each name gets a value.
 
 import subprocess
 
+import pytest
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
-import pytest
 from rclpy.parameter import parameter_value_to_python
 import yaml
 

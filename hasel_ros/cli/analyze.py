@@ -20,7 +20,9 @@ analyze: per-cycle analysis of a recording (CSV or rosbag2 bag), no ROS needed.
 
 The analysis is the observer node's (hasel_ros.analysis), fed with the
 recorded samples in order.  Exit status: 0 with at least one cycle, 1 when
-there is none (or matplotlib is missing for --plot), 2 for bad input.
+there is none (or matplotlib is missing for --plot), 2 for bad input.  The
+analysis and numpy are imported once the options are parsed, so that
+``--help`` answers at once.
 """
 
 import csv
@@ -28,12 +30,7 @@ import json
 import math
 import sys
 
-import numpy as np
-
-from hasel_ros import analysis
 from hasel_ros.cli import arguments
-from hasel_ros.recording import DEFAULT_TOPIC, read_recording
-from hasel_ros.report import format_summary, format_table
 
 EXIT_NO_CYCLES = 1
 """Exit status when the recording holds no cycle, or --plot cannot plot."""
@@ -53,6 +50,7 @@ def cycle_rows(cycles):
 
 def write_csv(path, cycles):
     """Write one row per cycle, the columns of Cycle.as_dict() (flags joined by ';')."""
+    from hasel_ros import analysis
     with open(path, 'w', newline='') as stream:
         writer = csv.DictWriter(stream, fieldnames=analysis.CYCLE_KEYS)
         writer.writeheader()
@@ -66,6 +64,7 @@ def plot(path, recording, analyzer):
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot
+    import numpy as np
 
     origin = float(np.nanmin(recording.time))
     time = recording.time - origin
@@ -102,6 +101,9 @@ def plot(path, recording, analyzer):
 
 
 def _settings(args, recording):
+    import numpy as np
+
+    from hasel_ros import analysis
     intervals = np.diff(recording.time)
     intervals = intervals[np.isfinite(intervals) & (intervals > 0.0)]
     samples = 0
@@ -118,19 +120,19 @@ def _main(argv):
                               't_R, t_F, overshoot and regime (SI units).')
     parser.add_argument('recording', help='CSV file (time,voltage,stroke columns), rosbag2 bag '
                                           'directory, or .mcap/.db3 file')
-    parser.add_argument('--topic', default=DEFAULT_TOPIC,
-                        help='JointState topic in a bag (default: %(default)s)')
+    parser.add_argument('--topic', help='JointState topic in a bag (default: joint_states)')
     parser.add_argument('--joint', metavar='NAME',
                         help="joint name in a bag (default: the parameter file's joint_name, "
                              'or the only joint)')
     parser.add_argument('--rest-length', type=float, metavar='M',
-                        help="measured rest length l0, m (default: the actuator's)")
+                        help='measured rest length l0, m (default: the rest_length parameter, '
+                             "else units_in_series x the pouch's)")
     parser.add_argument('--voltage-threshold', type=float, metavar='V',
                         help='|V| at or above which the voltage is on (default: 10 %% of the '
                              'amplitude)')
     parser.add_argument('--filter-window', type=float, default=0.0, metavar='S',
-                        help='noise filter window, s (centred Savitzky-Golay, at most '
-                             f'{analysis.MAX_FILTER_SAMPLES} samples; default: none)')
+                        help='noise filter window, s (centred Savitzky-Golay, at most 1001 '
+                             'samples; default: none)')
     parser.add_argument('--window', type=int, default=10, metavar='N',
                         help='cycles the statistics look back over (default: %(default)s)')
     parser.add_argument('--json', action='store_true', help='print a JSON list of cycles')
@@ -138,23 +140,28 @@ def _main(argv):
     parser.add_argument('--plot', metavar='FILE.png',
                         help='also draw strain and voltage with e_eq, t_R and t_F marked')
     args = parser.parse_args(argv)
-    actuator, parameters = arguments.load_settings(args)
+    from hasel_ros import analysis
+    from hasel_ros.recording import DEFAULT_TOPIC, read_recording
+    from hasel_ros.report import format_summary, format_table
+    stack, parameters = arguments.load_settings(args)
     if args.plot and arguments.matplotlib_missing():
         return EXIT_NO_CYCLES
     for option, path in (('--csv', args.csv), ('--plot', args.plot)):
         if path:
             arguments.check_output(option, path)
     joint = args.joint or parameters.get('joint_name')
-    recording = read_recording(args.recording, topic=args.topic, joint_name=joint)
-    analyzer = analysis.CycleAnalyzer(actuator, settings=_settings(args, recording),
-                                      rest_length=args.rest_length)
+    recording = read_recording(args.recording, joint_name=joint,
+                               topic=DEFAULT_TOPIC if args.topic is None else args.topic)
+    analyzer = analysis.CycleAnalyzer(stack.pouch, settings=_settings(args, recording),
+                                      rest_length=stack.rest_length if args.rest_length is None
+                                      else args.rest_length)
     analyzer.feed_all(recording.time, recording.voltage, recording.stroke)
     analyzer.finish()
     cycles = analyzer.cycles
     if args.json:
         print(json.dumps(cycle_rows(cycles), allow_nan=False))
     else:
-        header, *summary = format_summary(analyzer, recording)
+        header, *summary = format_summary(analyzer, recording, stack.describe())
         print('\n'.join([header, format_table(cycles), *summary]))
     if args.csv:
         write_csv(args.csv, cycles)

@@ -12,25 +12,24 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The options that every command-line tool shares: which actuator, and errors."""
+"""
+The options that every command-line tool shares: which actuator, and errors.
+
+Nothing of the model is imported before the options are parsed (the
+functions here import what they use), so that ``--help`` and a bad option
+answer at once.
+"""
 
 import argparse
 import os
 from pathlib import Path
 import sys
 
-from hasel_ros import node_settings
-from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.paramfile import load_parameters, ParameterFileError, parse_value, preset_path
-
 EXIT_USAGE = 2
 """Exit status for a bad parameter file, value or option."""
 
 EXIT_BROKEN_PIPE = 128 + 13
 """Exit status when standard output is a closed pipe: the shell's for death by SIGPIPE."""
-
-SETTINGS = {**node_settings.OBSERVER, **node_settings.COMMAND, **node_settings.PLANT}
-"""The rule of each node parameter that --set checks (the plant's where nodes share a name)."""
 
 
 def add_actuator_arguments(parser):
@@ -48,14 +47,19 @@ def add_actuator_arguments(parser):
 
 def load_settings(args):
     """
-    Return (actuator, parameters) from the parsed --preset/--params/--set options.
+    Return (stack, parameters) from the parsed --preset/--params/--set options.
 
+    ``stack`` is the joint's hasel_ros.actuator.PouchStack (its ``pouch``,
+    ``units_in_series`` and ``rest_length``), built by the plant's rule.
     ``parameters`` is the whole ``/**`` section with the overrides applied, so
     tools can also read signal settings (frequency, ...) from it; for a
     ``--joint`` among the file's ``joints``, with that joint's own
     ``<joint>.<name>`` values (doc/multi.md).  A name that no hasel_ros node
     declares, or an empty ``joint_name``, is refused.
     """
+    from hasel_ros import node_settings
+    from hasel_ros.actuator import PouchStack
+    from hasel_ros.paramfile import load_parameters, preset_path
     path = preset_path(args.preset) if args.preset else args.params
     parameters = load_parameters(path)
     if 'joint_name' in parameters:
@@ -67,7 +71,7 @@ def load_settings(args):
     joint = getattr(args, 'joint', None)
     if joint and joint in (parameters.get('joints') or ()):
         parameters = node_settings.joint_values(parameters, joint)
-    return Actuator.from_mapping(parameters), parameters
+    return PouchStack.from_mapping(parameters), parameters
 
 
 def parse_assignment(assignment):
@@ -76,8 +80,12 @@ def parse_assignment(assignment):
 
     NAME is any parameter that a hasel_ros node declares
     (node_settings.KNOWN_NAMES); VALUE is read as the parameter file reads it
-    and checked by that parameter's Setting.
+    and checked by that parameter's Setting (the plant's where nodes share a name).
     """
+    from hasel_ros import node_settings
+    from hasel_ros.actuator import ParameterError
+    from hasel_ros.paramfile import ParameterFileError, parse_value
+    settings = {**node_settings.OBSERVER, **node_settings.COMMAND, **node_settings.PLANT}
     name, separator, text = assignment.partition('=')
     if not separator:
         raise ParameterError(f'--set takes NAME=VALUE; got {assignment!r}')
@@ -86,9 +94,9 @@ def parse_assignment(assignment):
         value = parse_value(text)
     except ParameterFileError as error:
         raise ParameterError(f'--set {name}: {error}') from None
-    if name in SETTINGS:
+    if name in settings:
         try:
-            value = SETTINGS[name].check(name, value)
+            value = settings[name].check(name, value)
         except ValueError as error:
             raise ParameterError(str(error)) from None
     return name, value
@@ -131,7 +139,7 @@ def run(main, argv=None):
         except (OSError, ValueError):   # stdout without a file descriptor (captured)
             pass
         return EXIT_BROKEN_PIPE
-    except (ParameterError, ParameterFileError, ValueError, OSError) as error:
+    except (ValueError, OSError) as error:  # ParameterError, ParameterFileError too
         print(f'error: {error}', file=sys.stderr)
         return EXIT_USAGE
 

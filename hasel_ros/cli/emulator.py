@@ -27,7 +27,8 @@ Faults (--fault KIND@START[+DURATION][:VALUE], device time in s) make tests
 deterministic.  --log writes one line per change of the output voltage, the
 armed and tripped states, and per watchdog expiry: ``t=<device s> voltage=<V>``,
 ``t=... armed=0|1``, ``t=... tripped=0|1``, ``t=... watchdog=1``.
-SIGINT and SIGTERM end it with status 0, at 0 V.
+SIGINT and SIGTERM end it with status 0, at 0 V.  The model is imported
+by the device, so that ``--help`` answers at once.
 """
 
 import argparse
@@ -42,8 +43,6 @@ import tty
 
 from hasel_ros import protocol
 from hasel_ros.cli import arguments
-from hasel_ros.dynamics import VACUUM_PERMITTIVITY
-from hasel_ros.simulator import ActuatorSimulator
 
 FAULT_KINDS = {
     'drop': 'drop a share VALUE (default 1) of the lines the device sends',
@@ -116,12 +115,20 @@ def parse_fault(text):
 class Device:
     """The device's logic in device time: commands, limits, watchdog, faults, samples."""
 
-    def __init__(self, actuator, identity, faults=(), log=None):
-        """``identity`` gives the limits; ``log`` is a text file for state changes, or None."""
+    def __init__(self, actuator, identity, faults=(), log=None, units_in_series=1):
+        """
+        ``identity`` gives the limits; ``log`` is a text file for state changes, or None.
+
+        The stroke sensor measures a stack of ``units_in_series`` pouches, each
+        ``actuator`` (hasel_ros.actuator.PouchStack's rule).
+        """
+        from hasel_ros.dynamics import VACUUM_PERMITTIVITY
+        from hasel_ros.simulator import ActuatorSimulator
         self.identity = identity
         self.faults = list(faults)
         self._log = log
         self._simulator = ActuatorSimulator(actuator)
+        self._units = units_in_series
         # A rough estimate of the pouch's capacitance for the current monitor, F.
         self._capacitance = (VACUUM_PERMITTIVITY * actuator.relative_permittivity
                              * actuator.width * actuator.length / (2.0 * actuator.film_thickness))
@@ -235,7 +242,7 @@ class Device:
                  | (protocol.SENSOR_INVALID if dropout is not None else 0))
         return protocol.format_sample(protocol.Sample(
             counter=self.counter, time=now,
-            stroke=math.nan if dropout is not None else state.stroke,
+            stroke=math.nan if dropout is not None else self._units * state.stroke,
             voltage=self.output + (monitor.value if monitor is not None else 0.0),
             current=current, flags=flags))
 
@@ -432,7 +439,7 @@ def _parser():
 
 def _main(argv):
     args = _parser().parse_args(argv)
-    actuator, _ = arguments.load_settings(args)
+    stack, _ = arguments.load_settings(args)
     name = ' '.join(args.name.split())
     if not name or not name.isascii() or not name.isprintable():
         raise ValueError(f'--name must be printable ASCII, got {args.name!r}')
@@ -442,7 +449,8 @@ def _main(argv):
         raise ValueError(f'--name too long: the ID reply must fit {protocol.MAX_LINE} bytes')
     log = open(args.log, 'w') if args.log else None
     terminal = Terminal(args.link)
-    emulator = Emulator(Device(actuator, identity, args.fault, log), terminal)
+    emulator = Emulator(Device(stack.pouch, identity, args.fault, log, stack.units_in_series),
+                        terminal)
 
     def stop(_signal, _frame):
         emulator.stopping = True

@@ -22,21 +22,22 @@ RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
 fit is hasel_ros.identification's.  Exit status: 0 for a good fit, 1 for a
 poor one (some phase misfits; the table is printed, --output is not written)
 or when --plot lacks matplotlib, 2 for bad input.  See doc/identify.md.
+The fit and numpy are imported once the options are parsed, so that
+``--help`` answers at once.
 """
 
 import json
 import math
 import sys
 
-from hasel_ros import identification
 from hasel_ros.cli import arguments
-from hasel_ros.recording import DEFAULT_TOPIC, read_recording
 
 EXIT_POOR_FIT = 1
 """Exit status when the model cannot follow the recording (or --plot cannot plot)."""
 
 UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'eta': '',
          'units_in_series': ''}
+"""The unit of each parameter that --fit takes (identification.FITTABLE), in its order."""
 
 
 def _finite_or_none(value):
@@ -61,6 +62,7 @@ def _number(value, scale=1.0, digits=5):
 
 def format_report(source, samples, start, result):
     """Return the table: fitted values with standard errors, residuals, measured vs model."""
+    from hasel_ros import identification
     lines = [f'{source}: {samples} samples, {result.evaluations} model runs',
              f'  {"parameter":<28}{"start":>12}{"fitted":>14}{"std. error":>14}']
     for name, value in result.fitted.items():
@@ -121,10 +123,9 @@ def _main(argv):
     parser.add_argument('recording', help='CSV file (time,voltage,stroke columns), rosbag2 bag '
                                           'directory, or .mcap/.db3 file')
     parser.add_argument('--fit', metavar='NAME', nargs='+', action='extend',
-                        help='parameters to fit, from ' + ', '.join(identification.FITTABLE)
-                             + ' (default: ' + ' '.join(identification.DEFAULT_FIT) + ')')
-    parser.add_argument('--topic', default=DEFAULT_TOPIC,
-                        help='JointState topic in a bag (default: %(default)s)')
+                        help=f'parameters to fit, from {", ".join(UNITS)} (default: '
+                             'viscosity relative_permittivity)')
+    parser.add_argument('--topic', help='JointState topic in a bag (default: joint_states)')
     parser.add_argument('--joint', metavar='NAME',
                         help="joint name in a bag (default: the parameter file's joint_name, "
                              'or the only joint)')
@@ -134,8 +135,10 @@ def _main(argv):
     parser.add_argument('--plot', metavar='FILE.png',
                         help='draw measured, fitted and unfitted stroke against time')
     args = parser.parse_args(argv)
+    from hasel_ros import identification
+    from hasel_ros.recording import DEFAULT_TOPIC, read_recording
     names = identification.check_fit_names(args.fit or identification.DEFAULT_FIT)
-    actuator, parameters = arguments.load_settings(args)
+    stack, parameters = arguments.load_settings(args)
     if args.plot and arguments.matplotlib_missing():
         return EXIT_POOR_FIT
     for option, path in (('--output', args.output), ('--plot', args.plot)):
@@ -144,11 +147,13 @@ def _main(argv):
                 raise ValueError(f'{option} takes a file name, not -')
             arguments.check_output(option, path)
     joint = args.joint or parameters.get('joint_name')
-    recording = read_recording(args.recording, topic=args.topic, joint_name=joint)
-    units = parameters.get('units_in_series', 1)
-    start = {**actuator.as_dict(), 'units_in_series': units}
-    result = identification.identify(actuator, recording.time, recording.voltage,
-                                     recording.stroke, fit=names, units_in_series=units)
+    recording = read_recording(args.recording, joint_name=joint,
+                               topic=DEFAULT_TOPIC if args.topic is None else args.topic)
+    start = {**stack.pouch.as_dict(), 'units_in_series': stack.units_in_series}
+    result = identification.identify(stack.pouch, recording.time, recording.voltage,
+                                     recording.stroke, fit=names,
+                                     units_in_series=stack.units_in_series,
+                                     rest_length=stack.measured_rest_length)
     if args.json:
         print(json.dumps(json_object(result), allow_nan=False))
     else:

@@ -26,7 +26,6 @@ import math
 import sys
 
 from hasel_ros.cli import arguments
-from hasel_ros.prediction import PHI_MAX, predict
 
 _ROWS = (
     ('phi', 'dimensionless voltage phi', '', 1.0),
@@ -38,14 +37,31 @@ _ROWS = (
     ('e_eq', 'equilibrium strain e_eq', '%', 1e2),
     ('t_rise', 'rise time t_R', 'ms', 1e3),
     ('t_fall', 'fall time t_F', 'ms', 1e3),
+    ('units_in_series', 'pouches in series', '', None),
+    ('rest_length', 'rest length l0, per stack', 'mm', 1e3),
+    ('stroke_eq', 'equilibrium stroke, per stack', 'mm', 1e3),
 )
+"""
+Key, label, unit and scale (None: printed as it is) of each line.  e_eq and
+the times are each pouch's, and the stack's too unless a measured
+rest_length differs from the pouches' (hasel_ros.actuator.PouchStack).
+"""
+
+
+def prediction_of(stack, voltage=None):
+    """Return the ``--json`` object: predict()'s numbers, with the stack's length and stroke."""
+    from hasel_ros.prediction import predict
+    result = predict(stack.pouch, voltage).as_dict()
+    result.update(units_in_series=stack.units_in_series, rest_length=stack.rest_length,
+                  stroke_eq=stack.stroke(result['e_eq'] * stack.pouch.rest_length))
+    return result
 
 
 def format_table(result):
-    """Return the Prediction as aligned, human-readable lines."""
+    """Return prediction_of()'s object as aligned, human-readable lines."""
     lines = []
     for key, label, unit, scale in _ROWS:
-        value = getattr(result, key)
+        value = result[key]
         if value is None:
             text = 'n/a'
         elif scale is None:
@@ -60,15 +76,15 @@ def _main(argv):
     parser = arguments.parser('Model predictions for a Peano-HASEL actuator (SI units).')
     parser.add_argument('--voltage', type=float, metavar='V',
                         help='applied voltage, V (default: the amplitude parameter); phi '
-                             f'must stay <= {PHI_MAX:g}')
+                             "must stay within the model's range (prediction.PHI_MAX)")
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     args = parser.parse_args(argv)
-    actuator, _ = arguments.load_settings(args)
+    stack, _ = arguments.load_settings(args)
     if args.voltage is not None and not math.isfinite(args.voltage):
         raise ValueError(f'--voltage must be finite, got {args.voltage!r}')
-    result = predict(actuator, args.voltage)
+    result = prediction_of(stack, args.voltage)
     if args.json:
-        print(json.dumps(result.as_dict()))
+        print(json.dumps(result))
     else:
         print(format_table(result))
     return 0

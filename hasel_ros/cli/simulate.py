@@ -24,10 +24,14 @@ waveform, from the settings of the parameter file and ``--set``), or a
 recorded ``time,voltage`` history replayed with hold between its points.
 The CSV has the columns ``time,voltage,stroke,strain`` (s, V, m, -), one row
 per sample; ``voltage`` is the value held from that sample to the next.
+``stroke`` and ``strain`` are the joint's, as the plant publishes them: for
+a stack (``units_in_series`` > 1, hasel_ros.actuator.PouchStack) the
+stack's, and a last column ``pouch_stroke`` (m) gives one pouch's.
 Every option is checked before any work is done: a run longer than
 MAX_SAMPLES samples, a signal that the rate does not resolve, an actuator
 or a voltage outside the model's range or an output file that cannot be
-written exits with status 2 and nothing written.
+written exits with status 2 and nothing written.  numpy and the model are
+imported once the options are parsed, so that ``--help`` answers at once.
 """
 
 import csv
@@ -35,12 +39,7 @@ import math
 from pathlib import Path
 import sys
 
-import numpy as np
-
-from hasel_ros import transitions, waveforms
 from hasel_ros.cli import arguments
-from hasel_ros.prediction import check_model_range, predict
-from hasel_ros.simulator import simulate
 
 MAX_SAMPLES = 10_000_000
 """Most samples one run may have: about 0.8 GB while it runs, 2.8 h at 1 kHz."""
@@ -56,6 +55,9 @@ SQUARE_LIKE = ('square', 'ramped_square')
 
 OSCILLATING = ('sine', 'triangle', 'chirp')
 """Waveforms whose half cycle, at their highest frequency, the rate must resolve."""
+
+CSV_BLOCK = 10_000
+"""Rows that write_csv() formats at once: fast, and little memory beside the table."""
 
 SIGNAL_OPTIONS = ('voltage', 'frequency', 'duty_cycle', 'cycles', 'start_delay',
                   'no_polarity_reversal')
@@ -75,6 +77,7 @@ def make_signal(args, parameters, amplitude):
     ``amplitude`` (V) is the actuator's.  A signal that runs forever plays
     FOREVER_CYCLES cycles unless ``--duration`` is given.  ValueError if bad.
     """
+    from hasel_ros import waveforms
     values = {name: parameters[name] for name in waveforms.SIGNAL_SETTINGS if name in parameters}
     values['amplitude'] = amplitude
     for name in ('frequency', 'duty_cycle', 'cycles', 'start_delay'):
@@ -130,6 +133,7 @@ def read_voltage_file(path):
     lines and lines starting with ``#`` are skipped.  Times must be >= 0 and
     strictly increase.  ValueError naming the file and line if not.
     """
+    import numpy as np
     where = f'--voltage-file {path}'
     try:
         text = Path(path).read_text(encoding='utf-8-sig')
@@ -164,6 +168,7 @@ def read_voltage_file(path):
 
 def replay(table, times):
     """Voltage, V, at ``times`` (s) of the (time, voltage) ``table``: held, 0 V before it."""
+    import numpy as np
     index = np.searchsorted(table[:, 0], times, side='right') - 1
     return np.where(index >= 0, table[np.maximum(index, 0), 1], 0.0)
 
@@ -174,6 +179,7 @@ def cycle_summary(trajectory, signal, equilibrium_strain):
 
     Each has t_on, t_off (s), t_rise, t_fall (s or None) and the peak strain.
     """
+    from hasel_ros import transitions
     settings, period = signal.settings, signal.period
     begun = math.floor((trajectory.time[-1] - settings['start_delay']) / period) + 1
     count = max(0, min(begun, settings['cycles'] or begun))
@@ -190,6 +196,20 @@ def cycle_summary(trajectory, signal, equilibrium_strain):
                                             equilibrium_strain),
             'peak_strain': float(trajectory.strain[during].max())})
     return rows
+
+
+def write_csv(file, header, table):
+    """
+    Write the ``header`` line and the rows of ``table`` (2-D) to the text ``file``.
+
+    Each value as ``%.9g``, comma-separated: numpy.savetxt's text, at three
+    times its speed (one format operation per CSV_BLOCK rows).
+    """
+    file.write(header + '\n')
+    row = ','.join(['%.9g'] * table.shape[1]) + '\n'
+    for start in range(0, len(table), CSV_BLOCK):
+        block = table[start:start + CSV_BLOCK]
+        file.write(row * len(block) % tuple(block.ravel().tolist()))
 
 
 def _ms(value):
@@ -217,6 +237,7 @@ def format_summary(name, model, signal, rows):
 
 def format_overall(name, model, drive, trajectory):
     """Return the summary of a run that is not square-like: strain extremes beside the model."""
+    import numpy as np
     e_eq = model.e_eq
     peak = int(np.argmax(trajectory.strain))
 
@@ -263,7 +284,12 @@ def _main(argv):
                         help='print a per-cycle table of rise and fall times (square and '
                              'ramped_square waves; otherwise the strain extremes)')
     args = parser.parse_args(argv)
-    actuator, parameters = arguments.load_settings(args)
+    import numpy as np
+
+    from hasel_ros.prediction import check_model_range, predict
+    from hasel_ros.simulator import simulate
+    stack, parameters = arguments.load_settings(args)
+    actuator = stack.pouch
     rate = _positive('rate', args.rate)
     if args.duration is not None:
         _positive('duration', args.duration)
@@ -295,15 +321,20 @@ def _main(argv):
     arguments.check_output('--output', args.output)
     model = predict(actuator) if args.summary else None
     trajectory = simulate(actuator, times, voltages)
-    table = np.column_stack((trajectory.time, trajectory.voltage, trajectory.stroke,
-                             trajectory.strain))
+    columns = [trajectory.time, trajectory.voltage, stack.stroke(trajectory.stroke),
+               stack.strain(trajectory.stroke)]
     header = 'time,voltage,stroke,strain'
+    if stack.units_in_series > 1:
+        columns.append(trajectory.stroke)
+        header += ',pouch_stroke'
+    table = np.column_stack(columns)
     if args.output == '-':
-        np.savetxt(sys.stdout, table, fmt='%.9g', delimiter=',', header=header, comments='')
+        write_csv(sys.stdout, header, table)
     else:
-        np.savetxt(args.output, table, fmt='%.9g', delimiter=',', header=header, comments='')
+        with open(args.output, 'w') as output:
+            write_csv(output, header, table)
     if args.summary:
-        name = args.preset or args.params
+        name = f'{args.preset or args.params} ({stack.describe()})'
         if signal is not None and signal.waveform in SQUARE_LIKE:
             rows = cycle_summary(trajectory, signal, actuator.equilibrium_strain())
             text = format_summary(name, model, signal, rows)

@@ -24,7 +24,8 @@ the plain parameters.  The times come from the compiled model on all cores
 (hasel_ros.batch.transition_times), the regime from the model's boundary
 (hasel_ros.prediction.regime_boundary).  A grid of more than MAX_POINTS
 points or MAX_BOUNDARIES distinct (phi, eta), or a point outside the
-model's range, exits with status 2.
+model's range, exits with status 2.  The model and numpy are imported once
+the options are parsed, so that ``--help`` answers at once.
 """
 
 import csv
@@ -32,10 +33,6 @@ import json
 import math
 import sys
 
-import numpy as np
-
-from hasel_ros import batch, geometry, prediction
-from hasel_ros.actuator import check_parameter, PARAMETER_BOUNDS
 from hasel_ros.cli import arguments
 
 MAX_POINTS = 40_000
@@ -50,12 +47,20 @@ MAX_AXIS = 1000
 DERIVED = ('tau_ratio', 'phi')
 """Axes that are not actuator parameters, in the order they are applied."""
 
-COLUMNS = ('phi', 'tau_ratio', 'regime_boundary', 'regime', 'e_eq', 't_rise', 't_fall')
-"""Output columns after the two axes: -, -, -, text, -, s, s."""
+COLUMNS = ('phi', 'tau_ratio', 'regime_boundary', 'regime', 'e_eq', 't_rise', 't_fall',
+           'stack_stroke_eq')
+"""
+Output columns after the two axes: -, -, -, text, -, s, s, m.  The strain
+and the times are each pouch's and the stack's alike; ``stack_stroke_eq`` is
+the equilibrium stroke of the stack of ``units_in_series`` pouches.
+"""
 
 
 def parse_axis(text):
     """Return (name, values) from NAME:LOW:HIGH:COUNT[:log|lin]."""
+    import numpy as np
+
+    from hasel_ros.actuator import PARAMETER_BOUNDS
     parts = text.split(':')
     if len(parts) not in (4, 5):
         raise ValueError(f'an axis is NAME:LOW:HIGH:COUNT[:log|lin], got {text!r}')
@@ -83,6 +88,7 @@ def parse_axis(text):
 
 def _with(actuator, values):
     """Return ``actuator`` with the (name, value) pairs applied, derived ones last."""
+    from hasel_ros.actuator import check_parameter
     plain = {n: check_parameter(n, v) for n, v in values if n not in DERIVED}
     actuator = actuator.with_values(**plain)
     derived = dict(values)
@@ -104,14 +110,17 @@ def axis_value(actuator, name):
     return getattr(actuator, name)
 
 
-def sweep(actuator, x_name, x_values, y_name, y_values):
+def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
     """
     Return one dict per grid point (y slowest), with the two axes and COLUMNS.
+
+    ``actuator`` is one pouch of a stack of ``units_in_series``.
 
     Raises ValueError for a grid over MAX_POINTS or MAX_BOUNDARIES, a
     parameter out of bounds or a point outside the model's range
     (prediction.OutsideModelRange).
     """
+    from hasel_ros import batch, geometry, prediction
     count = len(x_values) * len(y_values)
     if count > MAX_POINTS:
         raise ValueError(f'the grid has {count} points, more than MAX_POINTS = {MAX_POINTS}')
@@ -137,6 +146,7 @@ def sweep(actuator, x_name, x_values, y_name, y_values):
                      'regime': 'unknown' if boundary is None else
                      ('viscous' if ratio > boundary else 'inertial'),
                      'e_eq': float(point.equilibrium_strain()), 'tau_i': point.tau_inertial})
+        rows[-1]['stack_stroke_eq'] = units_in_series * rows[-1]['e_eq'] * point.rest_length
     rise, fall = batch.transition_times(points)
     for row, t_rise, t_fall in zip(rows, rise, fall):
         row['t_rise'] = None if math.isnan(t_rise) else float(t_rise)
@@ -150,6 +160,9 @@ def plot(rows, x, y, actuator, path):
     matplotlib.use('Agg')
     from matplotlib import pyplot
     from matplotlib.colors import LogNorm
+    import numpy as np
+
+    from hasel_ros.actuator import PARAMETER_BOUNDS
 
     (x_name, x_spacing, x_values), (y_name, y_spacing, y_values) = x, y
     shape = (len(y_values), len(x_values))
@@ -194,17 +207,19 @@ def _main(argv):
     parser.add_argument('--output', metavar='FILE', help='write the CSV or JSON here')
     parser.add_argument('--plot', metavar='FILE.png', help='write a Fig. 5-style map')
     args = parser.parse_args(argv)
-    actuator, _ = arguments.load_settings(args)
+    stack, _ = arguments.load_settings(args)
+    actuator = stack.pouch
     x, y = parse_axis(args.x), parse_axis(args.y)
     for path in (args.output, args.plot):
         if path is not None:
             open(path, 'a').close()     # an unwritable output fails before the work
-    rows = sweep(actuator, x[0], x[2], y[0], y[2])
+    rows = sweep(actuator, x[0], x[2], y[0], y[2], stack.units_in_series)
     out = open(args.output, 'w', newline='') if args.output else sys.stdout
     try:
         fields = (x[0], y[0]) + COLUMNS
         if args.json:
             json.dump({'x': x[0], 'y': y[0], 'units': 'SI',
+                       'units_in_series': stack.units_in_series,
                        'points': [{k: r[k] for k in fields} for r in rows]}, out)
             out.write('\n')
         else:

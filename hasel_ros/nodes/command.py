@@ -53,7 +53,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
 from hasel_ros import control, waveforms
-from hasel_ros.actuator import Actuator, ParameterError
+from hasel_ros.actuator import ParameterError, PouchStack
 from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, joint_values, PER_JOINT, SIGNAL_NAMES
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
@@ -88,8 +88,9 @@ class JointCommand:
             self.signal.value(0.0)  # imports what the waveform needs now, not at the first tick
             # Joints with the same signal share one evaluation per tick (next_value).
             self.signal_key = tuple(sorted(self.signal.settings.items()))
+            self.stack = PouchStack.from_mapping(values)
             self.controller = control.StrainController(
-                Actuator.from_mapping(values), max_voltage=values['max_voltage'],
+                self.stack.pouch, max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
         except ValueError as error:
             raise ParameterError(str(error))
@@ -124,7 +125,7 @@ class JointCommand:
     def take_measurement(self, message, index):
         """Keep (stamp s, strain, strain rate 1/s, applied V) of joint_states entry ``index``."""
         if index < len(message.position):
-            rest_length = self.controller.actuator.rest_length
+            rest_length = self.stack.rest_length     # the model's: the strain of each pouch
             rate = (message.velocity[index] / rest_length if index < len(message.velocity)
                     else None)
             applied = message.effort[index] if index < len(message.effort) else None

@@ -53,7 +53,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from hasel_ros import identification, prediction
-from hasel_ros.actuator import Actuator, ParameterError
+from hasel_ros.actuator import ParameterError, PouchStack
 from hasel_ros.analysis import (
     AnalysisError,
     AnalysisSettings,
@@ -170,15 +170,14 @@ class ObserverNode(Node):
 
     @staticmethod
     def _make_analyzer(values):
-        actuator = Actuator.from_mapping(values)
-        rest_length = values['rest_length'] or values['units_in_series'] * actuator.rest_length
+        stack = PouchStack.from_mapping(values)
         try:
             settings = AnalysisSettings(
                 voltage_threshold=values['voltage_threshold'] or None,
                 filter_samples=filter_window_samples(values['filter_window'],
                                                      1.0 / values['expected_rate']),
                 statistics_window=values['statistics_cycles'])
-            return CycleAnalyzer(actuator, settings, rest_length=rest_length)
+            return CycleAnalyzer(stack.pouch, settings, rest_length=stack.rest_length)
         except AnalysisError as error:
             raise ParameterError(str(error))
 
@@ -303,9 +302,10 @@ class ObserverNode(Node):
     def _identify(self, samples, values):
         """Fit and record the result (the worker thread); write identify_output if good."""
         try:
+            stack = PouchStack.from_mapping(values)
             result = identification.identify(
-                Actuator.from_mapping(values), samples[:, 0], samples[:, 1], samples[:, 2],
-                units_in_series=values['units_in_series'])
+                stack.pouch, samples[:, 0], samples[:, 1], samples[:, 2],
+                units_in_series=stack.units_in_series, rest_length=stack.measured_rest_length)
             outcome = ('done', result)
             fitted = ', '.join(f'{k} {v:.6g}' for k, v in result.fitted.items())
             if result.poor:
@@ -316,9 +316,8 @@ class ObserverNode(Node):
                                        f'{result.rms_residual * 1e2:.3g} % of the stroke range')
             path = values['identify_output']
             if path and not result.poor:
-                given = {name: values[name] for name in (*Actuator.from_mapping(values)
-                                                         .as_dict(), 'joint_name',
-                                                         'units_in_series')}
+                given = {name: values[name] for name in (*stack.pouch.as_dict(), 'joint_name',
+                                                         'units_in_series', 'rest_length')}
                 identification.write_parameters(
                     path, identification.fitted_parameters(given, result),
                     comment=f'Fitted by the observer ~/identify: {fitted}')
