@@ -159,17 +159,47 @@ def joint_sample(message, joint_name):
     Return (time s, voltage V, stroke m) of ``joint_name`` in a JointState message.
 
     None if the message has no such joint; NaN for a value whose array is
-    too short.  Works for rclpy and rosbags messages alike, so the observer
-    and the offline reader take samples the same way.
+    too short.  Works for rclpy and rosbags messages alike; the offline
+    reader takes samples this way, and the nodes with joint_entry, so all
+    read the interface contract the same way.
     """
     names = list(message.name)
     if joint_name not in names:
         return None
-    k = names.index(joint_name)
-    position, effort = message.position, message.effort
+    time, stroke, _, voltage = joint_entry(message, names.index(joint_name))
+    return time, voltage, stroke
+
+
+def joint_entry(message, index, missing=math.nan):
+    """
+    Return (stamp s, position, velocity, effort) of entry ``index`` of a JointState message.
+
+    ``missing`` stands for a value whose array is too short for ``index``.
+    """
+    position, velocity, effort = message.position, message.velocity, message.effort
     return (stamp_seconds(message.header.stamp),
-            float(effort[k]) if k < len(effort) else math.nan,
-            float(position[k]) if k < len(position) else math.nan)
+            float(position[index]) if index < len(position) else missing,
+            float(velocity[index]) if index < len(velocity) else missing,
+            float(effort[index]) if index < len(effort) else missing)
+
+
+class JointIndex:
+    """Where each of some joints stands in JointState messages, found again when names change."""
+
+    def __init__(self, joint_names):
+        """Look for ``joint_names``, in this order."""
+        self._joint_names = tuple(joint_names)
+        self._names = None
+        self._indices = []
+
+    def indices(self, message):
+        """Return each joint's index in ``message.name``, None for a joint it does not have."""
+        names = tuple(message.name)
+        if names != self._names:
+            self._names = names
+            self._indices = [names.index(name) if name in names else None
+                             for name in self._joint_names]
+        return self._indices
 
 
 def _bag_library():

@@ -276,3 +276,15 @@ def test_joint_sample_takes_the_contract_fields():
     time, voltage, stroke = recording.joint_sample(message, 'hasel')
     assert (time, stroke) == (12.5, 0.002) and math.isnan(voltage)   # effort too short
     assert recording.joint_sample(message, 'thumb') is None
+
+
+def test_joint_entry_and_index_read_each_joint_of_a_message():
+    stamp = SimpleNamespace(sec=3, nanosec=0)
+    message = SimpleNamespace(header=SimpleNamespace(stamp=stamp), name=['a', 'b'],
+                              position=[0.1, 0.2], velocity=[1.0], effort=[5.0, 6.0])
+    index = recording.JointIndex(['b', 'c', 'a'])
+    assert index.indices(message) == [1, None, 0]
+    assert recording.joint_entry(message, 1, missing=None) == (3.0, 0.2, None, 6.0)
+    assert recording.joint_entry(message, 0) == (3.0, 0.1, 1.0, 5.0)
+    message.name = ['c', 'b']                       # other names: looked up again
+    assert index.indices(message) == [1, 0, None]
