@@ -26,7 +26,7 @@ from importlib.metadata import entry_points
 
 from hasel_ros.actuator import PouchStack
 from hasel_ros.backend import SimulatedBackend
-from hasel_ros.node_settings import joint_values
+from hasel_ros.node_settings import per_joint_values
 from hasel_ros.sensor import StrokeSensor
 
 GROUP = 'hasel_ros.backends'
@@ -69,10 +69,9 @@ def create_simulated(parameters):
     Return the simulated actuator (SimulatedBackend) for the plant's ``parameters``.
 
     With ``joints``, one actuator per joint, each with its own parameters
-    (hasel_ros.node_settings.joint_values) and its own sensor noise (seed + its index).
+    (hasel_ros.node_settings.per_joint_values) and its own sensor noise (seed + its index).
     """
-    joints = parameters.get('joints') or ()
-    per_joint = [joint_values(parameters, joint) for joint in joints] or [parameters]
+    per_joint = per_joint_values(parameters)
     stacks = [PouchStack.from_mapping(values) for values in per_joint]
     return SimulatedBackend([stack.pouch for stack in stacks],
                             [stack.units_in_series for stack in stacks],

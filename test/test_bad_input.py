@@ -283,8 +283,8 @@ def test_observer_predicts_once_per_actuator_and_voltage(harness, viscous, monke
     feed_one_cycle(observer, viscous, voltage)
     for _ in range(3):
         status = diagnostics.Status()
-        observer._cycles_status(status, observer._joints[0])
-        observer._regime_status(diagnostics.Status(), observer._joints[0])
+        observer._joints[0].cycles_status(status)
+        observer._joints[0].regime_status(diagnostics.Status())
     assert calls.count((observer.analyzer.actuator, voltage)) <= 1
     assert calls.count((observer.analyzer.actuator, None)) <= 1
     assert float(status.values['model t_rise (s)']) > 0.0
@@ -295,8 +295,8 @@ def test_observer_diagnostics_say_why_there_is_no_prediction(harness, viscous):
     observer = harness.add(ObserverNode(context=harness.context))
     feed_one_cycle(observer, viscous, 1e100)
     status, regime = diagnostics.Status(), diagnostics.Status()
-    observer._cycles_status(status, observer._joints[0])
-    observer._regime_status(regime, observer._joints[0])
+    observer._joints[0].cycles_status(status)
+    observer._joints[0].regime_status(regime)
     assert status.level >= diagnostics.WARN
     assert 'no model prediction at 1e+100 V' in status.message and limit in status.message
     assert 'no model prediction' not in regime.message

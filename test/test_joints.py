@@ -30,9 +30,10 @@ from hasel_ros import analysis, prediction, waveforms
 from hasel_ros.actuator import Actuator, ParameterError
 from hasel_ros.batch import simulate_batch
 from hasel_ros.cli import arguments
+from hasel_ros.node_settings import OBSERVER, per_joint_values
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
-from hasel_ros.nodes.observer import ObserverNode
+from hasel_ros.nodes.observer import make_analyzers, ObserverNode
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.simulator import simulate
@@ -152,6 +153,23 @@ def test_parameters_of_a_joint_the_node_does_not_have_are_refused(harness):
         make(harness, ObserverNode, **{'index.viscosty': 1.0})
     with pytest.raises(ParameterError, match='joints must be a list of distinct names'):
         make(harness, CommandNode, joints=['a', 'a'])
+
+
+def test_each_joint_gets_its_own_values_and_a_bad_one_is_named():
+    values = {'joints': ('a', 'b'), 'joint_name': 'hasel', 'width': 0.12, 'b.width': 0.1}
+    assert [(own['joint_name'], own['width']) for own in per_joint_values(values)] == [
+        ('a', 0.12), ('b', 0.1)]
+    assert per_joint_values({'width': 0.12}) == [{'width': 0.12}]     # no joints: its own
+    observer = {name: setting.default for name, setting in OBSERVER.items()}
+    with pytest.raises(ParameterError, match="^joint 'b': width must be"):
+        make_analyzers({**observer, 'joints': ('a', 'b'), 'b.width': 1e-6})
+
+
+def test_the_command_node_names_the_joint_whose_value_it_refuses(harness):
+    command = make(harness, CommandNode, max_voltage=8000.0)
+    [result] = command.set_parameters([Parameter('index.amplitude', value=9000.0)])
+    assert not result.successful
+    assert result.reason == "joint 'index': amplitude 9000 V is above max_voltage 8000 V"
 
 
 def test_a_hardware_plant_refuses_joints(harness):

@@ -46,7 +46,6 @@ once, whatever the slew limit; 0 V on every exit path.
 from array import array
 from dataclasses import replace
 
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -54,10 +53,16 @@ from std_srvs.srv import SetBool
 
 from hasel_ros import control, waveforms
 from hasel_ros.actuator import ParameterError, PouchStack
-from hasel_ros.node_settings import COMMAND, CONTROL_NAMES, joint_values, PER_JOINT, SIGNAL_NAMES
+from hasel_ros.node_settings import (
+    COMMAND,
+    CONTROL_NAMES,
+    PER_JOINT,
+    per_joint_values,
+    SIGNAL_NAMES,
+)
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.recording import stamp_seconds
+from hasel_ros.recording import joint_entry, JointIndex
 from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
 
 DISABLED = 'disabled'
@@ -73,13 +78,13 @@ class JointCommand:
     """One joint's signal or controller, its guard, setpoint and latest measurement."""
 
     def __init__(self, values):
-        """Build from the joint's parameter values; ParameterError if they are bad."""
+        """Build from the joint's parameter values; ParameterError (naming the joint) if bad."""
         self.name = values['joint_name']
         self.values = values
-        if values['amplitude'] > values['max_voltage']:
-            raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
-                                 f'{values["max_voltage"]:g} V')
         try:
+            if values['amplitude'] > values['max_voltage']:
+                raise ParameterError(f'amplitude {values["amplitude"]:g} V is above max_voltage '
+                                     f'{values["max_voltage"]:g} V')
             # The command node has no watchdog of its own: its guard has none.
             self.limits = replace(node_limits(values, values['publish_rate'], 'publish periods'),
                                   command_timeout=None)
@@ -93,7 +98,8 @@ class JointCommand:
                 self.stack.pouch, max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
         except ValueError as error:
-            raise ParameterError(str(error))
+            joint = f'joint {self.name!r}: ' if values['joints'] else ''
+            raise ParameterError(joint + str(error))
         self.guard = VoltageGuard(self.limits)
         self.setpoint = values['strain_setpoint']
         self.measurement = None         # (stamp s, strain, strain rate 1/s, applied V)
@@ -124,13 +130,11 @@ class JointCommand:
 
     def take_measurement(self, message, index):
         """Keep (stamp s, strain, strain rate 1/s, applied V) of joint_states entry ``index``."""
-        if index < len(message.position):
+        stamp, position, velocity, applied = joint_entry(message, index, missing=None)
+        if position is not None:
             rest_length = self.stack.rest_length     # the model's: the strain of each pouch
-            rate = (message.velocity[index] / rest_length if index < len(message.velocity)
-                    else None)
-            applied = message.effort[index] if index < len(message.effort) else None
-            self.measurement = (stamp_seconds(message.header.stamp),
-                                message.position[index] / rest_length, rate, applied)
+            rate = None if velocity is None else velocity / rest_length
+            self.measurement = (stamp, position / rest_length, rate, applied)
 
     def next_value(self, now, elapsed, logger, signal_values):
         """
@@ -219,13 +223,16 @@ class CommandNode(Node):
         self._origin = None             # the signals start at the next tick
         self._last_publish = None
         self._longest_gap = 0.0
-        self._feedback_names = None     # joint_states' names, and each joint's index in them
-        self._feedback_index = []
         self._publisher = (self.create_publisher(Float64MultiArray, 'voltage_commands', 10)
                            if self._several
                            else self.create_publisher(Float64, 'voltage_command', 10))
-        self._diagnostics_publisher = self.create_publisher(
-            diagnostics.DiagnosticArray, '/diagnostics', 10)
+        self._clock_warned = False
+        self._diagnostics = diagnostics.Updater(
+            self, lambda: ','.join(joint.name for joint in self._joints))
+        for index, joint in enumerate(self._joints):
+            self._diagnostics.add('signal', lambda status, index=index:
+                                  self._signal_status(status, index),
+                                  joint=joint.name if self._several else None)
         self._strain_subscription = None
         self._follow_mode()
         for index, joint in enumerate(self._joints):
@@ -236,9 +243,6 @@ class CommandNode(Node):
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         emergency_stop.settle(self, stop.settled)    # a latched stop arrives before any tick
         self.create_timer(1.0 / values['publish_rate'], self._on_tick)
-        self.create_timer(1.0, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._clock_warned = False
         self.get_logger().info(
             f'{self._describe()}, {values["publish_rate"]:g} Hz, max '
             f'{values["max_voltage"]:g} V (limit {values["voltage_limit"]:g} V), slew '
@@ -276,15 +280,7 @@ class CommandNode(Node):
     @staticmethod
     def _build(values):
         """Return a JointCommand per joint for ``values``; ParameterError if one is bad."""
-        if not values['joints']:
-            return [JointCommand(values)]
-        joints = []
-        for joint in values['joints']:
-            try:
-                joints.append(JointCommand(joint_values(values, joint)))
-            except ParameterError as error:
-                raise ParameterError(f'joint {joint!r}: {error}')
-        return joints
+        return [JointCommand(own) for own in per_joint_values(values)]
 
     def _on_parameters_changed(self, names):
         joints = self._build(self._params.values)
@@ -299,7 +295,7 @@ class CommandNode(Node):
     def _follow_mode(self):
         """Subscribe to the plant's joint_states only in closed loop (they come at 1 kHz)."""
         closed = any(joint.closed_loop for joint in self._joints)
-        self._feedback_names = None
+        self._feedback_index = JointIndex(joint.name for joint in self._joints)
         if closed and self._strain_subscription is None:
             self._strain_subscription = self.create_subscription(
                 JointState, 'joint_states', self._on_joint_states, 10)
@@ -360,12 +356,7 @@ class CommandNode(Node):
 
     def _on_joint_states(self, message):
         """Give each closed-loop joint its entry of a joint_states sample."""
-        names = tuple(message.name)
-        if names != self._feedback_names:
-            self._feedback_names = names
-            self._feedback_index = [names.index(joint.name) if joint.name in names else None
-                                    for joint in self._joints]
-        for joint, index in zip(self._joints, self._feedback_index):
+        for joint, index in zip(self._joints, self._feedback_index.indices(message)):
             if index is not None and joint.closed_loop:
                 joint.take_measurement(message, index)
 
@@ -399,7 +390,8 @@ class CommandNode(Node):
 
     # diagnostics and exit ------------------------------------------------------------
 
-    def _publish_diagnostics(self):
+    def _signal_status(self, status, index):
+        """Fill in joint ``index``'s part 'signal' (the last one starts the next gap)."""
         values = self._params.values
         elapsed = 0.0 if self._origin is None else self._now() - self._origin
         estop = EMERGENCY_STOP in self._joints[0].guard.holds
@@ -408,29 +400,25 @@ class CommandNode(Node):
         if waiting and not self._clock_warned:
             self._clock_warned = True
             self.get_logger().warn('waiting for /clock (use_sim_time): publishing nothing')
-        statuses = []
-        for joint in self._joints:
-            level, message, state = joint.status(elapsed)
-            state = {'enabled': self.enabled, 'emergency stop': estop,
-                     'refused enable requests': self._refused_enables,
-                     'voltage limit (V)': values['voltage_limit'],
-                     'max voltage (V)': values['max_voltage'],
-                     'longest gap between commands (s)': self._longest_gap, **state}
-            if not self.enabled:
-                message = 'disabled: 0 V'
-            if waiting:
-                level = diagnostics.WARN
-                message = 'waiting for /clock (use_sim_time): publishing nothing'
-            if self._longest_gap > values['command_timeout']:
-                level = diagnostics.WARN
-                message = f'a gap of {self._longest_gap:.3f} s between commands: {message}'
-            if estop:
-                level, message = diagnostics.ERROR, 'emergency stop: 0 V, disabled'
-            part = f'{joint.name}: signal' if self._several else 'signal'
-            statuses.append(diagnostics.status(
-                self, part, diagnostics.hardware_id(self, joint.name), level, message, state))
-        self._longest_gap = 0.0
-        self._diagnostics_publisher.publish(diagnostics.array(self, statuses))
+        level, message, state = self._joints[index].status(elapsed)
+        if not self.enabled:
+            message = 'disabled: 0 V'
+        if waiting:
+            level = diagnostics.WARN
+            message = 'waiting for /clock (use_sim_time): publishing nothing'
+        if self._longest_gap > values['command_timeout']:
+            level = diagnostics.WARN
+            message = f'a gap of {self._longest_gap:.3f} s between commands: {message}'
+        if estop:
+            level, message = diagnostics.ERROR, 'emergency stop: 0 V, disabled'
+        status.summary(level, message)
+        status.values.update({'enabled': self.enabled, 'emergency stop': estop,
+                              'refused enable requests': self._refused_enables,
+                              'voltage limit (V)': values['voltage_limit'],
+                              'max voltage (V)': values['max_voltage'],
+                              'longest gap between commands (s)': self._longest_gap, **state})
+        if index == len(self._joints) - 1:
+            self._longest_gap = 0.0
 
     def stop(self):
         """Publish 0 V as the last command and make sure it was delivered."""

@@ -60,10 +60,10 @@ from hasel_ros.analysis import (
     CycleAnalyzer,
     filter_window_samples,
 )
-from hasel_ros.node_settings import joint_values, OBSERVER, PER_JOINT
+from hasel_ros.node_settings import OBSERVER, PER_JOINT, per_joint_values
 from hasel_ros.nodes import diagnostics, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.recording import stamp_seconds
+from hasel_ros.recording import joint_entry, JointIndex
 
 MAX_OTHER_JOINTS = 20
 """Names of other joints kept to report a joint_name that does not match."""
@@ -77,22 +77,61 @@ IDENTIFY_SAMPLES = 120_000
 REGIME_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class JointObserver:
-    """One joint's analysis and its topics (``prefix``: '' or '<joint>/')."""
+def make_analyzer(values):
+    """Return the CycleAnalyzer of one joint's ``values``; ParameterError if they are bad."""
+    try:
+        stack = PouchStack.from_mapping(values)
+        settings = AnalysisSettings(
+            voltage_threshold=values['voltage_threshold'] or None,
+            filter_samples=filter_window_samples(values['filter_window'],
+                                                 1.0 / values['expected_rate']),
+            statistics_window=values['statistics_cycles'])
+        return CycleAnalyzer(stack.pouch, settings, rest_length=stack.rest_length)
+    except (AnalysisError, ParameterError) as error:
+        joint = f'joint {values["joint_name"]!r}: ' if values['joints'] else ''
+        raise ParameterError(joint + str(error))
 
-    def __init__(self, node, analyzer, prefix, strain_topic):
-        """Create the joint's publishers on ``node`` (``strain_topic``: its strain too)."""
-        self.analyzer = analyzer
+
+def make_analyzers(values):
+    """Return a CycleAnalyzer per joint of the node's ``values``; ParameterError if one is bad."""
+    return [make_analyzer(own) for own in per_joint_values(values)]
+
+
+class JointObserver:
+    """One joint's analysis, its topics, log lines and diagnostics parts."""
+
+    def __init__(self, node, values):
+        """Analyse with the joint's ``values``; create its publishers on ``node``."""
+        self._logger = node.get_logger()
         self.regime = None
         self.last_input = None          # time.monotonic() of the latest sample
         self.stopped = False            # input_timeout passed without a sample
         self.other_joints = set()       # in joint_states without this joint
         self.summarized = 0             # cycles covered by the last INFO summary
-        self.strain_publisher = (node.create_publisher(Float64, 'strain', 100)
-                                 if strain_topic else None)
+        several = bool(values['joints'])
+        prefix = f'{values["joint_name"]}/' if several else ''
+        self.strain_publisher = (None if several
+                                 else node.create_publisher(Float64, 'strain', 100))
         self.rise_publisher = node.create_publisher(Float64, prefix + 'rise_time', 10)
         self.fall_publisher = node.create_publisher(Float64, prefix + 'fall_time', 10)
         self.regime_publisher = node.create_publisher(String, prefix + 'regime', REGIME_QOS)
+        self.restart(values)
+
+    @property
+    def name(self):
+        """The joint's name in joint_states."""
+        return self.values['joint_name']
+
+    def restart(self, values):
+        """Analyse from now on with ``values`` (the joint's, checked): a new CycleAnalyzer."""
+        self.values = values
+        self.analyzer = make_analyzer(values)
+        self.publish_regime()
+
+    def reset(self):
+        """Forget every cycle."""
+        self.analyzer.reset()
+        self.publish_regime()
 
     def publish_regime(self):
         """Publish the measured regime if it changed."""
@@ -101,167 +140,53 @@ class JointObserver:
             self.regime = regime
             self.regime_publisher.publish(String(data=regime))
 
+    def missed(self, names):
+        """Note a joint_states message without this joint (``names``: the joints it had)."""
+        if len(self.other_joints) < MAX_OTHER_JOINTS:
+            self.other_joints.update(names)
 
-class ObserverNode(Node):
-    """Online cycle analysis of one actuator, or of several (``joints``)."""
-
-    def __init__(self, **kwargs):
-        """Declare parameters, build the analyzers, create topics, services and timer."""
-        super().__init__('observer', **kwargs)
-        self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=self._make_analyzers,
-                                      per_joint=PER_JOINT['observer'])
-        values = self._params.values
-        self._several = bool(values['joints'])
-        self._joints = [JointObserver(self, analyzer, f'{name}/' if self._several else '',
-                                      strain_topic=not self._several)
-                        for name, analyzer in zip(self._names(values),
-                                                  self._make_analyzers(values))]
-        self._strains_publisher = (self.create_publisher(Float64MultiArray, 'strains', 100)
-                                   if self._several else None)
-        self._message_names = None      # joint_states' names, and each joint's index in them
-        self._message_index = []
-        self.create_subscription(
-            JointState, 'joint_states', self._on_joint_states,
-            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self._diagnostics = diagnostics.Updater(self, lambda: ','.join(self._names()))
-        for joint, name in zip(self._joints, self._names(values)):
-            for part, task in (('cycles', self._cycles_status), ('regime', self._regime_status),
-                               ('input', self._input_status)):
-                self._diagnostics.add(part, lambda status, task=task, joint=joint:
-                                      task(status, joint),
-                                      joint=name if self._several else None)
-        if not self._several:
-            self._samples = deque(maxlen=IDENTIFY_SAMPLES)   # (time s, voltage V, stroke m)
-            self._identification = ('not run', None)      # (state, result or message)
-            self._identify_lock = threading.Lock()
-            self.create_service(Trigger, '~/identify', self._on_identify)
-            self._diagnostics.add('identification', self._identification_status)
-        for joint in self._joints:
-            joint.publish_regime()
-
-    @property
-    def analyzer(self):
-        """The CycleAnalyzer of the (first) joint, fed by joint_states."""
-        return self._joints[0].analyzer
-
-    @property
-    def analyzers(self):
-        """Every joint's CycleAnalyzer, by joint name."""
-        return {name: joint.analyzer for name, joint in zip(self._names(), self._joints)}
-
-    def _names(self, values=None):
-        values = values or self._params.values
-        return list(values['joints']) or [values['joint_name']]
-
-    @classmethod
-    def _make_analyzers(cls, values):
-        """Return a CycleAnalyzer per joint; ParameterError if the values of one are bad."""
-        if not values['joints']:
-            return [cls._make_analyzer(values)]
-        analyzers = []
-        for joint in values['joints']:
-            try:
-                analyzers.append(cls._make_analyzer(joint_values(values, joint)))
-            except ParameterError as error:
-                raise ParameterError(f'joint {joint!r}: {error}')
-        return analyzers
-
-    @staticmethod
-    def _make_analyzer(values):
-        stack = PouchStack.from_mapping(values)
-        try:
-            settings = AnalysisSettings(
-                voltage_threshold=values['voltage_threshold'] or None,
-                filter_samples=filter_window_samples(values['filter_window'],
-                                                     1.0 / values['expected_rate']),
-                statistics_window=values['statistics_cycles'])
-            return CycleAnalyzer(stack.pouch, settings, rest_length=stack.rest_length)
-        except AnalysisError as error:
-            raise ParameterError(str(error))
-
-    def _on_parameters_changed(self, names):
-        for joint, analyzer in zip(self._joints, self._make_analyzers(self._params.values)):
-            joint.analyzer = analyzer
-            joint.publish_regime()
-        self._message_names = None      # joint_name may have changed
-        self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
-                               + '): analysis restarted')
-
-    def _on_reset(self, _request, response):
-        for joint in self._joints:
-            joint.analyzer.reset()
-            joint.publish_regime()
-        response.success = True
-        response.message = 'cycles and statistics cleared'
-        return response
-
-    def _on_joint_states(self, message):
-        names = tuple(message.name)
-        if names != self._message_names:
-            self._message_names = names
-            self._message_index = [names.index(name) if name in names else None
-                                   for name in self._names()]
-        stamp = stamp_seconds(message.header.stamp)
-        position, effort = message.position, message.effort
-        strains = []
-        for joint, index in zip(self._joints, self._message_index):
-            if index is None:
-                if len(joint.other_joints) < MAX_OTHER_JOINTS:
-                    joint.other_joints.update(names)
-                strains.append(math.nan)
-                continue
-            sample = (stamp, float(effort[index]) if index < len(effort) else math.nan,
-                      float(position[index]) if index < len(position) else math.nan)
-            strains.append(self._feed(joint, sample))
-        if self._several and any(index is not None for index in self._message_index):
-            self._strains_publisher.publish(Float64MultiArray(data=array('d', strains)))
-
-    def _feed(self, joint, sample):
-        """Analyse one (time s, voltage V, stroke m) of ``joint``; return its latest strain."""
-        joint.last_input = time.monotonic()
-        if not self._several:
-            self._samples.append(sample)
-        if joint.stopped:
-            joint.stopped = False
-            self.get_logger().info(f'joint_states of {self._name_of(joint)!r} resumed')
-        analyzer = joint.analyzer
+    def feed(self, sample):
+        """Analyse one (time s, voltage V, stroke m); return the latest strain (NaN: none yet)."""
+        self.last_input = time.monotonic()
+        if self.stopped:
+            self.stopped = False
+            self._logger.info(f'joint_states of {self.name!r} resumed')
+        analyzer = self.analyzer
         before = analyzer.strain
         events = analyzer.feed(*sample)
         for event in events:
-            self._on_event(joint, event)
+            self._on_event(event)
         latest = analyzer.strain
-        if latest is not None and latest is not before and joint.strain_publisher:
-            joint.strain_publisher.publish(Float64(data=latest[1]))
+        if latest is not None and latest is not before and self.strain_publisher:
+            self.strain_publisher.publish(Float64(data=latest[1]))
         if events:                      # the regime changes only with a measurement
-            joint.publish_regime()
+            self.publish_regime()
         return math.nan if latest is None else latest[1]
 
-    def _name_of(self, joint):
-        return self._names()[self._joints.index(joint)]
+    @property
+    def _label(self):
+        return f'{self.name}: ' if self.values['joints'] else ''
 
-    def _on_event(self, joint, event):
+    def _on_event(self, event):
         cycle = event.cycle
         if event.kind == 'rise' and cycle.t_rise is not None:
-            joint.rise_publisher.publish(Float64(data=cycle.t_rise))
+            self.rise_publisher.publish(Float64(data=cycle.t_rise))
         elif event.kind == 'fall' and cycle.t_fall is not None:
-            joint.fall_publisher.publish(Float64(data=cycle.t_fall))
+            self.fall_publisher.publish(Float64(data=cycle.t_fall))
         elif event.kind == 'cycle':
-            label = f'{self._name_of(joint)}: ' if self._several else ''
-            self.get_logger().debug(
-                f'{label}cycle {cycle.index}: {cycle.status}, e_eq '
+            self._logger.debug(
+                f'{self._label}cycle {cycle.index}: {cycle.status}, e_eq '
                 f'{_text(cycle.e_eq, 1e2, "%")}, t_R {_text(cycle.t_rise, 1e3, "ms")}, '
                 f't_F {_text(cycle.t_fall, 1e3, "ms")}, {cycle.regime or "regime unknown"}')
-            self._log_summary(joint, label)
+            self._log_summary()
 
-    def _log_summary(self, joint, label):
+    def _log_summary(self):
         """Log the statistics once every ``statistics_cycles`` cycles (INFO)."""
-        count = len(joint.analyzer.cycles)
-        if count - joint.summarized < self._params.values['statistics_cycles']:
+        count = len(self.analyzer.cycles)
+        if count - self.summarized < self.values['statistics_cycles']:
             return
-        joint.summarized = count
-        statistics = joint.analyzer.statistics()
+        self.summarized = count
+        statistics = self.analyzer.statistics()
         parts = [f'{statistics["cycles"]} cycles to {count}']
         for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
                                         ('t_fall', 't_F', 1e3, 'ms')):
@@ -269,35 +194,120 @@ class ObserverNode(Node):
             if entry['count']:
                 spread = '' if entry['std'] is None else f' +- {entry["std"] * scale:.3g}'
                 parts.append(f'{label} {entry["mean"] * scale:.4g}{spread} {unit}')
-        self.get_logger().info(label + ', '.join(parts) + f', {joint.analyzer.regime}')
+        self._logger.info(self._label + ', '.join(parts) + f', {self.analyzer.regime}')
 
-    # identification --------------------------------------------------------------
+    # diagnostics ---------------------------------------------------------------
 
-    def _on_identify(self, _request, response):
-        """Start the fit of the last statistics_cycles cycles in a worker thread."""
-        with self._identify_lock:
-            running = self._identification[0] == 'running'
-        cycles = [c for c in self.analyzer.cycles
-                  if self._samples and c.t_on > self._samples[0][0]]
-        cycles = cycles[-self._params.values['statistics_cycles']:]
-        response.success = not running and bool(cycles)
-        if running:
-            response.message = 'an identification is already running'
-            return response
+    def cycles_status(self, status):
+        """Fill in the part 'cycles': the latest cycle, the statistics, the model's times."""
+        health = self.analyzer.health()
+        status.summary({'OK': diagnostics.OK, 'WARN': diagnostics.WARN,
+                        'ERROR': diagnostics.ERROR}[health.level], health.message)
+        status.values.update(health.values)
+        statistics = self.analyzer.statistics()
+        for key, unit in (('t_rise', 's'), ('t_fall', 's'), ('e_eq', ''), ('eta_mu', 'Pa s')):
+            summary = statistics[key]
+            suffix = f' ({unit})' if unit else ''
+            status.add(f'{key} mean{suffix}', _or_na(summary['mean']))
+            status.add(f'{key} std{suffix}', _or_na(summary['std']))
+        status.add('statistics over cycles', statistics['cycles'])
+        cycles = self.analyzer.cycles
+        if not (cycles and cycles[-1].voltage):
+            return
+        latest = cycles[-1]
+        model, refusal = _prediction(self.analyzer.actuator, abs(latest.voltage))
+        if refusal is not None:
+            status.merge_summary(diagnostics.WARN, f'no model prediction at '
+                                 f'{abs(latest.voltage):.4g} V: {refusal}')
+            return
+        for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
+                                         ('t_fall', latest.t_fall, model.t_fall)):
+            status.add(f'model {key} (s)', _or_na(predicted))
+            if measured is not None and predicted:
+                status.add(f'{key} deviation from model', f'{measured / predicted - 1.0:+.3f}')
+
+    def regime_status(self, status):
+        """Fill in the part 'regime': from the response against from the parameters."""
+        actuator = self.analyzer.actuator
+        model, refusal = _prediction(actuator, None)
+        measured = self.analyzer.regime
+        status.add('from the response', measured)
+        status.add('tau_v / tau_i', actuator.tau_ratio)
+        if refusal is not None:
+            status.summary(diagnostics.WARN, f'no model prediction: {refusal}')
+            status.add('phi', actuator.phi())
+            return
+        status.add('from the parameters', model.regime)
+        status.add('boundary tau_v / tau_i', _or_na(model.regime_boundary))
+        status.add('phi', model.phi)
+        if measured == 'unknown' or model.regime == 'unknown':
+            status.summary(diagnostics.OK, f'{measured} (no evidence yet)')
+        elif measured != model.regime:
+            status.summary(diagnostics.WARN, f'the response looks {measured}, the parameters '
+                                             f'say {model.regime}')
+        else:
+            status.summary(diagnostics.OK, measured)
+
+    def input_status(self, status):
+        """Fill in the part 'input': dropped samples, a missing joint, input_timeout."""
+        counts = self.analyzer.counts
+        for key, value in counts.items():
+            status.add(key.replace('_', ' '), value)
+        if self.last_input is None:
+            if self.other_joints:
+                status.summary(diagnostics.ERROR, f'joint_states without joint {self.name!r} '
+                               f'(seen: {", ".join(sorted(self.other_joints))})')
+            else:
+                status.summary(diagnostics.OK, 'waiting for joint_states')
+            return
+        age = time.monotonic() - self.last_input
+        status.add('seconds since the last sample (s)', age)
+        stopped = age > self.values['input_timeout']
+        if stopped and not self.stopped:
+            self.stopped = True
+            self._logger.warn(f'joint_states of {self.name!r} stopped: none for {age:.1f} s')
+        dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
+        if stopped:
+            status.summary(diagnostics.ERROR, f'no joint_states for {age:.1f} s')
+        elif dropped or counts['gaps']:
+            status.summary(diagnostics.WARN, f'{dropped} samples dropped, {counts["gaps"]} gaps')
+        else:
+            status.summary(diagnostics.OK, 'receiving')
+
+
+class Identification:
+    """~/identify: the recent samples, and the fit of the latest cycles in a worker thread."""
+
+    def __init__(self, logger):
+        """Keep no sample yet; log the results to ``logger``."""
+        self.samples = deque(maxlen=IDENTIFY_SAMPLES)    # (time s, voltage V, stroke m)
+        self._logger = logger
+        self._lock = threading.Lock()
+        self._state = ('not run', None)                 # (state, result or message)
+
+    def start(self, cycles, values):
+        """
+        Fit the last ``statistics_cycles`` of ``cycles`` in a worker thread.
+
+        ``values`` are the observer's parameters, a copy the worker keeps.
+        Return (started, the message for the caller).
+        """
+        with self._lock:
+            if self._state[0] == 'running':
+                return False, 'an identification is already running'
+        cycles = [c for c in cycles if self.samples and c.t_on > self.samples[0][0]]
+        cycles = cycles[-values['statistics_cycles']:]
         if not cycles:
-            response.message = 'no completed cycle among the recent samples to fit yet'
-            return response
-        samples = np.array(self._samples)
+            return False, 'no completed cycle among the recent samples to fit yet'
+        samples = np.array(self.samples)
         first = max(int(np.searchsorted(samples[:, 0], cycles[0].t_on)) - 1, 0)
         samples = samples[first:]
-        with self._identify_lock:
-            self._identification = ('running', f'{len(cycles)} cycles, {len(samples)} samples')
-        threading.Thread(target=self._identify, args=(samples, dict(self._params.values)),
+        with self._lock:
+            self._state = ('running', f'{len(cycles)} cycles, {len(samples)} samples')
+        threading.Thread(target=self._identify, args=(samples, values),
                          name='observer.identify', daemon=True).start()
-        response.message = (f'identification started on {len(cycles)} cycles '
-                            f'({len(samples)} samples); the result follows in the diagnostics '
-                            '(identification)')
-        return response
+        return True, (f'identification started on {len(cycles)} cycles ({len(samples)} '
+                      'samples); the result follows in the diagnostics (identification)')
 
     def _identify(self, samples, values):
         """Fit and record the result (the worker thread); write identify_output if good."""
@@ -309,11 +319,11 @@ class ObserverNode(Node):
             outcome = ('done', result)
             fitted = ', '.join(f'{k} {v:.6g}' for k, v in result.fitted.items())
             if result.poor:
-                self.get_logger().warn(f'identification: poor fit ({fitted}): the model '
-                                       'cannot follow the ' + ', '.join(result.misfit_phases))
+                self._logger.warn(f'identification: poor fit ({fitted}): the model '
+                                  'cannot follow the ' + ', '.join(result.misfit_phases))
             else:
-                self.get_logger().info(f'identification: {fitted}, rms residual '
-                                       f'{result.rms_residual * 1e2:.3g} % of the stroke range')
+                self._logger.info(f'identification: {fitted}, rms residual '
+                                  f'{result.rms_residual * 1e2:.3g} % of the stroke range')
             path = values['identify_output']
             if path and not result.poor:
                 given = {name: values[name] for name in (*stack.pouch.as_dict(), 'joint_name',
@@ -323,13 +333,14 @@ class ObserverNode(Node):
                     comment=f'Fitted by the observer ~/identify: {fitted}')
         except (identification.IdentificationError, OSError) as error:
             outcome = ('failed', str(error))
-            self.get_logger().warn(f'identification failed: {error}')
-        with self._identify_lock:
-            self._identification = outcome
+            self._logger.warn(f'identification failed: {error}')
+        with self._lock:
+            self._state = outcome
 
-    def _identification_status(self, status):
-        with self._identify_lock:
-            state, result = self._identification
+    def status(self, status):
+        """Fill in the part 'identification': not run, running, failed or the fit."""
+        with self._lock:
+            state, result = self._state
         status.add('state', state)
         if state == 'not run':
             status.summary(diagnostics.OK, 'not run (call ~/identify)')
@@ -351,81 +362,84 @@ class ObserverNode(Node):
             else:
                 status.summary(diagnostics.OK, fitted)
 
-    # diagnostics ---------------------------------------------------------------
 
-    def _cycles_status(self, status, joint):
-        health = joint.analyzer.health()
-        status.summary({'OK': diagnostics.OK, 'WARN': diagnostics.WARN,
-                        'ERROR': diagnostics.ERROR}[health.level], health.message)
-        status.values.update(health.values)
-        statistics = joint.analyzer.statistics()
-        for key, unit in (('t_rise', 's'), ('t_fall', 's'), ('e_eq', ''), ('eta_mu', 'Pa s')):
-            summary = statistics[key]
-            suffix = f' ({unit})' if unit else ''
-            status.add(f'{key} mean{suffix}', _or_na(summary['mean']))
-            status.add(f'{key} std{suffix}', _or_na(summary['std']))
-        status.add('statistics over cycles', statistics['cycles'])
-        cycles = joint.analyzer.cycles
-        if not (cycles and cycles[-1].voltage):
-            return
-        latest = cycles[-1]
-        model, refusal = _prediction(joint.analyzer.actuator, abs(latest.voltage))
-        if refusal is not None:
-            status.merge_summary(diagnostics.WARN, f'no model prediction at '
-                                 f'{abs(latest.voltage):.4g} V: {refusal}')
-            return
-        for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
-                                         ('t_fall', latest.t_fall, model.t_fall)):
-            status.add(f'model {key} (s)', _or_na(predicted))
-            if measured is not None and predicted:
-                status.add(f'{key} deviation from model', f'{measured / predicted - 1.0:+.3f}')
+class ObserverNode(Node):
+    """Online cycle analysis of one actuator, or of several (``joints``)."""
 
-    def _regime_status(self, status, joint):
-        actuator = joint.analyzer.actuator
-        model, refusal = _prediction(actuator, None)
-        measured = joint.analyzer.regime
-        status.add('from the response', measured)
-        status.add('tau_v / tau_i', actuator.tau_ratio)
-        if refusal is not None:
-            status.summary(diagnostics.WARN, f'no model prediction: {refusal}')
-            status.add('phi', actuator.phi())
-            return
-        status.add('from the parameters', model.regime)
-        status.add('boundary tau_v / tau_i', _or_na(model.regime_boundary))
-        status.add('phi', model.phi)
-        if measured == 'unknown' or model.regime == 'unknown':
-            status.summary(diagnostics.OK, f'{measured} (no evidence yet)')
-        elif measured != model.regime:
-            status.summary(diagnostics.WARN, f'the response looks {measured}, the parameters '
-                                             f'say {model.regime}')
-        else:
-            status.summary(diagnostics.OK, measured)
+    def __init__(self, **kwargs):
+        """Declare parameters, build the analyzers, create topics, services and timer."""
+        super().__init__('observer', **kwargs)
+        self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
+                                      validate=make_analyzers, per_joint=PER_JOINT['observer'])
+        values = self._params.values
+        self._several = bool(values['joints'])
+        self._joints = [JointObserver(self, own) for own in per_joint_values(values)]
+        self._strains_publisher = (self.create_publisher(Float64MultiArray, 'strains', 100)
+                                   if self._several else None)
+        self._index = JointIndex(self._names())
+        self.create_subscription(
+            JointState, 'joint_states', self._on_joint_states,
+            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._diagnostics = diagnostics.Updater(self, lambda: ','.join(self._names()))
+        for joint in self._joints:
+            for part, task in (('cycles', joint.cycles_status), ('regime', joint.regime_status),
+                               ('input', joint.input_status)):
+                self._diagnostics.add(part, task, joint=joint.name if self._several else None)
+        self._identification = None
+        if not self._several:
+            self._identification = Identification(self.get_logger())
+            self.create_service(Trigger, '~/identify', self._on_identify)
+            self._diagnostics.add('identification', self._identification.status)
 
-    def _input_status(self, status, joint):
-        counts = joint.analyzer.counts
-        for key, value in counts.items():
-            status.add(key.replace('_', ' '), value)
-        name = self._name_of(joint)
-        if joint.last_input is None:
-            if joint.other_joints:
-                status.summary(diagnostics.ERROR, f'joint_states without joint {name!r} '
-                               f'(seen: {", ".join(sorted(joint.other_joints))})')
-            else:
-                status.summary(diagnostics.OK, 'waiting for joint_states')
-            return
-        age = time.monotonic() - joint.last_input
-        status.add('seconds since the last sample (s)', age)
-        stopped = age > self._params.values['input_timeout']
-        if stopped and not joint.stopped:
-            joint.stopped = True
-            self.get_logger().warn(f'joint_states of {name!r} stopped: none for {age:.1f} s')
-        dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
-        if stopped:
-            status.summary(diagnostics.ERROR, f'no joint_states for {age:.1f} s')
-        elif dropped or counts['gaps']:
-            status.summary(diagnostics.WARN, f'{dropped} samples dropped, {counts["gaps"]} gaps')
-        else:
-            status.summary(diagnostics.OK, 'receiving')
+    @property
+    def analyzer(self):
+        """The CycleAnalyzer of the (first) joint, fed by joint_states."""
+        return self._joints[0].analyzer
+
+    @property
+    def analyzers(self):
+        """Every joint's CycleAnalyzer, by joint name."""
+        return {joint.name: joint.analyzer for joint in self._joints}
+
+    def _names(self):
+        return [joint.name for joint in self._joints]
+
+    def _on_parameters_changed(self, names):
+        for joint, own in zip(self._joints, per_joint_values(self._params.values)):
+            joint.restart(own)
+        self._index = JointIndex(self._names())     # joint_name may have changed
+        self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
+                               + '): analysis restarted')
+
+    def _on_reset(self, _request, response):
+        for joint in self._joints:
+            joint.reset()
+        response.success = True
+        response.message = 'cycles and statistics cleared'
+        return response
+
+    def _on_joint_states(self, message):
+        indices = self._index.indices(message)
+        strains = []
+        for joint, index in zip(self._joints, indices):
+            if index is None:
+                joint.missed(message.name)
+                strains.append(math.nan)
+                continue
+            stamp, stroke, _, voltage = joint_entry(message, index)
+            sample = (stamp, voltage, stroke)
+            if self._identification is not None:
+                self._identification.samples.append(sample)
+            strains.append(joint.feed(sample))
+        if self._several and any(index is not None for index in indices):
+            self._strains_publisher.publish(Float64MultiArray(data=array('d', strains)))
+
+    def _on_identify(self, _request, response):
+        """Start the fit of the last statistics_cycles cycles in a worker thread."""
+        response.success, response.message = self._identification.start(
+            self.analyzer.cycles, dict(self._params.values))
+        return response
 
 
 @lru_cache(maxsize=16)
