@@ -53,7 +53,9 @@ def acceleration(alpha, alpha_rate, coefficients):
     """
     Return alpha'' in rad/s^2 for the state (alpha in rad, alpha_rate in rad/s).
 
-    Scalar floats only; this is the integrator's inner loop.
+    Scalar floats only: the reference form of the equation of motion, which
+    prediction's event-located simulations use (hasel_ros.integrator has its
+    compiled copy).
     """
     x1, x2, z1 = geometry.derivatives(alpha)
     s = math.sin(alpha) ** 2 / (alpha - 0.5 * math.sin(2.0 * alpha))
@@ -61,24 +63,3 @@ def acceleration(alpha, alpha_rate, coefficients):
              - x1 * x2 * alpha_rate * alpha_rate
              - coefficients.viscous * s * z1 * z1 * alpha_rate)
     return force / (x1 * x1)
-
-
-def static_force(alpha, coefficients):
-    """
-    Return the generalized static force (k_e Z' - k_g X') / X'^2 at rest, rad/s^2.
-
-    Its sign tells whether a shell resting against a stop is pushed into the
-    stop or pulled away from it.
-    """
-    x1, _, z1 = geometry.derivatives(alpha)
-    return (coefficients.electrostatic * z1 - coefficients.gravity * x1) / (x1 * x1)
-
-
-def mechanical_energy(stroke, velocity, load_mass, gravity):
-    """
-    Return the kinetic plus potential energy of the load, J (zero at rest, unzipped).
-
-    ``stroke`` m (positive = contraction, which lifts the load) and
-    ``velocity`` m/s, floats or numpy arrays; ``load_mass`` kg, ``gravity`` m/s^2.
-    """
-    return 0.5 * load_mass * velocity * velocity + load_mass * gravity * stroke

@@ -312,11 +312,6 @@ def encode_voltage(voltage):
     return f'V {voltage:.3f}\n'.encode('ascii')
 
 
-def encode_ping():
-    """Return the PING command (a keep-alive that changes nothing)."""
-    return b'PING\n'
-
-
 def encode_sync(number):
     """Return SYNC ``number`` (0 <= number < 2**32): its reply marks a point in the stream."""
     return f'SYNC {number % COUNTER_MODULUS}\n'.encode('ascii')

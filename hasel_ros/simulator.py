@@ -46,9 +46,6 @@ class SimulationError(RuntimeError):
     """The integrator failed to advance the model."""
 
 
-warm_up = integrator.warm_up
-
-
 class Sample(NamedTuple):
     """
     The actuator's state at one instant (for hasel_ros.batch, each field an array).

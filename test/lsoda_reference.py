@@ -81,7 +81,7 @@ class LsodaSimulator:
         return self.state()
 
     def _pressed_into_contact(self):
-        force = dynamics.static_force(self._contact, self._coefficients)
+        force = static_force(self._contact, self._coefficients)
         return force <= 0.0 if self._contact == _LOW else force >= 0.0
 
     def _rhs(self, _t, y):
@@ -122,3 +122,24 @@ def reference_strokes(actuator, times, voltages, rtol=REFERENCE_RTOL):
         state = simulator.advance(times[k + 1] - times[k], voltages[k])
         stroke[k + 1], velocity[k + 1] = state.stroke, state.velocity
     return stroke, velocity
+
+
+def static_force(alpha, coefficients):
+    """
+    Return the generalized static force (k_e Z' - k_g X') / X'^2 at rest, rad/s^2.
+
+    Its sign tells whether a shell resting against a stop is pushed into the
+    stop or pulled away from it.
+    """
+    x1, _, z1 = geometry.derivatives(alpha)
+    return (coefficients.electrostatic * z1 - coefficients.gravity * x1) / (x1 * x1)
+
+
+def mechanical_energy(stroke, velocity, load_mass, gravity):
+    """
+    Return the kinetic plus potential energy of the load, J (zero at rest, unzipped).
+
+    ``stroke`` m (positive = contraction, which lifts the load) and
+    ``velocity`` m/s, floats or numpy arrays; ``load_mass`` kg, ``gravity`` m/s^2.
+    """
+    return 0.5 * load_mass * velocity * velocity + load_mass * gravity * stroke

@@ -22,7 +22,7 @@ import sys
 
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
-from lsoda_reference import LsodaSimulator, reference_strokes
+from lsoda_reference import LsodaSimulator, mechanical_energy, reference_strokes
 import numpy as np
 import pytest
 from voltage_histories import history
@@ -166,7 +166,7 @@ def test_any_voltage_history_keeps_the_state_physical(actuator, seed, on_samples
         assert np.isfinite([state.alpha, state.alpha_rate, state.stroke, state.velocity]).all()
         assert geometry.ALPHA_UNZIPPED <= state.alpha <= geometry.ALPHA_ZIPPED
         if k >= on_samples - 1:
-            energy.append(dynamics.mechanical_energy(state.stroke, state.velocity,
+            energy.append(mechanical_energy(state.stroke, state.velocity,
                                                      actuator.load_mass, actuator.gravity))
     scale = actuator.load_mass * actuator.gravity * actuator.rest_length
     assert np.all(np.diff(energy) <= 1e-9 * scale)
@@ -176,9 +176,9 @@ _CACHE_RUN = """
 import json, sys
 import numpy as np
 from hasel_ros import integrator
-from hasel_ros.simulator import simulate, warm_up
+from hasel_ros.simulator import simulate
 from hasel_ros.actuator import compose
-warm_up()
+integrator.warm_up()
 actuator = compose('L0WS', '12x4cm', '4.6mPas', load_mass=0.6)
 times = np.arange(500) * 1e-3
 voltages = np.random.default_rng(3).uniform(0.0, 8000.0, times.size)

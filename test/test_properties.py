@@ -16,9 +16,10 @@
 
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
+from lsoda_reference import mechanical_energy
 import numpy as np
 
-from hasel_ros import dynamics, geometry
+from hasel_ros import geometry
 from hasel_ros.actuator import compose, FILMS, SHELLS
 from hasel_ros.simulator import simulate
 
@@ -55,6 +56,6 @@ def test_energy_never_increases_once_the_voltage_is_off(actuator, on_time):
     times = np.arange(0.0, on_time + 0.5, 2e-4)
     trajectory = simulate(actuator, times, np.where(times < on_time, actuator.amplitude, 0.0))
     mass, gravity = actuator.load_mass, actuator.gravity
-    energy = dynamics.mechanical_energy(trajectory.stroke, trajectory.velocity, mass, gravity)
+    energy = mechanical_energy(trajectory.stroke, trajectory.velocity, mass, gravity)
     after = energy[times >= on_time]
     assert np.all(np.diff(after) <= 1e-9 * mass * gravity * actuator.rest_length)

@@ -29,7 +29,7 @@ def test_commands_encode_and_parse_back():
     assert protocol.parse_command(protocol.encode_sync(7)) == protocol.Command('SYNC', 7)
     for encoded, word in ((protocol.encode_identify(), 'ID'), (protocol.encode_arm(), 'ARM'),
                           (protocol.encode_disarm(), 'DISARM'),
-                          (protocol.encode_ping(), 'PING')):
+                          (b'PING\n', 'PING')):
         assert encoded.endswith(b'\n')
         assert protocol.parse_command(encoded) == protocol.Command(word)
     with pytest.raises(ValueError):

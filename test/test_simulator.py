@@ -16,10 +16,11 @@
 
 import math
 
+from lsoda_reference import mechanical_energy, static_force
 import numpy as np
 import pytest
 
-from hasel_ros import dynamics, geometry, prediction, transitions
+from hasel_ros import geometry, prediction, transitions
 from hasel_ros.simulator import ActuatorSimulator, simulate
 
 RATE = 1000.0
@@ -70,7 +71,7 @@ def test_mechanical_energy_never_increases_with_the_voltage_off(
     # Switch off mid-stroke, while the load still moves.
     times = np.arange(0.0, on_time + off_time, dt)
     trajectory = simulate(actuator, times, np.where(times < on_time, 6000.0, 0.0))
-    after = dynamics.mechanical_energy(trajectory.stroke, trajectory.velocity,
+    after = mechanical_energy(trajectory.stroke, trajectory.velocity,
                                        actuator.load_mass, actuator.gravity)[times >= on_time]
     scale = actuator.load_mass * actuator.gravity * actuator.rest_length
     assert after[0] > 1e-3 * scale
@@ -146,4 +147,4 @@ def test_static_force_sign_at_the_unzipped_stop(viscous):
     alpha = geometry.ALPHA_UNZIPPED
     below = viscous.coefficients(viscous.voltage_for_phi(0.11))
     above = viscous.coefficients(viscous.voltage_for_phi(0.13))
-    assert dynamics.static_force(alpha, below) < 0.0 < dynamics.static_force(alpha, above)
+    assert static_force(alpha, below) < 0.0 < static_force(alpha, above)

@@ -12,4 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Command-line tools that need no ROS: predict, simulate and analyze."""
+"""Command-line tools that need no ROS: predict, simulate, analyze, sweep, identify, emulator."""
