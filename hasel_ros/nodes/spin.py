@@ -44,10 +44,10 @@ from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.signals import SignalHandlerOptions
 
 from hasel_ros.actuator import ParameterError
+from hasel_ros.nodes.rclpy_private import rcl_error
 from hasel_ros.paramfile import ParameterFileError, read_sections
 
 SPIN_TIMEOUT = 0.1
@@ -88,7 +88,7 @@ def run(factories, args=None, until=None):
     except ParameterFileError as error:
         print(f'error: {error}', file=sys.stderr)
         return 1
-    except rclpy_implementation.RCLError as error:
+    except rcl_error() as error:
         print(f'error: {_rcl_reason(error)}', file=sys.stderr)
         return 1
     stopping = threading.Event()
