@@ -28,21 +28,21 @@ has its own copy of the node's PER_JOINT parameters, ``<joint>.<name>``
 from dataclasses import replace
 import difflib
 
-from hasel_ros import control, geometry, paramfile, waveforms
+from hasel_ros import control, geometry, waveforms
 from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError, STACK_REST_LENGTH, UNITS_IN_SERIES
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
 from hasel_ros.settings import NAME, Setting
 
 
-def _preset_actuator(name):
-    """Return the actuator parameters of preset ``name`` (its ``/**`` section), checked."""
-    given = paramfile.read_sections(paramfile.preset_path(name))[paramfile.WILDCARD]
-    return {key: setting.check(key, given.get(key, setting.default))
-            for key, setting in PARAMETER_BOUNDS.items()}
-
-
-FIG3_VISCOUS = _preset_actuator('fig3_viscous')
-"""Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator (config/)."""
+FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
+                'relative_permittivity': 3.5, 'viscosity': 0.96, 'load_mass': 0.6, 'eta': 2.85,
+                'gravity': 9.81, 'amplitude': 6000.0}
+"""
+Defaults of the actuator parameters: the paper's Fig. 3 viscous actuator
+(Materials and Methods: a 12 x 4 cm L0WS shell, 0.96 Pa s oil, 0.6 kg, 6 kV),
+as config/fig3_viscous.yaml gives it (test/test_parameter_files.py checks
+that they agree).
+"""
 
 ACTUATOR = {name: replace(setting, default=FIG3_VISCOUS[name])
             for name, setting in PARAMETER_BOUNDS.items()}
@@ -97,6 +97,9 @@ PLANT = {
                        nonempty=True, read_only=True),
     'device': Setting('', '', 'the serial port of the serial backend, e.g. /dev/ttyACM0',
                       read_only=True),
+    'autostart': Setting(True, '', 'configure and activate once started, as a lifecycle manager '
+                         'would (default: true for the simulated backend, false for hardware)',
+                         read_only=True),
 }
 """The plant's parameters (the amplitude is the command's)."""
 
@@ -208,6 +211,11 @@ def joint_values(values, joint):
     own = {name[len(prefix):]: value for name, value in values.items()
            if name.startswith(prefix)}
     return {**values, **own, 'joint_name': joint}
+
+
+def per_joint_values(values):
+    """Return each joint's values (joint_values), in order; a node without joints: its own."""
+    return [joint_values(values, joint) for joint in values.get('joints') or ()] or [values]
 
 
 def _unknown(name):

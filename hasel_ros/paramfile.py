@@ -32,6 +32,8 @@ import re
 
 import yaml
 
+from hasel_ros.node_settings import check_sections
+
 WILDCARD = '/**'
 
 
@@ -116,9 +118,6 @@ def load_parameters(path):
     name that no hasel_ros node declares, in any section that applies to one,
     raises ParameterError (hasel_ros.node_settings).
     """
-    # Imported here: node_settings reads its defaults from a preset with read_sections().
-    from hasel_ros.node_settings import check_sections
-
     sections = read_sections(path)
     check_sections(sections, f'{path}: ')
     if WILDCARD in sections:

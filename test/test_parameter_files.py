@@ -23,7 +23,7 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.parameter import Parameter
 
 from hasel_ros.cli import predict, simulate
-from hasel_ros.node_settings import COMMAND, OBSERVER, PLANT
+from hasel_ros.node_settings import COMMAND, FIG3_VISCOUS, OBSERVER, PLANT
 from hasel_ros.nodes import bringup, spin
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.observer import ObserverNode
@@ -32,6 +32,13 @@ from hasel_ros.paramfile import load_parameters, preset_path
 from hasel_ros.prediction import predict as model_prediction
 
 NODES = {'plant': PlantNode, 'command': CommandNode, 'observer': ObserverNode}
+
+
+def test_the_defaults_are_the_shipped_fig3_viscous_preset():
+    preset = load_parameters(preset_path('fig3_viscous'))
+    assert {name: preset[name] for name in FIG3_VISCOUS} == FIG3_VISCOUS
+    assert {name: setting.default for name, setting in PLANT.items()
+            if name in FIG3_VISCOUS} == {k: v for k, v in FIG3_VISCOUS.items() if k != 'amplitude'}
 
 
 def preset_with(tmp_path, lines='', sections=''):
