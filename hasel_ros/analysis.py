@@ -27,8 +27,11 @@ voltage edges and measures every cycle by the paper's definitions:
 - the effective viscosity term eta * mu, by inverting the model's transition
   times of viscous cycles (hasel_ros.prediction).
 
-The observer node feeds it from the ``joint_states`` topic and the analyze
-tool from a recording, through the same code, so both agree to the sample.
+The CycleAnalyzer follows the voltage edges and keeps the cycles; a
+CycleInProgress measures each one: its OnPhase at the voltage-off edge,
+then its fall with a FallWatch.  The observer node feeds the analyzer from
+the ``joint_states`` topic and the analyze tool from a recording, through
+the same code, so both agree to the sample.
 Samples that cannot be used (NaN, a repeated or earlier stamp) are dropped
 and counted by the input stage (hasel_ros.sample_input); what went wrong in a
 cycle is in its ``status`` and ``flags`` (hasel_ros.cycle, whose names are
@@ -338,6 +341,269 @@ def eta_mu_for_damping(actuator, damping):
             / (actuator.width * math.sqrt(actuator.length)))
 
 
+def with_flags(cycle, *flags):
+    """Return ``cycle`` with the FLAG_* ``flags`` added (kept sorted, each once)."""
+    return replace(cycle, flags=tuple(sorted(set(cycle.flags) | set(flags))))
+
+
+def viscous_eta_mu(actuator, cycle):
+    """
+    Return eta * mu, Pa s, that a viscous ``cycle``'s t_R and t_F give on ``actuator``.
+
+    The mean of the estimates from each measured transition time that the
+    shipped table inverts (damping_for_time); None for a cycle that is not
+    viscous or gives none.
+    """
+    if cycle.regime != 'viscous' or cycle.phi is None:
+        return None
+    tau_i = actuator.tau_inertial
+    estimates = []
+    for which, time in enumerate((cycle.t_rise, cycle.t_fall)):
+        damping = None if time is None else damping_for_time(cycle.phi, time / tau_i, which)
+        if damping is not None:
+            estimates.append(eta_mu_for_damping(actuator, damping))
+    return float(np.mean(estimates)) if estimates else None
+
+
+class OnPhase:
+    """
+    The samples of one on-phase, and their measurement by the paper's definitions.
+
+    Holds at most ``max_samples`` samples: beyond that it lets them go and
+    ``overflow`` says that the phase is too long to measure.
+    """
+
+    def __init__(self, max_samples):
+        """Start an on-phase that keeps up to ``max_samples`` samples."""
+        self._max_samples = max_samples
+        self._times = array('d')
+        self._strains = array('d')
+        self._magnitudes = array('d')
+        self._voltage_sum = 0.0
+        self._gaps = []             # indices of the samples that follow a gap
+        self.overflow = False
+        """Whether the phase outgrew max_samples (its samples are gone)."""
+
+    @property
+    def last_strain(self):
+        """Strain of the latest sample kept; None if none is (an overflow)."""
+        return self._strains[-1] if self._strains else None
+
+    def append(self, sample):
+        """Keep ``sample``, a sample_input.Sample with the voltage on."""
+        if self.overflow:
+            return
+        if len(self._times) >= self._max_samples:
+            self.overflow = True
+            self._times, self._strains, self._magnitudes = array('d'), array('d'), array('d')
+            return
+        if sample.gap:
+            self._gaps.append(len(self._times))
+        self._times.append(sample.time)
+        self._strains.append(sample.strain)
+        self._magnitudes.append(abs(sample.voltage))
+        self._voltage_sum += sample.voltage
+
+    def measure(self, actuator, settings, t_on, end, gap_at_on):
+        """
+        Return (fields, flags) of the Cycle whose voltage was on from ``t_on`` to ``end`` (s).
+
+        ``fields`` are the Cycle's values that the phase gives (voltage,
+        phi, e_eq, t_rise, regime, ..., status), ``flags`` a set of FLAG_*;
+        ``gap_at_on`` says that a gap hides the voltage-on instant (no t_R).
+        """
+        times = np.frombuffer(self._times, dtype=float).copy()
+        strain = np.frombuffer(self._strains, dtype=float).copy()
+        magnitude = float(np.median(np.frombuffer(self._magnitudes, dtype=float)))
+        phi = actuator.phi(magnitude)
+        e_model = float(geometry.equilibrium_strain(phi))
+        result = {'voltage': math.copysign(magnitude, self._voltage_sum), 'phi': phi,
+                  'e_eq_model': e_model, 'peak_strain': float(strain.max())}
+        level = settled_level(times, strain, end, settings)
+        flags = set()
+        if level is None:
+            flags.add(FLAG_TOO_FEW_SAMPLES)
+            status = STATUS_NOT_SETTLED
+        elif level.value < max(settings.min_strain, settings.contraction_fraction * e_model):
+            status = (STATUS_BELOW_ZIPPING if phi <= geometry.PHI_ZIPPING_THRESHOLD
+                      else STATUS_NO_CONTRACTION)
+        else:
+            tolerance = settings.settle_tolerance
+            if level.ringing:
+                flags.add(FLAG_RINGING)
+                tolerance = settings.ringing_settle_tolerance
+            status = STATUS_OK if abs(level.change) <= tolerance else STATUS_NOT_SETTLED
+        if status == STATUS_OK:
+            e_eq = level.value
+            regime, frequency = classify(times, strain, e_eq, settings)
+            result.update(e_eq=e_eq, overshoot=max(0.0, (result['peak_strain'] - e_eq) / e_eq),
+                          regime=regime, ring_frequency=level.frequency or frequency,
+                          settling_time=_settling_time(times, strain, t_on, e_eq,
+                                                       settings.settling_band),
+                          t_rise=self._rise_time(times, strain, t_on, e_eq, gap_at_on, flags))
+        result['status'] = status
+        return result, flags
+
+    def _rise_time(self, times, strain, t_on, e_eq, gap_at_on, flags):
+        """Return t_R, s, from ``t_on``, or None if it cannot be measured; add to ``flags``."""
+        level = RISE_FRACTION * e_eq
+        if strain[0] > FALL_FRACTION * e_eq:
+            flags.add(FLAG_RISE_NOT_FROM_REST)
+        if strain[0] >= level or gap_at_on:
+            return None
+        crossing = first_crossing(times, strain, t_on, level, True)
+        if crossing is None:
+            return None
+        if int(np.searchsorted(times, crossing, side='left')) in self._gaps:
+            flags.add(FLAG_GAP_AT_TRANSITION)
+            return None
+        return crossing - t_on
+
+
+class FallWatch:
+    """
+    The off-phase's watch for t_F: its samples until the strain first falls to a level.
+
+    It begins with the first sample with the voltage off, at t_off, and keeps
+    at most ``max_samples`` samples: the fall of a longer off-phase is not
+    measured.
+    """
+
+    def __init__(self, sample, level, max_samples):
+        """Watch from ``sample`` (the first with the voltage off) for the strain ``level``."""
+        self._t_off = sample.time
+        self._level = level
+        self._max_samples = max_samples
+        self._times = array('d', [sample.time])
+        self._strains = array('d', [sample.strain])
+        self.fell = False
+        """Whether the strain fell to the level (else the off-phase outgrew max_samples)."""
+        self.t_fall = None
+        """t_F, s from t_off, interpolated; None unless it fell, or if it fell across a gap."""
+
+    def push(self, sample):
+        """Take the next sample with the voltage off; return whether the watch is over."""
+        if len(self._times) >= self._max_samples:
+            return True
+        self._times.append(sample.time)
+        self._strains.append(sample.strain)
+        if sample.strain > self._level:
+            return False
+        self.fell = True
+        if not sample.gap:
+            times = np.frombuffer(self._times, dtype=float).copy()
+            strain = np.frombuffer(self._strains, dtype=float).copy()
+            crossing = first_crossing(times, strain, self._t_off, self._level, False)
+            self.t_fall = crossing - self._t_off
+        return True
+
+
+class CycleInProgress:
+    """
+    One cycle as it is measured: its Cycle record so far, its on-phase, then its fall.
+
+    It begins with ``sample``, the first with the voltage on; end_on_phase()
+    measures the on-phase at the first sample with the voltage off,
+    watch_fall() follows the off-phase for t_F and complete() returns the
+    finished Cycle.
+    """
+
+    def __init__(self, index, sample, actuator, settings):
+        """Begin cycle number ``index`` of ``actuator`` with ``sample`` (AnalysisSettings)."""
+        self._actuator = actuator
+        self._settings = settings
+        self.cycle = Cycle(index=index, t_on=sample.time)
+        """The Cycle record as far as it is measured."""
+        self._on_phase = OnPhase(settings.max_phase_samples)    # None once measured
+        self._fall_watch = None       # the FallWatch, while the fall is watched for
+        self._fall_decided = False    # t_F measured, or known not to be measurable
+        if sample.gap:
+            self.flag(FLAG_GAP, FLAG_GAP_AT_TRANSITION)
+        self._on_phase.append(sample)
+
+    def flag(self, *flags):
+        """Add the FLAG_* ``flags`` to the cycle."""
+        self.cycle = with_flags(self.cycle, *flags)
+
+    def append(self, sample):
+        """Take a sample of the on-phase."""
+        self._on_phase.append(sample)
+
+    def end_on_phase(self, sample, end):
+        """
+        Measure the on-phase, which ended at ``end`` (s); return the Events.
+
+        ``sample`` is the first one with the voltage off, or None at the end
+        of the samples.
+        """
+        changes = {'t_off': None if sample is None else end}
+        on_phase, self._on_phase = self._on_phase, None
+        if on_phase.overflow:
+            changes['status'] = STATUS_TOO_LONG
+        else:
+            fields, flags = on_phase.measure(self._actuator, self._settings, self.cycle.t_on,
+                                             end, FLAG_GAP_AT_TRANSITION in self.cycle.flags)
+            changes.update(fields)
+            self.flag(*flags)
+        self.cycle = replace(self.cycle, **changes)
+        if sample is None:
+            return []
+        event = Event('rise', self.cycle)
+        self._fall_watch = self._watch_for_fall(sample, on_phase.last_strain)
+        self._fall_decided = self._fall_watch is None
+        return [event]
+
+    def _watch_for_fall(self, sample, last_strain):
+        """
+        Return the FallWatch of the off-phase that ``sample`` begins; None if t_F is unmeasurable.
+
+        ``last_strain`` is that of the on-phase's last sample (None if unknown).
+        """
+        e_eq = self.cycle.e_eq
+        if e_eq is None:
+            return None
+        if sample.gap:
+            self.flag(FLAG_GAP_AT_TRANSITION)
+            return None
+        if last_strain is not None and last_strain < RISE_FRACTION * e_eq:
+            self.flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
+        if sample.strain <= FALL_FRACTION * e_eq:
+            self.flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
+            return None
+        return FallWatch(sample, FALL_FRACTION * e_eq, self._settings.max_phase_samples)
+
+    def watch_fall(self, sample):
+        """Take a sample of the off-phase; return the 'fall' Event once t_F is measured."""
+        watch = self._fall_watch
+        if watch is None or not watch.push(sample):
+            return []
+        self._fall_watch = None
+        if not watch.fell:
+            return []
+        self._fall_decided = True
+        if watch.t_fall is None:
+            self.flag(FLAG_GAP_AT_TRANSITION)
+            return []
+        self.cycle = replace(self.cycle, t_fall=watch.t_fall)
+        return [Event('fall', self.cycle)]
+
+    def complete(self, t_end, status_if_not_released):
+        """
+        Return the Cycle, ended at ``t_end`` (s).
+
+        ``status_if_not_released`` is its status if it settled but its fall
+        is neither measured nor known to be unmeasurable.
+        """
+        cycle = self.cycle
+        status = cycle.status
+        if status == STATUS_OK and not self._fall_decided:
+            status = status_if_not_released
+        if cycle.t_off is None:
+            status = STATUS_INCOMPLETE if status in (STATUS_OK, STATUS_NO_FALL) else status
+        return replace(cycle, t_end=t_end, status=status,
+                       eta_mu=viscous_eta_mu(self._actuator, cycle))
+
+
 class CycleAnalyzer:
     """
     Streaming cycle analysis of one actuator.
@@ -397,7 +663,7 @@ class CycleAnalyzer:
     @property
     def current(self):
         """Snapshot of the cycle in progress, or None."""
-        return self._current
+        return None if self._in_progress is None else self._in_progress.cycle
 
     @property
     def state(self):
@@ -424,8 +690,9 @@ class CycleAnalyzer:
 
     def _measured_cycles(self):
         """Yield the cycle in progress once its on-phase is measured, then the completed ones."""
-        if self._current is not None and self._current.t_off is not None:
-            yield self._current
+        current = self.current
+        if current is not None and current.t_off is not None:
+            yield current
         yield from reversed(self._cycles)
 
     def reset(self):
@@ -433,13 +700,12 @@ class CycleAnalyzer:
         self._input = SampleInput(self._rest_length, self._on_level, self._off_level,
                                   self._settings.max_gap, self._settings.filter_samples)
         self._cycles = deque(maxlen=self._settings.max_cycles)
-        self._current = None
+        self._in_progress = None      # the CycleInProgress, from voltage-on to its end
         self._phase = 'idle'
         self._latest = None
         self._last_processed = None
         self._time_jumped = False
         self._index = 0
-        self._clear_phase()
 
     def feed(self, time, voltage, stroke):
         """Take one sample (s, V, m); return the list of Events it completed."""
@@ -473,16 +739,6 @@ class CycleAnalyzer:
 
     # --- analysis stage ---------------------------------------------------
 
-    def _clear_phase(self):
-        self._times = array('d')
-        self._strains = array('d')
-        self._magnitudes = array('d')
-        self._voltage_sum = 0.0
-        self._gaps = []
-        self._overflow = False
-        self._fall_level = None       # strain the fall is watched for, while it is
-        self._fall_decided = False    # t_F measured, or known not to be measurable
-
     def _process_all(self, samples):
         """Analyse the input stage's Samples in order; return the Events they completed."""
         events = []
@@ -493,7 +749,8 @@ class CycleAnalyzer:
     def _close(self):
         """Close the cycle in progress as at the end of the samples; return the Events."""
         if self._phase == 'on':
-            self._end_on_phase(None)
+            self._in_progress.end_on_phase(None, self._last_processed)
+            self._phase = 'off'
         if self._phase == 'off':
             return [self._complete(self._last_processed, STATUS_INCOMPLETE)]
         return []
@@ -511,8 +768,8 @@ class CycleAnalyzer:
         previous = self._last_processed
         self._last_processed = time
         if flags or gap:
-            if self._current is not None:
-                self._flag(*flags, *((FLAG_GAP,) if gap else ()))
+            if self._in_progress is not None:
+                self._in_progress.flag(*flags, *((FLAG_GAP,) if gap else ()))
             elif FLAG_TIME_JUMP in flags:
                 self._time_jumped = True
         phase = self._phase
@@ -526,180 +783,35 @@ class CycleAnalyzer:
             return []
         if phase == 'on':
             if on:
-                self._append(sample)
+                self._in_progress.append(sample)
                 return []
-            return self._end_on_phase(sample)
+            self._phase = 'off'
+            return self._in_progress.end_on_phase(sample, time)
         if on:
             event = self._complete(time, STATUS_NO_FALL)
             self._start_cycle(sample)
             return [event]
-        return self._watch_fall(sample)
+        return self._in_progress.watch_fall(sample)
 
     def _start_cycle(self, sample):
         self._index += 1
-        self._clear_phase()
         self._phase = 'on'
-        self._current = Cycle(index=self._index, t_on=sample.time)
+        self._in_progress = CycleInProgress(self._index, sample, self._actuator, self._settings)
         if self._time_jumped:
             self._time_jumped = False
-            self._flag(FLAG_TIME_JUMP)
-        if sample.gap:
-            self._flag(FLAG_GAP, FLAG_GAP_AT_TRANSITION)
-        self._append(sample)
-
-    def _append(self, sample):
-        if self._overflow:
-            return
-        if len(self._times) >= self._settings.max_phase_samples:
-            self._overflow = True
-            self._times, self._strains, self._magnitudes = array('d'), array('d'), array('d')
-            return
-        if sample.gap:
-            self._gaps.append(len(self._times))
-        self._times.append(sample.time)
-        self._strains.append(sample.strain)
-        self._magnitudes.append(abs(sample.voltage))
-        self._voltage_sum += sample.voltage
-
-    def _flag(self, *flags):
-        self._current = replace(self._current, flags=tuple(sorted(set(self._current.flags)
-                                                                  | set(flags))))
-
-    def _end_on_phase(self, sample):
-        """Measure the on-phase; ``sample`` is the first one with the voltage off (or None)."""
-        end = sample.time if sample is not None else self._last_processed
-        changes = {'t_off': None if sample is None else end}
-        if self._overflow:
-            changes['status'] = STATUS_TOO_LONG
-        else:
-            changes.update(self._measure_on_phase(self._current.t_on, end))
-        self._current = replace(self._current, **changes)
-        self._phase = 'off'
-        on_phase_strain = self._strains
-        self._times, self._strains, self._magnitudes, self._gaps = (array('d'), array('d'),
-                                                                     array('d'), [])
-        e_eq = self._current.e_eq
-        if sample is None:
-            return []
-        events = [Event('rise', self._current)]
-        self._fall_decided = True
-        if e_eq is None:
-            return events
-        if sample.gap:
-            self._flag(FLAG_GAP_AT_TRANSITION)
-            return events
-        if len(on_phase_strain) and on_phase_strain[-1] < RISE_FRACTION * e_eq:
-            self._flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
-        if sample.strain <= FALL_FRACTION * e_eq:
-            self._flag(FLAG_FALL_NOT_FROM_EQUILIBRIUM)
-            return events
-        self._fall_decided = False
-        self._fall_level = FALL_FRACTION * e_eq
-        self._times.append(sample.time)
-        self._strains.append(sample.strain)
-        return events
-
-    def _measure_on_phase(self, t_on, end):
-        settings = self._settings
-        times = np.frombuffer(self._times, dtype=float).copy()
-        strain = np.frombuffer(self._strains, dtype=float).copy()
-        magnitude = float(np.median(np.frombuffer(self._magnitudes, dtype=float)))
-        phi = self._actuator.phi(magnitude)
-        e_model = float(geometry.equilibrium_strain(phi))
-        result = {'voltage': math.copysign(magnitude, self._voltage_sum), 'phi': phi,
-                  'e_eq_model': e_model, 'peak_strain': float(strain.max())}
-        level = settled_level(times, strain, end, settings)
-        flags = set()
-        if level is None:
-            flags.add(FLAG_TOO_FEW_SAMPLES)
-            status = STATUS_NOT_SETTLED
-        elif level.value < max(settings.min_strain, settings.contraction_fraction * e_model):
-            status = (STATUS_BELOW_ZIPPING if phi <= geometry.PHI_ZIPPING_THRESHOLD
-                      else STATUS_NO_CONTRACTION)
-        else:
-            tolerance = settings.settle_tolerance
-            if level.ringing:
-                flags.add(FLAG_RINGING)
-                tolerance = settings.ringing_settle_tolerance
-            status = STATUS_OK if abs(level.change) <= tolerance else STATUS_NOT_SETTLED
-        if status == STATUS_OK:
-            e_eq = level.value
-            regime, frequency = classify(times, strain, e_eq, settings)
-            result.update(e_eq=e_eq, overshoot=max(0.0, (result['peak_strain'] - e_eq) / e_eq),
-                          regime=regime, ring_frequency=level.frequency or frequency,
-                          settling_time=_settling_time(times, strain, t_on, e_eq,
-                                                       settings.settling_band),
-                          t_rise=self._rise_time(times, strain, t_on, e_eq, flags))
-        result['status'] = status
-        self._flag(*flags)
-        return result
-
-    def _rise_time(self, times, strain, t_on, e_eq, flags):
-        level = RISE_FRACTION * e_eq
-        if strain[0] > FALL_FRACTION * e_eq:
-            flags.add(FLAG_RISE_NOT_FROM_REST)
-        if strain[0] >= level or FLAG_GAP_AT_TRANSITION in self._current.flags:
-            return None
-        crossing = first_crossing(times, strain, t_on, level, True)
-        if crossing is None:
-            return None
-        if int(np.searchsorted(times, crossing, side='left')) in self._gaps:
-            flags.add(FLAG_GAP_AT_TRANSITION)
-            return None
-        return crossing - t_on
-
-    def _watch_fall(self, sample):
-        if self._fall_level is None:
-            return []
-        if len(self._times) >= self._settings.max_phase_samples:
-            self._fall_level = None
-            return []
-        if sample.gap:
-            self._gaps.append(len(self._times))
-        self._times.append(sample.time)
-        self._strains.append(sample.strain)
-        if sample.strain > self._fall_level:
-            return []
-        times = np.frombuffer(self._times, dtype=float).copy()
-        strain = np.frombuffer(self._strains, dtype=float).copy()
-        t_off = self._current.t_off
-        self._fall_level, level = None, self._fall_level
-        self._fall_decided = True
-        if len(times) - 1 in self._gaps:
-            self._flag(FLAG_GAP_AT_TRANSITION)
-            return []
-        crossing = first_crossing(times, strain, t_off, level, False)
-        self._current = replace(self._current, t_fall=crossing - t_off)
-        return [Event('fall', self._current)]
+            self._in_progress.flag(FLAG_TIME_JUMP)
 
     def _complete(self, t_end, status_if_not_released):
-        cycle = self._current
-        status = cycle.status
-        if status == STATUS_OK and not self._fall_decided:
-            status = status_if_not_released
-        if cycle.t_off is None:
-            status = STATUS_INCOMPLETE if status in (STATUS_OK, STATUS_NO_FALL) else status
-        cycle = replace(cycle, t_end=t_end, status=status, eta_mu=self._eta_mu(cycle))
+        """Finish the cycle in progress at ``t_end`` (s), flagging a drift; return its Event."""
+        cycle = self._in_progress.complete(t_end, status_if_not_released)
         window = list(self._cycles)[1 - self._settings.statistics_window:] + [cycle]
         trend = report.e_eq_trend(window)
         if trend is not None and abs(trend[0] * trend[1]) > self._settings.drift_tolerance:
-            cycle = replace(cycle, flags=tuple(sorted(set(cycle.flags) | {FLAG_E_EQ_DRIFT})))
+            cycle = with_flags(cycle, FLAG_E_EQ_DRIFT)
         self._cycles.append(cycle)
-        self._current = None
-        self._clear_phase()
+        self._in_progress = None
         self._phase = 'idle'
         return Event('cycle', cycle)
-
-    def _eta_mu(self, cycle):
-        if cycle.regime != 'viscous' or cycle.phi is None:
-            return None
-        tau_i = self._actuator.tau_inertial
-        estimates = []
-        for which, time in enumerate((cycle.t_rise, cycle.t_fall)):
-            damping = None if time is None else damping_for_time(cycle.phi, time / tau_i, which)
-            if damping is not None:
-                estimates.append(eta_mu_for_damping(self._actuator, damping))
-        return float(np.mean(estimates)) if estimates else None
 
 
 def analyze(actuator, times, voltages, strokes, settings=None, rest_length=None):
