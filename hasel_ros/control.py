@@ -380,6 +380,69 @@ class ControlStatus:
         return self.mode != 'closed_loop'
 
 
+def status_message(mode, age, saturated, settings):
+    """
+    Return ControlStatus.message: one line on the output's ``mode`` for a human.
+
+    ``age`` (s, or None) is the last measurement's, ``saturated`` whether
+    the output was limited; ``settings`` are the controller's.
+    """
+    if mode == 'closed_loop':
+        return 'closed loop' + (f', output limited to max_voltage = '
+                                f'{settings["max_voltage"]:g} V' if saturated else '')
+    if mode == 'late':
+        return (f'strain measurement {age * 1e3:.3g} ms old (feedback_delay_limit '
+                f'{settings["feedback_delay_limit"] * 1e3:g} ms): feedforward only')
+    since = ('no strain measurement yet' if age is None else
+             f'no strain measurement for {age:.3g} s '
+             f'(feedback_timeout {settings["feedback_timeout"]:g} s)')
+    return since + (': feedforward only' if mode == 'feedforward' else ': 0 V')
+
+
+class Measurements:
+    """
+    The strain measurements that the feedback acts on: the latest, and the one before.
+
+    ``latest`` is (time s, strain, strain rate 1/s or None), None before the
+    first; ``applied`` the |voltage|, V, that the actuator applied at it
+    (None if unknown).
+    """
+
+    def __init__(self):
+        """Start with no measurement."""
+        self.latest = None
+        self.applied = None
+        self._previous = None           # the measurement before, for a rate by difference
+
+    def take(self, t, strain, strain_rate, measured_at, applied_voltage):
+        """
+        Keep a finite measurement taken at ``measured_at`` (s, default ``t``; at most ``t``).
+
+        None, a non-finite or |strain| > 1 one, or one not newer than the
+        latest is ignored; a strain rate beyond +-MAX_STRAIN_RATE is unknown.
+        """
+        if strain is None or not abs(strain) <= 1.0:
+            return          # none, non-finite, or no strain of a shell
+        taken = t if measured_at is None else min(float(measured_at), t)
+        if not math.isfinite(taken) or (self.latest and taken <= self.latest[0]):
+            return
+        if strain_rate is not None and not abs(strain_rate) <= MAX_STRAIN_RATE:
+            strain_rate = None
+        self._previous, self.latest = self.latest, (
+            taken, float(strain), None if strain_rate is None else float(strain_rate))
+        self.applied = (abs(float(applied_voltage)) if applied_voltage is not None
+                        and math.isfinite(applied_voltage) else None)
+
+    def rate(self):
+        """Return the latest strain rate, 1/s: given, or by difference (0 with one sample)."""
+        taken, strain, rate = self.latest
+        if rate is not None:
+            return rate
+        if self._previous is None:
+            return 0.0
+        return (strain - self._previous[1]) / (taken - self._previous[0])
+
+
 @functools.lru_cache(maxsize=64)
 def _predictor(actuator, strain):
     return DeviationPredictor(actuator, strain)
@@ -435,14 +498,12 @@ class StrainController:
         """Forget the measurements, the integral action and the reference; output 0 V."""
         self._origin = None
         self._last_time = None
-        self._measured = None           # (time s, strain, strain rate 1/s or None)
-        self._previous = None           # the measurement before, for a rate by difference
+        self._measurements = Measurements()
         self._gain = 1.0
         self._target = None
         self._move = None
         self._predictor = None
         self._inputs = deque()          # (time s, phi - phi_ref) of each output
-        self._applied = None            # |voltage| V the actuator applied at the measurement
         self._waiting = None            # [planned at s, first |voltage| V] of a move from rest
         self._status = ControlStatus(
             time=None, mode='zero', feedback_age=None, reference=0.0, move_duration=0.0,
@@ -474,8 +535,9 @@ class StrainController:
             self._origin = t
         dt = 0.0 if self._last_time is None else t - self._last_time
         self._last_time = t
-        self._take(t, strain, strain_rate, measured_at, applied_voltage)
-        age = None if self._measured is None else t - self._measured[0]
+        self._measurements.take(t, strain, strain_rate, measured_at, applied_voltage)
+        measured = self._measurements.latest
+        age = None if measured is None else t - measured[0]
         fresh = age is not None and age <= self._settings['feedback_timeout']
         timely = fresh and age <= self._settings['feedback_delay_limit']
         if setpoint != self._target or (fresh and self._status.mode == 'zero'):
@@ -487,18 +549,7 @@ class StrainController:
         reference = float(geometry.strain(alpha))
         lead = self._settings['output_delay']
         phi_ref = self._feedforward(t + lead)
-        error = None
-        if fresh and self._target == 0.0:
-            mode, command = 'closed_loop', 0.0
-        elif timely:
-            mode = 'closed_loop'
-            error, command = self._closed_loop(t + lead, phi_ref, alpha, dt)
-        elif fresh:
-            mode, command = 'late', self._gain * phi_ref
-        elif self._settings['stale_feedback'] == 'feedforward':
-            mode, command = 'feedforward', self._gain * phi_ref
-        else:
-            mode, command = 'zero', 0.0
+        mode, error, command = self._command(t + lead, phi_ref, alpha, dt, fresh, timely)
         if not math.isfinite(command):
             command = 0.0
         saturated = command > self._phi_max
@@ -514,22 +565,26 @@ class StrainController:
             time=t, mode=mode, feedback_age=age, reference=reference,
             move_duration=self._move.duration, error=error, gain_correction=self._gain,
             saturated=saturated, polarity=polarity, voltage=voltage,
-            message=self._message(mode, age, saturated))
+            message=status_message(mode, age, saturated, self._settings))
         return voltage
 
-    def _take(self, t, strain, strain_rate, measured_at, applied_voltage):
-        """Keep a finite measurement taken at ``measured_at`` (default ``t``)."""
-        if strain is None or not abs(strain) <= 1.0:
-            return          # none, non-finite, or no strain of a shell
-        taken = t if measured_at is None else min(float(measured_at), t)
-        if not math.isfinite(taken) or (self._measured and taken <= self._measured[0]):
-            return
-        if strain_rate is not None and not abs(strain_rate) <= MAX_STRAIN_RATE:
-            strain_rate = None
-        self._previous, self._measured = self._measured, (
-            taken, float(strain), None if strain_rate is None else float(strain_rate))
-        self._applied = (abs(float(applied_voltage)) if applied_voltage is not None
-                         and math.isfinite(applied_voltage) else None)
+    def _command(self, t, phi_ref, alpha, dt, fresh, timely):
+        """
+        Return (mode, strain error or None, phi) of the output that acts at ``t`` (s).
+
+        ``fresh`` and ``timely`` say whether the latest measurement is within
+        feedback_timeout and feedback_delay_limit; ``dt`` (s) is the time
+        since the last update, for the integral action.
+        """
+        if fresh and self._target == 0.0:
+            return 'closed_loop', None, 0.0
+        if timely:
+            return ('closed_loop', *self._closed_loop(t, phi_ref, alpha, dt))
+        if fresh:
+            return 'late', None, self._gain * phi_ref
+        if self._settings['stale_feedback'] == 'feedforward':
+            return 'feedforward', None, self._gain * phi_ref
+        return 'zero', None, 0.0
 
     def _hold_or_start(self, t):
         """
@@ -544,7 +599,8 @@ class StrainController:
         planning.  Without applied voltages it starts at once, where planned.
         """
         planned, first = self._waiting
-        if t > planned and (self._applied is None or self._applied >= APPLIED_SHARE * first
+        applied = self._measurements.applied
+        if t > planned and (applied is None or applied >= APPLIED_SHARE * first
                             or t - planned >= self._settings['feedback_timeout']):
             self._move, self._waiting = replace(self._move, start=t), None
         else:
@@ -558,15 +614,6 @@ class StrainController:
         while len(self._inputs) > 1 and self._inputs[1][0] <= horizon:
             self._inputs.popleft()
 
-    def _measured_rate(self):
-        """Return the measured strain rate, 1/s: given, or by difference (0 with one sample)."""
-        taken, strain, rate = self._measured
-        if rate is not None:
-            return rate
-        if self._previous is None:
-            return 0.0
-        return (strain - self._previous[1]) / (taken - self._previous[0])
-
     def _start_move(self, t, setpoint, restart=False):
         """Plan the reference's move from where it is (or from the measurement) to ``setpoint``."""
         self._target = setpoint
@@ -576,8 +623,8 @@ class StrainController:
         if from_rest:
             # From rest, after a zero setpoint or when the actuator did not follow
             # (the output was limited): from the actuator as it was measured.
-            alpha = (geometry.ALPHA_UNZIPPED if self._measured is None
-                     else strain_alpha(self._measured[1]))
+            measured = self._measurements.latest
+            alpha = (geometry.ALPHA_UNZIPPED if measured is None else strain_alpha(measured[1]))
             state = (alpha, 0.0, 0.0)
         else:
             state = tuple(float(value) for value in self._move.at(t))
@@ -591,14 +638,14 @@ class StrainController:
         shortest = self._settings['setpoint_transition_time'] * min(step, 1.0)
         self._move = fastest_move(self._actuator, t, *state, strain_alpha(setpoint),
                                   self._phi_max, shortest)
-        if from_rest and self._applied is not None:
+        if from_rest and self._measurements.applied is not None:
             self._waiting = [t, None]
 
     def _astray(self):
         """Whether the last measurement is off the reference by more than ASTRAY of it."""
-        if self._measured is None:
+        if self._measurements.latest is None:
             return False
-        taken, strain, _ = self._measured
+        taken, strain, _ = self._measurements.latest
         alpha, _, _ = self._move.at(max(taken, self._move.start))
         reference = float(geometry.strain(alpha))
         return abs(strain - reference) > ASTRAY * reference
@@ -612,12 +659,12 @@ class StrainController:
 
     def _closed_loop(self, t, phi_ref, alpha, dt):
         """Advance the integral action over ``dt``; return (strain error, unlimited phi)."""
-        taken, strain, _ = self._measured
+        taken, strain, _ = self._measurements.latest
         then, rate_then, _ = self._move.at(max(taken, self._move.start))
         x1, _, _ = geometry.derivatives(float(then))
         deviation, rate = self._predictor.predict(
             strain - float(geometry.strain(then)),
-            self._measured_rate() - x1 * float(rate_then) / geometry.REST_LENGTH,
+            self._measurements.rate() - x1 * float(rate_then) / geometry.REST_LENGTH,
             self._inputs, taken, t)
         error, rate_error = -deviation, -rate
         gain = sensitivity(float(alpha))
@@ -647,18 +694,6 @@ class StrainController:
         if interval == 0.0:
             return 1
         return -1 if math.floor((t - self._origin) / interval) % 2 else 1
-
-    def _message(self, mode, age, saturated):
-        if mode == 'closed_loop':
-            return 'closed loop' + (f', output limited to max_voltage = '
-                                    f'{self._settings["max_voltage"]:g} V' if saturated else '')
-        if mode == 'late':
-            return (f'strain measurement {age * 1e3:.3g} ms old (feedback_delay_limit '
-                    f'{self._settings["feedback_delay_limit"] * 1e3:g} ms): feedforward only')
-        since = ('no strain measurement yet' if age is None else
-                 f'no strain measurement for {age:.3g} s '
-                 f'(feedback_timeout {self._settings["feedback_timeout"]:g} s)')
-        return since + (': feedforward only' if mode == 'feedforward' else ': 0 V')
 
 
 AUTOTUNE_STRAINS = (0.01, 0.05)
