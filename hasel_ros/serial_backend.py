@@ -35,6 +35,10 @@ After a fault, ``deactivate()`` sends 0 V and disarm at once, then finds its
 place in the stream again (SYNC) and checks a fresh DISARM; ``activate()``
 re-arms, reopening the port first if it was lost.  Timeouts are seconds of
 the host's monotonic clock, the monitor's and the samples' of device time.
+
+SerialBackend takes the driver's steps; a LineSession speaks the protocol
+over the port (commands and their replies, SYNC) and a SampleCheck checks
+every sample line.
 """
 
 import collections
@@ -56,6 +60,308 @@ SYNC_INTERVAL = 0.05
 
 MONITOR_SHARE = 0.05
 """Default monitor tolerance: this share of the device's maximum voltage."""
+
+
+class SampleCheck:
+    """
+    The checks of a device's sample lines, and the latest valid samples.
+
+    ``settings`` (the SerialBackend) gives the limits: up to its
+    ``max_counter_gap`` samples lost in a row are tolerated; the monitored
+    voltage may depart from the expected output (``command``, V, reached at
+    the device's slew rate; 0 V unless ``armed``) by ``monitor_tolerance`` V
+    (None: MONITOR_SHARE of the device's maximum) for ``monitor_time`` s of
+    device time.  A fault raises BackendError.
+    """
+
+    def __init__(self, settings):
+        """Check samples by the limits of ``settings``, a SerialBackend."""
+        self._settings = settings
+        self.armed = False
+        """Whether the device was armed: it must not trip, expire or disarm itself."""
+        self.command = 0.0
+        """The set-voltage last sent, V."""
+        self.latest = None
+        """The latest valid protocol.Sample, or None."""
+        self.before = None
+        """The valid sample before the latest, or None."""
+        self.arrival = None
+        """When the latest sample line came, s of the host's monotonic clock; None before."""
+        self._previous = None       # the last sample, for the counter
+        self._expected = 0.0        # V, the output as the device's slew reaches the command
+        self._departed_since = None
+
+    def resync(self):
+        """Start afresh where the stream is found again: no counter to follow, no departure."""
+        self._previous = None
+        self._departed_since = None
+
+    def restart_monitor(self):
+        """Expect 0 V from now on, with no departure so far (before arming)."""
+        self.command = self._expected = 0.0
+        self._departed_since = None
+
+    def take(self, sample, identity, checked=True):
+        """
+        Take ``sample`` (protocol.Sample) of the device ``identity`` (None before ID).
+
+        Unchecked (while the stream is being found) a valid one is only kept;
+        checked, a fault raises BackendError naming it.
+        """
+        self.arrival = monotonic()
+        previous, self._previous = self._previous, sample
+        if not checked:
+            if sample.sensor_valid:
+                self.before, self.latest = self.latest, sample
+            return
+        if previous is not None:
+            self._check_counter(previous, sample)
+        if not sample.sensor_valid:
+            raise BackendError(f'sensor dropout: sample {sample.counter} at device time '
+                               f'{sample.time:.6f} s flagged invalid')
+        if self.armed:
+            if sample.tripped:
+                raise BackendError(f'amplifier trip reported by the device at device time '
+                                   f'{sample.time:.6f} s')
+            if sample.watchdog_expired:
+                raise BackendError(f'device watchdog expired ({identity.watchdog_period:g} s '
+                                   f'without a command) at device time {sample.time:.6f} s')
+            if not sample.armed:
+                raise BackendError(f'device disarmed itself at device time {sample.time:.6f} s')
+        if identity is not None:
+            self._check_monitor(previous, sample, identity)
+        self.before, self.latest = self.latest, sample
+
+    def _check_counter(self, previous, sample):
+        """Check that ``sample`` follows ``previous`` in counter and device time."""
+        try:
+            lost = protocol.counter_gap(previous.counter, sample.counter)
+        except protocol.ProtocolError as error:
+            raise BackendError(f'sample counter: {error}')
+        if lost > self._settings.max_counter_gap:
+            raise BackendError(f'sample counter gap: {lost} samples lost between '
+                               f'{previous.counter} and {sample.counter} (tolerance '
+                               f'{self._settings.max_counter_gap})')
+        if not sample.time > previous.time:
+            raise BackendError(f'sample counter: device time {sample.time:.6f} s does not '
+                               f'follow {previous.time:.6f} s')
+
+    def _check_monitor(self, previous, sample, identity):
+        """Compare the monitored voltage with the command as the device's slew reaches it."""
+        if not self.armed:
+            self._expected = 0.0
+        elif previous is not None:
+            step = identity.max_slew_rate * (sample.time - previous.time)
+            self._expected = max(self._expected - step, min(self._expected + step,
+                                                             self.command))
+        if math.isnan(sample.voltage):
+            return
+        tolerance = self._settings.monitor_tolerance
+        if tolerance is None:
+            tolerance = MONITOR_SHARE * identity.max_voltage
+        if abs(sample.voltage - self._expected) <= tolerance:
+            self._departed_since = None
+        elif self._departed_since is None:
+            self._departed_since = sample.time
+        elif sample.time - self._departed_since > self._settings.monitor_time:
+            raise BackendError(f'monitored voltage {sample.voltage:.1f} V departs from the '
+                               f'expected {self._expected:.1f} V by more than {tolerance:g} V '
+                               f'for {sample.time - self._departed_since:.3g} s (limit '
+                               f'{self._settings.monitor_time:g} s)')
+
+
+class LineSession:
+    """
+    The line protocol over a device's serial port: commands and replies, SYNC, the lines.
+
+    ``settings`` (the SerialBackend) names the port (``device``, its
+    ``baudrate``) and bounds the waits: a reply must come within its
+    ``reply_timeout`` s, the stream be found again within ``resync_timeout``
+    s.  open() opens the port at the start of a line; from then on every
+    sample line goes to a SampleCheck.  Every fault raises BackendError
+    naming its cause; a serial error also closes the port.  The SYNC numbers
+    sent are remembered across reopenings.
+    """
+
+    def __init__(self, settings):
+        """Speak to the port of ``settings``, a SerialBackend; not open yet."""
+        self._settings = settings
+        self.port = None
+        """The open serial.Serial, or None."""
+        self.samples = None
+        """The SampleCheck that takes the sample lines."""
+        self.identified = None
+        """The protocol.Identity of the ID reply since opening, or None."""
+        self._sync_numbers = set()
+        self._sync_number = 0
+        self._sequence = itertools.count()
+        self._buffer = b''
+        self._partial = True        # the first bytes after opening may end a line
+        self._outstanding = collections.deque()    # (command word, time sent, sequence)
+        self._syncing = False
+
+    def open(self, samples):
+        """Open the port for a fresh stream whose samples go to ``samples``; find a line start."""
+        self.close()
+        self.samples = samples
+        self.identified = None
+        self._buffer, self._partial = b'', True
+        self._outstanding.clear()
+        self._syncing = False
+        try:
+            self.port = serial.Serial(self._settings.device, self._settings.baudrate, timeout=0,
+                                      write_timeout=self._settings.reply_timeout)
+            self.port.reset_input_buffer()
+        except (serial.SerialException, OSError, ValueError) as error:
+            self.port = None
+            raise BackendError(f'serial error or disconnect: cannot open {self._settings.device}: '
+                               f'{error}')
+        try:
+            # End any half command a previous host left, then find the line starts.
+            self.guarded(self.port.write, b'\n')
+            self.wait(lambda: not self._partial, 'a line')
+        except BackendError:
+            self.close()
+            raise
+
+    def close(self):
+        """Close the port if it is open."""
+        if self.port is not None:
+            try:
+                self.port.close()
+            except (serial.SerialException, OSError):
+                pass
+            self.port = None
+
+    def guarded(self, action, *args):
+        """Run a port operation; a serial error closes the port and raises BackendError."""
+        try:
+            return action(*args)
+        except (serial.SerialException, OSError) as error:
+            self.close()
+            raise BackendError(f'serial error or disconnect on {self._settings.device}: {error}')
+
+    def send(self, data, word):
+        """Send the command ``data`` (bytes), whose reply answers ``word``."""
+        self.guarded(self.port.write, data)
+        self._outstanding.append((word, monotonic(), next(self._sequence)))
+
+    def call(self, data, word):
+        """Send a command and wait for its reply (samples are taken meanwhile)."""
+        self.send(data, word)
+        entry = self._outstanding[-1]
+        self.wait(lambda: entry not in self._outstanding, f'the reply to {word}')
+
+    def wait(self, condition, what, cause='reply timeout', timeout=None):
+        """Take lines until ``condition()``; after ``timeout`` s fail with ``cause``."""
+        timeout = self._settings.reply_timeout if timeout is None else timeout
+        deadline = monotonic() + timeout
+        while not condition():
+            left = deadline - monotonic()
+            if left <= 0.0:
+                raise BackendError(f'{cause}: {what} from {self._settings.device} did not '
+                                   f'come within {timeout:g} s')
+            self.guarded(select.select, [self.port.fileno()], [], [], left)
+            self.guarded(self._drain, 0.0)
+
+    def take_pending(self, bound):
+        """Take every pending line, for at most ``bound`` s; fail if a reply is overdue."""
+        self.guarded(self._drain, bound)
+        limit = self._settings.reply_timeout
+        if self._outstanding and monotonic() - self._outstanding[0][1] > limit:
+            raise BackendError(f'reply timeout: no reply to {self._outstanding[0][0]} from '
+                               f'{self._settings.device} within {limit:g} s')
+
+    def resync(self):
+        """
+        Find the stream again after a fault: SYNC until its reply comes back.
+
+        What is pending is dropped first, and so are all lines before the
+        reply but the samples, which are kept unchecked.
+        """
+        self.guarded(self.port.reset_input_buffer)
+        self._buffer, self._partial = b'', True
+        self._outstanding.clear()
+        self._syncing = True
+        deadline = monotonic() + self._settings.resync_timeout
+        while self._syncing:
+            self._sync_number = (self._sync_number + 1) % protocol.COUNTER_MODULUS
+            self._sync_numbers.add(self._sync_number)
+            self.guarded(self.port.write, protocol.encode_sync(self._sync_number))
+            end = min(deadline, monotonic() + min(self._settings.reply_timeout, SYNC_INTERVAL))
+            while self._syncing and (left := end - monotonic()) > 0.0:
+                # One reading of the clock: a second one could give select() a
+                # negative timeout, a ValueError in the middle of a disarm.
+                self.guarded(select.select, [self.port.fileno()], [], [], left)
+                self.guarded(self._drain, 0.0)
+            if self._syncing and monotonic() >= deadline:
+                raise BackendError(f'reply timeout: {self._settings.device} did not answer '
+                                   f'SYNC within {self._settings.resync_timeout:g} s')
+
+    # the lines ---------------------------------------------------------------
+
+    def _drain(self, bound):
+        """Read and handle every pending line, for at most ``bound`` s."""
+        end = monotonic() + bound
+        while True:
+            data = self.port.read(4096)
+            if data:
+                self._buffer += data
+            while True:
+                line, newline, rest = self._buffer.partition(b'\n')
+                if not newline:
+                    break
+                self._buffer = rest
+                if self._partial:
+                    self._partial = False
+                    continue
+                self._handle(line + newline)
+            if len(self._buffer) >= protocol.MAX_LINE and not self._partial:
+                self._buffer = b''
+                self._garbage(f'a line longer than {protocol.MAX_LINE} bytes')
+            if not data or monotonic() >= end:
+                return
+
+    def _garbage(self, what):
+        if not self._syncing:
+            raise BackendError(f'garbage from {self._settings.device}: {what}')
+
+    def _handle(self, line):
+        try:
+            message = protocol.parse_line(line)
+        except protocol.VersionMismatch as error:
+            raise BackendError(f'{self._settings.device}: {error}')
+        except protocol.ProtocolError as error:
+            self._garbage(str(error))
+            return
+        if isinstance(message, protocol.Sample):
+            self.samples.take(message, self.identified, checked=not self._syncing)
+        elif isinstance(message, protocol.Ok) and message.word == 'SYNC':
+            self._take_sync(message)
+        elif not self._syncing:
+            self._take_reply(message, line)
+
+    def _take_sync(self, message):
+        if message.argument not in self._sync_numbers:
+            raise BackendError(f'garbage from {self._settings.device}: a reply to a SYNC '
+                               f'{message.argument} never sent')
+        if self._syncing:
+            self._syncing = False
+            self.samples.resync()
+
+    def _take_reply(self, message, line):
+        text = line.decode('ascii').strip()
+        if not self._outstanding:
+            raise BackendError(f'garbage from {self._settings.device}: unexpected reply {text!r}')
+        word = self._outstanding.popleft()[0]
+        if isinstance(message, protocol.Error):
+            raise BackendError(f'device refused: {message.describe()}')
+        if isinstance(message, protocol.Identity) != (word == 'ID') or (
+                isinstance(message, protocol.Ok) and message.word != word):
+            raise BackendError(f'garbage from {self._settings.device}: reply {text!r} does '
+                               f'not answer {word}')
+        if isinstance(message, protocol.Identity):
+            self.identified = message
 
 
 class SerialBackend(Backend):
@@ -84,32 +390,13 @@ class SerialBackend(Backend):
         self.resync_timeout = resync_timeout
         self.identity = None
         """The device's protocol.Identity, once configured."""
-        self._port = None
-        self._sync_numbers = set()
-        self._sync_number = 0
-        self._sequence = itertools.count()
-        self._reset_stream()
-
-    def _reset_stream(self):
-        self._buffer = b''
-        self._partial = True        # the first bytes after opening may end a line
-        self._outstanding = collections.deque()    # (command word, time sent, sequence)
-        self._syncing = False
-        self._identified = None     # the Identity of the ID reply
-        self._previous = None       # the last sample, for the counter
-        self._latest = None         # the last valid sample and the one before
-        self._before = None
-        self._sample_arrival = None
-        self._armed = False
-        self._command = 0.0
-        self._expected = 0.0
-        self._departed_since = None
-        self._faulted = False
+        self._session = LineSession(self)
+        self._samples = SampleCheck(self)
 
     @property
     def sample(self):
         """The latest valid sample (protocol.Sample: counter, device time, flags), or None."""
-        return self._latest
+        return self._samples.latest
 
     # the driver's steps ----------------------------------------------------
 
@@ -127,22 +414,19 @@ class SerialBackend(Backend):
         """Arm the device (reopening a lost port, else resyncing); the output is 0 V."""
         if self.identity is None:
             raise BackendError('activate() before configure()')
-        if self._port is None:
+        if self._session.port is None:
             identity = self._connect()
             if identity != self.identity:
-                self._close()
+                self._session.close()
                 raise BackendError(f'{self.device}: another device answers now '
                                    f'({identity.name!r}, not {self.identity.name!r})')
         else:
             # Whatever came while the bridge was not reading (after a fault, or
             # while configured but inactive) is stale and may have overflowed.
-            self._guarded(self._port.reset_input_buffer)
-            self._buffer, self._partial = b'', True
-            self._resync()
-        self._command = self._expected = 0.0
-        self._departed_since = None
-        self._call(protocol.encode_arm(), 'ARM')
-        self._armed = True
+            self._session.resync()
+        self._samples.restart_monitor()
+        self._session.call(protocol.encode_arm(), 'ARM')
+        self._samples.armed = True
 
     def read(self, time):
         """
@@ -151,15 +435,12 @@ class SerialBackend(Backend):
         ``time`` (the plant's, s) is not used: the samples carry device time.
         """
         self._usable()
-        self._guarded(self._drain, READ_BOUND)
-        now = monotonic()
-        if self._outstanding and now - self._outstanding[0][1] > self.reply_timeout:
-            self._fail(f'reply timeout: no reply to {self._outstanding[0][0]} from '
-                       f'{self.device} within {self.reply_timeout:g} s')
-        if now - self._sample_arrival > self.sample_timeout:
-            self._fail(f'sensor dropout: no sample from {self.device} for '
-                       f'{now - self._sample_arrival:.3g} s (limit {self.sample_timeout:g} s)')
-        latest, before = self._latest, self._before
+        self._session.take_pending(READ_BOUND)
+        silence = monotonic() - self._samples.arrival
+        if silence > self.sample_timeout:
+            raise BackendError(f'sensor dropout: no sample from {self.device} for '
+                               f'{silence:.3g} s (limit {self.sample_timeout:g} s)')
+        latest, before = self._samples.latest, self._samples.before
         velocity = 0.0 if before is None else (
             (latest.stroke - before.stroke) / (latest.time - before.time))
         return Reading(stroke=latest.stroke, velocity=velocity, voltage=latest.voltage,
@@ -171,32 +452,30 @@ class SerialBackend(Backend):
         limit = self.identity.max_voltage
         if not (math.isfinite(voltage) and abs(voltage) <= limit):
             raise BackendError(f'voltage {voltage!r} V refused: the device limit is {limit:g} V')
-        self._send(protocol.encode_voltage(voltage), 'V')
-        self._command = float(voltage)
+        self._session.send(protocol.encode_voltage(voltage), 'V')
+        self._samples.command = float(voltage)
 
     def deactivate(self):
         """Send 0 V and disarm, then check that the device disarmed."""
-        if self._port is None:
+        if self._session.port is None:
             raise BackendError(f'{self.device} is not open: the device watchdog '
                                f'({self.identity.watchdog_period:g} s) brings it to 0 V')
-        self._send(protocol.encode_voltage(0.0), 'V')
-        self._send(protocol.encode_disarm(), 'DISARM')
-        self._armed = False
-        self._command = 0.0
+        self._session.send(protocol.encode_voltage(0.0), 'V')
+        self._session.send(protocol.encode_disarm(), 'DISARM')
+        self._samples.armed = False
+        self._samples.command = 0.0
         # What came before (maybe an overflow while nobody read) is not trusted:
         # find the stream again, then check a fresh DISARM.
-        self._guarded(self._port.reset_input_buffer)
-        self._buffer, self._partial = b'', True
-        self._resync()
-        self._call(protocol.encode_disarm(), 'DISARM')
+        self._session.resync()
+        self._session.call(protocol.encode_disarm(), 'DISARM')
 
     def cleanup(self):
         """Send 0 V and disarm if the port is open, then close it."""
         try:
-            if self._port is not None:
+            if self._session.port is not None:
                 self.deactivate()
         finally:
-            self._close()
+            self._session.close()
 
     def reset(self):
         """Hold 0 V: a real actuator cannot be put back at rest."""
@@ -205,218 +484,23 @@ class SerialBackend(Backend):
     # the port ----------------------------------------------------------------
 
     def _connect(self):
-        self._close()
-        self._reset_stream()
+        """Open the port, identify the device and disarm it; return its protocol.Identity."""
+        self._samples = SampleCheck(self)
+        self._session.open(self._samples)
         try:
-            self._port = serial.Serial(self.device, self.baudrate, timeout=0,
-                                       write_timeout=self.reply_timeout)
-            self._port.reset_input_buffer()
-        except (serial.SerialException, OSError, ValueError) as error:
-            self._port = None
-            raise BackendError(f'serial error or disconnect: cannot open {self.device}: {error}')
-        try:
-            # End any half command a previous host left, then find the line starts.
-            self._guarded(self._port.write, b'\n')
-            self._wait(lambda: not self._partial, 'a line')
-            self._call(protocol.encode_identify(), 'ID')
-            identity = self._identified
-            self._call(protocol.encode_disarm(), 'DISARM')
-            self._wait(lambda: self._latest is not None, 'a valid sample',
-                       cause='sensor dropout', timeout=self.sample_timeout)
+            self._session.call(protocol.encode_identify(), 'ID')
+            identity = self._session.identified
+            self._session.call(protocol.encode_disarm(), 'DISARM')
+            self._session.wait(lambda: self._samples.latest is not None, 'a valid sample',
+                               cause='sensor dropout', timeout=self.sample_timeout)
         except BackendError:
-            self._close()
+            self._session.close()
             raise
         return identity
 
-    def _close(self):
-        if self._port is not None:
-            try:
-                self._port.close()
-            except (serial.SerialException, OSError):
-                pass
-            self._port = None
-
     def _usable(self):
-        if self._port is None:
+        if self._session.port is None:
             raise BackendError(f'{self.device} is not open (configure() or activate() first)')
-
-    def _fail(self, message):
-        self._faulted = True
-        raise BackendError(message)
-
-    def _guarded(self, action, *args):
-        """Run a port operation; a serial error closes the port and raises BackendError."""
-        try:
-            return action(*args)
-        except (serial.SerialException, OSError) as error:
-            self._close()
-            self._faulted = True
-            raise BackendError(f'serial error or disconnect on {self.device}: {error}')
-
-    def _send(self, data, word):
-        self._guarded(self._port.write, data)
-        self._outstanding.append((word, monotonic(), next(self._sequence)))
-
-    def _call(self, data, word):
-        """Send a command and wait for its reply (samples are taken meanwhile)."""
-        self._send(data, word)
-        entry = self._outstanding[-1]
-        self._wait(lambda: entry not in self._outstanding, f'the reply to {word}')
-
-    def _wait(self, condition, what, cause='reply timeout', timeout=None):
-        """Take lines until ``condition()``; after ``timeout`` s fail with ``cause``."""
-        timeout = self.reply_timeout if timeout is None else timeout
-        deadline = monotonic() + timeout
-        while not condition():
-            left = deadline - monotonic()
-            if left <= 0.0:
-                self._fail(f'{cause}: {what} from {self.device} did not come within '
-                           f'{timeout:g} s')
-            self._guarded(select.select, [self._port.fileno()], [], [], left)
-            self._guarded(self._drain, 0.0)
-
-    def _resync(self):
-        """After a fault: SYNC until its reply comes back; all lines before it are dropped."""
-        self._outstanding.clear()
-        self._syncing = True
-        deadline = monotonic() + self.resync_timeout
-        while self._syncing:
-            self._sync_number = (self._sync_number + 1) % protocol.COUNTER_MODULUS
-            self._sync_numbers.add(self._sync_number)
-            self._guarded(self._port.write, protocol.encode_sync(self._sync_number))
-            end = min(deadline, monotonic() + min(self.reply_timeout, SYNC_INTERVAL))
-            while self._syncing and (left := end - monotonic()) > 0.0:
-                # One reading of the clock: a second one could give select() a
-                # negative timeout, a ValueError in the middle of a disarm.
-                self._guarded(select.select, [self._port.fileno()], [], [], left)
-                self._guarded(self._drain, 0.0)
-            if self._syncing and monotonic() >= deadline:
-                self._fail(f'reply timeout: {self.device} did not answer SYNC within '
-                           f'{self.resync_timeout:g} s')
-        self._faulted = False
-
-    # the lines ---------------------------------------------------------------
-
-    def _drain(self, bound):
-        """Read and handle every pending line, for at most ``bound`` s."""
-        end = monotonic() + bound
-        while True:
-            data = self._port.read(4096)
-            if data:
-                self._buffer += data
-            while True:
-                line, newline, rest = self._buffer.partition(b'\n')
-                if not newline:
-                    break
-                self._buffer = rest
-                if self._partial:
-                    self._partial = False
-                    continue
-                self._handle(line + newline)
-            if len(self._buffer) >= protocol.MAX_LINE and not self._partial:
-                self._buffer = b''
-                self._garbage(f'a line longer than {protocol.MAX_LINE} bytes')
-            if not data or monotonic() >= end:
-                return
-
-    def _garbage(self, what):
-        if not self._syncing:
-            self._fail(f'garbage from {self.device}: {what}')
-
-    def _handle(self, line):
-        try:
-            message = protocol.parse_line(line)
-        except protocol.VersionMismatch as error:
-            self._fail(f'{self.device}: {error}')
-        except protocol.ProtocolError as error:
-            self._garbage(str(error))
-            return
-        if isinstance(message, protocol.Sample):
-            self._take_sample(message)
-        elif isinstance(message, protocol.Ok) and message.word == 'SYNC':
-            self._take_sync(message)
-        elif not self._syncing:
-            self._take_reply(message, line)
-
-    def _take_sync(self, message):
-        if message.argument not in self._sync_numbers:
-            self._fail(f'garbage from {self.device}: a reply to a SYNC {message.argument} '
-                       'never sent')
-        if self._syncing:
-            self._syncing = False
-            self._previous = None
-            self._departed_since = None
-
-    def _take_reply(self, message, line):
-        text = line.decode('ascii').strip()
-        if not self._outstanding:
-            self._fail(f'garbage from {self.device}: unexpected reply {text!r}')
-        word = self._outstanding.popleft()[0]
-        if isinstance(message, protocol.Error):
-            self._fail(f'device refused: {message.describe()}')
-        if isinstance(message, protocol.Identity) != (word == 'ID') or (
-                isinstance(message, protocol.Ok) and message.word != word):
-            self._fail(f'garbage from {self.device}: reply {text!r} does not answer {word}')
-        if isinstance(message, protocol.Identity):
-            self._identified = message
-
-    def _take_sample(self, sample):
-        self._sample_arrival = monotonic()
-        previous, self._previous = self._previous, sample
-        if self._syncing:
-            if sample.sensor_valid:
-                self._before, self._latest = self._latest, sample
-            return
-        if previous is not None:
-            try:
-                lost = protocol.counter_gap(previous.counter, sample.counter)
-            except protocol.ProtocolError as error:
-                self._fail(f'sample counter: {error}')
-            if lost > self.max_counter_gap:
-                self._fail(f'sample counter gap: {lost} samples lost between {previous.counter} '
-                           f'and {sample.counter} (tolerance {self.max_counter_gap})')
-            if not sample.time > previous.time:
-                self._fail(f'sample counter: device time {sample.time:.6f} s does not follow '
-                           f'{previous.time:.6f} s')
-        if not sample.sensor_valid:
-            self._fail(f'sensor dropout: sample {sample.counter} at device time '
-                       f'{sample.time:.6f} s flagged invalid')
-        if self._armed:
-            if sample.tripped:
-                self._fail(f'amplifier trip reported by the device at device time '
-                           f'{sample.time:.6f} s')
-            if sample.watchdog_expired:
-                self._fail(f'device watchdog expired ({self.identity.watchdog_period:g} s '
-                           f'without a command) at device time {sample.time:.6f} s')
-            if not sample.armed:
-                self._fail(f'device disarmed itself at device time {sample.time:.6f} s')
-        self._check_monitor(previous, sample)
-        self._before, self._latest = self._latest, sample
-
-    def _check_monitor(self, previous, sample):
-        """Compare the monitored voltage with the command as the device's slew reaches it."""
-        identity = self._identified
-        if identity is None:
-            return
-        if not self._armed:
-            self._expected = 0.0
-        elif previous is not None:
-            step = identity.max_slew_rate * (sample.time - previous.time)
-            self._expected = max(self._expected - step, min(self._expected + step,
-                                                             self._command))
-        if math.isnan(sample.voltage):
-            return
-        tolerance = (self.monitor_tolerance if self.monitor_tolerance is not None
-                     else MONITOR_SHARE * identity.max_voltage)
-        if abs(sample.voltage - self._expected) <= tolerance:
-            self._departed_since = None
-        elif self._departed_since is None:
-            self._departed_since = sample.time
-        elif sample.time - self._departed_since > self.monitor_time:
-            self._fail(f'monitored voltage {sample.voltage:.1f} V departs from the expected '
-                       f'{self._expected:.1f} V by more than {tolerance:g} V for '
-                       f'{sample.time - self._departed_since:.3g} s (limit '
-                       f'{self.monitor_time:g} s)')
 
 
 def create(parameters):
