@@ -252,7 +252,8 @@ def format_overall(name, model, drive, trajectory):
         f'|V| up to {np.max(np.abs(trajectory.voltage)):g} V'])
 
 
-def _main(argv):
+def _parser():
+    """Return simulate's argument parser: the actuator's options and the run's."""
     parser = arguments.parser('Simulate a Peano-HASEL actuator under a voltage history: the '
                               "command node's signal (the waveform settings of the parameter "
                               'file and --set) or a recorded one (--voltage-file).')
@@ -283,7 +284,45 @@ def _main(argv):
     parser.add_argument('--summary', action='store_true',
                         help='print a per-cycle table of rise and fall times (square and '
                              'ramped_square waves; otherwise the strain extremes)')
-    args = parser.parse_args(argv)
+    return parser
+
+
+def replayed_history(args, rate):
+    """
+    Return (times s, voltages V, drive) of the ``--voltage-file`` history at ``rate`` Hz.
+
+    ``drive`` says what drives the actuator, for the summary.  ValueError if
+    an option that shapes the signal goes with it, or if the file is bad.
+    """
+    import numpy as np
+    given = [f'--{name.replace("_", "-")}' for name in SIGNAL_OPTIONS
+             if getattr(args, name) not in (None, False)]
+    if given:
+        raise ValueError(f'{", ".join(given)} shape(s) the signal; --voltage-file replaces it')
+    table = read_voltage_file(args.voltage_file)
+    duration = table[-1, 0] if args.duration is None else args.duration
+    count = sample_count(duration, rate, f'{duration:g} s of {args.voltage_file}')
+    times = np.arange(count) / rate
+    return times, replay(table, times), f'{args.voltage_file} replayed'
+
+
+def signal_history(args, signal, rate):
+    """
+    Return (times s, voltages V, drive) of ``signal`` at ``rate`` Hz, until its end or --duration.
+
+    ``drive`` says what drives the actuator, for the summary.  ValueError if
+    the run is too long or the rate does not resolve the signal.
+    """
+    import numpy as np
+    duration = signal.end_time if args.duration is None else args.duration
+    count = sample_count(duration, rate, f'{duration:g} s of the {signal.waveform} signal')
+    check_resolution(signal, rate)
+    times = np.arange(count) / rate
+    return times, signal.value(times), f'{signal.waveform} signal'
+
+
+def _main(argv):
+    args = _parser().parse_args(argv)
     import numpy as np
 
     from hasel_ros.prediction import check_model_range, predict
@@ -294,28 +333,13 @@ def _main(argv):
     if args.duration is not None:
         _positive('duration', args.duration)
     if args.voltage_file is not None:
-        given = [f'--{name.replace("_", "-")}' for name in SIGNAL_OPTIONS
-                 if getattr(args, name) not in (None, False)]
-        if given:
-            raise ValueError(f'{", ".join(given)} shape(s) the signal; --voltage-file replaces '
-                             'it')
-        table = read_voltage_file(args.voltage_file)
         signal = None
-        duration = table[-1, 0] if args.duration is None else args.duration
-        count = sample_count(duration, rate, f'{duration:g} s of {args.voltage_file}')
-        times = np.arange(count) / rate
-        voltages = replay(table, times)
-        drive = f'{args.voltage_file} replayed'
+        times, voltages, drive = replayed_history(args, rate)
     else:
         if args.voltage is not None:
             actuator = actuator.with_values(amplitude=abs(args.voltage))
         signal = make_signal(args, parameters, actuator.amplitude)
-        duration = signal.end_time if args.duration is None else args.duration
-        count = sample_count(duration, rate, f'{duration:g} s of the {signal.waveform} signal')
-        check_resolution(signal, rate)
-        times = np.arange(count) / rate
-        voltages = signal.value(times)
-        drive = f'{signal.waveform} signal'
+        times, voltages, drive = signal_history(args, signal, rate)
     check_model_range(actuator.phi(float(np.max(np.abs(voltages)))),
                       actuator.eta * actuator.tau_ratio)
     arguments.check_output('--output', args.output)
