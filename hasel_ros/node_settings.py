@@ -33,7 +33,6 @@ from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError, STACK_REST_LENG
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
 from hasel_ros.settings import NAME, Setting
 
-
 FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
                 'relative_permittivity': 3.5, 'viscosity': 0.96, 'load_mass': 0.6, 'eta': 2.85,
                 'gravity': 9.81, 'amplitude': 6000.0}
