@@ -105,7 +105,21 @@ class Readings(NamedTuple):
 
 
 class Backend(abc.ABC):
-    """An actuator that the plant node drives."""
+    """
+    An actuator that the plant node drives.
+
+    What a backend can do besides the steps above, it says in two flags
+    rather than by its type: ``can_reset`` (``reset()`` puts the actuator
+    back at rest: a simulation can, real hardware cannot) and
+    ``live_parameters`` (it takes changed actuator parameters while it runs,
+    through ``set_actuator``, ``set_units_in_series`` and ``sensors``).
+    """
+
+    can_reset = False
+    """Whether reset() puts the actuator back at rest."""
+
+    live_parameters = False
+    """Whether set_actuator(), set_units_in_series() and sensors take changes at run time."""
 
     def configure(self):
         """Open the device and identify it; return its DeviceInfo."""
@@ -130,9 +144,9 @@ class Backend(abc.ABC):
     def apply(self, voltage):
         """Hold ``voltage`` (V, already through the safety layer) from now on."""
 
-    @abc.abstractmethod
     def reset(self):
-        """Bring the actuator back to rest at 0 V."""
+        """Bring the actuator back to rest at 0 V; BackendError unless ``can_reset``."""
+        raise BackendError(f'{type(self).__name__} cannot put the actuator back at rest')
 
     def read_all(self, time):
         """Return the Readings of every actuator at ``time`` (here: one)."""
@@ -151,6 +165,9 @@ class SimulatedBackend(Backend):
     Each actuator is a stack of ``units_in_series`` identical pouches under one
     load, so the strokes add up, seen through its own StrokeSensor.
     """
+
+    can_reset = True
+    live_parameters = True
 
     def __init__(self, actuators, units_in_series=1, sensors=None):
         """

@@ -225,3 +225,78 @@ class VoltageGuard:
     def reset_counters(self):
         """Zero the counters (the target and the output stay)."""
         self.counters = GuardCounters()
+
+
+class GuardBank:
+    """One VoltageGuard per joint with the same limits, held, released and shut down together."""
+
+    def __init__(self, limits, count):
+        """``count`` guards with ``limits`` (GuardLimits), each at 0 V."""
+        self.guards = [VoltageGuard(limits) for _ in range(count)]
+
+    def __len__(self):
+        """Return the number of joints."""
+        return len(self.guards)
+
+    def __getitem__(self, index):
+        """Return joint ``index``'s VoltageGuard."""
+        return self.guards[index]
+
+    def __iter__(self):
+        """Iterate over the guards, in the joints' order."""
+        return iter(self.guards)
+
+    @property
+    def limits(self):
+        """The limits every guard enforces."""
+        return self.guards[0].limits
+
+    @property
+    def holds(self):
+        """The holds latched on any guard, sorted."""
+        return tuple(sorted({hold for guard in self.guards for hold in guard.holds}))
+
+    def set_limits(self, limits):
+        """Give every guard ``limits``."""
+        for guard in self.guards:
+            guard.set_limits(limits)
+
+    def hold(self, reason):
+        """Latch the hold ``reason`` on every guard."""
+        for guard in self.guards:
+            guard.hold(reason)
+
+    def release(self, reason):
+        """Release the hold ``reason`` on every guard."""
+        for guard in self.guards:
+            guard.release(reason)
+
+    def command(self, voltages, now):
+        """
+        Offer one commanded voltage per joint (V) at ``now`` (s); return the refusals' reasons.
+
+        All or none: a set with one non-finite value is refused by every
+        guard.  ValueError for a set of the wrong length.
+        """
+        voltages = list(voltages)
+        if len(voltages) != len(self.guards):
+            raise ValueError(f'{len(voltages)} values for {len(self.guards)} joints')
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                   for v in voltages):
+            voltages = [math.nan] * len(voltages)
+        return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
+                if not guard.command(voltage, now)]
+
+    def update(self, now):
+        """Return each guard's voltage to apply from ``now`` (s) on, V."""
+        return [guard.update(now) for guard in self.guards]
+
+    @property
+    def watchdog_trips(self):
+        """Watchdog trips of all the guards."""
+        return sum(guard.counters.watchdog_trips for guard in self.guards)
+
+    def shutdown(self):
+        """0 V at once on every guard, for good."""
+        for guard in self.guards:
+            guard.shutdown()

@@ -15,10 +15,12 @@
 """The plant node in-process: safety layer, watchdog, parameters, reset, determinism."""
 
 import math
+import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
@@ -214,7 +216,10 @@ def collect_simulated_run(harness, seed):
     """Drive a simulated-time plant by hand: same inputs, same batches."""
     plant = PlantNode(context=harness.context, parameter_overrides=[
         Parameter('simulated_time', value=True), Parameter('noise_stddev', value=2e-5),
-        Parameter('seed', value=seed), Parameter('command_timeout', value=2.0)])
+        Parameter('seed', value=seed), Parameter('command_timeout', value=2.0),
+        Parameter('autostart', value=False)])
+    plant.trigger_configure()
+    plant.trigger_activate()
     states, clock = [], []
     # Record without transport: the plant publishes serialized JointStates.
     plant._joint_publisher.publish = lambda serialized: states.append(
@@ -222,7 +227,7 @@ def collect_simulated_run(harness, seed):
     plant._clock_publisher.publish = clock.append
     for batch in range(6):
         if batch >= 2:
-            plant._on_command(serialize_message(Float64(data=6000.0)))
+            plant.loop.offer(serialize_message(Float64(data=6000.0)))
         plant._on_simulated_tick()
     plant.destroy_node()
     return states, clock
@@ -319,12 +324,37 @@ def test_a_late_plant_gets_the_latched_emergency_stop(harness):
 
 
 def test_a_second_plant_for_the_same_joint_refuses_to_start(harness):
-    make_plant(harness)
+    first = make_plant(harness)
     states = harness.record(JointState, 'joint_states')
     harness.spin_until(lambda: len(states) > 10, 10.0)
-    with pytest.raises(ParameterError, match="joint 'hasel' is already published"):
+    with pytest.raises(ParameterError, match="joint 'hasel' is already claimed on "
+                                             '/joint_states by another plant on this machine'):
         PlantNode(context=harness.context, parameter_overrides=[])
     make_plant(harness, joint_name='other')          # another joint on the same topic is fine
+    harness.executor.remove_node(first)
+    first.destroy_node()
+    make_plant(harness)                              # the joint's lock went with the first
+
+
+def test_another_node_publishing_the_joint_refuses_a_plant(harness):
+    """A node without the lock (not a plant) is heard while the plant settles."""
+    intruder = harness.node.create_publisher(JointState, 'joint_states', 10)
+    stop = threading.Event()
+
+    def publish():
+        while not stop.wait(0.01):
+            intruder.publish(JointState(name=['hasel']))
+    thread = threading.Thread(target=publish)
+    thread.start()
+    try:
+        with pytest.raises(ParameterError, match="joint 'hasel' is already published on "
+                                                 r'/joint_states \(publishers: .*/harness'):
+            PlantNode(context=harness.context, parameter_overrides=[])
+    finally:
+        stop.set()
+        thread.join()
+    harness.node.destroy_publisher(intruder)
+    make_plant(harness)                              # the refused plant left no lock
 
 
 def test_another_publisher_of_the_joint_later_is_an_error(harness):
@@ -343,3 +373,27 @@ def test_use_sim_time_without_simulated_time_is_refused(harness):
     with pytest.raises(ParameterError, match='use_sim_time needs simulated_time'):
         make_plant(harness, use_sim_time=True)
     make_plant(harness, use_sim_time=True, simulated_time=True)
+
+
+def test_autostart_activates_once_spun_not_in_the_constructor(harness):
+    plant = make_plant(harness)
+    assert not plant.active
+    states, _ = connect(harness)
+    assert plant.active and states
+
+
+def test_without_autostart_it_waits_unconfigured_and_publishes_only_while_active(harness):
+    plant = make_plant(harness, autostart=False)
+    states = harness.record(JointState, 'joint_states')
+    harness.spin_for(0.5)
+    assert not plant.active and states == []
+    assert plant.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    harness.spin_for(0.2)
+    assert states == []
+    assert plant.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    harness.spin_until(lambda: len(states) > 20, 5.0)
+    assert plant.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    harness.spin_for(0.2)               # the samples in flight arrive
+    stopped = len(states)
+    harness.spin_for(0.3)
+    assert len(states) == stopped and not plant.active

@@ -53,6 +53,7 @@ from rclpy.parameter import Parameter
 
 from hasel_ros.actuator import ParameterError
 from hasel_ros.node_settings import check_names, DEPRECATED, split_joint_parameter
+from hasel_ros.nodes.rclpy_private import parameter_overrides
 from hasel_ros.settings import Setting
 
 ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
@@ -171,10 +172,12 @@ def _renamed(node, given, specs):
 class NodeParameters:
     """Declares a node's parameters and keeps their validated values."""
 
-    def __init__(self, node, specs, on_change=None, validate=None, per_joint=()):
+    def __init__(self, node, specs, on_change=None, validate=None, per_joint=(), defaults=None):
         """
         Declare ``specs`` on ``node``, and ``<joint>.<name>`` for each name in ``per_joint``.
 
+        ``defaults(given)`` may return defaults that depend on the values
+        given ({name: value}, e.g. the plant's autostart on its backend);
         ``validate(values)`` may raise ParameterError to refuse a combination;
         ``on_change(names)`` is called after accepted changes, with the new
         values already in ``self.values``.  An unknown name or a bad value
@@ -186,13 +189,15 @@ class NodeParameters:
         self.values = {}
         # rclpy keeps what applies to this node from the parameter files (after
         # /** and node-name matching), -p and the constructor, and declares none of it.
-        overrides = node._parameter_overrides
+        overrides = parameter_overrides(node)
         where = f'{node.get_fully_qualified_name()}: '
         check_names([name for name in overrides if name not in self._specs], where)
         given = _renamed(node, {name: parameter.value for name, parameter in overrides.items()},
                          self._specs)
+        own_defaults = defaults(given) if defaults is not None else {}
         for spec in specs:
-            self.values[spec.name] = spec.check(given.get(spec.name, spec.default))
+            self.values[spec.name] = spec.check(
+                given.get(spec.name, own_defaults.get(spec.name, spec.default)))
         joints = self.values.get('joints', ())
         strays = [name for name in given
                   if joints and (split := split_joint_parameter(name)) and split[0] not in joints]

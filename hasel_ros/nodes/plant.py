@@ -30,9 +30,16 @@ current A, stamped like the sample) where the backend monitors them, REP 107
 A managed (lifecycle) node, as ROS drivers are: configure opens and
 identifies the backend (``backend``: simulated, serial or a plug-in of the
 ``hasel_ros.backends`` entry points), activate arms it, deactivate and
-cleanup return it to 0 V.  The simulated actuator, with nothing to arm,
-configures and activates itself at start; a hardware backend starts
-unconfigured, at 0 V, and waits for the transitions.
+cleanup return it to 0 V; joint_states, amplifier_monitor and /clock flow
+only while it is active.  With ``autostart`` (default: true for the
+simulated backend, false for hardware) the node configures and activates
+itself once the executor spins it, as nav2's lifecycle manager would, and a
+failure ends the process with status 1; otherwise it waits, unconfigured at
+0 V, for the transitions.
+
+The path of a voltage to the amplifier is hasel_ros.plant_loop's PlantLoop,
+without ROS; this node hosts it: parameters, topics, services, lifecycle
+transitions and diagnostics (hasel_ros.nodes.plant_diagnostics).
 
 ``/emergency_stop`` (std_msgs/Bool, reliable, transient local) ``true``
 holds 0 V from the next sample on and refuses commands until ``false``; on
@@ -40,8 +47,10 @@ hardware it also disarms, and re-arming needs an activate transition after
 the release.  A hardware fault (trip, lost device, sensor dropout), the
 watchdog or a change of the voltage limits on hardware gives 0 V and disarms
 at once, is an ERROR in /diagnostics, and needs an activate transition.
-The plant refuses to start when another node already publishes its joint on
-``joint_states``, and reports ERROR if one appears later.
+The plant refuses to start when another plant on this machine holds its
+joint's lock, or another node already publishes the joint on
+``joint_states``, and reports ERROR if one appears later
+(hasel_ros.nodes.joint_claim).
 
 Several simulated actuators (``joints``: their names, each with its own
 parameters ``<joint>.<name>``, doc/multi.md): one JointState per sample names
@@ -61,9 +70,6 @@ sample of that clock's time.  It never follows another node's /clock:
 """
 
 import math
-import sys
-import threading
-import time
 
 from builtin_interfaces.msg import Time as TimeMessage
 import numpy as np
@@ -76,17 +82,16 @@ from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from hasel_ros import backend_plugins, integrator
-from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.backend import BackendError, SimulatedBackend
-from hasel_ros.node_settings import joint_values, PER_JOINT, PLANT, split_joint_parameter
-from hasel_ros.nodes import diagnostics, emergency_stop, spin
+from hasel_ros import backend_plugins
+from hasel_ros.actuator import ParameterError, PouchStack
+from hasel_ros.backend import BackendError
+from hasel_ros.node_settings import PER_JOINT, per_joint_values, PLANT, split_joint_parameter
+from hasel_ros.nodes import emergency_stop, plant_diagnostics, spin
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.joint_state_frame import JointStateFrame
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
-from hasel_ros.simulator import SimulationError
-from hasel_ros.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
+from hasel_ros.plant_loop import PlantLoop, Sampler, SimulatedTime
+from hasel_ros.safety import EMERGENCY_STOP, node_limits
 
 SPECS = specs_from(PLANT)
 """The plant's parameters (hasel_ros.node_settings.PLANT)."""
@@ -119,8 +124,8 @@ CATCH_UP = 0.01
 COMMAND_WAIT = 5e-3
 """Real seconds that a batch waits for a command in answer to the previous batch's /clock."""
 
-GIL_SWITCH_INTERVAL = 1e-4
-"""s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
+AUTOSTART_DELAY = 1e-3
+"""s after start-up that autostart configures and activates (once the executor spins)."""
 
 FAULT_CHECK_PERIOD = 0.02
 """s between the executor's checks for a fault that the sampler found."""
@@ -129,107 +134,96 @@ COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
 """voltage_command: only the latest command counts, so DDS drops the stale ones."""
 
-INACTIVE = 'not active'
-FAULT = 'fault'
-"""Holds of the plant's guard besides the emergency stop."""
+
+class NodeLog:
+    """
+    PlantLoop's log on a node's logger; a throttled line at most once a second.
+
+    rclpy keys its throttle by call site and refuses one site with and
+    without it, hence two calls in each method.
+    """
+
+    def __init__(self, logger):
+        """Write to ``logger`` (rclpy's)."""
+        self._logger = logger
+
+    def info(self, message, throttle=False):
+        """Log ``message`` at INFO."""
+        if throttle:
+            self._logger.info(message, throttle_duration_sec=1.0)
+        else:
+            self._logger.info(message)
+
+    def warning(self, message, throttle=False):
+        """Log ``message`` at WARN."""
+        if throttle:
+            self._logger.warning(message, throttle_duration_sec=1.0)
+        else:
+            self._logger.warning(message)
+
+    def error(self, message, throttle=False):
+        """Log ``message`` at ERROR."""
+        if throttle:
+            self._logger.error(message, throttle_duration_sec=1.0)
+        else:
+            self._logger.error(message)
 
 
 class PlantNode(LifecycleNode):
     """Peano-HASEL actuators (one per joint) behind the safety layer, as a managed node."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, create topics, service and timers; a simulated one starts."""
+        """Declare parameters, check the joint's claim, create topics, service and timers."""
         super().__init__('plant', **kwargs)
         self._started = False           # no transition while it settles (see on_configure)
-        self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=self._validate, per_joint=PER_JOINT['plant'])
+        self._params = NodeParameters(
+            self, SPECS, self._on_parameters_changed, validate=self._validate,
+            per_joint=PER_JOINT['plant'],
+            defaults=lambda given: {'autostart': given.get('backend', 'simulated')
+                                    == 'simulated'})
         values = self._params.values
-        self._hardware = values['backend'] != 'simulated'
-        self._simulated = values['simulated_time']
-        self._several = bool(values['joints'])
-        self._joints = values['joints'] or (values['joint_name'],)
-        if self._several and self._hardware:
-            raise ParameterError(f'joints needs the simulated backend, not '
-                                 f'{values["backend"]!r}: a hardware backend drives one '
-                                 'amplifier channel; run one plant per channel')
-        if self.get_parameter('use_sim_time').value and not self._simulated:
-            raise ParameterError('use_sim_time needs simulated_time: true. The plant does not '
-                                 'follow an external /clock; on simulated time it is the '
-                                 'clock (it publishes /clock)')
-        if self._hardware and self._simulated:
-            raise ParameterError(f'simulated_time needs the simulated backend, not '
-                                 f'{values["backend"]!r}: a real actuator runs in real time')
-        self._joint_guards = [VoltageGuard(self._limits(values)) for _ in self._joints]
-        self._hold(INACTIVE)
-        self._backend = None
-        self._device = None
-        self._fault = ''
-        self._fault_pending = False
-        self._active = False
-        self._period_ns = int(round(1e9 / values['sample_rate']))
-        self._time = 0.0
-        self._readings = None
-        self._device_offset_ns = None   # stamp - device time of a backend with a clock
-        self._device_time = None        # of the last sample published
-        start_ns = time.monotonic_ns()
-        self._schedule = (SimulatedSchedule(self._period_ns, start_ns, BATCH_BUDGET * 1e9,
-                                            CATCH_UP * 1e9, COMMAND_WAIT * 1e9)
-                          if self._simulated
-                          else RealTimeSchedule(self._period_ns, start_ns))
-        self._window = TimingWindow(start_ns)
-        self._scheduling = scheduling()  # of the thread that samples (simulated: this one)
-        self._stamp_origin_ns = 0 if self._simulated else self.get_clock().now().nanoseconds
-        # The sampling thread and the executor's callbacks share the guard
-        # and the backend.
-        self._lock = threading.Lock()
-        self._stopping = threading.Event()
-        self._sampler = None
-
+        self.hardware = values['backend'] != 'simulated'
+        self.several = bool(values['joints'])
+        self.joints = values['joints'] or (values['joint_name'],)
+        _check_combination(values, self.hardware, self.get_parameter('use_sim_time').value)
+        simulated = (SimulatedTime(BATCH_BUDGET, CATCH_UP, COMMAND_WAIT)
+                     if values['simulated_time'] else None)
+        self.loop = PlantLoop(
+            self.joints, plant_limits(values), int(round(1e9 / values['sample_rate'])),
+            NodeLog(self.get_logger()), hardware=self.hardware, simulated=simulated,
+            stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
+            decode=self._decode)
+        self.sampler = Sampler(self.loop)
         self._published = 0
         self._frame = JointStateFrame(self._names())
-        self._joint_publisher = self.create_publisher(
+        self._joint_publisher = self.create_lifecycle_publisher(
             JointState, 'joint_states',
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        self._monitor_publisher = self.create_publisher(BatteryState, 'amplifier_monitor', 100)
-        self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
-                                 if self._simulated else None)
-        if not self._hardware:
-            # Load the model's compiled kernels while the node listens for a latched
-            # emergency stop (0.5 s at least); configure then finds them loaded.
-            threading.Thread(target=integrator.warm_up_batch_stepper, name='plant warm-up',
-                             daemon=True).start()
+        self._monitor_publisher = self.create_lifecycle_publisher(
+            BatteryState, 'amplifier_monitor', 100)
+        self._clock_publisher = (self.create_lifecycle_publisher(ClockMessage, '/clock', 10)
+                                 if simulated else None)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
-        self._claim = JointClaim(self, 'joint_states', self._joints, lambda: self._published)
-        taken = self._claim.check_before_start(stop.settled)
+        self.claim = JointClaim(self, 'joint_states', self.joints, lambda: self._published)
+        taken = self.claim.check_before_start(stop.settled)
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
                                  'joint_name or namespace')
-        self._pending_command = None    # serialized; taken by the next sample
-        self._refused_messages = 0      # voltage_commands of the wrong length
-        self._reported_messages = 0     # of those, the ones in /diagnostics already
-        self._command_type = Float64MultiArray if self._several else Float64
-        self.create_subscription(self._command_type,
-                                 'voltage_commands' if self._several else 'voltage_command',
-                                 self._on_command, COMMAND_QOS, raw=True)
+        self._command_type = Float64MultiArray if self.several else Float64
+        self._command_subscription = self.create_subscription(
+            self._command_type, 'voltage_commands' if self.several else 'voltage_command',
+            self.loop.offer, COMMAND_QOS, raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if self._simulated:
+        if simulated:
             self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=steady)
         self.create_timer(FAULT_CHECK_PERIOD, self._on_fault_check, clock=steady)
-        self._diagnostics = diagnostics.Updater(self, lambda: ','.join(self._names()))
-        if self._several:
-            for index, joint in enumerate(self._joints):
-                self._diagnostics.add('actuator', lambda status, index=index:
-                                      self._actuator_status(status, index), joint=joint)
-        else:
-            self._diagnostics.add('actuator', lambda status: self._actuator_status(status, 0))
-        self._diagnostics.add('safety', self._safety_status)
-        self._diagnostics.add('timing', self._timing_status)
+        self._diagnostics = plant_diagnostics.create(self)
         self._started = True
-        if not self._hardware:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS or (
-                    self.trigger_activate() != TransitionCallbackReturn.SUCCESS):
-                raise spin.StartupError('the simulated actuator did not start (see the log)')
+        if values['autostart']:
+            self._autostarted = False
+            self._autostart_timer = self.create_timer(AUTOSTART_DELAY, self._autostart,
+                                                      clock=steady)
         else:
             self.get_logger().info(
                 f'{values["backend"]} backend on {values["device"] or "(no device)"}: '
@@ -238,7 +232,23 @@ class PlantNode(LifecycleNode):
     @property
     def active(self):
         """Whether the plant samples and may output a voltage (the active lifecycle state)."""
-        return self._active
+        return self.loop.active
+
+    @property
+    def values(self):
+        """The parameters' validated values."""
+        return self._params.values
+
+    def _autostart(self):
+        """Configure and activate once (autostart); StartupError, exit 1, if either fails."""
+        self._autostart_timer.cancel()
+        if self._autostarted:           # an event of the timer was queued already
+            return
+        self._autostarted = True
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS or (
+                self.trigger_activate() != TransitionCallbackReturn.SUCCESS):
+            raise spin.StartupError(f'the {self.values["backend"]} actuator did not start '
+                                    '(autostart; see the log)')
 
     # lifecycle -------------------------------------------------------------
 
@@ -247,237 +257,99 @@ class PlantNode(LifecycleNode):
         if not self._started:
             self.get_logger().warn('configure refused: the plant is still starting')
             return TransitionCallbackReturn.FAILURE
-        values = self._params.values
-        backend = None
+        values = self.values
         try:
             backend = backend_plugins.load(values['backend'])(dict(values))
-            device = backend.configure()
+            device = self.loop.configure(backend, values['max_voltage'])
         except Exception as error:  # rclpy would turn it into a silent ERROR
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
-            if backend is not None:
-                self._cleanup_quietly(backend)
             return TransitionCallbackReturn.FAILURE
-        if values['max_voltage'] > device.max_voltage:
-            self.get_logger().error(
-                f'configure failed: max_voltage {values["max_voltage"]:g} V is above the '
-                f"device's limit of {device.max_voltage:g} V ({device.name})")
-            self._cleanup_quietly(backend)
-            return TransitionCallbackReturn.FAILURE
-        with self._lock:
-            self._backend, self._device = backend, device
         self.get_logger().info(f'configured {device.name}: up to {device.max_voltage:g} V')
-        return TransitionCallbackReturn.SUCCESS
+        return super().on_configure(state)
 
     def on_activate(self, state):
         """Arm the backend and start sampling; hardware is not armed during an emergency stop."""
-        if self._hardware and EMERGENCY_STOP in self._holds:
-            self.get_logger().error('activate refused: the emergency stop is latched')
-            return TransitionCallbackReturn.FAILURE
         try:
-            self._backend.activate()
+            self.loop.activate()
         except BackendError as error:
-            self.get_logger().error(f'activate failed, holding 0 V: {error}')
+            self.get_logger().error(f'activate refused, holding 0 V: {error}')
             return TransitionCallbackReturn.FAILURE
-        with self._lock:
-            self._fault, self._fault_pending = '', False
-            self._pending_command = None        # a command from before arming is stale
-            self._release(FAULT)
-            self._release(INACTIVE)
-            self._schedule.index = max(self._schedule.index, self._due_index())
-            self._time = self._schedule.index * self._period_ns * 1e-9
-            self._active = True
-        if not self._simulated:
-            self._start_sampling()
-        values = self._params.values
+        result = super().on_activate(state)     # the lifecycle publishers
+        if not self.loop.simulated:
+            self.sampler.start(self._publish_sample)
+        values = self.values
         self.get_logger().info(
-            f'active: {"simulated" if self._simulated else "real"} time at '
+            f'active: {"simulated" if self.loop.simulated else "real"} time at '
             f'{values["sample_rate"]:g} Hz, max {values["max_voltage"]:g} V, watchdog '
             f'{values["command_timeout"]:g} s')
-        return TransitionCallbackReturn.SUCCESS
+        return result
 
     def on_deactivate(self, state):
         """Stop sampling, 0 V and disarm."""
         self._disarm()
         self.get_logger().info('inactive: 0 V, disarmed')
-        return TransitionCallbackReturn.SUCCESS
+        return super().on_deactivate(state)
 
     def on_cleanup(self, state):
         """0 V and close the device."""
-        self._close()
-        return TransitionCallbackReturn.SUCCESS
+        self.loop.cleanup()
+        return super().on_cleanup(state)
 
     def on_shutdown(self, state):
         """0 V, disarm and close, from any state."""
         self._disarm()
-        self._close()
-        return TransitionCallbackReturn.SUCCESS
+        self.loop.cleanup()
+        return super().on_shutdown(state)
 
     def on_error(self, state):
         """Leave the device at 0 V and closed after a transition raised."""
         self._disarm()
-        self._close()
+        self.loop.cleanup()
         return TransitionCallbackReturn.SUCCESS
 
     def _disarm(self):
-        self._stop_sampling()
-        with self._lock:
-            self._active = False
-            self._hold(INACTIVE)
-            if self._backend is not None:
-                try:
-                    self._backend.deactivate()
-                except BackendError as error:
-                    self.get_logger().error(f'disarming failed: {error}')
-
-    def _close(self):
-        with self._lock:
-            backend, self._backend = self._backend, None
-        if backend is not None:
-            self._cleanup_quietly(backend)
-
-    def _cleanup_quietly(self, backend):
-        """Close ``backend`` at 0 V; a failure is logged, not raised."""
-        try:
-            backend.cleanup()
-        except (BackendError, OSError) as error:
-            self.get_logger().error(f'closing the device failed: {error}')
-
-    def _due_index(self):
-        if self._simulated:
-            return self._schedule.index
-        return (time.monotonic_ns() - self._schedule.start_ns) // self._period_ns
-
-    # holds ---------------------------------------------------------------
-
-    @property
-    def _holds(self):
-        """The holds latched on every joint's guard (they are held and released together)."""
-        return self._joint_guards[0].holds
-
-    def _hold(self, reason):
-        for guard in self._joint_guards:
-            guard.hold(reason)
-
-    def _release(self, reason):
-        for guard in self._joint_guards:
-            guard.release(reason)
+        self.sampler.stop()
+        self.loop.deactivate()
 
     def _names(self):
         """Return the joints' names, in the order of joint_states."""
-        values = self._params.values
-        return list(values['joints']) or [values['joint_name']]
+        return list(self.values['joints']) or [self.values['joint_name']]
 
     # parameters ----------------------------------------------------------
 
-    @staticmethod
-    def _per_joint(values):
-        """Each joint's parameter values, in order (one for a plant without joints)."""
-        return [joint_values(values, joint) for joint in values['joints']] or [values]
-
-    @staticmethod
-    def _actuator(values):
-        return Actuator.from_mapping(values)
-
-    @staticmethod
-    def _limits(values):
-        try:
-            return node_limits(values, values['sample_rate'], 'sample periods')
-        except ValueError as error:
-            raise ParameterError(str(error))
-
     def _validate(self, values):
-        for own in self._per_joint(values):
-            try:
-                self._actuator(own)
-            except ParameterError as error:
-                raise ParameterError(f'joint {own["joint_name"]!r}: {error}'
-                                     if values['joints'] else str(error))
-        self._limits(values)
-        device = getattr(self, '_device', None)
-        if device is not None and values['max_voltage'] > device.max_voltage:
-            raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above the '
-                                 f"device's limit of {device.max_voltage:g} V")
+        loop = getattr(self, 'loop', None)     # None while the parameters are declared
+        check_values(values, loop.device if loop is not None else None)
 
     def _on_parameters_changed(self, names):
-        with self._lock:
-            self._apply_parameters(names)
-
-    def _apply_parameters(self, names):
-        values = self._params.values
         names = set(names)
-        limits = self._limits(values)
-        for guard in self._joint_guards:
-            guard.set_limits(limits)
-        if 'joint_name' in names:
-            self._frame = JointStateFrame(self._names())
-        if self._hardware and names & LIMITS and self._active:
-            self._raise_fault(f'voltage limits changed ({", ".join(sorted(names & LIMITS))}): '
-                              'disarmed; activate to re-arm')
+        values = self.values
         reset = []
-        if isinstance(self._backend, SimulatedBackend):
-            if names & SENSOR_NAMES:
-                self._backend.sensors = backend_plugins.simulated_sensors(values,
-                                                                          len(self._joints))
-            per_joint = self._per_joint(values)
-            for index, own in self._changed_per_joint(names).items():
-                joint = per_joint[index]
-                if own & RESETTING:
-                    self._backend.set_units_in_series(index, joint['units_in_series'])
-                    reset.append(self._joints[index])
-                self._backend.set_actuator(self._actuator(joint), reset=bool(own & RESETTING),
-                                           index=index)
+        with self.loop.lock:
+            self.loop.guards.set_limits(plant_limits(values))
+            if 'joint_name' in names:
+                self._frame = JointStateFrame(self._names())
+                self.claim.watch(self._names())
+            if self.hardware and names & LIMITS and self.loop.active:
+                self.loop.raise_fault(f'voltage limits changed '
+                                      f'({", ".join(sorted(names & LIMITS))}): disarmed; '
+                                      'activate to re-arm')
+            backend = self.loop.backend
+            if backend is not None and backend.live_parameters:
+                reset = change_actuators(backend, values, names, self.joints)
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (f' (reset: {", ".join(reset)})' if reset else ''))
 
-    def _changed_per_joint(self, names):
-        """Return {joint index: the actuator parameters of that joint among ``names``}."""
-        changed = {}
-        for name in names:
-            joint, own = split_joint_parameter(name) or (None, name)
-            if self._several and joint in self._joints:
-                changed.setdefault(self._joints.index(joint), set()).add(own)
-            elif not self._several and own in ACTUATOR_NAMES:
-                changed.setdefault(0, set()).add(own)
-        return changed
-
     # commands, emergency stop, service ------------------------------------------
 
-    def _on_command(self, serialized):
-        # Only the latest command counts: keep it for the next sample, unread, so
-        # that a flood of commands costs the executor almost nothing.
-        self._pending_command = serialized
-
-    def _take_command(self):
-        """Offer the latest command to the guards, at the latest sample's time."""
-        serialized, self._pending_command = self._pending_command, None
-        if serialized is None:
-            return
+    def _decode(self, serialized):
+        """Return the voltages of a serialized voltage command, one per joint (the sampler)."""
         data = deserialize_message(serialized, self._command_type).data
-        if not self._several:
-            data = (data,)
-        elif len(data) != len(self._joint_guards):
-            self._refused_messages += 1
-            self.get_logger().warn(f'refused voltage_commands: {len(data)} values for '
-                                   f'{len(self._joint_guards)} joints', throttle_duration_sec=1.0)
-            return
-        elif not all(map(math.isfinite, data)):
-            data = [math.nan] * len(data)      # all or none: each guard refuses it
-        refusals = [guard.counters.last_refusal for guard, voltage in zip(self._joint_guards, data)
-                    if not guard.command(voltage, self._time)]
-        if refusals:
-            self.get_logger().warn(f'refused voltage command: {refusals[0]}',
-                                   throttle_duration_sec=1.0)
+        return (data,) if not self.several else data
 
     def _on_emergency_stop(self, stop):
-        with self._lock:
-            latched = EMERGENCY_STOP in self._holds
-            if stop:
-                self._hold(EMERGENCY_STOP)
-                if self._hardware and self._active:
-                    self._raise_fault('emergency stop: disarmed; activate to re-arm after '
-                                      'it is released')
-            else:
-                self._release(EMERGENCY_STOP)
+        latched = EMERGENCY_STOP in self.loop.guards.holds
+        self.loop.emergency_stop(stop)
         if stop and not latched:
             self.get_logger().error(
                 f'emergency stop on {emergency_stop.TOPIC} (published by '
@@ -485,255 +357,146 @@ class PlantNode(LifecycleNode):
                 'is released')
         elif not stop and latched:
             self.get_logger().warn('emergency stop released: commands are accepted again'
-                                   + (' once activated' if self._hardware else ''))
+                                   + (' once activated' if self.hardware else ''))
 
     def _on_reset(self, _request, response):
-        with self._lock:
-            if isinstance(self._backend, SimulatedBackend):
-                self._backend.reset()
-                response.success = True
-                response.message = (f'{"actuators" if self._several else "actuator"} at rest at '
-                                    f't = {self._time:.6f} s')
-            else:
-                response.success = False
-                response.message = 'only a simulated actuator can be reset'
+        response.success, response.message = reset(self.loop)
         return response
 
-    # faults --------------------------------------------------------------------
-
-    def _raise_fault(self, cause):
-        """0 V and disarm now (the lock is held); the executor deactivates the node."""
-        if self._fault:
-            return
-        self._fault, self._fault_pending = cause, True
-        self._hold(FAULT)
-        if self._backend is not None:
-            try:
-                self._backend.deactivate()
-            except BackendError as error:
-                cause = f'{cause}; disarming failed too: {error}'
-        self.get_logger().error(f'{cause}: holding 0 V')
-
     def _on_fault_check(self):
-        if self._fault_pending and self._active:
-            self._fault_pending = False
+        if self.loop.take_fault():
             self.trigger_deactivate()
 
-    # sampling ----------------------------------------------------------------
+    # samples -----------------------------------------------------------------
 
-    def _sample(self, index):
-        """Read the actuator at sample ``index``, publish it, apply the next voltage."""
-        sample_time = index * self._period_ns * 1e-9
-        self._take_command()
-        if self._fault or not self._active:
-            return
-        try:
-            readings = self._backend.read_all(sample_time)
-            trips = self._watchdog_trips()
-            voltages = [guard.update(sample_time) for guard in self._joint_guards]
-            if self._watchdog_trips() > trips:
-                message = (f'no voltage command for over '
-                           f'{self._joint_guards[0].limits.command_timeout:g} s at t = '
-                           f'{sample_time:.3f} s: watchdog holds 0 V')
-                if self._hardware:
-                    self._raise_fault(message + ', disarmed; activate to re-arm')
-                    return
-                self.get_logger().warn(message)
-            self._backend.apply_all(voltages)
-        except (BackendError, SimulationError) as error:
-            self._raise_fault(f'{"backend" if self._hardware else "simulation"} failed: '
-                              f'{error}')
-            return
-        self._time, self._readings = sample_time, readings
-        stamp_ns = self._stamp_ns(index)
-        device_time = float(readings.time[0])   # a backend with a clock has one actuator
-        if math.isfinite(device_time):
-            # A device with a clock: stamp its samples on its time, each once.
-            if device_time == self._device_time:
-                return
-            device_ns = round(device_time * 1e9)
-            if self._device_offset_ns is None:
-                self._device_offset_ns = stamp_ns - device_ns
-            stamp_ns, self._device_time = self._device_offset_ns + device_ns, device_time
-        self._publish_sample(stamp_ns, readings, voltages)
-
-    def _watchdog_trips(self):
-        return sum(guard.counters.watchdog_trips for guard in self._joint_guards)
-
-    def _stamp_ns(self, index):
-        return self._stamp_origin_ns + index * self._period_ns
-
-    def _publish_sample(self, stamp_ns, readings, voltages):
+    def _publish_sample(self, sample):
         """Publish one JointState (effort: the monitored voltage, else the applied one)."""
-        effort = np.where(np.isfinite(readings.voltage), readings.voltage, voltages)
-        self._joint_publisher.publish(self._frame.serialize(stamp_ns, readings.stroke,
+        readings = sample.readings
+        effort = np.where(np.isfinite(readings.voltage), readings.voltage, sample.applied)
+        self._joint_publisher.publish(self._frame.serialize(sample.stamp_ns, readings.stroke,
                                                             readings.velocity, effort))
         self._published += 1
         voltage, current = float(readings.voltage[0]), float(readings.current[0])
         if math.isfinite(voltage) or math.isfinite(current):  # a monitor: one actuator
             self._monitor_publisher.publish(BatteryState(
-                header=Header(stamp=_time_message(stamp_ns)), voltage=voltage,
+                header=Header(stamp=_time_message(sample.stamp_ns)), voltage=voltage,
                 current=current, charge=math.nan, capacity=math.nan,
                 design_capacity=math.nan, percentage=math.nan, present=True))
 
-    def _last_stamp_ns(self, index, reading):
-        """Stamp the last sample after every one before it, on the device's time if any."""
-        if self._device_offset_ns is None or not math.isfinite(reading.time):
-            return self._stamp_ns(index)
-        return self._device_offset_ns + max(round(reading.time * 1e9),
-                                            round(self._device_time * 1e9) + 1)
-
-    def _start_sampling(self):
-        # The sampler must get the GIL within a small part of a period, even
-        # while the executor thread is busy (a flood of commands).
-        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
-        self._stopping.clear()
-        self._sampler = threading.Thread(target=self._sample_in_real_time,
-                                         name='plant sampler', daemon=True)
-        self._sampler.start()
-
-    def _sample_in_real_time(self):
-        """Sample at every deadline of the steady clock until stopped (sampling thread)."""
-        self._scheduling = scheduling()
-        while not self._stopping.is_set():
-            wait = self._schedule.wait_ns(time.monotonic_ns())
-            if wait > 0 and self._stopping.wait(wait * 1e-9):
-                break
-            with self._lock:
-                due = self._schedule.take(time.monotonic_ns())
-                self._window.count(1, due.missed, due.lag_ns)
-                self._sample(due.index)
-
     def _on_simulated_tick(self):
-        """
-        Simulate the next batch of samples; publish /clock at the time of the sample after it.
+        """Simulate the next batch of samples; publish /clock at the time of the one after it."""
+        values = self.values
+        most = values['command_timeout'] * BATCH_TIMEOUT_SHARE * values['sample_rate']
+        if self.sampler.run_batch(values['time_scale'], most, self._publish_sample,
+                                  self._commanded):
+            self._clock_publisher.publish(ClockMessage(
+                clock=_time_message(self.loop.stamp_ns(self.loop.schedule.index + 1))))
 
-        While a node publishes voltage_command, a batch starts only once a
-        command came after the previous /clock, or COMMAND_WAIT after it: so a
-        command computed on that clock applies from the sample of its time.
-        """
-        with self._lock:
-            if not self._active or (
-                    not self._schedule.ready(time.monotonic_ns(),
-                                             self._pending_command is not None)
-                    and self._command_publishers()):
-                return
-            values = self._params.values
-            most = values['command_timeout'] * BATCH_TIMEOUT_SHARE * values['sample_rate']
-            count = 0
-            for index in self._schedule.batch(time.monotonic_ns, values['time_scale'], most):
-                self._sample(index)
-                count += 1
-            self._window.count(count)
-            if count:
-                self._clock_publisher.publish(ClockMessage(
-                    clock=_time_message(self._stamp_ns(self._schedule.index + 1))))
+    def _commanded(self):
+        """Return whether a node publishes on the (remapped) voltage command topic."""
+        return self.count_publishers(self._command_subscription.topic_name)
 
-    def _command_publishers(self):
-        """Return how many nodes publish on the (remapped) voltage_command topic."""
-        topic = next(subscription.topic_name for subscription in self.subscriptions
-                     if subscription.callback == self._on_command)
-        return self.count_publishers(topic)
-
-    # diagnostics and exit ------------------------------------------------------
-
-    def _actuator_status(self, status, index):
-        reading = None if self._readings is None else self._readings.reading(index)
-        guard = self._joint_guards[index]
-        if self._fault:
-            status.summary(diagnostics.ERROR, self._fault)
-        elif not self._active:
-            status.summary(diagnostics.OK, 'inactive: 0 V, disarmed')
-        else:
-            status.summary(diagnostics.OK, 'hardware' if self._hardware else 'simulating')
-        status.add('backend', self._params.values['backend'])
-        status.add('device', self._device.name if self._device else 'not configured')
-        status.add('applied voltage (V)', guard.output)
-        status.add('commanded voltage (V)', guard.target)
-        if reading is not None:
-            status.add('stroke (m)', reading.stroke)
-            status.add('monitored voltage (V)', reading.voltage)
-            status.add('monitored current (A)', reading.current)
-
-    def _safety_status(self, status):
-        values = self._params.values
-        conflict = self._claim.poll()
-        counters = [guard.counters for guard in self._joint_guards]
-        refusals = [c.last_refusal for c in counters if c.refused]
-        tripped = [joint for joint, guard in zip(self._joints, self._joint_guards)
-                   if guard.watchdog_tripped]
-        status.summary(diagnostics.OK, 'commands accepted')
-        if EMERGENCY_STOP in self._holds:
-            status.summary(diagnostics.ERROR, 'emergency stop: holding 0 V, refusing commands')
-        elif conflict:
-            status.summary(diagnostics.ERROR, conflict)
-        elif tripped:
-            status.summary(diagnostics.WARN, 'watchdog: no command, holding 0 V'
-                           + (f' ({", ".join(tripped)})' if self._several else ''))
-        elif self._refused_messages > self._reported_messages:
-            status.summary(diagnostics.WARN, f'{self._refused_messages - self._reported_messages}'
-                           f' voltage_commands of the wrong length (not {len(self._joints)} '
-                           'values)')
-        elif refusals:
-            status.summary(diagnostics.WARN, refusals[-1])
-        self._reported_messages = self._refused_messages
-        if self._several:
-            status.add('refused voltage_commands of the wrong length', self._refused_messages)
-        for key, value in (('accepted commands', sum(c.accepted for c in counters)),
-                           ('refused commands', sum(c.refused for c in counters)),
-                           ('clamped commands', sum(c.clamped for c in counters)),
-                           ('watchdog trips', sum(c.watchdog_trips for c in counters)),
-                           ('emergency stop', EMERGENCY_STOP in self._holds),
-                           ('voltage limit (V)', values['voltage_limit']),
-                           ('max voltage (V)', values['max_voltage']),
-                           ('command timeout (s)', values['command_timeout'])):
-            status.add(key, value)
-
-    def _timing_status(self, status):
-        with self._lock:
-            scale = self._params.values['time_scale'] if self._simulated else None
-            warn, message, values = self._window.close(time.monotonic_ns(), self._period_ns,
-                                                       scale)
-        status.summary(diagnostics.WARN if warn else diagnostics.OK, message)
-        status.add('mode', 'simulated' if self._simulated else 'real time')
-        status.add('scheduling', self._scheduling)
-        status.add('sample time (s)', self._time)
-        for key, value in values.items():
-            status.add(key, value)
+    # exit ------------------------------------------------------------------------
 
     def stop(self):
         """Stop sampling, bring the actuator to 0 V and publish that as one last sample."""
-        self._stop_sampling()
-        with self._lock:
-            for guard in self._joint_guards:
-                guard.shutdown()
-            self._active = False
-            if self._backend is not None and not self._fault:
-                try:
-                    zeros = [0.0] * len(self._joints)
-                    self._backend.apply_all(zeros)
-                    index = self._schedule.index + 1
-                    readings = self._backend.read_all(index * self._period_ns * 1e-9)
-                    self._publish_sample(self._last_stamp_ns(index, readings.reading(0)),
-                                         readings, zeros)
-                except (BackendError, SimulationError) as error:
-                    self.get_logger().error(f'last sample failed: {error}')
+        self.sampler.stop()
+        last = self.loop.last_sample()
+        if last is not None:
+            self._publish_sample(last)
         self._disarm()
-        self._close()
+        self.loop.cleanup()
         # Let the subscribers have the last, 0 V sample before the node goes.
         spin.deliver_last_message(self._joint_publisher)
         self.get_logger().info('stopped at 0 V')
 
     def destroy_node(self):
-        """Stop sampling and release the device (0 V, closed) before the node goes."""
+        """Stop sampling, release the device (0 V, closed) and the joints' locks, then go."""
         self._disarm()
-        self._close()
+        self.loop.cleanup()
+        self.claim.release()
         super().destroy_node()
 
-    def _stop_sampling(self):
-        self._stopping.set()
-        if self._sampler is not None and self._sampler.is_alive():
-            self._sampler.join()
+
+def reset(loop):
+    """Put the actuators of ``loop`` (a PlantLoop) back at rest; return (success, message)."""
+    with loop.lock:
+        backend = loop.backend
+        if backend is None or not backend.can_reset:
+            return False, ('only a simulated actuator can be reset' if backend
+                           else 'not configured')
+        backend.reset()
+        return True, (f'{"actuators" if len(loop.joints) > 1 else "actuator"} at rest at '
+                      f't = {loop.time:.6f} s')
+
+
+def plant_limits(values):
+    """Return the GuardLimits of the plant's parameter ``values``; ParameterError if unsafe."""
+    try:
+        return node_limits(values, values['sample_rate'], 'sample periods')
+    except ValueError as error:
+        raise ParameterError(str(error))
+
+
+def check_values(values, device=None):
+    """Raise ParameterError unless every joint's actuator and the limits are good."""
+    for own in per_joint_values(values):
+        try:
+            PouchStack.from_mapping(own)
+        except ParameterError as error:
+            raise ParameterError(f'joint {own["joint_name"]!r}: {error}'
+                                 if values['joints'] else str(error))
+    plant_limits(values)
+    if device is not None and values['max_voltage'] > device.max_voltage:
+        raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above the '
+                             f"device's limit of {device.max_voltage:g} V")
+
+
+def change_actuators(backend, values, names, joints):
+    """
+    Give a ``backend`` with live_parameters the changed ``names`` of ``values``.
+
+    Return the joints whose actuator was reset (a change that moves the
+    stroke's zero: RESETTING).
+    """
+    if names & SENSOR_NAMES:
+        backend.sensors = backend_plugins.simulated_sensors(values, len(joints))
+    per_joint = per_joint_values(values)
+    reset = []
+    for index, own in changed_per_joint(names, joints, bool(values['joints'])).items():
+        stack = PouchStack.from_mapping(per_joint[index])
+        if own & RESETTING:
+            backend.set_units_in_series(index, stack.units_in_series)
+            reset.append(joints[index])
+        backend.set_actuator(stack.pouch, reset=bool(own & RESETTING), index=index)
+    return reset
+
+
+def changed_per_joint(names, joints, several):
+    """Return {joint index: the actuator parameters of that joint among ``names``}."""
+    changed = {}
+    for name in names:
+        joint, own = split_joint_parameter(name) or (None, name)
+        if several and joint in joints:
+            changed.setdefault(joints.index(joint), set()).add(own)
+        elif not several and own in ACTUATOR_NAMES:
+            changed.setdefault(0, set()).add(own)
+    return changed
+
+
+def _check_combination(values, hardware, use_sim_time):
+    """Raise ParameterError for settings that do not go together."""
+    if values['joints'] and hardware:
+        raise ParameterError(f'joints needs the simulated backend, not {values["backend"]!r}: '
+                             'a hardware backend drives one amplifier channel; run one plant '
+                             'per channel')
+    if use_sim_time and not values['simulated_time']:
+        raise ParameterError('use_sim_time needs simulated_time: true. The plant does not '
+                             'follow an external /clock; on simulated time it is the clock '
+                             '(it publishes /clock)')
+    if hardware and values['simulated_time']:
+        raise ParameterError(f'simulated_time needs the simulated backend, not '
+                             f'{values["backend"]!r}: a real actuator runs in real time')
 
 
 def _time_message(nanoseconds):

@@ -1,0 +1,120 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The plant's REP 107 diagnostics: ``actuator`` (one per joint), ``safety`` and ``timing``.
+
+Each part reads the plant's PlantLoop (hasel_ros.plant_loop) and its
+Sampler; see doc/nodes.md for what each reports.
+"""
+
+import time
+
+from hasel_ros.nodes import diagnostics
+from hasel_ros.safety import EMERGENCY_STOP
+
+
+def create(plant):
+    """Return the diagnostics.Updater of ``plant`` (a PlantNode) with its parts."""
+    updater = diagnostics.Updater(plant, lambda: ','.join(plant.joints))
+    if plant.several:
+        for index, joint in enumerate(plant.joints):
+            updater.add('actuator', lambda status, index=index:
+                        actuator_status(plant, status, index), joint=joint)
+    else:
+        updater.add('actuator', lambda status: actuator_status(plant, status, 0))
+    safety = SafetyStatus(plant)
+    updater.add('safety', safety)
+    updater.add('timing', lambda status: timing_status(plant, status))
+    return updater
+
+
+def actuator_status(plant, status, index):
+    """Fill ``status`` for joint ``index``: the backend, its device, voltages and reading."""
+    loop = plant.loop
+    reading = None if loop.readings is None else loop.readings.reading(index)
+    guard = loop.guards[index]
+    if loop.fault:
+        status.summary(diagnostics.ERROR, loop.fault)
+    elif not loop.active:
+        status.summary(diagnostics.OK, 'inactive: 0 V, disarmed')
+    else:
+        status.summary(diagnostics.OK, 'hardware' if plant.hardware else 'simulating')
+    status.add('backend', plant.values['backend'])
+    status.add('device', loop.device.name if loop.device else 'not configured')
+    status.add('applied voltage (V)', guard.output)
+    status.add('commanded voltage (V)', guard.target)
+    if reading is not None:
+        status.add('stroke (m)', reading.stroke)
+        status.add('monitored voltage (V)', reading.voltage)
+        status.add('monitored current (A)', reading.current)
+
+
+class SafetyStatus:
+    """The ``safety`` part: the emergency stop, the joint's claim, the watchdog, refusals."""
+
+    def __init__(self, plant):
+        """Report on ``plant`` (a PlantNode)."""
+        self._plant = plant
+        self._reported_messages = 0     # refused commands of the wrong length reported
+
+    def __call__(self, status):
+        """Fill ``status``."""
+        plant, loop = self._plant, self._plant.loop
+        values = plant.values
+        conflict = plant.claim.poll()
+        counters = [guard.counters for guard in loop.guards]
+        refusals = [c.last_refusal for c in counters if c.refused]
+        tripped = [joint for joint, guard in zip(plant.joints, loop.guards)
+                   if guard.watchdog_tripped]
+        status.summary(diagnostics.OK, 'commands accepted')
+        if EMERGENCY_STOP in loop.guards.holds:
+            status.summary(diagnostics.ERROR, 'emergency stop: holding 0 V, refusing commands')
+        elif conflict:
+            status.summary(diagnostics.ERROR, conflict)
+        elif tripped:
+            status.summary(diagnostics.WARN, 'watchdog: no command, holding 0 V'
+                           + (f' ({", ".join(tripped)})' if plant.several else ''))
+        elif loop.refused_messages > self._reported_messages:
+            status.summary(diagnostics.WARN, f'{loop.refused_messages - self._reported_messages}'
+                           f' voltage_commands of the wrong length (not {len(plant.joints)} '
+                           'values)')
+        elif refusals:
+            status.summary(diagnostics.WARN, refusals[-1])
+        self._reported_messages = loop.refused_messages
+        if plant.several:
+            status.add('refused voltage_commands of the wrong length', loop.refused_messages)
+        for key, value in (('accepted commands', sum(c.accepted for c in counters)),
+                           ('refused commands', sum(c.refused for c in counters)),
+                           ('clamped commands', sum(c.clamped for c in counters)),
+                           ('watchdog trips', sum(c.watchdog_trips for c in counters)),
+                           ('emergency stop', EMERGENCY_STOP in loop.guards.holds),
+                           ('voltage limit (V)', values['voltage_limit']),
+                           ('max voltage (V)', values['max_voltage']),
+                           ('command timeout (s)', values['command_timeout'])):
+            status.add(key, value)
+
+
+def timing_status(plant, status):
+    """Fill ``status`` with how the samples kept their deadlines (or the time scale)."""
+    loop, sampler = plant.loop, plant.sampler
+    with loop.lock:
+        scale = plant.values['time_scale'] if loop.simulated else None
+        warn, message, values = sampler.window.close(time.monotonic_ns(), loop.period_ns, scale)
+    status.summary(diagnostics.WARN if warn else diagnostics.OK, message)
+    status.add('mode', 'simulated' if loop.simulated else 'real time')
+    status.add('scheduling', sampler.scheduling)
+    status.add('sample time (s)', loop.time)
+    for key, value in values.items():
+        status.add(key, value)

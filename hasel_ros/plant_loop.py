@@ -1,0 +1,443 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The plant's loop without ROS: the path a voltage takes to the amplifier.
+
+As ros2_control's controller manager hosts the hardware, PlantLoop owns the
+backend (configure, activate, read, apply, deactivate, cleanup), the joints'
+guards (hasel_ros.safety.GuardBank), the sample schedule and stamps, the
+hand-off of the latest command from any thread to the sampler, the
+watchdog, the holds (emergency stop, not active, fault) and the fault path,
+and runs read -> guard -> write once per sample (``step``).  The plant node
+(hasel_ros.nodes.plant) only hosts it: parameters, topics, services,
+lifecycle transitions and diagnostics.  Every method takes the loop's lock.
+A Sampler takes the samples: in real time in a thread of its own, on
+simulated time in batches that the host starts.
+
+A fault (a backend that raises, the watchdog on hardware, an emergency stop
+on hardware) holds 0 V at once, disarms the device and sets ``fault``; the
+host then deactivates, and only ``activate()`` clears it.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+import math
+import sys
+import threading
+import time
+
+import numpy as np
+
+from hasel_ros.backend import BackendError
+from hasel_ros.safety import EMERGENCY_STOP, GuardBank
+from hasel_ros.simulator import SimulationError
+from hasel_ros.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
+
+INACTIVE = 'not active'
+FAULT = 'fault'
+"""Holds of the plant's guards besides the emergency stop."""
+
+GIL_SWITCH_INTERVAL = 1e-4
+"""s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
+
+
+@dataclass(frozen=True)
+class SimulatedTime:
+    """How the loop runs on simulated time (doc/nodes.md): batches sized by real time."""
+
+    budget: float
+    """Real seconds that one batch may take, s."""
+
+    catch_up: float
+    """Real seconds' worth of samples at the time scale that one batch catches up, s."""
+
+    command_wait: float
+    """Real seconds a batch waits for a command in answer to the previous batch's clock, s."""
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """One sample to publish: stamped, with every joint's reading and applied voltage."""
+
+    stamp_ns: int
+    """The sample's stamp: ROS time, ns (on the device's clock where it has one)."""
+
+    readings: object
+    """hasel_ros.backend.Readings of every joint."""
+
+    applied: np.ndarray
+    """The voltage applied from this sample on, per joint, V."""
+
+
+class CommandSlot:
+    """The latest command, handed from any thread to the sampler: none is lost, none read twice."""
+
+    def __init__(self):
+        """Start empty."""
+        self._slot = deque(maxlen=1)    # append and popleft are atomic
+
+    def put(self, command):
+        """Keep ``command`` (anything) in place of one not taken yet."""
+        self._slot.append(command)
+
+    def take(self):
+        """Return the latest command not taken yet, or None."""
+        try:
+            return self._slot.popleft()
+        except IndexError:
+            return None
+
+    def clear(self):
+        """Drop a command not taken yet."""
+        self._slot.clear()
+
+    @property
+    def waiting(self):
+        """Whether a command waits to be taken."""
+        return bool(self._slot)
+
+
+class PlantLoop:
+    """Sample by sample: take the latest command, read, guard, apply; faults hold 0 V."""
+
+    def __init__(self, joints, limits, period_ns, log, hardware=False, simulated=None,
+                 stamp_origin_ns=0, decode=None):
+        """
+        Start inactive at 0 V, with no backend.
+
+        ``joints`` names the joints (in the order of the backend's actuators);
+        ``limits`` (hasel_ros.safety.GuardLimits) bound each; ``period_ns``
+        is the sample period.  ``log`` has info, warning and error taking
+        (message, throttle=False).  On ``hardware`` the watchdog and an
+        emergency stop are faults.  ``simulated`` (SimulatedTime) runs on
+        simulated time in batches, else on the steady clock.  Stamps are
+        ``stamp_origin_ns + index * period_ns``.  ``decode(command)`` turns
+        a command given to offer() into one voltage per joint (V), or raises
+        ValueError; default: the command is that sequence.
+        """
+        self.joints = tuple(joints)
+        self.guards = GuardBank(limits, len(self.joints))
+        self.guards.hold(INACTIVE)
+        self.period_ns = int(period_ns)
+        self.hardware = hardware
+        self.simulated = simulated is not None
+        self.log = log
+        self._decode = decode or (lambda command: command)
+        self.backend = None
+        self.device = None
+        self.fault = ''
+        """Why the loop holds 0 V after a fault ('' when none); cleared by activate()."""
+        self.fault_pending = False
+        """A fault the host has not deactivated for yet (see take_fault())."""
+        self.active = False
+        self.time = 0.0
+        """Time of the latest sample, s since the loop started."""
+        self.readings = None
+        """The latest Readings (None before the first sample)."""
+        self.refused_messages = 0
+        """Commands that decode() refused."""
+        self._commands = CommandSlot()
+        self._stamp_origin_ns = int(stamp_origin_ns)
+        self._device_offset_ns = None   # stamp - device time, for a backend with a clock
+        self._device_time = None        # of the last sample published
+        start_ns = time.monotonic_ns()
+        self.schedule = (SimulatedSchedule(self.period_ns, start_ns, simulated.budget * 1e9,
+                                           simulated.catch_up * 1e9,
+                                           simulated.command_wait * 1e9)
+                         if self.simulated else RealTimeSchedule(self.period_ns, start_ns))
+        self.lock = threading.RLock()
+
+    # backend life ------------------------------------------------------------
+
+    def configure(self, backend, max_voltage):
+        """
+        Open and identify ``backend``; return its DeviceInfo, or raise BackendError.
+
+        Refused (the backend closed again) if ``max_voltage`` (V) is above the device's.
+        """
+        try:
+            device = backend.configure()
+        except Exception:
+            _cleanup_quietly(backend, self.log)
+            raise
+        if max_voltage > device.max_voltage:
+            _cleanup_quietly(backend, self.log)
+            raise BackendError(f"max_voltage {max_voltage:g} V is above the device's limit "
+                               f'of {device.max_voltage:g} V ({device.name})')
+        with self.lock:
+            self.backend, self.device = backend, device
+        return device
+
+    def activate(self):
+        """Arm the backend, clear a fault and accept commands; BackendError if it cannot."""
+        if self.hardware and EMERGENCY_STOP in self.guards.holds:
+            raise BackendError('the emergency stop is latched')
+        self.backend.activate()
+        with self.lock:
+            self.fault, self.fault_pending = '', False
+            self._commands.clear()      # a command from before arming is stale
+            self.guards.release(FAULT)
+            self.guards.release(INACTIVE)
+            self.schedule.index = max(self.schedule.index, self._due_index())
+            self.time = self.schedule.index * self.period_ns * 1e-9
+            self.active = True
+
+    def deactivate(self):
+        """Hold 0 V and disarm (stop the Sampler first)."""
+        with self.lock:
+            self.active = False
+            self.guards.hold(INACTIVE)
+            if self.backend is not None:
+                try:
+                    self.backend.deactivate()
+                except BackendError as error:
+                    self.log.error(f'disarming failed: {error}')
+
+    def cleanup(self):
+        """Close the backend at 0 V (a failure is logged)."""
+        with self.lock:
+            backend, self.backend = self.backend, None
+        if backend is not None:
+            _cleanup_quietly(backend, self.log)
+
+    def _due_index(self):
+        if self.simulated:
+            return self.schedule.index
+        return (time.monotonic_ns() - self.schedule.start_ns) // self.period_ns
+
+    # inputs ----------------------------------------------------------------------
+
+    def offer(self, command):
+        """Hand the latest command (see decode) to the next sample; from any thread."""
+        self._commands.put(command)
+
+    @property
+    def command_waiting(self):
+        """Whether a command waits for the next sample."""
+        return self._commands.waiting
+
+    def emergency_stop(self, stop):
+        """Latch (True) or release (False) the emergency stop; on hardware, latching faults."""
+        with self.lock:
+            if stop:
+                self.guards.hold(EMERGENCY_STOP)
+                if self.hardware and self.active:
+                    self.raise_fault('emergency stop: disarmed; activate to re-arm after it is '
+                                     'released')
+            else:
+                self.guards.release(EMERGENCY_STOP)
+
+    def raise_fault(self, cause):
+        """Hold 0 V and disarm now; the host deactivates (take_fault())."""
+        with self.lock:
+            if self.fault:
+                return
+            self.fault, self.fault_pending = cause, True
+            self.guards.hold(FAULT)
+            if self.backend is not None:
+                try:
+                    self.backend.deactivate()
+                except BackendError as error:
+                    cause = f'{cause}; disarming failed too: {error}'
+            self.log.error(f'{cause}: holding 0 V')
+
+    def take_fault(self):
+        """Return whether a fault waits for the host to deactivate (once per fault)."""
+        with self.lock:
+            pending, self.fault_pending = self.fault_pending and self.active, False
+            return pending
+
+    # the loop --------------------------------------------------------------------
+
+    def step(self, index):
+        """
+        Take sample ``index``: the latest command, read, guard, apply; return its PlantSample.
+
+        None when nothing is to be published: inactive, a fault, or a device
+        with a clock that has no new sample.
+        """
+        with self.lock:
+            sample_time = index * self.period_ns * 1e-9
+            self._take_command()
+            if self.fault or not self.active:
+                return None
+            try:
+                readings = self.backend.read_all(sample_time)
+                applied = self._guarded_voltages(sample_time)
+                if applied is None:
+                    return None
+                self.backend.apply_all(applied)
+            except (BackendError, SimulationError) as error:
+                self.raise_fault(f'{"backend" if self.hardware else "simulation"} failed: '
+                                 f'{error}')
+                return None
+            self.time, self.readings = sample_time, readings
+            stamp_ns = self._device_stamp_ns(self.stamp_ns(index), float(readings.time[0]))
+            if stamp_ns is None:
+                return None
+            return PlantSample(stamp_ns, readings, np.array(applied))
+
+    def _take_command(self):
+        command = self._commands.take()
+        if command is None:
+            return
+        try:
+            refusals = self.guards.command(self._decode(command), self.time)
+        except ValueError as error:     # not one voltage per joint
+            self.refused_messages += 1
+            self.log.warning(f'refused voltage command: {error}', throttle=True)
+            return
+        if refusals:
+            self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
+
+    def _guarded_voltages(self, sample_time):
+        """Return the guards' voltages at ``sample_time``; None if the watchdog faulted."""
+        trips = self.guards.watchdog_trips
+        voltages = self.guards.update(sample_time)
+        if self.guards.watchdog_trips > trips:
+            message = (f'no voltage command for over {self.guards.limits.command_timeout:g} s '
+                       f'at t = {sample_time:.3f} s: watchdog holds 0 V')
+            if self.hardware:
+                self.raise_fault(message + ', disarmed; activate to re-arm')
+                return None
+            self.log.warning(message)
+        return voltages
+
+    def stamp_ns(self, index):
+        """Return the stamp of sample ``index``, ns."""
+        return self._stamp_origin_ns + index * self.period_ns
+
+    def _device_stamp_ns(self, stamp_ns, device_time):
+        """Return the stamp on the device's clock (one offset, set once); None for a repeat."""
+        if not math.isfinite(device_time):
+            return stamp_ns
+        if device_time == self._device_time:
+            return None
+        device_ns = round(device_time * 1e9)
+        if self._device_offset_ns is None:
+            self._device_offset_ns = stamp_ns - device_ns
+        self._device_time = device_time
+        return self._device_offset_ns + device_ns
+
+    def last_sample(self):
+        """
+        Shut the guards (0 V for good), apply 0 V and return that as one last PlantSample.
+
+        None without a backend or after a fault.  Stop the Sampler first.
+        """
+        with self.lock:
+            self.guards.shutdown()
+            self.active = False
+            if self.backend is None or self.fault:
+                return None
+            zeros = np.zeros(len(self.joints))
+            try:
+                self.backend.apply_all(zeros)
+                index = self.schedule.index + 1
+                readings = self.backend.read_all(index * self.period_ns * 1e-9)
+            except (BackendError, SimulationError) as error:
+                self.log.error(f'last sample failed: {error}')
+                return None
+            reading = readings.reading(0)
+            stamp_ns = self.stamp_ns(index)
+            if self._device_offset_ns is not None and math.isfinite(reading.time):
+                # After every sample before it, on the device's time.
+                stamp_ns = self._device_offset_ns + max(round(reading.time * 1e9),
+                                                        round(self._device_time * 1e9) + 1)
+            return PlantSample(stamp_ns, readings, zeros)
+
+
+class Sampler:
+    """
+    Takes a PlantLoop's samples: on the steady clock in a thread of its own, or in batches.
+
+    ``window`` (hasel_ros.timing.TimingWindow) counts them for diagnostics;
+    ``scheduling`` names the sampling thread's policy.
+    """
+
+    def __init__(self, loop):
+        """Sample ``loop`` on its schedule."""
+        self.loop = loop
+        self.window = TimingWindow(time.monotonic_ns())
+        self.scheduling = scheduling()      # of the thread that samples
+        self._stopping = threading.Event()
+        self._thread = None
+
+    # real time ------------------------------------------------------------------
+
+    def start(self, publish):
+        """Sample at every deadline of the steady clock, calling ``publish(PlantSample)``."""
+        # The sampler must get the GIL within a small part of a period, even
+        # while another thread is busy (a flood of commands).
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
+        self._stopping.clear()
+        self._thread = threading.Thread(target=self._sample_in_real_time, args=(publish,),
+                                        name='plant sampler', daemon=True)
+        self._thread.start()
+
+    def stop(self):
+        """Stop the sampling thread (if any) after its current sample."""
+        self._stopping.set()
+        if self._thread is not None and self._thread.is_alive() and (
+                self._thread is not threading.current_thread()):
+            self._thread.join()
+
+    def _sample_in_real_time(self, publish):
+        self.scheduling = scheduling()
+        loop = self.loop
+        while not self._stopping.is_set():
+            wait = loop.schedule.wait_ns(time.monotonic_ns())
+            if wait > 0 and self._stopping.wait(wait * 1e-9):
+                break
+            with loop.lock:
+                due = loop.schedule.take(time.monotonic_ns())
+                self.window.count(1, due.missed, due.lag_ns)
+                sample = loop.step(due.index)
+                if sample is not None:
+                    publish(sample)
+
+    # simulated time: batches that the host's timer starts ----------------------------
+
+    def run_batch(self, time_scale, most, publish, commanded):
+        """
+        Simulate the next batch of samples, ``publish``-ing each; return how many ran.
+
+        ``time_scale``: simulated s per real s (0: as fast as possible); at
+        most ``most`` samples.  While ``commanded()`` (a node publishes
+        commands), a batch starts only once a command came after the
+        previous batch, or the SimulatedTime's command_wait after it.
+        """
+        loop = self.loop
+        with loop.lock:
+            if not loop.active or (
+                    not loop.schedule.ready(time.monotonic_ns(), loop.command_waiting)
+                    and commanded()):
+                return 0
+            count = 0
+            for index in loop.schedule.batch(time.monotonic_ns, time_scale, most):
+                sample = loop.step(index)
+                if sample is not None:
+                    publish(sample)
+                count += 1
+            self.window.count(count)
+            return count
+
+
+def _cleanup_quietly(backend, log):
+    """Close ``backend`` at 0 V; a failure is logged, not raised."""
+    try:
+        backend.cleanup()
+    except (BackendError, OSError) as error:
+        log.error(f'closing the device failed: {error}')

@@ -1,0 +1,284 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""hasel_ros.plant_loop: the plant's path from a command to the amplifier, without ROS."""
+
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from hasel_ros.backend import (
+    Backend,
+    BackendError,
+    DeviceInfo,
+    Reading,
+    Readings,
+    SimulatedBackend,
+)
+from hasel_ros.plant_loop import CommandSlot, FAULT, INACTIVE, PlantLoop, Sampler, SimulatedTime
+from hasel_ros.safety import EMERGENCY_STOP, GuardLimits
+
+PERIOD_NS = 1_000_000
+"""1 kHz."""
+
+LIMITS = GuardLimits(max_voltage=6000.0, command_timeout=0.05, slew_rate=0.0)
+
+
+class Log:
+    """Collects (level, message)."""
+
+    def __init__(self):
+        self.lines = []
+
+    def info(self, message, throttle=False):
+        """Keep an info line."""
+        self.lines.append(('info', message))
+
+    def warning(self, message, throttle=False):
+        """Keep a warning."""
+        self.lines.append(('warning', message))
+
+    def error(self, message, throttle=False):
+        """Keep an error."""
+        self.lines.append(('error', message))
+
+
+class Amplifier(Backend):
+    """A device that records every voltage it is given; ``fail`` names a method that raises."""
+
+    def __init__(self, count=1, max_voltage=10000.0, fail=()):
+        self.count, self.max_voltage, self.fail = count, max_voltage, set(fail)
+        self.applied = []
+        self.armed = False
+
+    def _maybe_fail(self, name):
+        if name in self.fail:
+            raise BackendError(f'{name} failed')
+
+    def configure(self):
+        """Identify as a 'test amplifier'."""
+        self._maybe_fail('configure')
+        return DeviceInfo('test amplifier', self.max_voltage)
+
+    def activate(self):
+        """Arm."""
+        self._maybe_fail('activate')
+        self.armed = True
+
+    def deactivate(self):
+        """Disarm at 0 V."""
+        self.armed = False
+        self.applied.append([0.0] * self.count)
+
+    def read(self, time):
+        """Return a reading at rest."""
+        self._maybe_fail('read')
+        return Reading(stroke=0.0, velocity=0.0)
+
+    def read_all(self, time):
+        """Return every joint's reading at rest."""
+        self._maybe_fail('read')
+        return Readings.gather([Reading(0.0, 0.0)] * self.count)
+
+    def apply(self, voltage):
+        """Record ``voltage``."""
+        self.apply_all([voltage])
+
+    def apply_all(self, voltages):
+        """Record ``voltages``."""
+        self._maybe_fail('apply')
+        self.applied.append(list(voltages))
+
+    def reset(self):
+        """Refuse: a device cannot be reset."""
+        raise BackendError('not a simulation')
+
+
+SIMULATED = SimulatedTime(budget=5e-3, catch_up=0.01, command_wait=5e-3)
+
+
+def active_loop(backend=None, joints=('hasel',), hardware=False, limits=LIMITS,
+                simulated=SIMULATED):
+    """Return (an active loop, its Log); on simulated time by default, so tests step from 0."""
+    log = Log()
+    loop = PlantLoop(joints, limits, PERIOD_NS, log, hardware=hardware, simulated=simulated)
+    loop.configure(backend or Amplifier(len(joints)), max_voltage=limits.max_voltage)
+    loop.activate()
+    return loop, log
+
+
+def run(loop, first, count, every=None, command=None):
+    """Step samples first..first+count-1; offer ``command`` every ``every`` samples."""
+    samples = []
+    for index in range(first, first + count):
+        if every and (index - first) % every == 0:
+            loop.offer(command)
+        samples.append(loop.step(index))
+    return samples
+
+
+def test_inactive_until_activated_and_commands_before_are_stale():
+    log = Log()
+    loop = PlantLoop(('hasel',), LIMITS, PERIOD_NS, log, simulated=SIMULATED)
+    assert INACTIVE in loop.guards.holds and loop.step(0) is None
+    backend = Amplifier()
+    loop.configure(backend, 6000.0)
+    loop.offer([3000.0])
+    loop.activate()
+    sample = loop.step(1)
+    assert sample.applied.tolist() == [0.0]            # the command came before arming
+    loop.offer([3000.0])
+    assert loop.step(2).applied.tolist() == [3000.0]
+
+
+def test_a_one_shot_command_is_applied_and_held_until_the_watchdog():
+    loop, log = active_loop()
+    loop.offer([2000.0])
+    samples = run(loop, 0, 80)
+    applied = [s.applied[0] for s in samples]
+    assert applied[0] == 2000.0
+    assert applied[:50] == [2000.0] * 50           # within command_timeout = 50 samples
+    assert applied[-1] == 0.0 and loop.guards.watchdog_trips == 1
+    assert any('watchdog holds 0 V' in message for _, message in log.lines)
+
+
+def test_the_hand_off_loses_no_command_offered_while_a_sample_runs():
+    slot = CommandSlot()
+    taken = []
+    done = threading.Event()
+
+    def sampler():
+        """Take commands until the last is taken."""
+        while not done.is_set() or slot.waiting:
+            command = slot.take()
+            if command is not None:
+                taken.append(command)
+
+    thread = threading.Thread(target=sampler)
+    thread.start()
+    for value in range(20000):
+        slot.put(value)
+    done.set()
+    thread.join()
+    assert taken[-1] == 19999                       # the last one is never lost
+    assert taken == sorted(taken) and len(set(taken)) == len(taken)
+
+
+def test_limits_clamp_and_a_bad_set_is_refused_whole():
+    loop, log = active_loop(joints=('a', 'b'))
+    loop.offer([9000.0, -100.0])
+    assert loop.step(0).applied.tolist() == [6000.0, -100.0]
+    loop.offer([1000.0, math.nan])
+    assert loop.step(1).applied.tolist() == [6000.0, -100.0]       # refused: kept
+    loop.offer([1000.0])                                           # wrong length
+    assert loop.step(2).applied.tolist() == [6000.0, -100.0]
+    assert loop.refused_messages == 1
+    assert sum(g.counters.refused for g in loop.guards) == 2
+    assert sum(g.counters.clamped for g in loop.guards) == 1
+
+
+def test_slew_limit_ramps_but_a_stop_is_immediate():
+    limits = GuardLimits(max_voltage=6000.0, command_timeout=0.05, slew_rate=1e6)
+    loop, _ = active_loop(limits=limits)
+    applied = [s.applied[0] for s in run(loop, 0, 10, every=1, command=[5000.0])]
+    assert applied[:6] == [0.0, 1000.0, 2000.0, 3000.0, 4000.0, 5000.0]
+    loop.emergency_stop(True)
+    assert loop.step(10).applied.tolist() == [0.0]
+
+
+def test_emergency_stop_holds_until_released_and_refuses_commands():
+    loop, _ = active_loop(joints=('a', 'b'))
+    run(loop, 0, 5, every=1, command=[1000.0, 2000.0])
+    loop.emergency_stop(True)
+    samples = run(loop, 5, 10, every=1, command=[1000.0, 2000.0])
+    assert all(s.applied.tolist() == [0.0, 0.0] for s in samples)
+    assert EMERGENCY_STOP in loop.guards.holds
+    loop.emergency_stop(False)
+    assert loop.step(15).applied.tolist() == [0.0, 0.0]            # 0 V until a new command
+    loop.offer([1000.0, 2000.0])
+    assert loop.step(16).applied.tolist() == [1000.0, 2000.0]
+
+
+def test_on_hardware_the_emergency_stop_and_the_watchdog_are_faults():
+    backend = Amplifier()
+    loop, log = active_loop(backend, hardware=True)
+    run(loop, 0, 3, every=1, command=[1000.0])
+    loop.emergency_stop(True)
+    assert loop.fault.startswith('emergency stop') and not backend.armed
+    assert loop.take_fault() and not loop.take_fault()             # once
+    loop.deactivate()
+    loop.emergency_stop(False)
+    loop.activate()
+    assert loop.fault == '' and FAULT not in loop.guards.holds
+    loop.offer([1000.0])
+    samples = run(loop, 10, 80)
+    assert loop.fault.startswith('no voltage command') and not backend.armed
+    assert samples[-1] is None and backend.applied[-1] == [0.0]
+
+
+@pytest.mark.parametrize('failing', ['read', 'apply'])
+def test_a_backend_that_raises_at_every_step_faults_at_0_volts(failing):
+    backend = Amplifier()
+    loop, log = active_loop(backend, hardware=True)
+    loop.offer([3000.0])
+    backend.fail.add(failing)
+    assert [loop.step(index) for index in range(5)] == [None] * 5
+    assert loop.fault == f'backend failed: {failing} failed'
+    assert FAULT in loop.guards.holds and not backend.armed
+    assert [level for level, _ in log.lines].count('error') == 1
+    assert loop.last_sample() is None
+
+
+def test_configure_and_activate_failures_leave_it_inactive():
+    loop = PlantLoop(('hasel',), LIMITS, PERIOD_NS, Log())
+    with pytest.raises(BackendError, match='configure failed'):
+        loop.configure(Amplifier(fail={'configure'}), 6000.0)
+    with pytest.raises(BackendError, match='above the device'):
+        loop.configure(Amplifier(max_voltage=5000.0), 6000.0)
+    assert loop.backend is None
+    loop.configure(Amplifier(fail={'activate'}), 6000.0)
+    with pytest.raises(BackendError):
+        loop.activate()
+    assert not loop.active and loop.step(0) is None
+
+
+def test_the_last_sample_is_0_volts_and_later_commands_are_refused(viscous):
+    loop, _ = active_loop(SimulatedBackend([viscous, viscous]), joints=('a', 'b'))
+    loop.offer([6000.0, 3000.0])
+    published = []
+    assert Sampler(loop).run_batch(0.0, 20, published.append, commanded=lambda: False) == 20
+    assert published[-1].applied.tolist() == [6000.0, 3000.0]
+    last = loop.last_sample()
+    assert last.applied.tolist() == [0.0, 0.0]
+    assert last.stamp_ns == loop.stamp_ns(20)
+    loop.offer([6000.0, 6000.0])
+    assert loop.step(21) is None
+    assert np.all(last.readings.stroke > 0.0)       # it had contracted
+
+
+def test_real_time_sampling_thread_publishes_until_stopped():
+    loop, _ = active_loop(simulated=None)
+    published = []
+    sampler = Sampler(loop)
+    sampler.start(published.append)
+    deadline = threading.Event()
+    deadline.wait(0.1)
+    sampler.stop()
+    count = len(published)
+    deadline.wait(0.02)
+    assert count >= 20 and len(published) == count
+    stamps = [sample.stamp_ns for sample in published]
+    assert stamps == sorted(stamps)
