@@ -477,10 +477,6 @@ class SerialBackend(Backend):
         finally:
             self._session.close()
 
-    def reset(self):
-        """Hold 0 V: a real actuator cannot be put back at rest."""
-        self.apply(0.0)
-
     # the port ----------------------------------------------------------------
 
     def _connect(self):

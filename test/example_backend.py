@@ -39,10 +39,6 @@ class SpringBackend(Backend):
         """Hold ``voltage`` (V)."""
         self._voltage = voltage
 
-    def reset(self):
-        """Back to 0 V."""
-        self._voltage = 0.0
-
 
 def create(parameters):
     """Return a SpringBackend for the plant's parameter values (SI units): the entry point."""
