@@ -234,6 +234,13 @@ class GuardBank:
         """``count`` guards with ``limits`` (GuardLimits), each at 0 V."""
         self.guards = [VoltageGuard(limits) for _ in range(count)]
 
+    @classmethod
+    def of(cls, guards):
+        """Return the bank of existing VoltageGuards (a node's joints keep their own)."""
+        bank = cls.__new__(cls)
+        bank.guards = list(guards)
+        return bank
+
     def __len__(self):
         """Return the number of joints."""
         return len(self.guards)

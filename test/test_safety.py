@@ -21,6 +21,7 @@ import pytest
 from hasel_ros.backend import SimulatedBackend
 from hasel_ros.safety import (
     EMERGENCY_STOP,
+    GuardBank,
     GuardLimits,
     MAX_COMMAND_TIMEOUT,
     VOLTAGE_CEILING,
@@ -176,3 +177,23 @@ def test_a_commanded_stop_is_not_slewed_and_the_next_command_ramps_from_zero():
     assert voltage_guard.update(100.001) == 0.0 and voltage_guard.counters.watchdog_trips == 0
     assert voltage_guard.command(6000.0, now=100.002)
     assert voltage_guard.update(100.011) == pytest.approx(1.0)      # 100 V/s from 0 V
+
+
+def test_a_guard_bank_holds_and_refuses_a_set_together():
+    bank = GuardBank(GuardLimits(max_voltage=5000.0, command_timeout=1.0), 3)
+    assert bank.command([100.0, 200.0, 9000.0], 0.0) == []
+    assert bank.update(0.0) == [100.0, 200.0, 5000.0]
+    assert bank.command([1.0, math.nan, 3.0], 0.1)       # all or none
+    assert bank.update(0.1) == [100.0, 200.0, 5000.0]
+    with pytest.raises(ValueError, match='2 values for 3 joints'):
+        bank.command([1.0, 2.0], 0.2)
+    bank[1].hold('finished')                            # one joint's own hold
+    bank.hold(EMERGENCY_STOP)
+    assert bank.holds == (EMERGENCY_STOP, 'finished')
+    assert bank.update(0.3) == [0.0, 0.0, 0.0]
+    bank.release(EMERGENCY_STOP)
+    assert bank.holds == ('finished',)
+    assert bank.command([1.0, 2.0, 3.0], 0.4) == [bank[1].counters.last_refusal]
+    assert bank.update(0.4) == [1.0, 0.0, 3.0]
+    bank.shutdown()
+    assert bank.update(0.5) == [0.0, 0.0, 0.0]

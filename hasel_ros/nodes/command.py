@@ -63,7 +63,7 @@ from hasel_ros.node_settings import (
 from hasel_ros.nodes import diagnostics, emergency_stop, spin
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.recording import joint_entry, JointIndex
-from hasel_ros.safety import EMERGENCY_STOP, node_limits, VoltageGuard
+from hasel_ros.safety import EMERGENCY_STOP, GuardBank, node_limits, VoltageGuard
 
 DISABLED = 'disabled'
 FINISHED = 'signal finished'
@@ -219,6 +219,7 @@ class CommandNode(Node):
         values = self._params.values
         self._several = bool(values['joints'])
         self._joints = self._build(values)
+        self._voltage_guards = GuardBank.of(joint.guard for joint in self._joints)
         self._refused_enables = 0
         self._origin = None             # the signals start at the next tick
         self._last_publish = None
@@ -257,7 +258,7 @@ class CommandNode(Node):
     @property
     def enabled(self):
         """Whether the node publishes its signals (not disabled, no emergency stop)."""
-        return not {DISABLED, EMERGENCY_STOP} & set(self._joints[0].guard.holds)
+        return not {DISABLED, EMERGENCY_STOP} & set(self._voltage_guards.holds)
 
     def _now(self):
         return self.get_clock().now().nanoseconds * 1e-9
@@ -309,14 +310,6 @@ class CommandNode(Node):
         for joint in self._joints:
             joint.restart()
 
-    def _hold(self, reason):
-        for joint in self._joints:
-            joint.guard.hold(reason)
-
-    def _release(self, reason):
-        for joint in self._joints:
-            joint.guard.release(reason)
-
     # inputs ----------------------------------------------------------------------
 
     def _on_enable(self, request, response):
@@ -324,33 +317,33 @@ class CommandNode(Node):
             self._stop_output(DISABLED)
             response.success, response.message = True, 'disabled: 0 V'
             self.get_logger().info('disabled: 0 V')
-        elif EMERGENCY_STOP in self._joints[0].guard.holds:
+        elif EMERGENCY_STOP in self._voltage_guards.holds:
             self._refused_enables += 1
             response.success = False
             response.message = 'emergency stop latched: release /emergency_stop first'
             self.get_logger().warn(f'refused ~/enable: {response.message}')
         else:
-            self._release(DISABLED)
+            self._voltage_guards.release(DISABLED)
             self._restart()
             response.success, response.message = True, 'enabled, signal restarted'
             self.get_logger().info(response.message)
         return response
 
     def _on_emergency_stop(self, stop):
-        latched = EMERGENCY_STOP in self._joints[0].guard.holds
+        latched = EMERGENCY_STOP in self._voltage_guards.holds
         if stop and not latched:
-            self._hold(DISABLED)
+            self._voltage_guards.hold(DISABLED)
             self._stop_output(EMERGENCY_STOP)
             self.get_logger().error(
                 f'emergency stop on {emergency_stop.TOPIC} (published by '
                 f'{emergency_stop.senders(self)}): 0 V, disabled')
         elif not stop and latched:
-            self._release(EMERGENCY_STOP)
+            self._voltage_guards.release(EMERGENCY_STOP)
             self.get_logger().warn('emergency stop released: still disabled until ~/enable true')
 
     def _stop_output(self, reason):
         """Latch the hold ``reason`` and publish 0 V now, not at the next tick."""
-        self._hold(reason)
+        self._voltage_guards.hold(reason)
         now = self._now()
         self._publish([joint.guard.update(now) for joint in self._joints])
 
@@ -394,7 +387,7 @@ class CommandNode(Node):
         """Fill in joint ``index``'s part 'signal' (the last one starts the next gap)."""
         values = self._params.values
         elapsed = 0.0 if self._origin is None else self._now() - self._origin
-        estop = EMERGENCY_STOP in self._joints[0].guard.holds
+        estop = EMERGENCY_STOP in self._voltage_guards.holds
         waiting = (self.get_parameter('use_sim_time').value
                    and self.get_clock().now().nanoseconds == 0)
         if waiting and not self._clock_warned:
@@ -422,8 +415,7 @@ class CommandNode(Node):
 
     def stop(self):
         """Publish 0 V as the last command and make sure it was delivered."""
-        for joint in self._joints:
-            joint.guard.shutdown()
+        self._voltage_guards.shutdown()
         self._publish([0.0] * len(self._joints))
         spin.deliver_last_message(self._publisher)
         self.get_logger().info('stopped at 0 V')
