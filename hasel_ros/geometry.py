@@ -139,6 +139,36 @@ def equilibrium_strain(phi):
     return strain(equilibrium_alpha(phi))
 
 
+def alpha_at_strain(target_strain):
+    """
+    Inverse of strain on [ALPHA_UNZIPPED, ALPHA_ZIPPED]: the alpha (rad) of a strain.
+
+    Takes a float or a numpy array of strains in [0, MAX_STRAIN] (else
+    ValueError); 0 and MAX_STRAIN map to the ends exactly.  Bisection, not
+    scipy (whose import takes 0.15-0.5 s), to the last bit: strain(alpha)
+    increases monotonically.
+    """
+    target = np.asarray(target_strain, dtype=float)
+    if not np.all((target >= 0.0) & (target <= MAX_STRAIN)):
+        raise ValueError(
+            f'strain {target_strain!r} is outside the reachable range [0, {MAX_STRAIN:.4f}]')
+    if target.ndim == 0 and 0.0 < target < MAX_STRAIN:     # a float: 3x faster unvectorised
+        value = float(target)
+        return _bisect(lambda a: float(strain(a)) - value, ALPHA_UNZIPPED, ALPHA_ZIPPED)
+    low = np.full(target.shape, ALPHA_UNZIPPED)
+    high = np.full(target.shape, ALPHA_ZIPPED)
+    while True:
+        middle = 0.5 * (low + high)
+        if np.all((middle == low) | (middle == high)):
+            break
+        above = strain(middle) > target
+        high = np.where(above, middle, high)
+        low = np.where(above, low, middle)
+    alpha = np.where(target == 0.0, ALPHA_UNZIPPED,
+                     np.where(target == MAX_STRAIN, ALPHA_ZIPPED, middle))
+    return float(alpha) if alpha.ndim == 0 else alpha
+
+
 def phi_for_strain(target_strain):
     """
     Inverse of equilibrium_strain: the dimensionless voltage giving ``target_strain``.
@@ -151,7 +181,5 @@ def phi_for_strain(target_strain):
             f'strain {target!r} is outside the reachable range [0, {MAX_STRAIN:.4f})')
     if target == 0.0:
         return 0.0
-    # Bisection, not scipy's brentq: the controller's first move would wait 0.15-0.5 s for
-    # scipy.optimize's import (doc/control.md); strain(alpha) increases monotonically.
-    alpha = _bisect(lambda a: float(strain(a)) - target, ALPHA_UNZIPPED, ALPHA_ZIPPED)
+    alpha = alpha_at_strain(target)
     return 4.0 * (1.0 - math.cos(alpha)) / math.cos(alpha)
