@@ -20,7 +20,10 @@ hasel_ros.simulator steps one, compiled, with the actuators split over one
 thread per core (the kernels release the GIL):
 simulate_batch() for whole histories, BatchSimulator for a plant that steps
 several actuators sample by sample, transition_times() for the model's rise
-and fall times of many actuators (the sweep executable's).  Call
+and fall times of many actuators (the sweep executable's), and
+normalized_transition_times() for them in units of tau_i, at (phi, damping):
+the package's one solver of the transitions (hasel_ros.prediction's direct
+simulation outside its table).  Call
 warm_up(batch=True) (hasel_ros.integrator) before time-critical use.
 """
 
@@ -185,44 +188,90 @@ def simulate_batch(actuators, times, voltages, rtol=integrator.RTOL):
                       strain=strain)
 
 
-def _alpha_at_strain(target):
-    """Invert geometry.strain (monotonic in alpha) on an array of strains, by bisection."""
-    low = np.full(target.shape, geometry.ALPHA_UNZIPPED)
-    high = np.full(target.shape, geometry.ALPHA_ZIPPED)
-    for _ in range(55):
-        middle = 0.5 * (low + high)
-        above = geometry.strain(middle) > target
-        high = np.where(above, middle, high)
-        low = np.where(above, low, middle)
-    return 0.5 * (low + high)
+TIME_LIMIT = 1e3
+"""
+Simulated-time bound of one transition, in units of (1 + 24 eta tau_v / tau_i) tau_i.
+
+The rise and the fall of the model last at most a few (1 + 24 eta tau_v / tau_i)
+tau_i; a transition not over by this bound is reported as NaN.  It bounds the
+run time too, with the integrator's step limit as the last resort: its steps
+are sized by the motion (measured: <= 7 ms a point over the range of
+hasel_ros.prediction.predict()).
+"""
 
 
-def transition_times(actuators, voltages=None, rtol=integrator.RTOL):
+def _transition_times(params, squared_voltages, phi, damping, tau_i, time_limit):
+    """
+    Rise and fall times, an array (n, 2), in the time unit of ``params`` (one row per point).
+
+    Row i: the actuator of params[i] under squared_voltages[i] (V^2), at
+    dimensionless voltage phi[i] and damping number damping[i], tau_i[i] in
+    that unit; NaN below the zipping threshold and past time_limit (None:
+    TIME_LIMIT) (1 + 24 damping) tau_i.
+    """
+    zips = phi > geometry.PHI_ZIPPING_THRESHOLD
+    alpha_eq = np.asarray(geometry.equilibrium_alpha(np.where(zips, phi, 1.0)),
+                          dtype=float).reshape(phi.shape)
+    e_eq = geometry.strain(alpha_eq)
+    limit = TIME_LIMIT if time_limit is None else time_limit
+    out = np.empty((phi.size, 2))
+    _on_all_cores(
+        integrator.transition_times, phi.size, params, squared_voltages, alpha_eq,
+        geometry.alpha_at_strain(transitions.RISE_FRACTION * e_eq),
+        geometry.alpha_at_strain(transitions.FALL_FRACTION * e_eq),
+        limit * (1.0 + 24.0 * damping) * tau_i, FIRST_STEP * tau_i, out)
+    out[~zips] = np.nan
+    return out
+
+
+def transition_times(actuators, voltages=None, rtol=integrator.RTOL, time_limit=None):
     """
     Return the model's (t_rise, t_fall) of every actuator, two arrays in s.
 
-    As in hasel_ros.prediction: the rise from rest, unzipped, under the
-    voltage (V, default: each actuator's amplitude) to 90 % of e_eq; the fall
-    from rest at the zipped equilibrium, at 0 V, to 10 % of e_eq; crossings
-    located within the step.  NaN below the zipping threshold, and where a
-    transition takes longer than 1e3 (1 + 24 eta tau_v / tau_i) tau_i.
+    The rise from rest, unzipped, under the voltage (V, default: each
+    actuator's amplitude) to 90 % of e_eq; the fall from rest at the zipped
+    equilibrium, at 0 V, to 10 % of e_eq; crossings located within the step.
+    NaN below the zipping threshold, and where a transition takes longer than
+    time_limit (None: TIME_LIMIT) (1 + 24 eta tau_v / tau_i) tau_i.
     """
     actuators = list(actuators)
     if voltages is None:
         voltages = [a.amplitude for a in actuators]
     voltages = np.asarray(voltages, dtype=float).reshape(len(actuators))
-    phi = np.array([a.phi(v) for a, v in zip(actuators, voltages)])
-    zips = phi > geometry.PHI_ZIPPING_THRESHOLD
-    e_eq = np.asarray(geometry.equilibrium_strain(np.where(zips, phi, 1.0)), dtype=float)
-    tau_i = np.array([a.tau_inertial for a in actuators])
-    damping = np.array([a.eta * a.tau_ratio for a in actuators])
-    out = np.empty((len(actuators), 2))
-    _on_all_cores(
-        integrator.transition_times, len(actuators), _parameters(actuators, rtol),
-        voltages * voltages,
-        np.asarray(geometry.equilibrium_alpha(np.where(zips, phi, 1.0)), dtype=float),
-        _alpha_at_strain(transitions.RISE_FRACTION * e_eq),
-        _alpha_at_strain(transitions.FALL_FRACTION * e_eq),
-        1e3 * (1.0 + 24.0 * damping) * tau_i, FIRST_STEP * tau_i, out)
-    out[~zips] = np.nan
+    out = _transition_times(
+        _parameters(actuators, rtol), voltages * voltages,
+        np.array([a.phi(v) for a, v in zip(actuators, voltages)]),
+        np.array([a.eta * a.tau_ratio for a in actuators]),
+        np.array([a.tau_inertial for a in actuators]), time_limit)
     return out[:, 0], out[:, 1]
+
+
+def normalized_transition_times(phi, damping, rtol=integrator.RTOL, time_limit=None):
+    """
+    Return the model's (t_R / tau_i, t_F / tau_i) at (phi, damping), two arrays.
+
+    ``damping`` is eta * tau_v / tau_i (>= 0); phi and damping broadcast.  The
+    same transitions as transition_times(), of the normalized equation of
+    motion (k_g = 1, k_e = phi / 4, k_v = 24 damping, time in tau_i), with the
+    local error held to ``rtol`` of the travel alpha_eq - alpha0 rather than of
+    alpha: near the zipping threshold the travel is a small part of alpha, and
+    a tolerance on alpha alone would leave the rise time wrong by up to 1 %.
+    NaN below the zipping threshold and past time_limit (None: TIME_LIMIT)
+    (1 + 24 damping) tau_i.
+    """
+    phi, damping = np.broadcast_arrays(np.asarray(phi, dtype=float),
+                                       np.asarray(damping, dtype=float))
+    shape = phi.shape
+    phi, damping = phi.ravel(), damping.ravel()
+    alpha_eq = np.asarray(geometry.equilibrium_alpha(phi), dtype=float).reshape(phi.shape)
+    travel = np.where(phi > geometry.PHI_ZIPPING_THRESHOLD,
+                      (alpha_eq - geometry.ALPHA_UNZIPPED) / alpha_eq, 1.0)
+    params = np.empty((phi.size, integrator.PARAM_SIZE))
+    params[:, integrator.PARAM_GRAVITY] = 1.0
+    params[:, integrator.PARAM_ELECTROSTATIC] = 0.25     # k_e = phi / 4 at "V^2" = phi
+    params[:, integrator.PARAM_VISCOUS] = 24.0 * damping
+    params[:, integrator.PARAM_RTOL] = rtol * np.clip(travel, 1e-6, 1.0)
+    params[:, integrator.PARAM_ATOL] = integrator.ATOL
+    params[:, integrator.PARAM_LENGTH] = 1.0
+    out = _transition_times(params, phi, phi, damping, np.ones(phi.size), time_limit)
+    return out[:, 0].reshape(shape), out[:, 1].reshape(shape)

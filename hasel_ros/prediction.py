@@ -18,13 +18,17 @@ Model predictions of rise and fall times and of the dynamic regime.
 In units of tau_i the model depends only on phi and on the damping number
 ``eta * tau_v / tau_i`` (the viscous coefficient is 24 times it), so one
 table over (phi, damping), computed once from the model by
-tools/make_transition_table.py, serves every actuator.  Outside the table the
-times come from direct simulation, within the model's range (PHI_MAX,
-DAMPING_MAX) and a wall-clock limit (SIMULATION_TIME_LIMIT); beyond them
-predict() refuses with OutsideModelRange rather than integrate for ever.
+tools/make_transition_table.py (with an event-located scipy reference
+solver, at high accuracy), serves every actuator.  Outside the table the
+times come from direct simulation with the package's compiled integrator
+(hasel_ros.batch.normalized_transition_times), within the model's range
+(PHI_MAX, DAMPING_MAX) and a bound on simulated time (hasel_ros.batch.TIME_LIMIT,
+which bounds the run time too: a few ms); beyond them predict() refuses with
+OutsideModelRange rather than integrate for ever.
 
-scipy is imported by the first prediction, not with the module, so that a
-tool that only checks the range (check_model_range) does not wait 0.4 s for it.
+scipy and the compiled kernels are imported by the first prediction, not with
+the module, so that a tool that only checks the range (check_model_range) does
+not wait for them.
 
 The regime boundary is where the model's two fall-time asymptotes meet:
 t_F -> C_i(phi) tau_i as tau_v / tau_i -> 0 and t_F -> C_v(phi) tau_v as
@@ -35,19 +39,14 @@ from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 import math
 from pathlib import Path
-import time
-import warnings
 
 import numpy as np
 
-from hasel_ros import dynamics, geometry
+from hasel_ros import geometry
 from hasel_ros.transitions import FALL_FRACTION, RISE_FRACTION
 
 TABLE_PATH = Path(__file__).with_name('transition_table.npz')
 """The shipped table of normalized transition times."""
-
-REFERENCE_RTOL = 1e-10
-"""Relative tolerance of the direct, event-located simulations."""
 
 PHI_MAX = 1e3
 """
@@ -70,9 +69,6 @@ a 1e-6 correction of the inertia-free limit.  The shipped table ends at 10;
 below its low end (1e-7) the model is the undamped one and the simulation
 is quick, so there is no lower bound.
 """
-
-SIMULATION_TIME_LIMIT = 2.0
-"""Wall-clock limit of one direct simulation (rise and fall), s; in range one takes <= 0.3 s."""
 
 
 class BelowZippingThreshold(ValueError):
@@ -108,74 +104,26 @@ def _check_phi(phi):
             f'{geometry.PHI_ZIPPING_THRESHOLD:.4f}: the electrodes do not zip')
 
 
-class _OutOfTime(Exception):
-    """The wall-clock deadline of a simulation passed."""
-
-
-def _first_passage(coefficients, alpha_start, alpha_level, rising, time_limit, rtol,
-                   deadline):
+def normalized_transition_times(phi, damping, rtol=None):
     """
-    Time, in the unit of the coefficients, from rest at alpha_start to alpha_level.
-
-    Raises _OutOfTime once time.monotonic() passes ``deadline`` (s).
-    """
-    from scipy.integrate import solve_ivp
-
-    def rhs(_t, y):
-        if time.monotonic() > deadline:
-            raise _OutOfTime
-        return [y[1], dynamics.acceleration(y[0], y[1], coefficients)]
-
-    def reached(_t, y):
-        return y[0] - alpha_level
-
-    reached.terminal = True
-    reached.direction = 1.0 if rising else -1.0
-    for method in ('LSODA', 'Radau'):
-        # LSODA is fast in both regimes; Radau is the fallback for the
-        # stiffest cases (tau_v / tau_i >> 1), where LSODA can give up.
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore', UserWarning)
-            solution = solve_ivp(rhs, (0.0, time_limit), [alpha_start, 0.0], method=method,
-                                 rtol=rtol, atol=[1e-12, 1e-12], events=reached)
-        if solution.status == 1:
-            break
-    else:
-        raise OutsideModelRange(f'the model does not reach the level within {time_limit:g} '
-                                f'(status {solution.status}: {solution.message})')
-    return float(solution.t_events[0][0])
-
-
-def _alpha_at_strain(target_strain):
-    from scipy.optimize import brentq
-    return brentq(lambda a: float(geometry.strain(a)) - target_strain,
-                  geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, xtol=1e-15)
-
-
-def normalized_transition_times(phi, damping, rtol=REFERENCE_RTOL):
-    """
-    Return (t_R / tau_i, t_F / tau_i) by direct simulation.
+    Return (t_R / tau_i, t_F / tau_i) by direct simulation, floats.
 
     ``damping`` is eta * tau_v / tau_i (>= 0).  The rise starts from rest,
-    unzipped; the fall from rest at the zipped equilibrium.  Raises
-    OutsideModelRange when both take longer than SIMULATION_TIME_LIMIT s.
+    unzipped; the fall from rest at the zipped equilibrium.  The compiled
+    integrator's (hasel_ros.batch.normalized_transition_times, local error
+    ``rtol``, default hasel_ros.integrator.RTOL).  Raises OutsideModelRange
+    when a transition is not over within hasel_ros.batch.TIME_LIMIT
+    (1 + 24 damping) tau_i of simulated time.
     """
     _check_phi(phi)
-    e_eq = float(geometry.equilibrium_strain(phi))
-    limit = 1e3 * (1.0 + 24.0 * damping)
-    deadline = time.monotonic() + SIMULATION_TIME_LIMIT
-    try:
-        rise = _first_passage(dynamics.Coefficients(1.0, phi / 4.0, 24.0 * damping),
-                              geometry.ALPHA_UNZIPPED, _alpha_at_strain(RISE_FRACTION * e_eq),
-                              True, limit, rtol, deadline)
-        fall = _first_passage(dynamics.Coefficients(1.0, 0.0, 24.0 * damping),
-                              geometry.equilibrium_alpha(phi),
-                              _alpha_at_strain(FALL_FRACTION * e_eq), False, limit, rtol,
-                              deadline)
-    except _OutOfTime:
+    from hasel_ros import batch  # the compiled kernels: loaded by the first simulation
+    options = {} if rtol is None else {'rtol': rtol}
+    rise, fall = (float(t) for t in batch.normalized_transition_times(phi, damping, **options))
+    if not (math.isfinite(rise) and math.isfinite(fall)):
         raise OutsideModelRange(
             f'the simulation at phi = {phi:.4g}, eta * tau_v / tau_i = {damping:.4g} did not '
-            f'finish within {SIMULATION_TIME_LIMIT:g} s') from None
+            f'finish the {"rise" if not math.isfinite(rise) else "fall"} within '
+            f'{batch.TIME_LIMIT * (1.0 + 24.0 * damping):.4g} tau_i of simulated time')
     return rise, fall
 
 
@@ -202,8 +150,8 @@ def viscous_limit(phi, eta):
         s = float(geometry.dissipation_shape(alpha))
         return s * z1 * z1 / abs(phi_now / 4.0 * z1 - x1)
 
-    alpha_rise = _alpha_at_strain(RISE_FRACTION * e_eq)
-    alpha_fall = _alpha_at_strain(FALL_FRACTION * e_eq)
+    alpha_rise = geometry.alpha_at_strain(RISE_FRACTION * e_eq)
+    alpha_fall = geometry.alpha_at_strain(FALL_FRACTION * e_eq)
     rise, _ = quad(integrand, geometry.ALPHA_UNZIPPED, alpha_rise, args=(phi,),
                    epsabs=0.0, epsrel=1e-11, limit=200)
     fall, _ = quad(integrand, alpha_fall, geometry.equilibrium_alpha(phi), args=(0.0,),
@@ -306,7 +254,7 @@ def predict(actuator, voltage=None):
 
     Raises OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
     eta * tau_v / tau_i exceeds DAMPING_MAX, or when the direct simulation
-    outside the table exceeds SIMULATION_TIME_LIMIT.
+    outside the table does not finish within hasel_ros.batch.TIME_LIMIT.
     """
     phi = actuator.phi(voltage)
     tau_i, ratio = actuator.tau_inertial, actuator.tau_ratio

@@ -20,6 +20,7 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import brentq
+from transition_reference import reference_transition_times
 
 from hasel_ros import analysis, geometry, prediction, sample_input, transitions, waveforms
 from hasel_ros.actuator import Actuator
@@ -54,9 +55,8 @@ def square_response(actuator, rate, on_time, off_time, cycles=1):
 
 
 def model_times(actuator):
-    """(t_R, t_F), s, of the model by event-located direct simulation."""
-    rise, fall = prediction.normalized_transition_times(actuator.phi(),
-                                                        actuator.eta * actuator.tau_ratio)
+    """(t_R, t_F), s, of the model by event-located direct simulation (the reference)."""
+    rise, fall = reference_transition_times(actuator.phi(), actuator.eta * actuator.tau_ratio)
     return rise * actuator.tau_inertial, fall * actuator.tau_inertial
 
 

@@ -66,3 +66,20 @@ def test_transition_times_are_nan_below_the_zipping_threshold(viscous):
     rise, fall = batch.transition_times([viscous, viscous], [weak, viscous.amplitude])
     assert math.isnan(rise[0]) and math.isnan(fall[0])
     assert 0.4 < rise[1] < 0.5 and 0.6 < fall[1] < 0.7
+
+
+def test_normalized_transition_times_are_those_of_the_actuators(viscous, inertial):
+    # The same transitions in units of tau_i: one solver, two parameterisations.
+    actuators = [viscous, inertial]
+    rise, fall = batch.transition_times(actuators)
+    phi = [a.phi() for a in actuators]
+    damping = [a.eta * a.tau_ratio for a in actuators]
+    tau_i = np.array([a.tau_inertial for a in actuators])
+    normalized = batch.normalized_transition_times(phi, damping)
+    np.testing.assert_allclose(normalized[0] * tau_i, rise, rtol=1e-5)
+    np.testing.assert_allclose(normalized[1] * tau_i, fall, rtol=1e-5)
+    rise, fall = batch.normalized_transition_times(
+        [[0.9 * geometry.PHI_ZIPPING_THRESHOLD], [1.0]], [1e-3, 1.0])     # broadcast (2, 2)
+    assert rise.shape == fall.shape == (2, 2)
+    assert np.isnan(rise[0]).all() and np.isnan(fall[0]).all()
+    assert np.isfinite(rise[1]).all() and np.isfinite(fall[1]).all()

@@ -91,3 +91,18 @@ def test_phi_for_strain_inverts_the_equilibrium():
         geometry.phi_for_strain(0.2)
     with pytest.raises(ValueError, match='reachable'):
         geometry.phi_for_strain(-0.01)
+
+
+def test_alpha_at_strain_inverts_the_strain():
+    strains = np.linspace(0.0, geometry.MAX_STRAIN, 2001)
+    alpha = geometry.alpha_at_strain(strains)
+    np.testing.assert_allclose(geometry.strain(alpha), strains, rtol=0.0, atol=1e-12)
+    assert alpha[0] == geometry.ALPHA_UNZIPPED and alpha[-1] == geometry.ALPHA_ZIPPED
+    assert np.all(np.diff(alpha) > 0.0)
+    for k in (0, 1, 777, 2000):     # a float gives a float, the array's value
+        assert geometry.alpha_at_strain(float(strains[k])) == alpha[k]
+        assert isinstance(geometry.alpha_at_strain(float(strains[k])), float)
+    assert geometry.alpha_at_strain(strains.reshape(23, 87)).shape == (23, 87)
+    for outside in (-1e-9, geometry.MAX_STRAIN * (1 + 1e-12), math.nan):
+        with pytest.raises(ValueError, match='outside the reachable range'):
+            geometry.alpha_at_strain(outside)

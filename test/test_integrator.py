@@ -27,9 +27,8 @@ import numpy as np
 import pytest
 from voltage_histories import history
 
-from hasel_ros import dynamics, geometry, integrator, prediction, transitions
+from hasel_ros import dynamics, geometry, integrator, transitions
 from hasel_ros.actuator import compose, FILMS, SHELLS
-from hasel_ros.batch import transition_times
 from hasel_ros.simulator import ActuatorSimulator, simulate
 
 REPO = Path(__file__).resolve().parent.parent
@@ -131,15 +130,6 @@ def test_a_grazing_impact_within_a_step_is_located(inertial):
         turned += rate < -10.0 and ours.alpha_rate > 0.0
         rate = ours.alpha_rate
     assert turned > 0
-
-
-@pytest.mark.parametrize('viscosity', [0.96, 4.6e-3, 9.5])
-def test_event_located_transition_times_match_the_prediction(make_fig3, viscosity):
-    actuator = make_fig3(viscosity)
-    rise, fall = transition_times([actuator])
-    reference = np.array(prediction.normalized_transition_times(
-        actuator.phi(), actuator.eta * actuator.tau_ratio)) * actuator.tau_inertial
-    assert (rise[0], fall[0]) == pytest.approx(reference, rel=1e-4)
 
 
 # The paper's range (Materials and Methods): films L0WS and Mylar, shells

@@ -18,8 +18,21 @@ import dataclasses
 
 import numpy as np
 import pytest
+from transition_reference import reference_transition_times
 
-from hasel_ros import geometry, prediction
+from hasel_ros import batch, geometry, integrator, prediction
+
+COMPILED_RTOL = 100 * integrator.RTOL
+"""
+Relative accuracy asserted of the compiled transition times against the reference.
+
+A hundred times the integrator's local error target, for the global error
+that many steps accumulate; measured over the whole range of predict()
+(phi in (threshold, PHI_MAX], damping in [0, DAMPING_MAX]) it is <= 9e-6
+(near the zipping threshold, with the tolerance taken on the travel), and it
+is far below the shipped table's own interpolation error (<= 5e-3), which
+predict() accepts inside the table.
+"""
 
 
 def test_shipped_table_matches_the_model_at_its_nodes():
@@ -27,9 +40,35 @@ def test_shipped_table_matches_the_model_at_its_nodes():
     table = prediction.shipped_table()
     rng = np.random.default_rng(7)
     for i, j in zip(rng.integers(0, table.phi.size, 6), rng.integers(0, table.damping.size, 6)):
-        rise, fall = prediction.normalized_transition_times(table.phi[i], table.damping[j])
+        rise, fall = reference_transition_times(table.phi[i], table.damping[j])
         assert table.rise[i, j] == pytest.approx(rise, rel=1e-7)
         assert table.fall[i, j] == pytest.approx(fall, rel=1e-7)
+
+
+def test_compiled_transition_times_match_the_reference():
+    # Over the whole range of predict(), its ends and the zipping threshold included.
+    rng = np.random.default_rng(3)
+    phi = np.exp(rng.uniform(np.log(0.13), np.log(prediction.PHI_MAX), 10))
+    damping = np.exp(rng.uniform(np.log(1e-9), np.log(prediction.DAMPING_MAX), 10))
+    threshold = geometry.PHI_ZIPPING_THRESHOLD
+    points = list(zip(phi, damping)) + [
+        (prediction.PHI_MAX, 0.0), (prediction.PHI_MAX, prediction.DAMPING_MAX),
+        (1.0001 * threshold, 0.0), (1.0001 * threshold, 1e-3),
+        (1.0001 * threshold, prediction.DAMPING_MAX), (1.13, 2.85e-3)]
+    rise, fall = batch.normalized_transition_times(*np.transpose(points))
+    for k, point in enumerate(points):
+        assert (rise[k], fall[k]) == pytest.approx(reference_transition_times(*point),
+                                                   rel=COMPILED_RTOL)
+        assert prediction.normalized_transition_times(*point) == (rise[k], fall[k])
+
+
+@pytest.mark.parametrize('viscosity', [0.96, 4.6e-3, 9.5])
+def test_transition_times_of_actuators_match_the_reference(make_fig3, viscosity):
+    actuator = make_fig3(viscosity)
+    rise, fall = batch.transition_times([actuator])
+    reference = np.array(reference_transition_times(
+        actuator.phi(), actuator.eta * actuator.tau_ratio)) * actuator.tau_inertial
+    assert (rise[0], fall[0]) == pytest.approx(reference, rel=COMPILED_RTOL)
 
 
 def test_lookup_between_nodes_is_within_one_percent():
@@ -114,7 +153,12 @@ def test_predict_refuses_damping_beyond_the_model_range(viscous):
     assert result.source == 'simulation' and result.regime == 'inertial'
 
 
-def test_direct_simulation_has_a_time_limit(monkeypatch):
-    monkeypatch.setattr(prediction, 'SIMULATION_TIME_LIMIT', 0.0)
-    with pytest.raises(prediction.OutsideModelRange, match='did not finish within 0 s'):
+def test_direct_simulation_has_a_time_limit(monkeypatch, viscous):
+    # The bound is on simulated time, which the integrator respects.
+    assert prediction.normalized_transition_times(20.0, 0.1)[1] < 10.0
+    monkeypatch.setattr(batch, 'TIME_LIMIT', 1e-3)
+    with pytest.raises(prediction.OutsideModelRange,
+                       match=r'did not finish the rise within 0\.0034 tau_i of simulated time'):
         prediction.normalized_transition_times(20.0, 0.1)
+    with pytest.raises(prediction.OutsideModelRange, match='simulated time'):
+        prediction.predict(viscous, voltage=viscous.voltage_for_phi(20.0))

@@ -19,8 +19,9 @@ import math
 from lsoda_reference import mechanical_energy, static_force
 import numpy as np
 import pytest
+from transition_reference import reference_transition_times
 
-from hasel_ros import geometry, prediction, transitions
+from hasel_ros import geometry, transitions
 from hasel_ros.simulator import ActuatorSimulator, simulate
 
 RATE = 1000.0
@@ -40,9 +41,8 @@ def test_stepping_agrees_with_event_located_reference(make_fig3, viscosity, on_t
     e_eq = actuator.equilibrium_strain()
     rise = transitions.rise_time(trajectory.time, trajectory.strain, 0.0, e_eq)
     fall = transitions.fall_time(trajectory.time, trajectory.strain, on_time, e_eq)
-    # The reference integrates the normalized equation with its own code path.
-    reference = prediction.normalized_transition_times(
-        actuator.phi(), actuator.eta * actuator.tau_ratio)
+    # The reference: scipy's event-located integration, another code path.
+    reference = reference_transition_times(actuator.phi(), actuator.eta * actuator.tau_ratio)
     assert rise == pytest.approx(reference[0] * actuator.tau_inertial, rel=5e-3)
     assert fall == pytest.approx(reference[1] * actuator.tau_inertial, rel=5e-3)
 
