@@ -14,6 +14,8 @@
 
 """The installed plant executable as a process in a namespace, over topics."""
 
+import contextlib
+import os
 import signal
 import subprocess
 import sys
@@ -26,9 +28,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from hasel_ros import recording
-from hasel_ros.actuator import Actuator
-from hasel_ros.node_settings import FIG3_VISCOUS
+from hasel_ros.analysis import recording
+from hasel_ros.config.node_settings import FIG3_VISCOUS
+from hasel_ros.model.actuator import Actuator
 from hasel_ros.testing.probe import status_in
 
 NAMESPACE = '/rig/finger1'
@@ -221,27 +223,77 @@ def test_a_command_flood_does_not_starve_the_plant(harness, plant_process):
     assert np.diff(flooded).max() <= 0.050
 
 
-def test_a_second_plant_for_the_same_joint_is_refused_or_reported(harness, plant_process):
-    """
-    A second plant for the same joint exits 1 at start, or reports ERROR later.
+BUSY = 'while True:\n    pass\n'
+"""One CPU-bound loop."""
 
-    Which one depends on discovery: the plant listens for EMERGENCY_STOP's
-    settle time before it starts, and on this machine, with localhost-only
-    discovery, a new process is sometimes discovered only after ~1-3 s.
+
+@contextlib.contextmanager
+def busy_cores():
+    """Keep every core busy meanwhile: one CPU-bound loop per core, at normal priority."""
+    loops = [subprocess.Popen([sys.executable, '-c', BUSY]) for _ in range(os.cpu_count())]
+    try:
+        yield
+    finally:
+        for loop in loops:
+            loop.kill()
+            loop.wait()
+
+
+def stamp_ns(state):
+    return state.header.stamp.sec * 1_000_000_000 + state.header.stamp.nanosec
+
+
+def one_grid(states, period_ns=1_000_000):
+    """
+    Return whether every sample lies on the 1 ms grid of the first: one plant's.
+
+    A plant stamps sample k at its start's ROS time + k periods, so another
+    plant's samples lie off the grid (by the ns between the two starts).
+    """
+    origin = stamp_ns(states[0])
+    return all((stamp_ns(state) - origin) % period_ns == 0 for state in states)
+
+
+def assert_refused(process):
+    """Assert that ``process`` was a plant refused for the joint 'hasel'."""
+    output, _ = process.communicate(timeout=10)
+    assert process.returncode == 1, output
+    assert "joint 'hasel' is already" in output and 'one plant per actuator' in output, output
+    assert 'Traceback' not in output
+
+
+@pytest.mark.parametrize('attempt', range(3))
+def test_a_second_plant_for_the_same_joint_is_refused_on_a_busy_machine(
+        harness, plant_process, attempt):
+    """
+    With every core busy, the second plant exits 1 at start, before it publishes.
+
+    Three times: the check on DDS discovery alone refused 11 of 20 such tries.
     """
     plant_process()
     states = harness.record(JointState, f'{NAMESPACE}/joint_states')
-    arrays = harness.record(DiagnosticArray, '/diagnostics')
     harness.spin_until(lambda: len(states) > 10, 20.0)
-    second = plant_process()
+    with busy_cores():
+        second = plant_process()
 
-    def refused_or_reported():
-        """Return whether the second plant exited or a plant reports the other as ERROR."""
-        return second.poll() is not None or any(
-            status.level == status.ERROR and "another node publishes joint 'hasel'" in
-            status.message for array in arrays for status in array.status)
-    harness.spin_until(refused_or_reported, 20.0)
-    if second.poll() is not None:
-        output, _ = second.communicate(timeout=10)
-        assert second.returncode == 1, output
-        assert "joint 'hasel' is already published" in output and 'Traceback' not in output
+        def exited_or_published():
+            """Return whether the second plant exited or a sample of it came."""
+            return second.poll() is not None or not one_grid([states[0], states[-1]])
+        harness.spin_until(exited_or_published, 30.0)
+    assert one_grid(states), 'the second plant published'
+    assert_refused(second)
+
+
+def test_of_two_plants_started_at_once_for_one_joint_one_runs(harness, plant_process):
+    """Two plants started at once for one joint: one runs, the other exits 1 at start."""
+    plants = [plant_process(), plant_process()]
+    states = harness.record(JointState, f'{NAMESPACE}/joint_states')
+
+    def one_exited_and_one_publishes():
+        """Return whether a plant exited and samples came."""
+        return any(plant.poll() is not None for plant in plants) and len(states) > 10
+    harness.spin_until(one_exited_and_one_publishes, 30.0)
+    harness.spin_for(1.0)
+    running = [plant for plant in plants if plant.poll() is None]
+    assert len(running) == 1 and one_grid(states)
+    assert_refused(next(plant for plant in plants if plant.poll() is not None))
