@@ -22,7 +22,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['transition_table.npz']},
+    package_data={package_name + '.model': ['transition_table.npz']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -51,8 +51,8 @@ setup(
             'record = hasel_ros.nodes.record:main',
         ],
         'hasel_ros.backends': [
-            'simulated = hasel_ros.backend_plugins:create_simulated',
-            'serial = hasel_ros.serial_backend:create',
+            'simulated = hasel_ros.hardware.plugins:create_simulated',
+            'serial = hasel_ros.hardware.serial_backend:create',
         ],
         'pytest11': [
             'hasel_ros = hasel_ros.testing.plugin',

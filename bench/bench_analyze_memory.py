@@ -41,9 +41,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from hasel_ros.actuator import Actuator  # noqa: E402
-from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
-from hasel_ros.prediction import predict  # noqa: E402
+from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
+from hasel_ros.model.actuator import Actuator  # noqa: E402
+from hasel_ros.model.prediction import predict  # noqa: E402
 
 TARGET_BYTES = 20e6
 """Size of the CSV to write, bytes (about)."""

@@ -88,9 +88,10 @@ def model_alone():
     """Return the seconds of the 20 s sine in this process (kernels loaded) and AHEAD_OF_TIME."""
     import numpy as np
 
-    from hasel_ros import integrator, simulator, waveforms
-    from hasel_ros.actuator import PouchStack
-    from hasel_ros.paramfile import load_parameters, preset_path
+    from hasel_ros.config.paramfile import load_parameters, preset_path
+    from hasel_ros.control import waveforms
+    from hasel_ros.model import integrator, simulator
+    from hasel_ros.model.actuator import PouchStack
     parameters = dict(load_parameters(preset_path('fig3_viscous')), waveform='sine',
                       offset=3000.0)
     pouch = PouchStack.from_mapping(parameters).pouch

@@ -66,12 +66,12 @@ from rclpy.qos import qos_profile_parameter_events
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from hasel_ros.actuator import Actuator, PouchStack
-from hasel_ros.control import StrainController
-from hasel_ros.node_settings import PLANT
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.prediction import predict
-from hasel_ros.simulator import ActuatorSimulator
+from hasel_ros.config.node_settings import PLANT
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control.strain_control import StrainController
+from hasel_ros.model.actuator import Actuator, PouchStack
+from hasel_ros.model.prediction import predict
+from hasel_ros.model.simulator import ActuatorSimulator
 from hasel_ros.testing.domain import claim_isolated_domain
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

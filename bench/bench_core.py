@@ -58,12 +58,12 @@ sys.path.insert(0, str(REPO / 'test'))
 from lsoda_reference import LsodaSimulator, reference_strokes  # noqa: E402
 from voltage_histories import history, NAMES, random_actuators  # noqa: E402
 
-from hasel_ros import batch, integrator, transitions  # noqa: E402
-from hasel_ros.actuator import Actuator  # noqa: E402
 from hasel_ros.cli import sweep  # noqa: E402
-from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
-from hasel_ros.prediction import normalized_transition_times, shipped_table  # noqa: E402
-from hasel_ros.simulator import ActuatorSimulator, simulate  # noqa: E402
+from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
+from hasel_ros.model import ensemble, integrator, transitions  # noqa: E402
+from hasel_ros.model.actuator import Actuator  # noqa: E402
+from hasel_ros.model.prediction import normalized_transition_times, shipped_table  # noqa: E402
+from hasel_ros.model.simulator import ActuatorSimulator, simulate  # noqa: E402
 
 OILS = (('0.96 Pa s', 0.96), ('4.6 mPa s', 4.6e-3), ('9.5 Pa s', 9.5))
 
@@ -170,10 +170,10 @@ def bench_batch(count):
         _, lsoda = timed(lambda: [step_all(LsodaSimulator(a, rtol=1e-8), times, v)
                                   for a, v in zip(actuators[:few], voltages[:few])])
         lsoda *= count / few
-        _, whole = timed(batch.simulate_batch, actuators, times, voltages)
+        _, whole = timed(ensemble.simulate_batch, actuators, times, voltages)
 
         def stepping():
-            stepper = batch.BatchSimulator(actuators)
+            stepper = ensemble.BatchSimulator(actuators)
             for k in range(times.size - 1):
                 stepper.advance(1e-3, voltages[:, k])
         _, stepped = timed(stepping)
@@ -209,7 +209,7 @@ def bench_sweep(points_per_axis, every):
 _FIRST_CALL = """
 import time
 start = time.perf_counter()
-from hasel_ros import integrator
+from hasel_ros.model import integrator
 imported = time.perf_counter()
 integrator.warm_up()
 stepper = time.perf_counter()

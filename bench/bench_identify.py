@@ -19,10 +19,10 @@ Benchmark of identify (issue 13): fitting 10 s of a 1 kHz recording.
 
 The recording: the Fig. 3 actuator with 1.3 Pa s and eps_r 3.2, two 0.25 Hz
 square cycles after 0.5 s, 1 % sensor noise; the fit starts from the preset
-(0.96 Pa s, 3.5).  Prints the time of hasel_ros.identification.identify()
+(0.96 Pa s, 3.5).  Prints the time of hasel_ros.analysis.identification.identify()
 and, measured in the same run, of the baseline: scipy.optimize.minimize
 (Nelder-Mead, log parameters) over solve_ivp (LSODA, rtol 1e-6) of the
-equation of motion (hasel_ros.dynamics), voltage segment by voltage segment
+equation of motion (hasel_ros.model.dynamics), voltage segment by voltage segment
 with the unzipped stop as an event.  Goal: identify under 10 s.
 """
 
@@ -37,10 +37,12 @@ from scipy.optimize import minimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros import dynamics, geometry, identification, integrator, waveforms  # noqa: E402
-from hasel_ros.actuator import Actuator  # noqa: E402
-from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
-from hasel_ros.simulator import simulate  # noqa: E402
+from hasel_ros.analysis import identification
+from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
+from hasel_ros.control import waveforms
+from hasel_ros.model import dynamics, geometry, integrator  # noqa: E402
+from hasel_ros.model.actuator import Actuator  # noqa: E402
+from hasel_ros.model.simulator import simulate  # noqa: E402
 
 TRUTH = {'viscosity': 1.3, 'relative_permittivity': 3.2}
 

@@ -17,7 +17,7 @@ Benchmark of the cycle analysis: the core's throughput and the observer node's C
 
     python bench/bench_observer.py
 
-Prints the samples per second that hasel_ros.analysis.CycleAnalyzer takes
+Prints the samples per second that hasel_ros.analysis.cycle_analysis.CycleAnalyzer takes
 (both Fig. 3 actuators, square waves at 10 kHz, with and without the noise
 filter) beside a baseline measured in the same run: a bare Python loop that
 only converts and stores each sample.  Then the CPU share of the installed
@@ -37,10 +37,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros import analysis, waveforms  # noqa: E402
-from hasel_ros.actuator import Actuator  # noqa: E402
-from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
-from hasel_ros.simulator import simulate  # noqa: E402
+from hasel_ros.analysis import cycle_analysis
+from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
+from hasel_ros.control import waveforms  # noqa: E402
+from hasel_ros.model.actuator import Actuator  # noqa: E402
+from hasel_ros.model.simulator import simulate  # noqa: E402
 
 BIN = Path(__file__).resolve().parent.parent / 'install' / 'hasel_ros' / 'lib' / 'hasel_ros'
 
@@ -105,9 +106,9 @@ def main():
         actuator, times, voltages, strokes = trace(preset, cycles, 10000.0)
         baseline = rate_of(bare_loop, times, voltages, strokes)
         for label, window in (('raw', 0), ('filtered (51 samples)', 51)):
-            settings = analysis.AnalysisSettings(filter_window=window)
+            settings = cycle_analysis.AnalysisSettings(filter_window=window)
             throughput = rate_of(
-                lambda t, v, x, s=settings: analysis.analyze(actuator, t, v, x, settings=s),
+                lambda t, v, x, s=settings: cycle_analysis.analyze(actuator, t, v, x, settings=s),
                 times, voltages, strokes)
             print(f'  {preset + ", " + label:34s} {throughput:12,.0f} {baseline:12,.0f} '
                   f'{throughput / baseline:7.3f}')

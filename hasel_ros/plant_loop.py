@@ -40,10 +40,10 @@ import time
 
 import numpy as np
 
-from hasel_ros.backend import BackendError
+from hasel_ros.hardware.backend import BackendError
+from hasel_ros.hardware.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
+from hasel_ros.model.simulator import SimulationError
 from hasel_ros.safety import EMERGENCY_STOP, GuardBank
-from hasel_ros.simulator import SimulationError
-from hasel_ros.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
 
 INACTIVE = 'not active'
 FAULT = 'fault'
@@ -75,7 +75,7 @@ class PlantSample:
     """The sample's stamp: ROS time, ns (on the device's clock where it has one)."""
 
     readings: object
-    """hasel_ros.backend.Readings of every joint."""
+    """hasel_ros.hardware.backend.Readings of every joint."""
 
     applied: np.ndarray
     """The voltage applied from this sample on, per joint, V."""
@@ -363,7 +363,7 @@ class Sampler:
     """
     Takes a PlantLoop's samples: on the steady clock in a thread of its own, or in batches.
 
-    ``window`` (hasel_ros.timing.TimingWindow) counts them for diagnostics;
+    ``window`` (hasel_ros.hardware.timing.TimingWindow) counts them for diagnostics;
     ``scheduling`` names the sampling thread's policy.
     """
 

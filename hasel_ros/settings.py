@@ -16,7 +16,10 @@
 Named settings with a default, a unit, a meaning and the values allowed.
 
 The one validation rule book of the core (waveforms, controller) and of the
-nodes' parameters, which are declared from the same Settings.
+nodes' parameters, which are declared from the same Settings; and the rule
+of a node with several joints: joint_values() gives one joint's values, its
+own ``<joint>.<name>`` winning over ``<name>`` (doc/multi.md).  The lowest
+layer of hasel_ros (doc/architecture.md): it imports nothing of the package.
 """
 
 from dataclasses import dataclass
@@ -139,3 +142,16 @@ def check_settings(table, values):
                          f'known: {", ".join(sorted(table))}')
     return {name: spec.check(name, values.get(name, spec.default))
             for name, spec in table.items()}
+
+
+def joint_values(values, joint):
+    """Return a node's ``values`` as they apply to ``joint``: its own ``<joint>.<name>`` win."""
+    prefix = joint + '.'
+    own = {name[len(prefix):]: value for name, value in values.items()
+           if name.startswith(prefix)}
+    return {**values, **own, 'joint_name': joint}
+
+
+def per_joint_values(values):
+    """Return each joint's values (joint_values), in order; a node without joints: its own."""
+    return [joint_values(values, joint) for joint in values.get('joints') or ()] or [values]

@@ -25,8 +25,8 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from hasel_ros.actuator import Actuator
-from hasel_ros.paramfile import load_parameters, preset_path
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.model.actuator import Actuator
 from hasel_ros.testing.stack import STOP_TIMEOUT
 
 REPO = Path(__file__).resolve().parent.parent

@@ -14,7 +14,7 @@
 
 """A minimal third-party backend plug-in, the example of doc/backends.md."""
 
-from hasel_ros.backend import Backend, DeviceInfo, Reading
+from hasel_ros.hardware.backend import Backend, DeviceInfo, Reading
 
 
 class SpringBackend(Backend):

@@ -15,20 +15,20 @@
 """
 The reference integrator of the tests and benchmarks: the original LSODA stepper.
 
-hasel_ros.simulator once stepped the model with LSODA (scipy.integrate.ode),
+hasel_ros.model.simulator once stepped the model with LSODA (scipy.integrate.ode),
 restarted at every change of Phi^2; that code is kept here, at a tight
-tolerance, to check the compiled integrator (hasel_ros.integrator) against.
+tolerance, to check the compiled integrator (hasel_ros.model.integrator) against.
 Not part of the package.
 """
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from hasel_ros import dynamics, geometry
-from hasel_ros.simulator import Sample
+from hasel_ros.model import dynamics, geometry
+from hasel_ros.model.simulator import Sample
 
 REFERENCE_RTOL = 1e-10
-"""Relative tolerance of the reference (hasel_ros.prediction's)."""
+"""Relative tolerance of the reference (hasel_ros.model.prediction's)."""
 
 _LOW = geometry.ALPHA_UNZIPPED
 _HIGH = geometry.ALPHA_ZIPPED
@@ -48,7 +48,7 @@ class LsodaSimulator:
     """
 
     def __init__(self, actuator, rtol=REFERENCE_RTOL):
-        """Create a simulator of ``actuator`` (hasel_ros.actuator.Actuator), at rest."""
+        """Create a simulator of ``actuator`` (hasel_ros.model.actuator.Actuator), at rest."""
         self._actuator = actuator
         self._rtol = rtol
         self._atol = [1e-2 * rtol, rtol]

@@ -18,8 +18,8 @@ import math
 
 import pytest
 
-from hasel_ros import actuator as actuator_module
-from hasel_ros.actuator import Actuator, compose, ParameterError
+from hasel_ros.model import actuator as actuator_module
+from hasel_ros.model.actuator import Actuator, compose, ParameterError
 
 
 def test_fig3_numbers(viscous, inertial):

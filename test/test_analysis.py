@@ -22,10 +22,12 @@ import pytest
 from scipy.optimize import brentq
 from transition_reference import reference_transition_times
 
-from hasel_ros import analysis, geometry, prediction, sample_input, transitions, waveforms
-from hasel_ros.actuator import Actuator
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.simulator import simulate
+from hasel_ros.analysis import cycle_analysis, sample_input
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control import waveforms
+from hasel_ros.model import geometry, prediction, transitions
+from hasel_ros.model.actuator import Actuator
+from hasel_ros.model.simulator import simulate
 
 LN10 = math.log(10.0)
 CONTRACT_KEYS = {'t_on', 't_off', 'e_eq', 't_rise', 't_fall', 'overshoot', 'regime',
@@ -89,8 +91,9 @@ def first_order(levels, tau, rate, on_time=None, off_time=None, voltage=6000.0):
 
 def run(actuator, times, voltages, strain, **settings):
     """Analyse strain samples (converted to stroke) offline; return the analyzer."""
-    return analysis.analyze(actuator, times, voltages, np.asarray(strain) * actuator.rest_length,
-                            settings=analysis.AnalysisSettings(**settings))
+    return cycle_analysis.analyze(actuator, times, voltages,
+                                  np.asarray(strain) * actuator.rest_length,
+                                  settings=cycle_analysis.AnalysisSettings(**settings))
 
 
 # --- accuracy on the model's own responses ---------------------------------
@@ -117,10 +120,10 @@ def test_recovers_the_models_transition_times_within_one_sample(case, rate):
     trace_overshoot = peak / actuator.equilibrium_strain() - 1.0
     assert trace_overshoot < 1e-6 or trace_overshoot > 0.2
     expected_regime = 'viscous' if trace_overshoot < 1e-6 else 'inertial'
-    analyzer = analysis.analyze(actuator, times, voltages, strokes)
+    analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes)
     (cycle,) = analyzer.cycles
     rise, fall = model_times(actuator)
-    assert cycle.status == analysis.STATUS_OK
+    assert cycle.status == cycle_analysis.STATUS_OK
     assert abs(cycle.t_rise - rise) < 1.0 / rate
     assert abs(cycle.t_fall - fall) < 1.0 / rate
     assert cycle.e_eq == pytest.approx(actuator.equilibrium_strain(), rel=1e-3)
@@ -139,14 +142,14 @@ def test_the_regime_is_the_responses_not_the_predictions():
     actuator, on_time, off_time = CASES['viscous oil, phi 4 (rings)']
     assert prediction.predict(actuator).regime == 'viscous'
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time)
-    (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
+    (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
     assert cycle.regime == 'inertial' and cycle.overshoot > 0.3 and cycle.eta_mu is None
 
 
 def test_the_model_fig3_inertial_overshoot_and_ringing_are_measured():
     actuator, on_time, off_time = CASES['Fig. 3 inertial (225 % overshoot)']
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time)
-    (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
+    (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
     assert cycle.overshoot > 2.0
     # Independent check of the ringing frequency: the spectrum of the last seconds on.
     window = (times > 3.0) & (times < DELAY + on_time)
@@ -167,8 +170,8 @@ def test_a_response_still_ringing_is_measured_about_its_mean_and_flagged():
     # 1.5 s on: the Fig. 3 inertial model still rings by about a third of e_eq.
     actuator, rate = fig3(4.6e-3), 2000.0
     times, voltages, strokes = square_response(actuator, rate, 1.5, 0.3)
-    (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
-    assert cycle.status == analysis.STATUS_OK and analysis.FLAG_RINGING in cycle.flags
+    (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
+    assert cycle.status == cycle_analysis.STATUS_OK and cycle_analysis.FLAG_RINGING in cycle.flags
     strain = strokes / actuator.rest_length
     tail = strain[(times >= DELAY + 1.125) & (times < DELAY + 1.5)]   # the last quarter on
     assert tail.max() - tail.min() > 0.5 * actuator.equilibrium_strain()
@@ -188,11 +191,11 @@ def test_a_response_still_ringing_is_measured_about_its_mean_and_flagged():
 def test_the_filter_does_not_bias_transition_times(case, window, rate):
     actuator, on_time, off_time = CASES[case]
     times, voltages, strokes = square_response(actuator, rate, on_time, off_time)
-    (raw,) = analysis.analyze(actuator, times, voltages, strokes).cycles
-    samples = analysis.filter_window_samples(window, 1.0 / rate)
+    (raw,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
+    samples = cycle_analysis.filter_window_samples(window, 1.0 / rate)
     assert samples >= 7
-    settings = analysis.AnalysisSettings(filter_samples=samples)
-    (filtered,) = analysis.analyze(actuator, times, voltages, strokes, settings).cycles
+    settings = cycle_analysis.AnalysisSettings(filter_samples=samples)
+    (filtered,) = cycle_analysis.analyze(actuator, times, voltages, strokes, settings).cycles
     assert abs(filtered.t_rise - raw.t_rise) < 1.0 / rate
     assert abs(filtered.t_fall - raw.t_fall) < 1.0 / rate
     assert filtered.regime == raw.regime
@@ -206,18 +209,18 @@ def test_noise_of_one_percent_of_e_eq_at_5_khz_within_two_percent(case, window):
     times, voltages, strokes = square_response(actuator, rate, on_time, off_time)
     rise, fall = model_times(actuator)
     sigma = 0.01 * actuator.equilibrium_strain() * actuator.rest_length
-    settings = analysis.AnalysisSettings(
-        filter_samples=analysis.filter_window_samples(window, 1.0 / rate))
+    settings = cycle_analysis.AnalysisSettings(
+        filter_samples=cycle_analysis.filter_window_samples(window, 1.0 / rate))
     unfiltered_errors = []
     for seed in range(4):
         noisy = strokes + np.random.default_rng(seed).normal(0.0, sigma, strokes.size)
-        (cycle,) = analysis.analyze(actuator, times, voltages, noisy, settings).cycles
-        assert cycle.status == analysis.STATUS_OK
+        (cycle,) = cycle_analysis.analyze(actuator, times, voltages, noisy, settings).cycles
+        assert cycle.status == cycle_analysis.STATUS_OK
         assert cycle.t_rise == pytest.approx(rise, rel=0.02)
         assert cycle.t_fall == pytest.approx(fall, rel=0.02)
         assert cycle.e_eq == pytest.approx(actuator.equilibrium_strain(), rel=0.005)
         assert cycle.regime == ('viscous' if case.startswith('viscous') else 'inertial')
-        (unfiltered,) = analysis.analyze(actuator, times, voltages, noisy).cycles
+        (unfiltered,) = cycle_analysis.analyze(actuator, times, voltages, noisy).cycles
         unfiltered_errors.append(abs(unfiltered.t_fall / fall - 1.0))
     if case.startswith('viscous'):
         # The slow viscous fall needs the filter: without it noise advances t_F.
@@ -228,7 +231,7 @@ def test_eta_mu_is_recovered_from_viscous_cycles():
     for viscosity, on_time, off_time in ((0.96, 2.5, 1.9), (0.3, 1.5, 1.0)):
         actuator = fig3(viscosity)
         times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time, 2)
-        analyzer = analysis.analyze(actuator, times, voltages, strokes)
+        analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes)
         stats = analyzer.statistics()['eta_mu']
         assert stats['count'] == 2
         assert stats['mean'] == pytest.approx(actuator.eta * viscosity, rel=0.01)
@@ -236,14 +239,14 @@ def test_eta_mu_is_recovered_from_viscous_cycles():
     # A measured actuator slower than the model: the estimate follows the data.
     actuator = fig3(0.96)
     times, voltages, strokes = square_response(fig3(1.5), 1000.0, 3.5, 2.5)
-    (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
+    (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
     assert cycle.eta_mu == pytest.approx(2.85 * 1.5, rel=0.01)
 
 
 def test_inertial_cycles_give_no_eta_mu():
     actuator, on_time, off_time = CASES['inertial phi 1.12']
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time)
-    (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
+    (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
     assert cycle.regime == 'inertial' and cycle.eta_mu is None
 
 
@@ -252,13 +255,13 @@ def test_damping_inversion_round_trips_through_the_table():
     for phi, damping in ((0.7, 0.02), (1.5, 0.3), (3.0, 5.0)):
         for which in (0, 1):
             time = table.lookup(phi, damping)[which]
-            assert analysis.damping_for_time(phi, time, which) == pytest.approx(damping,
+            assert cycle_analysis.damping_for_time(phi, time, which) == pytest.approx(damping,
                                                                                 rel=1e-6)
     # Beyond the table's viscous end the inertia-free limit takes over.
     limit = prediction.viscous_limit(1.0, 1.0)[1]
-    assert analysis.damping_for_time(1.0, 100.0 * limit, 1) == pytest.approx(100.0)
-    assert analysis.damping_for_time(20.0, 1.0, 0) is None          # phi outside the table
-    assert analysis.damping_for_time(1.0, 1e-6, 0) is None          # faster than undamped
+    assert cycle_analysis.damping_for_time(1.0, 100.0 * limit, 1) == pytest.approx(100.0)
+    assert cycle_analysis.damping_for_time(20.0, 1.0, 0) is None          # phi outside the table
+    assert cycle_analysis.damping_for_time(1.0, 1e-6, 0) is None          # faster than undamped
 
 
 # --- exact answers on analytic responses ----------------------------------
@@ -296,7 +299,7 @@ def test_underdamped_response_frequency_overshoot_and_rise_time():
     voltages = np.where(on, 6000.0, 0.0)
     (cycle,) = run(actuator, times, voltages, strain).cycles
     assert cycle.regime == 'inertial'
-    assert analysis.FLAG_RINGING in cycle.flags
+    assert cycle_analysis.FLAG_RINGING in cycle.flags
     assert cycle.ring_frequency == pytest.approx(frequency, rel=5e-3)
     assert cycle.e_eq == pytest.approx(level, rel=2e-3)
     overshoot = math.exp(-math.pi / (2.0 * math.pi * frequency * decay))
@@ -322,12 +325,13 @@ def test_a_single_overshoot_without_ringing_is_unknown():
 
 def test_level_crossings_of_a_sine():
     times = np.linspace(0.0, 1.0, 1001)
-    ups, downs = analysis.level_crossings(times, np.sin(2 * math.pi * 5 * times + 0.3), 0.0, 0.5)
+    ups, downs = cycle_analysis.level_crossings(times, np.sin(2 * math.pi * 5 * times + 0.3),
+                                                0.0, 0.5)
     expected_ups = (np.arange(1, 5) - 0.3 / (2 * math.pi)) / 5
     np.testing.assert_allclose(ups, expected_ups, atol=1e-5)
     assert downs.size == 5
     # Noise inside the band is no crossing.
-    assert analysis.level_crossings(times, 0.1 * np.sin(200 * times), 0.0, 0.5)[0].size == 0
+    assert cycle_analysis.level_crossings(times, 0.1 * np.sin(200 * times), 0.0, 0.5)[0].size == 0
 
 
 # --- robustness -------------------------------------------------------------
@@ -354,11 +358,11 @@ def test_nan_duplicate_and_out_of_order_samples_are_dropped_and_flagged(clean):
     first, second = analyzer.cycles
     assert analyzer.counts['nan'] == 4 and analyzer.counts['duplicate'] == 1
     assert analyzer.counts['out_of_order'] == 1
-    assert {analysis.FLAG_NAN} <= set(first.flags)
-    assert {analysis.FLAG_NAN, analysis.FLAG_OUT_OF_ORDER, analysis.FLAG_DUPLICATE} <= set(
-        second.flags)
+    assert {cycle_analysis.FLAG_NAN} <= set(first.flags)
+    assert {cycle_analysis.FLAG_NAN, cycle_analysis.FLAG_OUT_OF_ORDER,
+            cycle_analysis.FLAG_DUPLICATE} <= set(second.flags)
     for cycle in (first, second):
-        assert cycle.status == analysis.STATUS_OK
+        assert cycle.status == cycle_analysis.STATUS_OK
         assert cycle.t_rise == pytest.approx(tau * LN10, abs=1e-3)
         assert cycle.t_fall == pytest.approx(tau * LN10, abs=1e-3)
 
@@ -371,10 +375,10 @@ def test_a_gap_over_a_crossing_is_no_transition_time(clean):
     keep[1500:1550] = False                                # and 50 ms of the first plateau
     analyzer = run(actuator, times[keep], voltages[keep], strain[keep])
     first, second = analyzer.cycles
-    assert first.t_rise is None and analysis.FLAG_GAP_AT_TRANSITION in first.flags
+    assert first.t_rise is None and cycle_analysis.FLAG_GAP_AT_TRANSITION in first.flags
     assert first.t_fall == pytest.approx(tau * LN10, abs=1e-5)
     assert first.e_eq == pytest.approx(second.e_eq)
-    assert analysis.FLAG_GAP not in second.flags and second.t_rise is not None
+    assert cycle_analysis.FLAG_GAP not in second.flags and second.t_rise is not None
     assert analyzer.counts['gaps'] == 2
 
 
@@ -385,19 +389,19 @@ def test_a_gap_over_the_voltage_off_edge_is_no_fall_time(clean):
     keep[off - 30:off + 5] = False
     first, _ = run(actuator, times[keep], voltages[keep], strain[keep]).cycles
     assert first.t_rise == pytest.approx(tau * LN10, abs=1e-5)
-    assert first.t_fall is None and analysis.FLAG_GAP_AT_TRANSITION in first.flags
+    assert first.t_fall is None and cycle_analysis.FLAG_GAP_AT_TRANSITION in first.flags
 
 
 def test_no_voltage_edge_gives_no_cycle():
     actuator = fig3(0.96)
     times = np.arange(3000) / 1000.0
-    analyzer = analysis.CycleAnalyzer(actuator)
+    analyzer = cycle_analysis.CycleAnalyzer(actuator)
     assert analyzer.feed_all(times, np.zeros(times.size), np.zeros(times.size)) == []
     assert analyzer.finish() == [] and analyzer.cycles == []
     assert analyzer.state == 'idle' and analyzer.regime == 'unknown'
     assert analyzer.health().level == 'OK' and 'no cycle' in analyzer.health().message
     # Voltage on from the first sample: its on-instant is unknown, so no cycle either.
-    started = analysis.CycleAnalyzer(actuator)
+    started = cycle_analysis.CycleAnalyzer(actuator)
     started.feed_all(times, np.full(times.size, 6000.0), np.zeros(times.size))
     assert started.state == 'waiting' and started.finish() == [] and started.cycles == []
 
@@ -415,9 +419,9 @@ def test_below_the_zipping_threshold_there_is_no_contraction_and_no_claim():
     actuator = fig3(0.96, 0.9 * geometry.PHI_ZIPPING_THRESHOLD)
     times, voltages, strokes = square_response(actuator, 1000.0, 1.0, 0.5)
     assert np.all(strokes == 0.0) and np.abs(voltages).max() > 0.0
-    analyzer = analysis.analyze(actuator, times, voltages, strokes)
+    analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes)
     (cycle,) = analyzer.cycles
-    assert cycle.status == analysis.STATUS_BELOW_ZIPPING
+    assert cycle.status == cycle_analysis.STATUS_BELOW_ZIPPING
     assert cycle.t_rise is cycle.t_fall is cycle.e_eq is cycle.regime is None
     assert cycle.phi < geometry.PHI_ZIPPING_THRESHOLD
     assert analyzer.health().level == 'WARN'
@@ -427,7 +431,7 @@ def test_voltage_without_contraction_is_an_error_for_diagnostics(clean):
     actuator, (times, voltages, _), _ = clean
     noise = np.random.default_rng(3).normal(0.0, 2e-5, times.size)    # a dead sensor's noise
     analyzer = run(actuator, times, voltages, noise)
-    assert [c.status for c in analyzer.cycles] == [analysis.STATUS_NO_CONTRACTION] * 2
+    assert [c.status for c in analyzer.cycles] == [cycle_analysis.STATUS_NO_CONTRACTION] * 2
     assert all(c.t_rise is None and c.t_fall is None for c in analyzer.cycles)
     health = analyzer.health()
     assert health.level == 'ERROR' and 'no contraction' in health.message
@@ -436,8 +440,8 @@ def test_voltage_without_contraction_is_an_error_for_diagnostics(clean):
 def test_an_on_phase_too_short_for_a_viscous_actuator_is_not_settled():
     actuator = fig3(0.96)
     times, voltages, strokes = square_response(actuator, 1000.0, 0.45, 2.0)
-    (cycle,) = analysis.analyze(actuator, times, voltages, strokes).cycles
-    assert cycle.status == analysis.STATUS_NOT_SETTLED
+    (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
+    assert cycle.status == cycle_analysis.STATUS_NOT_SETTLED
     assert cycle.t_rise is None and cycle.t_fall is None and cycle.e_eq is None
     assert cycle.peak_strain > 0.5 * actuator.equilibrium_strain()
 
@@ -446,7 +450,7 @@ def test_a_load_that_never_settles_gets_no_rise_time(clean):
     actuator, (times, voltages, strain), _ = clean
     creeping = strain + np.where(voltages != 0.0, 0.02 * times, 0.0)   # creeps 2 % strain / s
     analyzer = run(actuator, times, voltages, creeping)
-    assert [c.status for c in analyzer.cycles] == [analysis.STATUS_NOT_SETTLED] * 2
+    assert [c.status for c in analyzer.cycles] == [cycle_analysis.STATUS_NOT_SETTLED] * 2
     assert all(c.t_rise is None for c in analyzer.cycles)
     assert analyzer.health().level == 'WARN'
 
@@ -457,9 +461,9 @@ def test_a_strain_that_does_not_fall_is_no_fall():
     # Off for one tau only: the strain falls to 1/e of e_eq before the next cycle.
     first, second, third = run(actuator, *first_order([level] * 3, tau, 1000.0,
                                                       off_time=tau)).cycles
-    assert first.status == analysis.STATUS_NO_FALL and first.t_fall is None
+    assert first.status == cycle_analysis.STATUS_NO_FALL and first.t_fall is None
     assert first.t_rise == pytest.approx(tau * LN10, abs=1e-5)
-    assert analysis.FLAG_RISE_NOT_FROM_REST in second.flags
+    assert cycle_analysis.FLAG_RISE_NOT_FROM_REST in second.flags
     start = math.exp(-1.0) * (1.0 - math.exp(-20.0))
     assert second.t_rise == pytest.approx(tau * math.log((1.0 - start) / 0.1), abs=1e-5)
     # Held zipped after the voltage is off, up to the next voltage-on: no rise time then.
@@ -467,8 +471,8 @@ def test_a_strain_that_does_not_fall_is_no_fall():
     off, second_on = (int(round((DELAY + k * 20 * tau) * 1000)) for k in (1, 2))
     strain[off:second_on + 50] = strain[off - 1]
     first, second = run(actuator, times, voltages, strain).cycles
-    assert first.status == analysis.STATUS_NO_FALL
-    assert analysis.FLAG_RISE_NOT_FROM_REST in second.flags and second.t_rise is None
+    assert first.status == cycle_analysis.STATUS_NO_FALL
+    assert cycle_analysis.FLAG_RISE_NOT_FROM_REST in second.flags and second.t_rise is None
 
 
 def test_e_eq_drift_over_cycles_is_flagged():
@@ -478,12 +482,12 @@ def test_e_eq_drift_over_cycles_is_flagged():
     times, voltages, strain = first_order(drifting, 0.02, 1000.0)
     analyzer = run(actuator, times, voltages, strain, statistics_window=5, drift_tolerance=0.035)
     # About 1 % per cycle: beyond 3.5 % once the window spans four cycles.
-    flagged = [analysis.FLAG_E_EQ_DRIFT in c.flags for c in analyzer.cycles]
+    flagged = [cycle_analysis.FLAG_E_EQ_DRIFT in c.flags for c in analyzer.cycles]
     assert flagged == [False] * 4 + [True] * 4
     assert analyzer.statistics()['e_eq_trend'] == pytest.approx(-0.01 / 0.95, rel=0.05)
     steady = run(actuator, *first_order([level] * 8, 0.02, 1000.0), statistics_window=5,
                  drift_tolerance=0.035)
-    assert not any(analysis.FLAG_E_EQ_DRIFT in c.flags for c in steady.cycles)
+    assert not any(cycle_analysis.FLAG_E_EQ_DRIFT in c.flags for c in steady.cycles)
     assert abs(steady.statistics()['e_eq_trend']) < 1e-6
 
 
@@ -492,7 +496,8 @@ def test_statistics_over_the_last_cycles_and_reset():
     level = actuator.equilibrium_strain()
     taus = [0.02, 0.03, 0.025, 0.04, 0.035]
     pieces = [first_order([level], tau, 1000.0, on_time=1.0, off_time=1.0) for tau in taus]
-    analyzer = analysis.CycleAnalyzer(actuator, analysis.AnalysisSettings(statistics_window=3))
+    analyzer = cycle_analysis.CycleAnalyzer(
+        actuator, cycle_analysis.AnalysisSettings(statistics_window=3))
     offset = 0.0
     for times, voltages, strain in pieces:
         analyzer.feed_all(times + offset, voltages, strain * actuator.rest_length)
@@ -519,9 +524,10 @@ def test_a_clock_that_jumps_back_restarts_the_analysis(clean):
     analyzer = run(actuator, *joined)
     assert analyzer.counts['time_jumps'] == 1
     first, *again = analyzer.cycles
-    assert first.status == analysis.STATUS_OK and first.t_end == pytest.approx(times[half - 1])
-    assert [c.index for c in again] == [2, 3] and analysis.FLAG_TIME_JUMP in again[0].flags
-    assert [c.status for c in again] == [analysis.STATUS_OK] * 2
+    assert first.status == cycle_analysis.STATUS_OK
+    assert first.t_end == pytest.approx(times[half - 1])
+    assert [c.index for c in again] == [2, 3] and cycle_analysis.FLAG_TIME_JUMP in again[0].flags
+    assert [c.status for c in again] == [cycle_analysis.STATUS_OK] * 2
     assert all(c.t_rise == pytest.approx(tau * LN10, abs=1e-5) for c in analyzer.cycles)
 
 
@@ -533,14 +539,14 @@ def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
     assert stage.push(0.0, 2000.0, 1e-3) == [] and stage.push(math.nan, 0.0, 0.0) == []
     (on,) = stage.push(1e-3, -2000.0, 2e-3)
     assert on.on and on.voltage == -2000.0 and on.strain == pytest.approx(0.05)
-    assert on.flags == {analysis.FLAG_DUPLICATE, analysis.FLAG_NAN}
+    assert on.flags == {cycle_analysis.FLAG_DUPLICATE, cycle_analysis.FLAG_NAN}
     (held,) = stage.push(2e-3, 600.0, 2e-3)          # below the on-level, above the off-level
     assert held.on and held.flags == frozenset()
     pushed = [stage.push(-k * 1e-3, 0.0, 0.0) for k in range(1, 33)]
     assert pushed[:-1] == [[]] * 31
     restart, first = pushed[-1]
     assert restart is sample_input.CLOCK_RESTART and first.time == -0.032 and not first.on
-    assert first.flags == {analysis.FLAG_TIME_JUMP}
+    assert first.flags == {cycle_analysis.FLAG_TIME_JUMP}
     assert stage.counts == {'accepted': 4, 'nan': 1, 'duplicate': 1, 'out_of_order': 31,
                             'gaps': 0, 'time_jumps': 1}
 
@@ -548,7 +554,7 @@ def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
 def test_an_overlong_on_phase_is_not_measured(clean):
     actuator, (times, voltages, strain), _ = clean
     analyzer = run(actuator, times, voltages, strain, max_phase_samples=500)
-    assert [c.status for c in analyzer.cycles] == [analysis.STATUS_TOO_LONG] * 2
+    assert [c.status for c in analyzer.cycles] == [cycle_analysis.STATUS_TOO_LONG] * 2
     assert all(c.t_rise is None and c.e_eq is None for c in analyzer.cycles)
 
 
@@ -556,7 +562,7 @@ def test_the_end_of_the_samples_leaves_an_incomplete_cycle(clean):
     actuator, (times, voltages, strain), tau = clean
     end = int(round((DELAY + 16 * tau) * 1000))     # in the first on-phase, settled
     (cycle,) = run(actuator, times[:end], voltages[:end], strain[:end]).cycles
-    assert cycle.status == analysis.STATUS_INCOMPLETE and cycle.t_off is None
+    assert cycle.status == cycle_analysis.STATUS_INCOMPLETE and cycle.t_off is None
     assert cycle.t_rise == pytest.approx(tau * LN10, abs=1e-5) and cycle.t_fall is None
 
 
@@ -566,9 +572,9 @@ def test_the_end_of_the_samples_leaves_an_incomplete_cycle(clean):
 def test_sample_by_sample_events_agree_with_the_offline_result(filter_samples):
     actuator, on_time, off_time = CASES['viscous phi 1.5']
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time, 2)
-    settings = analysis.AnalysisSettings(filter_samples=filter_samples)
-    offline = analysis.analyze(actuator, times, voltages, strokes, settings).cycles
-    online = analysis.CycleAnalyzer(actuator, settings)
+    settings = cycle_analysis.AnalysisSettings(filter_samples=filter_samples)
+    offline = cycle_analysis.analyze(actuator, times, voltages, strokes, settings).cycles
+    online = cycle_analysis.CycleAnalyzer(actuator, settings)
     events = []
     for sample in zip(times, voltages, strokes):
         events += [(event.kind, event.cycle) for event in online.feed(*sample)]
@@ -596,34 +602,34 @@ def test_settings_are_checked():
                 {'max_gap': 0.0}, {'ringing_tolerance': True}, {'filter_samples': 1003},
                 {'max_cycles': 2.0}):
         name = next(iter(bad))
-        with pytest.raises(analysis.AnalysisError, match=name):
-            analysis.AnalysisSettings(**bad)
-    with pytest.raises(analysis.AnalysisError, match=r'hysteresis must be a finite number in '
-                                                     r'\(0, 1\], got 1\.5'):
-        analysis.AnalysisSettings(hysteresis=1.5)
-    assert (analysis.ANALYSIS_SETTINGS['voltage_threshold'].allowed
+        with pytest.raises(cycle_analysis.AnalysisError, match=name):
+            cycle_analysis.AnalysisSettings(**bad)
+    with pytest.raises(cycle_analysis.AnalysisError,
+                       match=r'hysteresis must be a finite number in \(0, 1\], got 1\.5'):
+        cycle_analysis.AnalysisSettings(hysteresis=1.5)
+    assert (cycle_analysis.ANALYSIS_SETTINGS['voltage_threshold'].allowed
             == 'None or a finite number > 0 V')
-    converted = analysis.AnalysisSettings(hysteresis=1, max_gap=None, voltage_threshold=300)
+    converted = cycle_analysis.AnalysisSettings(hysteresis=1, max_gap=None, voltage_threshold=300)
     assert (converted.hysteresis, converted.max_gap) == (1.0, None)
     assert isinstance(converted.voltage_threshold, float)
-    with pytest.raises(analysis.AnalysisError, match='rest length'):
-        analysis.CycleAnalyzer(fig3(0.96), rest_length=-0.04)
-    assert analysis.filter_window_samples(0.0104, 1e-3) == 11
-    assert analysis.filter_window_samples(0.0058, 1e-3) == 0
-    assert analysis.filter_window_samples(1.001, 1e-3) == analysis.MAX_FILTER_SAMPLES
-    with pytest.raises(analysis.AnalysisError, match='1e\\+03 samples of 0.001 s, more than '
+    with pytest.raises(cycle_analysis.AnalysisError, match='rest length'):
+        cycle_analysis.CycleAnalyzer(fig3(0.96), rest_length=-0.04)
+    assert cycle_analysis.filter_window_samples(0.0104, 1e-3) == 11
+    assert cycle_analysis.filter_window_samples(0.0058, 1e-3) == 0
+    assert cycle_analysis.filter_window_samples(1.001, 1e-3) == cycle_analysis.MAX_FILTER_SAMPLES
+    with pytest.raises(cycle_analysis.AnalysisError, match='1e\\+03 samples of 0.001 s, more than '
                                                      'the limit of 1001'):
-        analysis.filter_window_samples(1.002, 1e-3)
+        cycle_analysis.filter_window_samples(1.002, 1e-3)
 
 
 def test_feed_all_feeds_in_chunks_what_feed_would(monkeypatch):
     actuator, on_time, off_time = CASES['viscous phi 1.5']
     times, voltages, strokes = square_response(actuator, 1000.0, on_time, off_time, 2)
-    one_by_one = analysis.CycleAnalyzer(actuator)
+    one_by_one = cycle_analysis.CycleAnalyzer(actuator)
     expected = [event for sample in zip(times, voltages, strokes)
                 for event in one_by_one.feed(*sample)]
-    monkeypatch.setattr(analysis, 'FEED_CHUNK', 7)
-    chunked = analysis.CycleAnalyzer(actuator)
+    monkeypatch.setattr(cycle_analysis, 'FEED_CHUNK', 7)
+    chunked = cycle_analysis.CycleAnalyzer(actuator)
     assert chunked.feed_all(times, voltages, strokes) == expected
     assert [event.kind for event in expected][:3] == ['rise', 'fall', 'cycle']
 
@@ -633,7 +639,7 @@ def test_voltage_hysteresis_and_a_measured_rest_length(clean):
     # Ripple that dips below the on-level but stays above the off-level is no edge.
     rippled = np.where(voltages != 0.0, voltages * (1.0 - 0.95 * (np.arange(times.size) % 7 == 0)),
                        0.0)
-    analyzer = analysis.CycleAnalyzer(actuator, analysis.AnalysisSettings(
+    analyzer = cycle_analysis.CycleAnalyzer(actuator, cycle_analysis.AnalysisSettings(
         voltage_threshold=1000.0, hysteresis=0.2), rest_length=0.05)
     assert analyzer.voltage_levels == (1000.0, 200.0)
     analyzer.feed_all(times, rippled, strain * 0.05)
@@ -655,16 +661,16 @@ def test_garbage_never_crashes_nor_claims_a_time_without_e_eq():
                              50)[:count]
         strokes = np.cumsum(rng.normal(0.0, 1e-5, count)) + rng.choice([0.0, 1e-3], size=count)
         strokes[rng.random(count) < 0.02] = np.nan
-        settings = analysis.AnalysisSettings(filter_samples=int(rng.choice([0, 7, 21])),
+        settings = cycle_analysis.AnalysisSettings(filter_samples=int(rng.choice([0, 7, 21])),
                                              max_phase_samples=int(rng.choice([64, 100_000])))
-        analyzer = analysis.analyze(actuator, times, voltages, strokes, settings)
+        analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes, settings)
         cycles = analyzer.cycles
         assert analyzer.statistics()['cycles'] == min(len(cycles), settings.statistics_window)
         health = analyzer.health()
         if cycles:
             assert health.message.startswith(f'cycle {cycles[-1].index}: ')
         assert (health.level == 'ERROR') == (
-            bool(cycles) and cycles[-1].status == analysis.STATUS_NO_CONTRACTION)
+            bool(cycles) and cycles[-1].status == cycle_analysis.STATUS_NO_CONTRACTION)
         for cycle in cycles:
             for key in ('t_rise', 't_fall'):
                 value = getattr(cycle, key)

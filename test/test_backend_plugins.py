@@ -19,10 +19,10 @@ import sys
 
 import pytest
 
-from hasel_ros import backend_plugins
-from hasel_ros.backend import SimulatedBackend
-from hasel_ros.backend_plugins import PluginError
-from hasel_ros.serial_backend import SerialBackend
+from hasel_ros.hardware import plugins
+from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.hardware.plugins import PluginError
+from hasel_ros.hardware.serial_backend import SerialBackend
 
 TEST_DIR = Path(__file__).resolve().parent
 
@@ -44,21 +44,21 @@ def installed(tmp_path, monkeypatch):
 
 
 def test_the_built_ins_are_registered(viscous):
-    assert {'simulated', 'serial'} <= set(backend_plugins.available())
+    assert {'simulated', 'serial'} <= set(plugins.available())
     parameters = dict(viscous.as_dict(), units_in_series=2, noise_stddev=0.0,
                       device='/dev/ttyACM7')
-    simulated = backend_plugins.load('simulated')(parameters)
+    simulated = plugins.load('simulated')(parameters)
     assert isinstance(simulated, SimulatedBackend) and simulated.units_in_series == 2
-    serial = backend_plugins.load('serial')(parameters)
+    serial = plugins.load('serial')(parameters)
     assert isinstance(serial, SerialBackend) and serial.device == '/dev/ttyACM7'
     with pytest.raises(ValueError, match='needs the device parameter'):
-        backend_plugins.load('serial')(viscous.as_dict())
+        plugins.load('serial')(viscous.as_dict())
 
 
 def test_a_third_party_plugin_is_found_and_creates_a_backend(installed):
     installed({'spring': 'example_backend:create'})
-    assert 'spring' in backend_plugins.available()
-    backend = backend_plugins.load('spring')({'spring_gain': 2e-11, 'max_voltage': 5000.0})
+    assert 'spring' in plugins.available()
+    backend = plugins.load('spring')({'spring_gain': 2e-11, 'max_voltage': 5000.0})
     assert backend.configure().max_voltage == 5000.0
     backend.activate()
     backend.apply(3000.0)
@@ -71,7 +71,7 @@ def test_an_unknown_name_lists_the_known_ones(installed):
     installed({'spring': 'example_backend:create'})
     with pytest.raises(PluginError, match=r"unknown backend 'sprung'.*serial, simulated, "
                                           r'spring'):
-        backend_plugins.load('sprung')
+        plugins.load('sprung')
 
 
 @pytest.mark.parametrize('target, message', [
@@ -81,11 +81,11 @@ def test_an_unknown_name_lists_the_known_ones(installed):
 def test_a_plugin_that_fails_to_load_is_named(installed, target, message):
     installed({'broken': target})
     with pytest.raises(PluginError, match=message):
-        backend_plugins.load('broken')
+        plugins.load('broken')
 
 
 def test_a_name_registered_twice_is_refused(installed, tmp_path):
     installed({'spring': 'example_backend:create'})
     installed({'spring': 'example_backend:SpringBackend'}, name='other-backends')
     with pytest.raises(PluginError, match='registered more than once'):
-        backend_plugins.load('spring')
+        plugins.load('spring')

@@ -29,12 +29,12 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from hasel_ros import prediction
-from hasel_ros.actuator import PARAMETER_BOUNDS
 from hasel_ros.cli import analyze, predict, simulate
+from hasel_ros.model import prediction
+from hasel_ros.model.actuator import PARAMETER_BOUNDS
+from hasel_ros.model.simulator import simulate as simulate_model
 from hasel_ros.nodes import diagnostics
 from hasel_ros.nodes.observer import ObserverNode
-from hasel_ros.simulator import simulate as simulate_model
 
 BUDGET = 2000
 """Sample budget of simulate in the in-process cases (its MAX_SAMPLES, patched)."""

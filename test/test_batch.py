@@ -20,18 +20,18 @@ import numpy as np
 import pytest
 from voltage_histories import random_actuators
 
-from hasel_ros import batch, geometry
-from hasel_ros.simulator import ActuatorSimulator, simulate
+from hasel_ros.model import ensemble, geometry
+from hasel_ros.model.simulator import ActuatorSimulator, simulate
 
 
-@pytest.mark.parametrize('count', [3, batch.PARALLEL_MIN + 6])
+@pytest.mark.parametrize('count', [3, ensemble.PARALLEL_MIN + 6])
 def test_batch_equals_the_stepper_actuator_by_actuator(count):
     actuators = random_actuators(count, seed=count)
     times = np.arange(300) * 1e-3
     rng = np.random.default_rng(1)
     voltages = rng.uniform(-1.0, 1.0, (count, times.size)) * [[a.amplitude] for a in actuators]
-    whole = batch.simulate_batch(actuators, times, voltages)
-    stepped = batch.BatchSimulator(actuators)
+    whole = ensemble.simulate_batch(actuators, times, voltages)
+    stepped = ensemble.BatchSimulator(actuators)
     assert stepped.state().stroke.shape == (count,)
     rows = [stepped.advance(1e-3, voltages[:, k]).stroke for k in range(times.size - 1)]
     for i in range(0, count, max(1, count // 4)):
@@ -49,21 +49,21 @@ def test_batch_equals_the_stepper_actuator_by_actuator(count):
 
 def test_batch_checks_its_input():
     actuators = random_actuators(2)
-    stepper = batch.BatchSimulator(actuators)
+    stepper = ensemble.BatchSimulator(actuators)
     before = stepper.state()
     for dt, voltages in ((1e-3, [1.0]), (0.0, [1.0, 1.0]), (1e-3, [math.nan, 1.0])):
         with pytest.raises(ValueError):
             stepper.advance(dt, voltages)
     assert stepper.state().time == before.time
     with pytest.raises(ValueError, match='one row per actuator'):
-        batch.simulate_batch(actuators, [0.0, 1e-3], [[0.0, 0.0]])
+        ensemble.simulate_batch(actuators, [0.0, 1e-3], [[0.0, 0.0]])
     with pytest.raises(ValueError, match='at least one'):
-        batch.BatchSimulator([])
+        ensemble.BatchSimulator([])
 
 
 def test_transition_times_are_nan_below_the_zipping_threshold(viscous):
     weak = viscous.voltage_for_phi(0.9 * geometry.PHI_ZIPPING_THRESHOLD)
-    rise, fall = batch.transition_times([viscous, viscous], [weak, viscous.amplitude])
+    rise, fall = ensemble.transition_times([viscous, viscous], [weak, viscous.amplitude])
     assert math.isnan(rise[0]) and math.isnan(fall[0])
     assert 0.4 < rise[1] < 0.5 and 0.6 < fall[1] < 0.7
 
@@ -71,14 +71,14 @@ def test_transition_times_are_nan_below_the_zipping_threshold(viscous):
 def test_normalized_transition_times_are_those_of_the_actuators(viscous, inertial):
     # The same transitions in units of tau_i: one solver, two parameterisations.
     actuators = [viscous, inertial]
-    rise, fall = batch.transition_times(actuators)
+    rise, fall = ensemble.transition_times(actuators)
     phi = [a.phi() for a in actuators]
     damping = [a.eta * a.tau_ratio for a in actuators]
     tau_i = np.array([a.tau_inertial for a in actuators])
-    normalized = batch.normalized_transition_times(phi, damping)
+    normalized = ensemble.normalized_transition_times(phi, damping)
     np.testing.assert_allclose(normalized[0] * tau_i, rise, rtol=1e-5)
     np.testing.assert_allclose(normalized[1] * tau_i, fall, rtol=1e-5)
-    rise, fall = batch.normalized_transition_times(
+    rise, fall = ensemble.normalized_transition_times(
         [[0.9 * geometry.PHI_ZIPPING_THRESHOLD], [1.0]], [1e-3, 1.0])     # broadcast (2, 2)
     assert rise.shape == fall.shape == (2, 2)
     assert np.isnan(rise[0]).all() and np.isnan(fall[0]).all()

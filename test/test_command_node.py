@@ -26,8 +26,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import SetBool
 
-from hasel_ros import waveforms
-from hasel_ros.actuator import ParameterError
+from hasel_ros.control import waveforms
+from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.testing.probe import latest_status
@@ -174,7 +174,7 @@ def test_closed_loop_without_feedback_falls_back_to_zero(harness):
 
 def test_closed_loop_gives_the_controller_the_applied_voltage(harness):
     # joint_states effort is the voltage the plant applied at the sample: a
-    # move from rest waits for it (hasel_ros.control), so the node passes it on.
+    # move from rest waits for it (hasel_ros.control.strain_control), so the node passes it on.
     command = make_command(harness, use_sim_time=True, mode='closed_loop',
                            strain_setpoint=0.03)
     calls = []

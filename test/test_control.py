@@ -28,16 +28,17 @@ import math
 import numpy as np
 import pytest
 
-from hasel_ros import control, geometry, prediction
-from hasel_ros.control import (
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control import strain_control
+from hasel_ros.control.strain_control import (
     autotune,
     closed_loop_poles,
     CONTROL_SETTINGS,
     linearization,
     StrainController,
 )
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.simulator import ActuatorSimulator
+from hasel_ros.model import geometry, prediction
+from hasel_ros.model.simulator import ActuatorSimulator
 
 RATE = 1000.0
 """Controller and simulator rate, Hz."""
@@ -285,7 +286,7 @@ def test_the_shortest_move_does_not_slow_a_sine(inertial, monkeypatch):
 
     lag, error = lag_and_error()
     assert lag < 30.0 and error < 0.005
-    monkeypatch.setattr(control, 'ASTRAY', 1e-9)    # every sample a step: the move in full
+    monkeypatch.setattr(strain_control, 'ASTRAY', 1e-9)    # every sample a step: the move in full
     full_lag, _ = lag_and_error()
     assert lag < full_lag / 3.0
 

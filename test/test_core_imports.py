@@ -32,16 +32,19 @@ print(json.dumps({'loaded': [name for name in names if name in sys.modules],
 
 
 def core_modules(repo):
-    """Return the dotted names of every module of hasel_ros/ and hasel_ros/cli/."""
-    paths = sorted((repo / 'hasel_ros').glob('*.py')) + sorted(
-        (repo / 'hasel_ros' / 'cli').glob('*.py'))
+    """Return the dotted names of every ROS-free module: hasel_ros/ but nodes/ and testing/."""
+    package = repo / 'hasel_ros'
+    paths = [path for path in sorted(package.rglob('*.py'))
+             if path.relative_to(package).parts[0] not in ('nodes', 'testing')]
     names = ['.'.join(path.relative_to(repo).with_suffix('').parts) for path in paths]
     return [name.removesuffix('.__init__') for name in names]
 
 
 def test_the_core_imports_without_rclpy(repo):
     names = core_modules(repo)
-    assert {'hasel_ros', 'hasel_ros.analysis', 'hasel_ros.report', 'hasel_ros.cli',
+    assert {'hasel_ros', 'hasel_ros.model', 'hasel_ros.analysis.cycle_analysis',
+            'hasel_ros.hardware.serial_backend', 'hasel_ros.config.paramfile',
+            'hasel_ros.control.strain_control', 'hasel_ros.plant_loop', 'hasel_ros.cli',
             'hasel_ros.cli.analyze'} <= set(names)
     result = subprocess.run([sys.executable, '-c', IMPORT_ALL, *names], cwd=repo,
                             capture_output=True, text=True, timeout=120)
@@ -74,9 +77,9 @@ def test_the_first_move_of_a_controller_imports_nothing(repo):
     # The controller's first move once waited 150-250 ms for scipy.optimize (brentq in
     # geometry.phi_for_strain): the first step of a closed-loop run overshot (doc/control.md).
     code = ('import sys\n'
-            'from hasel_ros.actuator import Actuator\n'
-            'from hasel_ros.control import StrainController\n'
-            'from hasel_ros.paramfile import load_parameters, preset_path\n'
+            'from hasel_ros.model.actuator import Actuator\n'
+            'from hasel_ros.control.strain_control import StrainController\n'
+            'from hasel_ros.config.paramfile import load_parameters, preset_path\n'
             'values = load_parameters(preset_path("fig3_inertial"))\n'
             'controller = StrainController(Actuator.from_mapping(values))\n'
             'before = set(sys.modules)\n'

@@ -24,8 +24,8 @@ import emulator_process
 import pytest
 import serial
 
-from hasel_ros import protocol
 from hasel_ros.cli import emulator as emulator_cli
+from hasel_ros.hardware import protocol
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from hasel_ros import geometry
+from hasel_ros.model import geometry
 
 
 def test_unzipped_state():

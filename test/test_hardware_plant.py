@@ -31,10 +31,10 @@ from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Bool, Float64
 from test_plant_node import Commander
 
+from hasel_ros.model.prediction import predict
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.nodes.plant import PlantNode
-from hasel_ros.prediction import predict
 from hasel_ros.testing.probe import latest_status
 
 SUCCESS = TransitionCallbackReturn.SUCCESS

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""hasel_ros.identification: parameters recovered from synthetic recordings, misfits flagged."""
+"""analysis.identification: parameters recovered from synthetic recordings, misfits flagged."""
 
 import math
 
@@ -27,11 +27,13 @@ from test_observer_node import (
     square_trajectory,
 )
 
-from hasel_ros import analysis, identification, prediction
+from hasel_ros.analysis import cycle_analysis, identification
+from hasel_ros.analysis.identification import IdentificationError, identify
 from hasel_ros.cli.identify import format_report
-from hasel_ros.identification import IdentificationError, identify
-from hasel_ros.paramfile import load_parameters
-from hasel_ros.simulator import simulate
+from hasel_ros.config import paramfile
+from hasel_ros.config.paramfile import load_parameters
+from hasel_ros.model import prediction
+from hasel_ros.model.simulator import simulate
 from hasel_ros.testing.probe import latest_status
 
 VISCOSITY_RANGE = (4.6e-3, 9.5)
@@ -143,7 +145,7 @@ def test_the_fitted_parameter_file_loads_with_the_fitted_values(tmp_path, make_f
     result = identify(make_fig3(0.96), *square_recording(truth, np.random.default_rng(8)))
     given = {'joint_name': 'hasel', 'frequency': 0.25, **make_fig3(0.96).as_dict()}
     path = tmp_path / 'fitted.yaml'
-    identification.write_parameters(path, identification.fitted_parameters(given, result),
+    paramfile.write_parameters(path, identification.fitted_parameters(given, result),
                                     comment='fitted\nby a test')
     loaded = load_parameters(path)
     assert loaded['viscosity'] == result.fitted['viscosity'] != 0.96
@@ -247,7 +249,7 @@ def test_a_fitted_model_that_does_not_zip_says_why_it_has_no_times(make_fig3):
     heavy = make_fig3(0.96).with_values(load_mass=100.0)
     times = np.arange(3000) / 1000.0
     voltages = np.where((times >= 0.05) & (times < 2.0), heavy.amplitude, 0.0)
-    values, basis = identification._model_times(
-        heavy, analysis.analyze(heavy, times, voltages, np.zeros(times.size)), heavy.amplitude)
+    analyzed = cycle_analysis.analyze(heavy, times, voltages, np.zeros(times.size))
+    values, basis = identification._model_times(heavy, analyzed, heavy.amplitude)
     assert values['t_rise'] is None and values['t_fall'] is None
     assert basis['t_rise'].startswith('none: the fitted model does not zip at 6000 V')

@@ -19,10 +19,10 @@ import json
 import numpy as np
 import pytest
 
-from hasel_ros.actuator import Actuator
 from hasel_ros.cli import identify
-from hasel_ros.paramfile import load_parameters
-from hasel_ros.simulator import simulate
+from hasel_ros.config.paramfile import load_parameters
+from hasel_ros.model.actuator import Actuator
+from hasel_ros.model.simulator import simulate
 
 
 def write_csv(path, times, voltages, strokes):

@@ -27,9 +27,9 @@ import numpy as np
 import pytest
 from voltage_histories import history
 
-from hasel_ros import dynamics, geometry, integrator, transitions
-from hasel_ros.actuator import compose, FILMS, SHELLS
-from hasel_ros.simulator import ActuatorSimulator, simulate
+from hasel_ros.model import dynamics, geometry, integrator, transitions
+from hasel_ros.model.actuator import compose, FILMS, SHELLS
+from hasel_ros.model.simulator import ActuatorSimulator, simulate
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -165,9 +165,9 @@ def test_any_voltage_history_keeps_the_state_physical(actuator, seed, on_samples
 _CACHE_RUN = """
 import json, sys
 import numpy as np
-from hasel_ros import integrator
-from hasel_ros.simulator import simulate
-from hasel_ros.actuator import compose
+from hasel_ros.model import integrator
+from hasel_ros.model.simulator import simulate
+from hasel_ros.model.actuator import compose
 integrator.warm_up()
 actuator = compose('L0WS', '12x4cm', '4.6mPas', load_mass=0.6)
 times = np.arange(500) * 1e-3

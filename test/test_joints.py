@@ -26,17 +26,20 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, String
 
-from hasel_ros import analysis, prediction, waveforms
-from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.batch import simulate_batch
+from hasel_ros.analysis import cycle_analysis
 from hasel_ros.cli import arguments
-from hasel_ros.node_settings import OBSERVER, per_joint_values
+from hasel_ros.config.node_settings import OBSERVER
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control import waveforms
+from hasel_ros.model import prediction
+from hasel_ros.model.actuator import Actuator, ParameterError
+from hasel_ros.model.ensemble import simulate_batch
+from hasel_ros.model.simulator import simulate
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.observer import make_analyzers, ObserverNode
 from hasel_ros.nodes.plant import PlantNode
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.simulator import simulate
+from hasel_ros.settings import per_joint_values
 
 FIG3 = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
 JOINTS = ['thumb', 'index', 'middle']
@@ -214,7 +217,7 @@ def test_the_observer_reports_each_joint_under_its_name(harness, viscous):
             harness.spin_until(lambda k=k: len(strains) > k, 10.0)
     harness.spin_until(lambda: all(rises.values()) and len(strains) == times.size, 10.0)
     for i, joint in enumerate(JOINTS):
-        offline = analysis.analyze(actuators[i], times, voltages[i], trajectory.stroke[i])
+        offline = cycle_analysis.analyze(actuators[i], times, voltages[i], trajectory.stroke[i])
         assert [m.data for m in rises[joint]] == [offline.cycles[0].t_rise]
         assert regimes[joint][-1].data == 'viscous'
         assert strains[-1].data[i] == pytest.approx(trajectory.strain[i, -1])

@@ -22,11 +22,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from hasel_ros import analysis, waveforms
+from hasel_ros.analysis import cycle_analysis
+from hasel_ros.analysis.recording import joint_sample
+from hasel_ros.control import waveforms
+from hasel_ros.model.simulator import simulate
 from hasel_ros.nodes.bringup import summary_of
 from hasel_ros.nodes.observer import ObserverNode
-from hasel_ros.recording import joint_sample
-from hasel_ros.simulator import simulate
 from hasel_ros.testing.probe import latest_status
 
 
@@ -89,7 +90,7 @@ def test_online_results_equal_the_offline_analysis(harness, viscous):
     harness.spin_for(0.1)
     # offline, the samples as a bag holds them: read back from the messages
     times, voltages, strokes = np.array([joint_sample(m, 'hasel') for m in messages]).T
-    offline = analysis.analyze(viscous, times, voltages, strokes)
+    offline = cycle_analysis.analyze(viscous, times, voltages, strokes)
     assert [m.data for m in rises] == [c.t_rise for c in offline.cycles] and len(rises) == 3
     assert [m.data for m in falls] == [c.t_fall for c in offline.cycles]
     assert len(strain) == len(messages)

@@ -29,7 +29,7 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
 import yaml
 
-from hasel_ros.paramfile import preset_path
+from hasel_ros.config.paramfile import preset_path
 
 NODES = ('plant', 'command', 'observer')
 TIMEOUT = 30.0

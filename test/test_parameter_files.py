@@ -23,13 +23,13 @@ from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 from rclpy.parameter import Parameter
 
 from hasel_ros.cli import predict, simulate
-from hasel_ros.node_settings import COMMAND, FIG3_VISCOUS, OBSERVER, PLANT
-from hasel_ros.nodes import bringup, spin
+from hasel_ros.config.node_settings import COMMAND, FIG3_VISCOUS, OBSERVER, PLANT
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.model.prediction import predict as model_prediction
+from hasel_ros.nodes import bringup, runner
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.observer import ObserverNode
 from hasel_ros.nodes.plant import PlantNode
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.prediction import predict as model_prediction
 
 NODES = {'plant': PlantNode, 'command': CommandNode, 'observer': ObserverNode}
 
@@ -65,12 +65,12 @@ def start(node, path, capfd):
     else:
         factories = [NODES[node]]
         arguments = [node, '--ros-args', '--params-file', str(path)]
-    status = spin.run(factories, args=arguments, until=lambda nodes: True)
+    status = runner.run(factories, args=arguments, until=lambda nodes: True)
     return status, capfd.readouterr().err
 
 
 def errors(stderr):
-    """Return the lines that spin.run and the tools print for a refusal."""
+    """Return the lines that runner.run and the tools print for a refusal."""
     return [line for line in stderr.splitlines() if line.startswith('error:')]
 
 

@@ -16,8 +16,13 @@
 
 import pytest
 
-from hasel_ros.actuator import Actuator, ParameterError
-from hasel_ros.paramfile import load_parameters, ParameterFileError, preset_names, preset_path
+from hasel_ros.config.paramfile import (
+    load_parameters,
+    ParameterFileError,
+    preset_names,
+    preset_path,
+)
+from hasel_ros.model.actuator import Actuator, ParameterError
 
 
 def write(tmp_path, text):

@@ -20,7 +20,7 @@ import threading
 import numpy as np
 import pytest
 
-from hasel_ros.backend import (
+from hasel_ros.hardware.backend import (
     Backend,
     BackendError,
     DeviceInfo,

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
-from hasel_ros.actuator import ParameterError
+from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes import plant as plant_module
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.plant import BATCH_TIMEOUT_SHARE, PlantNode

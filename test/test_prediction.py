@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from transition_reference import reference_transition_times
 
-from hasel_ros import batch, geometry, integrator, prediction
+from hasel_ros.model import ensemble, geometry, integrator, prediction
 
 COMPILED_RTOL = 100 * integrator.RTOL
 """
@@ -55,7 +55,7 @@ def test_compiled_transition_times_match_the_reference():
         (prediction.PHI_MAX, 0.0), (prediction.PHI_MAX, prediction.DAMPING_MAX),
         (1.0001 * threshold, 0.0), (1.0001 * threshold, 1e-3),
         (1.0001 * threshold, prediction.DAMPING_MAX), (1.13, 2.85e-3)]
-    rise, fall = batch.normalized_transition_times(*np.transpose(points))
+    rise, fall = ensemble.normalized_transition_times(*np.transpose(points))
     for k, point in enumerate(points):
         assert (rise[k], fall[k]) == pytest.approx(reference_transition_times(*point),
                                                    rel=COMPILED_RTOL)
@@ -65,7 +65,7 @@ def test_compiled_transition_times_match_the_reference():
 @pytest.mark.parametrize('viscosity', [0.96, 4.6e-3, 9.5])
 def test_transition_times_of_actuators_match_the_reference(make_fig3, viscosity):
     actuator = make_fig3(viscosity)
-    rise, fall = batch.transition_times([actuator])
+    rise, fall = ensemble.transition_times([actuator])
     reference = np.array(reference_transition_times(
         actuator.phi(), actuator.eta * actuator.tau_ratio)) * actuator.tau_inertial
     assert (rise[0], fall[0]) == pytest.approx(reference, rel=COMPILED_RTOL)
@@ -156,7 +156,7 @@ def test_predict_refuses_damping_beyond_the_model_range(viscous):
 def test_direct_simulation_has_a_time_limit(monkeypatch, viscous):
     # The bound is on simulated time, which the integrator respects.
     assert prediction.normalized_transition_times(20.0, 0.1)[1] < 10.0
-    monkeypatch.setattr(batch, 'TIME_LIMIT', 1e-3)
+    monkeypatch.setattr(ensemble, 'TIME_LIMIT', 1e-3)
     with pytest.raises(prediction.OutsideModelRange,
                        match=r'did not finish the rise within 0\.0034 tau_i of simulated time'):
         prediction.normalized_transition_times(20.0, 0.1)

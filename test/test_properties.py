@@ -19,9 +19,9 @@ from hypothesis import strategies as st
 from lsoda_reference import mechanical_energy
 import numpy as np
 
-from hasel_ros import geometry
-from hasel_ros.actuator import compose, FILMS, SHELLS
-from hasel_ros.simulator import simulate
+from hasel_ros.model import geometry
+from hasel_ros.model.actuator import compose, FILMS, SHELLS
+from hasel_ros.model.simulator import simulate
 
 # Materials and Methods: two films, three shells, oils 4.6 mPa s - 9.5 Pa s;
 # loads and voltages around the paper's (phi from below the threshold to ~10).

@@ -12,14 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The line protocol's encoders and checked parsers (hasel_ros.protocol)."""
+"""The line protocol's encoders and checked parsers (hasel_ros.hardware.protocol)."""
 
 import math
 
 import pytest
 
-from hasel_ros import protocol
-from hasel_ros.protocol import ProtocolError
+from hasel_ros.hardware import protocol
+from hasel_ros.hardware.protocol import ProtocolError
 
 
 def test_commands_encode_and_parse_back():

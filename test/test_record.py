@@ -29,8 +29,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 import yaml
 
+from hasel_ros.analysis.recording import read_recording, stamp_seconds
 from hasel_ros.nodes.record import RecorderNode
-from hasel_ros.recording import read_recording, stamp_seconds
 from hasel_ros.testing.stack import executable
 
 NAMESPACE = 'rig'

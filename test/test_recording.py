@@ -24,8 +24,8 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import get_typestore, Stores
 
-from hasel_ros import recording
-from hasel_ros.recording import RecordingError
+from hasel_ros.analysis import recording
+from hasel_ros.analysis.recording import RecordingError
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 JointState = TYPESTORE.types['sensor_msgs/msg/JointState']

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""spin.run's guards: start-up objects frozen out of the collector, a bounded teardown."""
+"""runner.run's guards: start-up objects frozen out of the collector, a bounded teardown."""
 
 import gc
 import subprocess
@@ -21,15 +21,15 @@ import time
 
 from rclpy.node import Node
 
-from hasel_ros.nodes import spin
+from hasel_ros.nodes import runner
 
 TEARDOWN = '''
 import sys, time
 from rclpy.node import Node
-from hasel_ros.nodes import spin
+from hasel_ros.nodes import runner
 
-spin.SHUTDOWN_TIMEOUT = 1.0
-events_executor = spin.EventsExecutor
+runner.SHUTDOWN_TIMEOUT = 1.0
+events_executor = runner.EventsExecutor
 
 
 class BrokenExecutor:
@@ -55,9 +55,9 @@ class Stopping(Node):
         print('stopped at 0 V', flush=True)
 
 
-spin.EventsExecutor = BrokenExecutor
+runner.EventsExecutor = BrokenExecutor
 try:
-    spin.run([Stopping], args=['broken_teardown'], until=lambda nodes: True)
+    runner.run([Stopping], args=['broken_teardown'], until=lambda nodes: True)
 except RuntimeError as error:
     print(error, flush=True)
 time.sleep(2.0)          # past SHUTDOWN_TIMEOUT
@@ -98,7 +98,7 @@ class Counting(Node):
 
 def test_start_up_objects_are_frozen_while_spinning_and_thawed_after():
     frozen = []
-    status = spin.run([Counting], args=['counting'],
+    status = runner.run([Counting], args=['counting'],
                       until=lambda nodes: frozen.append(gc.get_freeze_count()) or True)
     assert status == 0
     assert frozen and frozen[0] > 10000      # the modules and the node, out of the collector

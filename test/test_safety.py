@@ -18,7 +18,8 @@ import math
 
 import pytest
 
-from hasel_ros.backend import SimulatedBackend
+from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.hardware.sensor import StrokeSensor
 from hasel_ros.safety import (
     EMERGENCY_STOP,
     GuardBank,
@@ -27,7 +28,6 @@ from hasel_ros.safety import (
     VOLTAGE_CEILING,
     VoltageGuard,
 )
-from hasel_ros.sensor import StrokeSensor
 
 
 def guard(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0):

@@ -19,9 +19,9 @@ import math
 import numpy as np
 import pytest
 
-from hasel_ros import geometry, prediction, transitions
-from hasel_ros.actuator import Actuator
-from hasel_ros.simulator import simulate
+from hasel_ros.model import geometry, prediction, transitions
+from hasel_ros.model.actuator import Actuator
+from hasel_ros.model.simulator import simulate
 
 
 def twin(actuator, width, length, film_thickness, relative_permittivity, load_mass):

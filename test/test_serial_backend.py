@@ -23,8 +23,8 @@ import time
 import emulator_process
 import pytest
 
-from hasel_ros.backend import BackendError
-from hasel_ros.serial_backend import SerialBackend
+from hasel_ros.hardware.backend import BackendError
+from hasel_ros.hardware.serial_backend import SerialBackend
 
 RATE = 200.0
 """The emulator's default sample rate, Hz."""
@@ -82,7 +82,7 @@ def test_identify_arm_and_a_step_that_matches_the_model(emulator, viscous):
 
 BRIDGE = """
 import sys, time
-from hasel_ros.serial_backend import SerialBackend
+from hasel_ros.hardware.serial_backend import SerialBackend
 # Generous timeouts: this bridge must live until it is killed, on a loaded machine too.
 backend = SerialBackend(sys.argv[1], reply_timeout=2.0, sample_timeout=2.0)
 backend.configure()

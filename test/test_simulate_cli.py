@@ -17,9 +17,9 @@
 import numpy as np
 import pytest
 
-from hasel_ros import waveforms
 from hasel_ros.cli import simulate
-from hasel_ros.paramfile import load_parameters, preset_path
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control import waveforms
 
 PRESET = load_parameters(preset_path('fig3_viscous'))
 

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 from transition_reference import reference_transition_times
 
-from hasel_ros import geometry, transitions
-from hasel_ros.simulator import ActuatorSimulator, simulate
+from hasel_ros.model import geometry, transitions
+from hasel_ros.model.simulator import ActuatorSimulator, simulate
 
 RATE = 1000.0
 

@@ -26,13 +26,13 @@ import numpy as np
 import pytest
 import yaml
 
-from hasel_ros import identification
-from hasel_ros.actuator import ParameterError, PouchStack
-from hasel_ros.backend_plugins import create_simulated
+from hasel_ros.analysis import identification
 from hasel_ros.cli import analyze, identify, predict, simulate, sweep
-from hasel_ros.node_settings import FIG3_VISCOUS
-from hasel_ros.paramfile import WILDCARD
-from hasel_ros.simulator import simulate as simulate_pouch
+from hasel_ros.config.node_settings import FIG3_VISCOUS
+from hasel_ros.config.paramfile import WILDCARD
+from hasel_ros.hardware.plugins import create_simulated
+from hasel_ros.model.actuator import ParameterError, PouchStack
+from hasel_ros.model.simulator import simulate as simulate_pouch
 
 UNITS = 14
 STACK = {**FIG3_VISCOUS, 'width': 0.09025, 'length': 0.00986, 'film_thickness': 15e-6,

@@ -23,7 +23,7 @@ import sys
 import numpy as np
 import pytest
 
-from hasel_ros import analysis, identification, recording
+from hasel_ros.analysis import cycle_analysis, identification, recording
 from hasel_ros.cli import analyze, identify, simulate
 from hasel_ros.nodes import executables
 
@@ -34,7 +34,7 @@ TOOLS = ('predict', 'simulate', 'analyze', 'sweep', 'identify', 'emulator', 'rec
 SLOW = ('numpy', 'scipy', 'numba', 'rclpy')
 """Packages that --help must not import: 0.1-0.7 s each (doc/benchmarks.md)."""
 
-MODEL = ('hasel_ros.integrator', 'hasel_ros.prediction', 'hasel_ros.simulator')
+MODEL = ('hasel_ros.model.integrator', 'hasel_ros.model.prediction', 'hasel_ros.model.simulator')
 """The model's modules, which --help must not import either."""
 
 ALLOWED = {'record': ('numpy', 'rclpy')}
@@ -95,7 +95,7 @@ def help_text(capsys, main):
 def test_the_numbers_in_the_help_are_the_codes(capsys):
     # The help states them without importing the modules that define them.
     text = help_text(capsys, analyze.main)
-    assert f'at most {analysis.MAX_FILTER_SAMPLES} samples' in text
+    assert f'at most {cycle_analysis.MAX_FILTER_SAMPLES} samples' in text
     assert f'(default: {recording.DEFAULT_TOPIC})' in text
     text = help_text(capsys, identify.main)
     assert tuple(identify.UNITS) == identification.FITTABLE
@@ -106,15 +106,15 @@ def test_the_numbers_in_the_help_are_the_codes(capsys):
 KERNELS = """
 import json, sys
 import numpy as np
-from hasel_ros import batch, integrator, simulator
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.actuator import Actuator
+from hasel_ros.model import ensemble, integrator, simulator
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.model.actuator import Actuator
 actuators = [Actuator.from_mapping(load_parameters(preset_path(name)))
              for name in ('fig3_viscous', 'fig3_inertial')]
 times = np.arange(2001) * 1e-3
 voltages = np.where(times >= 0.5, 6000.0, 0.0)
 strains = [simulator.simulate(a, times, voltages).strain.tolist() for a in actuators]
-rise, fall = batch.transition_times(actuators)
+rise, fall = ensemble.transition_times(actuators)
 print(json.dumps({
     'source': sys.modules['hasel_ros'].__file__, 'ahead': integrator.AHEAD_OF_TIME,
     'misses': 0 if integrator.AHEAD_OF_TIME else len(integrator.run_history.stats.cache_misses),
@@ -139,9 +139,9 @@ def test_the_install_tree_has_its_kernels_compiled(install_tree, tmp_path):
     else:
         assert found['misses'] == 0, 'numba compiled: the cache in the install tree is cold'
     # the compiled build is the model of this source tree (numba's, compiled here)
-    from hasel_ros import batch, simulator
-    from hasel_ros.actuator import Actuator
-    from hasel_ros.paramfile import load_parameters, preset_path
+    from hasel_ros.config.paramfile import load_parameters, preset_path
+    from hasel_ros.model import ensemble, simulator
+    from hasel_ros.model.actuator import Actuator
     times = np.arange(2001) * 1e-3
     voltages = np.where(times >= 0.5, 6000.0, 0.0)
     actuators = [Actuator.from_mapping(load_parameters(preset_path(name)))
@@ -149,14 +149,14 @@ def test_the_install_tree_has_its_kernels_compiled(install_tree, tmp_path):
     for strain, actuator in zip(found['strains'], actuators):
         assert strain == pytest.approx(simulator.simulate(actuator, times, voltages).strain,
                                        rel=1e-12, abs=0.0)
-    rise, fall = batch.transition_times(actuators)
+    rise, fall = ensemble.transition_times(actuators)
     assert found['rise'] == pytest.approx(rise, rel=1e-12)
     assert found['fall'] == pytest.approx(fall, rel=1e-12)
 
 
 def test_python_calls_only_the_kernels_compiled_ahead_of_time(repo):
     # Any other kernel is plain Python in a process that loaded the ahead-of-time build.
-    from hasel_ros import integrator
+    from hasel_ros.model import integrator
     sources = ''.join(path.read_text() for path in (repo / 'hasel_ros').rglob('*.py')
                       if path.name != 'integrator.py')
     used = set(re.findall(r'integrator\.(\w+)', sources))

@@ -20,8 +20,8 @@ import json
 
 import pytest
 
-from hasel_ros import prediction
 from hasel_ros.cli import sweep
+from hasel_ros.model import prediction
 
 
 def run(capsys, *argv):

@@ -25,12 +25,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from hasel_ros import analysis, prediction
-from hasel_ros.actuator import Actuator
+from hasel_ros.analysis import cycle_analysis
+from hasel_ros.analysis.recording import joint_sample
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.model import prediction
+from hasel_ros.model.actuator import Actuator
 from hasel_ros.nodes.bringup import parse
 from hasel_ros.nodes.command import CommandNode
-from hasel_ros.paramfile import load_parameters, preset_path
-from hasel_ros.recording import joint_sample
 
 NAMESPACE = '/rig'
 
@@ -106,7 +107,7 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     harness.spin_until(both_cycles_heard, 60.0)
     samples = np.array([joint_sample(state, 'hasel') for state in states])
     assert samples[0, 1] == 0.0 and np.allclose(np.diff(samples[:, 0]), 1e-3)
-    offline = analysis.analyze(preset_actuator('fig3_viscous'), *samples.T)
+    offline = cycle_analysis.analyze(preset_actuator('fig3_viscous'), *samples.T)
     assert [m.data for m in rises[:2]] == [c.t_rise for c in offline.cycles[:2]]
     assert [m.data for m in falls[:2]] == [c.t_fall for c in offline.cycles[:2]]
 

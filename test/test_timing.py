@@ -12,14 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The sampler's timing (hasel_ros.timing) on made-up clocks, without ROS."""
+"""The sampler's timing (hasel_ros.hardware.timing) on made-up clocks, without ROS."""
 
 import subprocess
 import sys
 
 import pytest
 
-from hasel_ros.timing import (
+from hasel_ros.hardware.timing import (
     MISSED_SHARE_WARN,
     RealTimeSchedule,
     scheduling,
@@ -122,7 +122,7 @@ def test_a_time_scale_not_reached_is_a_warning_with_both_numbers():
 
 def test_scheduling_names_the_policy_of_the_thread():
     assert scheduling() == 'SCHED_OTHER'
-    code = 'from hasel_ros.timing import scheduling; print(scheduling())'
+    code = 'from hasel_ros.hardware.timing import scheduling; print(scheduling())'
     try:
         output = subprocess.run(['chrt', '--fifo', '7', sys.executable, '-c', code], check=True,
                                 capture_output=True, text=True).stdout

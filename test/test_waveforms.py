@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from scipy.integrate import cumulative_trapezoid
 
-from hasel_ros import waveforms
-from hasel_ros.waveforms import Signal
+from hasel_ros.control import waveforms
+from hasel_ros.control.waveforms import Signal
 
 RATE = 10000.0
 
@@ -396,7 +396,7 @@ def test_with_settings_is_all_or_nothing():
 
 def test_scipy_signal_is_imported_by_the_first_chirp_only(repo):
     # scipy.signal takes 0.3-0.5 s to import: not at every node's and tool's start.
-    code = ('import sys\nfrom hasel_ros import waveforms\n'
+    code = ('import sys\nfrom hasel_ros.control import waveforms\n'
             'waveforms.Signal(waveform="square").value(0.0)\n'
             'before = "scipy.signal" in sys.modules\n'
             'waveforms.Signal(waveform="chirp").value(0.0)\n'

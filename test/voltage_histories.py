@@ -16,8 +16,8 @@
 
 import numpy as np
 
-from hasel_ros import waveforms
-from hasel_ros.actuator import compose, FILMS, SHELLS
+from hasel_ros.control import waveforms
+from hasel_ros.model.actuator import compose, FILMS, SHELLS
 
 NAMES = ('square', 'sine', 'chirp', 'random')
 """The histories that history() makes."""

@@ -19,7 +19,7 @@ Compile the integrator's kernels ahead of time, into the hasel_ros that Python i
 
 tools/setup.sh runs it on the install tree right after colcon build (with
 tools/env.sh's environment), so that the first run of an executable on a
-fresh clone is as quick as every later one: hasel_ros.integrator then loads
+fresh clone is as quick as every later one: hasel_ros.model.integrator then loads
 the extension module compiled_module_name() (hasel_ros/_kernels_<digest>,
 named after the integrator's source) and imports neither numba nor scipy.
 It builds only when that module is missing, in 10-20 s, and removes the
@@ -35,9 +35,9 @@ import sysconfig
 import tempfile
 import warnings
 
-from hasel_ros import integrator
+from hasel_ros.model import integrator
 
-LOADS = 'from hasel_ros import integrator; raise SystemExit(not integrator.AHEAD_OF_TIME)'
+LOADS = 'from hasel_ros.model import integrator; raise SystemExit(not integrator.AHEAD_OF_TIME)'
 """Exits 0 in a new interpreter beside the package if the integrator loads its build."""
 
 
@@ -89,7 +89,7 @@ def main():
         missing = compiler_missing()
         if missing is None:
             build(package)
-            if subprocess.run([sys.executable, '-c', LOADS], cwd=package.parent).returncode:
+            if subprocess.run([sys.executable, '-c', LOADS], cwd=package.parents[1]).returncode:
                 print(f'build_kernels: {current} was built but does not load', file=sys.stderr)
                 return 1
             print(f'build_kernels: compiled {current} in {package}', file=sys.stderr)

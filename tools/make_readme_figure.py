@@ -18,14 +18,14 @@ Draw the README's figure: one square-wave cycle of each Fig. 3 actuator.
     python tools/make_readme_figure.py [--output doc/response_fig3.png]
 
 Simulates the paper's two Fig. 3 actuators (config/fig3_viscous.yaml,
-config/fig3_inertial.yaml) with hasel_ros.simulator.simulate at 1 kHz, the
+config/fig3_inertial.yaml) with hasel_ros.model.simulator.simulate at 1 kHz, the
 plant's default sample rate, under one cycle of each preset's square wave
 (its start_delay at 0 V, then 6 kV and 0 V for half a period each: 2 s for
 the viscous one at 0.25 Hz, 10 s for the inertial one at 0.05 Hz, which
 rings for seconds), analyses the response with
-hasel_ros.analysis.CycleAnalyzer (the observer's code) and draws the strain
+hasel_ros.analysis.cycle_analysis.CycleAnalyzer (the observer's code) and draws the strain
 with the measured e_eq, t_R and t_F beside the model's prediction
-(hasel_ros.prediction.predict).  Needs matplotlib and the environment of
+(hasel_ros.model.prediction.predict).  Needs matplotlib and the environment of
 tools/env.sh (source it first); no ROS.
 """
 
@@ -41,11 +41,11 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros.actuator import Actuator  # noqa: E402
-from hasel_ros.analysis import CycleAnalyzer  # noqa: E402
-from hasel_ros.paramfile import load_parameters, preset_path  # noqa: E402
-from hasel_ros.prediction import predict  # noqa: E402
-from hasel_ros.simulator import simulate  # noqa: E402
+from hasel_ros.analysis.cycle_analysis import CycleAnalyzer  # noqa: E402
+from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
+from hasel_ros.model.actuator import Actuator  # noqa: E402
+from hasel_ros.model.prediction import predict  # noqa: E402
+from hasel_ros.model.simulator import simulate  # noqa: E402
 
 RATE = 1000.0
 """Hz: the plant's default sample_rate."""

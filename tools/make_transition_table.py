@@ -14,7 +14,7 @@
 # limitations under the License.
 
 """
-Compute hasel_ros/transition_table.npz from the model.
+Compute hasel_ros/model/transition_table.npz from the model.
 
 Run from the repository root: ``python tools/make_transition_table.py``.
 The grid is log-spaced in phi and in the damping number eta * tau_v / tau_i;
@@ -33,8 +33,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros import batch, dynamics, geometry, prediction  # noqa: E402
-from hasel_ros.transitions import FALL_FRACTION, RISE_FRACTION  # noqa: E402
+from hasel_ros.model import dynamics, ensemble, geometry, prediction  # noqa: E402
+from hasel_ros.model.transitions import FALL_FRACTION, RISE_FRACTION  # noqa: E402
 
 PHI = np.geomspace(0.2, 10.0, 48)
 DAMPING = np.geomspace(1e-7, 10.0, 97)
@@ -73,10 +73,10 @@ def reference_transition_times(phi, damping, rtol=REFERENCE_RTOL):
     Return the reference (t_R / tau_i, t_F / tau_i): event-located scipy simulations.
 
     ``damping`` is eta * tau_v / tau_i (>= 0), phi above the zipping
-    threshold.  The transitions of hasel_ros.batch.normalized_transition_times.
+    threshold.  The transitions of hasel_ros.model.ensemble.normalized_transition_times.
     """
     e_eq = float(geometry.equilibrium_strain(phi))
-    limit = batch.TIME_LIMIT * (1.0 + 24.0 * damping)
+    limit = ensemble.TIME_LIMIT * (1.0 + 24.0 * damping)
     rise = _first_passage(dynamics.Coefficients(1.0, phi / 4.0, 24.0 * damping),
                           geometry.ALPHA_UNZIPPED, geometry.alpha_at_strain(RISE_FRACTION * e_eq),
                           True, limit, rtol)

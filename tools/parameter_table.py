@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Print the nodes' parameters as Markdown tables, from hasel_ros.node_settings.
+Print the nodes' parameters as Markdown tables, from hasel_ros.config.node_settings.
 
 Run from the repository root: ``python tools/parameter_table.py`` prints the
 tables; ``python tools/parameter_table.py --write doc/interface.md`` replaces
@@ -27,7 +27,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros.node_settings import ACTUATOR, COMMAND, OBSERVER, PER_JOINT, PLANT  # noqa: E402
+from hasel_ros.config.node_settings import ACTUATOR, COMMAND, OBSERVER, PER_JOINT, PLANT  # noqa: E402
 
 NODES = {'plant': PLANT, 'command': COMMAND, 'observer': OBSERVER}
 """Each node's parameter table, by node name."""

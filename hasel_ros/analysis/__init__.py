@@ -13,6 +13,8 @@
 # limitations under the License.
 
 """
-Measuring responses without ROS: samples in, cycles with e_eq, t_R, t_F
-and regime out, reports, recordings and fits (doc/identify.md).
+Measuring responses, without ROS (doc/interface.md, doc/identify.md).
+
+Samples in; cycles with e_eq, t_R, t_F and regime out; reports, recordings
+and fits of the model to them.
 """

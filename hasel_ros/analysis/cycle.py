@@ -15,8 +15,8 @@
 """
 One measured cycle: its record (Cycle), its status and flags, and the Event that carries it.
 
-hasel_ros.analysis measures cycles, hasel_ros.report summarises them; both
-and the input stage (hasel_ros.sample_input) share these names.
+hasel_ros.analysis.cycle_analysis measures cycles, hasel_ros.analysis.report summarises them; both
+and the input stage (hasel_ros.analysis.sample_input) share these names.
 """
 
 from collections import namedtuple

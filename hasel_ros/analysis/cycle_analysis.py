@@ -22,10 +22,10 @@ voltage edges and measures every cycle by the paper's definitions:
   still rings, the level it rings about, averaged over whole periods);
 - t_R, from the voltage-on instant to the first strain >= 0.9 e_eq, and t_F,
   from the voltage-off instant to the first strain <= 0.1 e_eq, interpolated
-  between samples (hasel_ros.transitions.first_crossing);
+  between samples (hasel_ros.model.transitions.first_crossing);
 - the overshoot, the ringing frequency, the settling time and the regime;
 - the effective viscosity term eta * mu, by inverting the model's transition
-  times of viscous cycles (hasel_ros.prediction).
+  times of viscous cycles (hasel_ros.model.prediction).
 
 The CycleAnalyzer follows the voltage edges and keeps the cycles; a
 CycleInProgress measures each one: its OnPhase at the voltage-off edge,
@@ -33,9 +33,9 @@ then its fall with a FallWatch.  The observer node feeds the analyzer from
 the ``joint_states`` topic and the analyze tool from a recording, through
 the same code, so both agree to the sample.
 Samples that cannot be used (NaN, a repeated or earlier stamp) are dropped
-and counted by the input stage (hasel_ros.sample_input); what went wrong in a
-cycle is in its ``status`` and ``flags`` (hasel_ros.cycle, whose names are
-re-exported here); hasel_ros.report summarises the cycles.
+and counted by the input stage (hasel_ros.analysis.sample_input); what went wrong in a
+cycle is in its ``status`` and ``flags`` (hasel_ros.analysis.cycle, whose names are
+re-exported here); hasel_ros.analysis.report summarises the cycles.
 """
 
 from array import array
@@ -46,8 +46,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from hasel_ros import geometry, prediction, report
-from hasel_ros.cycle import (  # noqa: F401 (re-exported: the names of a Cycle's record)
+from hasel_ros.analysis import report
+from hasel_ros.analysis.cycle import (  # noqa: F401 (re-exported: the names of a Cycle's record)
     Cycle,
     CYCLE_KEYS,
     Event,
@@ -70,9 +70,10 @@ from hasel_ros.cycle import (  # noqa: F401 (re-exported: the names of a Cycle's
     STATUS_OK,
     STATUS_TOO_LONG,
 )
-from hasel_ros.sample_input import CLOCK_RESTART, SampleInput
+from hasel_ros.analysis.sample_input import CLOCK_RESTART, SampleInput
+from hasel_ros.model import geometry, prediction
+from hasel_ros.model.transitions import FALL_FRACTION, first_crossing, RISE_FRACTION
 from hasel_ros.settings import Setting
-from hasel_ros.transitions import FALL_FRACTION, first_crossing, RISE_FRACTION
 
 _MIN_TAIL_SAMPLES = 8
 _REGULAR_INTERVALS = 0.35    # max coefficient of variation of ringing half-periods
@@ -620,7 +621,7 @@ class CycleAnalyzer:
     """
 
     def __init__(self, actuator, settings=None, rest_length=None):
-        """Analyse ``actuator`` (hasel_ros.actuator.Actuator) with ``settings``."""
+        """Analyse ``actuator`` (hasel_ros.model.actuator.Actuator) with ``settings``."""
         self._actuator = actuator
         self._settings = AnalysisSettings() if settings is None else settings
         if rest_length is None:

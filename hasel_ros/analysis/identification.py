@@ -15,17 +15,17 @@
 """
 System identification: the actuator parameters that make the model fit a recording.
 
-identify() drives the model (hasel_ros.simulator) with the recording's own
+identify() drives the model (hasel_ros.model.simulator) with the recording's own
 voltage history and minimises the stroke error, a stack of units_in_series
 pouches giving units x one pouch's stroke, over a few parameters in log space
 (scipy.optimize.least_squares; the Jacobian by central differences, all the
-perturbed parameter sets in one hasel_ros.batch.simulate_batch call).  The
+perturbed parameter sets in one hasel_ros.model.ensemble.simulate_batch call).  The
 start: the given parameters, the strain scale set from the measured plateau
 and the time scale from a coarse grid, so a guess off by 10x still converges.
 ``units_in_series`` is an integer: it is fitted by trying integers around the
 best.  The result carries standard errors (cov = s^2 (J^T J)^-1 at the
 optimum), the RMS residual, per phase (rise, plateau, fall) as well, and the
-measured and fitted t_R, t_F and e_eq (hasel_ros.analysis on both).  A phase
+measured and fitted t_R, t_F and e_eq (hasel_ros.analysis.cycle_analysis on both).  A phase
 whose systematic residual exceeds MISFIT_THRESHOLD makes the fit poor: the
 model cannot follow the recording there.  See doc/identify.md.
 """
@@ -35,12 +35,9 @@ import math
 
 import numpy as np
 from scipy.optimize import least_squares
-import yaml
 
-from hasel_ros import analysis, geometry, prediction
-from hasel_ros.actuator import PARAMETER_BOUNDS, PouchStack, UNITS_IN_SERIES
-from hasel_ros.batch import simulate_batch
-from hasel_ros.cycle import (
+from hasel_ros.analysis import cycle_analysis
+from hasel_ros.analysis.cycle import (
     STATUS_BELOW_ZIPPING,
     STATUS_INCOMPLETE,
     STATUS_NO_CONTRACTION,
@@ -49,8 +46,10 @@ from hasel_ros.cycle import (
     STATUS_OK,
     STATUS_TOO_LONG,
 )
-from hasel_ros.paramfile import WILDCARD
-from hasel_ros.simulator import check_history, SimulationError
+from hasel_ros.model import geometry, prediction
+from hasel_ros.model.actuator import PARAMETER_BOUNDS, PouchStack, UNITS_IN_SERIES
+from hasel_ros.model.ensemble import simulate_batch
+from hasel_ros.model.simulator import check_history, SimulationError
 
 CONTINUOUS = ('viscosity', 'relative_permittivity', 'load_mass', 'eta')
 """Actuator parameters that can be fitted by least squares (positive, fitted in log space)."""
@@ -98,7 +97,7 @@ GRID_SAMPLES = 2000
 """About the samples the start grid simulates: every k-th, and every voltage change."""
 
 # The model depends on the continuous parameters only through eps_r / M and
-# eta mu / M (hasel_ros.dynamics): rows are those two in log space.
+# eta mu / M (hasel_ros.model.dynamics): rows are those two in log space.
 _IDENTIFIABLE = {'relative_permittivity': (1.0, 0.0), 'load_mass': (-1.0, -1.0),
                  'viscosity': (0.0, 1.0), 'eta': (0.0, 1.0)}
 
@@ -112,7 +111,7 @@ class Identification:
     """The result of identify(); SI units, shares of the measured stroke range."""
 
     actuator: object
-    """The fitted hasel_ros.actuator.Actuator (one pouch)."""
+    """The fitted hasel_ros.model.actuator.Actuator (one pouch)."""
 
     units_in_series: int
     """Pouches in the stack (fitted, or as given)."""
@@ -243,7 +242,7 @@ def check_recording(actuator, times, voltages, strokes):
     if not usable.any() or np.ptp(strokes[usable]) == 0.0:
         level = strokes[usable][0] if usable.any() else math.nan
         raise IdentificationError(f'the stroke is constant ({level:.6g} m): nothing to fit')
-    on, off = analysis.CycleAnalyzer(actuator).voltage_levels
+    on, off = cycle_analysis.CycleAnalyzer(actuator).voltage_levels
     magnitude = np.abs(voltages)
     first_off = np.flatnonzero(magnitude < off)
     if not first_off.size or not np.any(magnitude[first_off[0]:] >= on):
@@ -336,7 +335,7 @@ def _on_segments(voltages, on):
 
 def _plateau(actuator, voltages, strokes, usable, units):
     """Return (one pouch's plateau strain, |V| there): means over the on-phases' second halves."""
-    on, _ = analysis.CycleAnalyzer(actuator).voltage_levels
+    on, _ = cycle_analysis.CycleAnalyzer(actuator).voltage_levels
     levels, applied = [], []
     for start, stop in _on_segments(voltages, on):
         tail = slice((start + stop) // 2, stop)
@@ -525,7 +524,7 @@ def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_serie
     """
     Fit ``fit`` (names of FITTABLE) so the model, driven by ``voltages``, gives ``strokes``.
 
-    ``actuator`` (hasel_ros.actuator.Actuator) is the start and holds the
+    ``actuator`` (hasel_ros.model.actuator.Actuator) is the start and holds the
     fixed parameters; times s, voltages V, strokes m (of the stack of
     ``units_in_series`` pouches, zero at rest, the model starting at rest at
     times[0]).  ``rest_length`` (m; 0: the stack's from the model) is what
@@ -584,9 +583,9 @@ def _result(problem, x, residuals, jac, strokes, measured_rest_length):
     initial_stroke = problem.strokes([np.log([getattr(problem.base, n) for n in names])])[0]
     fitted = {name: float(math.exp(value)) for name, value in zip(names, x)}
     errors = _standard_errors(names, x, residuals, jac)
-    measured = analysis.analyze(fitted_actuator, problem.times, problem.voltages, strokes,
+    measured = cycle_analysis.analyze(fitted_actuator, problem.times, problem.voltages, strokes,
                                 rest_length=rest_length)
-    model = analysis.analyze(fitted_actuator, problem.times, problem.voltages, fitted_stroke,
+    model = cycle_analysis.analyze(fitted_actuator, problem.times, problem.voltages, fitted_stroke,
                              rest_length=rest_length)
     noise = noise_level(strokes, problem.usable) / problem.scale
     full = np.zeros(problem.times.size)
@@ -618,13 +617,3 @@ def fitted_parameters(parameters, identification):
     result = dict(parameters)
     result.update(identification.fitted)
     return result
-
-
-def write_parameters(path, parameters, comment=''):
-    """Write ``parameters`` as a ROS 2 parameter file ("/**: ros__parameters:"), with a comment."""
-    plain = {name: value.item() if isinstance(value, np.generic) else value
-             for name, value in parameters.items()}
-    header = ''.join(f'# {line}\n' for line in comment.splitlines())
-    text = yaml.safe_dump({WILDCARD: {'ros__parameters': plain}}, sort_keys=False)
-    with open(path, 'w') as stream:
-        stream.write(header + text)

@@ -24,7 +24,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from hasel_ros.cycle import (
+from hasel_ros.analysis.cycle import (
     FLAG_FALL_NOT_FROM_EQUILIBRIUM,
     FLAG_RINGING,
     FLAG_RISE_NOT_FROM_REST,
@@ -32,7 +32,7 @@ from hasel_ros.cycle import (
     STATUS_NO_CONTRACTION,
     STATUS_OK,
 )
-from hasel_ros.prediction import OutsideModelRange, predict
+from hasel_ros.model.prediction import OutsideModelRange, predict
 
 Health = namedtuple('Health', 'level message values')
 Health.__doc__ = """\

@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hasel_ros.cycle import FLAG_DUPLICATE, FLAG_NAN, FLAG_OUT_OF_ORDER, FLAG_TIME_JUMP
+from hasel_ros.analysis.cycle import FLAG_DUPLICATE, FLAG_NAN, FLAG_OUT_OF_ORDER, FLAG_TIME_JUMP
 
 _FILTER_ORDER = 5
 _TIME_JUMP_SAMPLES = 32      # this many samples in a row stamped earlier: the clock restarted

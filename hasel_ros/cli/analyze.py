@@ -18,7 +18,7 @@ analyze: per-cycle analysis of a recording (CSV or rosbag2 bag), no ROS needed.
     analyze run.csv --preset fig3_viscous [--json] [--csv cycles.csv] [--plot run.png]
     analyze my_bag/ --params actuator.yaml --topic /gripper/joint_states
 
-The analysis is the observer node's (hasel_ros.analysis), fed with the
+The analysis is the observer node's (hasel_ros.analysis.cycle_analysis), fed with the
 recorded samples in order.  Exit status: 0 with at least one cycle, 1 when
 there is none (or matplotlib is missing for --plot), 2 for bad input.  The
 analysis and numpy are imported once the options are parsed, so that
@@ -50,9 +50,9 @@ def cycle_rows(cycles):
 
 def write_csv(path, cycles):
     """Write one row per cycle, the columns of Cycle.as_dict() (flags joined by ';')."""
-    from hasel_ros import analysis
+    from hasel_ros.analysis import cycle_analysis
     with open(path, 'w', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=analysis.CYCLE_KEYS)
+        writer = csv.DictWriter(stream, fieldnames=cycle_analysis.CYCLE_KEYS)
         writer.writeheader()
         for row in cycle_rows(cycles):
             row['flags'] = ';'.join(row['flags'])
@@ -103,16 +103,17 @@ def plot(path, recording, analyzer):
 def _settings(args, recording):
     import numpy as np
 
-    from hasel_ros import analysis
+    from hasel_ros.analysis import cycle_analysis
     intervals = np.diff(recording.time)
     intervals = intervals[np.isfinite(intervals) & (intervals > 0.0)]
     samples = 0
     if args.filter_window:
         if intervals.size == 0:
             raise ValueError('--filter-window needs at least two samples with increasing times')
-        samples = analysis.filter_window_samples(args.filter_window, float(np.median(intervals)))
-    return analysis.AnalysisSettings(voltage_threshold=args.voltage_threshold,
-                                     filter_samples=samples, statistics_window=args.window)
+        samples = cycle_analysis.filter_window_samples(args.filter_window,
+                                                       float(np.median(intervals)))
+    return cycle_analysis.AnalysisSettings(voltage_threshold=args.voltage_threshold,
+                                           filter_samples=samples, statistics_window=args.window)
 
 
 def _main(argv):
@@ -140,9 +141,9 @@ def _main(argv):
     parser.add_argument('--plot', metavar='FILE.png',
                         help='also draw strain and voltage with e_eq, t_R and t_F marked')
     args = parser.parse_args(argv)
-    from hasel_ros import analysis
-    from hasel_ros.recording import DEFAULT_TOPIC, read_recording
-    from hasel_ros.report import format_summary, format_table
+    from hasel_ros.analysis import cycle_analysis
+    from hasel_ros.analysis.recording import DEFAULT_TOPIC, read_recording
+    from hasel_ros.analysis.report import format_summary, format_table
     stack, parameters = arguments.load_settings(args)
     if args.plot and arguments.matplotlib_missing():
         return EXIT_NO_CYCLES
@@ -152,7 +153,7 @@ def _main(argv):
     joint = args.joint or parameters.get('joint_name')
     recording = read_recording(args.recording, joint_name=joint,
                                topic=DEFAULT_TOPIC if args.topic is None else args.topic)
-    analyzer = analysis.CycleAnalyzer(stack.pouch, settings=_settings(args, recording),
+    analyzer = cycle_analysis.CycleAnalyzer(stack.pouch, settings=_settings(args, recording),
                                       rest_length=stack.rest_length if args.rest_length is None
                                       else args.rest_length)
     analyzer.feed_all(recording.time, recording.voltage, recording.stroke)

@@ -49,7 +49,7 @@ def load_settings(args):
     """
     Return (stack, parameters) from the parsed --preset/--params/--set options.
 
-    ``stack`` is the joint's hasel_ros.actuator.PouchStack (its ``pouch``,
+    ``stack`` is the joint's hasel_ros.model.actuator.PouchStack (its ``pouch``,
     ``units_in_series`` and ``rest_length``), built by the plant's rule.
     ``parameters`` is the whole ``/**`` section with the overrides applied, so
     tools can also read signal settings (frequency, ...) from it; for a
@@ -57,9 +57,10 @@ def load_settings(args):
     ``<joint>.<name>`` values (doc/multi.md).  A name that no hasel_ros node
     declares, or an empty ``joint_name``, is refused.
     """
-    from hasel_ros import node_settings
-    from hasel_ros.actuator import PouchStack
-    from hasel_ros.paramfile import load_parameters, preset_path
+    from hasel_ros.config import node_settings
+    from hasel_ros.config.paramfile import load_parameters, preset_path
+    from hasel_ros.model.actuator import PouchStack
+    from hasel_ros.settings import joint_values
     path = preset_path(args.preset) if args.preset else args.params
     parameters = load_parameters(path)
     if 'joint_name' in parameters:
@@ -70,7 +71,7 @@ def load_settings(args):
         parameters[name] = value
     joint = getattr(args, 'joint', None)
     if joint and joint in (parameters.get('joints') or ()):
-        parameters = node_settings.joint_values(parameters, joint)
+        parameters = joint_values(parameters, joint)
     return PouchStack.from_mapping(parameters), parameters
 
 
@@ -82,9 +83,9 @@ def parse_assignment(assignment):
     (node_settings.KNOWN_NAMES); VALUE is read as the parameter file reads it
     and checked by that parameter's Setting (the plant's where nodes share a name).
     """
-    from hasel_ros import node_settings
-    from hasel_ros.actuator import ParameterError
-    from hasel_ros.paramfile import ParameterFileError, parse_value
+    from hasel_ros.config import node_settings
+    from hasel_ros.config.paramfile import ParameterFileError, parse_value
+    from hasel_ros.model.actuator import ParameterError
     settings = {**node_settings.OBSERVER, **node_settings.COMMAND, **node_settings.PLANT}
     name, separator, text = assignment.partition('=')
     if not separator:

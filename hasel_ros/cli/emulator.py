@@ -17,7 +17,7 @@ emulator: an amplifier-and-sensor device that speaks doc/protocol.md on a pseudo
 
     emulator --preset fig3_viscous --log device.log --fault trip@2+0.5
 
-The actuator is the model (hasel_ros.simulator), stepped in device time at
+The actuator is the model (hasel_ros.model.simulator), stepped in device time at
 --rate samples per second, in real time.  The device applies its own limits
 (--max-voltage, refused with ERR; --max-slew, the output's ramp) and its
 watchdog (--watchdog: 0 V and disarmed when no V or PING came within it).
@@ -41,8 +41,8 @@ import sys
 import time
 import tty
 
-from hasel_ros import protocol
 from hasel_ros.cli import arguments
+from hasel_ros.hardware import protocol
 
 FAULT_KINDS = {
     'drop': 'drop a share VALUE (default 1) of the lines the device sends',
@@ -120,10 +120,10 @@ class Device:
         ``identity`` gives the limits; ``log`` is a text file for state changes, or None.
 
         The stroke sensor measures a stack of ``units_in_series`` pouches, each
-        ``actuator`` (hasel_ros.actuator.PouchStack's rule).
+        ``actuator`` (hasel_ros.model.actuator.PouchStack's rule).
         """
-        from hasel_ros.dynamics import VACUUM_PERMITTIVITY
-        from hasel_ros.simulator import ActuatorSimulator
+        from hasel_ros.model.dynamics import VACUUM_PERMITTIVITY
+        from hasel_ros.model.simulator import ActuatorSimulator
         self.identity = identity
         self.faults = list(faults)
         self._log = log

@@ -19,7 +19,7 @@ identify: fit the model to a recording and write the fitted parameter file, no R
                      [--output fitted.yaml] [--json] [--plot fit.png]
 
 RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
-fit is hasel_ros.identification's.  Exit status: 0 for a good fit, 1 for a
+fit is hasel_ros.analysis.identification's.  Exit status: 0 for a good fit, 1 for a
 poor one (some phase misfits; the table is printed, --output is not written)
 or when --plot lacks matplotlib, 2 for bad input.  See doc/identify.md.
 The fit and numpy are imported once the options are parsed, so that
@@ -62,7 +62,7 @@ def _number(value, scale=1.0, digits=5):
 
 def format_report(source, samples, start, result):
     """Return the table: fitted values with standard errors, residuals, measured vs model."""
-    from hasel_ros import identification
+    from hasel_ros.analysis import identification
     lines = [f'{source}: {samples} samples, {result.evaluations} model runs',
              f'  {"parameter":<28}{"start":>12}{"fitted":>14}{"std. error":>14}']
     for name, value in result.fitted.items():
@@ -135,8 +135,9 @@ def _main(argv):
     parser.add_argument('--plot', metavar='FILE.png',
                         help='draw measured, fitted and unfitted stroke against time')
     args = parser.parse_args(argv)
-    from hasel_ros import identification
-    from hasel_ros.recording import DEFAULT_TOPIC, read_recording
+    from hasel_ros.analysis import identification
+    from hasel_ros.analysis.recording import DEFAULT_TOPIC, read_recording
+    from hasel_ros.config import paramfile
     names = identification.check_fit_names(args.fit or identification.DEFAULT_FIT)
     stack, parameters = arguments.load_settings(args)
     if args.plot and arguments.matplotlib_missing():
@@ -166,7 +167,7 @@ def _main(argv):
         return EXIT_POOR_FIT
     if args.output:
         fitted = ', '.join(f'{name} {value:.6g}' for name, value in result.fitted.items())
-        identification.write_parameters(
+        paramfile.write_parameters(
             args.output, identification.fitted_parameters(parameters, result),
             comment=f'Fitted by identify to {recording.source}: {fitted} '
                     f'(rms residual {result.rms_residual * 1e2:.3g} % of the stroke range)')

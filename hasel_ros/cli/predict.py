@@ -17,7 +17,7 @@ predict: the model's numbers for one actuator, no ROS needed.
 
     predict --preset fig3_viscous [--voltage 5000] [--json]
 
-Outside the model's range (phi up to hasel_ros.prediction.PHI_MAX, damping
+Outside the model's range (phi up to hasel_ros.model.prediction.PHI_MAX, damping
 up to DAMPING_MAX) it exits with status 2 and says which limit.
 """
 
@@ -44,13 +44,13 @@ _ROWS = (
 """
 Key, label, unit and scale (None: printed as it is) of each line.  e_eq and
 the times are each pouch's, and the stack's too unless a measured
-rest_length differs from the pouches' (hasel_ros.actuator.PouchStack).
+rest_length differs from the pouches' (hasel_ros.model.actuator.PouchStack).
 """
 
 
 def prediction_of(stack, voltage=None):
     """Return the ``--json`` object: predict()'s numbers, with the stack's length and stroke."""
-    from hasel_ros.prediction import predict
+    from hasel_ros.model.prediction import predict
     result = predict(stack.pouch, voltage).as_dict()
     result.update(units_in_series=stack.units_in_series, rest_length=stack.rest_length,
                   stroke_eq=stack.stroke(result['e_eq'] * stack.pouch.rest_length))

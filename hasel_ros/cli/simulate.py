@@ -19,13 +19,13 @@ simulate: drive the model with any voltage history and write CSV, no ROS needed.
     simulate --preset fig3_viscous --set waveform=sine --set offset=3000 --duration 20
     simulate --preset fig3_viscous --voltage-file monitor.csv
 
-The voltage is the command node's signal (hasel_ros.waveforms.Signal: every
+The voltage is the command node's signal (hasel_ros.control.waveforms.Signal: every
 waveform, from the settings of the parameter file and ``--set``), or a
 recorded ``time,voltage`` history replayed with hold between its points.
 The CSV has the columns ``time,voltage,stroke,strain`` (s, V, m, -), one row
 per sample; ``voltage`` is the value held from that sample to the next.
 ``stroke`` and ``strain`` are the joint's, as the plant publishes them: for
-a stack (``units_in_series`` > 1, hasel_ros.actuator.PouchStack) the
+a stack (``units_in_series`` > 1, hasel_ros.model.actuator.PouchStack) the
 stack's, and a last column ``pouch_stroke`` (m) gives one pouch's.
 Every option is checked before any work is done: a run longer than
 MAX_SAMPLES samples, a signal that the rate does not resolve, an actuator
@@ -77,7 +77,7 @@ def make_signal(args, parameters, amplitude):
     ``amplitude`` (V) is the actuator's.  A signal that runs forever plays
     FOREVER_CYCLES cycles unless ``--duration`` is given.  ValueError if bad.
     """
-    from hasel_ros import waveforms
+    from hasel_ros.control import waveforms
     values = {name: parameters[name] for name in waveforms.SIGNAL_SETTINGS if name in parameters}
     values['amplitude'] = amplitude
     for name in ('frequency', 'duty_cycle', 'cycles', 'start_delay'):
@@ -179,7 +179,7 @@ def cycle_summary(trajectory, signal, equilibrium_strain):
 
     Each has t_on, t_off (s), t_rise, t_fall (s or None) and the peak strain.
     """
-    from hasel_ros import transitions
+    from hasel_ros.model import transitions
     settings, period = signal.settings, signal.period
     begun = math.floor((trajectory.time[-1] - settings['start_delay']) / period) + 1
     count = max(0, min(begun, settings['cycles'] or begun))
@@ -325,8 +325,8 @@ def _main(argv):
     args = _parser().parse_args(argv)
     import numpy as np
 
-    from hasel_ros.prediction import check_model_range, predict
-    from hasel_ros.simulator import simulate
+    from hasel_ros.model.prediction import check_model_range, predict
+    from hasel_ros.model.simulator import simulate
     stack, parameters = arguments.load_settings(args)
     actuator = stack.pouch
     rate = _positive('rate', args.rate)

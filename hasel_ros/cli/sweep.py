@@ -21,8 +21,8 @@ sweep: t_R, t_F, e_eq and the regime over a grid of two parameters, no ROS neede
 An axis is NAME:LOW:HIGH:COUNT[:log|lin]; NAME is an actuator parameter or
 phi (sets the amplitude) or tau_ratio (sets the viscosity), applied after
 the plain parameters.  The times come from the compiled model on all cores
-(hasel_ros.batch.transition_times), the regime from the model's boundary
-(hasel_ros.prediction.regime_boundary).  A grid of more than MAX_POINTS
+(hasel_ros.model.ensemble.transition_times), the regime from the model's boundary
+(hasel_ros.model.prediction.regime_boundary).  A grid of more than MAX_POINTS
 points or MAX_BOUNDARIES distinct (phi, eta), or a point outside the
 model's range, exits with status 2.  The model and numpy are imported once
 the options are parsed, so that ``--help`` answers at once.
@@ -60,7 +60,7 @@ def parse_axis(text):
     """Return (name, values) from NAME:LOW:HIGH:COUNT[:log|lin]."""
     import numpy as np
 
-    from hasel_ros.actuator import PARAMETER_BOUNDS
+    from hasel_ros.model.actuator import PARAMETER_BOUNDS
     parts = text.split(':')
     if len(parts) not in (4, 5):
         raise ValueError(f'an axis is NAME:LOW:HIGH:COUNT[:log|lin], got {text!r}')
@@ -88,7 +88,7 @@ def parse_axis(text):
 
 def _with(actuator, values):
     """Return ``actuator`` with the (name, value) pairs applied, derived ones last."""
-    from hasel_ros.actuator import check_parameter
+    from hasel_ros.model.actuator import check_parameter
     plain = {n: check_parameter(n, v) for n, v in values if n not in DERIVED}
     actuator = actuator.with_values(**plain)
     derived = dict(values)
@@ -120,7 +120,7 @@ def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
     parameter out of bounds or a point outside the model's range
     (prediction.OutsideModelRange).
     """
-    from hasel_ros import batch, geometry, prediction
+    from hasel_ros.model import ensemble, geometry, prediction
     count = len(x_values) * len(y_values)
     if count > MAX_POINTS:
         raise ValueError(f'the grid has {count} points, more than MAX_POINTS = {MAX_POINTS}')
@@ -147,7 +147,7 @@ def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
                      ('viscous' if ratio > boundary else 'inertial'),
                      'e_eq': float(point.equilibrium_strain()), 'tau_i': point.tau_inertial})
         rows[-1]['stack_stroke_eq'] = units_in_series * rows[-1]['e_eq'] * point.rest_length
-    rise, fall = batch.transition_times(points)
+    rise, fall = ensemble.transition_times(points)
     for row, t_rise, t_fall in zip(rows, rise, fall):
         row['t_rise'] = None if math.isnan(t_rise) else float(t_rise)
         row['t_fall'] = None if math.isnan(t_fall) else float(t_fall)
@@ -162,7 +162,7 @@ def plot(rows, x, y, actuator, path):
     from matplotlib.colors import LogNorm
     import numpy as np
 
-    from hasel_ros.actuator import PARAMETER_BOUNDS
+    from hasel_ros.model.actuator import PARAMETER_BOUNDS
 
     (x_name, x_spacing, x_values), (y_name, y_spacing, y_values) = x, y
     shape = (len(y_values), len(x_values))

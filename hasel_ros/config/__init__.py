@@ -12,6 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
-The nodes' parameters and parameter files without ROS (doc/interface.md).
-"""
+"""The nodes' parameters and parameter files, without ROS (doc/interface.md)."""

@@ -28,8 +28,14 @@ has its own copy of the node's PER_JOINT parameters, ``<joint>.<name>``
 from dataclasses import replace
 import difflib
 
-from hasel_ros import control, geometry, waveforms
-from hasel_ros.actuator import PARAMETER_BOUNDS, ParameterError, STACK_REST_LENGTH, UNITS_IN_SERIES
+from hasel_ros.control import strain_control, waveforms
+from hasel_ros.model import geometry
+from hasel_ros.model.actuator import (
+    PARAMETER_BOUNDS,
+    ParameterError,
+    STACK_REST_LENGTH,
+    UNITS_IN_SERIES,
+)
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
 from hasel_ros.settings import NAME, Setting
 
@@ -45,12 +51,12 @@ that they agree).
 
 ACTUATOR = {name: replace(setting, default=FIG3_VISCOUS[name])
             for name, setting in PARAMETER_BOUNDS.items()}
-"""The actuator parameters (hasel_ros.actuator.PARAMETER_BOUNDS), Fig. 3 defaults."""
+"""The actuator parameters (hasel_ros.model.actuator.PARAMETER_BOUNDS), Fig. 3 defaults."""
 
 SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
 """The command's waveform settings (its amplitude is the actuator's)."""
 
-CONTROL_NAMES = tuple(name for name in control.CONTROL_SETTINGS if name != 'max_voltage')
+CONTROL_NAMES = tuple(name for name in strain_control.CONTROL_SETTINGS if name != 'max_voltage')
 """The command's controller settings (its max_voltage is the node's own)."""
 
 JOINT_NAME = Setting('hasel', '', 'name of the actuator in joint_states', nonempty=True)
@@ -105,7 +111,7 @@ PLANT = {
 COMMAND = {
     **ACTUATOR,
     **{name: waveforms.SIGNAL_SETTINGS[name] for name in SIGNAL_NAMES},
-    **{name: control.CONTROL_SETTINGS[name] for name in CONTROL_NAMES},
+    **{name: strain_control.CONTROL_SETTINGS[name] for name in CONTROL_NAMES},
     'joint_name': JOINT_NAME,
     'joints': JOINTS,
     'units_in_series': UNITS_IN_SERIES,
@@ -202,19 +208,6 @@ def _is_joint_parameter(name):
 def split_joint_parameter(name):
     """Return (joint, name) of a joint's own parameter ``<joint>.<name>``, else None."""
     return tuple(name.split('.', 1)) if _is_joint_parameter(name) else None
-
-
-def joint_values(values, joint):
-    """Return a node's ``values`` as they apply to ``joint``: its own ``<joint>.<name>`` win."""
-    prefix = joint + '.'
-    own = {name[len(prefix):]: value for name, value in values.items()
-           if name.startswith(prefix)}
-    return {**values, **own, 'joint_name': joint}
-
-
-def per_joint_values(values):
-    """Return each joint's values (joint_values), in order; a node without joints: its own."""
-    return [joint_values(values, joint) for joint in values.get('joints') or ()] or [values]
 
 
 def _unknown(name):

@@ -32,7 +32,7 @@ import re
 
 import yaml
 
-from hasel_ros.node_settings import check_sections
+from hasel_ros.config.node_settings import check_sections
 
 WILDCARD = '/**'
 
@@ -116,7 +116,7 @@ def load_parameters(path):
     Those are its ``/**`` section, or its only section; node sections are the
     nodes' business (rcl matches them against namespaced node names).  A
     name that no hasel_ros node declares, in any section that applies to one,
-    raises ParameterError (hasel_ros.node_settings).
+    raises ParameterError (hasel_ros.config.node_settings).
     """
     sections = read_sections(path)
     check_sections(sections, f'{path}: ')
@@ -134,7 +134,7 @@ def config_directory():
     That is config/ beside the package in a source tree, else
     share/hasel_ros/config of the install prefix the package lives in.
     """
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parents[1]     # hasel_ros/
     candidates = [package.parent / 'config']
     candidates += [prefix / 'share' / 'hasel_ros' / 'config' for prefix in package.parents]
     for candidate in candidates:
@@ -155,3 +155,13 @@ def preset_path(name):
         raise ParameterFileError(
             f'unknown preset {name!r}; shipped presets: {", ".join(preset_names())}')
     return path
+
+
+def write_parameters(path, parameters, comment=''):
+    """Write ``parameters`` as a ROS 2 parameter file ("/**: ros__parameters:"), with a comment."""
+    plain = {name: value.item() if hasattr(value, 'item') else value  # numpy scalars
+             for name, value in parameters.items()}
+    header = ''.join(f'# {line}\n' for line in comment.splitlines())
+    text = yaml.safe_dump({WILDCARD: {'ros__parameters': plain}}, sort_keys=False)
+    with open(path, 'w') as stream:
+        stream.write(header + text)

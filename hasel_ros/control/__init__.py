@@ -12,6 +12,4 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
-Voltage signals and strain control without ROS (doc/control.md).
-"""
+"""Voltage signals and strain control, without ROS (doc/control.md)."""

@@ -88,7 +88,7 @@ import math
 
 import numpy as np
 
-from hasel_ros import geometry
+from hasel_ros.model import geometry
 from hasel_ros.settings import check_settings, Setting
 
 CONTROL_SETTINGS = {
@@ -464,7 +464,7 @@ class StrainController:
     Model-based feedforward plus PID strain controller of one actuator (module docstring).
 
     ``StrainController(actuator, **settings)`` takes an
-    hasel_ros.actuator.Actuator (the model parameters) and the names of
+    hasel_ros.model.actuator.Actuator (the model parameters) and the names of
     CONTROL_SETTINGS; omitted ones take their defaults, a bad one raises
     ValueError naming it.  Times are s on any clock that does not go back;
     if it does, the controller starts over (reset()).

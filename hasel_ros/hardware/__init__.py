@@ -13,6 +13,8 @@
 # limitations under the License.
 
 """
-Actuators behind the plant without ROS: the backends, their plug-ins,
-the serial line protocol, sensors and sample timing (doc/hardware.md).
+Actuators behind the plant, without ROS (doc/hardware.md).
+
+The backends and their plug-ins, the serial line protocol, stroke sensors
+and the timing of samples.
 """

@@ -39,10 +39,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hasel_ros import integrator
-from hasel_ros.actuator import UNITS_IN_SERIES
-from hasel_ros.batch import BatchSimulator
-from hasel_ros.sensor import StrokeSensor
+from hasel_ros.hardware.sensor import StrokeSensor
+from hasel_ros.model import integrator
+from hasel_ros.model.actuator import UNITS_IN_SERIES
+from hasel_ros.model.ensemble import BatchSimulator
 
 
 class BackendError(RuntimeError):
@@ -160,7 +160,7 @@ class Backend(abc.ABC):
 
 class SimulatedBackend(Backend):
     """
-    The model of hasel_ros.batch for one or several actuators (joints), stepped together.
+    The model of hasel_ros.model.ensemble for one or several actuators (joints), stepped together.
 
     Each actuator is a stack of ``units_in_series`` identical pouches under one
     load, so the strokes add up, seen through its own StrokeSensor.
@@ -171,7 +171,7 @@ class SimulatedBackend(Backend):
 
     def __init__(self, actuators, units_in_series=1, sensors=None):
         """
-        ``actuators``: one hasel_ros.actuator.Actuator, or a sequence of them.
+        ``actuators``: one hasel_ros.model.actuator.Actuator, or a sequence of them.
 
         ``units_in_series`` and ``sensors`` (StrokeSensor): one for all, or one
         per actuator.
@@ -218,7 +218,8 @@ class SimulatedBackend(Backend):
     def configure(self):
         """Compile (or load) the model's integrator now, not at the first sample; identify it."""
         integrator.warm_up_batch_stepper()
-        return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.batch)', max_voltage=math.inf)
+        return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.model.ensemble)',
+                          max_voltage=math.inf)
 
     def set_actuator(self, actuator, reset, index=0):
         """Change actuator ``index``'s parameters; ``reset`` puts it back at rest."""

@@ -18,16 +18,16 @@ Backends by name: the entry-point group ``hasel_ros.backends`` (doc/backends.md)
 Each entry point names a callable ``create(parameters)``: it gets the plant's
 parameter values (a dict, SI units: ``device``, the actuator's parameters,
 ``units_in_series``, ``noise_stddev``, ...) and returns a
-hasel_ros.backend.Backend.  This package registers ``simulated`` and
+hasel_ros.hardware.backend.Backend.  This package registers ``simulated`` and
 ``serial``; any installed distribution can add more without a change here.
 """
 
 from importlib.metadata import entry_points
 
-from hasel_ros.actuator import PouchStack
-from hasel_ros.backend import SimulatedBackend
-from hasel_ros.node_settings import per_joint_values
-from hasel_ros.sensor import StrokeSensor
+from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.hardware.sensor import StrokeSensor
+from hasel_ros.model.actuator import PouchStack
+from hasel_ros.settings import per_joint_values
 
 GROUP = 'hasel_ros.backends'
 """The entry-point group of backend plug-ins."""
@@ -69,7 +69,7 @@ def create_simulated(parameters):
     Return the simulated actuator (SimulatedBackend) for the plant's ``parameters``.
 
     With ``joints``, one actuator per joint, each with its own parameters
-    (hasel_ros.node_settings.per_joint_values) and its own sensor noise (seed + its index).
+    (hasel_ros.settings.per_joint_values) and its own sensor noise (seed + its index).
     """
     per_joint = per_joint_values(parameters)
     stacks = [PouchStack.from_mapping(values) for values in per_joint]

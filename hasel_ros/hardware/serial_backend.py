@@ -49,8 +49,8 @@ from time import monotonic
 
 import serial
 
-from hasel_ros import protocol
-from hasel_ros.backend import Backend, BackendError, DeviceInfo, Reading
+from hasel_ros.hardware import protocol
+from hasel_ros.hardware.backend import Backend, BackendError, DeviceInfo, Reading
 
 READ_BOUND = 0.002
 """Longest that ``read()`` spends draining pending lines, s."""

@@ -13,6 +13,8 @@
 # limitations under the License.
 
 """
-The model of a Peano-HASEL actuator without ROS: geometry, dynamics, the
-actuator, the compiled integrator, simulators and predictions (doc/model.md).
+The model of a Peano-HASEL actuator, without ROS (doc/model.md).
+
+geometry, dynamics, the actuator and a stack of pouches, the compiled
+integrator, the simulators of one and of many actuators, and predictions.
 """

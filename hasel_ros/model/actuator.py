@@ -18,13 +18,13 @@ Actuator parameters, their validation and the numbers derived from them.
 Parameter names are the ones of the interface contract (doc/interface.md),
 all in SI units.  The films, shells and oils of the paper's Materials and
 Methods are in FILMS, SHELLS and OILS; whole actuators ship as parameter
-files in config/ (see hasel_ros.paramfile).
+files in config/ (see hasel_ros.config.paramfile).
 """
 
 from dataclasses import dataclass, fields, MISSING, replace
 import math
 
-from hasel_ros import dynamics, geometry
+from hasel_ros.model import dynamics, geometry
 from hasel_ros.settings import Setting
 
 PARAMETER_BOUNDS = {

@@ -29,7 +29,7 @@ times depend only on (phi, tau_v / tau_i, eta).
 from dataclasses import dataclass
 import math
 
-from hasel_ros import geometry
+from hasel_ros.model import geometry
 
 VACUUM_PERMITTIVITY = 8.8541878128e-12
 """eps0, F/m."""
@@ -54,7 +54,7 @@ def acceleration(alpha, alpha_rate, coefficients):
     Return alpha'' in rad/s^2 for the state (alpha in rad, alpha_rate in rad/s).
 
     Scalar floats only: the reference form of the equation of motion, which
-    prediction's event-located simulations use (hasel_ros.integrator has its
+    prediction's event-located simulations use (hasel_ros.model.integrator has its
     compiled copy).
     """
     x1, x2, z1 = geometry.derivatives(alpha)

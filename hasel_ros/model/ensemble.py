@@ -15,16 +15,16 @@
 """
 Many actuators at once, each with its own parameters and its own voltage history.
 
-The integrator is hasel_ros.integrator's, actuator by actuator exactly as
-hasel_ros.simulator steps one, compiled, with the actuators split over one
+The integrator is hasel_ros.model.integrator's, actuator by actuator exactly as
+hasel_ros.model.simulator steps one, compiled, with the actuators split over one
 thread per core (the kernels release the GIL):
 simulate_batch() for whole histories, BatchSimulator for a plant that steps
 several actuators sample by sample, transition_times() for the model's rise
 and fall times of many actuators (the sweep executable's), and
 normalized_transition_times() for them in units of tau_i, at (phi, damping):
-the package's one solver of the transitions (hasel_ros.prediction's direct
+the package's one solver of the transitions (hasel_ros.model.prediction's direct
 simulation outside its table).  Call
-warm_up(batch=True) (hasel_ros.integrator) before time-critical use.
+warm_up(batch=True) (hasel_ros.model.integrator) before time-critical use.
 """
 
 from concurrent.futures import ThreadPoolExecutor
@@ -34,8 +34,14 @@ import os
 
 import numpy as np
 
-from hasel_ros import geometry, integrator, transitions
-from hasel_ros.simulator import check_history, FIRST_STEP, Sample, SimulationError, Trajectory
+from hasel_ros.model import geometry, integrator, transitions
+from hasel_ros.model.simulator import (
+    check_history,
+    FIRST_STEP,
+    Sample,
+    SimulationError,
+    Trajectory,
+)
 
 _SAMPLE_FIELDS = len(Sample._fields)
 # The state array starts with the fields of a Sample, in order.
@@ -47,7 +53,7 @@ PARALLEL_MIN = 64
 @lru_cache(maxsize=1)
 def _pool():
     return ThreadPoolExecutor(max_workers=os.cpu_count() or 1,
-                              thread_name_prefix='hasel_ros.batch')
+                              thread_name_prefix='hasel_ros.model.ensemble')
 
 
 def _on_all_cores(kernel, rows, *arguments, shared=()):
@@ -89,7 +95,7 @@ class BatchSimulator:
     """
 
     def __init__(self, actuators, rtol=integrator.RTOL):
-        """Create the simulator of a sequence of hasel_ros.actuator.Actuator."""
+        """Create the simulator of a sequence of hasel_ros.model.actuator.Actuator."""
         self._actuators = list(actuators)
         if not self._actuators:
             raise ValueError('a batch needs at least one actuator')
@@ -167,7 +173,7 @@ def simulate_batch(actuators, times, voltages, rtol=integrator.RTOL):
     ``times`` (s, strictly increasing) is shared, ``voltages`` (V) has one
     row per actuator.  Returns a Trajectory whose stroke, velocity, strain and
     voltage are arrays (n_actuators, n_samples); row i equals
-    hasel_ros.simulator.simulate(actuators[i], times, voltages[i]).
+    hasel_ros.model.simulator.simulate(actuators[i], times, voltages[i]).
     """
     actuators = list(actuators)
     times, voltages = check_history(times, voltages)
@@ -196,7 +202,7 @@ The rise and the fall of the model last at most a few (1 + 24 eta tau_v / tau_i)
 tau_i; a transition not over by this bound is reported as NaN.  It bounds the
 run time too, with the integrator's step limit as the last resort: its steps
 are sized by the motion (measured: <= 7 ms a point over the range of
-hasel_ros.prediction.predict()).
+hasel_ros.model.prediction.predict()).
 """
 
 

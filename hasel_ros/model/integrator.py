@@ -33,7 +33,7 @@ held voltage pulls it away from the stop.
 
 Everything here is compiled with numba (cache=True: compiled once per
 machine and kept on disk) and releases the GIL (nogil), so that threads run
-kernels on several cores at once (hasel_ros.batch); call warm_up() before
+kernels on several cores at once (hasel_ros.model.ensemble); call warm_up() before
 the first time-critical sample.  State and parameters of one actuator are
 float64 arrays laid out as the STATE_* and PARAM_* indices say.
 
@@ -53,15 +53,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hasel_ros import geometry
+from hasel_ros.model import geometry
 
 
 def compiled_module_name():
-    """Return the name of the ahead-of-time build of this source: hasel_ros._kernels_<digest>."""
+    """Return the name of the ahead-of-time build of this source: <package>._kernels_<digest>."""
     digest = hashlib.sha256()
     for source in (__file__, geometry.__file__):    # the geometry's constants are compiled in
         digest.update(Path(source).read_bytes())
-    return f'hasel_ros._kernels_{digest.hexdigest()[:16]}'
+    return f'{__package__}._kernels_{digest.hexdigest()[:16]}'
 
 
 try:
@@ -384,9 +384,7 @@ def advance(state, params, dt, squared_voltage):
     steps = 0
     while t < target:
         if contact != CONTACT_NONE:
-            x1, _, _, z1, _, _, _ = shape(alpha)
-            force = k_e * z1 - k_g * x1
-            if force <= 0.0 if contact == CONTACT_LOW else force >= 0.0:
+            if _held_on_stop(alpha, contact, k_e, k_g):
                 t = target
                 break
             contact = CONTACT_NONE
@@ -423,12 +421,26 @@ def advance(state, params, dt, squared_voltage):
             t = target if clipped and impact >= length else t + impact
         alpha, rate = stop, 0.0
         contact = CONTACT_LOW if stop == _LOW else CONTACT_HIGH
+    _store(state, t, alpha, rate, h, contact)
+    return OK
+
+
+@_jit
+def _held_on_stop(alpha, contact, k_e, k_g):
+    """Whether the shell resting on a stop (``contact``) is pushed into it, so stays there."""
+    x1, _, _, z1, _, _, _ = shape(alpha)
+    force = k_e * z1 - k_g * x1
+    return force <= 0.0 if contact == CONTACT_LOW else force >= 0.0
+
+
+@_jit
+def _store(state, t, alpha, rate, h, contact):
+    """Write time (s), alpha (rad), rate (rad/s), step (s) and contact into ``state``."""
     state[STATE_TIME] = t
     state[STATE_ALPHA] = alpha
     state[STATE_RATE] = rate
     state[STATE_STEP] = h
     state[STATE_CONTACT] = contact
-    return OK
 
 
 @_jit
@@ -564,7 +576,7 @@ if AHEAD_OF_TIME:
 
 
 def parameters(actuator, rtol=RTOL, atol=ATOL):
-    """Return the parameter array of ``actuator`` (hasel_ros.actuator.Actuator)."""
+    """Return the parameter array of ``actuator`` (hasel_ros.model.actuator.Actuator)."""
     unit = actuator.coefficients(1.0)
     result = np.empty(PARAM_SIZE)
     result[PARAM_GRAVITY] = unit.gravity
@@ -613,7 +625,7 @@ def warm_up(batch=False):
 
 def warm_up_batch_stepper():
     """
-    Compile (or load) only the kernels that hasel_ros.batch.BatchSimulator steps with.
+    Compile (or load) only the kernels that hasel_ros.model.ensemble.BatchSimulator steps with.
 
     What the plant needs before its first sample: a fraction of warm_up(batch=True).
     """

@@ -21,8 +21,8 @@ table over (phi, damping), computed once from the model by
 tools/make_transition_table.py (with an event-located scipy reference
 solver, at high accuracy), serves every actuator.  Outside the table the
 times come from direct simulation with the package's compiled integrator
-(hasel_ros.batch.normalized_transition_times), within the model's range
-(PHI_MAX, DAMPING_MAX) and a bound on simulated time (hasel_ros.batch.TIME_LIMIT,
+(hasel_ros.model.ensemble.normalized_transition_times), within the model's range
+(PHI_MAX, DAMPING_MAX) and a bound on simulated time (hasel_ros.model.ensemble.TIME_LIMIT,
 which bounds the run time too: a few ms); beyond them predict() refuses with
 OutsideModelRange rather than integrate for ever.
 
@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hasel_ros import geometry
-from hasel_ros.transitions import FALL_FRACTION, RISE_FRACTION
+from hasel_ros.model import geometry
+from hasel_ros.model.transitions import FALL_FRACTION, RISE_FRACTION
 
 TABLE_PATH = Path(__file__).with_name('transition_table.npz')
 """The shipped table of normalized transition times."""
@@ -110,20 +110,20 @@ def normalized_transition_times(phi, damping, rtol=None):
 
     ``damping`` is eta * tau_v / tau_i (>= 0).  The rise starts from rest,
     unzipped; the fall from rest at the zipped equilibrium.  The compiled
-    integrator's (hasel_ros.batch.normalized_transition_times, local error
-    ``rtol``, default hasel_ros.integrator.RTOL).  Raises OutsideModelRange
-    when a transition is not over within hasel_ros.batch.TIME_LIMIT
+    integrator's (hasel_ros.model.ensemble.normalized_transition_times, local error
+    ``rtol``, default hasel_ros.model.integrator.RTOL).  Raises OutsideModelRange
+    when a transition is not over within hasel_ros.model.ensemble.TIME_LIMIT
     (1 + 24 damping) tau_i of simulated time.
     """
     _check_phi(phi)
-    from hasel_ros import batch  # the compiled kernels: loaded by the first simulation
+    from hasel_ros.model import ensemble  # the compiled kernels: loaded by the first simulation
     options = {} if rtol is None else {'rtol': rtol}
-    rise, fall = (float(t) for t in batch.normalized_transition_times(phi, damping, **options))
+    rise, fall = (float(t) for t in ensemble.normalized_transition_times(phi, damping, **options))
     if not (math.isfinite(rise) and math.isfinite(fall)):
         raise OutsideModelRange(
             f'the simulation at phi = {phi:.4g}, eta * tau_v / tau_i = {damping:.4g} did not '
             f'finish the {"rise" if not math.isfinite(rise) else "fall"} within '
-            f'{batch.TIME_LIMIT * (1.0 + 24.0 * damping):.4g} tau_i of simulated time')
+            f'{ensemble.TIME_LIMIT * (1.0 + 24.0 * damping):.4g} tau_i of simulated time')
     return rise, fall
 
 
@@ -254,7 +254,7 @@ def predict(actuator, voltage=None):
 
     Raises OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
     eta * tau_v / tau_i exceeds DAMPING_MAX, or when the direct simulation
-    outside the table does not finish within hasel_ros.batch.TIME_LIMIT.
+    outside the table does not finish within hasel_ros.model.ensemble.TIME_LIMIT.
     """
     phi = actuator.phi(voltage)
     tau_i, ratio = actuator.tau_inertial, actuator.tau_ratio

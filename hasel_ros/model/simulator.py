@@ -19,11 +19,11 @@ ActuatorSimulator advances the model one sample at a time under a voltage
 held over the sample (zero-order hold), which is what a real-time node needs;
 simulate() runs the same integrator over a whole sampled voltage history in
 one compiled loop, with the same results.  The method is
-hasel_ros.integrator's (RODAS4 with the analytic Jacobian, its step size
+hasel_ros.model.integrator's (RODAS4 with the analytic Jacobian, its step size
 carried across samples, so a new voltage at every sample costs no restart),
 with inelastic stops at alpha0 (unzipped) and pi/2 (zipped): the impact
 instant is located and the shell rests until the static force pulls it away.
-Many actuators at once: hasel_ros.batch.
+Many actuators at once: hasel_ros.model.ensemble.
 """
 
 from dataclasses import dataclass
@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hasel_ros import integrator
+from hasel_ros.model import integrator
 
 FIRST_STEP = 1e-3
 """First trial step after a reset, in units of tau_i."""
@@ -48,7 +48,7 @@ class SimulationError(RuntimeError):
 
 class Sample(NamedTuple):
     """
-    The actuator's state at one instant (for hasel_ros.batch, each field an array).
+    The actuator's state at one instant (for hasel_ros.model.ensemble, each field an array).
 
     Fields: time (s since the start of the simulation), alpha (half-angle of
     the liquid-filled arcs, rad), alpha_rate (d alpha / dt, rad/s), stroke
@@ -74,7 +74,7 @@ class ActuatorSimulator:
     """
 
     def __init__(self, actuator, rtol=integrator.RTOL):
-        """Create a simulator of ``actuator`` (hasel_ros.actuator.Actuator)."""
+        """Create a simulator of ``actuator`` (hasel_ros.model.actuator.Actuator)."""
         self._rtol = rtol
         self.set_actuator(actuator)
 

@@ -62,7 +62,7 @@ def parse(argv):
                         help='after the N cycles, print the cycle table and exit')
     argv = sys.argv if argv is None else argv
     options = parser.parse_args(user_arguments(argv)[1:])
-    from hasel_ros.paramfile import ParameterFileError, preset_path
+    from hasel_ros.config.paramfile import ParameterFileError, preset_path
     from hasel_ros.settings import NAME
     if options.summary and not options.cycles:
         parser.error('--summary needs --cycles N')
@@ -114,7 +114,7 @@ def node_factories(options):
 
 def summary_of(observer):
     """Return the observer's cycle tables, one block per joint."""
-    from hasel_ros.report import format_model, format_table
+    from hasel_ros.analysis.report import format_model, format_table
     blocks = []
     for joint, analyzer in observer.analyzers.items():
         analyzer.finish()
@@ -126,12 +126,12 @@ def summary_of(observer):
 def main(argv=None):
     """Entry point of the bringup executable."""
     options, ros_arguments = parse(argv)
-    from hasel_ros.nodes import spin
+    from hasel_ros.nodes import runner
     from hasel_ros.nodes.command import CommandNode
     from hasel_ros.nodes.observer import ObserverNode
     factories = node_factories(options)
     if not options.summary:
-        return spin.run(factories, args=ros_arguments)
+        return runner.run(factories, args=ros_arguments)
 
     running = []
 
@@ -140,7 +140,7 @@ def main(argv=None):
         commands = [node for node in nodes if isinstance(node, CommandNode)]
         return len(nodes) == len(factories) and all(node.finished for node in commands)
 
-    status = spin.run(factories, args=ros_arguments, until=finished)
+    status = runner.run(factories, args=ros_arguments, until=finished)
     if status == 0:
         print(summary_of(next(node for node in running if isinstance(node, ObserverNode))))
     return status

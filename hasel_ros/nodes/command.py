@@ -22,7 +22,7 @@ it drives several actuators, each with its own signal or setpoint
 ``voltage_commands`` (std_msgs/Float64MultiArray, V, one per joint, in the
 order of ``joints``) instead.
 
-- ``mode: open_loop`` plays a waveform of hasel_ros.waveforms (square with
+- ``mode: open_loop`` plays a waveform of hasel_ros.control.waveforms (square with
   polarity reversal, ramped_square, sine, triangle, chirp, sequence,
   constant), from the first tick after the node's start, an ``~/enable``, or
   a change of its parameters (on sim time: once /clock runs); when a finite
@@ -31,7 +31,7 @@ order of ``joints``) instead.
   std_msgs/Float64, or the parameter of that name) on the plant's
   ``joint_states`` (strain = stroke / l0 of one pouch, its rate from the
   velocity, and the sample's stamp, from which the controller predicts over
-  the delay and the diagnostics report it) with hasel_ros.control.StrainController.
+  the delay and the diagnostics report it) with hasel_ros.control.strain_control.StrainController.
 
 Every value passes a VoltageGuard (hasel_ros.safety) before it is published:
 never above ``max_voltage`` (itself at most the read-only ``voltage_limit``),
@@ -51,19 +51,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
-from hasel_ros import control, waveforms
-from hasel_ros.actuator import ParameterError, PouchStack
-from hasel_ros.node_settings import (
+from hasel_ros.analysis.recording import joint_entry, JointIndex
+from hasel_ros.config.node_settings import (
     COMMAND,
     CONTROL_NAMES,
     PER_JOINT,
-    per_joint_values,
     SIGNAL_NAMES,
 )
-from hasel_ros.nodes import diagnostics, emergency_stop, spin
+from hasel_ros.control import strain_control, waveforms
+from hasel_ros.model.actuator import ParameterError, PouchStack
+from hasel_ros.nodes import diagnostics, emergency_stop, runner
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.recording import joint_entry, JointIndex
 from hasel_ros.safety import EMERGENCY_STOP, GuardBank, node_limits, VoltageGuard
+from hasel_ros.settings import per_joint_values
 
 DISABLED = 'disabled'
 FINISHED = 'signal finished'
@@ -71,7 +71,7 @@ SIGNAL_FAULT = 'signal fault'
 """Holds of the command node's guards besides the emergency stop."""
 
 SPECS = specs_from(COMMAND)
-"""The command's parameters (hasel_ros.node_settings.COMMAND)."""
+"""The command's parameters (hasel_ros.config.node_settings.COMMAND)."""
 
 
 class JointCommand:
@@ -94,7 +94,7 @@ class JointCommand:
             # Joints with the same signal share one evaluation per tick (next_value).
             self.signal_key = tuple(sorted(self.signal.settings.items()))
             self.stack = PouchStack.from_mapping(values)
-            self.controller = control.StrainController(
+            self.controller = strain_control.StrainController(
                 self.stack.pouch, max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
         except ValueError as error:
@@ -355,7 +355,7 @@ class CommandNode(Node):
 
     def _on_setpoint(self, index, message):
         try:
-            self._joints[index].setpoint = control.check_setpoint(message.data)
+            self._joints[index].setpoint = strain_control.check_setpoint(message.data)
         except ValueError as error:
             self.get_logger().warn(f'refused strain setpoint: {error}',
                                    throttle_duration_sec=1.0)
@@ -417,10 +417,10 @@ class CommandNode(Node):
         """Publish 0 V as the last command and make sure it was delivered."""
         self._voltage_guards.shutdown()
         self._publish([0.0] * len(self._joints))
-        spin.deliver_last_message(self._publisher)
+        runner.deliver_last_message(self._publisher)
         self.get_logger().info('stopped at 0 V')
 
 
 def main(args=None):
     """Entry point of the command executable."""
-    return spin.run([CommandNode], args=args)
+    return runner.run([CommandNode], args=args)

@@ -17,7 +17,7 @@ observer: strain, regime, rise and fall times of an actuator, cycle by cycle.
 
 Subscribes ``joint_states`` (the entry named ``joint_name``: stroke in
 position, applied voltage in effort, sample time in header.stamp) and feeds
-every sample to hasel_ros.analysis.CycleAnalyzer, the same analysis that
+every sample to hasel_ros.analysis.cycle_analysis.CycleAnalyzer, the same analysis that
 ``analyze`` runs on a recording.  Publishes ``strain`` (std_msgs/Float64) per
 analysed sample, ``rise_time`` and ``fall_time`` (std_msgs/Float64, s) once
 per completed transition, ``regime`` (std_msgs/String, latched: inertial,
@@ -26,7 +26,7 @@ the cycles and their statistics beside the model's predictions, the regime
 from the response against the regime from the parameters, and the input.
 ``~/reset`` (std_srvs/Trigger) forgets every cycle.  ``~/identify``
 (std_srvs/Trigger) fits the model to the last ``statistics_cycles`` cycles
-(hasel_ros.identification) in a worker thread: it answers at once that the
+(hasel_ros.analysis.identification) in a worker thread: it answers at once that the
 fit started, and the result is the diagnostics' 'identification' part (and,
 for a good fit, the parameter file ``identify_output``).
 
@@ -52,24 +52,27 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from hasel_ros import identification, prediction
-from hasel_ros.actuator import ParameterError, PouchStack
-from hasel_ros.analysis import (
+from hasel_ros.analysis import identification
+from hasel_ros.analysis.cycle_analysis import (
     AnalysisError,
     AnalysisSettings,
     CycleAnalyzer,
     filter_window_samples,
 )
-from hasel_ros.node_settings import OBSERVER, PER_JOINT, per_joint_values
-from hasel_ros.nodes import diagnostics, spin
+from hasel_ros.analysis.recording import joint_entry, JointIndex
+from hasel_ros.config import paramfile
+from hasel_ros.config.node_settings import OBSERVER, PER_JOINT
+from hasel_ros.model import prediction
+from hasel_ros.model.actuator import ParameterError, PouchStack
+from hasel_ros.nodes import diagnostics, runner
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
-from hasel_ros.recording import joint_entry, JointIndex
+from hasel_ros.settings import per_joint_values
 
 MAX_OTHER_JOINTS = 20
 """Names of other joints kept to report a joint_name that does not match."""
 
 SPECS = specs_from(OBSERVER)
-"""The observer's parameters (hasel_ros.node_settings.OBSERVER)."""
+"""The observer's parameters (hasel_ros.config.node_settings.OBSERVER)."""
 
 IDENTIFY_SAMPLES = 120_000
 """Recent samples kept for ~/identify (2 min at 1 kHz, about 16 MB)."""
@@ -328,7 +331,7 @@ class Identification:
             if path and not result.poor:
                 given = {name: values[name] for name in (*stack.pouch.as_dict(), 'joint_name',
                                                          'units_in_series', 'rest_length')}
-                identification.write_parameters(
+                paramfile.write_parameters(
                     path, identification.fitted_parameters(given, result),
                     comment=f'Fitted by the observer ~/identify: {fitted}')
         except (identification.IdentificationError, OSError) as error:
@@ -467,4 +470,4 @@ def _text(value, scale, unit):
 
 def main(args=None):
     """Entry point of the observer executable."""
-    return spin.run([ObserverNode], args=args)
+    return runner.run([ObserverNode], args=args)

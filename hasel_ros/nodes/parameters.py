@@ -17,7 +17,7 @@ Declared, validated ROS 2 parameters for the nodes.
 
 Each parameter is a Spec: a name and a hasel_ros.settings.Setting (default,
 unit, meaning, allowed values, read-only) from the tables of
-hasel_ros.node_settings, the same rule book as the core's.  Values are
+hasel_ros.config.node_settings, the same rule book as the core's.  Values are
 checked before rclpy stores them, so a bad value is refused with a reason and
 the old value stays.  An integer given for a float parameter (6000 for
 6000.0), in a parameter file or set later, is stored as a float, and a list
@@ -29,13 +29,13 @@ as ``[]`` of any type.
 At start-up, every parameter that applies to the node (its parameter files'
 ``/**`` and node sections, ``-p`` and the constructor's overrides) must be
 known to some hasel_ros node: the node ignores names that only other nodes
-use, and refuses the others.  A deprecated name (hasel_ros.node_settings.
+use, and refuses the others.  A deprecated name (hasel_ros.config.node_settings.
 DEPRECATED, e.g. ``rate`` for the plant's ``sample_rate``) sets the new
 one, with a WARN; giving both is an error.  Only the new name is declared.
 
 A node with ``joints`` also declares, per joint, its own copy of each of
 its per-joint parameters, ``<joint>.<name>``, defaulting to ``<name>``
-(hasel_ros.node_settings.PER_JOINT).  Such a name for a joint that the node
+(hasel_ros.config.node_settings.PER_JOINT).  Such a name for a joint that the node
 does not have is an error; a node without ``joints`` ignores them.
 """
 
@@ -51,8 +51,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.parameter import Parameter
 
-from hasel_ros.actuator import ParameterError
-from hasel_ros.node_settings import check_names, DEPRECATED, split_joint_parameter
+from hasel_ros.config.node_settings import check_names, DEPRECATED, split_joint_parameter
+from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes.rclpy_private import parameter_overrides
 from hasel_ros.settings import Setting
 
@@ -146,7 +146,7 @@ class Spec:
 
 
 def specs_from(settings):
-    """Specs for a table of Settings (hasel_ros.node_settings), in its order."""
+    """Specs for a table of Settings (hasel_ros.config.node_settings), in its order."""
     return [Spec(name, setting) for name, setting in settings.items()]
 
 

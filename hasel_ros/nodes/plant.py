@@ -59,7 +59,7 @@ V, one per joint in that order, as ros2_control's forward command controller)
 replaces voltage_command; each joint has its own guard and watchdog.
 
 Real time (default): a sampling thread on the steady clock at ``sample_rate``,
-outside the executor so that callbacks do not delay it (hasel_ros.timing).
+outside the executor so that callbacks do not delay it (hasel_ros.hardware.timing).
 Simulated time (``simulated_time: true``, simulated backend only): the plant
 owns the clock, starting at 0 s, and runs ``time_scale`` times faster than
 real time (0 = as fast as it can), in batches sized by real time; while a
@@ -82,19 +82,20 @@ from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from hasel_ros import backend_plugins
-from hasel_ros.actuator import ParameterError, PouchStack
-from hasel_ros.backend import BackendError
-from hasel_ros.node_settings import PER_JOINT, per_joint_values, PLANT, split_joint_parameter
-from hasel_ros.nodes import emergency_stop, plant_diagnostics, spin
+from hasel_ros.config.node_settings import PER_JOINT, PLANT, split_joint_parameter
+from hasel_ros.hardware import plugins
+from hasel_ros.hardware.backend import BackendError
+from hasel_ros.model.actuator import ParameterError, PouchStack
+from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.joint_state_frame import JointStateFrame
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.plant_loop import PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
+from hasel_ros.settings import per_joint_values
 
 SPECS = specs_from(PLANT)
-"""The plant's parameters (hasel_ros.node_settings.PLANT)."""
+"""The plant's parameters (hasel_ros.config.node_settings.PLANT)."""
 
 ACTUATOR_NAMES = frozenset(PER_JOINT['plant'])
 """Parameters of one simulated actuator (each joint's own, with joints)."""
@@ -247,7 +248,7 @@ class PlantNode(LifecycleNode):
         self._autostarted = True
         if self.trigger_configure() != TransitionCallbackReturn.SUCCESS or (
                 self.trigger_activate() != TransitionCallbackReturn.SUCCESS):
-            raise spin.StartupError(f'the {self.values["backend"]} actuator did not start '
+            raise runner.StartupError(f'the {self.values["backend"]} actuator did not start '
                                     '(autostart; see the log)')
 
     # lifecycle -------------------------------------------------------------
@@ -259,7 +260,7 @@ class PlantNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         values = self.values
         try:
-            backend = backend_plugins.load(values['backend'])(dict(values))
+            backend = plugins.load(values['backend'])(dict(values))
             device = self.loop.configure(backend, values['max_voltage'])
         except Exception as error:  # rclpy would turn it into a silent ERROR
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
@@ -407,7 +408,7 @@ class PlantNode(LifecycleNode):
         self._disarm()
         self.loop.cleanup()
         # Let the subscribers have the last, 0 V sample before the node goes.
-        spin.deliver_last_message(self._joint_publisher)
+        runner.deliver_last_message(self._joint_publisher)
         self.get_logger().info('stopped at 0 V')
 
     def destroy_node(self):
@@ -460,7 +461,7 @@ def change_actuators(backend, values, names, joints):
     stroke's zero: RESETTING).
     """
     if names & SENSOR_NAMES:
-        backend.sensors = backend_plugins.simulated_sensors(values, len(joints))
+        backend.sensors = plugins.simulated_sensors(values, len(joints))
     per_joint = per_joint_values(values)
     reset = []
     for index, own in changed_per_joint(names, joints, bool(values['joints'])).items():
@@ -506,4 +507,4 @@ def _time_message(nanoseconds):
 
 def main(args=None):
     """Entry point of the plant executable."""
-    return spin.run([PlantNode], args=args)
+    return runner.run([PlantNode], args=args)

@@ -28,7 +28,7 @@ its receive time on the system clock (ns since the epoch), as ``ros2 bag
 record`` does; ``analyze`` times samples by the header stamps of
 joint_states, not by these.
 
-Ctrl-C and SIGTERM close the bag (spin.run's idiom), and so does the end of
+Ctrl-C and SIGTERM close the bag (runner.run's idiom), and so does the end of
 ``--duration`` (s of wall time from the start), all with exit status 0.  A
 bad topic name or an ``--output`` that exists or cannot be created exits
 with status 2.  A bag cut by SIGKILL has no MCAP summary, footer or
@@ -59,7 +59,7 @@ from rosbags.rosbag2 import Writer, WriterError
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import get_typestore, Stores
 
-from hasel_ros.nodes import spin
+from hasel_ros.nodes import runner
 
 HASEL_TOPICS = {
     'joint_states': 'sensor_msgs/msg/JointState',
@@ -225,7 +225,7 @@ def main(argv=None):
         return options.duration is not None and bool(nodes) and (
             time.monotonic() - nodes[0].started >= options.duration)
     try:
-        status = spin.run([lambda: RecorderNode(writer, options.topics)], args=argv,
+        status = runner.run([lambda: RecorderNode(writer, options.topics)], args=argv,
                           until=elapsed)
     finally:
         writer.close()

@@ -46,9 +46,9 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from hasel_ros.actuator import ParameterError
+from hasel_ros.config.paramfile import ParameterFileError, read_sections
+from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes.rclpy_private import rcl_error
-from hasel_ros.paramfile import ParameterFileError, read_sections
 
 SPIN_TIMEOUT = 0.1
 """s between checks for a signal while no callback is ready."""

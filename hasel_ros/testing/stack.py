@@ -36,7 +36,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from hasel_ros.paramfile import preset_path
+from hasel_ros.config.paramfile import preset_path
 
 NODES = ('plant', 'command', 'observer')
 """The executables a stack runs by default, one process each."""
