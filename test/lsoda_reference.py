@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from hasel_ros.model import dynamics, geometry
-from hasel_ros.model.simulator import Sample
+from hasel_ros.model.simulator import ActuatorState
 
 REFERENCE_RTOL = 1e-10
 """Relative tolerance of the reference (hasel_ros.model.prediction's)."""
@@ -59,10 +59,10 @@ class LsodaSimulator:
         self._contact = _LOW
 
     def state(self):
-        """Return the present state as a Sample."""
+        """Return the present state as an ActuatorState."""
         x1, _, _ = geometry.derivatives(self._alpha)
         length = self._actuator.length
-        return Sample(time=self._time, alpha=self._alpha, alpha_rate=self._alpha_rate,
+        return ActuatorState(time=self._time, alpha=self._alpha, alpha_rate=self._alpha_rate,
                       stroke=length * float(geometry.stroke(self._alpha)),
                       velocity=length * x1 * self._alpha_rate,
                       strain=float(geometry.strain(self._alpha)))

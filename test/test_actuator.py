@@ -49,10 +49,11 @@ def test_bad_values_are_refused_with_name_unit_and_range(make_fig3, name, value)
     with pytest.raises(ParameterError) as raised:
         Actuator(**values)
     message = str(raised.value)
-    setting = actuator_module.PARAMETER_BOUNDS[name]
+    setting = actuator_module.ACTUATOR_SETTINGS[name]
     assert message.startswith(f'{name} must be {setting.allowed}, got {value!r}')
-    assert f'{setting.low:g}, {setting.high:g}]' in message
-    assert setting.unit in ('-', '') or message.count(setting.unit) >= 1
+    # what the message names, besides the value: the range and, with one, the unit
+    unit = '' if setting.unit in ('-', '') else f' {setting.unit}'
+    assert setting.allowed.endswith(f'in [{setting.low:g}, {setting.high:g}]{unit}')
 
 
 def test_integers_are_accepted_for_floats(make_fig3):

@@ -23,6 +23,24 @@ from scipy.optimize import brentq
 from transition_reference import reference_transition_times
 
 from hasel_ros.analysis import cycle_analysis, sample_input
+from hasel_ros.analysis.cycle import (
+    FLAG_DUPLICATE,
+    FLAG_E_EQ_DRIFT,
+    FLAG_GAP,
+    FLAG_GAP_AT_TRANSITION,
+    FLAG_NAN,
+    FLAG_OUT_OF_ORDER,
+    FLAG_RINGING,
+    FLAG_RISE_NOT_FROM_REST,
+    FLAG_TIME_JUMP,
+    STATUS_BELOW_ZIPPING,
+    STATUS_INCOMPLETE,
+    STATUS_NO_CONTRACTION,
+    STATUS_NO_FALL,
+    STATUS_NOT_SETTLED,
+    STATUS_OK,
+    STATUS_TOO_LONG,
+)
 from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.control import waveforms
 from hasel_ros.model import geometry, prediction, transitions
@@ -123,7 +141,7 @@ def test_recovers_the_models_transition_times_within_one_sample(case, rate):
     analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes)
     (cycle,) = analyzer.cycles
     rise, fall = model_times(actuator)
-    assert cycle.status == cycle_analysis.STATUS_OK
+    assert cycle.status == STATUS_OK
     assert abs(cycle.t_rise - rise) < 1.0 / rate
     assert abs(cycle.t_fall - fall) < 1.0 / rate
     assert cycle.e_eq == pytest.approx(actuator.equilibrium_strain(), rel=1e-3)
@@ -171,7 +189,7 @@ def test_a_response_still_ringing_is_measured_about_its_mean_and_flagged():
     actuator, rate = fig3(4.6e-3), 2000.0
     times, voltages, strokes = square_response(actuator, rate, 1.5, 0.3)
     (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
-    assert cycle.status == cycle_analysis.STATUS_OK and cycle_analysis.FLAG_RINGING in cycle.flags
+    assert cycle.status == STATUS_OK and FLAG_RINGING in cycle.flags
     strain = strokes / actuator.rest_length
     tail = strain[(times >= DELAY + 1.125) & (times < DELAY + 1.5)]   # the last quarter on
     assert tail.max() - tail.min() > 0.5 * actuator.equilibrium_strain()
@@ -215,7 +233,7 @@ def test_noise_of_one_percent_of_e_eq_at_5_khz_within_two_percent(case, window):
     for seed in range(4):
         noisy = strokes + np.random.default_rng(seed).normal(0.0, sigma, strokes.size)
         (cycle,) = cycle_analysis.analyze(actuator, times, voltages, noisy, settings).cycles
-        assert cycle.status == cycle_analysis.STATUS_OK
+        assert cycle.status == STATUS_OK
         assert cycle.t_rise == pytest.approx(rise, rel=0.02)
         assert cycle.t_fall == pytest.approx(fall, rel=0.02)
         assert cycle.e_eq == pytest.approx(actuator.equilibrium_strain(), rel=0.005)
@@ -299,7 +317,7 @@ def test_underdamped_response_frequency_overshoot_and_rise_time():
     voltages = np.where(on, 6000.0, 0.0)
     (cycle,) = run(actuator, times, voltages, strain).cycles
     assert cycle.regime == 'inertial'
-    assert cycle_analysis.FLAG_RINGING in cycle.flags
+    assert FLAG_RINGING in cycle.flags
     assert cycle.ring_frequency == pytest.approx(frequency, rel=5e-3)
     assert cycle.e_eq == pytest.approx(level, rel=2e-3)
     overshoot = math.exp(-math.pi / (2.0 * math.pi * frequency * decay))
@@ -358,11 +376,11 @@ def test_nan_duplicate_and_out_of_order_samples_are_dropped_and_flagged(clean):
     first, second = analyzer.cycles
     assert analyzer.counts['nan'] == 4 and analyzer.counts['duplicate'] == 1
     assert analyzer.counts['out_of_order'] == 1
-    assert {cycle_analysis.FLAG_NAN} <= set(first.flags)
-    assert {cycle_analysis.FLAG_NAN, cycle_analysis.FLAG_OUT_OF_ORDER,
-            cycle_analysis.FLAG_DUPLICATE} <= set(second.flags)
+    assert {FLAG_NAN} <= set(first.flags)
+    assert {FLAG_NAN, FLAG_OUT_OF_ORDER,
+            FLAG_DUPLICATE} <= set(second.flags)
     for cycle in (first, second):
-        assert cycle.status == cycle_analysis.STATUS_OK
+        assert cycle.status == STATUS_OK
         assert cycle.t_rise == pytest.approx(tau * LN10, abs=1e-3)
         assert cycle.t_fall == pytest.approx(tau * LN10, abs=1e-3)
 
@@ -375,10 +393,10 @@ def test_a_gap_over_a_crossing_is_no_transition_time(clean):
     keep[1500:1550] = False                                # and 50 ms of the first plateau
     analyzer = run(actuator, times[keep], voltages[keep], strain[keep])
     first, second = analyzer.cycles
-    assert first.t_rise is None and cycle_analysis.FLAG_GAP_AT_TRANSITION in first.flags
+    assert first.t_rise is None and FLAG_GAP_AT_TRANSITION in first.flags
     assert first.t_fall == pytest.approx(tau * LN10, abs=1e-5)
     assert first.e_eq == pytest.approx(second.e_eq)
-    assert cycle_analysis.FLAG_GAP not in second.flags and second.t_rise is not None
+    assert FLAG_GAP not in second.flags and second.t_rise is not None
     assert analyzer.counts['gaps'] == 2
 
 
@@ -389,7 +407,7 @@ def test_a_gap_over_the_voltage_off_edge_is_no_fall_time(clean):
     keep[off - 30:off + 5] = False
     first, _ = run(actuator, times[keep], voltages[keep], strain[keep]).cycles
     assert first.t_rise == pytest.approx(tau * LN10, abs=1e-5)
-    assert first.t_fall is None and cycle_analysis.FLAG_GAP_AT_TRANSITION in first.flags
+    assert first.t_fall is None and FLAG_GAP_AT_TRANSITION in first.flags
 
 
 def test_no_voltage_edge_gives_no_cycle():
@@ -421,7 +439,7 @@ def test_below_the_zipping_threshold_there_is_no_contraction_and_no_claim():
     assert np.all(strokes == 0.0) and np.abs(voltages).max() > 0.0
     analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes)
     (cycle,) = analyzer.cycles
-    assert cycle.status == cycle_analysis.STATUS_BELOW_ZIPPING
+    assert cycle.status == STATUS_BELOW_ZIPPING
     assert cycle.t_rise is cycle.t_fall is cycle.e_eq is cycle.regime is None
     assert cycle.phi < geometry.PHI_ZIPPING_THRESHOLD
     assert analyzer.health().level == 'WARN'
@@ -431,7 +449,7 @@ def test_voltage_without_contraction_is_an_error_for_diagnostics(clean):
     actuator, (times, voltages, _), _ = clean
     noise = np.random.default_rng(3).normal(0.0, 2e-5, times.size)    # a dead sensor's noise
     analyzer = run(actuator, times, voltages, noise)
-    assert [c.status for c in analyzer.cycles] == [cycle_analysis.STATUS_NO_CONTRACTION] * 2
+    assert [c.status for c in analyzer.cycles] == [STATUS_NO_CONTRACTION] * 2
     assert all(c.t_rise is None and c.t_fall is None for c in analyzer.cycles)
     health = analyzer.health()
     assert health.level == 'ERROR' and 'no contraction' in health.message
@@ -441,7 +459,7 @@ def test_an_on_phase_too_short_for_a_viscous_actuator_is_not_settled():
     actuator = fig3(0.96)
     times, voltages, strokes = square_response(actuator, 1000.0, 0.45, 2.0)
     (cycle,) = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
-    assert cycle.status == cycle_analysis.STATUS_NOT_SETTLED
+    assert cycle.status == STATUS_NOT_SETTLED
     assert cycle.t_rise is None and cycle.t_fall is None and cycle.e_eq is None
     assert cycle.peak_strain > 0.5 * actuator.equilibrium_strain()
 
@@ -450,7 +468,7 @@ def test_a_load_that_never_settles_gets_no_rise_time(clean):
     actuator, (times, voltages, strain), _ = clean
     creeping = strain + np.where(voltages != 0.0, 0.02 * times, 0.0)   # creeps 2 % strain / s
     analyzer = run(actuator, times, voltages, creeping)
-    assert [c.status for c in analyzer.cycles] == [cycle_analysis.STATUS_NOT_SETTLED] * 2
+    assert [c.status for c in analyzer.cycles] == [STATUS_NOT_SETTLED] * 2
     assert all(c.t_rise is None for c in analyzer.cycles)
     assert analyzer.health().level == 'WARN'
 
@@ -461,9 +479,9 @@ def test_a_strain_that_does_not_fall_is_no_fall():
     # Off for one tau only: the strain falls to 1/e of e_eq before the next cycle.
     first, second, third = run(actuator, *first_order([level] * 3, tau, 1000.0,
                                                       off_time=tau)).cycles
-    assert first.status == cycle_analysis.STATUS_NO_FALL and first.t_fall is None
+    assert first.status == STATUS_NO_FALL and first.t_fall is None
     assert first.t_rise == pytest.approx(tau * LN10, abs=1e-5)
-    assert cycle_analysis.FLAG_RISE_NOT_FROM_REST in second.flags
+    assert FLAG_RISE_NOT_FROM_REST in second.flags
     start = math.exp(-1.0) * (1.0 - math.exp(-20.0))
     assert second.t_rise == pytest.approx(tau * math.log((1.0 - start) / 0.1), abs=1e-5)
     # Held zipped after the voltage is off, up to the next voltage-on: no rise time then.
@@ -471,8 +489,8 @@ def test_a_strain_that_does_not_fall_is_no_fall():
     off, second_on = (int(round((DELAY + k * 20 * tau) * 1000)) for k in (1, 2))
     strain[off:second_on + 50] = strain[off - 1]
     first, second = run(actuator, times, voltages, strain).cycles
-    assert first.status == cycle_analysis.STATUS_NO_FALL
-    assert cycle_analysis.FLAG_RISE_NOT_FROM_REST in second.flags and second.t_rise is None
+    assert first.status == STATUS_NO_FALL
+    assert FLAG_RISE_NOT_FROM_REST in second.flags and second.t_rise is None
 
 
 def test_e_eq_drift_over_cycles_is_flagged():
@@ -482,12 +500,12 @@ def test_e_eq_drift_over_cycles_is_flagged():
     times, voltages, strain = first_order(drifting, 0.02, 1000.0)
     analyzer = run(actuator, times, voltages, strain, statistics_window=5, drift_tolerance=0.035)
     # About 1 % per cycle: beyond 3.5 % once the window spans four cycles.
-    flagged = [cycle_analysis.FLAG_E_EQ_DRIFT in c.flags for c in analyzer.cycles]
+    flagged = [FLAG_E_EQ_DRIFT in c.flags for c in analyzer.cycles]
     assert flagged == [False] * 4 + [True] * 4
     assert analyzer.statistics()['e_eq_trend'] == pytest.approx(-0.01 / 0.95, rel=0.05)
     steady = run(actuator, *first_order([level] * 8, 0.02, 1000.0), statistics_window=5,
                  drift_tolerance=0.035)
-    assert not any(cycle_analysis.FLAG_E_EQ_DRIFT in c.flags for c in steady.cycles)
+    assert not any(FLAG_E_EQ_DRIFT in c.flags for c in steady.cycles)
     assert abs(steady.statistics()['e_eq_trend']) < 1e-6
 
 
@@ -524,29 +542,28 @@ def test_a_clock_that_jumps_back_restarts_the_analysis(clean):
     analyzer = run(actuator, *joined)
     assert analyzer.counts['time_jumps'] == 1
     first, *again = analyzer.cycles
-    assert first.status == cycle_analysis.STATUS_OK
+    assert first.status == STATUS_OK
     assert first.t_end == pytest.approx(times[half - 1])
-    assert [c.index for c in again] == [2, 3] and cycle_analysis.FLAG_TIME_JUMP in again[0].flags
-    assert [c.status for c in again] == [cycle_analysis.STATUS_OK] * 2
+    assert [c.index for c in again] == [2, 3] and FLAG_TIME_JUMP in again[0].flags
+    assert [c.status for c in again] == [STATUS_OK] * 2
     assert all(c.t_rise == pytest.approx(tau * LN10, abs=1e-5) for c in analyzer.cycles)
 
 
 def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
     stage = sample_input.SampleInput(rest_length=0.04, on_level=1000.0, off_level=500.0)
-    assert stage.push(0.0, 0.0, 0.0) == [sample_input.Sample(time=0.0, voltage=0.0, strain=0.0,
-                                                             on=False, gap=False,
-                                                             flags=frozenset())]
+    assert stage.push(0.0, 0.0, 0.0) == [sample_input.StrainSample(
+        time=0.0, voltage=0.0, strain=0.0, on=False, gap=False, flags=frozenset())]
     assert stage.push(0.0, 2000.0, 1e-3) == [] and stage.push(math.nan, 0.0, 0.0) == []
     (on,) = stage.push(1e-3, -2000.0, 2e-3)
     assert on.on and on.voltage == -2000.0 and on.strain == pytest.approx(0.05)
-    assert on.flags == {cycle_analysis.FLAG_DUPLICATE, cycle_analysis.FLAG_NAN}
+    assert on.flags == {FLAG_DUPLICATE, FLAG_NAN}
     (held,) = stage.push(2e-3, 600.0, 2e-3)          # below the on-level, above the off-level
     assert held.on and held.flags == frozenset()
     pushed = [stage.push(-k * 1e-3, 0.0, 0.0) for k in range(1, 33)]
     assert pushed[:-1] == [[]] * 31
     restart, first = pushed[-1]
     assert restart is sample_input.CLOCK_RESTART and first.time == -0.032 and not first.on
-    assert first.flags == {cycle_analysis.FLAG_TIME_JUMP}
+    assert first.flags == {FLAG_TIME_JUMP}
     assert stage.counts == {'accepted': 4, 'nan': 1, 'duplicate': 1, 'out_of_order': 31,
                             'gaps': 0, 'time_jumps': 1}
 
@@ -554,7 +571,7 @@ def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
 def test_an_overlong_on_phase_is_not_measured(clean):
     actuator, (times, voltages, strain), _ = clean
     analyzer = run(actuator, times, voltages, strain, max_phase_samples=500)
-    assert [c.status for c in analyzer.cycles] == [cycle_analysis.STATUS_TOO_LONG] * 2
+    assert [c.status for c in analyzer.cycles] == [STATUS_TOO_LONG] * 2
     assert all(c.t_rise is None and c.e_eq is None for c in analyzer.cycles)
 
 
@@ -562,7 +579,7 @@ def test_the_end_of_the_samples_leaves_an_incomplete_cycle(clean):
     actuator, (times, voltages, strain), tau = clean
     end = int(round((DELAY + 16 * tau) * 1000))     # in the first on-phase, settled
     (cycle,) = run(actuator, times[:end], voltages[:end], strain[:end]).cycles
-    assert cycle.status == cycle_analysis.STATUS_INCOMPLETE and cycle.t_off is None
+    assert cycle.status == STATUS_INCOMPLETE and cycle.t_off is None
     assert cycle.t_rise == pytest.approx(tau * LN10, abs=1e-5) and cycle.t_fall is None
 
 
@@ -670,7 +687,7 @@ def test_garbage_never_crashes_nor_claims_a_time_without_e_eq():
         if cycles:
             assert health.message.startswith(f'cycle {cycles[-1].index}: ')
         assert (health.level == 'ERROR') == (
-            bool(cycles) and cycles[-1].status == cycle_analysis.STATUS_NO_CONTRACTION)
+            bool(cycles) and cycles[-1].status == STATUS_NO_CONTRACTION)
         for cycle in cycles:
             for key in ('t_rise', 't_fall'):
                 value = getattr(cycle, key)

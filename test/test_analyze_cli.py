@@ -24,7 +24,7 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import get_typestore, Stores
 
-from hasel_ros.analysis import cycle_analysis
+from hasel_ros.analysis.cycle import CYCLE_KEYS
 from hasel_ros.cli import analyze, simulate
 from hasel_ros.model import prediction
 
@@ -70,7 +70,7 @@ def test_table_csv_and_options(capsys, viscous_csv, tmp_path, viscous):
     assert 'viscous' in out and 't_R (ms)' in out and '|V| >= 3000 V' in out
     assert 'l0 = 50.000 mm' in out
     rows = list(csv.DictReader(table_csv.open()))
-    assert list(rows[0]) == list(cycle_analysis.CYCLE_KEYS) and len(rows) == 2
+    assert list(rows[0]) == list(CYCLE_KEYS) and len(rows) == 2
     # The measured rest length scales the strain: e_eq shrinks by l0 / 0.05 m.
     expected = viscous.equilibrium_strain() * viscous.rest_length / 0.05
     assert float(rows[0]['e_eq']) == pytest.approx(expected, rel=1e-4)

@@ -31,7 +31,7 @@ import pytest
 
 from hasel_ros.cli import analyze, predict, simulate
 from hasel_ros.model import prediction
-from hasel_ros.model.actuator import PARAMETER_BOUNDS
+from hasel_ros.model.actuator import ACTUATOR_SETTINGS
 from hasel_ros.model.simulator import simulate as simulate_model
 from hasel_ros.nodes import diagnostics
 from hasel_ros.nodes.observer import ObserverNode
@@ -59,7 +59,7 @@ def options(names):
         lambda pairs: [f'--{name}={value}' for name, value in pairs])
 
 
-overrides = st.lists(st.tuples(st.sampled_from(sorted(PARAMETER_BOUNDS) + ['bogus']), numbers),
+overrides = st.lists(st.tuples(st.sampled_from(sorted(ACTUATOR_SETTINGS) + ['bogus']), numbers),
                      max_size=2).map(
     lambda pairs: [argument for name, value in pairs for argument in ('--set',
                                                                       f'{name}={value}')])
@@ -308,7 +308,7 @@ YAML_VALUES = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6).map(repr))
 """YAML scalars and collections of every kind, as text."""
 
-YAML_NAMES = st.sampled_from(sorted(PARAMETER_BOUNDS) + [
+YAML_NAMES = st.sampled_from(sorted(ACTUATOR_SETTINGS) + [
     'viscocity', 'joint_name', 'rate', 'sample_rate', 'waveform', 'frequency', 'cycles',
     'bogus', 'qos_overrides', 'use_sim_time', ''])
 

@@ -63,7 +63,7 @@ def test_version_mismatch_is_refused_before_the_fields():
 
 
 def test_sample_round_trip_and_flags():
-    sample = protocol.Sample(41, 0.205, 1.5e-3, 5999.5, 2.5e-4,
+    sample = protocol.DeviceSample(41, 0.205, 1.5e-3, 5999.5, 2.5e-4,
                              protocol.ARMED | protocol.WATCHDOG)
     parsed = protocol.parse_line(protocol.format_sample(sample))
     assert parsed == sample

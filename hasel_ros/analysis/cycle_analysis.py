@@ -33,9 +33,9 @@ then its fall with a FallWatch.  The observer node feeds the analyzer from
 the ``joint_states`` topic and the analyze tool from a recording, through
 the same code, so both agree to the sample.
 Samples that cannot be used (NaN, a repeated or earlier stamp) are dropped
-and counted by the input stage (hasel_ros.analysis.sample_input); what went wrong in a
-cycle is in its ``status`` and ``flags`` (hasel_ros.analysis.cycle, whose names are
-re-exported here); hasel_ros.analysis.report summarises the cycles.
+and counted by the input stage (hasel_ros.analysis.sample_input); what went
+wrong in a cycle is in its ``status`` and ``flags`` (hasel_ros.analysis.cycle
+names them); hasel_ros.analysis.report summarises the cycles.
 """
 
 from array import array
@@ -47,17 +47,13 @@ import numpy as np
 from scipy.optimize import brentq
 
 from hasel_ros.analysis import report
-from hasel_ros.analysis.cycle import (  # noqa: F401 (re-exported: the names of a Cycle's record)
+from hasel_ros.analysis.cycle import (
     Cycle,
-    CYCLE_KEYS,
     Event,
-    FLAG_DUPLICATE,
     FLAG_E_EQ_DRIFT,
     FLAG_FALL_NOT_FROM_EQUILIBRIUM,
     FLAG_GAP,
     FLAG_GAP_AT_TRANSITION,
-    FLAG_NAN,
-    FLAG_OUT_OF_ORDER,
     FLAG_RINGING,
     FLAG_RISE_NOT_FROM_REST,
     FLAG_TIME_JUMP,
@@ -391,7 +387,7 @@ class OnPhase:
         return self._strains[-1] if self._strains else None
 
     def append(self, sample):
-        """Keep ``sample``, a sample_input.Sample with the voltage on."""
+        """Keep ``sample``, a sample_input.StrainSample with the voltage on."""
         if self.overflow:
             return
         if len(self._times) >= self._max_samples:

@@ -47,7 +47,7 @@ from hasel_ros.analysis.cycle import (
     STATUS_TOO_LONG,
 )
 from hasel_ros.model import geometry, prediction
-from hasel_ros.model.actuator import PARAMETER_BOUNDS, PouchStack, UNITS_IN_SERIES
+from hasel_ros.model.actuator import ACTUATOR_SETTINGS, PouchStack, UNITS_IN_SERIES
 from hasel_ros.model.ensemble import simulate_batch
 from hasel_ros.model.simulator import check_history, SimulationError
 
@@ -184,7 +184,7 @@ def check_fit_names(names):
     for name in names:
         if name not in FITTABLE:
             kind = ('is fixed in the fit (geometry, gravity, amplitude)'
-                    if name in PARAMETER_BOUNDS else 'is not a parameter of the model')
+                    if name in ACTUATOR_SETTINGS else 'is not a parameter of the model')
             raise IdentificationError(f'--fit {name}: {kind}; choose from '
                                       + ', '.join(FITTABLE))
     repeated = sorted({name for name in names if names.count(name) > 1})
@@ -273,7 +273,7 @@ class _Problem:
         self.usable = usable
         self.scale = float(np.ptp(self.measured))
         self.evaluations = 0
-        bounds = [PARAMETER_BOUNDS[name] for name in names]
+        bounds = [ACTUATOR_SETTINGS[name] for name in names]
         self.lower = np.log([b.low for b in bounds]) + 2.0 * STEP
         self.upper = np.log([b.high for b in bounds]) - 2.0 * STEP
         self._last = (None, None)

@@ -34,7 +34,7 @@ _FILTER_ORDER = 5
 _TIME_JUMP_SAMPLES = 32      # this many samples in a row stamped earlier: the clock restarted
 
 
-class Sample(NamedTuple):
+class StrainSample(NamedTuple):
     """One accepted sample, as the analysis stage sees it."""
 
     time: float
@@ -111,7 +111,7 @@ class SampleInput:
         on = abs(voltage) >= (self._off_level if self._on else self._on_level)
         edge = self._on is not None and on != self._on
         self._on = on
-        sample = Sample(time, voltage, stroke / self._rest_length, on, gap,
+        sample = StrainSample(time, voltage, stroke / self._rest_length, on, gap,
                         frozenset(self._dropped))
         self._dropped.clear()
         if self._smoother is None:
@@ -178,7 +178,7 @@ class _Smoother:
         self._pending = deque()
 
     def push(self, sample):
-        """Add a Sample; return the Samples now smoothed."""
+        """Add a StrainSample; return the Samples now smoothed."""
         if self._fill == self._values.size:
             keep = self._window - 1
             self._values[:keep] = self._values[self._fill - keep:self._fill]

@@ -27,7 +27,6 @@ analysis and numpy are imported once the options are parsed, so that
 
 import csv
 import json
-import math
 import sys
 
 from hasel_ros.cli import arguments
@@ -36,23 +35,18 @@ EXIT_NO_CYCLES = 1
 """Exit status when the recording holds no cycle, or --plot cannot plot."""
 
 
-def _finite_or_none(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
 
 def cycle_rows(cycles):
     """Return the cycles as JSON-ready dicts (SI units, None where not measurable)."""
-    return [{key: _finite_or_none(value) for key, value in cycle.as_dict().items()}
+    return [{key: arguments.finite_or_none(value) for key, value in cycle.as_dict().items()}
             for cycle in cycles]
 
 
 def write_csv(path, cycles):
     """Write one row per cycle, the columns of Cycle.as_dict() (flags joined by ';')."""
-    from hasel_ros.analysis import cycle_analysis
+    from hasel_ros.analysis.cycle import CYCLE_KEYS
     with open(path, 'w', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=cycle_analysis.CYCLE_KEYS)
+        writer = csv.DictWriter(stream, fieldnames=CYCLE_KEYS)
         writer.writeheader()
         for row in cycle_rows(cycles):
             row['flags'] = ';'.join(row['flags'])

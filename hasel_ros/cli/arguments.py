@@ -21,6 +21,7 @@ answer at once.
 """
 
 import argparse
+import math
 import os
 from pathlib import Path
 import sys
@@ -101,6 +102,13 @@ def parse_assignment(assignment):
         except ValueError as error:
             raise ParameterError(str(error)) from None
     return name, value
+
+
+def finite_or_none(value):
+    """Return ``value``, or None for a non-finite float (JSON has no NaN or infinity)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def check_output(option, path):

@@ -240,7 +240,7 @@ class Device:
         flags = ((protocol.ARMED if self.armed else 0) | (protocol.TRIPPED if self.tripped else 0)
                  | (protocol.WATCHDOG if self.watchdog_expired else 0)
                  | (protocol.SENSOR_INVALID if dropout is not None else 0))
-        return protocol.format_sample(protocol.Sample(
+        return protocol.format_sample(protocol.DeviceSample(
             counter=self.counter, time=now,
             stroke=math.nan if dropout is not None else self._units * state.stroke,
             voltage=self.output + (monitor.value if monitor is not None else 0.0),

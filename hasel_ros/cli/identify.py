@@ -27,7 +27,6 @@ The fit and numpy are imported once the options are parsed, so that
 """
 
 import json
-import math
 import sys
 
 from hasel_ros.cli import arguments
@@ -40,18 +39,13 @@ UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'e
 """The unit of each parameter that --fit takes (identification.FITTABLE), in its order."""
 
 
-def _finite_or_none(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
 
 def json_object(result):
     """Return the ``--json`` object: the Identification's as_dict(), non-finite as null."""
     def clean(value):
         if isinstance(value, dict):
             return {key: clean(item) for key, item in value.items()}
-        return _finite_or_none(value)
+        return arguments.finite_or_none(value)
 
     return clean(result.as_dict())
 

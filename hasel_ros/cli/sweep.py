@@ -60,15 +60,15 @@ def parse_axis(text):
     """Return (name, values) from NAME:LOW:HIGH:COUNT[:log|lin]."""
     import numpy as np
 
-    from hasel_ros.model.actuator import PARAMETER_BOUNDS
+    from hasel_ros.model.actuator import ACTUATOR_SETTINGS
     parts = text.split(':')
     if len(parts) not in (4, 5):
         raise ValueError(f'an axis is NAME:LOW:HIGH:COUNT[:log|lin], got {text!r}')
     name, low, high, count = parts[:4]
     spacing = parts[4] if len(parts) == 5 else 'lin'
-    if name not in PARAMETER_BOUNDS and name not in DERIVED:
+    if name not in ACTUATOR_SETTINGS and name not in DERIVED:
         raise ValueError(f'axis {name!r}: choose an actuator parameter '
-                         f'({", ".join(PARAMETER_BOUNDS)}) or {" or ".join(DERIVED)}')
+                         f'({", ".join(ACTUATOR_SETTINGS)}) or {" or ".join(DERIVED)}')
     try:
         low, high, count = float(low), float(high), int(count)
     except ValueError:
@@ -162,7 +162,7 @@ def plot(rows, x, y, actuator, path):
     from matplotlib.colors import LogNorm
     import numpy as np
 
-    from hasel_ros.model.actuator import PARAMETER_BOUNDS
+    from hasel_ros.model.actuator import ACTUATOR_SETTINGS
 
     (x_name, x_spacing, x_values), (y_name, y_spacing, y_values) = x, y
     shape = (len(y_values), len(x_values))
@@ -185,7 +185,7 @@ def plot(rows, x, y, actuator, path):
     axes.set_xscale('log' if x_spacing == 'log' else 'linear')
     axes.set_yscale('log' if y_spacing == 'log' else 'linear')
     units = {name: f' ({b.unit})' if b.unit != '-' else ''
-             for name, b in PARAMETER_BOUNDS.items()}
+             for name, b in ACTUATOR_SETTINGS.items()}
     labels = {'phi': 'dimensionless voltage $\\phi$', 'tau_ratio': '$\\tau_v / \\tau_i$'}
     axes.set_xlabel(labels.get(x_name, x_name + units.get(x_name, '')))
     axes.set_ylabel(labels.get(y_name, y_name + units.get(y_name, '')))

@@ -31,7 +31,7 @@ import difflib
 from hasel_ros.control import strain_control, waveforms
 from hasel_ros.model import geometry
 from hasel_ros.model.actuator import (
-    PARAMETER_BOUNDS,
+    ACTUATOR_SETTINGS,
     ParameterError,
     STACK_REST_LENGTH,
     UNITS_IN_SERIES,
@@ -50,8 +50,8 @@ that they agree).
 """
 
 ACTUATOR = {name: replace(setting, default=FIG3_VISCOUS[name])
-            for name, setting in PARAMETER_BOUNDS.items()}
-"""The actuator parameters (hasel_ros.model.actuator.PARAMETER_BOUNDS), Fig. 3 defaults."""
+            for name, setting in ACTUATOR_SETTINGS.items()}
+"""The actuator parameters (hasel_ros.model.actuator.ACTUATOR_SETTINGS), Fig. 3 defaults."""
 
 SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
 """The command's waveform settings (its amplitude is the actuator's)."""
@@ -76,7 +76,7 @@ def _command_timeout(description):
 
 
 PLANT = {
-    **{name: ACTUATOR[name] for name in PARAMETER_BOUNDS if name != 'amplitude'},
+    **{name: ACTUATOR[name] for name in ACTUATOR_SETTINGS if name != 'amplitude'},
     'joint_name': JOINT_NAME,
     'joints': JOINTS,
     'units_in_series': UNITS_IN_SERIES,
@@ -154,10 +154,10 @@ OBSERVER = {
 """The observer's parameters."""
 
 PER_JOINT = {
-    'plant': (*(name for name in PARAMETER_BOUNDS if name != 'amplitude'), 'units_in_series'),
-    'command': (*PARAMETER_BOUNDS, *SIGNAL_NAMES, *CONTROL_NAMES, 'units_in_series', 'mode',
+    'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series'),
+    'command': (*ACTUATOR_SETTINGS, *SIGNAL_NAMES, *CONTROL_NAMES, 'units_in_series', 'mode',
                 'strain_setpoint'),
-    'observer': (*PARAMETER_BOUNDS, 'units_in_series', 'rest_length', 'voltage_threshold'),
+    'observer': (*ACTUATOR_SETTINGS, 'units_in_series', 'rest_length', 'voltage_threshold'),
 }
 """The parameters that each joint of a node with ``joints`` has its own copy of."""
 

@@ -135,7 +135,7 @@ class Identity:
 
 
 @dataclass(frozen=True)
-class Sample:
+class DeviceSample:
     """One sample line."""
 
     counter: int
@@ -201,7 +201,7 @@ class Error:
 
 
 def parse_line(line):
-    """Parse one line from the device into an Identity, Sample, Ok or Error."""
+    """Parse one line from the device into an Identity, DeviceSample, Ok or Error."""
     text = decode_line(line)
     fields = text.split(' ')
     kind = fields[0]
@@ -220,7 +220,7 @@ def _parse_sample(fields, line):
     if len(fields) != 7:
         raise ProtocolError(f'a sample has 7 fields, got {len(fields)} in {_quote(line)}')
     flags = _integer(fields[6], 'flags', line, 0, FLAGS)
-    sample = Sample(counter=_integer(fields[1], 'counter', line, 0, COUNTER_MODULUS - 1),
+    sample = DeviceSample(counter=_integer(fields[1], 'counter', line, 0, COUNTER_MODULUS - 1),
                     time=_number(fields[2], 'device time', line),
                     stroke=_number(fields[3], 'stroke', line, allow_nan=True),
                     voltage=_number(fields[4], 'voltage', line, allow_nan=True),

@@ -82,7 +82,7 @@ class SampleCheck:
         self.command = 0.0
         """The set-voltage last sent, V."""
         self.latest = None
-        """The latest valid protocol.Sample, or None."""
+        """The latest valid protocol.DeviceSample, or None."""
         self.before = None
         """The valid sample before the latest, or None."""
         self.arrival = None
@@ -103,7 +103,7 @@ class SampleCheck:
 
     def take(self, sample, identity, checked=True):
         """
-        Take ``sample`` (protocol.Sample) of the device ``identity`` (None before ID).
+        Take ``sample`` (protocol.DeviceSample) of the device ``identity`` (None before ID).
 
         Unchecked (while the stream is being found) a valid one is only kept;
         checked, a fault raises BackendError naming it.
@@ -334,7 +334,7 @@ class LineSession:
         except protocol.ProtocolError as error:
             self._garbage(str(error))
             return
-        if isinstance(message, protocol.Sample):
+        if isinstance(message, protocol.DeviceSample):
             self.samples.take(message, self.identified, checked=not self._syncing)
         elif isinstance(message, protocol.Ok) and message.word == 'SYNC':
             self._take_sync(message)
@@ -395,7 +395,7 @@ class SerialBackend(Backend):
 
     @property
     def sample(self):
-        """The latest valid sample (protocol.Sample: counter, device time, flags), or None."""
+        """The latest valid protocol.DeviceSample (counter, device time, flags), or None."""
         return self._samples.latest
 
     # the driver's steps ----------------------------------------------------

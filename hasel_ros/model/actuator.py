@@ -27,7 +27,7 @@ import math
 from hasel_ros.model import dynamics, geometry
 from hasel_ros.settings import Setting
 
-PARAMETER_BOUNDS = {
+ACTUATOR_SETTINGS = {
     'width': Setting(math.nan, 'm', 'shell width w', low=1e-3, high=1.0),
     'length': Setting(math.nan, 'm', 'shell length L', low=1e-3, high=1.0),
     'film_thickness': Setting(math.nan, 'm', 'shell film thickness h', low=1e-6, high=1e-3),
@@ -60,7 +60,7 @@ def check_parameter(name, value):
     value.  Integers are accepted for floats (6000 for 6000.0); booleans are not.
     """
     try:
-        return PARAMETER_BOUNDS[name].check(name, value)
+        return ACTUATOR_SETTINGS[name].check(name, value)
     except ValueError as error:
         raise ParameterError(str(error)) from None
 
@@ -75,9 +75,9 @@ class Actuator:
     relative_permittivity: float
     viscosity: float
     load_mass: float
-    eta: float = PARAMETER_BOUNDS['eta'].default
-    gravity: float = PARAMETER_BOUNDS['gravity'].default
-    amplitude: float = PARAMETER_BOUNDS['amplitude'].default
+    eta: float = ACTUATOR_SETTINGS['eta'].default
+    gravity: float = ACTUATOR_SETTINGS['gravity'].default
+    amplitude: float = ACTUATOR_SETTINGS['amplitude'].default
 
     def __post_init__(self):
         """Validate every field (ParameterError on the first bad one)."""

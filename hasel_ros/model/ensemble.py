@@ -36,15 +36,15 @@ import numpy as np
 
 from hasel_ros.model import geometry, integrator, transitions
 from hasel_ros.model.simulator import (
+    ActuatorState,
     check_history,
     FIRST_STEP,
-    Sample,
     SimulationError,
     Trajectory,
 )
 
-_SAMPLE_FIELDS = len(Sample._fields)
-# The state array starts with the fields of a Sample, in order.
+_SAMPLE_FIELDS = len(ActuatorState._fields)
+# The state array starts with the fields of an ActuatorState, in order.
 
 PARALLEL_MIN = 64
 """From this many actuators on, BatchSimulator.advance() uses all cores."""
@@ -142,9 +142,9 @@ class BatchSimulator:
             integrator.update_outputs(self._states[index], self._params[index])
 
     def state(self):
-        """Return the present state as a Sample of arrays (one entry per actuator); time is s."""
+        """Return the present state as an ActuatorState of arrays (one entry per actuator)."""
         time, *fields = self._states[:, :_SAMPLE_FIELDS].T.copy()
-        return Sample(float(time[0]), *fields)
+        return ActuatorState(float(time[0]), *fields)
 
     def advance(self, dt, voltages):
         """Hold voltages[i] (V) on actuator i for ``dt`` (s, > 0); return the state at the end."""

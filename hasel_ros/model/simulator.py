@@ -39,14 +39,14 @@ FIRST_STEP = 1e-3
 
 
 _SAMPLE_FIELDS = integrator.STATE_STRAIN + 1
-# The state array starts with the fields of a Sample, in order.
+# The state array starts with the fields of an ActuatorState, in order.
 
 
 class SimulationError(RuntimeError):
     """The integrator failed to advance the model."""
 
 
-class Sample(NamedTuple):
+class ActuatorState(NamedTuple):
     """
     The actuator's state at one instant (for hasel_ros.model.ensemble, each field an array).
 
@@ -108,7 +108,7 @@ class ActuatorSimulator:
         return self._sample.time
 
     def state(self):
-        """Return the present state as a Sample."""
+        """Return the present state as an ActuatorState."""
         return self._sample
 
     def advance(self, dt, voltage):
@@ -120,12 +120,12 @@ class ActuatorSimulator:
             raise ValueError(f'voltage must be finite, got {voltage!r} V')
         if integrator.advance_sample(self._state, self._params, dt, voltage * voltage):
             raise SimulationError(f'integrator failed after t = {self._sample.time:.6g} s')
-        self._sample = Sample._make(self._state.tolist()[:_SAMPLE_FIELDS])
+        self._sample = ActuatorState._make(self._state.tolist()[:_SAMPLE_FIELDS])
         return self._sample
 
     def _sample_now(self):
         integrator.update_outputs(self._state, self._params)
-        return Sample._make(self._state.tolist()[:_SAMPLE_FIELDS])
+        return ActuatorState._make(self._state.tolist()[:_SAMPLE_FIELDS])
 
 
 @dataclass(frozen=True)
