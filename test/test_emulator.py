@@ -25,7 +25,7 @@ import pytest
 import serial
 
 from hasel_ros.cli import emulator as emulator_cli
-from hasel_ros.hardware import protocol
+from hasel_ros.hardware import emulated_device, protocol
 
 
 @pytest.fixture
@@ -34,8 +34,8 @@ def emulator(tmp_path):
 
 
 def test_fault_syntax():
-    assert emulator_cli.parse_fault('trip@2') == emulator_cli.Fault('trip', 2.0, 0.5)
-    assert emulator_cli.parse_fault('drop@1.5+0.2:0.25') == emulator_cli.Fault(
+    assert emulator_cli.parse_fault('trip@2') == emulated_device.Fault('trip', 2.0, 0.5)
+    assert emulator_cli.parse_fault('drop@1.5+0.2:0.25') == emulated_device.Fault(
         'drop', 1.5, 0.2, 0.25)
     assert emulator_cli.parse_fault('dropout@3+1:absent').value == 'absent'
     for bad, message in (('boom@1', 'KIND one of drop, garble'), ('trip', 'KIND@START'),
@@ -49,7 +49,7 @@ def test_fault_syntax():
 def device(inertial, *faults, watchdog=0.1, rate=100.0):
     log = io.StringIO()
     identity = protocol.Identity(1, 8000.0, 2e5, rate, watchdog, 'unit')
-    return emulator_cli.Device(inertial, identity, faults, log), log
+    return emulated_device.Device(inertial, identity, faults, log), log
 
 
 def changes(log):
@@ -77,7 +77,7 @@ def test_device_limits_slew_and_watchdog_in_device_time(inertial):
 
 
 def test_device_trip_refuses_arm_until_it_clears(inertial):
-    unit, log = device(inertial, emulator_cli.Fault('trip', 0.05, 0.05), watchdog=1.0)
+    unit, log = device(inertial, emulated_device.Fault('trip', 0.05, 0.05), watchdog=1.0)
     unit.tick()
     unit.handle(b'ARM\n', 0.0)
     unit.handle(b'V 3000\n', 0.0)
@@ -91,9 +91,9 @@ def test_device_trip_refuses_arm_until_it_clears(inertial):
 
 
 def test_device_sensor_dropout_and_monitor_faults(inertial):
-    unit, _ = device(inertial, emulator_cli.Fault('dropout', 0.02, 0.02, 'invalid'),
-                     emulator_cli.Fault('dropout', 0.05, 0.02, 'absent'),
-                     emulator_cli.Fault('monitor', 0.08, 0.01, 700.0))
+    unit, _ = device(inertial, emulated_device.Fault('dropout', 0.02, 0.02, 'invalid'),
+                     emulated_device.Fault('dropout', 0.05, 0.02, 'absent'),
+                     emulated_device.Fault('monitor', 0.08, 0.01, 700.0))
     lines = [unit.tick() for _ in range(10)]
     assert [line is None for line in lines] == [False] * 5 + [True] * 2 + [False] * 3
     invalid = protocol.parse_line(lines[2])
@@ -135,7 +135,7 @@ def test_the_installed_executable_and_its_errors(install_tree):
     usage = subprocess.run([str(executable), '--help'], capture_output=True, text=True,
                            timeout=60)
     assert usage.returncode == 0
-    assert all(kind in usage.stdout for kind in emulator_cli.FAULT_KINDS)
+    assert all(kind in usage.stdout for kind in emulated_device.FAULT_KINDS)
     bad = subprocess.run([str(executable), '--preset', 'fig3_viscous', '--fault', 'boom@1'],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and 'KIND one of drop' in bad.stderr and not bad.stdout
