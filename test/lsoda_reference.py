@@ -63,9 +63,9 @@ class LsodaSimulator:
         x1, _, _ = geometry.derivatives(self._alpha)
         length = self._actuator.length
         return ActuatorState(time=self._time, alpha=self._alpha, alpha_rate=self._alpha_rate,
-                      stroke=length * float(geometry.stroke(self._alpha)),
-                      velocity=length * x1 * self._alpha_rate,
-                      strain=float(geometry.strain(self._alpha)))
+                             stroke=length * float(geometry.stroke(self._alpha)),
+                             velocity=length * x1 * self._alpha_rate,
+                             strain=float(geometry.strain(self._alpha)))
 
     def advance(self, dt, voltage):
         """Hold ``voltage`` (V) for ``dt`` (s, > 0) and return the state at the end."""

@@ -274,7 +274,7 @@ def test_damping_inversion_round_trips_through_the_table():
         for which in (0, 1):
             time = table.lookup(phi, damping)[which]
             assert cycle_analysis.damping_for_time(phi, time, which) == pytest.approx(damping,
-                                                                                rel=1e-6)
+                                                                                      rel=1e-6)
     # Beyond the table's viscous end the inertia-free limit takes over.
     limit = prediction.viscous_limit(1.0, 1.0)[1]
     assert cycle_analysis.damping_for_time(1.0, 100.0 * limit, 1) == pytest.approx(100.0)
@@ -635,7 +635,7 @@ def test_settings_are_checked():
     assert cycle_analysis.filter_window_samples(0.0058, 1e-3) == 0
     assert cycle_analysis.filter_window_samples(1.001, 1e-3) == cycle_analysis.MAX_FILTER_SAMPLES
     with pytest.raises(cycle_analysis.AnalysisError, match='1e\\+03 samples of 0.001 s, more than '
-                                                     'the limit of 1001'):
+                       'the limit of 1001'):
         cycle_analysis.filter_window_samples(1.002, 1e-3)
 
 
@@ -678,8 +678,9 @@ def test_garbage_never_crashes_nor_claims_a_time_without_e_eq():
                              50)[:count]
         strokes = np.cumsum(rng.normal(0.0, 1e-5, count)) + rng.choice([0.0, 1e-3], size=count)
         strokes[rng.random(count) < 0.02] = np.nan
-        settings = cycle_analysis.AnalysisSettings(filter_samples=int(rng.choice([0, 7, 21])),
-                                             max_phase_samples=int(rng.choice([64, 100_000])))
+        settings = cycle_analysis.AnalysisSettings(
+            filter_samples=int(rng.choice([0, 7, 21])),
+            max_phase_samples=int(rng.choice([64, 100_000])))
         analyzer = cycle_analysis.analyze(actuator, times, voltages, strokes, settings)
         cycles = analyzer.cycles
         assert analyzer.statistics()['cycles'] == min(len(cycles), settings.statistics_window)

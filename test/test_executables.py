@@ -40,7 +40,7 @@ def test_install_tree_layout(install_tree):
     share = install_tree / 'share' / 'hasel_ros'
     assert (share / 'package.xml').is_file()
     assert {'fig3_viscous.yaml', 'fig3_inertial.yaml'} <= {p.name for p in
-                                                          (share / 'config').iterdir()}
+                                                           (share / 'config').iterdir()}
 
 
 def test_predict_json(install_tree):

@@ -258,7 +258,7 @@ def activate_remotely(harness, process):
 
 @pytest.mark.parametrize('signum', [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])
 def test_the_device_ends_at_zero_volts_however_the_bridge_ends(emulator, harness,
-                                                              install_tree, signum):
+                                                               install_tree, signum):
     device = emulator('--watchdog', '0.25')
     process = plant_process(install_tree, device.link)
     try:

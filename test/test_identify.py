@@ -146,7 +146,7 @@ def test_the_fitted_parameter_file_loads_with_the_fitted_values(tmp_path, make_f
     given = {'joint_name': 'hasel', 'frequency': 0.25, **make_fig3(0.96).as_dict()}
     path = tmp_path / 'fitted.yaml'
     paramfile.write_parameters(path, identification.fitted_parameters(given, result),
-                                    comment='fitted\nby a test')
+                               comment='fitted\nby a test')
     loaded = load_parameters(path)
     assert loaded['viscosity'] == result.fitted['viscosity'] != 0.96
     assert loaded['frequency'] == 0.25 and loaded['width'] == 0.12

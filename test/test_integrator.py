@@ -157,7 +157,7 @@ def test_any_voltage_history_keeps_the_state_physical(actuator, seed, on_samples
         assert geometry.ALPHA_UNZIPPED <= state.alpha <= geometry.ALPHA_ZIPPED
         if k >= on_samples - 1:
             energy.append(mechanical_energy(state.stroke, state.velocity,
-                                                     actuator.load_mass, actuator.gravity))
+                                            actuator.load_mass, actuator.gravity))
     scale = actuator.load_mass * actuator.gravity * actuator.rest_length
     assert np.all(np.diff(energy) <= 1e-9 * scale)
 

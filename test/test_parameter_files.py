@@ -87,7 +87,7 @@ def test_a_misspelt_name_stops_the_node(ros_domain, tmp_path, capfd, node):
 
 @pytest.mark.parametrize('node, status', [('plant', 1), ('observer', 0)])
 def test_a_node_section_is_checked_by_the_node_it_names(ros_domain, tmp_path, capfd, node,
-                                                         status):
+                                                        status):
     path = preset_with(tmp_path, sections='plant:\n  ros__parameters:\n    max_votlage: 5e3\n')
     started, stderr = start(node, path, capfd)
     assert started == status

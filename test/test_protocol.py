@@ -64,7 +64,7 @@ def test_version_mismatch_is_refused_before_the_fields():
 
 def test_sample_round_trip_and_flags():
     sample = protocol.DeviceSample(41, 0.205, 1.5e-3, 5999.5, 2.5e-4,
-                             protocol.ARMED | protocol.WATCHDOG)
+                                   protocol.ARMED | protocol.WATCHDOG)
     parsed = protocol.parse_line(protocol.format_sample(sample))
     assert parsed == sample
     assert parsed.armed and parsed.watchdog_expired

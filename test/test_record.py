@@ -76,7 +76,7 @@ def offered_qos(bag):
 
 
 def test_analyze_of_a_recorded_run_gives_the_observers_cycles(hasel_stack, hasel_probe,
-                                                               recorders, tmp_path):
+                                                              recorders, tmp_path):
     # The stack idles at 0 V (start_delay) until the recorder and the probe
     # hear every topic, so both have every sample from before the first edge.
     stack = hasel_stack(NAMESPACE, preset='fig3_viscous', nodes=('bringup',),
@@ -154,7 +154,7 @@ def test_a_signal_closes_a_complete_bag(hasel_stack, hasel_probe, recorders, tmp
 
 
 def test_sigkill_leaves_a_bag_that_analyze_reports_as_cut(hasel_stack, hasel_probe, recorders,
-                                                           tmp_path):
+                                                          tmp_path):
     stack = hasel_stack(NAMESPACE, preset='fig3_viscous', nodes=('plant',),
                         simulated_time=True, time_scale=5.0)
     stack.wait_for_topics(['joint_states'])

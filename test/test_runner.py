@@ -99,7 +99,7 @@ class Counting(Node):
 def test_start_up_objects_are_frozen_while_spinning_and_thawed_after():
     frozen = []
     status = runner.run([Counting], args=['counting'],
-                      until=lambda nodes: frozen.append(gc.get_freeze_count()) or True)
+                        until=lambda nodes: frozen.append(gc.get_freeze_count()) or True)
     assert status == 0
     assert frozen and frozen[0] > 10000      # the modules and the node, out of the collector
     assert gc.get_freeze_count() == 0        # the caller (this test process) is as it was

@@ -48,7 +48,7 @@ def normalized_times(actuator, on_periods):
 
 @pytest.mark.parametrize('viscosity, on_periods', [(0.96, 40.0), (4.6e-3, 20.0)])
 def test_same_phi_and_tau_ratio_give_the_same_normalized_times(make_fig3, viscosity,
-                                                                 on_periods):
+                                                               on_periods):
     base = make_fig3(viscosity)
     other = twin(base, width=0.06, length=0.015, film_thickness=12.0e-6,
                  relative_permittivity=3.7, load_mass=0.25)

@@ -72,7 +72,7 @@ def test_mechanical_energy_never_increases_with_the_voltage_off(
     times = np.arange(0.0, on_time + off_time, dt)
     trajectory = simulate(actuator, times, np.where(times < on_time, 6000.0, 0.0))
     after = mechanical_energy(trajectory.stroke, trajectory.velocity,
-                                       actuator.load_mass, actuator.gravity)[times >= on_time]
+                              actuator.load_mass, actuator.gravity)[times >= on_time]
     scale = actuator.load_mass * actuator.gravity * actuator.rest_length
     assert after[0] > 1e-3 * scale
     assert np.all(np.diff(after) <= 1e-9 * scale)

@@ -97,7 +97,7 @@ def main():
         times = np.array(pool.map(_node, points, chunksize=16))
     shape = (PHI.size, DAMPING.size)
     table = prediction.TransitionTable(PHI, DAMPING, times[:, 0].reshape(shape),
-                            times[:, 1].reshape(shape))
+                                       times[:, 1].reshape(shape))
     table.save(prediction.TABLE_PATH)
     print(f'wrote {prediction.TABLE_PATH} ({PHI.size} x {DAMPING.size} nodes)')
     return 0

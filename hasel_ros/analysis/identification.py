@@ -584,9 +584,9 @@ def _result(problem, x, residuals, jac, strokes, measured_rest_length):
     fitted = {name: float(math.exp(value)) for name, value in zip(names, x)}
     errors = _standard_errors(names, x, residuals, jac)
     measured = cycle_analysis.analyze(fitted_actuator, problem.times, problem.voltages, strokes,
-                                rest_length=rest_length)
+                                      rest_length=rest_length)
     model = cycle_analysis.analyze(fitted_actuator, problem.times, problem.voltages, fitted_stroke,
-                             rest_length=rest_length)
+                                   rest_length=rest_length)
     noise = noise_level(strokes, problem.usable) / problem.scale
     full = np.zeros(problem.times.size)
     full[problem.usable] = residuals

@@ -112,7 +112,7 @@ class SampleInput:
         edge = self._on is not None and on != self._on
         self._on = on
         sample = StrainSample(time, voltage, stroke / self._rest_length, on, gap,
-                        frozenset(self._dropped))
+                              frozenset(self._dropped))
         self._dropped.clear()
         if self._smoother is None:
             return [sample]

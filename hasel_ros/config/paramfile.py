@@ -75,7 +75,7 @@ def read_sections(path):
     sections = {}
     for key, section in document.items():
         if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'),
-                                                             dict):
+                                                           dict):
             raise ParameterFileError(f'{path}: section {key!r} has no ros__parameters mapping')
         sections[str(key)] = _flatten(section['ros__parameters'])
     if not any(sections.values()):

@@ -221,11 +221,11 @@ def _parse_sample(fields, line):
         raise ProtocolError(f'a sample has 7 fields, got {len(fields)} in {_quote(line)}')
     flags = _integer(fields[6], 'flags', line, 0, FLAGS)
     sample = DeviceSample(counter=_integer(fields[1], 'counter', line, 0, COUNTER_MODULUS - 1),
-                    time=_number(fields[2], 'device time', line),
-                    stroke=_number(fields[3], 'stroke', line, allow_nan=True),
-                    voltage=_number(fields[4], 'voltage', line, allow_nan=True),
-                    current=_number(fields[5], 'current', line, allow_nan=True),
-                    flags=flags)
+                          time=_number(fields[2], 'device time', line),
+                          stroke=_number(fields[3], 'stroke', line, allow_nan=True),
+                          voltage=_number(fields[4], 'voltage', line, allow_nan=True),
+                          current=_number(fields[5], 'current', line, allow_nan=True),
+                          flags=flags)
     if sample.time < 0.0:
         raise ProtocolError(f'negative device time in {_quote(line)}')
     if math.isnan(sample.stroke) and sample.sensor_valid:
@@ -261,7 +261,7 @@ def _parse_identity(text, line):
     version = _integer(fields[1], 'protocol version', line, 0, 999)
     if version != VERSION:
         raise VersionMismatch(f'protocol version mismatch: the device speaks version {version}, '
-                            f'this bridge speaks version {VERSION} ({_quote(line)})')
+                              f'this bridge speaks version {VERSION} ({_quote(line)})')
     if len(fields) != 7 or not fields[6].strip():
         raise ProtocolError(f'ID reply needs version, max voltage, max slew, rate, watchdog '
                             f'and a name: {_quote(line)}')

@@ -153,7 +153,7 @@ class SampleCheck:
         elif previous is not None:
             step = identity.max_slew_rate * (sample.time - previous.time)
             self._expected = max(self._expected - step, min(self._expected + step,
-                                                             self.command))
+                                                            self.command))
         if math.isnan(sample.voltage):
             return
         tolerance = self._settings.monitor_tolerance

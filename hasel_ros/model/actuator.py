@@ -159,7 +159,7 @@ UNITS_IN_SERIES = Setting(1, '', 'identical pouches stacked under one load', low
 """Pouches of one joint (a stack); one rule for the nodes, the backends and the tools."""
 
 STACK_REST_LENGTH = Setting(0.0, 'm', 'measured rest length l0 of the stack (0 = from the '
-                      'parameters)', low=0.0, high=10.0)
+                            'parameters)', low=0.0, high=10.0)
 """A stack's measured rest length, which the strain divides by (0: units x the pouch's l0)."""
 
 

@@ -106,10 +106,10 @@ def node_factories(options):
     if options.cycles:
         command_overrides.append(Parameter('cycles', value=options.cycles))
     return [lambda node_class=node_class, overrides=overrides: node_class(
-                namespace=options.namespace, parameter_overrides=overrides)
-            for node_class, overrides in ((PlantNode, plant_overrides),
-                                          (ObserverNode, follower_overrides),
-                                          (CommandNode, command_overrides))]
+        namespace=options.namespace, parameter_overrides=overrides)
+        for node_class, overrides in ((PlantNode, plant_overrides),
+                                      (ObserverNode, follower_overrides),
+                                      (CommandNode, command_overrides))]
 
 
 def summary_of(observer):

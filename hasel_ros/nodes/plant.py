@@ -249,7 +249,7 @@ class PlantNode(LifecycleNode):
         if self.trigger_configure() != TransitionCallbackReturn.SUCCESS or (
                 self.trigger_activate() != TransitionCallbackReturn.SUCCESS):
             raise runner.StartupError(f'the {self.values["backend"]} actuator did not start '
-                                    '(autostart; see the log)')
+                                      '(autostart; see the log)')
 
     # lifecycle -------------------------------------------------------------
 

@@ -226,7 +226,7 @@ def main(argv=None):
             time.monotonic() - nodes[0].started >= options.duration)
     try:
         status = runner.run([lambda: RecorderNode(writer, options.topics)], args=argv,
-                          until=elapsed)
+                            until=elapsed)
     finally:
         writer.close()
     counts = {connection.topic: writer.counts[connection.id]

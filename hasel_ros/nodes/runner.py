@@ -104,7 +104,7 @@ def run(factories, args=None, until=None):
         gc.collect()
         gc.freeze()     # the collector no longer passes over the start-up objects
         while rclpy.ok() and not stopping.is_set() and not (until is not None
-                                                             and until(nodes)):
+                                                            and until(nodes)):
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
