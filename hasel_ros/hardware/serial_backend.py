@@ -199,6 +199,8 @@ class LineSession:
         self._partial = True        # the first bytes after opening may end a line
         self._outstanding = collections.deque()    # (command word, time sent, sequence)
         self._syncing = False
+        self.checking = True
+        """Whether samples are checked (a disarm's confirmation takes them unchecked)."""
 
     def open(self, samples):
         """Open the port for a fresh stream whose samples go to ``samples``; find a line start."""
@@ -335,7 +337,8 @@ class LineSession:
             self._garbage(str(error))
             return
         if isinstance(message, protocol.DeviceSample):
-            self.samples.take(message, self.identified, checked=not self._syncing)
+            self.samples.take(message, self.identified,
+                              checked=self.checking and not self._syncing)
         elif isinstance(message, protocol.Ok) and message.word == 'SYNC':
             self._take_sync(message)
         elif not self._syncing:
@@ -465,9 +468,15 @@ class SerialBackend(Backend):
         self._samples.armed = False
         self._samples.command = 0.0
         # What came before (maybe an overflow while nobody read) is not trusted:
-        # find the stream again, then check a fresh DISARM.
+        # find the stream again, then check a fresh DISARM.  A fault still in
+        # the samples (a dropout, a trip) does not stop the disarm: its samples
+        # are taken unchecked until the device confirms it.
         self._session.resync()
-        self._session.call(protocol.encode_disarm(), 'DISARM')
+        self._session.checking = False
+        try:
+            self._session.call(protocol.encode_disarm(), 'DISARM')
+        finally:
+            self._session.checking = True
 
     def cleanup(self):
         """Send 0 V and disarm if the port is open, then close it."""

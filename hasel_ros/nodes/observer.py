@@ -129,6 +129,9 @@ class JointObserver:
         """Analyse from now on with ``values`` (the joint's, checked): a new CycleAnalyzer."""
         self.values = values
         self.analyzer = make_analyzer(values)
+        # The model's regime for the diagnostics, now: its first prediction imports
+        # scipy (0.4 s), which in a callback would stall the nodes of the executor.
+        _prediction(self.analyzer.actuator, None)
         self.publish_regime()
 
     def reset(self):
