@@ -471,9 +471,9 @@ class SerialBackend(Backend):
         # find the stream again, then check a fresh DISARM.  A fault still in
         # the samples (a dropout, a trip) does not stop the disarm: its samples
         # are taken unchecked until the device confirms it.
-        self._session.resync()
         self._session.checking = False
         try:
+            self._session.resync()
             self._session.call(protocol.encode_disarm(), 'DISARM')
         finally:
             self._session.checking = True
