@@ -98,7 +98,7 @@ class SafetyStatus:
         for key, value in (('accepted commands', sum(c.accepted for c in counters)),
                            ('refused commands', sum(c.refused for c in counters)),
                            ('clamped commands', sum(c.clamped for c in counters)),
-                           ('watchdog trips', sum(c.watchdog_trips for c in counters)),
+                           ('watchdog trips', loop.guards.watchdog_trips),
                            ('emergency stop', EMERGENCY_STOP in loop.guards.holds),
                            ('voltage limit (V)', values['voltage_limit']),
                            ('max voltage (V)', values['max_voltage']),
