@@ -40,6 +40,7 @@ import time
 
 import numpy as np
 
+from hasel_ros.control.joint_control import STOP
 from hasel_ros.hardware.backend import BackendError
 from hasel_ros.hardware.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
 from hasel_ros.model.simulator import SimulationError
@@ -109,6 +110,39 @@ class CommandSlot:
         return bool(self._slot)
 
 
+class DeviceClock:
+    """Stamps on a device's own clock: ROS time plus one offset, set at the first sample."""
+
+    def __init__(self):
+        """No offset yet."""
+        self._offset_ns = None      # stamp - device time
+        self._device_time = None    # of the last sample stamped, s
+
+    def stamp_ns(self, stamp_ns, device_time):
+        """
+        Return the stamp of a sample at ``device_time`` (s), due at ``stamp_ns``.
+
+        ``stamp_ns`` itself for a device without a clock (NaN); None for a
+        repeat of the last sample.
+        """
+        if not math.isfinite(device_time):
+            return stamp_ns
+        if device_time == self._device_time:
+            return None
+        device_ns = round(device_time * 1e9)
+        if self._offset_ns is None:
+            self._offset_ns = stamp_ns - device_ns
+        self._device_time = device_time
+        return self._offset_ns + device_ns
+
+    def last_stamp_ns(self, stamp_ns, device_time):
+        """Return the stamp of a last sample: after every one before it, on the device's time."""
+        if self._offset_ns is None or not math.isfinite(device_time):
+            return stamp_ns
+        return self._offset_ns + max(round(device_time * 1e9),
+                                     round(self._device_time * 1e9) + 1)
+
+
 class PlantLoop:
     """Sample by sample: take the latest command, read, guard, apply; faults hold 0 V."""
 
@@ -147,11 +181,14 @@ class PlantLoop:
         self.readings = None
         """The latest Readings (None before the first sample)."""
         self.refused_messages = 0
-        """Commands that decode() refused."""
+        """Commands refused whole: decode() refused them, or control_mode is strain."""
+        self.refused_reason = ''
+        """Why the last of them was refused."""
         self._commands = CommandSlot()
         self._stamp_origin_ns = int(stamp_origin_ns)
-        self._device_offset_ns = None   # stamp - device time, for a backend with a clock
-        self._device_time = None        # of the last sample published
+        self.device_clock = DeviceClock()
+        self.control = None
+        """hasel_ros.control.joint_control.JointControl in control_mode strain, else None."""
         start_ns = time.monotonic_ns()
         self.schedule = (SimulatedSchedule(self.period_ns, start_ns, simulated.budget * 1e9,
                                            simulated.catch_up * 1e9,
@@ -275,6 +312,8 @@ class PlantLoop:
                 return None
             try:
                 readings = self.backend.read_all(sample_time)
+                if self.control is not None:
+                    offer_control(self.control, self.guards, sample_time, readings)
                 applied = self._guarded_voltages(sample_time)
                 if applied is None:
                     return None
@@ -284,7 +323,7 @@ class PlantLoop:
                                  f'{error}')
                 return None
             self.time, self.readings = sample_time, readings
-            stamp_ns = self._device_stamp_ns(self.stamp_ns(index), float(readings.time[0]))
+            stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
             if stamp_ns is None:
                 return None
             return PlantSample(stamp_ns, readings, np.array(applied))
@@ -294,9 +333,16 @@ class PlantLoop:
         if command is None:
             return
         try:
-            refusals = self.guards.command(self._decode(command), self.time)
-        except ValueError as error:     # not one voltage per joint
+            if self.control is not None:
+                raise ValueError('control_mode is strain (send strain setpoints, trajectories '
+                                 'or joint commands)')
+            voltages = self._decode(command)
+            command = (self.guards.command_some if isinstance(voltages, dict)
+                       else self.guards.command)
+            refusals = command(voltages, self.time)
+        except ValueError as error:     # not one voltage per joint, or strain mode
             self.refused_messages += 1
+            self.refused_reason = str(error)
             self.log.warning(f'refused voltage command: {error}', throttle=True)
             return
         if refusals:
@@ -307,7 +353,8 @@ class PlantLoop:
         trips = self.guards.watchdog_trips
         voltages = self.guards.update(sample_time)
         if self.guards.watchdog_trips > trips:
-            message = (f'no voltage command for over {self.guards.limits.command_timeout:g} s '
+            message = (f'no {"voltage command" if self.control is None else "strain goal"} '
+                       f'for over {self.guards.limits.command_timeout:g} s '
                        f'at t = {sample_time:.3f} s: watchdog holds 0 V')
             if self.hardware:
                 self.raise_fault(message + ', disarmed; activate to re-arm')
@@ -318,18 +365,6 @@ class PlantLoop:
     def stamp_ns(self, index):
         """Return the stamp of sample ``index``, ns."""
         return self._stamp_origin_ns + index * self.period_ns
-
-    def _device_stamp_ns(self, stamp_ns, device_time):
-        """Return the stamp on the device's clock (one offset, set once); None for a repeat."""
-        if not math.isfinite(device_time):
-            return stamp_ns
-        if device_time == self._device_time:
-            return None
-        device_ns = round(device_time * 1e9)
-        if self._device_offset_ns is None:
-            self._device_offset_ns = stamp_ns - device_ns
-        self._device_time = device_time
-        return self._device_offset_ns + device_ns
 
     def last_sample(self):
         """
@@ -350,13 +385,21 @@ class PlantLoop:
             except (BackendError, SimulationError) as error:
                 self.log.error(f'last sample failed: {error}')
                 return None
-            reading = readings.reading(0)
-            stamp_ns = self.stamp_ns(index)
-            if self._device_offset_ns is not None and math.isfinite(reading.time):
-                # After every sample before it, on the device's time.
-                stamp_ns = self._device_offset_ns + max(round(reading.time * 1e9),
-                                                        round(self._device_time * 1e9) + 1)
+            stamp_ns = self.device_clock.last_stamp_ns(self.stamp_ns(index),
+                                                       float(readings.time[0]))
             return PlantSample(stamp_ns, readings, zeros)
+
+
+def offer_control(control, guards, sample_time, readings):
+    """Offer a JointControl's outputs on the sample ``readings`` to the joints' ``guards``."""
+    outputs = control.step(sample_time, readings.stroke, readings.velocity,
+                           [guard.output for guard in guards],
+                           [bool(guard.holds) for guard in guards])
+    for guard, output, since in zip(guards, outputs, control.command_times()):
+        if output is STOP:
+            guard.stop(since)
+        elif output is not None:
+            guard.command(output, since)
 
 
 class Sampler:

@@ -294,6 +294,11 @@ class GuardBank:
         return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
                 if not guard.command(voltage, now)]
 
+    def command_some(self, voltages, now):
+        """Offer {joint index: voltage V} at ``now`` (s); return the refusals' reasons."""
+        return [self.guards[index].counters.last_refusal for index, voltage in voltages.items()
+                if not self.guards[index].command(voltage, now)]
+
     def update(self, now):
         """Return each guard's voltage to apply from ``now`` (s) on, V."""
         return [guard.update(now) for guard in self.guards]

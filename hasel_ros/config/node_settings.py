@@ -59,6 +59,9 @@ SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'ampl
 CONTROL_NAMES = tuple(name for name in strain_control.CONTROL_SETTINGS if name != 'max_voltage')
 """The command's controller settings (its max_voltage is the node's own)."""
 
+PLANT_CONTROL_NAMES = tuple(name for name in CONTROL_NAMES if name != 'output_delay')
+"""The plant's controller settings: in its loop the output acts from the sample on."""
+
 JOINT_NAME = Setting('hasel', '', 'name of the actuator in joint_states', nonempty=True)
 VOLTAGE_LIMIT = Setting(VOLTAGE_CEILING, 'V', 'hard limit on |V|, fixed at start-up; '
                         'max_voltage stays within (0, voltage_limit]',
@@ -105,6 +108,11 @@ PLANT = {
     'autostart': Setting(True, '', 'configure and activate once started, as a lifecycle manager '
                          'would (default: true for the simulated backend, false for hardware)',
                          read_only=True),
+    'control_mode': Setting('voltage', '', 'voltage: apply voltage commands; strain: run the '
+                            'strain controller on each sample, towards strain setpoints, '
+                            'trajectories and joint commands (changed only at 0 V)',
+                            choices=('voltage', 'strain')),
+    **{name: strain_control.CONTROL_SETTINGS[name] for name in PLANT_CONTROL_NAMES},
 }
 """The plant's parameters (the amplitude is the command's)."""
 
@@ -154,7 +162,8 @@ OBSERVER = {
 """The observer's parameters."""
 
 PER_JOINT = {
-    'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series'),
+    'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series',
+              *PLANT_CONTROL_NAMES),
     'command': (*ACTUATOR_SETTINGS, *SIGNAL_NAMES, *CONTROL_NAMES, 'units_in_series', 'mode',
                 'strain_setpoint'),
     'observer': (*ACTUATOR_SETTINGS, 'units_in_series', 'rest_length', 'voltage_threshold'),

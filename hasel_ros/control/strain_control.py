@@ -459,6 +459,13 @@ def _linalg():
     return scipy.linalg
 
 
+def polarity_at(elapsed, interval):
+    """Return the output's sign, +1 or -1, ``elapsed`` s in: reversed every ``interval`` s."""
+    if interval == 0.0:
+        return 1
+    return -1 if math.floor(elapsed / interval) % 2 else 1
+
+
 class StrainController:
     """
     Model-based feedforward plus PID strain controller of one actuator (module docstring).
@@ -523,12 +530,15 @@ class StrainController:
         if unknown) is the voltage the actuator applied at that measurement
         (joint_states effort): a move from rest starts once it shows that the
         actuator applies the move's first voltage.
-        ``setpoint`` is the wanted strain (ValueError outside [0, MAX_STRAIN)).
+        ``setpoint`` is the wanted strain (ValueError outside [0, MAX_STRAIN)),
+        or None to keep the last one, or the trajectory given to follow().
         """
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f'time must be finite, got {t!r} s')
-        setpoint = check_setpoint(setpoint)
+        if setpoint is None and self._target is None:
+            raise ValueError('no setpoint yet')
+        setpoint = self._target if setpoint is None else check_setpoint(setpoint)
         if self._last_time is not None and t < self._last_time:
             self.reset()
         if self._origin is None:
@@ -559,7 +569,7 @@ class StrainController:
         magnitude = min(self._actuator.voltage_for_phi(applied), max_voltage)
         if self._waiting is not None and self._waiting[1] is None:
             self._waiting[1] = magnitude
-        polarity = self._polarity(t)
+        polarity = polarity_at(t - self._origin, self._settings['polarity_reversal_interval'])
         voltage = polarity * magnitude if magnitude > 0.0 else 0.0
         self._status = ControlStatus(
             time=t, mode=mode, feedback_age=age, reference=reference,
@@ -567,6 +577,24 @@ class StrainController:
             saturated=saturated, polarity=polarity, voltage=voltage,
             message=status_message(mode, age, saturated, self._settings))
         return voltage
+
+    def reference_at(self, t):
+        """Return (alpha rad, rad/s) of the reference at ``t`` (s); at rest before any goal."""
+        if self._move is None:
+            return geometry.ALPHA_UNZIPPED, 0.0
+        alpha, rate, _ = self._move.at(t)
+        return float(alpha), float(rate)
+
+    def follow(self, trajectory):
+        """
+        Follow ``trajectory`` (hasel_ros.control.trajectory.StrainTrajectory) from now on.
+
+        Its largest strain (``target``) takes the setpoint's part in scaling
+        the feedback's authority and the integral action.
+        """
+        self._target = float(geometry.strain(trajectory.target))
+        self._move, self._waiting = trajectory, None
+        self._predictor = _predictor(self._actuator, self._target)
 
     def _command(self, t, phi_ref, alpha, dt, fresh, timely):
         """
@@ -689,11 +717,6 @@ class StrainController:
                 self._gain = max(self._gain + increment, 0.0)
         return error, self._gain * phi_ref + clipped
 
-    def _polarity(self, t):
-        interval = self._settings['polarity_reversal_interval']
-        if interval == 0.0:
-            return 1
-        return -1 if math.floor((t - self._origin) / interval) % 2 else 1
 
 
 AUTOTUNE_STRAINS = (0.01, 0.05)

@@ -69,20 +69,26 @@ sample of that clock's time.  It never follows another node's /clock:
 ``use_sim_time`` without ``simulated_time`` is refused at start.
 """
 
+import functools
 import math
 
 from builtin_interfaces.msg import Time as TimeMessage
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import BatteryState, JointState
-from std_msgs.msg import Float64, Float64MultiArray, Header
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from hasel_ros.config.node_settings import PER_JOINT, PLANT, split_joint_parameter
+from hasel_ros.config.node_settings import (
+    PER_JOINT,
+    PLANT,
+    PLANT_CONTROL_NAMES,
+    split_joint_parameter,
+)
+from hasel_ros.control.joint_control import JointControl
 from hasel_ros.hardware import plugins
 from hasel_ros.hardware.backend import BackendError
 from hasel_ros.model.actuator import ParameterError, PouchStack
@@ -90,6 +96,7 @@ from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.joint_state_frame import JointStateFrame
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
+from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
 from hasel_ros.plant_loop import PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
 from hasel_ros.settings import per_joint_values
@@ -108,6 +115,9 @@ RESETTING = {'width', 'length', 'units_in_series'}
 
 LIMITS = {'voltage_limit', 'max_voltage', 'command_timeout', 'slew_rate'}
 """Parameters whose change disarms a hardware backend."""
+
+CONTROL_CHANGES = ('control_mode', *PLANT_CONTROL_NAMES)
+"""Parameters (besides each joint's own) that change only at 0 V: they rebuild the controllers."""
 
 SIMULATED_TICK = 5e-4
 """Real seconds between two looks at whether the next batch of simulated samples may run."""
@@ -131,9 +141,6 @@ AUTOSTART_DELAY = 1e-3
 FAULT_CHECK_PERIOD = 0.02
 """s between the executor's checks for a fault that the sampler found."""
 
-COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE)
-"""voltage_command: only the latest command counts, so DDS drops the stale ones."""
 
 
 class NodeLog:
@@ -193,7 +200,7 @@ class PlantNode(LifecycleNode):
             self.joints, plant_limits(values), int(round(1e9 / values['sample_rate'])),
             NodeLog(self.get_logger()), hardware=self.hardware, simulated=simulated,
             stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
-            decode=self._decode)
+            decode=functools.partial(decode_voltages, self.several))
         self.sampler = Sampler(self.loop)
         self._published = 0
         self._frame = JointStateFrame(self._names())
@@ -210,10 +217,7 @@ class PlantNode(LifecycleNode):
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
                                  'joint_name or namespace')
-        self._command_type = Float64MultiArray if self.several else Float64
-        self._command_subscription = self.create_subscription(
-            self._command_type, 'voltage_commands' if self.several else 'voltage_command',
-            self.loop.offer, COMMAND_QOS, raw=True)
+        self.commands = CommandTopics(self)
         self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if simulated:
@@ -271,8 +275,10 @@ class PlantNode(LifecycleNode):
     def on_activate(self, state):
         """Arm the backend and start sampling; hardware is not armed during an emergency stop."""
         try:
+            with self.loop.lock:
+                self.loop.control = joint_control(self.values)
             self.loop.activate()
-        except BackendError as error:
+        except (BackendError, ParameterError) as error:
             self.get_logger().error(f'activate refused, holding 0 V: {error}')
             return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)     # the lifecycle publishers
@@ -321,6 +327,13 @@ class PlantNode(LifecycleNode):
     def _validate(self, values):
         loop = getattr(self, 'loop', None)     # None while the parameters are declared
         check_values(values, loop.device if loop is not None else None)
+        if loop is not None:
+            changed = [name for name in values if _own_name(name) in CONTROL_CHANGES
+                       and values[name] != self.values.get(name)]
+            output = max(abs(guard.output) for guard in loop.guards)
+            if changed and output > 0.0:
+                raise ParameterError(f'{changed[0]} changes only at 0 V; the output is '
+                                     f'{output:g} V')
 
     def _on_parameters_changed(self, names):
         names = set(names)
@@ -338,15 +351,13 @@ class PlantNode(LifecycleNode):
             backend = self.loop.backend
             if backend is not None and backend.live_parameters:
                 reset = change_actuators(backend, values, names, self.joints)
+            if self.loop.active and any(_own_name(name) in CONTROL_CHANGES for name in names):
+                self.loop.control = joint_control(values)
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (f' (reset: {", ".join(reset)})' if reset else ''))
 
     # commands, emergency stop, service ------------------------------------------
 
-    def _decode(self, serialized):
-        """Return the voltages of a serialized voltage command, one per joint (the sampler)."""
-        data = deserialize_message(serialized, self._command_type).data
-        return (data,) if not self.several else data
 
     def _on_emergency_stop(self, stop):
         latched = EMERGENCY_STOP in self.loop.guards.holds
@@ -389,13 +400,9 @@ class PlantNode(LifecycleNode):
         values = self.values
         most = values['command_timeout'] * BATCH_TIMEOUT_SHARE * values['sample_rate']
         if self.sampler.run_batch(values['time_scale'], most, self._publish_sample,
-                                  self._commanded):
+                                  self.commands.commanded):
             self._clock_publisher.publish(ClockMessage(
                 clock=_time_message(self.loop.stamp_ns(self.loop.schedule.index + 1))))
-
-    def _commanded(self):
-        """Return whether a node publishes on the (remapped) voltage command topic."""
-        return self.count_publishers(self._command_subscription.topic_name)
 
     # exit ------------------------------------------------------------------------
 
@@ -417,6 +424,27 @@ class PlantNode(LifecycleNode):
         self.loop.cleanup()
         self.claim.release()
         super().destroy_node()
+
+
+def joint_control(values):
+    """
+    Return the JointControl of the plant's parameter ``values`` (control_mode strain), else None.
+
+    Its model is the actuators' parameters as they are now: a later change
+    of them reaches the simulated actuator (a disturbance), and the
+    controllers when they are built again (activation, or a change of
+    CONTROL_CHANGES).
+    """
+    if values['control_mode'] != 'strain':
+        return None
+    per_joint = per_joint_values(values)
+    settings = [dict({name: own[name] for name in PLANT_CONTROL_NAMES},
+                     max_voltage=values['max_voltage']) for own in per_joint]
+    try:
+        return JointControl([PouchStack.from_mapping(own) for own in per_joint], settings,
+                            values['command_timeout'], 1.0 / values['sample_rate'])
+    except ValueError as error:
+        raise ParameterError(str(error)) from None
 
 
 def reset(loop):
@@ -498,6 +526,12 @@ def _check_combination(values, hardware, use_sim_time):
     if hardware and values['simulated_time']:
         raise ParameterError(f'simulated_time needs the simulated backend, not '
                              f'{values["backend"]!r}: a real actuator runs in real time')
+
+
+def _own_name(name):
+    """Return the parameter ``name`` without its joint (``<joint>.<name>``)."""
+    joint_parameter = split_joint_parameter(name)
+    return joint_parameter[1] if joint_parameter else name
 
 
 def _time_message(nanoseconds):

@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The plant's REP 107 diagnostics: ``actuator`` (one per joint), ``safety`` and ``timing``.
+The plant's REP 107 diagnostics: ``actuator``, ``control`` (per joint), ``safety``, ``timing``.
 
 Each part reads the plant's PlantLoop (hasel_ros.plant_loop) and its
 Sampler; see doc/nodes.md for what each reports.
@@ -28,12 +28,11 @@ from hasel_ros.safety import EMERGENCY_STOP
 def create(plant):
     """Return the diagnostics.Updater of ``plant`` (a PlantNode) with its parts."""
     updater = diagnostics.Updater(plant, lambda: ','.join(plant.joints))
-    if plant.several:
-        for index, joint in enumerate(plant.joints):
-            updater.add('actuator', lambda status, index=index:
-                        actuator_status(plant, status, index), joint=joint)
-    else:
-        updater.add('actuator', lambda status: actuator_status(plant, status, 0))
+    for index, joint in enumerate(plant.joints):
+        joint = joint if plant.several else None
+        updater.add('actuator', lambda status, index=index:
+                    actuator_status(plant, status, index), joint=joint)
+        updater.add('control', ControlStatus(plant, index), joint=joint)
     safety = SafetyStatus(plant)
     updater.add('safety', safety)
     updater.add('timing', lambda status: timing_status(plant, status))
@@ -61,13 +60,55 @@ def actuator_status(plant, status, index):
         status.add('monitored current (A)', reading.current)
 
 
+class ControlStatus:
+    """The ``control`` part of one joint: the control mode and, in strain mode, its goal."""
+
+    def __init__(self, plant, index):
+        """Report on joint ``index`` of ``plant`` (a PlantNode)."""
+        self._plant, self._index = plant, index
+        self._reported = 0              # refused goals reported
+
+    def __call__(self, status):
+        """Fill ``status``; WARN for refused goals since the last report (of any joint)."""
+        refused = self._plant.commands.counters.refused
+        fill_control_status(self._plant, status, self._index, refused > self._reported)
+        self._reported = refused
+
+
+def fill_control_status(plant, status, index, refusals):
+    """Fill ``status`` for joint ``index``; ``refusals``: whether goals were refused lately."""
+    loop, counters = plant.loop, plant.commands.counters
+    with loop.lock:
+        control = loop.control
+        state = {} if control is None else control.status(index, loop.time)
+        missed = plant.sampler.window.missed_total
+    status.summary(diagnostics.OK, 'voltage commands' if control is None else
+                   f'strain control: {state["goal"]}')
+    status.add('control mode', 'voltage' if control is None else 'strain')
+    for key, value in state.items():
+        status.add(key, value)
+    if control is not None:
+        status.add('missed deadlines (since start)', missed)
+        if state['saturated']:
+            status.summary(diagnostics.WARN, 'strain control: output limited to max_voltage')
+        elif state['controller'] != 'closed_loop' and state['goal'] != 'none':
+            status.summary(diagnostics.WARN, f'strain control: {state["controller"]} '
+                           '(no fresh strain measurement)')
+    status.add('accepted goals', counters.accepted)
+    status.add('refused goals', counters.refused)
+    if counters.last_refusal:
+        status.add('last refusal', counters.last_refusal)
+    if refusals:
+        status.summary(diagnostics.WARN, f'refused goal: {counters.last_refusal}')
+
+
 class SafetyStatus:
     """The ``safety`` part: the emergency stop, the joint's claim, the watchdog, refusals."""
 
     def __init__(self, plant):
         """Report on ``plant`` (a PlantNode)."""
         self._plant = plant
-        self._reported_messages = 0     # refused commands of the wrong length reported
+        self._reported_messages = 0     # refused commands (wrong length, strain mode) reported
 
     def __call__(self, status):
         """Fill ``status``."""
@@ -88,8 +129,7 @@ class SafetyStatus:
                            + (f' ({", ".join(tripped)})' if plant.several else ''))
         elif loop.refused_messages > self._reported_messages:
             status.summary(diagnostics.WARN, f'{loop.refused_messages - self._reported_messages}'
-                           f' voltage_commands of the wrong length (not {len(plant.joints)} '
-                           'values)')
+                           f' voltage commands refused: {loop.refused_reason}')
         elif refusals:
             status.summary(diagnostics.WARN, refusals[-1])
         self._reported_messages = loop.refused_messages

@@ -1,0 +1,212 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Strain control in the plant's loop: one StrainController per joint, run on every sample.
+
+As ros2_control's controller manager runs read -> update -> write next to
+the hardware, the plant's loop (hasel_ros.plant_loop), in ``control_mode:
+strain``, gives JointControl each sample just read and offers the voltages
+it returns to the joints' guards, which apply them from that sample on.
+The controller is hasel_ros.control.strain_control's, the one the command
+node runs over topics; here its measurement is the sample itself, never
+late, and its output acts from that sample on (``output_delay`` half a
+sample period: the zero-order hold's).
+
+Goals come from any thread through ``offer``: Setpoints (a strain per
+joint) and Trajectory (timed strains per joint, hasel_ros.control.trajectory).
+A goal is a command: a joint without a new one for ``command_timeout``
+(a trajectory counts until its last point) gets no voltage, so its guard's
+watchdog holds 0 V, and its controller starts over.  A hold on a joint's
+guard (emergency stop, fault, not active) drops its goal and its
+controller's state (no wind-up): after the hold, 0 V until a new goal.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from hasel_ros.control.strain_control import strain_alpha, StrainController
+from hasel_ros.control.trajectory import reachable_strain, scipy_interpolate, StrainTrajectory
+
+GOAL_QUEUE = 256
+"""Goals that wait for the next sample at most (older ones are dropped)."""
+
+
+@dataclass(frozen=True)
+class Setpoints:
+    """Strain setpoints (dimensionless) of some joints: {joint index: strain}."""
+
+    strains: dict
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Timed strain points of some joints: ``times`` (s on the loop's clock), {index: strains}."""
+
+    times: np.ndarray
+    strains: dict
+
+
+STOP = 'stop'
+"""An output of JointControl.step: command 0 V at once (the controller's feedback is stale)."""
+
+
+@dataclass
+class JointGoal:
+    """What one joint's controller follows, and since when."""
+
+    setpoint: float = None
+    """The strain setpoint; None while it follows a trajectory or has no goal."""
+
+    trajectory: StrainTrajectory = None
+    """The trajectory it follows (None for a setpoint)."""
+
+    received: float = None
+    """s, loop time of the last goal (None: no goal); a trajectory's lasts until its end."""
+
+    dropped: str = ''
+    """Why the last goal was dropped ('' if none was)."""
+
+
+class JointControl:
+    """The joints' strain controllers, stepped on the plant's samples (module docstring)."""
+
+    def __init__(self, stacks, settings, command_timeout, sample_period):
+        """
+        One StrainController per joint.
+
+        ``stacks``: each joint's hasel_ros.model.actuator.PouchStack (its
+        strain is the stroke over the stack's rest length); ``settings``:
+        each joint's CONTROL_SETTINGS (max_voltage included; output_delay is
+        half of ``sample_period``, s); ``command_timeout``
+        (s): the age of the last goal beyond which a joint gets no voltage.
+        ValueError naming the joint's index for a bad setting.
+        """
+        self.controllers = []
+        for index, (stack, own) in enumerate(zip(stacks, settings)):
+            own = dict(own, output_delay=0.5 * sample_period)
+            try:
+                self.controllers.append(StrainController(stack.pouch, **own))
+            except ValueError as error:
+                raise ValueError(f'joint {index}: {error}') from None
+        self.rest_lengths = np.array([stack.rest_length for stack in stacks])
+        """Each joint's rest length, m: a position (stroke, m) over it is the strain."""
+        self.reachable = [reachable_strain(stack.pouch, own['max_voltage'])
+                          for stack, own in zip(stacks, settings)]
+        """Largest strain each joint holds at its max_voltage: goals beyond are refused."""
+        self.command_timeout = float(command_timeout)
+        scipy_interpolate()             # now, not in the sample that takes the first trajectory
+        self.goals = [JointGoal() for _ in self.controllers]
+        self._queue = deque(maxlen=GOAL_QUEUE)
+
+    def __len__(self):
+        """Return the number of joints."""
+        return len(self.controllers)
+
+    # goals, from any thread -----------------------------------------------------------
+
+    def check_setpoint(self, index, strain):
+        """Return ``strain`` as a float; ValueError unless joint ``index`` can hold it."""
+        if isinstance(strain, bool) or not isinstance(strain, (int, float, np.floating)):
+            raise ValueError(f'a strain setpoint is a number, not {strain!r}')
+        strain = float(strain)
+        if not 0.0 <= strain <= self.reachable[index]:
+            raise ValueError(f'strain setpoint {strain!r} is outside the reachable '
+                             f'[0, {self.reachable[index]:.4g}]')
+        return strain
+
+    def offer(self, goal):
+        """Hand ``goal`` (Setpoints or Trajectory, checked) to the next sample."""
+        self._queue.append(goal)
+
+    # the loop ---------------------------------------------------------------------------
+
+    def step(self, now, strokes, velocities, applied, held):
+        """
+        Return each joint's output at ``now`` (s): a voltage (V), STOP, or None (no goal).
+
+        ``strokes`` (m) and ``velocities`` (m/s) are the sample just read,
+        ``applied`` the voltages applied up to it (V), ``held[i]`` whether
+        joint i's guard holds 0 V.  Alongside: ``command_times()``, when
+        each joint's goal came (the guards' watchdog counts from it).
+        """
+        strains = np.asarray(strokes) / self.rest_lengths
+        rates = np.asarray(velocities) / self.rest_lengths
+        while self._queue:
+            self._take(self._queue.popleft(), now, strains)
+        outputs = []
+        for index, (controller, goal) in enumerate(zip(self.controllers, self.goals)):
+            if held[index] or goal.received is None:
+                if goal.received is not None:
+                    self._drop(index, 'the guard held 0 V')
+                outputs.append(None)
+                continue
+            if now - goal.received > self.command_timeout:
+                self._drop(index, f'no goal for over {self.command_timeout:g} s')
+                outputs.append(None)
+                continue
+            if goal.trajectory is not None:
+                goal.received = max(goal.received, min(now, goal.trajectory.start
+                                                       + goal.trajectory.duration))
+            voltage = controller.update(now, strains[index], goal.setpoint, rates[index], now,
+                                        applied[index])
+            outputs.append(STOP if voltage == 0.0 and controller.status.stale else voltage)
+        return outputs
+
+    def command_times(self):
+        """Return, per joint, the loop time (s) of its last goal, or None."""
+        return [goal.received for goal in self.goals]
+
+    def _take(self, goal, now, strains):
+        if isinstance(goal, Setpoints):
+            for index, strain in goal.strains.items():
+                self.goals[index] = JointGoal(setpoint=strain, received=now)
+            return
+        for index, points in goal.strains.items():
+            controller, own = self.controllers[index], self.goals[index]
+            if own.received is not None:
+                alpha, rate = controller.reference_at(now)
+            else:
+                measured = strains[index] if math.isfinite(strains[index]) else 0.0
+                alpha, rate = strain_alpha(measured), 0.0
+            if goal.times[-1] <= now:       # over before it came: its last point
+                self.goals[index] = JointGoal(setpoint=float(points[-1]), received=now)
+                continue
+            trajectory = StrainTrajectory.plan(now, alpha, rate, goal.times, points)
+            controller.follow(trajectory)
+            self.goals[index] = JointGoal(trajectory=trajectory, received=now)
+
+    def _drop(self, index, why):
+        self.controllers[index].reset()
+        self.goals[index] = JointGoal(dropped=why)
+
+    # diagnostics -----------------------------------------------------------------------
+
+    def status(self, index, now):
+        """Return {name: value} of joint ``index``'s controller at ``now`` (s) for diagnostics."""
+        goal, status = self.goals[index], self.controllers[index].status
+        if goal.trajectory is not None:
+            kind, target = 'trajectory', goal.trajectory.final_strain
+        elif goal.received is not None:
+            kind, target = 'setpoint', goal.setpoint
+        else:
+            kind, target = 'none' + (f' ({goal.dropped})' if goal.dropped else ''), math.nan
+        return {'goal': kind, 'setpoint': target, 'reference': status.reference,
+                'tracking error': math.nan if status.error is None else status.error,
+                'goal age (s)': math.nan if goal.received is None else now - goal.received,
+                'controller': status.mode, 'saturated': status.saturated,
+                'gain correction': status.gain_correction}
