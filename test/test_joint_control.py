@@ -189,12 +189,14 @@ def test_without_a_new_goal_for_command_timeout_the_output_is_0_volts():
     assert rig.control.status(0, rig.time)['goal'].startswith('none (no goal for over')
 
 
-def test_a_trajectory_counts_as_fresh_until_its_last_point():
+def test_a_trajectory_from_rest_counts_as_fresh_until_its_last_point():
     rig = Rig('fig3_inertial')
     times = np.linspace(0.1, 1.0, 10)
-    run_trajectory(rig, times, np.full(10, 0.02), 0.0)
-    _, applied = rig.run(1.0 + TIMEOUT - 0.01)
+    run_trajectory(rig, times, np.r_[np.full(5, 0.03), np.full(5, 0.02)], 0.0)
+    strains, applied = rig.run(1.0 + TIMEOUT - 0.01)
     assert np.all(np.abs(applied[200:, 0]) > 0.0)   # past command_timeout of its arrival
+    assert strains[400, 0] == pytest.approx(0.03, rel=BAND)
+    assert strains[-1, 0] == pytest.approx(0.02, rel=BAND)
     _, applied = rig.run(0.05)
     assert applied[-1, 0] == 0.0
 

@@ -595,6 +595,8 @@ class StrainController:
         self._target = float(geometry.strain(trajectory.target))
         self._move, self._waiting = trajectory, None
         self._predictor = _predictor(self._actuator, self._target)
+        # It starts from where the actuator is: no restart as after 0 V.
+        self._status = replace(self._status, mode='closed_loop')
 
     def _command(self, t, phi_ref, alpha, dt, fresh, timely):
         """

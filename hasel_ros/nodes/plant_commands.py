@@ -114,7 +114,9 @@ class CommandTopics:
     def _control(self, what):
         control = self._plant.loop.control
         if control is None:
-            raise ValueError(f'{what} needs control_mode strain (it is voltage)')
+            raise ValueError(f'{what} needs control_mode strain (it is voltage)'
+                             if self._plant.values['control_mode'] == 'voltage'
+                             else f'{what} needs an active plant')
         return control
 
     def _offer(self, decode, message):
