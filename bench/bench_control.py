@@ -13,39 +13,49 @@
 # limitations under the License.
 
 """
-Closed-loop control over topics in real time, and sine tracking in the core.
+Closed-loop control over topics in real time, in two homes, and sine tracking in the core.
 
     python bench/bench_control.py [--presets fig3_inertial fig3_viscous] [--model-errors]
+        [--in-loop | --homes command plant] [--runs N] [--busy PROCESSES]
         [--realtime 50 | --priorities PLANT COMMAND OBSERVER LISTENER]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
-Over topics: plant, command (mode closed_loop, the preset's gains) and
-observer run as three processes on real time; for steps to 1, 3 and 5 %
-strain from rest it prints the overshoot and the 2 % settling time (from
-the first sample with a voltage, on the plant's stamps), then, with the
-setpoint held, the same after the plant's load_mass goes up by 20 % (from
-the stamp of the plant's parameter event: when it took the new load), the
-settling after it goes back (still with the setpoint held, so that the next
-step starts from a loop adapted to the preset's load), and the command
-node's measured feedback delay (its diagnostics: from the joint_states
-stamp to the voltage's publication).  Each step's line also gives, over
-its first 2 goals, the longest time between two samples received (a
-deadline the plant missed, or a sample the listener lost) and the longest
-time the applied voltage did not change (no new command reached the
-plant), and, over the diagnostics periods around it, the deadlines that
-the plant missed and the largest feedback delay.  ``--realtime PRIORITY``
-runs the three nodes at that SCHED_FIFO priority (doc/realtime.md) and the
-bench's own listener one below them: time-shared, it lost whole steps'
-samples to them (which read as "no voltage was applied").
-``--priorities`` gives each node, and the listener, a priority of its own
-(0: time-shared).  A line says what share of the plant's samples the
-listener got when it missed more than
-MISSED_SHARE of them.  ``--model-errors``: the
-steps only, with the command node's model off by +-20 % (viscosity, load,
-permittivity), the plant as the preset says.  ``--tracking`` runs the
-controller on the simulator (no ROS) with sine setpoints of 0.5-5 Hz on the
-inertial Fig. 3 actuator and prints the tracking error and phase lag.
-Needs the environment of tools/env.sh (source it first).
+Over topics, on real time, the controller runs in one of two homes: the
+command node (mode closed_loop, the preset's gains; plant, command and
+observer as three processes), or the plant's own loop (control_mode
+strain, the same gains; plant and observer as two processes).  In both the
+bench publishes the strain setpoint every SETPOINT_PERIOD.  For each of
+STEPS (1, 3 and 5 % strain from rest, 1 to 3 %) it prints the overshoot and
+the 2 % settling time (from rest: from the first sample with a voltage;
+from 1 %: from the setpoint's publication; on the plant's stamps), then,
+with the setpoint held, the same after the plant's load_mass goes up by
+20 % (from the stamp of the plant's parameter event: when it took the new
+load), the settling after it goes back (still with the setpoint held, so
+that the next step starts from a loop adapted to the preset's load), and
+the command node's measured feedback delay (its diagnostics: from the
+joint_states stamp to the voltage's publication).  Each step's line also
+gives, over its first 2 goals, the longest time between two samples
+received (a deadline the plant missed, or a sample the listener lost) and
+the longest time the applied voltage did not change (no new command
+reached the plant), and, over the diagnostics periods around it, the
+deadlines that the plant missed and the largest feedback delay.  A line
+says what share of the plant's samples the listener got when it missed
+more than MISSED_SHARE of them.
+
+``--in-loop`` runs both homes, one after the other, in each run, and in the
+plant's home a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
+(RMS error against the plant's own reference through the points, and the
+sine's phase lag).  ``--runs N`` repeats everything and ends with a count,
+per step, of the runs that met its goals; ``--busy K`` runs K CPU-bound
+processes beside the rig.  ``--realtime PRIORITY`` runs the nodes at that
+SCHED_FIFO priority (doc/realtime.md) and the bench's own listener one
+below them; ``--priorities`` gives each node, and the listener, a priority
+of its own (0: time-shared).  ``--model-errors``: the steps only, with the
+controller's model off by +-20 % (viscosity, load, permittivity), the
+plant as the preset says.  ``--tracking`` runs the controller on the
+simulator (no ROS) with sine setpoints of 0.5-5 Hz on the inertial Fig. 3
+actuator and prints the tracking error and phase lag.  Needs the
+environment of tools/env.sh (source it first).
 """
 
 import argparse
@@ -55,6 +65,7 @@ import subprocess
 import sys
 import time
 
+from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from rcl_interfaces.msg import ParameterEvent
@@ -65,10 +76,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_parameter_events
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from hasel_ros.config.node_settings import PLANT
 from hasel_ros.config.paramfile import load_parameters, preset_path
-from hasel_ros.control.strain_control import StrainController
+from hasel_ros.control.strain_control import strain_alpha, StrainController
+from hasel_ros.control.trajectory import StrainTrajectory
+from hasel_ros.model import geometry
 from hasel_ros.model.actuator import Actuator, PouchStack
 from hasel_ros.model.prediction import predict
 from hasel_ros.model.simulator import ActuatorSimulator
@@ -77,7 +91,12 @@ from hasel_ros.testing.domain import claim_isolated_domain
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_plant import realtime_prefix  # noqa: E402
 
-SETPOINTS = (0.01, 0.03, 0.05)
+STEPS = ((0.0, 0.01), (0.0, 0.03), (0.0, 0.05), (0.01, 0.03))
+"""(from, to) strain of each step; from 0: from rest."""
+SETPOINT_PERIOD = 0.05
+"""s between two publications of the setpoint (a setpoint stream is a command stream)."""
+HOMES = ('command', 'plant')
+"""Where the controller runs: the command node over topics, or the plant's loop (strain mode)."""
 BAND = 0.02
 SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
 MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
@@ -123,24 +142,30 @@ def longest_hold(samples, start, seconds):
 
 
 class Rig:
-    """Plant, command and observer as processes, and a node that listens and commands."""
+    """Plant, observer (and command) as processes, and a node that listens and commands."""
 
-    def __init__(self, preset, command_overrides=(), prefixes=None):
+    def __init__(self, preset, overrides=(), prefixes=None, home='command'):
         """
-        Start the three processes on a domain of their own; await samples.
+        Start the processes on a domain of their own; await samples.
 
-        ``prefixes``: node name -> the command that runs it (chrt), if any.
+        ``home`` 'command': the command node runs the controller (mode
+        closed_loop); 'plant': the plant does (control_mode strain), and no
+        command node runs.  ``overrides`` (-p name:=value ...) go to the
+        controller's node; ``prefixes``: node name -> the command that runs
+        it (chrt), if any.
         """
         _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
         params = str(preset_path(preset))
         prefixes = prefixes or {}
+        nodes = ((('plant', []), ('observer', []),
+                  ('command', ['-p', 'mode:=closed_loop', *overrides])) if home == 'command' else
+                 (('plant', ['-p', 'control_mode:=strain', *overrides]), ('observer', [])))
         self.processes = [subprocess.Popen(
             [*prefixes.get(name, ()), binary.format(name), '--ros-args', '--params-file', params,
              *extra],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            for name, extra in (('plant', []), ('observer', []),
-                                ('command', ['-p', 'mode:=closed_loop', *command_overrides]))]
+            for name, extra in nodes]
         rclpy.init()
         self.node = rclpy.create_node('bench_control')
         # Taking 1 kHz joint_states, rclpy.spin_once(node) took 46 % of a core and
@@ -150,10 +175,14 @@ class Rig:
         self.samples, self.delays, self.missed = [], [], []
         self.node.create_subscription(JointState, 'joint_states', self._on_sample, 1000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.load_changes = []
+        self.changes = []               # (stamp s, name) of the plant's parameter events
         self.node.create_subscription(ParameterEvent, '/parameter_events',
                                       self._on_parameter_event, qos_profile_parameter_events)
         self.setpoint = self.node.create_publisher(Float64, 'strain_setpoint', 10)
+        self.target = None
+        """The strain setpoint published every SETPOINT_PERIOD (None: none)."""
+        self.node.create_timer(SETPOINT_PERIOD, self._publish_setpoint)
+        self.trajectory = self.node.create_publisher(JointTrajectory, 'joint_trajectory', 10)
         self.plant = AsyncParameterClient(self.node, 'plant')
         self.rest_length = PouchStack.from_mapping(load_parameters(params)).rest_length
         self.spin_until(lambda: len(self.samples) > 500 and self.setpoint.get_subscription_count())
@@ -203,17 +232,27 @@ class Rig:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
-    def _on_parameter_event(self, event):
-        if event.node == '/plant' and any(parameter.name == 'load_mass'
-                                          for parameter in event.changed_parameters):
-            self.load_changes.append(event.stamp.sec + 1e-9 * event.stamp.nanosec)
+    def _publish_setpoint(self):
+        if self.target is not None:
+            self.setpoint.publish(Float64(data=self.target))
 
-    def set_load(self, load_mass):
-        """Set the plant's load_mass, kg; return the stamp of its parameter event, s."""
-        changes = len(self.load_changes)
-        future = self.plant.set_parameters([Parameter('load_mass', value=load_mass)])
-        self.spin_until(lambda: future.done() and len(self.load_changes) > changes)
-        return self.load_changes[-1]
+    def step_to(self, strain):
+        """Publish the setpoint ``strain`` now, and from then on every SETPOINT_PERIOD."""
+        self.target = strain
+        self._publish_setpoint()
+
+    def _on_parameter_event(self, event):
+        if event.node == '/plant':
+            stamp = event.stamp.sec + 1e-9 * event.stamp.nanosec
+            self.changes.extend((stamp, parameter.name) for parameter in event.changed_parameters)
+
+    def set_plant_parameter(self, name, value):
+        """Set the plant's parameter ``name``; return the stamp of its parameter event, s."""
+        changes = len(self.changes)
+        future = self.plant.set_parameters([Parameter(name, value=value)])
+        self.spin_until(lambda: future.done() and any(
+            changed == name for _, changed in self.changes[changes:]))
+        return next(stamp for stamp, changed in self.changes[changes:] if changed == name)
 
     def close(self):
         """Stop the processes and the node."""
@@ -226,72 +265,154 @@ class Rig:
         rclpy.try_shutdown()
 
 
-def over_topics(preset, error=None, prefixes=None):
+def over_topics(preset, error=None, prefixes=None, home='command'):
     """
-    Print the steps and the load disturbances of ``preset`` over topics.
+    Print the steps and the load disturbances of ``preset`` over topics; return the steps.
 
-    ``error`` (name, factor): the command node's model has that actuator
+    ``error`` (name, factor): the controller's model has that actuator
     parameter off by the factor (the plant keeps the preset's); then only
-    the steps run.  ``prefixes``: node name -> the command that runs it (chrt).
+    the steps run.  ``prefixes``: node name -> the command that runs it
+    (chrt); ``home``: where the controller runs (HOMES).  Each step is
+    returned as (label, whether it met the goals: overshoot <= 5 %, 2 %
+    settling <= the goal).
     """
     values = load_parameters(preset_path(preset))
     actuator = Actuator.from_mapping(values)
-    sample_rate = values.get('sample_rate', PLANT['sample_rate'].default)
     goal = SETTLING_FACTOR[preset] * predict(actuator).t_rise
-    window = max(1.0, 4.0 * goal)
-    overrides, label = (), preset
+    overrides, label = (), f'{home:7s} {preset}'
     if error:
         name, factor = error
         overrides = ('-p', f'{name}:={getattr(actuator, name) * factor!r}')
-        label = f'{preset} model {name} {factor:g}x'
-    rig = Rig(preset, overrides, prefixes)
+        label = f'{label} model {name} {factor:g}x'
+    rig = Rig(preset, overrides, prefixes, home)
+    steps = []
     try:
-        for setpoint in SETPOINTS:
-            rig.setpoint.publish(Float64(data=0.0))
-            rig.spin_for(max(2.0, 3.0 * goal))
-            rig.samples.clear()
-            rig.setpoint.publish(Float64(data=setpoint))
-            rig.spin_for(window)
-            if error:
-                disturbed = restored = math.inf
-            else:
-                disturbed = rig.set_load(1.2 * actuator.load_mass)
-                rig.spin_for(window)
-                # The load back, with the setpoint held: the next step then starts
-                # from a loop adapted to the preset's load, not to the heavier one.
-                restored = rig.set_load(actuator.load_mass)
-                rig.spin_for(window)
-            samples = np.array(rig.samples)
-            applied = np.flatnonzero(samples[:, 2] != 0.0) if samples.size else []
-            if not len(applied):
-                print(f'{label:14s} {setpoint * 100:4.0f} % | no voltage was applied', flush=True)
-                continue
-            start = samples[applied[0], 0]
-            before = samples[samples[:, 0] < disturbed]
-            missed, delay = rig.timing_around(start, 2.0 * goal)
-            step = settling(before[:, 0], before[:, 1], setpoint, start)
-            gap = largest_gap(before[:, 0], start, 2.0 * goal)
-            hold = longest_hold(before, start, 2.0 * goal)
-            line = (f'{label:14s} {setpoint * 100:4.0f} % | step: overshoot '
-                    f'{step[0] * 100:6.1f} % settling {step[1] * 1e3:7.1f} ms (largest gap '
-                    f'{gap * 1e3:.0f} ms, voltage unchanged up to {hold * 1e3:.0f} ms; around '
-                    f'it: {missed:g} missed deadlines, feedback delay up to {delay * 1e3:.1f} ms)')
-            if not error:
-                loaded = samples[samples[:, 0] < restored]
-                load = settling(loaded[:, 0], loaded[:, 1], setpoint, disturbed)
-                back = settling(samples[:, 0], samples[:, 1], setpoint, restored)
-                line += (f' | load +20 %: overshoot {load[0] * 100:6.1f} % settling '
-                         f'{load[1] * 1e3:7.1f} ms | load back: settling {back[1] * 1e3:6.1f} ms')
-            received = len(samples) / (sample_rate * (samples[-1, 0] - samples[0, 0]) + 1.0)
-            if received < 1.0 - MISSED_SHARE:
-                line += f' | received {received:.0%} of the samples'
-            print(f'{line} | goal {goal * 1e3:.0f} ms', flush=True)
+        if error and home == 'plant':
+            # The plant's controller took its model from the parameters it started
+            # with; the simulated actuator goes back to the preset's.
+            rig.set_plant_parameter(name, getattr(actuator, name))
+        for start, setpoint in STEPS:
+            step = one_step(rig, label, actuator, goal, start, setpoint, disturb=not error)
+            met = step is not None and step[0] <= 0.05 and step[1] <= goal
+            steps.append((f'{label} {start * 100:g}->{setpoint * 100:g} %', met))
     finally:
         rig.close()
     if rig.delays:
         _, means, maxima = np.array(rig.delays).T
         print(f'{label:14s} feedback delay (joint_states stamp to publication): mean '
               f'{means.mean() * 1e3:.2f} ms, largest {maxima.max() * 1e3:.2f} ms')
+    return steps
+
+
+def one_step(rig, label, actuator, goal, start, setpoint, disturb):
+    """
+    Run and print one step from ``start`` to ``setpoint`` (and the load steps if ``disturb``).
+
+    Return (overshoot, settling s) of the step, None if no voltage was applied.
+    """
+    window = max(1.0, 4.0 * goal)
+    rig.step_to(start)
+    rig.spin_for(max(2.0, 3.0 * goal))
+    rig.samples.clear()
+    published = rig.node.get_clock().now().nanoseconds * 1e-9
+    rig.step_to(setpoint)
+    rig.spin_for(window)
+    disturbed = restored = math.inf
+    if disturb:
+        disturbed = rig.set_plant_parameter('load_mass', 1.2 * actuator.load_mass)
+        rig.spin_for(window)
+        # The load back, with the setpoint held: the next step then starts
+        # from a loop adapted to the preset's load, not to the heavier one.
+        restored = rig.set_plant_parameter('load_mass', actuator.load_mass)
+        rig.spin_for(window)
+    samples = np.array(rig.samples)
+    applied = np.flatnonzero(samples[:, 2] != 0.0) if samples.size else []
+    name = f'{label:14s} {start * 100:g}->{setpoint * 100:g} %'
+    if not len(applied):
+        print(f'{name} | no voltage was applied', flush=True)
+        return None
+    # From rest: from the first voltage; from a held setpoint: from its publication.
+    began = samples[applied[0], 0] if start == 0.0 else published
+    before = samples[samples[:, 0] < disturbed]
+    missed, delay = rig.timing_around(began, 2.0 * goal)
+    step = settling(before[:, 0], before[:, 1], setpoint, began)
+    gap = largest_gap(before[:, 0], began, 2.0 * goal)
+    hold = longest_hold(before, began, 2.0 * goal)
+    line = (f'{name} | step: overshoot {step[0] * 100:6.1f} % settling '
+            f'{step[1] * 1e3:7.1f} ms (largest gap {gap * 1e3:.0f} ms, voltage unchanged up to '
+            f'{hold * 1e3:.0f} ms; around it: {missed:g} missed deadlines, feedback delay up to '
+            f'{delay * 1e3:.1f} ms)')
+    if disturb:
+        loaded = samples[samples[:, 0] < restored]
+        load = settling(loaded[:, 0], loaded[:, 1], setpoint, disturbed)
+        back = settling(samples[:, 0], samples[:, 1], setpoint, restored)
+        line += (f' | load +20 %: overshoot {load[0] * 100:6.1f} % settling '
+                 f'{load[1] * 1e3:7.1f} ms | load back: settling {back[1] * 1e3:6.1f} ms')
+    sample_rate = PLANT['sample_rate'].default
+    received = len(samples) / (sample_rate * (samples[-1, 0] - samples[0, 0]) + 1.0)
+    if received < 1.0 - MISSED_SHARE:
+        line += f' | received {received:.0%} of the samples'
+    print(f'{line} | goal {goal * 1e3:.0f} ms', flush=True)
+    return step
+
+
+FIVE_POINTS = ((0.2, 0.4, 0.6, 0.8, 1.0), (0.01, 0.03, 0.02, 0.04, 0.02))
+"""The 5-point trajectory: time_from_start s, strain; from rest at 1 %."""
+
+
+def trajectory_message(start, times, strains, rest_length):
+    """Return the JointTrajectory of joint hasel through (``times``, ``strains``) at ``start``."""
+    message = JointTrajectory(joint_names=['hasel'])
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(round(start * 1e9), 10 ** 9)
+    for t, strain in zip(times, strains):
+        seconds, nanoseconds = divmod(round(t * 1e9), 10 ** 9)
+        message.points.append(JointTrajectoryPoint(
+            positions=[strain * rest_length], time_from_start=Duration(sec=seconds,
+                                                                       nanosec=nanoseconds)))
+    return message
+
+
+def trajectories_over_topics(preset, prefixes=None):
+    """
+    Print the tracking of a JointTrajectory by the plant's loop: 5 points, and a 1 Hz sine.
+
+    From rest at the trajectory's first strain; the error is against the
+    plant's own reference through the points (hasel_ros.control.trajectory),
+    on the samples' stamps.  Return (RMS error as a share of the range,
+    sine phase lag deg).
+    """
+    stack = PouchStack.from_mapping(load_parameters(preset_path(preset)))
+    sine_times = np.arange(1, 401) * 0.01
+    cases = (FIVE_POINTS, (sine_times, 0.03 + 0.01 * np.sin(2 * np.pi * sine_times)))
+    rig = Rig(preset, (), prefixes, 'plant')
+    results = []
+    try:
+        for case, (times, strains) in enumerate(cases):
+            times, strains = np.asarray(times), np.asarray(strains)
+            rest = 0.01 if case == 0 else 0.03
+            rig.step_to(rest)
+            rig.spin_for(2.0)
+            start = rig.node.get_clock().now().nanoseconds * 1e-9 + 0.2
+            rig.target = None           # the trajectory is the goal now
+            rig.trajectory.publish(trajectory_message(start, times, strains, stack.rest_length))
+            rig.samples.clear()
+            rig.spin_for(0.2 + times[-1] + 0.2)
+            samples = np.array(rig.samples)
+            reference = StrainTrajectory.plan(start - 0.1, strain_alpha(rest), 0.0,
+                                              start + times, strains)
+            within = (samples[:, 0] >= start) & (samples[:, 0] <= start + times[-1])
+            t, measured = samples[within, 0], samples[within, 1]
+            wanted = np.array([geometry.strain(reference.at(moment)[0]) for moment in t])
+            results.append(np.sqrt(np.mean((measured - wanted) ** 2)) / np.ptp(strains))
+        late = t >= start + 1.0
+        phasor = np.sum((measured[late] - 0.03) * np.exp(-2j * np.pi * (t[late] - start)))
+        lag = -np.degrees(np.angle(phasor / -1j))
+    finally:
+        rig.close()
+    print(f'plant   {preset} trajectory, 5 points over 1 s: RMS error {results[0] * 100:.2f} % '
+          f'of its range | sine 1 Hz, 3 +- 1 %: RMS error {results[1] * 100:.2f} % of its range, '
+          f'phase lag {lag:.2f} deg', flush=True)
+    return results[0], lag
 
 
 def tracking(plot=None):
@@ -364,24 +485,62 @@ def main():
                             metavar=('PLANT', 'COMMAND', 'OBSERVER', 'LISTENER'),
                             help="SCHED_FIFO priorities of each node and of the bench's "
                             'listener (0: normal scheduling)')
+    parser.add_argument('--in-loop', action='store_true',
+                        help="the controller in the plant's loop (control_mode strain) beside "
+                        'the command node, each run, and trajectories through the plant')
+    parser.add_argument('--homes', nargs='+', choices=HOMES,
+                        help='where the controller runs (default: command; both with --in-loop)')
+    parser.add_argument('--runs', type=int, default=1, help='runs of everything (default 1)')
+    parser.add_argument('--busy', type=int, default=0, metavar='PROCESSES',
+                        help='CPU-bound processes that run beside the rig')
     parser.add_argument('--plot')
     options = parser.parse_args()
     if options.tracking:
         tracking(options.plot)
         return 0
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(options.busy)]
+    try:
+        tally(run_all(options), options.runs)
+    finally:
+        for process in busy:
+            process.kill()
+    return 0
+
+
+def run_all(options):
+    """Run every rig that ``options`` ask for; return the steps (over_topics) of all."""
     *nodes, listener = options.priorities or (
         [options.realtime] * len(NODES) + [max(options.realtime - 1, 0)])
     prefixes = {name: realtime_prefix(priority) for name, priority in zip(NODES, nodes)}
     if listener:
         # before rclpy starts the listener's threads, which inherit the policy
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(listener))
-    for preset in options.presets:
-        if options.model_errors:
-            for error in MODEL_ERRORS:
-                over_topics(preset, error, prefixes)
-        else:
-            over_topics(preset, prefixes=prefixes)
-    return 0
+    homes = options.homes or (HOMES if options.in_loop else HOMES[:1])
+    steps = []
+    for run in range(options.runs):
+        if options.runs > 1:
+            print(f'run {run + 1} of {options.runs}', flush=True)
+        for preset in options.presets:
+            for home in homes:
+                for error in (MODEL_ERRORS if options.model_errors else [None]):
+                    steps += over_topics(preset, error, prefixes, home)
+            if 'plant' in homes and not options.model_errors:
+                rms, lag = trajectories_over_topics(preset, prefixes)
+                steps.append((f'plant   {preset} 5-point trajectory', rms <= 0.05))
+                steps.append((f'plant   {preset} 1 Hz sine', abs(lag) <= 5.0))
+    return steps
+
+
+def tally(steps, runs):
+    """Print, per step, in how many of the ``runs`` it met its goals."""
+    if runs < 2:
+        return
+    print('\nmet the goals (overshoot <= 5 %, 2 % settling <= goal; trajectory RMS <= 5 % of '
+          'the range; sine lag <= 5 deg):')
+    for label in dict.fromkeys(label for label, _ in steps):
+        outcomes = [met for name, met in steps if name == label]
+        print(f'  {label:55s} {sum(outcomes):3d} of {len(outcomes)}')
 
 
 if __name__ == '__main__':
