@@ -419,7 +419,7 @@ def tracking(plot=None):
     """Print (and plot) sine tracking of the inertial Fig. 3 actuator on the simulator."""
     actuator = Actuator.from_mapping(load_parameters(preset_path('fig3_inertial')))
     gains = {name: value for name, value in load_parameters(preset_path('fig3_inertial')).items()
-             if name.endswith('_gain') or name == 'setpoint_transition_time'}
+             if name.endswith('_gain') or name == 'minimum_move_time'}
     rate, rows = 1000.0, []
     for frequency in TRACKING_FREQUENCIES:
         controller = StrainController(actuator, **gains)

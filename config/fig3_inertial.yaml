@@ -27,5 +27,5 @@
     integral_gain: 160.0        # 1/s
     derivative_gain: 0.0334     # s
     output_delay: 0.0015           # s: the plant applies a command from its next sample
-    setpoint_transition_time: 0.04 # s: shortest move: tolerates late commands (doc/control.md)
+    minimum_move_time: 0.04        # s: shortest move: tolerates late commands (doc/control.md)
     feedback_delay_limit: 0.01     # s: an older measurement is too late to act on (doc/control.md)

@@ -27,4 +27,4 @@
     integral_gain: 97.8         # 1/s
     derivative_gain: 0.0       # s
     output_delay: 0.0015           # s: the plant applies a command from its next sample
-    setpoint_transition_time: 0.3  # s: shortest move: tolerates a model 20 % less viscous
+    minimum_move_time: 0.3         # s: shortest move: tolerates a model 20 % less viscous

@@ -61,7 +61,7 @@ def preset_gains(name):
 def preset_settings(name):
     """Return the closed-loop settings of config/<name>.yaml: gains, shortest move, delay limit."""
     values = load_parameters(preset_path(name))
-    return {key: values[key] for key in (*GAIN_NAMES, 'setpoint_transition_time',
+    return {key: values[key] for key in (*GAIN_NAMES, 'minimum_move_time',
                                          'feedback_delay_limit') if key in values}
 
 
@@ -253,14 +253,14 @@ def test_the_presets_shortest_move_tolerates_late_commands(inertial):
     # goal at 1 and 3 % (35 ms); the 5 % step takes 49 ms, within the factor
     # of 2 that the goals allow for a wrong model (doc/control.md).
     goal = goal_time(inertial, 'inertial')
-    assert INERTIAL_GAINS['setpoint_transition_time'] == 0.04
+    assert INERTIAL_GAINS['minimum_move_time'] == 0.04
     for setpoint in (0.01, 0.03, 0.05):
         times, strains, _ = over_a_link(inertial, setpoint, 2.0 * goal, every=2, lag=1,
                                         **INERTIAL_GAINS)
         overshoot, settling = overshoot_and_settling(times, strains, setpoint)
         assert overshoot <= 0.05
         assert settling <= (goal if setpoint < 0.05 else 2.0 * goal)
-    fastest = dict(INERTIAL_GAINS, setpoint_transition_time=0.0)
+    fastest = dict(INERTIAL_GAINS, minimum_move_time=0.0)
     times, strains, _ = over_a_link(inertial, 0.01, 2.0 * goal, every=2, lag=1, **fastest)
     assert overshoot_and_settling(times, strains, 0.01)[0] > 0.1
 
@@ -377,7 +377,7 @@ def test_the_move_is_as_long_as_the_model_needs_or_as_asked(inertial, viscous):
             durations[name, setpoint] = controller.status.move_duration
     assert durations['inertial', 0.01] < durations['inertial', 0.05] < durations['viscous', 0.01]
     assert durations['viscous', 0.01] < durations['viscous', 0.05]
-    controller = StrainController(inertial, setpoint_transition_time=1.0)
+    controller = StrainController(inertial, minimum_move_time=1.0)
     controller.update(0.0, 0.0, 0.05)
     assert controller.status.move_duration == 1.0
     # a step of the voltage to the equilibrium overshoots by more than 200 % (the model's
@@ -587,7 +587,7 @@ def test_time_going_back_starts_over(viscous):
     ({'feedback_timeout': 0.0}, 'feedback_timeout'),
     ({'stale_feedback': 'hold'}, 'stale_feedback'),
     ({'feedback_delay_limit': 0.0}, 'feedback_delay_limit'),
-    ({'setpoint_transition_time': '1'}, 'setpoint_transition_time'),
+    ({'minimum_move_time': '1'}, 'minimum_move_time'),
     ({'gain': 1.0}, 'gain'),
 ])
 def test_bad_settings_are_refused_by_name(viscous, settings, name):

@@ -175,7 +175,9 @@ PER_JOINT_NAMES = frozenset(name for names in PER_JOINT.values() for name in nam
 NODE_NAMES = ('plant', 'command', 'observer')
 """The hasel_ros nodes' names (bringup runs the three, in namespaces)."""
 
-DEPRECATED = {'plant': {'rate': 'sample_rate'}, 'command': {'rate': 'publish_rate'},
+DEPRECATED = {'plant': {'rate': 'sample_rate', 'setpoint_transition_time': 'minimum_move_time'},
+              'command': {'rate': 'publish_rate',
+                          'setpoint_transition_time': 'minimum_move_time'},
               'observer': {'rate': 'expected_rate'}}
 """
 Old parameter names that still work at start-up, per node: {old name: new name}.

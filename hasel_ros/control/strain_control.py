@@ -27,7 +27,7 @@ force does (doc/control.md has the derivation and how to tune it):
   reference is to the setpoint's equilibrium.  ``phi_ref(t)`` is the voltage
   that the model needs to follow it exactly: the equation of motion solved
   for phi (model inversion; the model is differentially flat in alpha), with
-  the actuator's parameters.  The move lasts ``setpoint_transition_time``
+  the actuator's parameters.  The move lasts ``minimum_move_time``
   or longer (a step of less than ASTRAY of the setpoint, as a sine's
   samples are, that share of it): the shortest duration over which phi_ref
   stays within
@@ -114,7 +114,7 @@ CONTROL_SETTINGS = {
     'output_delay': Setting(0.0, 's', 'time from an output to the actuator applying it, '
                             'plus half an output period; the feedforward and the prediction '
                             'lead by it', low=0.0, high=0.1),
-    'setpoint_transition_time': Setting(0.0, 's', 'shortest move of the reference to a new '
+    'minimum_move_time': Setting(0.0, 's', 'shortest move of the reference to a new '
                                         'setpoint 20 % or more away (a smaller step: in '
                                         'proportion); 0 = as fast as the model can follow '
                                         'within the voltage limits', low=0.0),
@@ -662,10 +662,10 @@ class StrainController:
             self._move = Move.rest(t, geometry.ALPHA_UNZIPPED)
             return
         self._predictor = _predictor(self._actuator, setpoint)
-        # setpoint_transition_time is the shortest move of a step of ASTRAY of the
+        # minimum_move_time is the shortest move of a step of ASTRAY of the
         # setpoint or more, smaller steps (a sine's samples) in proportion
         step = abs(setpoint - float(geometry.strain(state[0]))) / (ASTRAY * setpoint)
-        shortest = self._settings['setpoint_transition_time'] * min(step, 1.0)
+        shortest = self._settings['minimum_move_time'] * min(step, 1.0)
         self._move = fastest_move(self._actuator, t, *state, strain_alpha(setpoint),
                                   self._phi_max, shortest)
         if from_rest and self._measurements.applied is not None:
