@@ -16,6 +16,7 @@
 
 import io
 import json
+import os
 import re
 import subprocess
 import sys
@@ -68,6 +69,15 @@ def test_help_answers_without_the_model(repo, name):
     slow = set(SLOW) - set(ALLOWED.get(name, ()))
     loaded = [m for m in found['modules'] if m in MODEL or m.split('.')[0] in slow]
     assert loaded == [], f'{name} --help imported {loaded}'
+
+
+def test_the_nodes_run_blas_in_their_own_thread(monkeypatch):
+    # A BLAS thread pool made a 3 x 3 expm take 8 ms on a busy machine (executables.py).
+    monkeypatch.delenv('OPENBLAS_NUM_THREADS', raising=False)
+    monkeypatch.setenv('OMP_NUM_THREADS', '3')
+    executables.single_threaded_blas()
+    assert os.environ['OPENBLAS_NUM_THREADS'] == '1'
+    assert os.environ['OMP_NUM_THREADS'] == '3'        # the caller's choice is kept
 
 
 def test_a_node_says_it_takes_ros_arguments(capsys):

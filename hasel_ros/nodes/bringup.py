@@ -37,7 +37,7 @@ answers at once.
 import argparse
 import sys
 
-from hasel_ros.nodes.executables import user_arguments
+from hasel_ros.nodes.executables import single_threaded_blas, user_arguments
 
 
 def parse(argv):
@@ -126,6 +126,7 @@ def summary_of(observer):
 def main(argv=None):
     """Entry point of the bringup executable."""
     options, ros_arguments = parse(argv)
+    single_threaded_blas()
     from hasel_ros.nodes import runner
     from hasel_ros.nodes.command import CommandNode
     from hasel_ros.nodes.observer import ObserverNode

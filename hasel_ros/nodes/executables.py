@@ -23,6 +23,7 @@ of its own: the arguments from ``--ros-args`` up to ``--`` are rcl's, and a
 """
 
 import importlib
+import os
 import sys
 
 SUMMARIES = {
@@ -69,11 +70,26 @@ def wants_help(argv):
     return any(token in ('-h', '--help') for token in user_arguments(argv)[1:])
 
 
+def single_threaded_blas():
+    """
+    Make numpy's BLAS (OpenBLAS) run in the calling thread; call it before numpy is imported.
+
+    A node's matrices are tiny, and a BLAS thread pool that wakes its
+    threads on a busy 2-core machine made the strain controller's 3 x 3
+    matrix exponential (scipy.linalg.expm) take 8 ms instead of 12 us: in
+    the plant's sampling thread, 8 missed samples at 1 kHz.  A value the
+    caller set is kept.
+    """
+    for variable in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS'):
+        os.environ.setdefault(variable, '1')
+
+
 def start(name, args=None):
     """Print node ``name``'s usage if ``args`` (default sys.argv) asks, else run the node."""
     if wants_help(sys.argv if args is None else args):
         print(USAGE.format(name=name, summary=SUMMARIES[name]))
         return 0
+    single_threaded_blas()
     return importlib.import_module(f'hasel_ros.nodes.{name}').main(args)
 
 
