@@ -224,7 +224,9 @@ class PlantLoop:
         self.backend.activate()
         with self.lock:
             self.fault, self.fault_pending = '', False
-            self._commands.clear()      # a command from before arming is stale
+            self._commands.clear()      # a command or goal from before arming is stale
+            if self.control is not None:
+                self.control.reset()
             self.guards.release(FAULT)
             self.guards.release(INACTIVE)
             self.schedule.index = max(self.schedule.index, self._due_index())
@@ -262,8 +264,8 @@ class PlantLoop:
 
     @property
     def command_waiting(self):
-        """Whether a command waits for the next sample."""
-        return self._commands.waiting
+        """Whether a command (or in strain mode a goal) waits for the next sample."""
+        return self._commands.waiting or (self.control is not None and self.control.waiting)
 
     def emergency_stop(self, stop):
         """Latch (True) or release (False) the emergency stop; on hardware, latching faults."""

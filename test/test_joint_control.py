@@ -216,6 +216,19 @@ def test_an_emergency_stop_gives_0_volts_at_the_next_sample_and_forgets_the_goal
     assert abs(applied[-1, 0]) > 0.0
 
 
+def test_after_a_fault_nothing_moves_until_a_new_goal():
+    rig = Rig('fig3_inertial')
+    rig.run(0.3, 0.03)
+    rig.loop.raise_fault('test fault')
+    rig.loop.deactivate()
+    rig.loop.activate()
+    _, applied = rig.run(0.1)
+    assert np.all(applied == 0.0)
+    assert rig.control.status(0, rig.time)['goal'] == 'none'
+    _, applied = rig.run(0.1, 0.03)
+    assert abs(applied[-1, 0]) > 0.0
+
+
 def test_voltage_commands_are_refused_in_strain_mode():
     rig = Rig('fig3_inertial')
     rig.loop.offer([5000.0])

@@ -27,6 +27,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from hasel_ros.config.node_settings import PLANT
 from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control.joint_control import Setpoints
 from hasel_ros.model.actuator import PouchStack
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.testing.probe import latest_status
@@ -212,3 +213,16 @@ def test_control_mode_changes_only_at_0_volts(harness):
         assert not result.successful and 'only at 0 V' in result.reason
     assert plant.values['control_mode'] == 'strain'
     assert plant.loop.control is not None
+
+
+def test_on_simulated_time_the_batches_wait_for_the_strain_modes_command_streams(harness):
+    plant = make_plant(harness)
+    states = harness.record(JointState, 'joint_states')
+    voltage = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    harness.spin_until(lambda: states and voltage.get_subscription_count(), 10.0)
+    assert not plant.commands.commanded()           # voltages are not its commands now
+    setpoint = harness.node.create_publisher(Float64, 'strain_setpoint', 10)
+    harness.spin_until(lambda: setpoint.get_subscription_count(), 10.0)
+    harness.spin_until(plant.commands.commanded, 10.0)
+    plant.loop.control.offer(Setpoints({0: 0.02}))
+    assert plant.loop.command_waiting               # a goal waits, as a command would

@@ -133,6 +133,11 @@ class JointControl:
         """Hand ``goal`` (Setpoints or Trajectory, checked) to the next sample."""
         self._queue.append(goal)
 
+    @property
+    def waiting(self):
+        """Whether a goal waits for the next sample."""
+        return bool(self._queue)
+
     # the loop ---------------------------------------------------------------------------
 
     def step(self, now, strokes, velocities, applied, held):
@@ -166,6 +171,12 @@ class JointControl:
                                         applied[index])
             outputs.append(STOP if voltage == 0.0 and controller.status.stale else voltage)
         return outputs
+
+    def reset(self):
+        """Drop every goal, waiting or followed, and the controllers' state."""
+        self._queue.clear()
+        for index in range(len(self)):
+            self._drop(index, '')
 
     def command_times(self):
         """Return, per joint, the loop time (s) of its last goal, or None."""

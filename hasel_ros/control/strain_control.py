@@ -589,13 +589,12 @@ class StrainController:
         """
         Follow ``trajectory`` (hasel_ros.control.trajectory.StrainTrajectory) from now on.
 
-        Its largest strain (``target``) takes the setpoint's part in scaling
-        the feedback's authority and the integral action.
+        Its largest strain scales the feedback as a setpoint does.  It starts
+        where the reference is: no restart as after 0 V (mode 'zero').
         """
         self._target = float(geometry.strain(trajectory.target))
         self._move, self._waiting = trajectory, None
         self._predictor = _predictor(self._actuator, self._target)
-        # It starts from where the actuator is: no restart as after 0 V.
         self._status = replace(self._status, mode='closed_loop')
 
     def _command(self, t, phi_ref, alpha, dt, fresh, timely):

@@ -63,9 +63,15 @@ outside the executor so that callbacks do not delay it (hasel_ros.hardware.timin
 Simulated time (``simulated_time: true``, simulated backend only): the plant
 owns the clock, starting at 0 s, and runs ``time_scale`` times faster than
 real time (0 = as fast as it can), in batches sized by real time; while a
-node publishes voltage_command, each batch waits (COMMAND_WAIT at most) for
-a command computed on the previous batch's /clock, which applies from the
-sample of that clock's time.  It never follows another node's /clock:
+node publishes voltage_command or joint_commands (in strain mode:
+strain_setpoint or joint_commands), each batch waits (COMMAND_WAIT at most)
+for a command computed on the previous batch's /clock, which applies from
+the sample of that clock's time.
+
+``control_mode: strain`` runs the strain controller in the plant's loop,
+on each sample, towards the goals of hasel_ros.nodes.plant_commands
+(strain setpoints, trajectories, joint commands); voltage commands are
+then refused (doc/control.md).  It never follows another node's /clock:
 ``use_sim_time`` without ``simulated_time`` is refused at start.
 """
 

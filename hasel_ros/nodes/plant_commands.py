@@ -100,16 +100,21 @@ class CommandTopics:
         self.voltage_subscription = plant.create_subscription(
             voltage_command_type(several), 'voltage_commands' if several else 'voltage_command',
             plant.loop.offer, COMMAND_QOS, raw=True)
-        plant.create_subscription(Float64MultiArray if several else Float64, 'strain_setpoint',
-                                  self._on_setpoint, GOAL_QOS)
+        self.setpoint_subscription = plant.create_subscription(
+            Float64MultiArray if several else Float64, 'strain_setpoint', self._on_setpoint,
+            GOAL_QOS)
         plant.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory,
                                   GOAL_QOS, raw=True)
-        plant.create_subscription(JointState, 'joint_commands', self._on_joint_commands,
-                                  GOAL_QOS)
+        self.joint_command_subscription = plant.create_subscription(
+            JointState, 'joint_commands', self._on_joint_commands, GOAL_QOS)
 
     def commanded(self):
-        """Return whether a node publishes on the (remapped) voltage command topic."""
-        return self._plant.count_publishers(self.voltage_subscription.topic_name)
+        """Return whether a node publishes commands: voltages, or in strain mode setpoints."""
+        streams = ((self.voltage_subscription, self.joint_command_subscription)
+                   if self._plant.loop.control is None else
+                   (self.setpoint_subscription, self.joint_command_subscription))
+        return any(self._plant.count_publishers(subscription.topic_name)
+                   for subscription in streams)
 
     def _control(self, what):
         control = self._plant.loop.control
