@@ -586,12 +586,7 @@ class StrainController:
         return float(alpha), float(rate)
 
     def follow(self, trajectory):
-        """
-        Follow ``trajectory`` (hasel_ros.control.trajectory.StrainTrajectory) from now on.
-
-        Its largest strain scales the feedback as a setpoint does.  It starts
-        where the reference is: no restart as after 0 V (mode 'zero').
-        """
+        """Follow a hasel_ros.control.trajectory.StrainTrajectory from where it starts."""
         self._target = float(geometry.strain(trajectory.target))
         self._move, self._waiting = trajectory, None
         self._predictor = _predictor(self._actuator, self._target)
