@@ -114,10 +114,10 @@ CONTROL_SETTINGS = {
     'output_delay': Setting(0.0, 's', 'time from an output to the actuator applying it, '
                             'plus half an output period; the feedforward and the prediction '
                             'lead by it', low=0.0, high=0.1),
-    'minimum_move_time': Setting(0.0, 's', 'shortest move of the reference to a new '
-                                        'setpoint 20 % or more away (a smaller step: in '
-                                        'proportion); 0 = as fast as the model can follow '
-                                        'within the voltage limits', low=0.0),
+    'minimum_move_time': Setting(0.0, 's', 'shortest move of the reference to a new setpoint '
+                                 '20 % or more away (a smaller step: in proportion); 0 = as '
+                                 'fast as the model can follow within the voltage limits',
+                                 low=0.0),
 }
 """Every setting of a StrainController: default, unit, meaning and allowed range."""
 
@@ -712,7 +712,6 @@ class StrainController:
             else:
                 self._gain = max(self._gain + increment, 0.0)
         return error, self._gain * phi_ref + clipped
-
 
 
 AUTOTUNE_STRAINS = (0.01, 0.05)

@@ -66,13 +66,13 @@ real time (0 = as fast as it can), in batches sized by real time; while a
 node publishes voltage_command or joint_commands (in strain mode:
 strain_setpoint or joint_commands), each batch waits (COMMAND_WAIT at most)
 for a command computed on the previous batch's /clock, which applies from
-the sample of that clock's time.
+the sample of that clock's time.  It never follows another node's /clock:
+``use_sim_time`` without ``simulated_time`` is refused at start.
 
 ``control_mode: strain`` runs the strain controller in the plant's loop,
 on each sample, towards the goals of hasel_ros.nodes.plant_commands
 (strain setpoints, trajectories, joint commands); voltage commands are
-then refused (doc/control.md).  It never follows another node's /clock:
-``use_sim_time`` without ``simulated_time`` is refused at start.
+then refused (doc/control.md).
 """
 
 import functools
@@ -146,7 +146,6 @@ AUTOSTART_DELAY = 1e-3
 
 FAULT_CHECK_PERIOD = 0.02
 """s between the executor's checks for a fault that the sampler found."""
-
 
 
 class NodeLog:
@@ -362,8 +361,7 @@ class PlantNode(LifecycleNode):
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (f' (reset: {", ".join(reset)})' if reset else ''))
 
-    # commands, emergency stop, service ------------------------------------------
-
+    # emergency stop, service ----------------------------------------------------
 
     def _on_emergency_stop(self, stop):
         latched = EMERGENCY_STOP in self.loop.guards.holds
