@@ -137,6 +137,28 @@ def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, 
     assert len(strain) < 100 + 3000 * seconds
 
 
+@pytest.mark.parametrize('preset', ['fig3_inertial', 'fig3_viscous'])
+def test_the_plant_tracks_a_strain_setpoint_in_its_own_loop(install_tree, processes, harness,
+                                                            preset):
+    # In real time, plant and observer as processes, the setpoints from the test.
+    binary = install_tree / 'lib' / 'hasel_ros'
+    for name, extra in (('plant', ['-p', 'control_mode:=strain']), ('observer', [])):
+        processes.append(subprocess.Popen(
+            [str(binary / name), '--ros-args', '-r', f'__ns:={NAMESPACE}', '--params-file',
+             str(preset_path(preset)), *extra],
+            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT))
+    strain = harness.record(Float64, f'{NAMESPACE}/strain', depth=10000)
+    setpoint = harness.node.create_publisher(Float64, f'{NAMESPACE}/strain_setpoint', 10)
+    harness.node.create_timer(0.05, lambda: setpoint.publish(Float64(data=0.03)))
+    harness.spin_until(lambda: len(strain) > 100, 30.0)
+
+    def settled():
+        """Half a second of the observer's strain within 2 % of the setpoint."""
+        last = np.array([m.data for m in strain[-500:]])
+        return len(strain) > 600 and np.max(np.abs(last - 0.03)) < 0.02 * 0.03
+    harness.spin_until(settled, 30.0)
+
+
 def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harness):
     states = harness.record(JointState, f'{NAMESPACE}/joint_states', depth=10000)
     commands = harness.record(Float64, f'{NAMESPACE}/voltage_command')
