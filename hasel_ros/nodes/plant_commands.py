@@ -60,7 +60,12 @@ COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 
 GOAL_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE)
-"""Goals: each counts (a setpoint for one joint, a trajectory for another)."""
+"""Setpoints and joint commands: each counts (a goal for one joint, the next for another)."""
+
+TRAJECTORY_QOS = QoSProfile(depth=2, history=HistoryPolicy.KEEP_LAST,
+                            reliability=ReliabilityPolicy.RELIABLE)
+"""Trajectories: a new one replaces the running one, and at most two of up to
+MAX_TRAJECTORY_BYTES wait in the queue."""
 
 
 def voltage_command_type(several):
@@ -104,7 +109,7 @@ class CommandTopics:
             Float64MultiArray if several else Float64, 'strain_setpoint', self._on_setpoint,
             GOAL_QOS)
         plant.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory,
-                                  GOAL_QOS, raw=True)
+                                  TRAJECTORY_QOS, raw=True)
         self.joint_command_subscription = plant.create_subscription(
             JointState, 'joint_commands', self._on_joint_commands, GOAL_QOS)
 
