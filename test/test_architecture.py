@@ -15,7 +15,7 @@
 """
 The layers of doc/architecture.md, read off the source with ast.
 
-Low to high: settings; model; analysis; control; hardware and safety;
+Low to high: settings and parallel; model; analysis; control; hardware and safety;
 config and the plant's loop; cli and nodes; testing.  A module imports only
 from its own layer or lower ones, the package's imports have no circle, and
 no class is over 250 lines, no function over 60.
@@ -29,7 +29,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / 'hasel_ros'
 
 LAYERS = {
-    'settings': 0,
+    'settings': 0, 'parallel': 0,
     'model': 1,
     'analysis': 2,
     'control': 3,

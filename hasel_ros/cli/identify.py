@@ -17,11 +17,14 @@ identify: fit the model to a recording and write the fitted parameter file, no R
 
     identify run.csv --preset fig3_viscous [--fit viscosity relative_permittivity]
                      [--output fitted.yaml] [--json] [--plot fit.png]
+    identify DIR ... --preset fig3_viscous [--output-dir FITS/] [--csv] [--workers N]
 
 RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
 fit is hasel_ros.analysis.identification's.  Exit status: 0 for a good fit, 1 for a
 poor one (some phase misfits; the table is printed, --output is not written)
-or when --plot lacks matplotlib, 2 for bad input.  See doc/identify.md.
+or when --plot lacks matplotlib, 2 for bad input.  Several recordings, a
+directory of them, or --output-dir, --csv, --workers or --scheduler make a
+campaign (hasel_ros.cli.identify_campaign).  See doc/identify.md.
 The fit and numpy are imported once the options are parsed, so that
 ``--help`` answers at once.
 """
@@ -29,7 +32,7 @@ The fit and numpy are imported once the options are parsed, so that
 import json
 import sys
 
-from hasel_ros.cli import arguments
+from hasel_ros.cli import arguments, identify_campaign
 
 EXIT_POOR_FIT = 1
 """Exit status when the model cannot follow the recording (or --plot cannot plot)."""
@@ -114,8 +117,10 @@ def plot(path, recording, result):
 def _main(argv):
     parser = arguments.parser('Fit actuator parameters to a recording: the model driven by '
                               "the recording's voltage against its stroke (SI units).")
-    parser.add_argument('recording', help='CSV file (time,voltage,stroke columns), rosbag2 bag '
-                                          'directory, or .mcap/.db3 file')
+    parser.add_argument('recording', nargs='+',
+                        help='CSV file (time,voltage,stroke columns), rosbag2 bag directory, '
+                             'or .mcap/.db3 file; several, or a directory of them, for a '
+                             'campaign (doc/identify.md)')
     parser.add_argument('--fit', metavar='NAME', nargs='+', action='extend',
                         help=f'parameters to fit, from {", ".join(UNITS)} (default: '
                              'viscosity relative_permittivity)')
@@ -128,6 +133,7 @@ def _main(argv):
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
     parser.add_argument('--plot', metavar='FILE.png',
                         help='draw measured, fitted and unfitted stroke against time')
+    identify_campaign.add_arguments(parser)
     args = parser.parse_args(argv)
     from hasel_ros.analysis import identification
     from hasel_ros.analysis.recording import DEFAULT_TOPIC, read_recording
@@ -141,8 +147,10 @@ def _main(argv):
             if path == '-':
                 raise ValueError(f'{option} takes a file name, not -')
             arguments.check_output(option, path)
+    if identify_campaign.is_campaign(args):
+        return identify_campaign.run(args, names, stack, parameters)
     joint = args.joint or parameters.get('joint_name')
-    recording = read_recording(args.recording, joint_name=joint,
+    recording = read_recording(args.recording[0], joint_name=joint,
                                topic=DEFAULT_TOPIC if args.topic is None else args.topic)
     start = {**stack.pouch.as_dict(), 'units_in_series': stack.units_in_series}
     result = identification.identify(stack.pouch, recording.time, recording.voltage,

@@ -17,12 +17,15 @@ sweep: t_R, t_F, e_eq and the regime over a grid of two parameters, no ROS neede
 
     sweep --preset fig3_viscous --x viscosity:1e-3:10:40:log
           --y load_mass:0.05:2:40:log [--json] [--output FILE] [--plot FILE.png]
+          [--workers N | --scheduler ADDRESS]
 
 An axis is NAME:LOW:HIGH:COUNT[:log|lin]; NAME is an actuator parameter or
 phi (sets the amplitude) or tau_ratio (sets the viscosity), applied after
 the plain parameters.  The times come from the compiled model on all cores
 (hasel_ros.model.ensemble.transition_times), the regime from the model's boundary
-(hasel_ros.model.prediction.regime_boundary).  A grid of more than MAX_POINTS
+(hasel_ros.model.prediction.regime_boundary); with --workers or --scheduler
+(hasel_ros.cli.executors) the grid goes out in pieces to other processes or
+machines, with the same result to the bit.  A grid of more than MAX_POINTS
 points or MAX_BOUNDARIES distinct (phi, eta), or a point outside the
 model's range, exits with status 2.  The model and numpy are imported once
 the options are parsed, so that ``--help`` answers at once.
@@ -33,7 +36,8 @@ import json
 import math
 import sys
 
-from hasel_ros.cli import arguments
+from hasel_ros.cli import arguments, executors
+from hasel_ros.parallel import run_pieces, spans
 
 MAX_POINTS = 40_000
 """Largest grid sweep accepts (200 x 200; 40 x 40 takes about 0.5 s on two cores)."""
@@ -43,6 +47,12 @@ MAX_BOUNDARIES = 2000
 
 MAX_AXIS = 1000
 """Largest number of values along one axis."""
+
+PIECE_POINTS = 1000
+"""Grid points in one task of sweep() (about 0.1 s of work)."""
+
+PIECE_BOUNDARIES = 20
+"""Regime boundaries in one task of sweep() (about 0.1 s)."""
 
 DERIVED = ('tau_ratio', 'phi')
 """Axes that are not actuator parameters, in the order they are applied."""
@@ -110,48 +120,104 @@ def axis_value(actuator, name):
     return getattr(actuator, name)
 
 
-def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
+def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1, executor=None,
+          progress=None, piece_points=PIECE_POINTS):
     """
     Return one dict per grid point (y slowest), with the two axes and COLUMNS.
 
-    ``actuator`` is one pouch of a stack of ``units_in_series``.
+    ``actuator`` is one pouch of a stack of ``units_in_series``.  With a
+    concurrent.futures.Executor the grid goes out in tasks of
+    ``piece_points`` points and then of PIECE_BOUNDARIES regime boundaries
+    (hasel_ros.parallel); the rows are the same to the bit as without one.
+    ``progress``, if given, is called as progress(done, total) as the tasks
+    finish (points, then boundaries).
 
     Raises ValueError for a grid over MAX_POINTS or MAX_BOUNDARIES, a
     parameter out of bounds or a point outside the model's range
     (prediction.OutsideModelRange).
     """
-    from hasel_ros.model import ensemble, geometry, prediction
     count = len(x_values) * len(y_values)
     if count > MAX_POINTS:
         raise ValueError(f'the grid has {count} points, more than MAX_POINTS = {MAX_POINTS}')
     if x_name == y_name:
         raise ValueError(f'--x and --y are both {x_name}')
-    points = [_with(actuator, ((x_name, x), (y_name, y))) for y in y_values for x in x_values]
-    distinct = len({(p.phi(), p.eta) for p in points})
-    if distinct > MAX_BOUNDARIES:
-        raise ValueError(f'the grid has {distinct} distinct (phi, eta), more than '
+    tally = _Tally(progress, count)
+    pieces = spans(count, piece_points)
+    parts = run_pieces(_grid_rows, pieces, actuator,
+                                ((x_name, list(x_values)), (y_name, list(y_values))),
+                                units_in_series, executor=executor,
+                                done=lambda index: tally.add(len(pieces[index])))
+    keys = list(dict.fromkeys(key for _, part_keys, _ in parts for key in part_keys))
+    if len(keys) > MAX_BOUNDARIES:
+        raise ValueError(f'the grid has {len(keys)} distinct (phi, eta), more than '
                          f'MAX_BOUNDARIES = {MAX_BOUNDARIES}')
-    boundaries = {}
-    rows = []
-    for point in points:
-        phi, ratio = point.phi(), point.tau_ratio
-        prediction.check_model_range(phi, point.eta * ratio)
-        key = (phi, point.eta)
-        if key not in boundaries:
-            boundaries[key] = (prediction.regime_boundary(phi, point.eta)
-                               if phi > geometry.PHI_ZIPPING_THRESHOLD else None)
-        boundary = boundaries[key]
-        rows.append({x_name: axis_value(point, x_name), y_name: axis_value(point, y_name),
-                     'phi': phi, 'tau_ratio': ratio, 'regime_boundary': boundary,
-                     'regime': 'unknown' if boundary is None else
-                     ('viscous' if ratio > boundary else 'inertial'),
-                     'e_eq': float(point.equilibrium_strain()), 'tau_i': point.tau_inertial})
-        rows[-1]['stack_stroke_eq'] = units_in_series * rows[-1]['e_eq'] * point.rest_length
-    rise, fall = ensemble.transition_times(points)
-    for row, t_rise, t_fall in zip(rows, rise, fall):
-        row['t_rise'] = None if math.isnan(t_rise) else float(t_rise)
-        row['t_fall'] = None if math.isnan(t_fall) else float(t_fall)
+    for _, _, error in parts:
+        if error is not None:
+            raise error
+    tally.total += len(keys)
+    groups = [keys[span.start:span.stop] for span in spans(len(keys), PIECE_BOUNDARIES)]
+    found = run_pieces(_boundaries, groups, executor=executor,
+                                done=lambda index: tally.add(len(groups[index])))
+    boundaries = dict(zip(keys, (value for values in found for value in values)))
+    rows = [row for part_rows, _, _ in parts for row in part_rows]
+    for row in rows:
+        boundary = boundaries[row.pop('key')]
+        row['regime_boundary'] = boundary
+        row['regime'] = ('unknown' if boundary is None else
+                         'viscous' if row['tau_ratio'] > boundary else 'inertial')
     return rows
+
+
+class _Tally:
+    """Work done and to do, passed on to a progress(done, total) callback."""
+
+    def __init__(self, progress, total):
+        self.progress, self.total, self.done = progress, total, 0
+
+    def add(self, count):
+        """Count ``count`` more done and tell the callback."""
+        self.done += count
+        if self.progress is not None:
+            self.progress(self.done, self.total)
+
+
+def _grid_rows(actuator, axes, units_in_series, span):
+    """
+    Return (rows, keys, error) of the grid points at flat indices ``span`` (y slowest).
+
+    A task of sweep(): ``axes`` is ((x name, x values), (y name, y values)).
+    The rows lack the regime (each holds its (phi, eta) as 'key'); ``keys``
+    are their distinct (phi, eta) in order; ``error`` is the first point
+    outside the model's range (OutsideModelRange, rows then empty) or None.
+    """
+    from hasel_ros.model import ensemble, prediction
+    (x_name, x_values), (y_name, y_values) = axes
+    points = [_with(actuator, ((x_name, x_values[index % len(x_values)]),
+                               (y_name, y_values[index // len(x_values)]))) for index in span]
+    keys = list(dict.fromkeys((point.phi(), point.eta) for point in points))
+    try:
+        for point in points:
+            prediction.check_model_range(point.phi(), point.eta * point.tau_ratio)
+    except prediction.OutsideModelRange as error:
+        return [], keys, error
+    rise, fall = ensemble.transition_times(points)
+    rows = []
+    for point, t_rise, t_fall in zip(points, rise, fall):
+        e_eq = float(point.equilibrium_strain())
+        rows.append({x_name: axis_value(point, x_name), y_name: axis_value(point, y_name),
+                     'phi': point.phi(), 'tau_ratio': point.tau_ratio,
+                     'key': (point.phi(), point.eta), 'e_eq': e_eq, 'tau_i': point.tau_inertial,
+                     'stack_stroke_eq': units_in_series * e_eq * point.rest_length,
+                     't_rise': None if math.isnan(t_rise) else float(t_rise),
+                     't_fall': None if math.isnan(t_fall) else float(t_fall)})
+    return rows, keys, None
+
+
+def _boundaries(keys):
+    """Return the regime boundary of each (phi, eta) of ``keys`` (None below zipping); a task."""
+    from hasel_ros.model import geometry, prediction
+    return [prediction.regime_boundary(phi, eta) if phi > geometry.PHI_ZIPPING_THRESHOLD
+            else None for phi, eta in keys]
 
 
 def plot(rows, x, y, actuator, path):
@@ -206,6 +272,7 @@ def _main(argv):
                         help='print one JSON object instead of CSV')
     parser.add_argument('--output', metavar='FILE', help='write the CSV or JSON here')
     parser.add_argument('--plot', metavar='FILE.png', help='write a Fig. 5-style map')
+    executors.add_executor_arguments(parser)
     args = parser.parse_args(argv)
     stack, _ = arguments.load_settings(args)
     actuator = stack.pouch
@@ -213,7 +280,10 @@ def _main(argv):
     for path in (args.output, args.plot):
         if path is not None:
             open(path, 'a').close()     # an unwritable output fails before the work
-    rows = sweep(actuator, x[0], x[2], y[0], y[2], stack.units_in_series)
+    count = len(x[2]) * len(y[2])
+    with executors.executor(args) as pool, executors.progress_bar('sweep', count) as progress:
+        rows = sweep(actuator, x[0], x[2], y[0], y[2], stack.units_in_series, executor=pool,
+                     progress=progress)
     out = open(args.output, 'w', newline='') if args.output else sys.stdout
     try:
         fields = (x[0], y[0]) + COLUMNS

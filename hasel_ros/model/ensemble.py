@@ -42,6 +42,7 @@ from hasel_ros.model.simulator import (
     SimulationError,
     Trajectory,
 )
+from hasel_ros.parallel import run_pieces, spans
 
 _SAMPLE_FIELDS = len(ActuatorState._fields)
 # The state array starts with the fields of an ActuatorState, in order.
@@ -166,7 +167,28 @@ class BatchSimulator:
         return self.state()
 
 
-def simulate_batch(actuators, times, voltages, rtol=integrator.RTOL):
+PIECE_ACTUATORS = 64
+"""Actuators in one task of simulate_batch() on an executor."""
+
+
+def _histories(times, rtol, piece):
+    """
+    Run piece = (actuators, voltages) from rest: (stroke, velocity, strain, failures).
+
+    Arrays (n, n_samples), m, m/s, -; failures[i] >= 0 is the sample after
+    which actuator i failed, -1 when it did not.  A task of simulate_batch().
+    """
+    actuators, voltages = piece
+    shape = voltages.shape
+    stroke, velocity, strain = np.empty(shape), np.empty(shape), np.empty(shape)
+    failures = np.empty(len(actuators), dtype=np.int64)
+    _on_all_cores(integrator.run_histories, len(actuators), _rest_states(actuators),
+                  _parameters(actuators, rtol), times, voltages * voltages, stroke, velocity,
+                  strain, failures, shared=(2,))
+    return stroke, velocity, strain, failures
+
+
+def simulate_batch(actuators, times, voltages, rtol=integrator.RTOL, executor=None):
     """
     Simulate each actuator from rest at times[0], actuator i under voltages[i, k] on [t_k, t_k+1).
 
@@ -174,18 +196,21 @@ def simulate_batch(actuators, times, voltages, rtol=integrator.RTOL):
     row per actuator.  Returns a Trajectory whose stroke, velocity, strain and
     voltage are arrays (n_actuators, n_samples); row i equals
     hasel_ros.model.simulator.simulate(actuators[i], times, voltages[i]).
+    With a concurrent.futures.Executor, PIECE_ACTUATORS actuators a task
+    (hasel_ros.parallel); the result is the same to the bit.
     """
     actuators = list(actuators)
     times, voltages = check_history(times, voltages)
     if voltages.shape != (len(actuators), times.size):
         raise ValueError(f'voltages must be an array ({len(actuators)}, {times.size}): one '
                          'row per actuator, one column per time')
-    shape = voltages.shape
-    stroke, velocity, strain = np.empty(shape), np.empty(shape), np.empty(shape)
-    failures = np.empty(len(actuators), dtype=np.int64)
-    _on_all_cores(integrator.run_histories, len(actuators), _rest_states(actuators),
-                  _parameters(actuators, rtol), times, voltages * voltages, stroke, velocity,
-                  strain, failures, shared=(2,))
+    if executor is None:
+        stroke, velocity, strain, failures = _histories(times, rtol, (actuators, voltages))
+    else:
+        pieces = [(actuators[rows.start:rows.stop], voltages[rows.start:rows.stop])
+                  for rows in spans(len(actuators), PIECE_ACTUATORS)]
+        parts = run_pieces(_histories, pieces, times, rtol, executor=executor)
+        stroke, velocity, strain, failures = (np.concatenate(arrays) for arrays in zip(*parts))
     failed = np.flatnonzero(failures >= 0)
     if failed.size:
         raise SimulationError(f'integrator failed on actuator {failed[0]} after t = '
