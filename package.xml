@@ -25,11 +25,17 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-serial</exec_depend>
+  <!-- the progress bar of sweep and identify campaigns -->
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <!-- setup.py's extra 'distributed' (sweep and identify with scheduler, doc/distributed.md):
+       optional to run, tested on a local cluster -->
+  <test_depend>python3-dask</test_depend>
+  <test_depend>python3-distributed</test_depend>
   <test_depend>ament_index_python</test_depend>
   <test_depend>launch_testing</test_depend>
   <test_depend>ros2bag</test_depend>

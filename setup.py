@@ -35,7 +35,9 @@ setup(
     maintainer_email='maintainers@users.noreply.haselros.example',
     description='Peano-HASEL electrohydraulic soft actuators on ROS 2',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    # dask.distributed for --scheduler (doc/distributed.md); rosdep: python3-distributed.
+    extras_require={'test': ['pytest'],
+                    'distributed': ['dask==2026.8.0', 'distributed==2026.8.0']},
     entry_points={
         'console_scripts': [
             'predict = hasel_ros.cli.predict:main',
