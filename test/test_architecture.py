@@ -17,8 +17,8 @@ The layers of doc/architecture.md, read off the source with ast.
 
 Low to high: settings and parallel; model; analysis; control; hardware and safety;
 config and the plant's loop; cli and nodes; testing.  A module imports only
-from its own layer or lower ones, the package's imports have no circle, and
-no class is over 250 lines, no function over 60.
+from its own layer or lower ones, the package's imports have no circle, no
+class is over 250 lines, no function over 60, and only cli imports dask.
 """
 
 import ast
@@ -109,6 +109,23 @@ def test_the_imports_have_no_circle():
 
     for name in sorted(graph):
         visit(name)
+
+
+CLUSTER_PACKAGES = ('dask', 'distributed')
+"""What only the tools (hasel_ros/cli/) may import: the library takes any Executor."""
+
+
+def test_nothing_in_the_library_imports_dask():
+    found = []
+    for name, path in modules().items():
+        if name.startswith('hasel_ros.cli.') or name == 'hasel_ros.cli':
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([alias.name for alias in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
+            found += [f'{name}: {imported}' for imported in names
+                      if imported.split('.')[0] in CLUSTER_PACKAGES]
+    assert not found, found
 
 
 def test_classes_and_functions_stay_small():

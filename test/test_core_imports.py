@@ -56,6 +56,18 @@ def test_the_core_imports_without_rclpy(repo):
     assert found['rclpy'] == [], f'the ROS-free core imported {found["rclpy"]}'
 
 
+def test_no_tool_imports_dask_or_tqdm_until_asked(repo):
+    # distributed comes only with --scheduler, tqdm only for a bar on a terminal
+    # (hasel_ros.cli.executors): the tools start as fast without them.
+    names = core_modules(repo)
+    code = ('import importlib, sys\n'
+            f'for name in {names!r}:\n'
+            '    importlib.import_module(name)\n'
+            'print(sorted({m.split(".")[0] for m in sys.modules} & {"dask", "distributed", '
+            '"tqdm"}))')
+    assert printed_by(repo, code) == '[]'
+
+
 def printed_by(repo, code):
     """Return what Python ``code`` prints, run in a new interpreter in ``repo``."""
     result = subprocess.run([sys.executable, '-c', code], cwd=repo, capture_output=True,
