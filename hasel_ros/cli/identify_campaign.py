@@ -80,6 +80,11 @@ def _cell(value, digits=6):
     return '' if value is None else f'{value:.{digits}g}'
 
 
+def _exact(value):
+    """Return a number as CSV text that reads back to the same float ('' for None)."""
+    return '' if value is None else repr(value)
+
+
 def format_table(fits, names, summary):
     """Return the campaign's table: a row per recording, then mean, SD and trend per hour."""
     from hasel_ros.model.actuator import ACTUATOR_SETTINGS, UNITS_IN_SERIES
@@ -139,14 +144,13 @@ def write_csv(file, fits, names, summary):
         result = fit.identification
         fitted = result.fitted if result else {}
         errors = result.standard_error if result else {}
-        writer.writerow([fit.recording, fit.status, _cell(fit.start_time, 17), fit.samples,
-                         *(_cell(fitted.get(name), 17) for name in names),
-                         *(_cell(arguments.finite_or_none(errors.get(name)), 17)
-                           for name in names),
-                         _cell(result.rms_residual, 17) if result else '', fit.reason])
+        writer.writerow([fit.recording, fit.status, _exact(fit.start_time), fit.samples,
+                         *(_exact(fitted.get(name)) for name in names),
+                         *(_exact(arguments.finite_or_none(errors.get(name))) for name in names),
+                         _exact(result.rms_residual) if result else '', fit.reason])
     for label, key in (('mean', 'mean'), ('sd', 'sd'), ('trend_per_s', 'trend')):
         writer.writerow([label, 'campaign', '', '',
-                         *(_cell(summary.get(name, {}).get(key), 17) for name in names),
+                         *(_exact(summary.get(name, {}).get(key)) for name in names),
                          *([''] * len(names)), '', ''])
 
 
