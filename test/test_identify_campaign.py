@@ -15,6 +15,7 @@
 
 """identify over a campaign: the summary over the good fits, the table, JSON and the inputs."""
 
+from dataclasses import replace
 import json
 
 import pytest
@@ -114,3 +115,21 @@ def test_bad_campaigns_exit_2_before_any_fit(tmp_path, capsys, monkeypatch, make
     assert identify.main([str(directory), '--preset', 'fig3_viscous', *argv]) == 2
     captured = capsys.readouterr()
     assert captured.out == '' and message in captured.err
+
+
+@pytest.mark.parametrize('output_dir', [False, True])
+def test_the_cli_prints_every_row_and_writes_the_good_fits(tmp_path, capsys, monkeypatch,
+                                                           output_dir):
+    def fitted(paths, *args, **kwargs):
+        return [replace(fit, recording=path) for fit, path in zip(FITS, paths)]
+    monkeypatch.setattr(campaign, 'identify_many', fitted)
+    for name in 'abcde':
+        (tmp_path / f'{name}.csv').write_text('')
+    fits = tmp_path / 'fits'
+    status = identify.main([str(tmp_path / f'{name}.csv') for name in 'abcde']
+                           + ['--preset', 'fig3_viscous', '--json']
+                           + (['--output-dir', str(fits)] if output_dir else []))
+    result = json.loads(capsys.readouterr().out)
+    assert status == 1 and len(result['recordings']) == 5
+    written = sorted(path.name for path in fits.iterdir()) if output_dir else []
+    assert written == (['a.yaml', 'c.yaml', 'e.yaml'] if output_dir else [])

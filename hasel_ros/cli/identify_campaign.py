@@ -198,7 +198,8 @@ def run(args, names, stack, parameters):
         write_csv(sys.stdout, fits, names, summary)
     else:
         print(format_table(fits, names, summary))
-    write_fits(fits, targets, parameters)
+    if targets:
+        write_fits(fits, targets, parameters)
     return 0 if all(fit.status == 'ok' for fit in fits) else 1
 
 
