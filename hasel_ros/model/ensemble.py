@@ -23,8 +23,10 @@ several actuators sample by sample, transition_times() for the model's rise
 and fall times of many actuators (the sweep executable's), and
 normalized_transition_times() for them in units of tau_i, at (phi, damping):
 the package's one solver of the transitions (hasel_ros.model.prediction's direct
-simulation outside its table).  Call
-warm_up(batch=True) (hasel_ros.model.integrator) before time-critical use.
+simulation outside its table).  simulate_batch() also takes a
+concurrent.futures.Executor, to spread the actuators over processes or
+machines (hasel_ros.parallel).  Call warm_up(batch=True)
+(hasel_ros.model.integrator) before time-critical use.
 """
 
 from concurrent.futures import ThreadPoolExecutor
