@@ -29,10 +29,10 @@ import logging
 import sys
 
 CONNECT_TIMEOUT = 5.0
-"""Seconds to wait for a --scheduler to answer before giving up, s."""
+"""How long a --scheduler has to answer, s."""
 
 PROGRESS_DELAY = 2.0
-"""Seconds of work before the progress bar appears, s."""
+"""How long the work runs before the progress bar appears, s."""
 
 
 def _workers(text):
@@ -128,11 +128,13 @@ def progress_bar(description, total):
     The bar (tqdm, on stderr) shows only after PROGRESS_DELAY s of work and
     only when stderr is a terminal: pipes, files and CI see nothing.
     """
-    try:
-        from tqdm import tqdm
-    except ImportError:     # the bar is a convenience: the work goes on without
-        tqdm = None
-    if tqdm is None or not sys.stderr.isatty():
+    tqdm = None
+    if sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+        except ImportError:     # the bar is a convenience: the work goes on without
+            pass
+    if tqdm is None:
         yield None
         return
     with tqdm(total=total, desc=description, delay=PROGRESS_DELAY, leave=False,
