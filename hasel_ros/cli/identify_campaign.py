@@ -189,7 +189,7 @@ def run(args, names, stack, parameters):
         fits = campaign.identify_many(
             paths, stack.pouch, fit=names, units_in_series=stack.units_in_series,
             rest_length=stack.measured_rest_length, joint_name=joint,
-            topic=args.topic or campaign.DEFAULT_TOPIC, executor=pool,
+            topic=campaign.DEFAULT_TOPIC if args.topic is None else args.topic, executor=pool,
             done=None if progress is None else _counter(progress, len(paths)))
     summary = campaign.summary(fits)
     if args.json:
