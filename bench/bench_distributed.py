@@ -25,7 +25,9 @@ dask.distributed LocalCluster of as many single-threaded worker processes;
 identify_many() of --recordings synthetic recordings (written by the
 simulate tool, one cycle each, viscosity drifting by 1 % a recording, 1 %
 noise, an hour apart) on the pool; and the overhead of a 10 x 10 sweep
-through the cluster.  The pools and the cluster are started (and their
+through the cluster.  A pure-Python loop split over the pool, before and
+after, says what speed-up the machine itself gives at the time (on a
+shared machine, less than its cores).  The pools and the cluster are started (and their
 workers warmed with a small task) before the clock runs; their start-up is
 printed apart.  Every spread result is checked equal to the serial one.
 Goals: sweep >= 1.7x on 2 local workers, >= 1.5x on 2 cluster workers,
@@ -91,6 +93,21 @@ def write_recordings(directory, count):
     return paths
 
 
+def spin(count):
+    """Count to ``count`` in pure Python: CPU work that splits perfectly, a task."""
+    total = 0
+    for index in range(count):
+        total += index
+    return total
+
+
+def machine_ratio(pool, workers, count=20_000_000):
+    """Return serial over pool time of ``count`` steps of spin(): what the machine gives now."""
+    serial, _ = timed(spin, count)
+    spread, _ = timed(lambda: list(pool.map(spin, [count // workers] * workers)))
+    return serial / spread
+
+
 def same_fits(one, other):
     """Return whether two campaigns' fits agree to the bit."""
     return all(a.status == b.status and (a.identification is None or
@@ -134,6 +151,8 @@ def main():
     print(f'start-up, warmed: local pool {pool_start:.2f} s, LocalCluster {cluster_start:.2f} s '
           f'({args.workers} workers)')
     try:
+        print(f'  a pure-Python loop split over the pool: '
+              f'{machine_ratio(pool, args.workers):.2f}x serial (the most the machine gives now)')
         pids = [os.getpid(), *pool._processes]     # the pool's worker processes
         serial, serial_cpu, rows = timed_cpu(pids, sweep.sweep, actuator, *GRID)
         local, local_cpu, local_rows = timed_cpu(pids, sweep.sweep, actuator, *GRID,
@@ -158,6 +177,8 @@ def main():
         print(f'  {"sweep 10 x 10 through the LocalCluster":<44} serial {serial:7.3f} s  '
               f'spread {spread:7.3f} s  overhead {spread - serial:+.3f} s  goal < 1 s: '
               + ('met' if spread - serial < 1.0 else 'MISSED'))
+        print(f'  a pure-Python loop split over the pool: '
+              f'{machine_ratio(pool, args.workers):.2f}x serial, again')
     finally:
         pool.shutdown()
         client.close()
