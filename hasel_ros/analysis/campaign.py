@@ -124,7 +124,7 @@ def identify_many(paths, actuator, fit=identification.DEFAULT_FIT, units_in_seri
     options = {'fit': names, 'units_in_series': units_in_series, 'rest_length': rest_length,
                'topic': topic, 'joint': joint_name}
     return run_pieces(_fit_recording, [str(path) for path in paths], actuator,
-                               options, executor=executor, done=done, on_error=failed)
+                      options, executor=executor, done=done, on_error=failed)
 
 
 def summary(fits):

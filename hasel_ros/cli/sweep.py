@@ -144,9 +144,8 @@ def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1, execu
     tally = _Tally(progress, count)
     pieces = spans(count, piece_points)
     parts = run_pieces(_grid_rows, pieces, actuator,
-                                ((x_name, list(x_values)), (y_name, list(y_values))),
-                                units_in_series, executor=executor,
-                                done=lambda index: tally.add(len(pieces[index])))
+                       ((x_name, list(x_values)), (y_name, list(y_values))), units_in_series,
+                       executor=executor, done=lambda index: tally.add(len(pieces[index])))
     keys = list(dict.fromkeys(key for _, part_keys, _ in parts for key in part_keys))
     if len(keys) > MAX_BOUNDARIES:
         raise ValueError(f'the grid has {len(keys)} distinct (phi, eta), more than '
@@ -157,7 +156,7 @@ def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1, execu
     tally.total += len(keys)
     groups = [keys[span.start:span.stop] for span in spans(len(keys), PIECE_BOUNDARIES)]
     found = run_pieces(_boundaries, groups, executor=executor,
-                                done=lambda index: tally.add(len(groups[index])))
+                       done=lambda index: tally.add(len(groups[index])))
     boundaries = dict(zip(keys, (value for values in found for value in values)))
     rows = [row for part_rows, _, _ in parts for row in part_rows]
     for row in rows:
