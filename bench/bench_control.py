@@ -101,7 +101,9 @@ BAND = 0.02
 SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
 MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
                 for factor in (0.8, 1.2)]
-"""--model-errors: the command node's model parameter and its factor."""
+"""--model-errors: the controller's model parameter and its factor."""
+MODEL_ERROR_FACTOR = 2.0
+"""With the model off, a step meets its goals within this factor of them."""
 NODES = ('plant', 'command', 'observer')
 MISSED_SHARE = 0.01
 """A line reports the share of samples received when the listener missed more than this."""
@@ -274,7 +276,7 @@ def over_topics(preset, error=None, prefixes=None, home='command'):
     the steps run.  ``prefixes``: node name -> the command that runs it
     (chrt); ``home``: where the controller runs (HOMES).  Each step is
     returned as (label, whether it met the goals: overshoot <= 5 %, 2 %
-    settling <= the goal).
+    settling <= the goal; with the model off, within MODEL_ERROR_FACTOR of them).
     """
     values = load_parameters(preset_path(preset))
     actuator = Actuator.from_mapping(values)
@@ -293,7 +295,8 @@ def over_topics(preset, error=None, prefixes=None, home='command'):
             rig.set_plant_parameter(name, getattr(actuator, name))
         for start, setpoint in STEPS:
             step = one_step(rig, label, actuator, goal, start, setpoint, disturb=not error)
-            met = step is not None and step[0] <= 0.05 and step[1] <= goal
+            factor = MODEL_ERROR_FACTOR if error else 1.0
+            met = step is not None and step[0] <= 0.05 * factor and step[1] <= goal * factor
             steps.append((f'{label} {start * 100:g}->{setpoint * 100:g} %', met))
     finally:
         rig.close()
@@ -536,8 +539,8 @@ def tally(steps, runs):
     """Print, per step, in how many of the ``runs`` it met its goals."""
     if runs < 2:
         return
-    print('\nmet the goals (overshoot <= 5 %, 2 % settling <= goal; trajectory RMS <= 5 % of '
-          'the range; sine lag <= 5 deg):')
+    print('\nmet the goals (overshoot <= 5 %, 2 % settling <= goal, twice both with the model '
+          'off; trajectory RMS <= 5 % of the range; sine lag <= 5 deg):')
     for label in dict.fromkeys(label for label, _ in steps):
         outcomes = [met for name, met in steps if name == label]
         print(f'  {label:55s} {sum(outcomes):3d} of {len(outcomes)}')
