@@ -16,7 +16,7 @@
 Closed-loop control over topics in real time, in two homes, and sine tracking in the core.
 
     python bench/bench_control.py [--presets fig3_inertial fig3_viscous] [--model-errors]
-        [--in-loop | --homes command plant] [--runs N] [--busy PROCESSES]
+        [--in-loop | --homes command plant] [--steps FROM:TO ...] [--runs N] [--busy K]
         [--realtime 50 | --priorities PLANT COMMAND OBSERVER LISTENER]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
@@ -46,7 +46,8 @@ more than MISSED_SHARE of them.
 plant's home a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
 (RMS error against the plant's own reference through the points, and the
 sine's phase lag).  ``--runs N`` repeats everything and ends with a count,
-per step, of the runs that met its goals; ``--busy K`` runs K CPU-bound
+per step, of the runs that met its goals; ``--steps 0:3 1:3`` runs only
+those steps (% strain); ``--busy K`` runs K CPU-bound
 processes beside the rig.  ``--realtime PRIORITY`` runs the nodes at that
 SCHED_FIFO priority (doc/realtime.md) and the bench's own listener one
 below them; ``--priorities`` gives each node, and the listener, a priority
@@ -267,14 +268,15 @@ class Rig:
         rclpy.try_shutdown()
 
 
-def over_topics(preset, error=None, prefixes=None, home='command'):
+def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS):
     """
     Print the steps and the load disturbances of ``preset`` over topics; return the steps.
 
     ``error`` (name, factor): the controller's model has that actuator
     parameter off by the factor (the plant keeps the preset's); then only
     the steps run.  ``prefixes``: node name -> the command that runs it
-    (chrt); ``home``: where the controller runs (HOMES).  Each step is
+    (chrt); ``home``: where the controller runs (HOMES); ``steps``: (from,
+    to) strains, as STEPS.  Each step is
     returned as (label, whether it met the goals: overshoot <= 5 %, 2 %
     settling <= the goal; with the model off, within MODEL_ERROR_FACTOR of them).
     """
@@ -287,24 +289,24 @@ def over_topics(preset, error=None, prefixes=None, home='command'):
         overrides = ('-p', f'{name}:={getattr(actuator, name) * factor!r}')
         label = f'{label} model {name} {factor:g}x'
     rig = Rig(preset, overrides, prefixes, home)
-    steps = []
+    results = []
     try:
         if error and home == 'plant':
             # The plant's controller took its model from the parameters it started
             # with; the simulated actuator goes back to the preset's.
             rig.set_plant_parameter(name, getattr(actuator, name))
-        for start, setpoint in STEPS:
+        for start, setpoint in steps:
             step = one_step(rig, label, actuator, goal, start, setpoint, disturb=not error)
             factor = MODEL_ERROR_FACTOR if error else 1.0
             met = step is not None and step[0] <= 0.05 * factor and step[1] <= goal * factor
-            steps.append((f'{label} {start * 100:g}->{setpoint * 100:g} %', met))
+            results.append((f'{label} {start * 100:g}->{setpoint * 100:g} %', met))
     finally:
         rig.close()
     if rig.delays:
         _, means, maxima = np.array(rig.delays).T
         print(f'{label:14s} feedback delay (joint_states stamp to publication): mean '
               f'{means.mean() * 1e3:.2f} ms, largest {maxima.max() * 1e3:.2f} ms')
-    return steps
+    return results
 
 
 def one_step(rig, label, actuator, goal, start, setpoint, disturb):
@@ -493,6 +495,9 @@ def main():
                         'the command node, each run, and trajectories through the plant')
     parser.add_argument('--homes', nargs='+', choices=HOMES,
                         help='where the controller runs (default: command; both with --in-loop)')
+    parser.add_argument('--steps', nargs='+', type=step_argument, default=STEPS,
+                        metavar='FROM:TO', help='steps in %% strain, e.g. 0:3 1:3 (default: '
+                        '0:1 0:3 0:5 1:3)')
     parser.add_argument('--runs', type=int, default=1, help='runs of everything (default 1)')
     parser.add_argument('--busy', type=int, default=0, metavar='PROCESSES',
                         help='CPU-bound processes that run beside the rig')
@@ -511,6 +516,12 @@ def main():
     return 0
 
 
+def step_argument(text):
+    """Return (from, to) strain of a FROM:TO step in %."""
+    start, _, end = text.partition(':')
+    return float(start) / 100.0, float(end) / 100.0
+
+
 def run_all(options):
     """Run every rig that ``options`` ask for; return the steps (over_topics) of all."""
     *nodes, listener = options.priorities or (
@@ -527,7 +538,7 @@ def run_all(options):
         for preset in options.presets:
             for home in homes:
                 for error in (MODEL_ERRORS if options.model_errors else [None]):
-                    steps += over_topics(preset, error, prefixes, home)
+                    steps += over_topics(preset, error, prefixes, home, options.steps)
             if 'plant' in homes and not options.model_errors:
                 rms, lag = trajectories_over_topics(preset, prefixes)
                 steps.append((f'plant   {preset} 5-point trajectory', rms <= 0.05))
