@@ -34,8 +34,9 @@ from hasel_ros.model.simulator import ActuatorSimulator, simulate
 REPO = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.parametrize('k_s', [0.0, 800.0])
 @pytest.mark.parametrize('alpha', [0.25, 0.6, 1.2, 1.55])
-def test_analytic_jacobian_and_shape_match_finite_differences(alpha):
+def test_analytic_jacobian_and_shape_match_finite_differences(alpha, k_s):
     k_e, k_g, k_v, rate = 300.0, 245.0, 50.0, -2.0
     step = 1e-6
     x1, x2, x3, z1, z2, s, s1 = integrator.shape(alpha)
@@ -44,12 +45,14 @@ def test_analytic_jacobian_and_shape_match_finite_differences(alpha):
     above, below = integrator.shape(alpha + step), integrator.shape(alpha - step)
     assert (x3, z2, s1) == pytest.approx(
         [(above[i] - below[i]) / (2 * step) for i in (1, 3, 5)], rel=1e-6)
-    accel, f_alpha, f_rate = integrator.jacobian(alpha, rate, k_e, k_g, k_v)
+    accel, f_alpha, f_rate = integrator.jacobian(alpha, rate, k_e, k_g, k_v, k_s)
     coefficients = dynamics.Coefficients(k_g, k_e, k_v)
-    assert accel == pytest.approx(dynamics.acceleration(alpha, rate, coefficients), rel=1e-12)
+    restoring = k_s * float(geometry.stroke(alpha)) / geometry.derivatives(alpha)[0]
+    assert accel == pytest.approx(dynamics.acceleration(alpha, rate, coefficients) - restoring,
+                                  rel=1e-12)
 
     def acceleration(a, r):
-        return integrator.acceleration(a, r, k_e, k_g, k_v)
+        return integrator.acceleration(a, r, k_e, k_g, k_v, k_s)
 
     assert f_alpha == pytest.approx((acceleration(alpha + step, rate)
                                      - acceleration(alpha - step, rate)) / (2 * step), rel=1e-5)
@@ -61,7 +64,8 @@ def test_rodas4_converges_with_fourth_order():
     def end(steps):
         alpha, rate = 1.05, 0.0
         for _ in range(steps):
-            alpha, rate, *_ = integrator.rodas4_step(alpha, rate, 0.1 / steps, 300.0, 245.0, 0.5)
+            alpha, rate, *_ = integrator.rodas4_step(alpha, rate, 0.1 / steps, 300.0, 245.0, 0.5,
+                                                   0.0)
         return alpha
 
     exact = end(20000)

@@ -412,8 +412,8 @@ class OnPhase:
         times = np.frombuffer(self._times, dtype=float).copy()
         strain = np.frombuffer(self._strains, dtype=float).copy()
         magnitude = float(np.median(np.frombuffer(self._magnitudes, dtype=float)))
-        phi = actuator.phi(magnitude)
-        e_model = float(geometry.equilibrium_strain(phi))
+        phi = actuator.phi(actuator.settled_voltage(magnitude))
+        e_model = float(actuator.equilibrium_strain(magnitude))
         result = {'voltage': math.copysign(magnitude, self._voltage_sum), 'phi': phi,
                   'e_eq_model': e_model, 'peak_strain': float(strain.max())}
         level = settled_level(times, strain, end, settings)

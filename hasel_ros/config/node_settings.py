@@ -49,9 +49,12 @@ as config/fig3_viscous.yaml gives it (test/test_parameter_files.py checks
 that they agree).
 """
 
-ACTUATOR = {name: replace(setting, default=FIG3_VISCOUS[name])
+ACTUATOR = {name: replace(setting, default=FIG3_VISCOUS.get(name, setting.default))
             for name, setting in ACTUATOR_SETTINGS.items()}
-"""The actuator parameters (hasel_ros.model.actuator.ACTUATOR_SETTINGS), Fig. 3 defaults."""
+"""
+The actuator parameters (hasel_ros.model.actuator.ACTUATOR_SETTINGS), Fig. 3
+defaults; the model's extensions off (0), as in the paper's model.
+"""
 
 SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
 """The command's waveform settings (its amplitude is the actuator's)."""

@@ -41,7 +41,7 @@ import numpy as np
 
 from hasel_ros.hardware.sensor import StrokeSensor
 from hasel_ros.model import integrator
-from hasel_ros.model.actuator import UNITS_IN_SERIES
+from hasel_ros.model.actuator import PouchStack, UNITS_IN_SERIES
 from hasel_ros.model.ensemble import BatchSimulator
 
 
@@ -163,7 +163,11 @@ class SimulatedBackend(Backend):
     The model of hasel_ros.model.ensemble for one or several actuators (joints), stepped together.
 
     Each actuator is a stack of ``units_in_series`` identical pouches under one
-    load, so the strokes add up, seen through its own StrokeSensor.
+    load, so the strokes add up, seen through its own StrokeSensor.  With a
+    series resistance or a current limit the amplifier's monitor is modelled:
+    the monitored voltage is the pouches' own (Q / C, the pouches in
+    parallel) and the current the amplifier's into the stack; with an ideal
+    source it is not (NaN), as before.
     """
 
     can_reset = True
@@ -188,9 +192,9 @@ class SimulatedBackend(Backend):
         self.units_in_series = np.array(units, dtype=float)
         sensors = sensors if isinstance(sensors, (list, tuple)) else [sensors] * count
         self.sensors = [sensor or StrokeSensor() for sensor in sensors]
-        self._nan = np.full(count, math.nan)       # not monitored, no device clock
+        self._nan = np.full(count, math.nan)       # no device clock
         self._nan.flags.writeable = False
-        self.simulator = BatchSimulator(self._actuators)
+        self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
         self._voltages = np.zeros(count)
         self._origin = 0.0
 
@@ -221,14 +225,21 @@ class SimulatedBackend(Backend):
         return DeviceInfo(name='simulated Peano-HASEL (hasel_ros.model.ensemble)',
                           max_voltage=math.inf)
 
+    def _model_pouch(self, index):
+        """Return the pouch that the model simulates for actuator ``index`` (a model_pouch)."""
+        return PouchStack(self._actuators[index], int(self.units_in_series[index])).model_pouch
+
     def set_actuator(self, actuator, reset, index=0):
         """Change actuator ``index``'s parameters; ``reset`` puts it back at rest."""
         self._actuators[index] = actuator
-        self.simulator.set_actuator(index, actuator, reset=reset)
+        self.simulator.set_actuator(index, self._model_pouch(index), reset=reset,
+                                    voltage=float(self._voltages[index]))
 
     def set_units_in_series(self, index, units):
         """Stack ``units`` pouches (a whole number >= 1) for actuator ``index``."""
         self.units_in_series[index] = _check_units(units)
+        self.simulator.set_actuator(index, self._model_pouch(index), reset=False,
+                                    voltage=float(self._voltages[index]))
 
     def read(self, time):
         """Advance the model under the held voltage to ``time`` and sample the first actuator."""
@@ -242,8 +253,10 @@ class SimulatedBackend(Backend):
         strokes = self.units_in_series * state.stroke
         for index in self._measured:
             strokes[index] = self._sensors[index].measure(float(strokes[index]))
+        voltage, current = self.simulator.electrical()
         return Readings(stroke=strokes, velocity=self.units_in_series * state.velocity,
-                        voltage=self._nan, current=self._nan, time=self._nan)
+                        voltage=voltage, current=self.units_in_series * current,
+                        time=self._nan)
 
     def apply(self, voltage):
         """Hold ``voltage`` (V) on the first actuator until the next one."""

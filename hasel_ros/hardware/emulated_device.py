@@ -71,12 +71,15 @@ class Device:
         The stroke sensor measures a stack of ``units_in_series`` pouches, each
         ``actuator`` (hasel_ros.model.actuator.PouchStack's rule).
         """
+        from hasel_ros.model.actuator import PouchStack
         from hasel_ros.model.dynamics import VACUUM_PERMITTIVITY
         from hasel_ros.model.simulator import ActuatorSimulator
         self.identity = identity
         self.faults = list(faults)
         self._log = log
-        self._simulator = ActuatorSimulator(actuator)
+        # The stack's model pouch (the extensions shared out); the monitor reads the
+        # amplifier's output, where the serial backend checks it against the command.
+        self._simulator = ActuatorSimulator(PouchStack(actuator, units_in_series).model_pouch)
         self._units = units_in_series
         # A rough estimate of the pouch's capacitance for the current monitor, F.
         self._capacitance = (VACUUM_PERMITTIVITY * actuator.relative_permittivity

@@ -40,11 +40,41 @@ ACTUATOR_SETTINGS = {
                    low=1e-3, high=1e3),
     'gravity': Setting(9.81, 'm/s^2', 'gravitational acceleration g', low=0.1, high=100.0),
     'amplitude': Setting(6000.0, 'V', 'drive voltage amplitude Phi', low=1.0, high=5e4),
+    'series_resistance': Setting(0.0, 'Ohm', "resistance R between the amplifier and the "
+                                 "actuator, the amplifier's output resistance included "
+                                 '(0 = an ideal voltage source)', low=0.0, high=1e12),
+    'current_limit': Setting(0.0, 'A', "the amplifier's current limit (0 = none)", low=0.0,
+                             high=1.0),
+    'stiffness': Setting(0.0, 'N/m', 'linear restoring force on the stroke, rest at zero '
+                         'stroke: shell, frame, tendon or bias spring (0 = none)', low=0.0,
+                         high=1e6),
+    'leakage_resistance': Setting(0.0, 'Ohm', "the actuator's leakage resistance across its "
+                                  'terminals (0 = none)', low=0.0, high=1e16),
 }
 """
 The actuator parameters as Settings: unit, meaning, allowed closed range.
 
 Defaults are the Actuator's; NaN where it has none (the value must be given).
+The last four are the model's extensions (doc/model.md), each off at 0: the
+joint's values, which PouchStack.model_pouch shares out among its pouches.
+"""
+
+EXTENSIONS = ('series_resistance', 'current_limit', 'stiffness', 'leakage_resistance')
+"""The model's optional extensions, off at 0 (doc/model.md)."""
+
+ELECTRICAL = ('series_resistance', 'current_limit', 'leakage_resistance')
+"""The extensions of the amplifier's circuit: with any of them the pouch's charge is a state."""
+
+LIQUID_PERMITTIVITY = 2.7
+"""
+Relative permittivity of the liquid dielectric (silicone and FR3 oils: 2.2-3.2), which
+only the unzipped part's capacitance uses (doc/model.md).
+"""
+
+REGULATION_BAND = 1.0
+"""
+V: with a current limit and no series resistance, the amplifier regulates its output
+within this band, as a resistance REGULATION_BAND / current_limit.
 """
 
 
@@ -78,6 +108,10 @@ class Actuator:
     eta: float = ACTUATOR_SETTINGS['eta'].default
     gravity: float = ACTUATOR_SETTINGS['gravity'].default
     amplitude: float = ACTUATOR_SETTINGS['amplitude'].default
+    series_resistance: float = 0.0
+    current_limit: float = 0.0
+    stiffness: float = 0.0
+    leakage_resistance: float = 0.0
 
     def __post_init__(self):
         """Validate every field (ParameterError on the first bad one)."""
@@ -143,9 +177,73 @@ class Actuator:
                          / (dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity
                             * self.width))
 
+    def describe_extensions(self):
+        """Return the extensions that are on, in words ('the paper's model': none)."""
+        units = {'series_resistance': 'Ohm', 'current_limit': 'A', 'stiffness': 'N/m',
+                 'leakage_resistance': 'Ohm'}
+        on = [f'{name} {getattr(self, name):g} {unit}' for name, unit in units.items()
+              if getattr(self, name)]
+        return 'the model with ' + ', '.join(on) if on else "the paper's model"
+
+    @property
+    def charging(self):
+        """Whether the charge is a state: a series resistance or a current limit."""
+        return self.series_resistance > 0.0 or self.current_limit > 0.0
+
+    @property
+    def source_resistance(self):
+        """Resistance of the charging, Ohm: series_resistance, else REGULATION_BAND / limit."""
+        if self.series_resistance > 0.0 or self.current_limit == 0.0:
+            return self.series_resistance
+        return REGULATION_BAND / self.current_limit
+
+    @property
+    def elastic_ratio(self):
+        """Stiffness against the load, kappa = stiffness L / (M g), dimensionless."""
+        return self.stiffness * self.length / (self.load_mass * self.gravity)
+
+    @property
+    def zipped_capacitance(self):
+        """Capacitance of the fully zipped pouch, F (two films in series over w L / 2)."""
+        return (dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity * self.width
+                * self.length / (4.0 * self.film_thickness))
+
+    def settled_voltage(self, voltage=None):
+        """
+        Return the pouch's voltage, V, once settled under ``voltage`` (default: amplitude).
+
+        The leakage divides it against the series resistance and, with a current
+        limit, caps it at current_limit x leakage_resistance.
+        """
+        voltage = self.amplitude if voltage is None else voltage
+        if not self.charging or self.leakage_resistance == 0.0:
+            return voltage
+        settled = voltage * self.leakage_resistance / (
+            self.leakage_resistance + self.source_resistance)
+        if self.current_limit > 0.0:
+            cap = self.current_limit * self.leakage_resistance
+            settled = min(max(settled, -cap), cap)
+        return settled
+
     def equilibrium_strain(self, voltage=None):
-        """Zipped equilibrium strain at ``voltage`` (default: amplitude), dimensionless."""
-        return geometry.equilibrium_strain(self.phi(voltage))
+        """Equilibrium strain at ``voltage`` (default: amplitude): settled voltage, stiffness."""
+        return geometry.equilibrium_strain(self.phi(self.settled_voltage(voltage)),
+                                           self.elastic_ratio)
+
+    def voltage_for_strain(self, strain):
+        """
+        Return the amplifier's voltage magnitude, V, whose equilibrium is ``strain``.
+
+        The inverse of equilibrium_strain, with stiffness and leakage; ValueError
+        if unreachable.
+        """
+        voltage = self.voltage_for_phi(geometry.phi_for_strain(strain, self.elastic_ratio))
+        if self.charging and self.leakage_resistance > 0.0:
+            if self.current_limit > 0.0 and voltage > self.current_limit * self.leakage_resistance:
+                raise ValueError(f'strain {strain:g} needs {voltage:.4g} V on the pouch, above '
+                                 'what the current limit holds through the leakage')
+            voltage *= (self.leakage_resistance + self.source_resistance) / self.leakage_resistance
+        return voltage
 
     def coefficients(self, voltage):
         """Rate constants of the equation of motion under ``voltage`` (V, either sign)."""
@@ -214,6 +312,27 @@ class PouchStack:
     def strain(self, pouch_stroke):
         """Return the stack's strain for one pouch's ``pouch_stroke`` (m; arrays too)."""
         return self.stroke(pouch_stroke) / self.rest_length
+
+    @property
+    def model_pouch(self):
+        """
+        The one pouch the model simulates, every pouch of the stack moving as it does.
+
+        The pouches are in series mechanically and in parallel electrically: each
+        carries the load and the whole restoring force, stiffness x the stack's
+        stroke = (units x stiffness) x its own, and takes 1/units of the
+        amplifier's current, through units x series_resistance, with
+        current_limit / units and units x leakage_resistance.  For one pouch,
+        the pouch itself.
+        """
+        units = self.units_in_series
+        pouch = self.pouch
+        if units == 1 or not any(getattr(pouch, name) for name in EXTENSIONS):
+            return pouch
+        return pouch.with_values(series_resistance=units * pouch.series_resistance,
+                                 current_limit=pouch.current_limit / units,
+                                 stiffness=units * pouch.stiffness,
+                                 leakage_resistance=units * pouch.leakage_resistance)
 
     def describe(self):
         """Return 'one pouch' or 'a stack of N pouches', for the tools' output."""

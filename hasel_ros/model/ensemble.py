@@ -81,9 +81,12 @@ def _parameters(actuators, rtol):
         len(actuators), integrator.PARAM_SIZE)
 
 
-def _rest_states(actuators):
-    return np.array([integrator.rest_state(FIRST_STEP * a.tau_inertial)
-                     for a in actuators]).reshape(len(actuators), integrator.STATE_SIZE)
+def _rest_states(actuators, params=None):
+    states = np.array([integrator.rest_state(FIRST_STEP * a.tau_inertial)
+                       for a in actuators]).reshape(len(actuators), integrator.STATE_SIZE)
+    for state, row in zip(states, () if params is None else params):
+        integrator.update_outputs(state, row)
+    return states
 
 
 class BatchSimulator:
@@ -120,26 +123,42 @@ class BatchSimulator:
         With ``index``, only that actuator, and the time goes on.
         """
         if index is None:
-            self._states = _rest_states(self._actuators)
+            self._states = _rest_states(self._actuators, self._params)
             return
         time = self.time
         self._states[index] = integrator.rest_state(
             FIRST_STEP * self._actuators[index].tau_inertial)
         self._states[index, integrator.STATE_TIME] = time
+        integrator.update_outputs(self._states[index], self._params[index])
 
-    def set_actuator(self, index, actuator, reset=True):
+    def set_actuator(self, index, actuator, reset=True, voltage=0.0):
         """
         Change actuator ``index``'s parameters; with ``reset`` it returns to rest.
 
         Without reset its motion goes on from the present state (meant for a
-        new load mass, which leaves the geometry as it is).
+        new load mass, which leaves the geometry as it is); a pouch that now
+        charges and did not starts at the ``voltage`` (V) it held.
         """
+        was_charging = self._params[index, integrator.PARAM_CONDUCTANCE] > 0.0
         self._actuators[index] = actuator
         self._params[index] = integrator.parameters(actuator, self._rtol)
         if reset:
             self.reset(index)
-        else:
-            integrator.update_outputs(self._states[index], self._params[index])
+            return
+        state = self._states[index]
+        if actuator.charging and not was_charging:
+            state[integrator.STATE_CHARGE] = voltage * integrator.pouch_capacitance(
+                state[integrator.STATE_ALPHA], self._params[index])
+        integrator.update_outputs(state, self._params[index])
+
+    def electrical(self):
+        """
+        Return (voltage V, current A) arrays: each pouch's voltage and the current into it.
+
+        NaN for an ideal source (no series resistance, no current limit).
+        """
+        return (self._states[:, integrator.STATE_VOLTAGE].copy(),
+                self._states[:, integrator.STATE_CURRENT].copy())
 
     def state(self):
         """Return the present state as an ActuatorState of arrays (one entry per actuator)."""
@@ -155,11 +174,10 @@ class BatchSimulator:
         if voltages.shape != (len(self._actuators),) or not np.isfinite(voltages).all():
             raise ValueError(f'voltages must be {len(self._actuators)} finite values, V')
         states = self._states.copy()
-        squared = voltages * voltages
-        failed = (integrator.advance_each(states, self._params, dt, squared)
+        failed = (integrator.advance_each(states, self._params, dt, voltages)
                   if len(states) < PARALLEL_MIN else
                   sum(_on_all_cores(integrator.advance_each, len(states), states,
-                                    self._params, dt, squared)))
+                                    self._params, dt, voltages)))
         if failed:
             raise SimulationError(f'integrator failed after t = {self.time:.6g} s')
         self._states = states
@@ -184,7 +202,7 @@ def simulate_batch(actuators, times, voltages, rtol=integrator.RTOL):
     stroke, velocity, strain = np.empty(shape), np.empty(shape), np.empty(shape)
     failures = np.empty(len(actuators), dtype=np.int64)
     _on_all_cores(integrator.run_histories, len(actuators), _rest_states(actuators),
-                  _parameters(actuators, rtol), times, voltages * voltages, stroke, velocity,
+                  _parameters(actuators, rtol), times, voltages, stroke, velocity,
                   strain, failures, shared=(2,))
     failed = np.flatnonzero(failures >= 0)
     if failed.size:
@@ -206,18 +224,20 @@ hasel_ros.model.prediction.predict()).
 """
 
 
-def _transition_times(params, squared_voltages, phi, damping, tau_i, time_limit):
+def _transition_times(params, squared_voltages, phi, damping, tau_i, time_limit, kappa=None):
     """
     Rise and fall times, an array (n, 2), in the time unit of ``params`` (one row per point).
 
     Row i: the actuator of params[i] under squared_voltages[i] (V^2), at
-    dimensionless voltage phi[i] and damping number damping[i], tau_i[i] in
-    that unit; NaN below the zipping threshold and past time_limit (None:
-    TIME_LIMIT) (1 + 24 damping) tau_i.
+    dimensionless voltage phi[i], damping number damping[i] and stiffness
+    ratio kappa[i] (None: none), tau_i[i] in that unit; NaN below the zipping
+    threshold and past time_limit (None: TIME_LIMIT) (1 + 24 damping) tau_i.
     """
     zips = phi > geometry.PHI_ZIPPING_THRESHOLD
-    alpha_eq = np.asarray(geometry.equilibrium_alpha(np.where(zips, phi, 1.0)),
-                          dtype=float).reshape(phi.shape)
+    kappa = np.zeros(phi.shape) if kappa is None else kappa
+    alpha_eq = np.array([geometry.equilibrium_alpha(p, k)
+                         for p, k in zip(np.where(zips, phi, 1.0), kappa)],
+                        dtype=float).reshape(phi.shape)
     e_eq = geometry.strain(alpha_eq)
     limit = TIME_LIMIT if time_limit is None else time_limit
     out = np.empty((phi.size, 2))
@@ -238,8 +258,11 @@ def transition_times(actuators, voltages=None, rtol=integrator.RTOL, time_limit=
     actuator's amplitude) to 90 % of e_eq; the fall from rest at the zipped
     equilibrium, at 0 V, to 10 % of e_eq; crossings located within the step.
     NaN below the zipping threshold, and where a transition takes longer than
-    time_limit (None: TIME_LIMIT) (1 + 24 eta tau_v / tau_i) tau_i.
+    time_limit (None: TIME_LIMIT) (1 + 24 eta tau_v / tau_i) tau_i.  With a
+    stiffness, e_eq is its equilibrium's; a charging actuator (series
+    resistance, current limit) is simulated by hasel_ros.model.charging.
     """
+    from hasel_ros.model import charging
     actuators = list(actuators)
     if voltages is None:
         voltages = [a.amplitude for a in actuators]
@@ -248,7 +271,11 @@ def transition_times(actuators, voltages=None, rtol=integrator.RTOL, time_limit=
         _parameters(actuators, rtol), voltages * voltages,
         np.array([a.phi(v) for a, v in zip(actuators, voltages)]),
         np.array([a.eta * a.tau_ratio for a in actuators]),
-        np.array([a.tau_inertial for a in actuators]), time_limit)
+        np.array([a.tau_inertial for a in actuators]), time_limit,
+        np.array([a.elastic_ratio for a in actuators]))
+    for i, (actuator, voltage) in enumerate(zip(actuators, voltages)):
+        if actuator.charging and actuator.phi(voltage) > geometry.PHI_ZIPPING_THRESHOLD:
+            out[i] = charging.transition_times(actuator, voltage)
     return out[:, 0], out[:, 1]
 
 
@@ -272,7 +299,7 @@ def normalized_transition_times(phi, damping, rtol=integrator.RTOL, time_limit=N
     alpha_eq = np.asarray(geometry.equilibrium_alpha(phi), dtype=float).reshape(phi.shape)
     travel = np.where(phi > geometry.PHI_ZIPPING_THRESHOLD,
                       (alpha_eq - geometry.ALPHA_UNZIPPED) / alpha_eq, 1.0)
-    params = np.empty((phi.size, integrator.PARAM_SIZE))
+    params = np.zeros((phi.size, integrator.PARAM_SIZE))
     params[:, integrator.PARAM_GRAVITY] = 1.0
     params[:, integrator.PARAM_ELECTROSTATIC] = 0.25     # k_e = phi / 4 at "V^2" = phi
     params[:, integrator.PARAM_VISCOUS] = 24.0 * damping

@@ -122,21 +122,47 @@ def dissipation_shape(alpha):
     return np.sin(alpha) ** 2 / (alpha - 0.5 * np.sin(2.0 * alpha))
 
 
-def equilibrium_alpha(phi):
+def elastic_phi(alpha, kappa):
     """
-    Zipped equilibrium alpha_eq = arccos(4 / (4 + phi)) for dimensionless voltage phi.
+    Return the phi whose equilibrium is at ``alpha`` (rad), stiffness ratio ``kappa``.
 
-    Below the zipping threshold the shell stays at ALPHA_UNZIPPED.
+    phi = 4 (x' / z') (1 + kappa x / L) with x' / z' = (1 - cos alpha) / cos alpha:
+    the load and the linear restoring force (kappa = stiffness L / (M g)) against
+    the electrostatic force.  kappa = 0 gives the paper's closed form.
+    """
+    alpha = np.asarray(alpha, dtype=float)
+    closed = 4.0 * (1.0 - np.cos(alpha)) / np.cos(alpha)
+    return closed * (1.0 + kappa * stroke(alpha)) if kappa else closed
+
+
+def equilibrium_alpha(phi, kappa=0.0):
+    """
+    Zipped equilibrium alpha_eq for dimensionless voltage phi, stiffness ratio ``kappa``.
+
+    kappa = 0 (no stiffness): the closed form arccos(4 / (4 + phi)); otherwise
+    the root of elastic_phi(alpha, kappa) = phi, by bisection to the last bit.
+    Below the zipping threshold (the same with stiffness: the stroke is zero
+    there) the shell stays at ALPHA_UNZIPPED.
     """
     phi = np.asarray(phi, dtype=float)
-    alpha = np.arccos(4.0 / (4.0 + np.maximum(phi, 0.0)))
+    if kappa:
+        low = np.full(phi.shape, ALPHA_UNZIPPED)
+        high = np.full(phi.shape, ALPHA_ZIPPED * (1.0 - 1e-15))
+        for _ in range(64):
+            middle = 0.5 * (low + high)
+            above = elastic_phi(middle, kappa) > phi
+            high = np.where(above, middle, high)
+            low = np.where(above, low, middle)
+        alpha = 0.5 * (low + high)
+    else:
+        alpha = np.arccos(4.0 / (4.0 + np.maximum(phi, 0.0)))
     result = np.where(phi < PHI_ZIPPING_THRESHOLD, ALPHA_UNZIPPED, alpha)
     return float(result) if result.ndim == 0 else result
 
 
-def equilibrium_strain(phi):
-    """Zipped equilibrium strain e_eq(phi) (dimensionless)."""
-    return strain(equilibrium_alpha(phi))
+def equilibrium_strain(phi, kappa=0.0):
+    """Zipped equilibrium strain e_eq(phi) (dimensionless), stiffness ratio ``kappa``."""
+    return strain(equilibrium_alpha(phi, kappa))
 
 
 def alpha_at_strain(target_strain):
@@ -169,11 +195,12 @@ def alpha_at_strain(target_strain):
     return float(alpha) if alpha.ndim == 0 else alpha
 
 
-def phi_for_strain(target_strain):
+def phi_for_strain(target_strain, kappa=0.0):
     """
     Inverse of equilibrium_strain: the dimensionless voltage giving ``target_strain``.
 
-    Raises ValueError outside [0, MAX_STRAIN).  A zero strain maps to zero.
+    ``kappa``: the stiffness ratio (elastic_phi).  Raises ValueError outside
+    [0, MAX_STRAIN).  A zero strain maps to zero.
     """
     target = float(target_strain)
     if not 0.0 <= target < MAX_STRAIN:
@@ -182,4 +209,6 @@ def phi_for_strain(target_strain):
     if target == 0.0:
         return 0.0
     alpha = alpha_at_strain(target)
+    if kappa:
+        return float(elastic_phi(alpha, kappa))
     return 4.0 * (1.0 - math.cos(alpha)) / math.cos(alpha)

@@ -97,6 +97,25 @@ def check_model_range(phi, damping):
             f'range [0, {DAMPING_MAX:g}]')
 
 
+def check_charging(actuator, voltage=None):
+    """
+    Raise OutsideModelRange if ``actuator`` charges more slowly than the model simulates.
+
+    The charging time (hasel_ros.model.charging.charging_time, at ``voltage`` V,
+    default: amplitude) may be at most hasel_ros.model.charging.MAX_RC_RATIO tau_i.
+    """
+    from hasel_ros.model import charging
+    if not actuator.charging:
+        return
+    ratio = charging.charging_time(actuator, voltage) / actuator.tau_inertial
+    if ratio > charging.MAX_RC_RATIO:
+        raise OutsideModelRange(
+            f'the charging time (series resistance x capacitance, and capacitance x voltage / '
+            f'current limit) is {ratio:.3g} tau_i, more than the {charging.MAX_RC_RATIO:g} '
+            'tau_i whose transitions are simulated: lower series_resistance or raise '
+            'current_limit')
+
+
 def _check_phi(phi):
     if not phi > geometry.PHI_ZIPPING_THRESHOLD:
         raise BelowZippingThreshold(
@@ -252,21 +271,40 @@ def predict(actuator, voltage=None):
     """
     Return the model's Prediction for ``actuator`` at ``voltage`` (V, default: amplitude).
 
-    Raises OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
+    With the model's extensions (hasel_ros.model.actuator.EXTENSIONS) phi is the
+    pouch's settled voltage's, e_eq honours the stiffness, and the times come
+    from direct simulation (hasel_ros.model.ensemble.transition_times).  Raises
+    OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
     eta * tau_v / tau_i exceeds DAMPING_MAX, or when the direct simulation
-    outside the table does not finish within hasel_ros.model.ensemble.TIME_LIMIT.
+    outside the table does not finish within hasel_ros.model.ensemble.TIME_LIMIT;
+    hasel_ros.model.charging.CannotMove when the extensions hold the actuator still.
     """
-    phi = actuator.phi(voltage)
+    from hasel_ros.model.actuator import EXTENSIONS
+    voltage = actuator.amplitude if voltage is None else voltage
+    phi = actuator.phi(actuator.settled_voltage(voltage))
     tau_i, ratio = actuator.tau_inertial, actuator.tau_ratio
     damping = actuator.eta * ratio
     check_model_range(phi, damping)
     result = Prediction(phi=phi, tau_i=tau_i, tau_v=actuator.tau_viscous, tau_ratio=ratio,
                         regime='unknown', regime_boundary=None,
-                        e_eq=float(geometry.equilibrium_strain(phi)), t_rise=None, t_fall=None,
-                        source=None)
+                        e_eq=float(actuator.equilibrium_strain(voltage)), t_rise=None,
+                        t_fall=None, source=None)
+    extended = any(getattr(actuator, name) for name in EXTENSIONS)
+    if extended:
+        from hasel_ros.model import charging
+        charging.check_can_move(actuator, voltage)
+        check_charging(actuator, voltage)
     if phi <= geometry.PHI_ZIPPING_THRESHOLD:
         return result
     boundary = regime_boundary(phi, actuator.eta)
+    if extended:
+        from hasel_ros.model import ensemble
+        rise, fall = (float(t[0]) for t in ensemble.transition_times([actuator], [voltage]))
+        if not (math.isfinite(rise) and math.isfinite(fall)):
+            raise OutsideModelRange(f'the simulation of {actuator.describe_extensions()} did '
+                                    'not finish its transitions within its time limit')
+        return replace(result, regime='viscous' if ratio > boundary else 'inertial',
+                       regime_boundary=boundary, t_rise=rise, t_fall=fall, source='simulation')
     table = shipped_table()
     if table.covers(phi, damping):
         rise, fall = table.lookup(phi, damping)

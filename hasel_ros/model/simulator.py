@@ -118,7 +118,7 @@ class ActuatorSimulator:
             raise ValueError(f'time step must be finite and positive, got {dt!r} s')
         if not math.isfinite(voltage):
             raise ValueError(f'voltage must be finite, got {voltage!r} V')
-        if integrator.advance_sample(self._state, self._params, dt, voltage * voltage):
+        if integrator.advance_sample(self._state, self._params, dt, voltage):
             raise SimulationError(f'integrator failed after t = {self._sample.time:.6g} s')
         self._sample = ActuatorState._make(self._state.tolist()[:_SAMPLE_FIELDS])
         return self._sample
@@ -179,7 +179,7 @@ def simulate(actuator, times, voltages, rtol=integrator.RTOL):
     state = integrator.rest_state(FIRST_STEP * actuator.tau_inertial)
     stroke, velocity, strain = np.empty(times.size), np.empty(times.size), np.empty(times.size)
     failed = integrator.run_history(state, integrator.parameters(actuator, rtol), times,
-                                    voltages * voltages, stroke, velocity, strain)
+                                    voltages, stroke, velocity, strain)
     if failed >= 0:
         raise SimulationError(f'integrator failed after t = {times[failed]:.6g} s')
     return Trajectory(time=times, voltage=voltages, stroke=stroke, velocity=velocity,
