@@ -160,13 +160,21 @@ def test_watchdog_brings_the_voltage_to_zero(harness):
 def test_rejected_parameters_keep_the_old_value(harness):
     plant = make_plant(harness)
     for name, value in (('load_mass', -1.0), ('load_mass', math.nan), ('load_mass', 'heavy'),
-                        ('viscosity', 0.0), ('units_in_series', 0), ('sample_rate', 500.0)):
+                        ('viscosity', 0.0), ('units_in_series', 0), ('sample_rate', 500.0),
+                        ('series_resistance', -1.0), ('stiffness', math.inf),
+                        ('current_limit', math.nan), ('leakage_resistance', -1e9)):
         [result] = plant.set_parameters([Parameter(name, value=value)])
         assert not result.successful
         assert name in result.reason or 'read-only' in result.reason
     assert plant.get_parameter('load_mass').value == 0.6
     assert plant.get_parameter('viscosity').value == 0.96
     assert plant.get_parameter('sample_rate').value == 1000.0
+    assert plant.get_parameter('series_resistance').value == 0.0
+    # a leak that, through the current limit, holds the pouch below its threshold
+    assert plant.set_parameters([Parameter('current_limit', value=1e-6)])[0].successful
+    [result] = plant.set_parameters([Parameter('leakage_resistance', value=1e8)])
+    assert not result.successful and 'cannot move' in result.reason
+    assert plant.get_parameter('leakage_resistance').value == 0.0
     [result] = plant.set_parameters([Parameter('max_voltage', value=6000)])
     assert result.successful
     assert plant.get_parameter('max_voltage').type_ == Parameter.Type.DOUBLE

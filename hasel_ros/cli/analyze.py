@@ -148,7 +148,7 @@ def _main(argv):
     recording = read_recording(args.recording, joint_name=joint,
                                topic=DEFAULT_TOPIC if args.topic is None else args.topic)
     rest_length = stack.rest_length if args.rest_length is None else args.rest_length
-    analyzer = cycle_analysis.CycleAnalyzer(stack.pouch, settings=_settings(args, recording),
+    analyzer = cycle_analysis.CycleAnalyzer(stack.model_pouch, settings=_settings(args, recording),
                                             rest_length=rest_length)
     analyzer.feed_all(recording.time, recording.voltage, recording.stroke)
     analyzer.finish()

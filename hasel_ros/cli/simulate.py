@@ -325,10 +325,11 @@ def _main(argv):
     args = _parser().parse_args(argv)
     import numpy as np
 
+    from hasel_ros.model.charging import check_can_move
     from hasel_ros.model.prediction import check_model_range, predict
     from hasel_ros.model.simulator import simulate
     stack, parameters = arguments.load_settings(args)
-    actuator = stack.pouch
+    actuator = stack.model_pouch
     rate = _positive('rate', args.rate)
     if args.duration is not None:
         _positive('duration', args.duration)
@@ -342,6 +343,7 @@ def _main(argv):
         times, voltages, drive = signal_history(args, signal, rate)
     check_model_range(actuator.phi(float(np.max(np.abs(voltages)))),
                       actuator.eta * actuator.tau_ratio)
+    check_can_move(actuator, float(np.max(np.abs(voltages))))
     arguments.check_output('--output', args.output)
     model = predict(actuator) if args.summary else None
     trajectory = simulate(actuator, times, voltages)

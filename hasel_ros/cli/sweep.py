@@ -101,13 +101,16 @@ def _with(actuator, values):
     return actuator
 
 
-def axis_value(actuator, name):
-    """Return the value of axis ``name`` for ``actuator``."""
+def axis_value(actuator, name, units_in_series=1):
+    """Return the value of axis ``name`` for ``actuator`` (a model pouch of that many units)."""
     if name == 'phi':
         return actuator.phi()
     if name == 'tau_ratio':
         return actuator.tau_ratio
-    return getattr(actuator, name)
+    value = getattr(actuator, name)
+    shared = {'series_resistance': 1.0 / units_in_series, 'stiffness': 1.0 / units_in_series,
+              'leakage_resistance': 1.0 / units_in_series, 'current_limit': units_in_series}
+    return value * shared.get(name, 1.0)
 
 
 def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
@@ -120,13 +123,15 @@ def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
     parameter out of bounds or a point outside the model's range
     (prediction.OutsideModelRange).
     """
-    from hasel_ros.model import ensemble, geometry, prediction
+    from hasel_ros.model import charging, ensemble, geometry, prediction
+    from hasel_ros.model.actuator import PouchStack
     count = len(x_values) * len(y_values)
     if count > MAX_POINTS:
         raise ValueError(f'the grid has {count} points, more than MAX_POINTS = {MAX_POINTS}')
     if x_name == y_name:
         raise ValueError(f'--x and --y are both {x_name}')
-    points = [_with(actuator, ((x_name, x), (y_name, y))) for y in y_values for x in x_values]
+    points = [PouchStack(_with(actuator, ((x_name, x), (y_name, y))), units_in_series)
+              .model_pouch for y in y_values for x in x_values]
     distinct = len({(p.phi(), p.eta) for p in points})
     if distinct > MAX_BOUNDARIES:
         raise ValueError(f'the grid has {distinct} distinct (phi, eta), more than '
@@ -136,12 +141,15 @@ def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1):
     for point in points:
         phi, ratio = point.phi(), point.tau_ratio
         prediction.check_model_range(phi, point.eta * ratio)
+        charging.check_can_move(point)
+        prediction.check_charging(point)
         key = (phi, point.eta)
         if key not in boundaries:
             boundaries[key] = (prediction.regime_boundary(phi, point.eta)
                                if phi > geometry.PHI_ZIPPING_THRESHOLD else None)
         boundary = boundaries[key]
-        rows.append({x_name: axis_value(point, x_name), y_name: axis_value(point, y_name),
+        rows.append({x_name: axis_value(point, x_name, units_in_series),
+                     y_name: axis_value(point, y_name, units_in_series),
                      'phi': phi, 'tau_ratio': ratio, 'regime_boundary': boundary,
                      'regime': 'unknown' if boundary is None else
                      ('viscous' if ratio > boundary else 'inertial'),

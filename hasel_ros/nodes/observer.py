@@ -62,7 +62,7 @@ from hasel_ros.analysis.cycle_analysis import (
 from hasel_ros.analysis.recording import joint_entry, JointIndex
 from hasel_ros.config import paramfile
 from hasel_ros.config.node_settings import OBSERVER, PER_JOINT
-from hasel_ros.model import prediction
+from hasel_ros.model import charging, prediction
 from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.nodes import diagnostics, runner
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
@@ -89,7 +89,7 @@ def make_analyzer(values):
             filter_samples=filter_window_samples(values['filter_window'],
                                                  1.0 / values['expected_rate']),
             statistics_window=values['statistics_cycles'])
-        return CycleAnalyzer(stack.pouch, settings, rest_length=stack.rest_length)
+        return CycleAnalyzer(stack.model_pouch, settings, rest_length=stack.rest_length)
     except (AnalysisError, ParameterError) as error:
         joint = f'joint {values["joint_name"]!r}: ' if values['joints'] else ''
         raise ParameterError(joint + str(error))
@@ -451,7 +451,7 @@ class ObserverNode(Node):
 @lru_cache(maxsize=16)
 def _prediction(actuator, voltage):
     """
-    Return (prediction.predict(actuator, voltage), None), or (None, its OutsideModelRange).
+    Return (prediction.predict(actuator, voltage), None), or (None, its refusal).
 
     Cached by actuator and voltage (V; None: the amplitude), refusals too, so
     the 1 Hz diagnostics predict again only when either changes: a prediction
@@ -459,7 +459,7 @@ def _prediction(actuator, voltage):
     """
     try:
         return prediction.predict(actuator, voltage), None
-    except prediction.OutsideModelRange as refusal:
+    except (prediction.OutsideModelRange, charging.CannotMove) as refusal:
         return None, refusal
 
 

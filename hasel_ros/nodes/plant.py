@@ -86,6 +86,7 @@ from hasel_ros.config.node_settings import PER_JOINT, PLANT, split_joint_paramet
 from hasel_ros.hardware import plugins
 from hasel_ros.hardware.backend import BackendError
 from hasel_ros.model.actuator import ParameterError, PouchStack
+from hasel_ros.model.charging import CannotMove, check_can_move
 from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.joint_state_frame import JointStateFrame
@@ -440,10 +441,18 @@ def plant_limits(values):
 
 
 def check_values(values, device=None):
-    """Raise ParameterError unless every joint's actuator and the limits are good."""
+    """
+    Raise ParameterError unless every joint's actuator and the limits are good.
+
+    An actuator that the model's extensions hold still at max_voltage is refused.
+    """
     for own in per_joint_values(values):
         try:
-            PouchStack.from_mapping(own)
+            stack = PouchStack.from_mapping(own)
+            try:
+                check_can_move(stack.model_pouch, values['max_voltage'])
+            except CannotMove as error:
+                raise ParameterError(f'{error} (at max_voltage)') from None
         except ParameterError as error:
             raise ParameterError(f'joint {own["joint_name"]!r}: {error}'
                                  if values['joints'] else str(error))
