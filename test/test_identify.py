@@ -172,7 +172,7 @@ def test_bad_recordings_are_refused_with_the_reason(make_fig3, change, message):
 
 
 @pytest.mark.parametrize('names, message', [
-    (['viscosity', 'stiffness'], 'stiffness: is not a parameter of the model'),
+    (['viscosity', 'spring_rate'], 'spring_rate: is not a parameter of the model'),
     (['width'], 'width: is fixed'),
     (['viscosity', 'eta'], 'cannot fit viscosity, eta together'),
     (['viscosity', 'relative_permittivity', 'load_mass'], 'cannot fit'),

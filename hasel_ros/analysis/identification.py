@@ -46,13 +46,31 @@ from hasel_ros.analysis.cycle import (
     STATUS_OK,
     STATUS_TOO_LONG,
 )
-from hasel_ros.model import geometry, prediction
+from hasel_ros.model import charging, geometry, prediction
 from hasel_ros.model.actuator import ACTUATOR_SETTINGS, PouchStack, UNITS_IN_SERIES
 from hasel_ros.model.ensemble import simulate_batch
 from hasel_ros.model.simulator import check_history, SimulationError
 
-CONTINUOUS = ('viscosity', 'relative_permittivity', 'load_mass', 'eta')
+CONTINUOUS = ('viscosity', 'relative_permittivity', 'load_mass', 'eta', 'stiffness',
+              'series_resistance', 'current_limit', 'leakage_resistance')
 """Actuator parameters that can be fitted by least squares (positive, fitted in log space)."""
+
+EXTENSION_BOUNDS = {'stiffness': (1e-3, 1e6), 'series_resistance': (1e3, 1e12),
+                    'current_limit': (1e-8, 1.0), 'leakage_resistance': (1e5, 1e16)}
+"""
+The fit's range of each model extension (SI units): their settings allow 0
+(off), which log space cannot take; a fit of one starts it within.
+"""
+
+CORRELATION_LIMIT = 0.99
+"""
+|correlation| of two fitted parameters (log space) above which, if either has a
+standard error over RELATIVE_ERROR_LIMIT of its value, the recording cannot tell
+them apart.
+"""
+
+RELATIVE_ERROR_LIMIT = 0.1
+"""Relative standard error that, with a correlation above CORRELATION_LIMIT, marks a pair."""
 
 FITTABLE = CONTINUOUS + ('units_in_series',)
 """Everything --fit accepts."""
@@ -96,10 +114,13 @@ time-scale parameter (viscosity, eta).
 GRID_SAMPLES = 2000
 """About the samples the start grid simulates: every k-th, and every voltage change."""
 
-# The model depends on the continuous parameters only through eps_r / M and
-# eta mu / M (hasel_ros.model.dynamics): rows are those two in log space.
-_IDENTIFIABLE = {'relative_permittivity': (1.0, 0.0), 'load_mass': (-1.0, -1.0),
-                 'viscosity': (0.0, 1.0), 'eta': (0.0, 1.0)}
+# The model depends on the continuous parameters through eps_r / M, eta mu / M
+# and stiffness / M (hasel_ros.model.dynamics), and on the circuit's own: rows
+# are their logarithms' dependence on each parameter's.
+_IDENTIFIABLE = {'relative_permittivity': (1, 0, 0, 0, 0, 0), 'load_mass': (-1, -1, -1, 0, 0, 0),
+                 'viscosity': (0, 1, 0, 0, 0, 0), 'eta': (0, 1, 0, 0, 0, 0),
+                 'stiffness': (0, 0, 1, 0, 0, 0), 'series_resistance': (0, 0, 0, 1, 0, 0),
+                 'current_limit': (0, 0, 0, 0, 1, 0), 'leakage_resistance': (0, 0, 0, 0, 0, 1)}
 
 
 class IdentificationError(ValueError):
@@ -121,6 +142,9 @@ class Identification:
 
     standard_error: dict
     """Fitted name -> standard error, SI units (None for units_in_series; inf if unidentified)."""
+
+    correlation: dict
+    """(name, name) -> correlation of the two fitted values (log space), each pair once."""
 
     rms_residual: float
     """RMS of model - measured stroke, share of the measured stroke range."""
@@ -161,21 +185,34 @@ class Identification:
         """Whether some phase misfits (the model cannot follow the recording)."""
         return bool(self.misfit_phases)
 
+    @property
+    def unidentifiable(self):
+        """Pairs of fitted names the recording cannot tell apart (CORRELATION_LIMIT), a list."""
+        def loose(name):
+            error = self.standard_error[name]
+            return not error <= RELATIVE_ERROR_LIMIT * abs(self.fitted[name])
+
+        return [pair for pair, value in self.correlation.items()
+                if not abs(value) <= CORRELATION_LIMIT and (loose(pair[0]) or loose(pair[1]))]
+
     def as_dict(self):
         """Return the JSON contract of ``identify --json`` (doc/identify.md)."""
         return {'fitted': dict(self.fitted), 'standard_error': dict(self.standard_error),
+                'correlation': {f'{a} {b}': value for (a, b), value in self.correlation.items()},
+                'unidentifiable': [list(pair) for pair in self.unidentifiable],
                 'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
                 'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
                 'poor': self.poor, 'measured': dict(self.measured), 'model': dict(self.model),
                 'model_basis': dict(self.model_basis)}
 
 
-def check_fit_names(names):
+def check_fit_names(names, actuator=None):
     """
     Return ``names`` as a tuple if they can be fitted together; else IdentificationError.
 
     Refused: names that are not parameters of the model, fixed ones, repeats,
-    and sets the model cannot tell apart (it sees eps_r / M and eta mu / M only).
+    and sets the model cannot tell apart (it sees eps_r / M and eta mu / M,
+    and stiffness / M where ``actuator`` has a stiffness or it is fitted).
     """
     names = tuple(names)
     if not names:
@@ -191,7 +228,9 @@ def check_fit_names(names):
     if repeated:
         raise IdentificationError('--fit names ' + ', '.join(repeated) + ' more than once')
     continuous = [name for name in names if name in CONTINUOUS]
-    matrix = np.array([_IDENTIFIABLE[name] for name in continuous]).reshape(-1, 2)
+    matrix = np.array([_IDENTIFIABLE[name] for name in continuous], dtype=float).reshape(-1, 6)
+    if 'stiffness' not in names and not (actuator is not None and actuator.stiffness > 0.0):
+        matrix[:, 2] = 0.0      # no spring: load_mass acts through eps_r / M, eta mu / M only
     if np.linalg.matrix_rank(matrix) < len(continuous):
         raise IdentificationError(
             'cannot fit ' + ', '.join(continuous) + ' together: the model depends on them '
@@ -273,9 +312,10 @@ class _Problem:
         self.usable = usable
         self.scale = float(np.ptp(self.measured))
         self.evaluations = 0
-        bounds = [ACTUATOR_SETTINGS[name] for name in names]
-        self.lower = np.log([b.low for b in bounds]) + 2.0 * STEP
-        self.upper = np.log([b.high for b in bounds]) - 2.0 * STEP
+        bounds = [EXTENSION_BOUNDS.get(name, (ACTUATOR_SETTINGS[name].low,
+                                              ACTUATOR_SETTINGS[name].high)) for name in names]
+        self.lower = np.log([b[0] for b in bounds]).reshape(-1) + 2.0 * STEP
+        self.upper = np.log([b[1] for b in bounds]).reshape(-1) - 2.0 * STEP
         self._last = (None, None)
 
     def thinned(self, samples):
@@ -295,7 +335,11 @@ class _Problem:
 
     def strokes(self, points):
         """Simulate the stack at every row of ``points`` (log parameters) in one batch, m."""
-        actuators = [self.actuator(x) for x in points]
+        return self.stack_strokes([self.actuator(x) for x in points])
+
+    def stack_strokes(self, pouches):
+        """Simulate the stack of each of ``pouches`` (Actuator) in one batch, m."""
+        actuators = [PouchStack(pouch, self.units).model_pouch for pouch in pouches]
         self.evaluations += len(actuators)
         try:
             trajectory = simulate_batch(actuators, self.times,
@@ -357,35 +401,82 @@ def _grid_points(problem, x, axes):
     return np.unique(np.array([problem.clip(p) for p in points]), axis=0)
 
 
+EXTENSION_FACTORS = 10.0 ** np.linspace(-1.5, 1.5, 7)
+"""The start grid's factors on each fitted extension, one at a time, after the coarse grid."""
+
+RISE_SHARE = 0.3
+"""A fitted charging starts with its time (RC, C V / current_limit) this share of the rise."""
+
+ELASTIC_SHARE = 0.2
+"""A fitted stiffness starts with its force at the plateau this share of the load's weight."""
+
+RETENTION = 30.0
+"""A fitted leakage starts with its time (R_leak C) this many times the recording's length."""
+
+
+def _extension_start(problem, name, strain, voltage, strokes):
+    """
+    Return the start of extension ``name``, SI units.
+
+    Its given value if on, else from the recording: the measured rise time,
+    the plateau and the pouches' capacitance there.
+    """
+    base, units = problem.base, problem.units
+    if getattr(base, name) > 0.0:
+        return getattr(base, name)
+    strain = strain if strain is not None and 0.0 < strain < geometry.MAX_STRAIN else \
+        base.equilibrium_strain()
+    voltage = voltage or base.amplitude
+    stack = units * charging.pouch_capacitance(base, geometry.alpha_at_strain(strain))
+    if name == 'stiffness':
+        return ELASTIC_SHARE * base.load_mass * base.gravity / (units * strain * base.rest_length)
+    if name == 'leakage_resistance':
+        return RETENTION * float(np.ptp(problem.times)) / stack
+    analyzed = _cycle_means(cycle_analysis.analyze(base, problem.times, problem.voltages,
+                                                   strokes, rest_length=units * base.rest_length))
+    rise = analyzed['t_rise'] or base.tau_inertial * (1.0 + 24.0 * base.eta * base.tau_ratio)
+    if name == 'series_resistance':
+        return RISE_SHARE * rise / stack
+    return stack * voltage / (RISE_SHARE * rise)
+
+
 def _start(problem, strokes):
     """
     Return the log parameters to start from.
 
-    The strain scale (relative_permittivity or load_mass) is set from the
+    Fitted extensions start from the recording (_extension_start); the
+    strain scale (relative_permittivity or load_mass) is set from the
     plateau; then the best point of a grid over it and the time scale
     (viscosity or eta), simulated in one batch on a thinned copy of the
     recording (a ringing response fits only within a few per cent of its
-    strain scale, so a local fit needs a start that close).
+    strain scale, so a local fit needs a start that close), then of a grid
+    over each extension in turn, then of the fine grid.
     """
     base, names = problem.base, problem.names
-    x = np.log([getattr(base, name) for name in names])
     strain, voltage = _plateau(base, problem.voltages, strokes, problem.usable, problem.units)
+    x = np.log([_extension_start(problem, name, strain, voltage, strokes)
+                if name in EXTENSION_BOUNDS else getattr(base, name) for name in names])
     scale = [names.index(n) for n in ('relative_permittivity', 'load_mass') if n in names]
     timescale = [names.index(n) for n in ('viscosity', 'eta') if n in names]
     if scale and strain is not None and 0.0 < strain < geometry.MAX_STRAIN:
-        wanted, now = geometry.phi_for_strain(strain), base.phi(voltage)
+        start = PouchStack(problem.actuator(x), problem.units).model_pouch
+        wanted = geometry.phi_for_strain(strain, start.elastic_ratio)
+        now = start.phi(start.settled_voltage(voltage))
         if wanted > 0.0 and now > 0.0:
             sign = -1.0 if names[scale[0]] == 'load_mass' else 1.0
             x[scale[0]] += sign * math.log(wanted / now)
     x = problem.clip(x)
     coarse = problem.thinned(GRID_SAMPLES)
-    for strain_factors, time_factors in GRIDS:
-        axes = ([(i, strain_factors) for i in scale[:1]]
-                + [(i, time_factors) for i in timescale[:1]])
-        points = _grid_points(problem, x, axes)
-        if len(points) > 1:
-            costs = np.sum(coarse.residuals_of(coarse.strokes(points)) ** 2, axis=1)
-            x = points[int(np.argmin(costs))]
+    extensions = [[(i, EXTENSION_FACTORS)] for i, name in enumerate(names)
+                  if name in EXTENSION_BOUNDS]
+    for number, (strain_factors, time_factors) in enumerate(GRIDS):
+        grids = [[(i, strain_factors) for i in scale[:1]]
+                 + [(i, time_factors) for i in timescale[:1]]]
+        for axes in grids + (extensions if number == 0 else []):
+            points = _grid_points(problem, x, axes)
+            if len(points) > 1:
+                costs = np.sum(coarse.residuals_of(coarse.strokes(points)) ** 2, axis=1)
+                x = points[int(np.argmin(costs))]
     problem.evaluations += coarse.evaluations
     return x
 
@@ -401,17 +492,28 @@ def _fit(problem, strokes):
 
 
 def _standard_errors(names, x, residuals, jac):
-    """Delta-method standard errors (SI units) from cov = s^2 (J^T J)^-1 in log space."""
+    """
+    Return (standard errors SI units, correlations) from cov = s^2 (J^T J)^-1 in log space.
+
+    Delta-method errors; the correlations of each pair of names (NaN: the
+    Jacobian is singular, the errors inf).
+    """
     if jac is None:
-        return {}
+        return {}, {}
     dof = max(residuals.size - len(names), 1)
     variance = float(residuals @ residuals) / dof
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
     try:
         covariance = variance * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
-        return {name: math.inf for name in names}
-    return {name: float(math.exp(value) * math.sqrt(max(covariance[i, i], 0.0)))
-            for i, (name, value) in enumerate(zip(names, x))}
+        return {name: math.inf for name in names}, {pair: math.nan for pair in pairs}
+    spread = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    errors = {name: float(math.exp(value) * spread[i])
+              for i, (name, value) in enumerate(zip(names, x))}
+    with np.errstate(invalid='ignore', divide='ignore'):
+        correlation = covariance / np.outer(spread, spread)
+    return errors, {(a, b): float(correlation[names.index(a), names.index(b)])
+                    for a, b in pairs}
 
 
 def noise_level(strokes, usable):
@@ -480,7 +582,7 @@ def _model_times(fitted_actuator, under_recording, voltage):
     else:
         try:
             step = prediction.predict(fitted_actuator, voltage)
-        except prediction.OutsideModelRange as error:
+        except (prediction.OutsideModelRange, charging.CannotMove) as error:
             reason = str(error)
         else:
             reason = (f'the fitted model does not zip at {voltage:g} V (phi = {step.phi:.3g} '
@@ -532,7 +634,7 @@ def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_serie
     Identification; IdentificationError for a recording or a choice of
     names that cannot be fitted.
     """
-    names = check_fit_names(fit)
+    names = check_fit_names(fit, actuator)
     times, voltages, strokes, usable = check_recording(actuator, times, voltages, strokes)
     units = UNITS_IN_SERIES.check('units_in_series', units_in_series)
     if 'units_in_series' in names:
@@ -580,12 +682,13 @@ def _result(problem, x, residuals, jac, strokes, measured_rest_length):
     fitted_actuator = problem.actuator(x)
     rest_length = PouchStack(fitted_actuator, problem.units, measured_rest_length).rest_length
     fitted_stroke = problem.strokes([x])[0]
-    initial_stroke = problem.strokes([np.log([getattr(problem.base, n) for n in names])])[0]
+    initial_stroke = problem.stack_strokes([problem.base])[0]
     fitted = {name: float(math.exp(value)) for name, value in zip(names, x)}
-    errors = _standard_errors(names, x, residuals, jac)
-    measured = cycle_analysis.analyze(fitted_actuator, problem.times, problem.voltages, strokes,
+    errors, correlation = _standard_errors(names, x, residuals, jac)
+    model_pouch = PouchStack(fitted_actuator, problem.units).model_pouch
+    measured = cycle_analysis.analyze(model_pouch, problem.times, problem.voltages, strokes,
                                       rest_length=rest_length)
-    model = cycle_analysis.analyze(fitted_actuator, problem.times, problem.voltages, fitted_stroke,
+    model = cycle_analysis.analyze(model_pouch, problem.times, problem.voltages, fitted_stroke,
                                    rest_length=rest_length)
     noise = noise_level(strokes, problem.usable) / problem.scale
     full = np.zeros(problem.times.size)
@@ -602,14 +705,62 @@ def _result(problem, x, residuals, jac, strokes, measured_rest_length):
             misfits.append(phase)
     _, plateau_voltage = _plateau(fitted_actuator, problem.voltages, strokes, problem.usable,
                                   problem.units)
-    model_values, model_basis = _model_times(fitted_actuator, model, plateau_voltage)
+    model_values, model_basis = _model_times(model_pouch, model, plateau_voltage)
     return Identification(
         actuator=fitted_actuator, units_in_series=problem.units, fitted=fitted,
-        standard_error=errors, rms_residual=float(np.sqrt(np.mean(residuals ** 2))),
+        standard_error=errors, correlation=correlation,
+        rms_residual=float(np.sqrt(np.mean(residuals ** 2))),
         phase_rms=phase_rms, noise=noise, misfit_phases=tuple(misfits),
         measured=_cycle_means(measured), model=model_values, model_basis=model_basis,
         initial_stroke=initial_stroke, fitted_stroke=fitted_stroke,
         evaluations=problem.evaluations)
+
+
+@dataclass(frozen=True)
+class Validation:
+    """The model, unfitted, on another recording: validate()'s result (SI units, shares)."""
+
+    rms_residual: float
+    """RMS of model - measured stroke, share of this recording's stroke range."""
+
+    noise: float
+    """Estimated sensor noise (standard deviation), share of the range."""
+
+    measured: dict
+    """t_rise, t_fall (s), e_eq of the recording: means over its cycles (None: not measured)."""
+
+    model: dict
+    """The same of the model under the recording's voltage (None: not measured)."""
+
+    stroke: np.ndarray
+    """The model's stroke, m (the stack)."""
+
+    def as_dict(self):
+        """Return the ``validation`` object of ``identify --json`` (doc/identify.md)."""
+        return {'rms_residual': self.rms_residual, 'noise': self.noise,
+                'measured': dict(self.measured), 'model': dict(self.model)}
+
+
+def validate(actuator, times, voltages, strokes, units_in_series=1, rest_length=0.0):
+    """
+    Run ``actuator`` (a stack of ``units_in_series``), unfitted, on another recording.
+
+    Arguments as identify()'s; returns a Validation (IdentificationError for a
+    recording that identify() would refuse).
+    """
+    times, voltages, strokes, usable = check_recording(actuator, times, voltages, strokes)
+    units = UNITS_IN_SERIES.check('units_in_series', units_in_series)
+    problem = _Problem(actuator, [], units, times, voltages, strokes, usable)
+    stroke = problem.strokes([np.empty(0)])[0]
+    residuals = problem.residuals_of(stroke)
+    model_pouch = PouchStack(actuator, units).model_pouch
+    length = PouchStack(actuator, units, rest_length).rest_length
+    analyzed = [_cycle_means(cycle_analysis.analyze(model_pouch, times, voltages, values,
+                                                    rest_length=length))
+                for values in (strokes, stroke)]
+    return Validation(rms_residual=float(np.sqrt(np.mean(residuals ** 2))),
+                      noise=noise_level(strokes, usable) / problem.scale,
+                      measured=analyzed[0], model=analyzed[1], stroke=stroke)
 
 
 def fitted_parameters(parameters, identification):

@@ -16,7 +16,7 @@
 identify: fit the model to a recording and write the fitted parameter file, no ROS needed.
 
     identify run.csv --preset fig3_viscous [--fit viscosity relative_permittivity]
-                     [--output fitted.yaml] [--json] [--plot fit.png]
+                     [--output fitted.yaml] [--validate other.csv] [--json] [--plot fit.png]
 
 RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
 fit is hasel_ros.analysis.identification's.  Exit status: 0 for a good fit, 1 for a
@@ -35,7 +35,8 @@ EXIT_POOR_FIT = 1
 """Exit status when the model cannot follow the recording (or --plot cannot plot)."""
 
 UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'eta': '',
-         'units_in_series': ''}
+         'stiffness': 'N/m', 'series_resistance': 'Ohm', 'current_limit': 'A',
+         'leakage_resistance': 'Ohm', 'units_in_series': ''}
 """The unit of each parameter that --fit takes (identification.FITTABLE), in its order."""
 
 
@@ -65,6 +66,9 @@ def format_report(source, samples, start, result):
         share = '' if error is None or not value else f'  ({error / value * 1e2:.2g} %)'
         lines.append(f'  {name + unit:<28}{_number(start[name]):>12}{_number(value, digits=6):>14}'
                      f'{_number(error, digits=3):>14}{share}')
+    lines += [f'  correlation {a} / {b}: {value:+.3f}' + (
+        '  (cannot be told apart: fix one of them)' if (a, b) in result.unidentifiable else '')
+        for (a, b), value in result.correlation.items()]
     phases = ', '.join(f'{phase} {_number(rms, 1e2, 3)} %'
                        for phase, rms in result.phase_rms.items())
     lines += [f'  rms residual {result.rms_residual * 1e2:.3g} % of the stroke range '
@@ -86,6 +90,19 @@ def format_report(source, samples, start, result):
         threshold = identification.MISFIT_THRESHOLD * 1e2
         lines.append('  poor fit: the model cannot follow the ' + ', '.join(result.misfit_phases)
                      + f' (systematic residual above {threshold:g} % of the stroke range)')
+    return '\n'.join(lines)
+
+
+def format_validation(source, validation):
+    """Return the lines of ``--validate``: the fitted model's residual on another recording."""
+    lines = [f'validation on {source} (the fitted model, unfitted there): rms residual '
+             f'{validation.rms_residual * 1e2:.3g} % of its stroke range '
+             f'(noise {validation.noise * 1e2:.3g} %)',
+             f'  {"":<12}{"measured":>12}{"model":>12}']
+    for key, label, scale in (('t_rise', 't_R (ms)', 1e3), ('t_fall', 't_F (ms)', 1e3),
+                              ('e_eq', 'e_eq (%)', 1e2)):
+        lines.append(f'  {label:<12}{_number(validation.measured[key], scale):>12}'
+                     f'{_number(validation.model[key], scale):>12}')
     return '\n'.join(lines)
 
 
@@ -111,7 +128,7 @@ def plot(path, recording, result):
     pyplot.close(figure)
 
 
-def _main(argv):
+def _parser():
     parser = arguments.parser('Fit actuator parameters to a recording: the model driven by '
                               "the recording's voltage against its stroke (SI units).")
     parser.add_argument('recording', help='CSV file (time,voltage,stroke columns), rosbag2 bag '
@@ -125,10 +142,30 @@ def _main(argv):
                              'or the only joint)')
     parser.add_argument('--output', metavar='FITTED.yaml',
                         help='write the parameter file with the fitted values (a good fit only)')
+    parser.add_argument('--validate', metavar='OTHER_RECORDING',
+                        help='run the fitted model, unfitted, on a second recording of the same '
+                             'actuator and report its residual there')
     parser.add_argument('--json', action='store_true', help='print the result as JSON')
     parser.add_argument('--plot', metavar='FILE.png',
                         help='draw measured, fitted and unfitted stroke against time')
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _print(args, recording, start, result, other, validation):
+    """Print the table (or --json) of the fit, and of --validate's recording if given."""
+    if args.json:
+        document = json_object(result)
+        if validation is not None:
+            document['validation'] = json_object(validation)
+        print(json.dumps(document, allow_nan=False))
+        return
+    print(format_report(recording.source, len(recording), start, result))
+    if validation is not None:
+        print(format_validation(other.source, validation))
+
+
+def _main(argv):
+    args = _parser().parse_args(argv)
     from hasel_ros.analysis import identification
     from hasel_ros.analysis.recording import DEFAULT_TOPIC, read_recording
     from hasel_ros.config import paramfile
@@ -141,18 +178,19 @@ def _main(argv):
             if path == '-':
                 raise ValueError(f'{option} takes a file name, not -')
             arguments.check_output(option, path)
-    joint = args.joint or parameters.get('joint_name')
-    recording = read_recording(args.recording, joint_name=joint,
-                               topic=DEFAULT_TOPIC if args.topic is None else args.topic)
+    where = {'joint_name': args.joint or parameters.get('joint_name'),
+             'topic': DEFAULT_TOPIC if args.topic is None else args.topic}
+    recording = read_recording(args.recording, **where)
+    other = None if args.validate is None else read_recording(args.validate, **where)
     start = {**stack.pouch.as_dict(), 'units_in_series': stack.units_in_series}
     result = identification.identify(stack.pouch, recording.time, recording.voltage,
                                      recording.stroke, fit=names,
                                      units_in_series=stack.units_in_series,
                                      rest_length=stack.measured_rest_length)
-    if args.json:
-        print(json.dumps(json_object(result), allow_nan=False))
-    else:
-        print(format_report(recording.source, len(recording), start, result))
+    validation = None if other is None else identification.validate(
+        result.actuator, other.time, other.voltage, other.stroke,
+        units_in_series=result.units_in_series, rest_length=stack.measured_rest_length)
+    _print(args, recording, start, result, other, validation)
     if args.plot:
         plot(args.plot, recording, result)
     if result.poor:
