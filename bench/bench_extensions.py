@@ -78,35 +78,43 @@ NOISE = 5e-6
 FIT = ('viscosity', 'relative_permittivity', 'series_resistance', 'stiffness')
 
 
-def step_all(simulator, times, voltages):
-    """advance() once per sample; return the wall time, s."""
+def factors(actuator, times, voltages):
+    """Return the real-time factors of advance() once per sample and of simulate()."""
+    simulator = ActuatorSimulator(actuator)
     start = time.perf_counter()
     for dt, voltage in zip(np.diff(times), voltages[:-1]):
         simulator.advance(dt, voltage)
-    return time.perf_counter() - start
+    stepping = time.perf_counter() - start
+    start = time.perf_counter()
+    simulate(actuator, times, voltages)
+    whole = time.perf_counter() - start
+    return times[-1] / stepping, times[-1] / whole
 
 
 def bench_speed(duration):
-    """Print real-time factors of advance() with the extensions, and against them off."""
+    """Print real-time factors with the extensions, and against them off, same history."""
     fig3 = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
-    print(f'stepper, {duration:g} s histories: real-time factor (x the paper model on the '
-          'same history)')
-    worst = {1000.0: np.inf, 10000.0: np.inf}
+    print(f'{duration:g} s histories: real-time factor of advance() / simulate() (in brackets: '
+          'x the paper model, extensions off, on the same history)')
+    worst = {}
     for viscosity in (0.96, 4.6e-3):
         for name, rate in [(n, 1000.0) for n in NAMES] + [('sine', 1e4), ('random', 1e4)]:
             times, voltages = history(name, duration, rate)
             base = fig3.with_values(viscosity=viscosity)
-            plain = duration / step_all(ActuatorSimulator(base), times, voltages)
+            plain = factors(base, times, voltages)
             cells = []
             for changes in EXTENDED.values():
-                factor = duration / step_all(ActuatorSimulator(base.with_values(**changes)),
-                                             times, voltages)
-                worst[rate] = min(worst[rate], factor)
-                cells.append(f'{factor:7.0f}x ({factor / plain:4.2f})')
-            print(f'  {viscosity:6g} Pa s {name:7s} {rate / 1e3:3.0f} kHz  off {plain:6.0f}x  '
-                  + '  '.join(f'{label} {cell}' for label, cell in zip(EXTENDED, cells)))
-    print(f'  slowest with extensions: {worst[1000.0]:.0f}x at 1 kHz (goal >= 200x), '
-          f'{worst[10000.0]:.0f}x at 10 kHz (goal >= 50x)')
+                extended = factors(base.with_values(**changes), times, voltages)
+                for kind, value in zip(('advance', 'simulate'), extended):
+                    worst[kind, rate] = min(worst.get((kind, rate), np.inf), value)
+                cells.append(f'{extended[0]:4.0f}/{extended[1]:4.0f}x '
+                             f'({extended[0] / plain[0]:4.2f}/{extended[1] / plain[1]:4.2f})')
+            print(f'  {viscosity:6g} Pa s {name:6s} {rate / 1e3:2.0f} kHz  off {plain[0]:4.0f}/'
+                  f'{plain[1]:4.0f}x  ' + '  '.join(f'{label} {cell}'
+                                                    for label, cell in zip(EXTENDED, cells)))
+    for kind in ('advance', 'simulate'):
+        print(f'  slowest {kind}() with extensions: {worst[kind, 1000.0]:.0f}x at 1 kHz (goal '
+              f'>= 200x), {worst[kind, 10000.0]:.0f}x at 10 kHz (goal >= 50x)')
 
 
 def bench_accuracy(window):

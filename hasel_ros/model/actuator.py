@@ -71,10 +71,11 @@ Relative permittivity of the liquid dielectric (silicone and FR3 oils: 2.2-3.2),
 only the unzipped part's capacitance uses (doc/model.md).
 """
 
-REGULATION_BAND = 1.0
+REGULATION_BAND = 10.0
 """
 V: with a current limit and no series resistance, the amplifier regulates its output
-within this band, as a resistance REGULATION_BAND / current_limit.
+within this band (0.1-0.2 % of a 5-10 kV amplifier's range), as a resistance
+REGULATION_BAND / current_limit.
 """
 
 
