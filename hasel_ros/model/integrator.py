@@ -178,6 +178,13 @@ def shape(alpha):
     s(alpha) is the dissipation shape factor of eq. 8 (s = D' / 2D with
     D = 2 alpha - sin 2 alpha); primes are d/d alpha.
     """
+    x1, x2, x3, z1, z2, s, s1, _, _, _, _ = _geometry(alpha)
+    return x1, x2, x3, z1, z2, s, s1
+
+
+@_jit
+def _geometry(alpha):
+    """Return shape()'s seven, then l / L, 1 - sin(alpha)/alpha, sin and cos of alpha (clamped)."""
     alpha = min(max(alpha, _EVAL_LOW), _EVAL_HIGH)
     sin_a = math.sin(alpha)
     cos_a = math.cos(alpha)
@@ -209,7 +216,7 @@ def shape(alpha):
     x1 = p1 * q + p * q1
     x2 = p2 * q + 2.0 * p1 * q1 + p * q2
     x3 = p3 * q + 3.0 * p2 * q1 + 3.0 * p1 * q2 + p * q3
-    return x1, x2, x3, -p1, -p2, 0.5 * g, 0.5 * g1
+    return x1, x2, x3, -p1, -p2, 0.5 * g, 0.5 * g1, p, q, sin_a, cos_a
 
 
 @_jit
@@ -499,22 +506,23 @@ def capacitance(alpha, params):
     part (two films in series) and the unzipped part of the electrodes,
     films and liquid in series over the liquid's wedge (doc/model.md).
     """
-    alpha = min(max(alpha, _EVAL_LOW), _EVAL_HIGH)
-    sin_a = math.sin(alpha)
-    cos_a = math.cos(alpha)
-    d = 2.0 * alpha - 2.0 * sin_a * cos_a
-    arc = alpha / math.sqrt(math.pi * d)
-    arc1 = -shape(alpha)[3]
+    return _capacitance_of(_geometry(alpha), params)
+
+
+@_jit
+def _capacitance_of(geometry_terms, params):
+    """Return capacitance() from _geometry()'s terms."""
+    _, _, _, z1, _, _, _, arc, _, sin_a, cos_a = geometry_terms
     ratio = params[PARAM_FRINGE_RATIO]
     fringe = params[PARAM_FRINGE_CAPACITANCE]
     zipped = params[PARAM_ZIPPED_CAPACITANCE]
     open_length = max(arc - 0.5, 0.0)
     u = open_length * sin_a
-    u1 = arc1 * sin_a + open_length * cos_a
+    u1 = -z1 * sin_a + open_length * cos_a
     log_term = math.log1p(ratio * u)
     value = zipped * (1.0 - arc) + fringe * log_term / sin_a
-    slope = (-zipped * arc1 + fringe * (ratio * u1 / ((1.0 + ratio * u) * sin_a)
-                                        - log_term * cos_a / (sin_a * sin_a)))
+    slope = (zipped * z1 + fringe * (ratio * u1 / ((1.0 + ratio * u) * sin_a)
+                                     - log_term * cos_a / (sin_a * sin_a)))
     return value, slope
 
 
@@ -541,7 +549,9 @@ def charged_jacobian(alpha, rate, charge, voltage, params, frozen):
     derivatives of alpha'', g_* of Q' (A/rad, 1/s).  ``frozen``: the shell
     rests on a stop, only the charge moves.
     """
-    cap, cap1 = capacitance(alpha, params)
+    terms = _geometry(alpha)
+    x1, x2, x3, z1, z2, s, s1, arc, q, _, _ = terms
+    cap, cap1 = _capacitance_of(terms, params)
     pouch = charge / cap
     current = amplifier_current(voltage, pouch, params)
     leak = params[PARAM_LEAKAGE]
@@ -553,28 +563,36 @@ def charged_jacobian(alpha, rate, charge, voltage, params, frozen):
     g_charge = g_voltage / cap
     if frozen:
         return 0.0, 0.0, f2, 0.0, 0.0, 0.0, g_alpha, g_charge
-    k_e = params[PARAM_ELECTROSTATIC] * pouch * pouch
-    accel, a_alpha, a_rate = jacobian(alpha, rate, k_e, params[PARAM_GRAVITY],
-                                      params[PARAM_VISCOUS], params[PARAM_STIFFNESS])
-    z1 = shape(alpha)[3]
-    x1 = shape(alpha)[0]
-    per_square = params[PARAM_ELECTROSTATIC] * z1 / (x1 * x1)
-    a_alpha += per_square * (-2.0 * pouch * pouch * cap1 / cap)
-    a_charge = per_square * 2.0 * pouch / cap
-    return rate, accel, f2, a_alpha, a_rate, a_charge, g_alpha, g_charge
+    unit, k_g = params[PARAM_ELECTROSTATIC], params[PARAM_GRAVITY]
+    k_v, k_s = params[PARAM_VISCOUS], params[PARAM_STIFFNESS]
+    k_e = unit * pouch * pouch
+    stroke = arc * q + _REST_LENGTH - 1.0
+    force = (k_e * z1 - k_g * x1 - k_s * stroke * x1 - x1 * x2 * rate * rate
+             - k_v * s * z1 * z1 * rate)
+    force_alpha = (k_e * z2 - k_g * x2 - k_s * (x1 * x1 + stroke * x2)
+                   - (x2 * x2 + x1 * x3) * rate * rate
+                   - k_v * (s1 * z1 * z1 + 2.0 * s * z1 * z2) * rate
+                   - 2.0 * k_e * cap1 / cap * z1)
+    inv = 1.0 / (x1 * x1)
+    return (rate, force * inv, f2, (force_alpha - 2.0 * force * x2 / x1) * inv,
+            (-2.0 * x1 * x2 * rate - k_v * s * z1 * z1) * inv,
+            2.0 * unit * pouch / cap * z1 * inv, g_alpha, g_charge)
 
 
 @_jit
 def charged_rates(alpha, rate, charge, voltage, params, frozen):
     """Return (alpha', alpha'', Q') in rad/s, rad/s^2 and A; ``frozen``: resting on a stop."""
-    cap, _ = capacitance(alpha, params)
-    pouch = charge / cap
+    terms = _geometry(alpha)
+    x1, x2, _, z1, _, s, _, arc, q, _, _ = terms
+    pouch = charge / _capacitance_of(terms, params)[0]
     f2 = amplifier_current(voltage, pouch, params) - params[PARAM_LEAKAGE] * pouch
     if frozen:
         return 0.0, 0.0, f2
     k_e = params[PARAM_ELECTROSTATIC] * pouch * pouch
-    return rate, acceleration(alpha, rate, k_e, params[PARAM_GRAVITY], params[PARAM_VISCOUS],
-                              params[PARAM_STIFFNESS]), f2
+    stroke = arc * q + _REST_LENGTH - 1.0
+    force = (k_e * z1 - params[PARAM_GRAVITY] * x1 - params[PARAM_STIFFNESS] * stroke * x1
+             - x1 * x2 * rate * rate - params[PARAM_VISCOUS] * s * z1 * z1 * rate)
+    return rate, force / (x1 * x1), f2
 
 
 @_jit
