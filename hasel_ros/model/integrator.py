@@ -646,7 +646,8 @@ def _attempt_charged(alpha, rate, charge, h, voltage, params, frozen):
     alpha_new, rate_new, charge_new, err_alpha, err_rate, err_charge, nu = rodas4_charged(
         alpha, rate, charge, h, voltage, params, frozen)
     rtol = params[PARAM_RTOL]
-    ec = err_charge / (params[PARAM_CHARGE_ATOL] + rtol * max(abs(charge), abs(charge_new)))
+    ec = err_charge / (params[PARAM_CHARGE_ATOL]
+                       + CHARGE_RTOL * rtol * max(abs(charge), abs(charge_new)))
     if frozen:
         return alpha_new, rate_new, charge_new, abs(ec)
     scale = params[PARAM_ATOL] + rtol * max(abs(alpha), abs(alpha_new))
@@ -911,6 +912,15 @@ if AHEAD_OF_TIME:
 
 CHARGE_ATOL = 1e-4
 """Absolute local error target of the charge, V times the zipped pouch's capacitance."""
+
+CHARGE_RTOL = 100.0
+"""
+The charge's relative local error target, in units of the step's (PARAM_RTOL).
+
+Looser than alpha's: a charging time near the sample period otherwise costs
+resolving each sample's new RC transient to 1e-6; at 1e-4 the stroke still
+follows the reference to 1e-5 of its largest value (bench/bench_extensions.py).
+"""
 
 
 def parameters(actuator, rtol=RTOL, atol=ATOL):
