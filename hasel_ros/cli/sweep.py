@@ -111,13 +111,16 @@ def _with(actuator, values):
     return actuator
 
 
-def axis_value(actuator, name):
-    """Return the value of axis ``name`` for ``actuator``."""
+def axis_value(actuator, name, units_in_series=1):
+    """Return the value of axis ``name`` for ``actuator`` (a model pouch of that many units)."""
     if name == 'phi':
         return actuator.phi()
     if name == 'tau_ratio':
         return actuator.tau_ratio
-    return getattr(actuator, name)
+    value = getattr(actuator, name)
+    shared = {'series_resistance': 1.0 / units_in_series, 'stiffness': 1.0 / units_in_series,
+              'leakage_resistance': 1.0 / units_in_series, 'current_limit': units_in_series}
+    return value * shared.get(name, 1.0)
 
 
 def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1, executor=None,
@@ -187,23 +190,29 @@ def _grid_rows(actuator, axes, units_in_series, span):
     A task of sweep(): ``axes`` is ((x name, x values), (y name, y values)).
     The rows lack the regime (each holds its (phi, eta) as 'key'); ``keys``
     are their distinct (phi, eta) in order; ``error`` is the first point
-    outside the model's range (OutsideModelRange, rows then empty) or None.
+    outside the model's range or that cannot move (OutsideModelRange,
+    CannotMove; the rows then empty) or None.
     """
-    from hasel_ros.model import ensemble, prediction
+    from hasel_ros.model import charging, ensemble, prediction
+    from hasel_ros.model.actuator import PouchStack
     (x_name, x_values), (y_name, y_values) = axes
-    points = [_with(actuator, ((x_name, x_values[index % len(x_values)]),
-                               (y_name, y_values[index // len(x_values)]))) for index in span]
+    points = [PouchStack(_with(actuator, ((x_name, x_values[index % len(x_values)]),
+                                          (y_name, y_values[index // len(x_values)]))),
+                         units_in_series).model_pouch for index in span]
     keys = list(dict.fromkeys((point.phi(), point.eta) for point in points))
     try:
         for point in points:
             prediction.check_model_range(point.phi(), point.eta * point.tau_ratio)
-    except prediction.OutsideModelRange as error:
+            charging.check_can_move(point)
+            prediction.check_charging(point)
+    except (prediction.OutsideModelRange, charging.CannotMove) as error:
         return [], keys, error
     rise, fall = ensemble.transition_times(points)
     rows = []
     for point, t_rise, t_fall in zip(points, rise, fall):
         e_eq = float(point.equilibrium_strain())
-        rows.append({x_name: axis_value(point, x_name), y_name: axis_value(point, y_name),
+        rows.append({x_name: axis_value(point, x_name, units_in_series),
+                     y_name: axis_value(point, y_name, units_in_series),
                      'phi': point.phi(), 'tau_ratio': point.tau_ratio,
                      'key': (point.phi(), point.eta), 'e_eq': e_eq, 'tau_i': point.tau_inertial,
                      'stack_stroke_eq': units_in_series * e_eq * point.rest_length,
