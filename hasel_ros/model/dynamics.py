@@ -53,9 +53,10 @@ def acceleration(alpha, alpha_rate, coefficients):
     """
     Return alpha'' in rad/s^2 for the state (alpha in rad, alpha_rate in rad/s).
 
-    Scalar floats only: the reference form of the equation of motion, which
-    prediction's event-located simulations use (hasel_ros.model.integrator has its
-    compiled copy).
+    Scalar floats only: the reference form of the paper's equation of motion,
+    which the scipy references integrate (tools/make_transition_table.py, the
+    tests' LSODA reference); hasel_ros.model.integrator has the compiled copy
+    with the extensions, and test/test_integrator.py checks that they agree.
     """
     x1, x2, z1 = geometry.derivatives(alpha)
     s = math.sin(alpha) ** 2 / (alpha - 0.5 * math.sin(2.0 * alpha))
