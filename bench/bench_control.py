@@ -17,6 +17,7 @@ Closed-loop control over topics in real time, in two homes, and sine tracking in
 
     python bench/bench_control.py [--presets fig3_inertial fig3_viscous] [--model-errors]
         [--in-loop | --homes command plant] [--steps FROM:TO ...] [--runs N] [--busy K]
+        [--sampler-priority P]
         [--realtime 50 | --priorities PLANT COMMAND OBSERVER LISTENER]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
@@ -47,7 +48,8 @@ plant's home a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
 (RMS error against the plant's own reference through the points, and the
 sine's phase lag).  ``--runs N`` repeats everything and ends with a count,
 per step, of the runs that met its goals; ``--steps 0:3 1:3`` runs only
-those steps (% strain); ``--busy K`` runs K CPU-bound
+those steps (% strain); ``--sampler-priority P`` gives the plant's sampling thread alone
+SCHED_FIFO P (its parameter sampler_priority); ``--busy K`` runs K CPU-bound
 processes beside the rig.  ``--realtime PRIORITY`` runs the nodes at that
 SCHED_FIFO priority (doc/realtime.md) and the bench's own listener one
 below them; ``--priorities`` gives each node, and the listener, a priority
@@ -147,7 +149,7 @@ def longest_hold(samples, start, seconds):
 class Rig:
     """Plant, observer (and command) as processes, and a node that listens and commands."""
 
-    def __init__(self, preset, overrides=(), prefixes=None, home='command'):
+    def __init__(self, preset, overrides=(), prefixes=None, home='command', sampler_priority=0):
         """
         Start the processes on a domain of their own; await samples.
 
@@ -155,15 +157,17 @@ class Rig:
         closed_loop); 'plant': the plant does (control_mode strain), and no
         command node runs.  ``overrides`` (-p name:=value ...) go to the
         controller's node; ``prefixes``: node name -> the command that runs
-        it (chrt), if any.
+        it (chrt), if any; ``sampler_priority`` the plant's parameter.
         """
         _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
         params = str(preset_path(preset))
         prefixes = prefixes or {}
-        nodes = ((('plant', []), ('observer', []),
+        plant = ['-p', f'sampler_priority:={sampler_priority}']
+        nodes = ((('plant', plant), ('observer', []),
                   ('command', ['-p', 'mode:=closed_loop', *overrides])) if home == 'command' else
-                 (('plant', ['-p', 'control_mode:=strain', *overrides]), ('observer', [])))
+                 (('plant', [*plant, '-p', 'control_mode:=strain', *overrides]),
+                  ('observer', [])))
         self.processes = [subprocess.Popen(
             [*prefixes.get(name, ()), binary.format(name), '--ros-args', '--params-file', params,
              *extra],
@@ -268,7 +272,8 @@ class Rig:
         rclpy.try_shutdown()
 
 
-def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS):
+def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS,
+                sampler_priority=0):
     """
     Print the steps and the load disturbances of ``preset`` over topics; return the steps.
 
@@ -276,7 +281,7 @@ def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS):
     parameter off by the factor (the plant keeps the preset's); then only
     the steps run.  ``prefixes``: node name -> the command that runs it
     (chrt); ``home``: where the controller runs (HOMES); ``steps``: (from,
-    to) strains, as STEPS.  Each step is
+    to) strains, as STEPS; ``sampler_priority``: the plant's.  Each step is
     returned as (label, whether it met the goals: overshoot <= 5 %, 2 %
     settling <= the goal; with the model off, within MODEL_ERROR_FACTOR of them).
     """
@@ -288,7 +293,7 @@ def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS):
         name, factor = error
         overrides = ('-p', f'{name}:={getattr(actuator, name) * factor!r}')
         label = f'{label} model {name} {factor:g}x'
-    rig = Rig(preset, overrides, prefixes, home)
+    rig = Rig(preset, overrides, prefixes, home, sampler_priority)
     results = []
     try:
         if error and home == 'plant':
@@ -377,7 +382,7 @@ def trajectory_message(start, times, strains, rest_length):
     return message
 
 
-def trajectories_over_topics(preset, prefixes=None):
+def trajectories_over_topics(preset, prefixes=None, sampler_priority=0):
     """
     Print the tracking of a JointTrajectory by the plant's loop: 5 points, and a 1 Hz sine.
 
@@ -389,7 +394,7 @@ def trajectories_over_topics(preset, prefixes=None):
     stack = PouchStack.from_mapping(load_parameters(preset_path(preset)))
     sine_times = np.arange(1, 401) * 0.01
     cases = (FIVE_POINTS, (sine_times, 0.03 + 0.01 * np.sin(2 * np.pi * sine_times)))
-    rig = Rig(preset, (), prefixes, 'plant')
+    rig = Rig(preset, (), prefixes, 'plant', sampler_priority)
     results = []
     try:
         for case, (times, strains) in enumerate(cases):
@@ -498,6 +503,9 @@ def main():
     parser.add_argument('--steps', nargs='+', type=step_argument, default=STEPS,
                         metavar='FROM:TO', help='steps in %% strain, e.g. 0:3 1:3 (default: '
                         '0:1 0:3 0:5 1:3)')
+    parser.add_argument('--sampler-priority', type=int, default=0, metavar='PRIORITY',
+                        help="the plant's sampler_priority: SCHED_FIFO for its sampling thread "
+                        'alone (default 0: time-shared)')
     parser.add_argument('--runs', type=int, default=1, help='runs of everything (default 1)')
     parser.add_argument('--busy', type=int, default=0, metavar='PROCESSES',
                         help='CPU-bound processes that run beside the rig')
@@ -538,9 +546,10 @@ def run_all(options):
         for preset in options.presets:
             for home in homes:
                 for error in (MODEL_ERRORS if options.model_errors else [None]):
-                    steps += over_topics(preset, error, prefixes, home, options.steps)
+                    steps += over_topics(preset, error, prefixes, home, options.steps,
+                                         options.sampler_priority)
             if 'plant' in homes and not options.model_errors:
-                rms, lag = trajectories_over_topics(preset, prefixes)
+                rms, lag = trajectories_over_topics(preset, prefixes, options.sampler_priority)
                 steps.append((f'plant   {preset} 5-point trajectory', rms <= 0.05))
                 steps.append((f'plant   {preset} 1 Hz sine', abs(lag) <= 5.0))
     return steps

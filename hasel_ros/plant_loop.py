@@ -34,6 +34,7 @@ host then deactivates, and only ``activate()`` clears it.
 from collections import deque
 from dataclasses import dataclass
 import math
+import os
 import sys
 import threading
 import time
@@ -412,9 +413,10 @@ class Sampler:
     ``scheduling`` names the sampling thread's policy.
     """
 
-    def __init__(self, loop):
-        """Sample ``loop`` on its schedule."""
+    def __init__(self, loop, priority=0):
+        """Sample ``loop``; the real-time thread at SCHED_FIFO ``priority`` (0: time-shared)."""
         self.loop = loop
+        self.priority = int(priority)
         self.window = TimingWindow(time.monotonic_ns())
         self.scheduling = scheduling()      # of the thread that samples
         self._stopping = threading.Event()
@@ -440,6 +442,13 @@ class Sampler:
             self._thread.join()
 
     def _sample_in_real_time(self, publish):
+        if self.priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+            except (PermissionError, OSError) as error:
+                self.loop.log.warning(
+                    f'sampler_priority {self.priority} refused ({error.strerror}): the sampler '
+                    'runs time-shared (doc/realtime.md: rtprio in /etc/security/limits.conf)')
         self.scheduling = scheduling()
         loop = self.loop
         while not self._stopping.is_set():

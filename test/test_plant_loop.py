@@ -28,6 +28,7 @@ from hasel_ros.hardware.backend import (
     Readings,
     SimulatedBackend,
 )
+from hasel_ros.hardware.timing import scheduling
 from hasel_ros.plant_loop import CommandSlot, FAULT, INACTIVE, PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, GuardLimits
 
@@ -282,3 +283,18 @@ def test_real_time_sampling_thread_publishes_until_stopped():
     assert count >= 20 and len(published) == count
     stamps = [sample.stamp_ns for sample in published]
     assert stamps == sorted(stamps)
+
+
+def test_sampler_priority_is_the_sampling_threads_alone():
+    loop, log = active_loop(simulated=None)
+    published = []
+    sampler = Sampler(loop, priority=1)
+    sampler.start(published.append)
+    threading.Event().wait(0.05)
+    sampler.stop()
+    assert published
+    assert scheduling() == 'SCHED_OTHER'            # this thread's policy is unchanged
+    refused = [message for _, message in log.lines if 'sampler_priority 1 refused' in message]
+    # Root (CI) may raise it; a user without the rtprio limit gets a WARN instead.
+    assert sampler.scheduling == 'SCHED_FIFO 1' if not refused else sampler.scheduling == (
+        'SCHED_OTHER')

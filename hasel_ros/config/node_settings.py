@@ -111,6 +111,10 @@ PLANT = {
     'autostart': Setting(True, '', 'configure and activate once started, as a lifecycle manager '
                          'would (default: true for the simulated backend, false for hardware)',
                          read_only=True),
+    'sampler_priority': Setting(0, '', 'SCHED_FIFO priority of the sampling thread alone, 1-99 '
+                                '(0 = time-shared; refused without the permission, with a '
+                                'WARN), as ros2_control thread_priority does', low=0, high=99,
+                                read_only=True),
     'control_mode': Setting('voltage', '', 'voltage: apply voltage commands; strain: run the '
                             'strain controller on each sample, towards strain setpoints, '
                             'trajectories and joint commands (changed only at 0 V)',

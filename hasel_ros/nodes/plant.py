@@ -207,7 +207,7 @@ class PlantNode(LifecycleNode):
             NodeLog(self.get_logger()), hardware=self.hardware, simulated=simulated,
             stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
             decode=functools.partial(decode_voltages, self.several))
-        self.sampler = Sampler(self.loop)
+        self.sampler = Sampler(self.loop, values['sampler_priority'])
         self._published = 0
         self._frame = JointStateFrame(self._names())
         self._joint_publisher = self.create_lifecycle_publisher(
