@@ -351,6 +351,20 @@ def _hermite(alpha, rate, alpha_end, rate_end, h, theta):
 
 
 @_jit
+def _interpolated_crossing(alpha, rate, alpha_end, rate_end, h, level, beyond):
+    """Step length, s, at which the step's interpolant first crosses ``level`` (bisection)."""
+    side = _hermite(alpha, rate, alpha_end, rate_end, h, beyond) - level
+    lo, hi = 0.0, beyond
+    for _ in range(60):
+        theta = 0.5 * (lo + hi)
+        if (_hermite(alpha, rate, alpha_end, rate_end, h, theta) - level) * side > 0.0:
+            hi = theta
+        else:
+            lo = theta
+    return 0.5 * (lo + hi) * h
+
+
+@_jit
 def _turning_point(alpha, rate, alpha_end, rate_end, h):
     """Fraction of a step at which the interpolant turns (alpha' changes sign over it)."""
     lo, hi = 0.0, 1.0
@@ -376,15 +390,7 @@ def _crossing(alpha, rate, alpha_end, rate_end, h, level, beyond, k_e, k_g, k_v,
     past the level at the fraction ``beyond`` and not at 0.  The root on the
     interpolant is refined by Newton on the step length with the method itself.
     """
-    side = _hermite(alpha, rate, alpha_end, rate_end, h, beyond) - level
-    lo, hi = 0.0, beyond
-    for _ in range(60):
-        theta = 0.5 * (lo + hi)
-        if (_hermite(alpha, rate, alpha_end, rate_end, h, theta) - level) * side > 0.0:
-            hi = theta
-        else:
-            lo = theta
-    length = 0.5 * (lo + hi) * h
+    length = _interpolated_crossing(alpha, rate, alpha_end, rate_end, h, level, beyond)
     for _ in range(8):
         a, b, _, _, _ = rodas4_step(alpha, rate, length, k_e, k_g, k_v, k_s)
         miss = a - level
@@ -682,15 +688,7 @@ def _release(alpha, charge, length, voltage, params, contact):
 def _impact_charged(alpha, rate, charge, alpha_end, rate_end, h, level, beyond, voltage,
                     params):
     """(Step length s to the first crossing of ``level`` rad, Q C there); see _crossing."""
-    side = _hermite(alpha, rate, alpha_end, rate_end, h, beyond) - level
-    lo, hi = 0.0, beyond
-    for _ in range(60):
-        theta = 0.5 * (lo + hi)
-        if (_hermite(alpha, rate, alpha_end, rate_end, h, theta) - level) * side > 0.0:
-            hi = theta
-        else:
-            lo = theta
-    length = 0.5 * (lo + hi) * h
+    length = _interpolated_crossing(alpha, rate, alpha_end, rate_end, h, level, beyond)
     for _ in range(8):
         a, b, q, _, _, _, _ = rodas4_charged(alpha, rate, charge, length, voltage, params, False)
         miss = a - level
