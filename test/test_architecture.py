@@ -31,7 +31,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / 'hasel_ros'
 LAYERS = {
     'settings': 0, 'parallel': 0,
     'model': 1,
-    'analysis': 2,
+    'analysis': 2, 'sensing': 2,
     'control': 3,
     'hardware': 4, 'safety': 4,
     'config': 5, 'plant_loop': 5,

@@ -185,21 +185,24 @@ def test_a_stack_is_wired_in_parallel_and_its_pouches_share_the_current(viscous)
     single = ActuatorSimulator(model).advance(0.05, 6000.0)
     assert reading.stroke == pytest.approx(4 * single.stroke, rel=1e-12)
     state = backend.simulator._states[0]
-    assert reading.voltage == pytest.approx(
+    pouch_voltage = backend.simulator.electrical()[0][0]
+    assert pouch_voltage == pytest.approx(
         state[integrator.STATE_CHARGE] / charging.pouch_capacitance(model, single.alpha))
-    assert reading.current == pytest.approx(4 * min((6000.0 - reading.voltage) / 8e7, 2.5e-5))
+    assert reading.current == pytest.approx(4 * min((6000.0 - pouch_voltage) / 8e7, 2.5e-5))
 
 
-def test_the_simulated_monitor_reads_the_pouch_voltage_and_the_charging_current(viscous):
+def test_the_simulated_monitor_reads_the_charging_current_of_the_pouch_voltage(viscous):
     backend = SimulatedBackend(viscous.with_values(series_resistance=2e7))
-    assert math.isnan(SimulatedBackend(viscous).read(0.0).voltage)
+    assert math.isnan(SimulatedBackend(viscous).read(0.0).current)     # an ideal source
     backend.apply(6000.0)
-    dt, readings = 1e-3, []
+    dt, readings, voltage = 1e-3, [], []
     for k in range(1, 1501):
         readings.append(backend.read(k * dt))
+        voltage.append(backend.simulator.electrical()[0][0])
         if k == 800:
             backend.apply(0.0)
-    voltage = np.array([r.voltage for r in readings])
+    assert all(math.isnan(r.voltage) for r in readings)    # the plant's own voltage is exact
+    voltage = np.array(voltage)
     current = np.array([r.current for r in readings])
     # fast on the unzipped pouch's small capacitance, then a sag as zipping grows it
     assert 0.0 < voltage[0] < voltage[10] and np.min(voltage[10:300]) < 0.99 * voltage[10]
@@ -216,7 +219,7 @@ def test_a_live_change_to_a_series_resistance_keeps_the_motion(viscous):
     backend.set_actuator(viscous.with_values(series_resistance=1e6), reset=False)
     after = backend.read(1.001)
     assert after.stroke == pytest.approx(before.stroke, rel=1e-3)
-    assert after.voltage == pytest.approx(6000.0, rel=1e-3)
+    assert backend.simulator.electrical()[0][0] == pytest.approx(6000.0, rel=1e-3)
 
 
 @pytest.mark.parametrize('name, value', [('series_resistance', -1.0), ('current_limit', math.nan),

@@ -37,6 +37,7 @@ from hasel_ros.model.actuator import (
     UNITS_IN_SERIES,
 )
 from hasel_ros.safety import MAX_COMMAND_TIMEOUT, VOLTAGE_CEILING
+from hasel_ros.sensing.settings import SENSING_SETTINGS
 from hasel_ros.settings import NAME, Setting
 
 FIG3_VISCOUS = {'width': 0.12, 'length': 0.04, 'film_thickness': 20.3e-6,
@@ -64,6 +65,15 @@ CONTROL_NAMES = tuple(name for name in strain_control.CONTROL_SETTINGS if name !
 
 PLANT_CONTROL_NAMES = tuple(name for name in CONTROL_NAMES if name != 'output_delay')
 """The plant's controller settings: in its loop the output acts from the sample on."""
+
+CALIBRATION_NAMES = ('capacitance_gain', 'capacitance_offset')
+"""The map from the model's capacitance to the rig's (doc/self_sensing.md)."""
+
+PLANT_SENSING_NAMES = tuple(SENSING_SETTINGS)
+"""The plant's self-sensing settings: the monitor, the calibration, the tolerance, feedback."""
+
+COMMAND_SENSING_NAMES = ('feedback', *CALIBRATION_NAMES)
+"""The command node's: its closed loop's feedback and the calibration of the capacitance."""
 
 JOINT_NAME = Setting('hasel', '', 'name of the actuator in joint_states', nonempty=True)
 VOLTAGE_LIMIT = Setting(VOLTAGE_CEILING, 'V', 'hard limit on |V|, fixed at start-up; '
@@ -120,6 +130,7 @@ PLANT = {
                             'trajectories and joint commands (changed only at 0 V)',
                             choices=('voltage', 'strain')),
     **{name: strain_control.CONTROL_SETTINGS[name] for name in PLANT_CONTROL_NAMES},
+    **{name: SENSING_SETTINGS[name] for name in PLANT_SENSING_NAMES},
 }
 """The plant's parameters (the amplitude is the command's)."""
 
@@ -143,6 +154,7 @@ COMMAND = {
         'periods, at most 2 s; a longer gap between two commands is reported'),
     'slew_rate': Setting(0.0, 'V/s', 'largest |dV/dt| published (0 = unlimited)',
                          low=0.0, high=1e9),
+    **{name: SENSING_SETTINGS[name] for name in COMMAND_SENSING_NAMES},
 }
 """The command's parameters."""
 
@@ -165,15 +177,22 @@ OBSERVER = {
                              low=0.01, high=3600.0),
     'identify_output': Setting('', '', "parameter file that a good ~/identify fit writes "
                                "(doc/identify.md; '' = none)"),
+    'self_sensing': Setting(False, '', 'estimate the strain from the capacitance '
+                            '(electrical_states) too: strain_estimate, its cycles, contacts '
+                            '(doc/self_sensing.md)'),
+    'stroke_sensor': Setting(True, '', 'joint_states position is a measured stroke; false: the '
+                             'capacitance estimate is the strain (needs self_sensing)'),
+    **{name: SENSING_SETTINGS[name] for name in CALIBRATION_NAMES},
 }
 """The observer's parameters."""
 
 PER_JOINT = {
     'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series',
-              *PLANT_CONTROL_NAMES),
+              *PLANT_CONTROL_NAMES, *PLANT_SENSING_NAMES),
     'command': (*ACTUATOR_SETTINGS, *SIGNAL_NAMES, *CONTROL_NAMES, 'units_in_series', 'mode',
-                'strain_setpoint'),
-    'observer': (*ACTUATOR_SETTINGS, 'units_in_series', 'rest_length', 'voltage_threshold'),
+                'strain_setpoint', *COMMAND_SENSING_NAMES),
+    'observer': (*ACTUATOR_SETTINGS, 'units_in_series', 'rest_length', 'voltage_threshold',
+                 *CALIBRATION_NAMES),
 }
 """The parameters that each joint of a node with ``joints`` has its own copy of."""
 

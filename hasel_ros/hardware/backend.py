@@ -39,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hasel_ros.hardware.sensor import StrokeSensor
+from hasel_ros.hardware.sensor import CurrentMonitor, StrokeSensor
 from hasel_ros.model import integrator
 from hasel_ros.model.actuator import PouchStack, UNITS_IN_SERIES
 from hasel_ros.model.ensemble import BatchSimulator
@@ -164,21 +164,22 @@ class SimulatedBackend(Backend):
 
     Each actuator is a stack of ``units_in_series`` identical pouches under one
     load, so the strokes add up, seen through its own StrokeSensor.  With a
-    series resistance or a current limit the amplifier's monitor is modelled:
-    the monitored voltage is the pouches' own (Q / C, the pouches in
-    parallel) and the current the amplifier's into the stack; with an ideal
-    source it is not (NaN), as before.
+    series resistance or a current limit the amplifier's current monitor is
+    modelled: the current into the stack at the sample, before the sample's
+    own voltage acts, through its own CurrentMonitor (noise, offset,
+    saturation); with an ideal source it is not (NaN).  The monitored
+    voltage is NaN: the plant's applied voltage is the amplifier's output.
     """
 
     can_reset = True
     live_parameters = True
 
-    def __init__(self, actuators, units_in_series=1, sensors=None):
+    def __init__(self, actuators, units_in_series=1, sensors=None, monitors=None):
         """
         ``actuators``: one hasel_ros.model.actuator.Actuator, or a sequence of them.
 
-        ``units_in_series`` and ``sensors`` (StrokeSensor): one for all, or one
-        per actuator.
+        ``units_in_series``, ``sensors`` (StrokeSensor) and ``monitors``
+        (CurrentMonitor): one for all, or one per actuator.
         """
         self._actuators = [actuators] if not isinstance(actuators, (list, tuple)) \
             else list(actuators)
@@ -192,6 +193,8 @@ class SimulatedBackend(Backend):
         self.units_in_series = np.array(units, dtype=float)
         sensors = sensors if isinstance(sensors, (list, tuple)) else [sensors] * count
         self.sensors = [sensor or StrokeSensor() for sensor in sensors]
+        monitors = monitors if isinstance(monitors, (list, tuple)) else [monitors] * count
+        self.monitors = [monitor or CurrentMonitor() for monitor in monitors]
         self._nan = np.full(count, math.nan)       # no device clock
         self._nan.flags.writeable = False
         self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
@@ -253,10 +256,12 @@ class SimulatedBackend(Backend):
         strokes = self.units_in_series * state.stroke
         for index in self._measured:
             strokes[index] = self._sensors[index].measure(float(strokes[index]))
-        voltage, current = self.simulator.electrical()
+        current = self.units_in_series * self.simulator.electrical()[1]
+        for index, monitor in enumerate(self.monitors):
+            if not monitor.ideal and math.isfinite(current[index]):
+                current[index] = monitor.measure(float(current[index]))
         return Readings(stroke=strokes, velocity=self.units_in_series * state.velocity,
-                        voltage=voltage, current=self.units_in_series * current,
-                        time=self._nan)
+                        voltage=self._nan, current=current, time=self._nan)
 
     def apply(self, voltage):
         """Hold ``voltage`` (V) on the first actuator until the next one."""

@@ -47,3 +47,39 @@ class StrokeSensor:
         if self.resolution > 0.0:
             stroke = self.resolution * round(stroke / self.resolution)
         return stroke
+
+
+class CurrentMonitor:
+    """Turns the true current (A) into what an amplifier's current monitor would report."""
+
+    def __init__(self, noise_stddev=0.0, offset=0.0, full_scale=math.inf, seed=0):
+        """
+        Gaussian noise (A, standard deviation) and a constant offset (A), then saturation.
+
+        A current beyond ``full_scale`` (A) reads as +-full_scale, as a
+        saturated monitor does; the same seed gives the same noise sequence.
+        """
+        for name, value in (('current_noise', noise_stddev), ('current_full_scale', full_scale)):
+            if math.isnan(value) or value < 0.0 or (name == 'current_noise'
+                                                    and not math.isfinite(value)):
+                raise ValueError(f'{name} must be >= 0 A, got {value!r}')
+        if not math.isfinite(offset):
+            raise ValueError(f'current_offset must be finite, got {offset!r} A')
+        if full_scale == 0.0:
+            raise ValueError('current_full_scale must be > 0 A (inf: none)')
+        self.noise_stddev = float(noise_stddev)
+        self.offset = float(offset)
+        self.full_scale = float(full_scale)
+        self._random = np.random.default_rng(seed)
+
+    @property
+    def ideal(self):
+        """Whether it reports the true current."""
+        return self.noise_stddev == 0.0 and self.offset == 0.0 and self.full_scale == math.inf
+
+    def measure(self, current):
+        """Return the reported current, A (NaN stays NaN)."""
+        current += self.offset
+        if self.noise_stddev > 0.0:
+            current += self.noise_stddev * float(self._random.standard_normal())
+        return min(max(current, -self.full_scale), self.full_scale)

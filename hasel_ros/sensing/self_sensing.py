@@ -1,0 +1,168 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Strain from the amplifier's monitors: ChargeEstimator, then CapacitanceMap.
+
+SelfSensing is what the plant runs per joint (doc/self_sensing.md): the
+circuit comes from the joint's parameters (the series resistance or
+current limit, the leakage, the model's zipping threshold, R C and step
+times), the capacitance C = Q / V_pouch from the estimator, the strain
+from the calibrated map, and the strain's standard error from the
+capacitance's through the map's slope.  A sample whose strain is not
+known to ``tolerance`` is not a measurement.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from hasel_ros.model import geometry, prediction
+from hasel_ros.model.charging import CannotMove, time_scale
+from hasel_ros.sensing.capacitance_map import Calibration, CapacitanceMap
+from hasel_ros.sensing.charge_estimator import ChargeEstimator, Estimate, SensingCircuit
+from hasel_ros.sensing.settings import SENSING_SETTINGS
+
+TOLERANCE = SENSING_SETTINGS['sensing_tolerance'].default
+"""Default standard error of the strain (dimensionless) beyond which a sample is no measurement."""
+
+REST_MARGIN = 0.9
+"""Share of the zipping threshold's voltage below which a held voltage leaves the pouch at rest."""
+
+SETTLE_RC = 10.0
+"""The electrical transient of a step lasts this many R C (at the zipped capacitance)."""
+
+QUIET_RISE = 0.5
+"""A hold's charge is frozen after this many rise times of quiet current (at least MIN_QUIET)."""
+
+MIN_QUIET = 0.1
+"""s of quiet current at least before a hold's charge is frozen."""
+
+REST_FALLS = 3.0
+"""The pouch is at rest after this many fall times below the zipping threshold."""
+
+
+@dataclass(frozen=True)
+class SensedStrain:
+    """One sample of self-sensing: the strain, its standard error, and the Estimate behind it."""
+
+    strain: float
+    """Dimensionless (NaN: no measurement; ``reason`` says why)."""
+
+    error: float
+    """The strain's standard error (NaN: unknown)."""
+
+    estimate: Estimate
+    """The charge, pouch voltage and capacitance."""
+
+    reason: str = ''
+    """Why there is no strain ('' when there is)."""
+
+    @property
+    def valid(self):
+        """Whether ``strain`` is a measurement."""
+        return not self.reason
+
+
+def calibration_of(values):
+    """Return the Calibration of a joint's parameter ``values`` (capacitance_gain, _offset)."""
+    return Calibration(values.get('capacitance_gain', 1.0), values.get('capacitance_offset', 0.0))
+
+
+def sensing_circuit(stack, capacitance_map, full_scale=math.inf):
+    """
+    Return the SensingCircuit of ``stack`` (hasel_ros.model.actuator.PouchStack).
+
+    ValueError for an ideal source (no series resistance, no current limit).
+    """
+    pouch, model = stack.pouch, stack.model_pouch
+    resistance = pouch.source_resistance
+    if not resistance > 0.0:
+        raise ValueError('self-sensing needs series_resistance or current_limit > 0: the '
+                         "current into an ideal source's pouch is not measurable")
+    leakage = pouch.leakage_resistance or math.inf
+    rest_voltage = REST_MARGIN * model.voltage_for_phi(geometry.PHI_ZIPPING_THRESHOLD)
+    if math.isfinite(leakage):
+        rest_voltage *= (leakage + resistance) / leakage
+    try:
+        times = prediction.predict(model)
+        rise, fall = times.t_rise, times.t_fall
+    except (prediction.OutsideModelRange, CannotMove):
+        rise = fall = math.nan
+    if not (math.isfinite(rise) and math.isfinite(fall)):
+        rise = fall = time_scale(model)
+    return SensingCircuit(
+        series_resistance=resistance, leakage_resistance=leakage,
+        current_limit=pouch.current_limit or math.inf, rest_voltage=rest_voltage,
+        rest_capacitance=capacitance_map.rest, full_scale=full_scale,
+        settle_time=SETTLE_RC * resistance * capacitance_map.zipped,
+        quiet_time=max(MIN_QUIET, QUIET_RISE * rise), rest_time=REST_FALLS * fall)
+
+
+class SelfSensing:
+    """One joint's strain from its amplifier's voltage and current, sample by sample."""
+
+    def __init__(self, stack, period, calibration=Calibration(), full_scale=math.inf,
+                 tolerance=TOLERANCE):
+        """
+        ``stack``: the joint (PouchStack); ``period``: the sample period, s.
+
+        ``calibration`` maps the model's capacitance to the rig's;
+        ``full_scale`` (A) is where the current monitor saturates; ``tolerance``
+        the largest standard error of a strain that is a measurement.
+        """
+        if not (math.isfinite(tolerance) and tolerance > 0.0):
+            raise ValueError(f'sensing tolerance must be finite and > 0, got {tolerance!r}')
+        self.map = CapacitanceMap(stack.pouch, stack.units_in_series, calibration)
+        self.estimator = ChargeEstimator(sensing_circuit(stack, self.map, full_scale), period)
+        self.tolerance = float(tolerance)
+        slopes = np.diff(self.map.capacitances) / np.diff(self.map.strains)
+        self._slopes = np.append(slopes, slopes[-1])
+        self.latest = None
+        """The SensedStrain of the last sample (None before the first)."""
+
+    def reset(self):
+        """Forget the charge: no strain until the next rest."""
+        self.estimator.reset()
+        self.latest = None
+
+    def drive(self, voltage):
+        """Note the voltage, V, held from the sample just measured on."""
+        self.estimator.drive(voltage)
+
+    def measure(self, current):
+        """Take one sample's monitored ``current`` (A); return its SensedStrain."""
+        estimate = self.estimator.measure(current)
+        self.latest = self.sense(estimate)
+        return self.latest
+
+    def update(self, voltage, current):
+        """measure(``current``), then drive(``voltage``): one recorded sample."""
+        sensed = self.measure(current)
+        self.drive(voltage)
+        return sensed
+
+    def sense(self, estimate):
+        """Return the SensedStrain of an Estimate."""
+        if not estimate.valid:
+            return SensedStrain(math.nan, math.nan, estimate, estimate.reason)
+        index = min(int(np.searchsorted(self.map.capacitances, estimate.capacitance)),
+                    len(self._slopes) - 1)
+        error = estimate.capacitance_error / self._slopes[index]
+        if not error <= self.tolerance:
+            return SensedStrain(math.nan, error, estimate,
+                                f'the strain is known to +-{error:.2g} only, above the '
+                                f'tolerance {self.tolerance:g}')
+        return SensedStrain(float(self.map.strain(estimate.capacitance)), error, estimate)
