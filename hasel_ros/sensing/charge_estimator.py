@@ -290,7 +290,7 @@ class ChargeEstimator:
             self.frozen = False
 
     def _interval_charge(self, start, end):
-        """Return the charge, C, of an interval from ``start`` to ``end`` A (log mean, trapezoid)."""
+        """Return the charge, C, of one interval from ``start`` to ``end`` A (log mean)."""
         floor = 4.0 * self.noise if math.isfinite(self.noise) else 0.0
         if start * end > 0.0 and abs(end) < abs(start) and abs(end) > floor:
             return self.period * (start - end) / math.log(start / end)
