@@ -82,6 +82,9 @@ class PlantSample:
     applied: np.ndarray
     """The voltage applied from this sample on, per joint, V."""
 
+    sensed: tuple = None
+    """Each joint's hasel_ros.sensing.self_sensing.SensedStrain (None: not self-sensed)."""
+
 
 class CommandSlot:
     """The latest command, handed from any thread to the sampler: none is lost, none read twice."""
@@ -190,6 +193,8 @@ class PlantLoop:
         self.device_clock = DeviceClock()
         self.control = None
         """hasel_ros.control.joint_control.JointControl in control_mode strain, else None."""
+        self.sensing = None
+        """hasel_ros.sensing.self_sensing.JointSensing of the self-sensed joints, else None."""
         start_ns = time.monotonic_ns()
         self.schedule = (SimulatedSchedule(self.period_ns, start_ns, simulated.budget * 1e9,
                                            simulated.catch_up * 1e9,
@@ -226,11 +231,11 @@ class PlantLoop:
         with self.lock:
             self.fault, self.fault_pending = '', False
             self._commands.clear()      # a command or goal from before arming is stale
-            if self.control is not None:
-                self.control.reset()
+            for part in filter(None, (self.control, self.sensing)):  # goals, charge from before
+                part.reset()
             self.guards.release(FAULT)
             self.guards.release(INACTIVE)
-            self.schedule.index = max(self.schedule.index, self._due_index())
+            self.schedule.index = max(self.schedule.index, _due_index(self))
             self.time = self.schedule.index * self.period_ns * 1e-9
             self.active = True
 
@@ -251,11 +256,6 @@ class PlantLoop:
             backend, self.backend = self.backend, None
         if backend is not None:
             _cleanup_quietly(backend, self.log)
-
-    def _due_index(self):
-        if self.simulated:
-            return self.schedule.index
-        return (time.monotonic_ns() - self.schedule.start_ns) // self.period_ns
 
     # inputs ----------------------------------------------------------------------
 
@@ -315,12 +315,13 @@ class PlantLoop:
                 return None
             try:
                 readings = self.backend.read_all(sample_time)
-                if self.control is not None:
-                    offer_control(self.control, self.guards, sample_time, readings)
+                sensed = take_feedback(self, sample_time, readings)
                 applied = self._guarded_voltages(sample_time)
                 if applied is None:
                     return None
                 self.backend.apply_all(applied)
+                if self.sensing is not None:
+                    self.sensing.drive(readings.voltage, applied)
             except (BackendError, SimulationError) as error:
                 self.raise_fault(f'{"backend" if self.hardware else "simulation"} failed: '
                                  f'{error}')
@@ -329,7 +330,7 @@ class PlantLoop:
             stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
             if stamp_ns is None:
                 return None
-            return PlantSample(stamp_ns, readings, np.array(applied))
+            return PlantSample(stamp_ns, readings, np.array(applied), sensed)
 
     def _take_command(self):
         command = self._commands.take()
@@ -393,9 +394,38 @@ class PlantLoop:
             return PlantSample(stamp_ns, readings, zeros)
 
 
-def offer_control(control, guards, sample_time, readings):
-    """Offer a JointControl's outputs on the sample ``readings`` to the joints' ``guards``."""
-    outputs = control.step(sample_time, readings.stroke, readings.velocity,
+def _due_index(loop):
+    """Return the index of the sample due now (on simulated time: the next one)."""
+    if loop.simulated:
+        return loop.schedule.index
+    return (time.monotonic_ns() - loop.schedule.start_ns) // loop.period_ns
+
+
+def take_feedback(loop, sample_time, readings):
+    """
+    Give a PlantLoop's sensing and control the sample ``readings``.
+
+    Return the joints' SensedStrains (a tuple), or None without self-sensing.
+    """
+    sensed = (None if loop.sensing is None
+              else tuple(loop.sensing.measure(readings.current, sample_time)))
+    if loop.control is not None:
+        offer_control(loop.control, loop.guards, sample_time, readings, loop.sensing)
+    return sensed
+
+
+def offer_control(control, guards, sample_time, readings, sensing=None):
+    """
+    Offer a JointControl's outputs on the sample ``readings`` to the joints' ``guards``.
+
+    A joint whose feedback is the capacitance (``sensing``, a JointSensing)
+    is measured by its sensed strain, its rate by difference.
+    """
+    strokes, velocities = readings.stroke, readings.velocity
+    if sensing is not None and any(sensing.feedback):
+        strokes = sensing.strains(strokes / control.rest_lengths) * control.rest_lengths
+        velocities = np.where(sensing.feedback, math.nan, velocities)
+    outputs = control.step(sample_time, strokes, velocities,
                            [guard.output for guard in guards],
                            [bool(guard.holds) for guard in guards])
     for guard, output, since in zip(guards, outputs, control.command_times()):

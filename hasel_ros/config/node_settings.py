@@ -179,9 +179,10 @@ OBSERVER = {
                                "(doc/identify.md; '' = none)"),
     'self_sensing': Setting(False, '', 'estimate the strain from the capacitance '
                             '(electrical_states) too: strain_estimate, its cycles, contacts '
-                            '(doc/self_sensing.md)'),
+                            '(doc/self_sensing.md)', read_only=True),
     'stroke_sensor': Setting(True, '', 'joint_states position is a measured stroke; false: the '
-                             'capacitance estimate is the strain (needs self_sensing)'),
+                             'capacitance estimate is the strain (needs self_sensing)',
+                             read_only=True),
     **{name: SENSING_SETTINGS[name] for name in CALIBRATION_NAMES},
 }
 """The observer's parameters."""

@@ -23,9 +23,10 @@ hasel_ros.hardware.backend.Backend.  This package registers ``simulated`` and
 """
 
 from importlib.metadata import entry_points
+import math
 
 from hasel_ros.hardware.backend import SimulatedBackend
-from hasel_ros.hardware.sensor import StrokeSensor
+from hasel_ros.hardware.sensor import CurrentMonitor, StrokeSensor
 from hasel_ros.model.actuator import PouchStack
 from hasel_ros.settings import per_joint_values
 
@@ -75,7 +76,22 @@ def create_simulated(parameters):
     stacks = [PouchStack.from_mapping(values) for values in per_joint]
     return SimulatedBackend([stack.pouch for stack in stacks],
                             [stack.units_in_series for stack in stacks],
-                            simulated_sensors(parameters, len(per_joint)))
+                            simulated_sensors(parameters, len(per_joint)),
+                            simulated_monitors(parameters))
+
+
+def simulated_monitors(parameters):
+    """
+    Return each joint's CurrentMonitor of the plant's ``parameters``.
+
+    current_noise, current_offset and current_full_scale (0: none) are the
+    joint's own; the noise is seeded by (seed, the joint's index), apart from
+    the stroke sensors'.
+    """
+    return [CurrentMonitor(values.get('current_noise', 0.0), values.get('current_offset', 0.0),
+                           values.get('current_full_scale', 0.0) or math.inf,
+                           (parameters.get('seed', 0), index))
+            for index, values in enumerate(per_joint_values(parameters))]
 
 
 def simulated_sensors(parameters, count):

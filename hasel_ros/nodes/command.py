@@ -31,7 +31,10 @@ order of ``joints``) instead.
   std_msgs/Float64, or the parameter of that name) on the plant's
   ``joint_states`` (strain = stroke / l0 of one pouch, its rate from the
   velocity, and the sample's stamp, from which the controller predicts over
-  the delay and the diagnostics report it) with hasel_ros.control.strain_control.StrainController.
+  the delay and the diagnostics report it) with hasel_ros.control.strain_control.StrainController;
+  with ``feedback: capacitance`` on the plant's ``electrical_states`` instead (the
+  strain of the capacitance, hasel_ros.sensing.capacitance_map, its rate by
+  difference; a sample without a capacitance is no measurement).
 
 Every value passes a VoltageGuard (hasel_ros.safety) before it is published:
 never above ``max_voltage`` (itself at most the read-only ``voltage_limit``),
@@ -45,6 +48,7 @@ once, whatever the slew limit; 0 V on every exit path.
 
 from array import array
 from dataclasses import replace
+import math
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -63,6 +67,8 @@ from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.nodes import diagnostics, emergency_stop, runner
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.safety import EMERGENCY_STOP, GuardBank, node_limits, VoltageGuard
+from hasel_ros.sensing.capacitance_map import CapacitanceMap
+from hasel_ros.sensing.self_sensing import calibration_of
 from hasel_ros.settings import per_joint_values
 
 DISABLED = 'disabled'
@@ -97,6 +103,10 @@ class JointCommand:
             self.controller = strain_control.StrainController(
                 self.stack.pouch, max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
+            self.capacitance_map = (
+                CapacitanceMap(self.stack.pouch, self.stack.units_in_series,
+                               calibration_of(values))
+                if values['feedback'] == 'capacitance' else None)
         except ValueError as error:
             joint = f'joint {self.name!r}: ' if values['joints'] else ''
             raise ParameterError(joint + str(error))
@@ -109,6 +119,13 @@ class JointCommand:
     def closed_loop(self):
         """Whether this joint tracks a strain setpoint."""
         return self.values['mode'] == 'closed_loop'
+
+    @property
+    def feedback_topic(self):
+        """The topic its closed loop measures: joint_states or electrical_states (None: open)."""
+        if not self.closed_loop:
+            return None
+        return 'joint_states' if self.capacitance_map is None else 'electrical_states'
 
     @property
     def finished(self):
@@ -135,6 +152,18 @@ class JointCommand:
             rest_length = self.stack.rest_length     # the model's: the strain of each pouch
             rate = None if velocity is None else velocity / rest_length
             self.measurement = (stamp, position / rest_length, rate, applied)
+
+    def take_capacitance(self, message, index):
+        """
+        Keep the measurement of electrical_states entry ``index``: the strain of its capacitance.
+
+        Its rate by difference; its pouch voltage stands for the applied one.
+        A sample without a capacitance is no measurement (a stale one stops).
+        """
+        stamp, capacitance, _, pouch = joint_entry(message, index, missing=None)
+        if capacitance is not None and math.isfinite(capacitance):
+            self.measurement = (stamp, float(self.capacitance_map.strain(capacitance)), None,
+                                pouch)
 
     def next_value(self, now, elapsed, logger, signal_values):
         """
@@ -234,7 +263,7 @@ class CommandNode(Node):
             self._diagnostics.add('signal', lambda status, index=index:
                                   self._signal_status(status, index),
                                   joint=joint.name if self._several else None)
-        self._strain_subscription = None
+        self._feedback_subscriptions = {}   # topic -> subscription
         self._follow_mode()
         for index, joint in enumerate(self._joints):
             topic = f'{joint.name}/strain_setpoint' if self._several else 'strain_setpoint'
@@ -294,15 +323,17 @@ class CommandNode(Node):
                                + '): signal restarted')
 
     def _follow_mode(self):
-        """Subscribe to the plant's joint_states only in closed loop (they come at 1 kHz)."""
-        closed = any(joint.closed_loop for joint in self._joints)
+        """Subscribe to the plant's feedback topics only in closed loop (they come at 1 kHz)."""
         self._feedback_index = JointIndex(joint.name for joint in self._joints)
-        if closed and self._strain_subscription is None:
-            self._strain_subscription = self.create_subscription(
-                JointState, 'joint_states', self._on_joint_states, 10)
-        elif not closed and self._strain_subscription is not None:
-            self.destroy_subscription(self._strain_subscription)
-            self._strain_subscription = None
+        for topic, callback in (('joint_states', self._on_joint_states),
+                                ('electrical_states', self._on_electrical_states)):
+            wanted = any(joint.feedback_topic == topic for joint in self._joints)
+            subscription = self._feedback_subscriptions.get(topic)
+            if wanted and subscription is None:
+                self._feedback_subscriptions[topic] = self.create_subscription(
+                    JointState, topic, callback, 10)
+            elif not wanted and subscription is not None:
+                self.destroy_subscription(self._feedback_subscriptions.pop(topic))
 
     def _restart(self):
         """Start the signals again at the next tick (on sim time: once /clock runs)."""
@@ -348,10 +379,16 @@ class CommandNode(Node):
         self._publish([joint.guard.update(now) for joint in self._joints])
 
     def _on_joint_states(self, message):
-        """Give each closed-loop joint its entry of a joint_states sample."""
+        """Give each closed-loop joint on stroke feedback its entry of a joint_states sample."""
         for joint, index in zip(self._joints, self._feedback_index.indices(message)):
-            if index is not None and joint.closed_loop:
+            if index is not None and joint.feedback_topic == 'joint_states':
                 joint.take_measurement(message, index)
+
+    def _on_electrical_states(self, message):
+        """Give each closed-loop joint on capacitance feedback its entry of electrical_states."""
+        for joint, index in zip(self._joints, self._feedback_index.indices(message)):
+            if index is not None and joint.feedback_topic == 'electrical_states':
+                joint.take_capacitance(message, index)
 
     def _on_setpoint(self, index, message):
         try:

@@ -65,6 +65,7 @@ from hasel_ros.config.node_settings import OBSERVER, PER_JOINT
 from hasel_ros.model import charging, prediction
 from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.nodes import diagnostics, runner
+from hasel_ros.nodes.observer_sensing import create_publishers, SensedJoint
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.settings import per_joint_values
 
@@ -91,13 +92,26 @@ def make_analyzer(values):
             statistics_window=values['statistics_cycles'])
         return CycleAnalyzer(stack.model_pouch, settings, rest_length=stack.rest_length)
     except (AnalysisError, ParameterError) as error:
-        joint = f'joint {values["joint_name"]!r}: ' if values['joints'] else ''
-        raise ParameterError(joint + str(error))
+        raise ParameterError(_joint(values, values) + str(error))
 
 
 def make_analyzers(values):
     """Return a CycleAnalyzer per joint of the node's ``values``; ParameterError if one is bad."""
-    return [make_analyzer(own) for own in per_joint_values(values)]
+    if not values['stroke_sensor'] and not values['self_sensing']:
+        raise ParameterError('stroke_sensor: false needs self_sensing: true (the strain is '
+                             "then the capacitance's)")
+    analyzers = []
+    for own in per_joint_values(values):
+        analyzers.append(make_analyzer(own))
+        if values['self_sensing'] and not PouchStack.from_mapping(own).pouch.charging:
+            raise ParameterError(f'{_joint(values, own)}self_sensing needs series_resistance '
+                                 'or current_limit > 0: the current into an ideal source '
+                                 'is not measurable (doc/self_sensing.md)')
+    return analyzers
+
+
+def _joint(values, own):
+    return f'joint {own["joint_name"]!r}: ' if values['joints'] else ''
 
 
 class JointObserver:
@@ -118,6 +132,10 @@ class JointObserver:
         self.rise_publisher = node.create_publisher(Float64, prefix + 'rise_time', 10)
         self.fall_publisher = node.create_publisher(Float64, prefix + 'fall_time', 10)
         self.regime_publisher = node.create_publisher(String, prefix + 'regime', REGIME_QOS)
+        self._sensing_publishers = (create_publishers(node, prefix) if values['self_sensing']
+                                    else None)
+        self.sensing = None
+        """SensedJoint with self_sensing, else None."""
         self.restart(values)
 
     @property
@@ -129,14 +147,19 @@ class JointObserver:
         """Analyse from now on with ``values`` (the joint's, checked): a new CycleAnalyzer."""
         self.values = values
         self.analyzer = make_analyzer(values)
+        if values['self_sensing']:
+            own = self.analyzer if not values['stroke_sensor'] else make_analyzer(values)
+            self.sensing = SensedJoint(values, own, self._sensing_publishers, self._logger)
         # The model's regime for the diagnostics, now: its first prediction imports
         # scipy (0.4 s), which in a callback would stall the nodes of the executor.
         _prediction(self.analyzer.actuator, None)
         self.publish_regime()
 
     def reset(self):
-        """Forget every cycle."""
+        """Forget every cycle (and with self-sensing its baselines)."""
         self.analyzer.reset()
+        if self.sensing is not None:
+            self.sensing.reset()
         self.publish_regime()
 
     def publish_regime(self):
@@ -157,6 +180,31 @@ class JointObserver:
         if self.stopped:
             self.stopped = False
             self._logger.info(f'joint_states of {self.name!r} resumed')
+        if self.sensing is not None:
+            self._sensed(self.sensing.voltage(sample[0], sample[1]))
+            if not self.values['stroke_sensor']:
+                latest = self.analyzer.strain
+                return math.nan if latest is None else latest[1]
+        return self._analyze(sample)
+
+    def feed_capacitance(self, stamp, capacitance):
+        """Take electrical_states' capacitance (F, NaN: none) at ``stamp`` (s)."""
+        self._sensed(self.sensing.capacitance(stamp, capacitance))
+
+    def _sensed(self, paired):
+        """Without a stroke sensor, a paired sample's (strain, Events) are the observer's."""
+        if paired is None or self.values['stroke_sensor']:
+            return
+        strain, events = paired
+        if strain is not None and self.strain_publisher:
+            self.strain_publisher.publish(Float64(data=strain))
+        for event in events:
+            self._on_event(event)
+        if events:
+            self.publish_regime()
+
+    def _analyze(self, sample):
+        """Analyse a stroke sample; publish strain, times and regime; the latest strain."""
         analyzer = self.analyzer
         before = analyzer.strain
         events = analyzer.feed(*sample)
@@ -231,6 +279,11 @@ class JointObserver:
             status.add(f'model {key} (s)', _or_na(predicted))
             if measured is not None and predicted:
                 status.add(f'{key} deviation from model', f'{measured / predicted - 1.0:+.3f}')
+
+    def sensing_status(self, status):
+        """Fill in the part 'self-sensing': the capacitance's strain and cycles, contacts."""
+        self.sensing.status(status, self.analyzer.cycles if self.values['stroke_sensor']
+                            else ())
 
     def regime_status(self, status):
         """Fill in the part 'regime': from the response against from the parameters."""
@@ -386,12 +439,19 @@ class ObserverNode(Node):
         self.create_subscription(
             JointState, 'joint_states', self._on_joint_states,
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        if values['self_sensing']:
+            self.create_subscription(
+                JointState, 'electrical_states', self._on_electrical_states,
+                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._diagnostics = diagnostics.Updater(self, lambda: ','.join(self._names()))
         for joint in self._joints:
             for part, task in (('cycles', joint.cycles_status), ('regime', joint.regime_status),
                                ('input', joint.input_status)):
                 self._diagnostics.add(part, task, joint=joint.name if self._several else None)
+            if values['self_sensing']:
+                self._diagnostics.add('self-sensing', joint.sensing_status,
+                                      joint=joint.name if self._several else None)
         self._identification = None
         if not self._several:
             self._identification = Identification(self.get_logger())
@@ -441,8 +501,18 @@ class ObserverNode(Node):
         if self._several and any(index is not None for index in indices):
             self._strains_publisher.publish(Float64MultiArray(data=array('d', strains)))
 
+    def _on_electrical_states(self, message):
+        for joint, index in zip(self._joints, self._index.indices(message)):
+            if index is not None:
+                stamp, capacitance, _, _ = joint_entry(message, index)
+                joint.feed_capacitance(stamp, capacitance)
+
     def _on_identify(self, _request, response):
         """Start the fit of the last statistics_cycles cycles in a worker thread."""
+        if not self._params.values['stroke_sensor']:
+            response.success = False
+            response.message = 'identify fits measured strokes: stroke_sensor is false'
+            return response
         response.success, response.message = self._identification.start(
             self.analyzer.cycles, dict(self._params.values))
         return response

@@ -78,20 +78,16 @@ then refused (doc/control.md).
 import functools
 import math
 
-from builtin_interfaces.msg import Time as TimeMessage
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
-from sensor_msgs.msg import BatteryState, JointState
-from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from hasel_ros.config.node_settings import (
     PER_JOINT,
     PLANT,
     PLANT_CONTROL_NAMES,
+    PLANT_SENSING_NAMES,
     split_joint_parameter,
 )
 from hasel_ros.control.joint_control import JointControl
@@ -101,11 +97,12 @@ from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.model.charging import CannotMove, check_can_move
 from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
 from hasel_ros.nodes.joint_claim import JointClaim
-from hasel_ros.nodes.joint_state_frame import JointStateFrame
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
+from hasel_ros.nodes.plant_samples import SampleTopics, time_message
 from hasel_ros.plant_loop import PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
+from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
 
 SPECS = specs_from(PLANT)
@@ -117,13 +114,22 @@ ACTUATOR_NAMES = frozenset(PER_JOINT['plant'])
 SENSOR_NAMES = frozenset({'noise_stddev', 'quantization', 'seed'})
 """Parameters of the simulated stroke sensors (one per joint, seeds seed, seed + 1, ...)."""
 
+MONITOR_NAMES = frozenset({'current_noise', 'current_offset', 'current_full_scale', 'seed'})
+"""Parameters of the simulated current monitors (each joint's own)."""
+
+SENSING_CHANGES = frozenset({*PLANT_SENSING_NAMES, 'series_resistance', 'current_limit',
+                             'leakage_resistance', 'units_in_series', 'width', 'length',
+                             'film_thickness', 'relative_permittivity'}) - {'current_noise',
+                                                                           'current_offset'}
+"""Parameters whose change rebuilds self-sensing (the charge is unknown until the next rest)."""
+
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
 
 LIMITS = {'voltage_limit', 'max_voltage', 'command_timeout', 'slew_rate'}
 """Parameters whose change disarms a hardware backend."""
 
-CONTROL_CHANGES = ('control_mode', *PLANT_CONTROL_NAMES)
+CONTROL_CHANGES = ('control_mode', 'feedback', *PLANT_CONTROL_NAMES)
 """Parameters (besides each joint's own) that change only at 0 V: they rebuild the controllers."""
 
 SIMULATED_TICK = 5e-4
@@ -208,17 +214,11 @@ class PlantNode(LifecycleNode):
             stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
             decode=functools.partial(decode_voltages, self.several))
         self.sampler = Sampler(self.loop, values['sampler_priority'])
-        self._published = 0
-        self._frame = JointStateFrame(self._names())
-        self._joint_publisher = self.create_lifecycle_publisher(
-            JointState, 'joint_states',
-            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        self._monitor_publisher = self.create_lifecycle_publisher(
-            BatteryState, 'amplifier_monitor', 100)
+        self._samples = SampleTopics(self, self._names())
         self._clock_publisher = (self.create_lifecycle_publisher(ClockMessage, '/clock', 10)
                                  if simulated else None)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
-        self.claim = JointClaim(self, 'joint_states', self.joints, lambda: self._published)
+        self.claim = JointClaim(self, 'joint_states', self.joints, lambda: self._samples.published)
         taken = self.claim.check_before_start(stop.settled)
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
@@ -283,13 +283,14 @@ class PlantNode(LifecycleNode):
         try:
             with self.loop.lock:
                 self.loop.control = joint_control(self.values)
+                self.loop.sensing = joint_sensing(self.values)
             self.loop.activate()
         except (BackendError, ParameterError) as error:
             self.get_logger().error(f'activate refused, holding 0 V: {error}')
             return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)     # the lifecycle publishers
         if not self.loop.simulated:
-            self.sampler.start(self._publish_sample)
+            self.sampler.start(self._samples.publish)
         values = self.values
         self.get_logger().info(
             f'active: {"simulated" if self.loop.simulated else "real"} time at '
@@ -348,7 +349,7 @@ class PlantNode(LifecycleNode):
         with self.loop.lock:
             self.loop.guards.set_limits(plant_limits(values))
             if 'joint_name' in names:
-                self._frame = JointStateFrame(self._names())
+                self._samples.rename(self._names())
                 self.claim.watch(self._names())
             if self.hardware and names & LIMITS and self.loop.active:
                 self.loop.raise_fault(f'voltage limits changed '
@@ -359,6 +360,8 @@ class PlantNode(LifecycleNode):
                 reset = change_actuators(backend, values, names, self.joints)
             if self.loop.active and any(_own_name(name) in CONTROL_CHANGES for name in names):
                 self.loop.control = joint_control(values)
+            if self.loop.active and any(_own_name(name) in SENSING_CHANGES for name in names):
+                self.loop.sensing = joint_sensing(values)
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (f' (reset: {", ".join(reset)})' if reset else ''))
 
@@ -386,28 +389,14 @@ class PlantNode(LifecycleNode):
 
     # samples -----------------------------------------------------------------
 
-    def _publish_sample(self, sample):
-        """Publish one JointState (effort: the monitored voltage, else the applied one)."""
-        readings = sample.readings
-        effort = np.where(np.isfinite(readings.voltage), readings.voltage, sample.applied)
-        self._joint_publisher.publish(self._frame.serialize(sample.stamp_ns, readings.stroke,
-                                                            readings.velocity, effort))
-        self._published += 1
-        voltage, current = float(readings.voltage[0]), float(readings.current[0])
-        if math.isfinite(voltage) or math.isfinite(current):  # a monitor: one actuator
-            self._monitor_publisher.publish(BatteryState(
-                header=Header(stamp=_time_message(sample.stamp_ns)), voltage=voltage,
-                current=current, charge=math.nan, capacity=math.nan,
-                design_capacity=math.nan, percentage=math.nan, present=True))
-
     def _on_simulated_tick(self):
         """Simulate the next batch of samples; publish /clock at the time of the one after it."""
         values = self.values
         most = values['command_timeout'] * BATCH_TIMEOUT_SHARE * values['sample_rate']
-        if self.sampler.run_batch(values['time_scale'], most, self._publish_sample,
+        if self.sampler.run_batch(values['time_scale'], most, self._samples.publish,
                                   self.commands.commanded):
             self._clock_publisher.publish(ClockMessage(
-                clock=_time_message(self.loop.stamp_ns(self.loop.schedule.index + 1))))
+                clock=time_message(self.loop.stamp_ns(self.loop.schedule.index + 1))))
 
     # exit ------------------------------------------------------------------------
 
@@ -416,11 +405,11 @@ class PlantNode(LifecycleNode):
         self.sampler.stop()
         last = self.loop.last_sample()
         if last is not None:
-            self._publish_sample(last)
+            self._samples.publish(last)
         self._disarm()
         self.loop.cleanup()
         # Let the subscribers have the last, 0 V sample before the node goes.
-        runner.deliver_last_message(self._joint_publisher)
+        runner.deliver_last_message(self._samples.joint_states)
         self.get_logger().info('stopped at 0 V')
 
     def destroy_node(self):
@@ -450,6 +439,32 @@ def joint_control(values):
                             values['command_timeout'], 1.0 / values['sample_rate'])
     except ValueError as error:
         raise ParameterError(str(error)) from None
+
+
+def joint_sensing(values):
+    """
+    Return the JointSensing of the plant's parameter ``values``, or None if no joint charges.
+
+    A joint is self-sensed if its model charges (series_resistance or
+    current_limit): its current is measurable.  ParameterError for
+    ``feedback: capacitance`` on a joint that is not.
+    """
+    sensings, feedback = [], []
+    for own in per_joint_values(values):
+        stack = PouchStack.from_mapping(own)
+        wanted = own['feedback'] == 'capacitance'
+        if not stack.pouch.charging:
+            if wanted:
+                raise ParameterError(f'joint {own["joint_name"]!r}: feedback: capacitance '
+                                     'needs self-sensing, which needs series_resistance or '
+                                     'current_limit > 0 (doc/self_sensing.md)')
+            sensings.append(None)
+        else:
+            sensings.append(SelfSensing(stack, 1.0 / values['sample_rate'], calibration_of(own),
+                                        own['current_full_scale'] or math.inf,
+                                        own['sensing_tolerance']))
+        feedback.append(wanted)
+    return JointSensing(sensings, feedback) if any(sensings) else None
 
 
 def reset(loop):
@@ -503,6 +518,8 @@ def change_actuators(backend, values, names, joints):
     """
     if names & SENSOR_NAMES:
         backend.sensors = plugins.simulated_sensors(values, len(joints))
+    if {_own_name(name) for name in names} & MONITOR_NAMES:
+        backend.monitors = plugins.simulated_monitors(values)
     per_joint = per_joint_values(values)
     reset = []
     for index, own in changed_per_joint(names, joints, bool(values['joints'])).items():
@@ -545,11 +562,6 @@ def _own_name(name):
     """Return the parameter ``name`` without its joint (``<joint>.<name>``)."""
     joint_parameter = split_joint_parameter(name)
     return joint_parameter[1] if joint_parameter else name
-
-
-def _time_message(nanoseconds):
-    seconds, remainder = divmod(nanoseconds, 1_000_000_000)
-    return TimeMessage(sec=seconds, nanosec=remainder)
 
 
 def main(args=None):

@@ -13,12 +13,15 @@
 # limitations under the License.
 
 """
-The plant's REP 107 diagnostics: ``actuator``, ``control`` (per joint), ``safety``, ``timing``.
+The plant's REP 107 diagnostics: per joint and for the whole plant.
+
+``actuator``, ``control`` and ``self-sensing`` per joint; ``safety`` and ``timing``.
 
 Each part reads the plant's PlantLoop (hasel_ros.plant_loop) and its
 Sampler; see doc/nodes.md for what each reports.
 """
 
+import math
 import time
 
 from hasel_ros.nodes import diagnostics
@@ -33,6 +36,8 @@ def create(plant):
         updater.add('actuator', lambda status, index=index:
                     actuator_status(plant, status, index), joint=joint)
         updater.add('control', ControlStatus(plant, index), joint=joint)
+        updater.add('self-sensing', lambda status, index=index:
+                    sensing_status(plant, status, index), joint=joint)
     safety = SafetyStatus(plant)
     updater.add('safety', safety)
     updater.add('timing', lambda status: timing_status(plant, status))
@@ -58,6 +63,47 @@ def actuator_status(plant, status, index):
         status.add('stroke (m)', reading.stroke)
         status.add('monitored voltage (V)', reading.voltage)
         status.add('monitored current (A)', reading.current)
+
+
+def sensing_status(plant, status, index):
+    """
+    Fill ``status`` for joint ``index``: the capacitance estimate and the monitor behind it.
+
+    WARN while the charge is unknown after a dropout, a saturation or NaN,
+    or when the charge and the voltage disagree: no strain is given then.
+    """
+    loop = plant.loop
+    with loop.lock:
+        sensing = None if loop.sensing is None else loop.sensing.sensings[index]
+        sensed = None if sensing is None else sensing.latest
+        feedback = loop.sensing is not None and loop.sensing.feedback[index]
+    if sensing is None:
+        status.summary(diagnostics.OK, 'off: the model has no series_resistance or '
+                       'current_limit' if loop.active else 'off: inactive')
+        return
+    estimator = sensing.estimator
+    if sensed is None:
+        status.summary(diagnostics.OK, 'no sample yet')
+    elif sensed.valid:
+        status.summary(diagnostics.OK, f'C {sensed.estimate.capacitance * 1e9:.4g} nF, strain '
+                       f'{sensed.strain:.4g}' + (' (frozen hold)' if estimator.frozen else ''))
+    else:
+        lost = math.isnan(sensed.estimate.charge) and estimator.counts['rests'] > 0
+        disagree = 'disagree' in sensed.reason
+        status.summary(diagnostics.WARN if lost or disagree else diagnostics.OK,
+                       f'no strain: {sensed.reason}')
+    if sensed is not None:
+        for key, value in (('strain', sensed.strain), ('strain standard error', sensed.error),
+                           ('capacitance (F)', sensed.estimate.capacitance),
+                           ('charge (C)', sensed.estimate.charge),
+                           ('pouch voltage (V)', sensed.estimate.pouch_voltage)):
+            status.add(key, value)
+    status.add('feedback', 'capacitance' if feedback else 'stroke')
+    status.add('current offset (A)', estimator.offset)
+    status.add('current noise (A)', estimator.noise)
+    status.add('frozen hold', estimator.frozen)
+    for key, value in estimator.counts.items():
+        status.add(key, value)
 
 
 class ControlStatus:

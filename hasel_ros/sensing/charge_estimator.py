@@ -177,6 +177,7 @@ class ChargeEstimator:
             raise ValueError(f'the sample period must be finite and > 0, got {period!r} s')
         self.circuit = circuit
         self.period = float(period)
+        self._interval = self.period    # s, of the sample interval being measured
         self.block_samples = max(MIN_BLOCK_SAMPLES, round(QUIET_BLOCK / self.period))
         self._forget = 1.0 - self.period / OFFSET_MEMORY
         self.offset = 0.0
@@ -227,14 +228,15 @@ class ChargeEstimator:
                 self.frozen = False
         self._drive = float(voltage)
 
-    def measure(self, current):
+    def measure(self, current, interval=None):
         """
         Take the monitored ``current`` (A) of one sample; return the Estimate at it.
 
-        The voltage over the interval that ends at this sample is the one given
-        to the last drive().
+        The voltage over the ``interval`` (s, default: the period) that ends at
+        this sample is the one given to the last drive().
         """
         circuit = self.circuit
+        self._interval = self.period if interval is None else float(interval)
         if not math.isfinite(current):
             return self._lose('dropouts', 'the current monitor gave no value')
         if abs(current) >= circuit.full_scale:
@@ -252,10 +254,10 @@ class ChargeEstimator:
         leak = pouch / circuit.leakage_resistance
         start = before - self.offset + self._drive_step / resistance
         start = min(max(start, -circuit.current_limit), circuit.current_limit)
-        charge = self._interval_charge(start, corrected) - leak * self.period
+        charge = self._interval_charge(start, corrected) - leak * self._interval
         self._drive_step = 0.0
         below = abs(drive) < circuit.rest_voltage and not abs(self._pouch) >= circuit.rest_voltage
-        self._below_time = self._below_time + self.period if below else 0.0
+        self._below_time = self._below_time + self._interval if below else 0.0
         held = circuit.settle_time if abs(drive) < ZERO_VOLTAGE else max(circuit.settle_time,
                                                                          circuit.rest_time)
         if below and self._hold_time >= held:
@@ -283,9 +285,9 @@ class ChargeEstimator:
     def _hold(self, drive):
         """Track how long the drive has been held: the sample interval just ended counts."""
         if abs(drive - self._hold_voltage) <= self._tolerance(drive):
-            self._hold_time += self.period
+            self._hold_time += self._interval
         else:
-            self._hold_voltage, self._hold_time = drive, self.period
+            self._hold_voltage, self._hold_time = drive, self._interval
             self._quiet_time, self._baseline, self._block = 0.0, 0.0, _Block()
             self.frozen = False
 
@@ -293,8 +295,8 @@ class ChargeEstimator:
         """Return the charge, C, of one interval from ``start`` to ``end`` A (log mean)."""
         floor = 4.0 * self.noise if math.isfinite(self.noise) else 0.0
         if start * end > 0.0 and abs(end) < abs(start) and abs(end) > floor:
-            return self.period * (start - end) / math.log(start / end)
-        return 0.5 * self.period * (start + end)
+            return self._interval * (start - end) / math.log(start / end)
+        return 0.5 * self._interval * (start + end)
 
     def _measure_offset(self, current):
         """Average the current at a held rest, less the leak's, into the monitor's offset."""
@@ -325,7 +327,7 @@ class ChargeEstimator:
         """Add the interval's charge, unless a quiet hold has frozen it; blockwise when held."""
         if math.isnan(self.charge):
             return
-        charge -= self._baseline * self.period
+        charge -= self._baseline * self._interval
         held = (self._hold_time >= self.circuit.settle_time and math.isfinite(self.noise)
                 and abs(self._hold_voltage) >= self.circuit.rest_voltage)
         if not held:

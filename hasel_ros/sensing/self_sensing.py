@@ -142,9 +142,12 @@ class SelfSensing:
         """Note the voltage, V, held from the sample just measured on."""
         self.estimator.drive(voltage)
 
-    def measure(self, current):
-        """Take one sample's monitored ``current`` (A); return its SensedStrain."""
-        estimate = self.estimator.measure(current)
+    def measure(self, current, interval=None):
+        """Take one sample's monitored ``current`` (A); return its SensedStrain.
+
+        ``interval``: s since the last sample (default: the period).
+        """
+        estimate = self.estimator.measure(current, interval)
         self.latest = self.sense(estimate)
         return self.latest
 
@@ -166,3 +169,62 @@ class SelfSensing:
                                 f'the strain is known to +-{error:.2g} only, above the '
                                 f'tolerance {self.tolerance:g}')
         return SensedStrain(float(self.map.strain(estimate.capacitance)), error, estimate)
+
+
+class JointSensing:
+    """
+    Every joint's SelfSensing (None: a joint that is not self-sensed), as the plant's loop runs it.
+
+    Per sample: measure() with the monitored currents, then, once the
+    voltages are applied, drive() with the voltages held from the sample
+    on; ``feedback[i]`` says whether joint i's controller measures its
+    strain from the capacitance.
+    """
+
+    def __init__(self, sensings, feedback):
+        """``sensings``: one SelfSensing or None per joint; ``feedback``: one bool per joint."""
+        self.sensings = list(sensings)
+        self.feedback = [bool(own) and sensing is not None
+                         for own, sensing in zip(feedback, self.sensings)]
+        self.latest = [None] * len(self.sensings)
+        """Each joint's SensedStrain of the last sample (None: not sensed, or before one)."""
+        self._time = None               # s, of the last sample
+
+    def reset(self):
+        """Forget every joint's charge: no strain until each one's next rest."""
+        for sensing in self.sensings:
+            if sensing is not None:
+                sensing.reset()
+        self.latest = [None] * len(self.sensings)
+        self._time = None
+
+    def measure(self, currents, time):
+        """
+        Take each joint's monitored current, A, at ``time`` (s); return the SensedStrains.
+
+        None for a joint that is not sensed.
+        """
+        interval = None if self._time is None else time - self._time
+        self._time = time
+        self.latest = [None if sensing is None else sensing.measure(float(current), interval)
+                       for sensing, current in zip(self.sensings, currents)]
+        return self.latest
+
+    def drive(self, monitored, applied):
+        """
+        Note each joint's voltage, V, held from the sample just measured on.
+
+        ``monitored``: the amplifier's monitored voltages (NaN: not monitored,
+        then the ``applied`` one is the output).
+        """
+        for sensing, voltage, own in zip(self.sensings, monitored, applied):
+            if sensing is not None:
+                sensing.drive(float(voltage if math.isfinite(voltage) else own))
+
+    def strains(self, measured):
+        """Return ``measured`` strains with the sensed ones (NaN if invalid) where fed back."""
+        result = np.array(measured, dtype=float)
+        for index, use in enumerate(self.feedback):
+            if use:
+                result[index] = self.latest[index].strain if self.latest[index] else math.nan
+        return result

@@ -1,0 +1,116 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The plant's self-sensing: electrical_states, its diagnostics, and the strain controller on it."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.model.actuator import PouchStack
+from hasel_ros.nodes.plant import PlantNode
+from hasel_ros.sensing.capacitance_map import CapacitanceMap
+from hasel_ros.testing.probe import latest_status
+
+RESISTANCE = 2e7
+"""Ohm: the rig's series resistance."""
+
+
+def preset(name, **changes):
+    values = {key: value for key, value in load_parameters(preset_path(name)).items()
+              if key in ('width', 'length', 'film_thickness', 'relative_permittivity',
+                         'viscosity', 'load_mass', 'eta', 'gravity')}
+    return {**values, 'series_resistance': RESISTANCE, **changes}
+
+
+def make_plant(harness, **overrides):
+    parameters = [Parameter(name, value=value) for name, value in overrides.items()]
+    return harness.add(PlantNode(context=harness.context, parameter_overrides=parameters))
+
+
+def hold(harness, publisher, volts, seconds):
+    """Publish ``volts`` at 50 Hz for ``seconds`` of wall time."""
+    timer = harness.node.create_timer(0.02, lambda: publisher.publish(Float64(data=volts)))
+    harness.spin_for(seconds)
+    harness.node.destroy_timer(timer)
+
+
+def sensed_run(harness, **overrides):
+    """A plant at 0 V for 1.6 s, then 6 kV for 0.8 s; return (joint_states, electrical_states)."""
+    plant = make_plant(harness, **overrides)
+    states = harness.record(JointState, 'joint_states')
+    electrical = harness.record(JointState, 'electrical_states')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    harness.spin_until(lambda: command.get_subscription_count() > 0 and electrical, 10.0)
+    hold(harness, command, 0.0, 1.6)
+    hold(harness, command, 6000.0, 0.8)
+    return plant, states, electrical
+
+
+def strains(states, electrical, parameters):
+    """Return (stroke strain, sensed strain) at the stamps both topics have."""
+    stack = PouchStack.from_mapping(parameters)
+    capacitance_map = CapacitanceMap(stack.pouch)
+    by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in electrical}
+    stroke, sensed = [], []
+    for state in states:
+        match = by_stamp.get((state.header.stamp.sec, state.header.stamp.nanosec))
+        if match is not None and math.isfinite(match.position[0]):
+            stroke.append(state.position[0] / stack.rest_length)
+            sensed.append(float(capacitance_map.strain(match.position[0])))
+    return np.array(stroke), np.array(sensed)
+
+
+def test_electrical_states_give_the_capacitance_that_maps_to_the_stroke(harness):
+    parameters = preset('fig3_inertial')
+    _, states, electrical = sensed_run(harness, **parameters)
+    stroke, sensed = strains(states, electrical, parameters)
+    assert len(sensed) > 500
+    on = stroke > 0.5 * stroke.max()
+    assert on.sum() > 300
+    assert sensed[on] == pytest.approx(stroke[on], abs=0.02 * stroke.max())
+    last = electrical[-1]
+    assert last.name == ['hasel']
+    peak = max(m.velocity[0] for m in electrical)           # the step's charging current
+    assert 0.3 * 6000.0 / RESISTANCE < peak < 6000.0 / RESISTANCE
+    assert last.effort[0] == pytest.approx(6000.0, rel=0.01)       # the pouch's voltage
+
+
+def test_an_ideal_source_publishes_no_electrical_states(harness):
+    parameters = preset('fig3_inertial', series_resistance=0.0)
+    make_plant(harness, **parameters)
+    states = harness.record(JointState, 'joint_states')
+    electrical = harness.record(JointState, 'electrical_states')
+    harness.spin_until(lambda: len(states) > 200, 10.0)
+    assert electrical == []
+
+
+def test_a_saturated_current_monitor_gives_no_capacitance_and_a_warning(harness):
+    parameters = preset('fig3_inertial', current_full_scale=1e-4)   # the step takes 3e-4 A
+    _, states, electrical = sensed_run(harness, **parameters)
+    after = [m for m in electrical if m.velocity[0] >= 1e-4]
+    assert after, 'the monitor never saturated'
+    first = electrical.index(after[0])
+    assert all(math.isnan(m.position[0]) for m in electrical[first:])
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    harness.spin_until(lambda: latest_status(diagnostics, 'self-sensing')[0] is not None, 5.0)
+    status, values = latest_status(diagnostics, 'self-sensing')
+    assert status.level == b'\x01' and 'saturated' in status.message
+    assert int(values['saturated']) >= 1
