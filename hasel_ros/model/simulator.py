@@ -111,6 +111,16 @@ class ActuatorSimulator:
         """Return the present state as an ActuatorState."""
         return self._sample
 
+    def electrical(self):
+        """
+        Return (voltage V, current A): the pouch's voltage and the amplifier's current into it.
+
+        The current at the end of the last advance(), under its voltage; both
+        NaN for an ideal source (no series resistance, no current limit).
+        """
+        return (float(self._state[integrator.STATE_VOLTAGE]),
+                float(self._state[integrator.STATE_CURRENT]))
+
     def advance(self, dt, voltage):
         """Hold ``voltage`` (V) for ``dt`` (s, > 0) and return the state at the end."""
         dt, voltage = float(dt), float(voltage)
