@@ -27,8 +27,11 @@ Faults (--fault KIND@START[+DURATION][:VALUE], device time in s) make tests
 deterministic.  --log writes one line per change of the output voltage, the
 armed and tripped states, and per watchdog expiry: ``t=<device s> voltage=<V>``,
 ``t=... armed=0|1``, ``t=... tripped=0|1``, ``t=... watchdog=1``.
-SIGINT and SIGTERM end it with status 0, at 0 V.  The model is imported
-by the device, so that ``--help`` answers at once.
+The current monitor reports the model's amplifier current (doc/hardware.md)
+with the noise, offset and saturation of the plant's parameters current_noise,
+current_offset and current_full_scale (A; 0: none) and seed, from the
+parameter file or --set.  SIGINT and SIGTERM end it with status 0, at 0 V.
+The model is imported by the device, so that ``--help`` answers at once.
 """
 
 import argparse
@@ -249,6 +252,8 @@ def _parser():
         'faults (--fault KIND@START[+DURATION][:VALUE], device time in s; DURATION '
         f'defaults to {DEFAULT_DURATION:g}):\n{kinds}\n'
         'e.g. --fault trip@2+0.5 --fault drop@3+0.1:0.5 --fault dropout@4+0.2:absent\n\n'
+        'The current monitor: --set current_noise=A, current_offset=A, '
+        'current_full_scale=A (0: none), seed=N.\n\n'
         'The first line of standard output ends with the pty path.  --log lines:\n'
         '  t=<device time, s> voltage=<V> | armed=0|1 | tripped=0|1 | watchdog=1')
     parser.add_argument('--max-voltage', type=_positive, default=10000.0, metavar='V',
@@ -272,9 +277,18 @@ def _parser():
     return parser
 
 
+def current_monitor(parameters):
+    """Return the CurrentMonitor of the parameters current_noise, current_offset, ..., seed."""
+    from hasel_ros.hardware.sensor import CurrentMonitor
+    return CurrentMonitor(parameters.get('current_noise', 0.0),
+                          parameters.get('current_offset', 0.0),
+                          parameters.get('current_full_scale', 0.0) or math.inf,
+                          parameters.get('seed', 0))
+
+
 def _main(argv):
     args = _parser().parse_args(argv)
-    stack, _ = arguments.load_settings(args)
+    stack, parameters = arguments.load_settings(args)
     name = ' '.join(args.name.split())
     if not name or not name.isascii() or not name.isprintable():
         raise ValueError(f'--name must be printable ASCII, got {args.name!r}')
@@ -284,8 +298,8 @@ def _main(argv):
         raise ValueError(f'--name too long: the ID reply must fit {protocol.MAX_LINE} bytes')
     log = open(args.log, 'w') if args.log else None
     terminal = Terminal(args.link)
-    emulator = Emulator(Device(stack.pouch, identity, args.fault, log, stack.units_in_series),
-                        terminal)
+    emulator = Emulator(Device(stack.pouch, identity, args.fault, log, stack.units_in_series,
+                               current_monitor(parameters)), terminal)
 
     def stop(_signal, _frame):
         emulator.stopping = True

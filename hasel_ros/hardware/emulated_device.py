@@ -24,6 +24,7 @@ pty.  ROS-free.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 from hasel_ros.hardware import protocol
@@ -64,26 +65,30 @@ class Fault:
 class Device:
     """The device's logic in device time: commands, limits, watchdog, faults, samples."""
 
-    def __init__(self, actuator, identity, faults=(), log=None, units_in_series=1):
+    def __init__(self, actuator, identity, faults=(), log=None, units_in_series=1, monitor=None):
         """
         ``identity`` gives the limits; ``log`` is a text file for state changes, or None.
 
         The stroke sensor measures a stack of ``units_in_series`` pouches, each
-        ``actuator`` (hasel_ros.model.actuator.PouchStack's rule).
+        ``actuator`` (hasel_ros.model.actuator.PouchStack's rule); ``monitor``
+        (hasel_ros.hardware.sensor.CurrentMonitor, default ideal) reports the
+        amplifier's current.
         """
+        from hasel_ros.hardware.sensor import CurrentMonitor
         from hasel_ros.model.actuator import PouchStack
-        from hasel_ros.model.dynamics import VACUUM_PERMITTIVITY
+        from hasel_ros.model.charging import pouch_capacitance
         from hasel_ros.model.simulator import ActuatorSimulator
         self.identity = identity
         self.faults = list(faults)
         self._log = log
         # The stack's model pouch (the extensions shared out); the monitor reads the
         # amplifier's output, where the serial backend checks it against the command.
-        self._simulator = ActuatorSimulator(PouchStack(actuator, units_in_series).model_pouch)
+        pouch = PouchStack(actuator, units_in_series).model_pouch
+        self._simulator = ActuatorSimulator(pouch)
         self._units = units_in_series
-        # A rough estimate of the pouch's capacitance for the current monitor, F.
-        self._capacitance = (VACUUM_PERMITTIVITY * actuator.relative_permittivity
-                             * actuator.width * actuator.length / (2.0 * actuator.film_thickness))
+        self._monitor = monitor or CurrentMonitor()
+        self._capacitance = functools.partial(pouch_capacitance, pouch)     # F at alpha rad
+        self._charge = 0.0      # an ideal source's pouch charge at the last sample, C
         self.period = 1.0 / identity.sample_rate
         self.counter = -1
         self.time = 0.0
@@ -164,10 +169,12 @@ class Device:
     def tick(self):
         """Advance to the next sample; return its line (bytes), or None if none is sent."""
         self.counter += 1
+        held = self.output
         if self.counter > 0:
-            state = self._simulator.advance(self.period, self.output)
+            state = self._simulator.advance(self.period, held)
         else:
             state = self._simulator.state()
+        current = self._monitor.measure(self._units * self._current(state, held))
         now = self.time = self.counter * self.period
         tripping = self.fault('trip') is not None
         if tripping != self.tripped:
@@ -179,12 +186,10 @@ class Device:
             self.watchdog_expired = True
             self._record(now, watchdog=1)
             self._disarm(now)
-        previous = self.output
         if self.armed:
             step = self.identity.max_slew_rate * self.period
             self._set_output(max(self.output - step, min(self.output + step, self.setpoint)),
                              now)
-        current = self._capacitance * (self.output - previous) / self.period
         monitor = self.fault('monitor')
         dropout = self.fault('dropout')
         if dropout is not None and dropout.value == 'absent':
@@ -197,6 +202,24 @@ class Device:
             stroke=math.nan if dropout is not None else self._units * state.stroke,
             voltage=self.output + (monitor.value if monitor is not None else 0.0),
             current=current, flags=flags))
+
+    def _current(self, state, held):
+        """
+        Return the amplifier's current into the model pouch at the sample ``state``, A.
+
+        With a charging model, the model's at the end of the period just
+        simulated under the ``held`` output (V); with an ideal source, the mean
+        over that period: the change of the pouch's charge C(alpha) V, which
+        includes the step at the period's start, plus the leakage.
+        """
+        current = self._simulator.electrical()[1]
+        if math.isfinite(current):
+            return current
+        charge = self._capacitance(state.alpha) * held
+        current = (charge - self._charge) / self.period
+        self._charge = charge
+        leakage = self._simulator.actuator.leakage_resistance
+        return current + held / leakage if leakage > 0.0 else current
 
     def shutdown(self):
         """Leave the output at 0 V, disarmed."""

@@ -357,7 +357,7 @@ def format_identity(identity):
 def format_sample(sample):
     """Return the sample line for ``sample``."""
     return (f'S {sample.counter % COUNTER_MODULUS} {sample.time:.6f} {sample.stroke:.9g} '
-            f'{sample.voltage:.1f} {sample.current:.6g} {sample.flags}\n').encode('ascii')
+            f'{sample.voltage:.1f} {sample.current:.9g} {sample.flags}\n').encode('ascii')
 
 
 def format_ok(word, argument=None):
