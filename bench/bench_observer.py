@@ -21,8 +21,10 @@ Prints the samples per second that hasel_ros.analysis.cycle_analysis.CycleAnalyz
 (both Fig. 3 actuators, square waves at 10 kHz, with and without the noise
 filter) beside a baseline measured in the same run: a bare Python loop that
 only converts and stores each sample.  Then the CPU share of the installed
-observer node fed at 1 kHz by the installed plant.  Goals (issue 5):
->= 200,000 samples/s, so that a 10 kHz sensor costs under 5 % of a core.
+observer node fed at 1 kHz by the installed plant, and that share with
+``self_sensing`` on against off for a plant whose current is monitored.
+Goals: >= 200,000 samples/s, so that a 10 kHz sensor costs under 5 % of a
+core (issue 5); self-sensing <= 2x the observer's cost without (issue 25).
 
 Needs the environment of tools/env.sh (source it first).
 """
@@ -81,12 +83,17 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def node_cpu_share(seconds):
+SELF_SENSING = ['-p', 'series_resistance:=2e7', '-p', 'current_noise:=3e-6']
+"""A plant whose current is monitored (20 MOhm, 1 % noise), for the observer to self-sense."""
+
+
+def node_cpu_share(seconds, plant_arguments=(), observer_arguments=()):
     """CPU share of the observer node fed at 1 kHz by the plant, real time."""
-    plant = subprocess.Popen([str(BIN / 'plant')], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
-    observer = subprocess.Popen([str(BIN / 'observer')], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+    plant = subprocess.Popen([str(BIN / 'plant'), '--ros-args', *plant_arguments],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    observer = subprocess.Popen([str(BIN / 'observer'), '--ros-args', *plant_arguments,
+                                 *observer_arguments],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         time.sleep(3.0)
         start_cpu, start = cpu_seconds(observer.pid), time.monotonic()
@@ -115,6 +122,10 @@ def main():
     print('  goal: >= 200,000 samples/s (a 10 kHz sensor under 5 % of a core)')
     share = node_cpu_share(10.0)
     print(f'observer node at 1 kHz input: {100 * share:.1f} % of a core')
+    plain = node_cpu_share(10.0, SELF_SENSING)
+    sensing = node_cpu_share(10.0, SELF_SENSING, ['-p', 'self_sensing:=true'])
+    print(f'  with a monitored current: {100 * plain:.1f} % without self_sensing, '
+          f'{100 * sensing:.1f} % with it: {sensing / plain:.2f}x (goal <= 2x)')
     return 0
 
 

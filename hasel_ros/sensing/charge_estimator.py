@@ -45,6 +45,7 @@ What integration alone cannot do, and how the estimator handles it:
   wrong one.
 """
 
+from collections import deque
 from dataclasses import dataclass
 import math
 from typing import NamedTuple
@@ -56,7 +57,10 @@ MIN_BLOCK_SAMPLES = 8
 """Samples of a block at least."""
 
 GATE = 5.0
-"""Standard errors of a block's mean within which it is quiet."""
+"""Standard errors of a block's mean within which a frozen hold stays quiet."""
+
+WINDOW_GATE = 3.0
+"""Standard errors of the mean over quiet_time within which a hold's current is quiet."""
 
 BASELINE_BLOCKS = 32
 """Quiet blocks over which the baseline of a frozen hold follows a slow drift."""
@@ -199,10 +203,11 @@ class ChargeEstimator:
         self._current = math.nan        # A, monitored at the last sample
         self._hold_voltage = math.nan
         self._hold_time = 0.0
-        self._quiet_time = 0.0
+        self._window = deque()          # (residual sum A, samples) of the blocks of quiet_time
         self._baseline = 0.0            # A: a frozen hold's residual current
         self._block = _Block()
-        self._resting = False           # whether the last sample was at rest
+        self._anchored = False          # whether the charge was set at rest at the last sample
+        self._resting = False           # whether the pouch was at rest at the last sample
         self._below_time = 0.0          # s below rest_voltage, held or not
         self._pouch = math.nan          # V, the pouch voltage
         self._pouch_error = math.nan    # V, its standard error
@@ -224,7 +229,7 @@ class ChargeEstimator:
         """Note the voltage, V, that the amplifier holds from the sample just measured on."""
         if math.isfinite(self._drive):
             self._drive_step = voltage - self._drive
-            if abs(self._drive_step) > self._tolerance(self._drive):
+            if abs(self._drive_step) > _tolerance(self._drive):
                 self.frozen = False
         self._drive = float(voltage)
 
@@ -254,7 +259,9 @@ class ChargeEstimator:
         leak = pouch / circuit.leakage_resistance
         start = before - self.offset + self._drive_step / resistance
         start = min(max(start, -circuit.current_limit), circuit.current_limit)
-        charge = self._interval_charge(start, corrected) - leak * self._interval
+        floor = 4.0 * self.noise if math.isfinite(self.noise) else 0.0
+        charge = (interval_charge(start, corrected, self._interval, floor)
+                  - leak * self._interval)
         self._drive_step = 0.0
         below = abs(drive) < circuit.rest_voltage and not abs(self._pouch) >= circuit.rest_voltage
         self._below_time = self._below_time + self._interval if below else 0.0
@@ -263,40 +270,30 @@ class ChargeEstimator:
         if below and self._hold_time >= held:
             self._pouch, self._pouch_error = circuit.settled_voltage(drive), 0.0
             self._measure_offset(current)
-            self._at_rest()
+            self._anchor()
         elif self._below_time >= circuit.rest_time:     # fallen to rest, the voltage not held
             self._pouch, self._pouch_error = pouch, resistance * self.noise
-            self._at_rest()
+            self._anchor()
         else:
-            self._resting = False
+            self._anchored = False
             self._integrate(corrected - leak, charge)
             if self.frozen:             # the settled voltage, without the current's noise
                 self._pouch = circuit.settled_voltage(drive) - resistance * self._baseline
                 self._pouch_error = resistance * self.noise / math.sqrt(self.block_samples)
             else:
                 self._pouch, self._pouch_error = pouch, resistance * self.noise
+        self._resting = self._anchored and self._below_time >= circuit.rest_time
         return self._estimate()
-
-    @staticmethod
-    def _tolerance(voltage):
-        """V: voltages closer than this to ``voltage`` are one hold."""
-        return max(ZERO_VOLTAGE, 1e-3 * abs(voltage))
 
     def _hold(self, drive):
         """Track how long the drive has been held: the sample interval just ended counts."""
-        if abs(drive - self._hold_voltage) <= self._tolerance(drive):
+        if abs(drive - self._hold_voltage) <= _tolerance(drive):
             self._hold_time += self._interval
         else:
             self._hold_voltage, self._hold_time = drive, self._interval
-            self._quiet_time, self._baseline, self._block = 0.0, 0.0, _Block()
+            self._baseline, self._block = 0.0, _Block()
+            self._window.clear()
             self.frozen = False
-
-    def _interval_charge(self, start, end):
-        """Return the charge, C, of one interval from ``start`` to ``end`` A (log mean)."""
-        floor = 4.0 * self.noise if math.isfinite(self.noise) else 0.0
-        if start * end > 0.0 and abs(end) < abs(start) and abs(end) > floor:
-            return self._interval * (start - end) / math.log(start / end)
-        return 0.5 * self._interval * (start + end)
 
     def _measure_offset(self, current):
         """Average the current at a held rest, less the leak's, into the monitor's offset."""
@@ -310,11 +307,17 @@ class ChargeEstimator:
             self.offset = rest[1]
             self.noise = math.sqrt(max(rest[2] - rest[1] * rest[1], 0.0))
 
-    def _at_rest(self):
-        """At rest the capacitance is the rest value: the charge is C_rest V_pouch."""
-        if not self._resting:
+    def _anchor(self):
+        """
+        Set the charge at rest: C_rest V_pouch (0 at 0 V, whatever the shape).
+
+        At 0 V held for settle_time the charge is gone; the pouch is at rest,
+        its capacitance the rest one, once below the zipping threshold for
+        rest_time.
+        """
+        if not self._anchored:
             self.counts['rests'] += 1
-            self._resting = True
+            self._anchored = True
         self.frozen = False
         self.charge = self.circuit.rest_capacitance * self._pouch
         self._integrated = 0
@@ -348,12 +351,23 @@ class ChargeEstimator:
                 self.frozen = False
                 self.counts['unfrozen'] += 1
                 self._add(block.charge, block.samples)
-                self._quiet_time = 0.0
         else:
-            self._quiet_time = self._quiet_time + block.samples * self.period if quiet else 0.0
-            if self._quiet_time >= self.circuit.quiet_time:
-                self.frozen = True
+            self._freeze_if_quiet(block)
         self._block = _Block()
+
+    def _freeze_if_quiet(self, block):
+        """Freeze once the residual's mean over the last quiet_time is within WINDOW_GATE."""
+        window = self._window
+        window.append((block.residual, block.samples))
+        samples = sum(count for _, count in window)
+        while window and (samples - window[0][1]) * self.period >= self.circuit.quiet_time:
+            samples -= window.popleft()[1]
+        if samples * self.period < self.circuit.quiet_time:
+            return
+        residual = sum(total for total, _ in window)
+        if abs(residual) <= WINDOW_GATE * self.noise * math.sqrt(samples):
+            self.frozen = True
+            window.clear()
 
     def _add(self, charge, samples):
         """Add ``charge`` C integrated over ``samples`` samples, and its variance."""
@@ -401,3 +415,20 @@ class ChargeEstimator:
                             f'the charge {self.charge:.4g} C and the pouch voltage {pouch:.4g} V '
                             'disagree in sign')
         return Estimate(self.charge, pouch, capacitance, error)
+
+
+def interval_charge(start, end, interval, floor=0.0):
+    """
+    Return the charge, C, of one sample ``interval`` (s) from ``start`` to ``end`` A.
+
+    The logarithmic mean where the current decays, as through an RC, and
+    ``end`` is above ``floor`` (A, the noise's); the trapezoid otherwise.
+    """
+    if start * end > 0.0 and abs(end) < abs(start) and abs(end) > floor:
+        return interval * (start - end) / math.log(start / end)
+    return 0.5 * interval * (start + end)
+
+
+def _tolerance(voltage):
+    """Return the V within which another voltage is ``voltage``'s hold."""
+    return max(ZERO_VOLTAGE, 1e-3 * abs(voltage))

@@ -1,0 +1,285 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Benchmark of capacitive self-sensing (issue 25): accuracy, drift, contacts, closed loop, cost.
+
+    python bench/bench_self_sensing.py [--seeds 3] [--quick]
+
+The rig: the Fig. 3 actuators behind a series resistance of 20 MOhm (an
+amplifier's output and its cable), their current monitor with a noise of
+1 % of its full scale (the step's peak current, amplitude / R) and an offset
+of 0.5 % of it, sampled at 1 kHz; self-sensing as the plant runs it
+(hasel_ros.sensing.self_sensing), on simulated time, without ROS.  Prints:
+
+- the capacitance's strain against the model's over square waves (the
+  presets' frequencies, 4 cycles) and a 1 Hz sine (0 to the amplitude, 10 s):
+  RMS over the samples with a strain, share of e_eq, and that share;
+- t_R, t_F and e_eq of each cycle from the capacitance against the stroke's;
+- the drift of a 10-minute hold at the amplitude (from 10 s after the step);
+- contacts: false alarms in 100 cycles of an unchanged load, and how many
+  cycles after a 20 % heavier load the change is flagged;
+- the plant's strain controller on capacitance feedback: a 3 % step from
+  rest, overshoot and 2 % settling time of the model's strain;
+- the cost per sample of self-sensing in the plant's loop against the
+  simulated actuator's step, measured in the same run (the observer's cost
+  with self_sensing on against off is bench/bench_observer.py's).
+
+Goals: RMS <= 5 % of e_eq, t_R and t_F within 10 %, drift < 2 % of e_eq over
+10 minutes, a 20 % load change flagged within 3 cycles and no false alarm
+in 100, the viscous closed loop <= 5 % overshoot and settling <= 2 t_R.
+"""
+
+import argparse
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from hasel_ros.analysis.cycle_analysis import AnalysisSettings, analyze  # noqa: E402
+from hasel_ros.config.node_settings import PLANT_CONTROL_NAMES  # noqa: E402
+from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
+from hasel_ros.control import waveforms  # noqa: E402
+from hasel_ros.control.joint_control import JointControl, Setpoints  # noqa: E402
+from hasel_ros.hardware.backend import SimulatedBackend  # noqa: E402
+from hasel_ros.hardware.sensor import CurrentMonitor  # noqa: E402
+from hasel_ros.model.actuator import PouchStack  # noqa: E402
+from hasel_ros.model.prediction import predict  # noqa: E402
+from hasel_ros.plant_loop import PlantLoop, SimulatedTime  # noqa: E402
+from hasel_ros.safety import GuardLimits  # noqa: E402
+from hasel_ros.sensing.contact import ContactDetector  # noqa: E402
+from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing  # noqa: E402
+
+PRESETS = ('fig3_viscous', 'fig3_inertial')
+RESISTANCE = 2e7
+"""Ohm, the rig's series resistance."""
+
+NOISE, OFFSET = 0.01, 0.005
+"""The current monitor's noise and offset, shares of its full scale (amplitude / R)."""
+
+PERIOD = 1e-3
+REST = 1.5
+"""s at 0 V before the signal: the monitor's offset is measured there."""
+
+
+def rig(preset, seed, load=None):
+    """Return (stack, backend, SelfSensing) of ``preset`` behind the rig's R and monitor."""
+    values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
+    stack = PouchStack.from_mapping(values)
+    full_scale = stack.pouch.amplitude / RESISTANCE
+    monitor = CurrentMonitor(NOISE * full_scale, OFFSET * full_scale, seed=seed)
+    backend = SimulatedBackend(stack.pouch, monitors=monitor)
+    return stack, backend, SelfSensing(stack, PERIOD)
+
+
+def signal(preset, kind, seconds=None, cycles=4):
+    """Return (times s, voltages V) of a square wave at the preset's frequency or a 1 Hz sine."""
+    values = load_parameters(preset_path(preset))
+    amplitude = values['amplitude']
+    if kind == 'square':
+        seconds = REST + cycles / values['frequency']
+        times = np.arange(round(seconds / PERIOD)) * PERIOD
+        return times, waveforms.square(times, amplitude, values['frequency'], 0.5, True,
+                                       start_delay=REST)
+    if kind == 'sine':
+        times = np.arange(round((REST + (seconds or 10.0)) / PERIOD)) * PERIOD
+        return times, waveforms.sine(times, amplitude / 2, 1.0, amplitude / 2,
+                                     start_delay=REST)
+    times = np.arange(round((REST + seconds) / PERIOD)) * PERIOD
+    return times, np.where(times >= REST, amplitude, 0.0)
+
+
+def sense(preset, kind, seed, seconds=None, cycles=4, load_at=None):
+    """Run the rig; return (stack, times, voltages, true strain, sensed strain, capacitances)."""
+    stack, backend, sensing = rig(preset, seed)
+    times, voltages = signal(preset, kind, seconds, cycles)
+    true, sensed, capacitance = (np.full(len(times), np.nan) for _ in range(3))
+    for k, (t, voltage) in enumerate(zip(times, voltages)):
+        if load_at is not None and k == round(load_at / PERIOD):
+            backend.set_actuator(stack.pouch.with_values(load_mass=1.2 * stack.pouch.load_mass),
+                                 reset=False)
+        reading = backend.read(t)
+        true[k] = reading.stroke / stack.rest_length
+        result = sensing.update(voltage, reading.current)
+        if result.valid:
+            sensed[k], capacitance[k] = result.strain, result.estimate.capacitance
+        backend.apply(voltage)
+    return stack, times, voltages, true, sensed, capacitance
+
+
+def accuracy(seeds):
+    """Print the RMS of the sensed strain and its cycles' times against the model's."""
+    print('strain from the capacitance against the model (RMS share of e_eq, goal <= 5 %)')
+    for preset in PRESETS:
+        for kind in ('square', 'sine'):
+            rows = []
+            for seed in range(seeds):
+                stack, times, voltages, true, sensed, _ = sense(preset, kind, seed)
+                e_eq = stack.pouch.equilibrium_strain()
+                valid = np.isfinite(sensed) & (times >= REST)
+                rms = np.sqrt(np.mean((sensed[valid] - true[valid]) ** 2)) / e_eq
+                rows.append((rms, valid.sum() / (times >= REST).sum()))
+                if kind == 'square':
+                    times_report(preset, seed, stack, times, voltages, true, sensed)
+            print(f'  {preset:14s} {kind:6s}: RMS {", ".join(f"{r * 1e2:.2f}" for r, _ in rows)}'
+                  f' % of e_eq over {", ".join(f"{v * 1e2:.0f}" for _, v in rows)} % of the '
+                  'samples')
+
+
+def times_report(preset, seed, stack, times, voltages, true, sensed):
+    """Print each cycle's t_R, t_F and e_eq from the capacitance against the stroke's."""
+    settings = AnalysisSettings()
+    length = stack.rest_length
+    by_stroke = analyze(stack.model_pouch, times, voltages, true * length, settings, length)
+    by_sensing = analyze(stack.model_pouch, times, voltages, sensed * length, settings, length)
+    for key in ('t_rise', 't_fall', 'e_eq'):
+        ratios = [getattr(b, key) / getattr(a, key) - 1.0 for a, b in zip(by_stroke.cycles,
+                                                                          by_sensing.cycles)
+                  if getattr(a, key) and getattr(b, key)]
+        missing = len(by_stroke.cycles) - len(ratios)
+        print(f'    {preset} seed {seed} {key}: '
+              + (', '.join(f'{r * 1e2:+.1f}' for r in ratios) or '-')
+              + ' % against the stroke' + (f' ({missing} cycles without)' if missing else ''))
+
+
+def drift(minutes=10.0):
+    """Print the drift of the sensed strain over a hold at the amplitude."""
+    print(f'drift of a {minutes:g}-minute hold (goal < 2 % of e_eq)')
+    for preset in PRESETS:
+        stack, times, _, true, sensed, _ = sense(preset, 'hold', 0, seconds=60.0 * minutes)
+        e_eq = stack.pouch.equilibrium_strain()
+        start = round((REST + 10.0) / PERIOD)
+        error = (sensed - true) / e_eq
+        print(f'  {preset}: error {error[start] * 1e2:+.2f} % at 10 s, '
+              f'{np.nanmean(error[-1000:]) * 1e2:+.2f} % at the end: drift '
+              f'{(np.nanmean(error[-1000:]) - error[start]) * 1e2:+.3f} % of e_eq; '
+              f'{np.isfinite(sensed[start:]).mean() * 1e2:.1f} % of the samples with a strain')
+
+
+def contacts(seeds, cycles):
+    """Print the false alarms over ``cycles`` unchanged cycles, and the detection delay."""
+    print('contacts (goal: none in 100 unchanged cycles; a 20 % load flagged within 3 cycles)')
+    for preset in PRESETS:
+        frequency = load_parameters(preset_path(preset))['frequency']
+        for seed in range(seeds):
+            alarms = len(detect(preset, seed, cycles, None))
+            load_at = REST + 25.25 / frequency     # after the baseline's MIN_BASELINE holds
+            events = detect(preset, seed, 32, load_at)
+            delay = ('not flagged' if not events
+                     else f'flagged {(events[0].time - load_at) * frequency:.2f} cycles after '
+                     f'({events[0].change * 1e2:+.1f} %)')
+            print(f'  {preset} seed {seed}: {alarms} false alarms in {cycles} cycles; '
+                  f'20 % load at cycle 25.25: {delay}')
+
+
+def detect(preset, seed, cycles, load_at):
+    """Return the contact events of a square wave run (a heavier load from ``load_at`` s)."""
+    _, times, voltages, _, _, capacitance = sense(preset, 'square', seed, cycles=cycles,
+                                                  load_at=load_at)
+    sensing = rig(preset, seed)[2]
+    circuit = sensing.estimator.circuit
+    detector = ContactDetector(circuit.settle_time + circuit.quiet_time)
+    events = [detector.update(t, v, c) for t, v, c in zip(times, voltages, capacitance)]
+    return [event for event in events if event is not None and event.contact]
+
+
+def closed_loop(seeds):
+    """Print the plant's controller on capacitance feedback: a 3 % step from rest."""
+    print('strain control on capacitance feedback, 3 % from rest (viscous goal: <= 5 % '
+          'overshoot, settling <= 2 t_R)')
+    for preset in PRESETS:
+        for seed in range(seeds):
+            strains, t_rise = step_on_capacitance(preset, seed, 0.03)
+            overshoot = (strains.max() - 0.03) / 0.03
+            outside = np.flatnonzero(np.abs(strains - 0.03) > 0.02 * 0.03)
+            settled = (outside[-1] + 1) * PERIOD if outside.size else 0.0
+            print(f'  {preset} seed {seed}: overshoot {overshoot * 1e2:.1f} %, settled within '
+                  f'2 % after {settled * 1e3:.0f} ms (t_R {t_rise * 1e3:.0f} ms)')
+
+
+def step_on_capacitance(preset, seed, setpoint):
+    """Return (the model's strain after the step, t_R) of the plant's loop on capacitance."""
+    values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
+    stack, backend, sensing = rig(preset, seed)
+    limits = GuardLimits(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0)
+    loop = PlantLoop(('j',), limits, round(PERIOD * 1e9), _Quiet(),
+                     simulated=SimulatedTime(1.0, 1.0, 1.0))
+    loop.configure(backend, limits.max_voltage)
+    settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
+                    max_voltage=limits.max_voltage)
+    loop.control = JointControl([stack], [settings], 0.5, PERIOD)
+    loop.sensing = JointSensing([sensing], [True])
+    loop.activate()
+    t_rise = predict(stack.model_pouch).t_rise
+    strains = []
+    for index in range(round((REST + max(1.0, 6 * t_rise)) / PERIOD)):
+        if index * PERIOD >= REST and index % 50 == 0:
+            loop.control.offer(Setpoints({0: setpoint}))
+        sample = loop.step(index)
+        if index * PERIOD >= REST:
+            strains.append(sample.readings.stroke[0] / stack.rest_length)
+    return np.array(strains), t_rise
+
+
+class _Quiet:
+    """A PlantLoop log that drops its lines."""
+
+    def info(self, message, throttle=False):
+        """Drop a line."""
+
+    warning = error = info
+
+
+def cost():
+    """Print self-sensing's cost per sample in the plant's loop against the model's step."""
+    _, times, voltages, _, _, _ = sense('fig3_viscous', 'square', 0)
+    stack, backend, _ = rig('fig3_viscous', 0)
+    start = time.perf_counter()
+    currents = []
+    for t, voltage in zip(times, voltages):
+        currents.append(backend.read(t).current)
+        backend.apply(voltage)
+    stepping = (time.perf_counter() - start) / len(times)
+    best = math.inf
+    for _ in range(3):
+        sensing = SelfSensing(stack, PERIOD)
+        start = time.perf_counter()
+        for voltage, current in zip(voltages.tolist(), currents):
+            sensing.update(voltage, current)
+        best = min(best, (time.perf_counter() - start) / len(times))
+    print(f'cost per sample in the plant: self-sensing {best * 1e6:.2f} us against the '
+          f"simulated actuator's step {stepping * 1e6:.2f} us ({best / stepping:.2f}x); the "
+          "observer's cost with self_sensing against without: bench/bench_observer.py")
+
+
+def main():
+    """Run every part; --quick: one seed, 30 unchanged contact cycles, a 1-minute hold."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seeds', type=int, default=3)
+    parser.add_argument('--quick', action='store_true')
+    args = parser.parse_args()
+    seeds = 1 if args.quick else args.seeds
+    accuracy(seeds)
+    drift(1.0 if args.quick else 10.0)
+    contacts(seeds, 30 if args.quick else 100)
+    closed_loop(seeds)
+    cost()
+
+
+if __name__ == '__main__':
+    main()
