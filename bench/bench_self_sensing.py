@@ -26,7 +26,8 @@ of 0.5 % of it, sampled at 1 kHz; self-sensing as the plant runs it
 - the capacitance's strain against the model's over square waves (the
   presets' frequencies, 4 cycles) and a 1 Hz sine (0 to the amplitude, 10 s):
   RMS over the samples with a strain, share of e_eq, and that share;
-- t_R, t_F and e_eq of each cycle from the capacitance against the stroke's;
+- t_R, t_F and e_eq of each cycle from the capacitance (through the
+  observer's noise filter, 21 samples) against the stroke's;
 - the drift of a 10-minute hold at the amplitude (from 10 s after the step);
 - contacts: false alarms in 100 cycles of an unchanged load, and how many
   cycles after a 20 % heavier load the change is flagged;
@@ -73,6 +74,9 @@ NOISE, OFFSET = 0.01, 0.005
 """The current monitor's noise and offset, shares of its full scale (amplitude / R)."""
 
 PERIOD = 1e-3
+FILTER = 21
+"""Samples of the observer's noise filter (filter_window 21 ms) on the capacitance's strain."""
+
 REST = 1.5
 """s at 0 V before the signal: the monitor's offset is measured there."""
 
@@ -146,7 +150,8 @@ def times_report(preset, seed, stack, times, voltages, true, sensed):
     settings = AnalysisSettings()
     length = stack.rest_length
     by_stroke = analyze(stack.model_pouch, times, voltages, true * length, settings, length)
-    by_sensing = analyze(stack.model_pouch, times, voltages, sensed * length, settings, length)
+    filtered = AnalysisSettings(filter_samples=FILTER)
+    by_sensing = analyze(stack.model_pouch, times, voltages, sensed * length, filtered, length)
     for key in ('t_rise', 't_fall', 'e_eq'):
         ratios = [getattr(b, key) / getattr(a, key) - 1.0 for a, b in zip(by_stroke.cycles,
                                                                           by_sensing.cycles)
@@ -272,7 +277,11 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seeds', type=int, default=3)
     parser.add_argument('--quick', action='store_true')
+    parser.add_argument('--noise', type=float, default=NOISE,
+                        help="the monitor's noise, share of its full scale (default 0.01)")
     args = parser.parse_args()
+    global NOISE
+    NOISE = args.noise
     seeds = 1 if args.quick else args.seeds
     accuracy(seeds)
     drift(1.0 if args.quick else 10.0)
