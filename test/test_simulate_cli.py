@@ -14,12 +14,16 @@
 
 """simulate plays every waveform of the command node, and replays a voltage file."""
 
+import math
+
 import numpy as np
 import pytest
 
 from hasel_ros.cli import simulate
 from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.control import waveforms
+from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.model.actuator import PouchStack
 
 PRESET = load_parameters(preset_path('fig3_viscous'))
 
@@ -104,6 +108,30 @@ def test_the_summary_tabulates_square_cycles_and_notes_other_waveforms(capsys, t
     status, out, _ = run(capsys, '--set', 'waveform=triangle', '--cycles', '1', '--summary',
                          '--output', output)
     assert status == 0 and 'no per-cycle t_R and t_F' in out and 'peak strain' in out
+
+
+def test_a_charging_model_writes_the_monitored_current(capsys):
+    """The plant's current: SimulatedBackend's through the monitor of the same settings."""
+    charging = ['--cycles', '1', '--set', 'series_resistance=2e7', '--set', 'units_in_series=2']
+    status, out, err = run(capsys, *charging)
+    rows = out.splitlines()
+    assert status == 0 and rows[0] == 'time,voltage,stroke,strain,pouch_stroke,current', err
+    exact = np.loadtxt(rows[1:], delimiter=',')
+    stack = PouchStack.from_mapping({**PRESET, 'series_resistance': 2e7, 'units_in_series': 2})
+    backend = SimulatedBackend(stack.pouch, 2)
+    current = []
+    for time, voltage in exact[:, :2]:
+        current.append(backend.read(time).current)
+        backend.apply(voltage)
+    np.testing.assert_allclose(exact[:, 5], current, rtol=1e-8, atol=1e-15)
+    noise, offset = 3e-6, 1e-6
+    status, out, _ = run(capsys, *charging, '--set', f'current_noise={noise}', '--set',
+                         f'current_offset={offset}', '--set', 'seed=4')
+    error = np.loadtxt(out.splitlines()[1:], delimiter=',')[:, 5] - exact[:, 5]
+    assert status == 0 and error.std() == pytest.approx(noise, rel=0.05)
+    assert error.mean() == pytest.approx(offset, abs=4 * noise / math.sqrt(error.size))
+    status, out, _ = run(capsys, *charging, '--set', 'current_full_scale=1e-4')
+    assert status == 0 and np.loadtxt(out.splitlines()[1:], delimiter=',')[:, 5].max() == 1e-4
 
 
 def write(path, text, encoding='utf-8'):

@@ -26,7 +26,11 @@ The CSV has the columns ``time,voltage,stroke,strain`` (s, V, m, -), one row
 per sample; ``voltage`` is the value held from that sample to the next.
 ``stroke`` and ``strain`` are the joint's, as the plant publishes them: for
 a stack (``units_in_series`` > 1, hasel_ros.model.actuator.PouchStack) the
-stack's, and a last column ``pouch_stroke`` (m) gives one pouch's.
+stack's, and a column ``pouch_stroke`` (m) gives one pouch's.  When the model
+charges (series_resistance or current_limit > 0) a last column ``current``
+(A) is the amplifier's current at each sample, before the sample's voltage
+acts, as its monitor reads it (``current_noise``, ``current_offset``,
+``current_full_scale`` and ``seed``, as the plant's simulated monitor).
 Every option is checked before any work is done: a run longer than
 MAX_SAMPLES samples, a signal that the rate does not resolve, an actuator
 or a voltage outside the model's range or an output file that cannot be
@@ -321,6 +325,24 @@ def signal_history(args, signal, rate):
     return times, signal.value(times), f'{signal.waveform} signal'
 
 
+def monitored_current(stack, trajectory, parameters):
+    """
+    Return the amplifier's current, A, at each sample of ``trajectory`` as its monitor reads it.
+
+    The stack's pouches are in parallel: units_in_series times the model
+    pouch's current, through the CurrentMonitor of the parameters
+    (hasel_ros.hardware.plugins.simulated_monitors: the plant's).
+    """
+    import numpy as np
+
+    from hasel_ros.hardware.plugins import simulated_monitors
+    (monitor,) = simulated_monitors(parameters, 1)
+    current = stack.units_in_series * trajectory.current
+    if monitor.ideal:
+        return current
+    return np.array([monitor.measure(value) for value in current.tolist()])
+
+
 def _main(argv):
     args = _parser().parse_args(argv)
     import numpy as np
@@ -346,13 +368,16 @@ def _main(argv):
     check_can_move(actuator, float(np.max(np.abs(voltages))))
     arguments.check_output('--output', args.output)
     model = predict(actuator) if args.summary else None
-    trajectory = simulate(actuator, times, voltages)
+    trajectory = simulate(actuator, times, voltages, current=actuator.charging)
     columns = [trajectory.time, trajectory.voltage, stack.stroke(trajectory.stroke),
                stack.strain(trajectory.stroke)]
     header = 'time,voltage,stroke,strain'
     if stack.units_in_series > 1:
         columns.append(trajectory.stroke)
         header += ',pouch_stroke'
+    if actuator.charging:
+        columns.append(monitored_current(stack, trajectory, parameters))
+        header += ',current'
     table = np.column_stack(columns)
     if args.output == '-':
         write_csv(sys.stdout, header, table)

@@ -23,9 +23,10 @@ hasel_ros.hardware.backend.Backend.  This package registers ``simulated`` and
 """
 
 from importlib.metadata import entry_points
+import math
 
 from hasel_ros.hardware.backend import SimulatedBackend
-from hasel_ros.hardware.sensor import StrokeSensor
+from hasel_ros.hardware.sensor import CurrentMonitor, StrokeSensor
 from hasel_ros.model.actuator import PouchStack
 from hasel_ros.settings import per_joint_values
 
@@ -82,3 +83,21 @@ def simulated_sensors(parameters, count):
     """Return ``count`` StrokeSensors of the plant's ``parameters``, seeded seed, seed + 1, ..."""
     return [StrokeSensor(parameters.get('noise_stddev', 0.0), parameters.get('quantization', 0.0),
                          parameters.get('seed', 0) + index) for index in range(count)]
+
+
+MONITOR_STREAM = 1
+"""Seeds a current monitor's noise apart from the stroke sensor's of the same seed."""
+
+
+def simulated_monitors(parameters, count):
+    """
+    Return ``count`` CurrentMonitors of ``parameters``: current_noise, _offset, _full_scale.
+
+    Joint ``index`` draws from the seed (seed + index, MONITOR_STREAM), so its
+    noise is not the stroke sensor's sequence; a full scale of 0 never saturates.
+    """
+    full_scale = parameters.get('current_full_scale', 0.0) or math.inf
+    return [CurrentMonitor(parameters.get('current_noise', 0.0),
+                           parameters.get('current_offset', 0.0), full_scale,
+                           (parameters.get('seed', 0) + index, MONITOR_STREAM))
+            for index in range(count)]

@@ -147,6 +147,9 @@ class Trajectory:
     strain: np.ndarray
     """dimensionless."""
 
+    current: np.ndarray = None
+    """A into the pouch at each sample, before its voltage acts (None: not simulated)."""
+
 
 def check_history(times, voltages):
     """
@@ -166,21 +169,43 @@ def check_history(times, voltages):
     return times, voltages
 
 
-def simulate(actuator, times, voltages, rtol=integrator.RTOL):
+def simulate(actuator, times, voltages, rtol=integrator.RTOL, current=False):
     """
     Simulate ``actuator`` from rest at ``times[0]``, holding ``voltages[k]`` over [t_k, t_k+1).
 
     ``times`` (s) must strictly increase; returns a Trajectory sampled at
     ``times``, equal to stepping an ActuatorSimulator through the same samples.
+    With ``current`` (a charging model only) its ``current`` too, from the same
+    steps taken in Python: about 2 us a sample, twice the compiled loop's.
     """
     times, voltages = check_history(times, voltages)
     if voltages.ndim != 1:
         raise ValueError('times and voltages must be 1-D arrays of the same, non-zero length')
+    if current and not actuator.charging:
+        raise ValueError('an ideal source has no current to simulate: series_resistance or '
+                         'current_limit must be > 0')
     state = integrator.rest_state(FIRST_STEP * actuator.tau_inertial)
-    stroke, velocity, strain = np.empty(times.size), np.empty(times.size), np.empty(times.size)
-    failed = integrator.run_history(state, integrator.parameters(actuator, rtol), times,
-                                    voltages, stroke, velocity, strain)
+    params = integrator.parameters(actuator, rtol)
+    outputs = np.empty((4 if current else 3, times.size))
+    if current:
+        failed = _run_with_current(state, params, times, voltages, outputs)
+    else:
+        failed = integrator.run_history(state, params, times, voltages, *outputs)
     if failed >= 0:
         raise SimulationError(f'integrator failed after t = {times[failed]:.6g} s')
-    return Trajectory(time=times, voltage=voltages, stroke=stroke, velocity=velocity,
-                      strain=strain)
+    return Trajectory(times, voltages, *outputs)
+
+
+_CURRENT_OUTPUTS = np.array([integrator.STATE_STROKE, integrator.STATE_VELOCITY,
+                             integrator.STATE_STRAIN, integrator.STATE_CURRENT])
+
+
+def _run_with_current(state, params, times, voltages, outputs):
+    """integrator.run_history() with the current: rows stroke, velocity, strain, current."""
+    integrator.update_outputs(state, params)
+    for k in range(times.size):
+        if k > 0 and integrator.advance_sample(state, params, times[k] - times[k - 1],
+                                               voltages[k - 1]) != integrator.OK:
+            return k - 1
+        outputs[:, k] = state[_CURRENT_OUTPUTS]
+    return -1
