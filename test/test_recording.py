@@ -102,6 +102,20 @@ def test_csv_with_extra_columns_in_any_order(tmp_path):
     assert result.source == str(path)
 
 
+def test_csv_with_a_current_column_and_without(tmp_path):
+    path = tmp_path / 'run.csv'
+    path.write_text('time,voltage,stroke,current\n0,0,0,1e-7\n0.001,6000,0.001,nan\n'
+                    '0.002,6000,0.002,-2.5e-5\n')
+    result = recording.read_recording(path)
+    np.testing.assert_array_equal(result.current, [1e-7, np.nan, -2.5e-5])
+    np.testing.assert_array_equal(result.stroke, [0.0, 0.001, 0.002])
+    path.write_text('time,voltage,stroke\n0,0,0\n0.001,6000,0.001\n')
+    assert recording.read_recording(path).current is None
+    path.write_text('time,voltage,stroke,current\n0,0,0,1e-7\n0.001,6000,0.001,x\n')
+    with pytest.raises(RecordingError, match='line 3: not a number'):
+        recording.read_recording(path)
+
+
 def test_csv_keeps_nan_and_the_recorded_order(tmp_path):
     path = tmp_path / 'run.csv'
     path.write_text('time,voltage,stroke\n0.002,0,nan\n0.001,0,0.001\n0.003,0,0\n0.004,0,0\n')
@@ -237,6 +251,45 @@ def test_two_namespaced_topics_are_ambiguous(tmp_path):
     with pytest.raises(RecordingError, match='ambiguous.*/a/joint_states, /b/joint_states'):
         recording.read_recording(path)
     assert len(recording.read_recording(path, topic='/b/joint_states')) == 1
+
+
+def write_electrical_bag(path, electrical_type=JointState):
+    """Write /gripper/finger1/joint_states, its electrical_states and a root one; return path."""
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        states = writer.add_connection('/gripper/finger1/joint_states', JointState.__msgtype__,
+                                       typestore=TYPESTORE)
+        electrical = writer.add_connection('/gripper/finger1/electrical_states',
+                                           electrical_type.__msgtype__, typestore=TYPESTORE)
+        other = writer.add_connection('/electrical_states', JointState.__msgtype__,
+                                      typestore=TYPESTORE)
+        for k, (sec, nanosec, voltage, stroke) in enumerate(zip(*samples(100))):
+            stamp = int(sec) * 1_000_000_000 + int(nanosec)
+            message = joint_state(sec, nanosec, ['hasel'], [stroke], [voltage])
+            writer.write(states, stamp, TYPESTORE.serialize_cdr(message, JointState.__msgtype__))
+            if k % 3 == 2:
+                continue                        # a sample without its current
+            current = joint_state(sec, nanosec + 1 if k == 4 else nanosec, ['finger2', 'hasel'],
+                                  [0.0, 0.0], [0.0, 0.0])
+            current.velocity[:] = [1.0, 1e-6 * k]
+            if electrical_type is not JointState:
+                current = electrical_type(data=1.0)
+            writer.write(electrical, stamp,
+                         TYPESTORE.serialize_cdr(current, electrical_type.__msgtype__))
+            writer.write(other, stamp, TYPESTORE.serialize_cdr(
+                joint_state(sec, nanosec, ['hasel'], [0.0], [0.0]), JointState.__msgtype__))
+    return path
+
+
+def test_the_current_is_read_from_electrical_states_beside_the_samples(tmp_path):
+    result = recording.read_recording(write_electrical_bag(tmp_path / 'bag'))
+    assert_is_the_samples(result, 100)
+    k = np.arange(100)
+    expected = np.where((k % 3 == 2) | (k == 4), np.nan, 1e-6 * k)  # k = 4: another stamp
+    np.testing.assert_array_equal(result.current, expected)
+    assert write_bag(tmp_path / 'plain', 'mcap') and recording.read_recording(
+        tmp_path / 'plain').current is None
+    with pytest.raises(RecordingError, match='electrical_states carries std_msgs/msg/Float64'):
+        recording.read_recording(write_electrical_bag(tmp_path / 'wrong', Float64))
 
 
 def test_joint_choice(tmp_path):

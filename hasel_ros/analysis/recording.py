@@ -13,18 +13,23 @@
 # limitations under the License.
 
 """
-Recorded samples (time s, applied voltage V, stroke m) from a CSV file or a rosbag2 bag.
+Recorded samples (time s, applied voltage V, stroke m, current A) from a CSV file or a bag.
 
-- CSV: a header row naming at least the columns ``time,voltage,stroke``
-  (others, such as the ``strain`` column that ``simulate`` writes, are
-  ignored), UTF-8 with or without the byte-order mark that spreadsheet
-  programs write; read row by row into three float arrays (24 bytes a
-  sample), never held whole as text;
+- CSV: a header row naming at least the columns ``time,voltage,stroke``,
+  and ``current`` (A) where the amplifier's current was monitored (others,
+  such as the ``strain`` column that ``simulate`` writes, are ignored),
+  UTF-8 with or without the byte-order mark that spreadsheet programs
+  write; read row by row into float arrays (8 bytes a column and sample),
+  never held whole as text;
 - rosbag2: a bag directory (MCAP or sqlite3 storage, read with the
   ``rosbags`` library, no ROS needed) or a bare ``.mcap`` or ``.db3`` file.
   The samples are the sensor_msgs/JointState messages of one topic, by the
   interface contract: the entry named by the joint name, position = stroke,
-  effort = applied voltage, header.stamp = sample time.
+  effort = applied voltage, header.stamp = sample time.  The current is the
+  velocity of the joint's entry in the ``electrical_states`` JointStates
+  beside that topic (``/ns/joint_states``: ``/ns/electrical_states``), where
+  the bag has them, at the sample of the same header.stamp (NaN for a
+  sample without one).
 
 Samples keep the order of the file, as the observer would have received
 them; the analysis deals with NaN, repeated and out-of-order stamps, but a
@@ -42,6 +47,12 @@ import numpy as np
 
 CSV_COLUMNS = ('time', 'voltage', 'stroke')
 """Columns a CSV recording must have (s, V, m)."""
+
+CURRENT_COLUMN = 'current'
+"""The optional CSV column of the monitored current, A."""
+
+ELECTRICAL_TOPIC = 'electrical_states'
+"""The plant's JointStates of the monitored current (velocity, A), beside joint_states."""
 
 DEFAULT_TOPIC = 'joint_states'
 """Topic of the samples in a bag, relative as in the interface contract."""
@@ -75,6 +86,9 @@ class Recording:
     source: str
     """Where the samples came from (file, and topic and joint for a bag)."""
 
+    current: np.ndarray = None
+    """The amplifier's monitored current at each sample, A (NaN where missing; None: none)."""
+
     def __len__(self):
         """Return the number of samples."""
         return self.time.size
@@ -89,7 +103,7 @@ def read_recording(path, topic=DEFAULT_TOPIC, joint_name=None):
 
 
 def read_csv(path):
-    """Read a CSV file with a header row holding the columns time, voltage, stroke."""
+    """Read a CSV file with a header row holding the columns time, voltage, stroke (current)."""
     path = Path(path)
     try:
         with path.open(newline='', encoding='utf-8-sig') as stream:
@@ -104,8 +118,9 @@ def read_csv(path):
                 raise RecordingError(
                     f'{path} has no column(s) {", ".join(missing)}; the header must name '
                     f'{",".join(CSV_COLUMNS)} (got {",".join(header)})')
-            columns = [header.index(name) for name in CSV_COLUMNS]
-            values = [array('d') for _ in CSV_COLUMNS]
+            names = CSV_COLUMNS + ((CURRENT_COLUMN,) if CURRENT_COLUMN in header else ())
+            columns = [header.index(name) for name in names]
+            values = [array('d') for _ in names]
             for row in reader:
                 if row:
                     _append_row(values, row, columns, len(header), path, reader.line_num)
@@ -115,13 +130,14 @@ def read_csv(path):
         raise RecordingError(f'{path} is not a CSV file: {error}')
     if not values[0]:
         raise RecordingError(f'{path} has a header but no samples')
-    time, voltage, stroke = (np.frombuffer(column, dtype=float) for column in values)
+    time, voltage, stroke, *current = (np.frombuffer(column, dtype=float) for column in values)
     _check_time_order(time, str(path))
-    return Recording(time=time, voltage=voltage, stroke=stroke, source=str(path))
+    return Recording(time=time, voltage=voltage, stroke=stroke, source=str(path),
+                     current=current[0] if current else None)
 
 
 def _append_row(values, row, columns, width, path, line):
-    """Append one CSV row's time, voltage and stroke to the arrays ``values``."""
+    """Append one CSV row's time, voltage, stroke (and current) to the arrays ``values``."""
     if len(row) != width:
         raise RecordingError(f'{path}, line {line}: {len(row)} fields, the header has '
                              f'{width} (truncated file?)')
@@ -234,7 +250,8 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
 
     ``topic`` may be relative (``joint_states`` matches ``/joint_states`` or a
     single namespaced ``/ns/joint_states``).  Without ``joint_name`` the
-    messages must hold exactly one joint.
+    messages must hold exactly one joint.  The current comes from the
+    ELECTRICAL_TOPIC beside it, if the bag has that topic.
     """
     reader_class, typestore = _bag_library()
     path = Path(path)
@@ -244,39 +261,21 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
     if path.is_dir() and not (path / 'metadata.yaml').is_file():
         raise RecordingError(f'{path} has no metadata.yaml: not a rosbag2 bag, or its '
                              'recording was not closed (ros2 bag reindex can rebuild it)')
-    samples = []
     try:
         with reader_class(path) as reader:
             topics = {connection.topic for connection in reader.connections}
             chosen = _choose_topic(topics, topic, path)
-            connections = [c for c in reader.connections if c.topic == chosen]
-            types = {c.msgtype for c in connections}
-            if types != {JOINT_STATE}:
-                raise RecordingError(f'{path}: topic {chosen} carries {", ".join(sorted(types))},'
-                                     f' not {JOINT_STATE}')
-            expected = sum(c.msgcount for c in connections)
-            read = 0
-            for connection, _, raw in reader.messages(connections=connections):
-                message = typestore.deserialize_cdr(raw, connection.msgtype)
-                read += 1
-                if joint_name is None:
-                    joint_name = _only_joint(message, path, chosen)
-                sample = joint_sample(message, joint_name)
-                if sample is not None:
-                    samples.append(sample)
+            samples, stamps, joint_name = _joint_samples(reader, typestore, path, chosen,
+                                                         joint_name)
+            electrical = chosen.rpartition('/')[0] + '/' + ELECTRICAL_TOPIC
+            current = (_currents(reader, typestore, path, electrical, joint_name, stamps)
+                       if electrical in topics and electrical != chosen else None)
     except RecordingError:
         raise
     except Exception as error:   # rosbags, sqlite, zstd and CDR errors alike
         raise RecordingError(f'cannot read bag {path} ({type(error).__name__}: {error}); '
                              'it may be truncated or corrupt') from error
-    if expected and read != expected:
-        raise RecordingError(f'{path}: read {read} of the {expected} messages on {chosen} that '
-                             'its index lists; the bag is truncated or corrupt')
     source = f'{path} {chosen} joint {joint_name}'
-    if not read:
-        raise RecordingError(f'{path}: no message on {chosen}')
-    if not samples:
-        raise RecordingError(f'{path}: no message on {chosen} has joint {joint_name!r}')
     time, voltage, stroke = np.array(samples, dtype=float).T
     for name, values in (('effort (voltage)', voltage), ('position (stroke)', stroke)):
         if np.all(np.isnan(values)):
@@ -284,7 +283,58 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
     if np.all(time == 0.0):
         raise RecordingError(f'{source}: header.stamp is zero in every message')
     _check_time_order(time, source)
-    return Recording(time=time, voltage=voltage, stroke=stroke, source=source)
+    return Recording(time=time, voltage=voltage, stroke=stroke, source=source, current=current)
+
+
+def _messages(reader, typestore, path, topic):
+    """Yield the JointState messages on ``topic``; RecordingError if fewer than the index lists."""
+    connections = [c for c in reader.connections if c.topic == topic]
+    types = {c.msgtype for c in connections}
+    if types != {JOINT_STATE}:
+        raise RecordingError(f'{path}: topic {topic} carries {", ".join(sorted(types))}, '
+                             f'not {JOINT_STATE}')
+    expected = sum(c.msgcount for c in connections)
+    read = 0
+    for connection, _, raw in reader.messages(connections=connections):
+        read += 1
+        yield typestore.deserialize_cdr(raw, connection.msgtype)
+    if expected and read != expected:
+        raise RecordingError(f'{path}: read {read} of the {expected} messages on {topic} that '
+                             'its index lists; the bag is truncated or corrupt')
+
+
+def _joint_samples(reader, typestore, path, topic, joint_name):
+    """Return the (time, voltage, stroke) samples on ``topic``, their stamps (ns) and the joint."""
+    samples, stamps, read = [], [], 0
+    for message in _messages(reader, typestore, path, topic):
+        read += 1
+        if joint_name is None:
+            joint_name = _only_joint(message, path, topic)
+        sample = joint_sample(message, joint_name)
+        if sample is not None:
+            samples.append(sample)
+            stamps.append(_nanoseconds(message.header.stamp))
+    if not read:
+        raise RecordingError(f'{path}: no message on {topic}')
+    if not samples:
+        raise RecordingError(f'{path}: no message on {topic} has joint {joint_name!r}')
+    return samples, stamps, joint_name
+
+
+def _currents(reader, typestore, path, topic, joint_name, stamps):
+    """Return the joint's current (velocity, A) on ``topic`` at ``stamps`` (ns; NaN: none)."""
+    by_stamp = {}
+    for message in _messages(reader, typestore, path, topic):
+        names = list(message.name)
+        if joint_name in names:
+            by_stamp[_nanoseconds(message.header.stamp)] = joint_entry(
+                message, names.index(joint_name))[2]
+    return np.array([by_stamp.get(stamp, math.nan) for stamp in stamps], dtype=float)
+
+
+def _nanoseconds(stamp):
+    """Return a builtin_interfaces/Time as integer nanoseconds: a key that matches exactly."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _check_closed(path):

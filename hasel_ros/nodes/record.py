@@ -63,6 +63,7 @@ from hasel_ros.nodes import runner
 
 HASEL_TOPICS = {
     'joint_states': 'sensor_msgs/msg/JointState',
+    'electrical_states': 'sensor_msgs/msg/JointState',
     'voltage_command': 'std_msgs/msg/Float64',
     'voltage_commands': 'std_msgs/msg/Float64MultiArray',
     'strain': 'std_msgs/msg/Float64',
