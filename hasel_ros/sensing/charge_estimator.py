@@ -209,6 +209,11 @@ class ChargeEstimator:
         self.frozen = False
 
     @property
+    def resting(self):
+        """Whether the last sample found the pouch at rest: its charge set to C_rest V_pouch."""
+        return self._resting
+
+    @property
     def holding(self):
         """The held voltage, V, and for how long, s (NaN, 0: none)."""
         return self._hold_voltage, self._hold_time
