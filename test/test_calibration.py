@@ -36,13 +36,18 @@ STAIRCASE = (3000.0, 4000.0, 5000.0, 6000.0, 7000.0) * 2
 """V of the holds, each 1.5 s from a rest at 0 V of 1.5 s, alternating in sign."""
 
 
-@pytest.fixture(scope='module')
-def rig():
+def rig_stack():
+    """Return the rig: the Fig. 3 viscous actuator behind RESISTANCE."""
     pouch = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
     return PouchStack(pouch.with_values(series_resistance=RESISTANCE))
 
 
-def recording(stack, levels=STAIRCASE, gain=GAIN, stray=STRAY, seed=3):
+@pytest.fixture(scope='module')
+def rig():
+    return rig_stack()
+
+
+def rig_recording(stack, levels=STAIRCASE, gain=GAIN, stray=STRAY, seed=3):
     """
     Return (times s, voltages V, monitored currents A, strokes m) of the rig under ``levels``.
 
@@ -72,7 +77,7 @@ def recording(stack, levels=STAIRCASE, gain=GAIN, stray=STRAY, seed=3):
 
 @pytest.fixture(scope='module')
 def fitted(rig):
-    return fit_calibration(rig, *recording(rig))
+    return fit_calibration(rig, *rig_recording(rig))
 
 
 def test_the_fit_recovers_the_rigs_gain_and_offset_within_two_standard_errors(fitted):
@@ -92,7 +97,7 @@ def test_the_fitted_map_senses_the_holds_strain_and_the_model_map_does_not(rig, 
 
 
 def test_a_dropout_or_an_unknown_voltage_loses_its_hold_only(rig):
-    times, voltages, currents, strokes = recording(rig)
+    times, voltages, currents, strokes = rig_recording(rig)
     currents[int(2.1 / PERIOD)] = np.nan              # in the first hold
     voltages[int(5.1 / PERIOD)] = np.nan              # in the second
     strokes[:] = np.where(times > 29.0, np.nan, strokes)     # the last without a stroke
@@ -102,11 +107,11 @@ def test_a_dropout_or_an_unknown_voltage_loses_its_hold_only(rig):
 
 def test_holds_at_one_voltage_cannot_tell_gain_from_offset(rig):
     with pytest.raises(ValueError, match='cannot be told apart'):
-        fit_calibration(rig, *recording(rig, levels=(6000.0,) * 4))
+        fit_calibration(rig, *rig_recording(rig, levels=(6000.0,) * 4))
 
 
 def test_too_few_holds_or_an_ideal_source_are_refused(rig):
-    times, voltages, currents, strokes = recording(rig, levels=(6000.0, 3000.0))
+    times, voltages, currents, strokes = rig_recording(rig, levels=(6000.0, 3000.0))
     with pytest.raises(ValueError, match='2 settled hold.*fewer than 4'):
         fit_calibration(rig, times, voltages, currents, strokes)
     with pytest.raises(ValueError, match='series_resistance or current_limit'):

@@ -18,11 +18,13 @@ import json
 
 import numpy as np
 import pytest
+from test_calibration import GAIN, RESISTANCE, rig_recording, rig_stack, STRAY
 
 from hasel_ros.cli import identify
 from hasel_ros.config.paramfile import load_parameters
 from hasel_ros.model.actuator import Actuator
 from hasel_ros.model.simulator import simulate
+from hasel_ros.sensing.calibration import CalibrationFit
 
 
 def write_csv(path, times, voltages, strokes):
@@ -101,3 +103,64 @@ def test_bad_input_exits_2_with_the_reason(tmp_path, make_fig3, capsys, edit, ar
     assert identify.main([path, '--preset', 'fig3_viscous', *arguments]) == 2
     error = capsys.readouterr().err
     assert message in error and 'Traceback' not in error
+
+
+# the capacitance calibration ----------------------------------------------------------
+
+
+def write_with_current(path, times, voltages, strokes, currents):
+    np.savetxt(path, np.column_stack((times, voltages, strokes, currents)), delimiter=',',
+               header='time,voltage,stroke,current', comments='', fmt='%.10g')
+    return str(path)
+
+
+@pytest.fixture(scope='module')
+def rig_run(tmp_path_factory):
+    """Write a staircase on the rig of test_calibration (gain 0.9, 100 pF stray) with a current."""
+    times, voltages, currents, strokes = rig_recording(rig_stack())
+    strokes += np.random.default_rng(2).normal(0.0, 1e-6, strokes.size)
+    return write_with_current(tmp_path_factory.mktemp('rig') / 'rig.csv', times, voltages,
+                              strokes, currents)
+
+
+RIG = ['--preset', 'fig3_viscous', '--fit', 'viscosity', '--set',
+       f'series_resistance={RESISTANCE}']
+
+
+def test_the_calibration_is_fitted_reported_and_written(rig_run, tmp_path, capsys):
+    output = tmp_path / 'fitted.yaml'
+    assert identify.main([rig_run, *RIG, '--output', str(output), '--json']) == 0
+    calibration = json.loads(capsys.readouterr().out)['calibration']
+    errors = calibration['standard_error']
+    fitted = load_parameters(output)
+    assert fitted['capacitance_gain'] == pytest.approx(calibration['capacitance_gain'])
+    assert abs(fitted['capacitance_gain'] - GAIN) < 2 * errors['capacitance_gain']
+    assert abs(fitted['capacitance_offset'] - STRAY) < 2 * errors['capacitance_offset']
+    assert calibration['holds'] == 10 and 0.0 < calibration['rms_strain'] < 2e-3
+    assert 'capacitance_gain 0.9' in output.read_text()       # the file's comment says so
+
+
+def test_the_calibration_table_gives_values_and_errors():
+    fit = CalibrationFit(0.91, 7.6e-11, 0.017, 2.2e-11, np.arange(10), np.ones(10),
+                         np.ones(10), np.ones(10), 6e-4)
+    lines = identify.format_calibration(fit, '').splitlines()
+    assert lines[0] == 'capacitance calibration of self-sensing, from 10 settled holds:'
+    assert lines[1].split() == ['capacitance_gain', '0.91', '0.017']
+    assert lines[2].split() == ['capacitance_offset', '(F)', '7.6e-11', '2.2e-11']
+    assert lines[3] == '  rms residual 0.06 % strain'
+
+
+def test_the_calibration_is_skipped_with_the_reason(rig_run, tmp_path, make_fig3, capsys):
+    table = np.loadtxt(rig_run, delimiter=',', skiprows=1)
+    times, voltages, currents, strokes = rig_recording(rig_stack(), levels=(6000.0,) * 4)
+    output = tmp_path / 'fitted.yaml'
+    for path, arguments, reason in (
+            (write_csv(tmp_path / 'no_current.csv', *table[:, :3].T), RIG,
+             'the recording has no current'),
+            (write_with_current(tmp_path / 'ideal.csv', *square(make_fig3(0.96)),
+                                np.zeros(4000)), RIG[:-2], 'the actuator is an ideal source'),
+            (write_with_current(tmp_path / 'one_level.csv', times, voltages, strokes, currents),
+             RIG, 'the 4 settled holds span strains')):
+        assert identify.main([path, *arguments, '--output', str(output)]) == 0
+        assert f'capacitance calibration skipped: {reason}' in capsys.readouterr().out
+        assert 'capacitance_gain' not in load_parameters(output)

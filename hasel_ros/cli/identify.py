@@ -30,6 +30,7 @@ The fit and numpy are imported once the options are parsed, so that
 """
 
 import json
+import math
 import sys
 
 from hasel_ros.cli import arguments, identify_campaign
@@ -46,12 +47,14 @@ UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'e
 
 def json_object(result):
     """Return the ``--json`` object: the Identification's as_dict(), non-finite as null."""
-    def clean(value):
-        if isinstance(value, dict):
-            return {key: clean(item) for key, item in value.items()}
-        return arguments.finite_or_none(value)
+    return _clean(result.as_dict())
 
-    return clean(result.as_dict())
+
+def _clean(value):
+    """Return ``value`` (nested dicts too) with every non-finite float as None."""
+    if isinstance(value, dict):
+        return {key: _clean(item) for key, item in value.items()}
+    return arguments.finite_or_none(value)
 
 
 def _number(value, scale=1.0, digits=5):
@@ -109,6 +112,55 @@ def format_validation(source, validation):
     return '\n'.join(lines)
 
 
+def calibrate(recording, result, stack, parameters):
+    """
+    Return (CalibrationFit or None, why not) of self-sensing on the fitted actuator.
+
+    The capacitance map's gain and offset (hasel_ros.sensing.calibration) from
+    the recording's current, where it has one and the fitted actuator charges.
+    """
+    import numpy as np
+
+    from hasel_ros.model.actuator import PouchStack
+    from hasel_ros.sensing.calibration import fit_calibration
+    if recording.current is None or not np.any(np.isfinite(recording.current)):
+        return None, ("the recording has no current (a CSV current column, a bag's "
+                      'electrical_states)')
+    if not result.actuator.charging:
+        return None, ('the actuator is an ideal source (series_resistance and current_limit '
+                      '0): its current does not tell the capacitance')
+    fitted = PouchStack(result.actuator, result.units_in_series, stack.measured_rest_length)
+    try:
+        return fit_calibration(fitted, recording.time, recording.voltage, recording.current,
+                               recording.stroke,
+                               parameters.get('current_full_scale', 0.0) or math.inf), ''
+    except ValueError as error:
+        return None, str(error)
+
+
+def format_calibration(calibration, reason):
+    """Return the lines of the capacitance calibration, or of why it was skipped."""
+    if calibration is None:
+        return f'capacitance calibration skipped: {reason}'
+    rows = (('capacitance_gain', calibration.gain, calibration.gain_error),
+            ('capacitance_offset (F)', calibration.offset, calibration.offset_error))
+    return '\n'.join([f'capacitance calibration of self-sensing, from '
+                      f'{calibration.samples.size} settled holds:']
+                     + [f'  {name:<28}{"":>12}{_number(value, digits=6):>14}'
+                        f'{_number(error, digits=3):>14}' for name, value, error in rows]
+                     + [f'  rms residual {calibration.rms_strain * 1e2:.3g} % strain'])
+
+
+def calibration_object(calibration, reason):
+    """Return the ``--json`` object of the calibration: values and errors, or why skipped."""
+    if calibration is None:
+        return {'skipped': reason}
+    return {'capacitance_gain': calibration.gain, 'capacitance_offset': calibration.offset,
+            'standard_error': {'capacitance_gain': calibration.gain_error,
+                               'capacitance_offset': calibration.offset_error},
+            'holds': int(calibration.samples.size), 'rms_strain': calibration.rms_strain}
+
+
 def plot(path, recording, result):
     """Draw the measured stroke, the fitted model and the model before the fit, to ``path``."""
     import matplotlib
@@ -157,24 +209,41 @@ def _parser():
     return parser
 
 
-def _print(args, recording, start, result, other, validation):
-    """Print the table (or --json) of the fit, and of --validate's recording if given."""
+def _print(args, recording, start, result, calibration, other, validation):
+    """Print the table (or --json) of the fit, the calibration, and --validate's if given."""
     if args.json:
         document = json_object(result)
+        document['calibration'] = _clean(calibration_object(*calibration))
         if validation is not None:
             document['validation'] = json_object(validation)
         print(json.dumps(document, allow_nan=False))
         return
     print(format_report(recording.source, len(recording), start, result))
+    print(format_calibration(*calibration))
     if validation is not None:
         print(format_validation(other.source, validation))
+
+
+def _write(path, parameters, recording, result, calibration):
+    """Write the fitted parameter file: the fitted values, and the calibration if fitted."""
+    from hasel_ros.analysis import identification
+    from hasel_ros.config import paramfile
+    values = identification.fitted_parameters(parameters, result)
+    fitted = ', '.join(f'{name} {value:.6g}' for name, value in result.fitted.items())
+    if calibration is not None:
+        values.update(capacitance_gain=calibration.gain, capacitance_offset=calibration.offset)
+        fitted += (f'; capacitance_gain {calibration.gain:.6g}, capacitance_offset '
+                   f'{calibration.offset:.6g} F')
+    paramfile.write_parameters(
+        path, values, comment=f'Fitted by identify to {recording.source}: {fitted} '
+                              f'(rms residual {result.rms_residual * 1e2:.3g} % of the stroke '
+                              'range)')
 
 
 def _main(argv):
     args = _parser().parse_args(argv)
     from hasel_ros.analysis import identification
     from hasel_ros.analysis.recording import DEFAULT_TOPIC, read_recording
-    from hasel_ros.config import paramfile
     names = identification.check_fit_names(args.fit or identification.DEFAULT_FIT)
     stack, parameters = arguments.load_settings(args)
     if args.plot and arguments.matplotlib_missing():
@@ -201,7 +270,8 @@ def _main(argv):
     validation = None if other is None else identification.validate(
         result.actuator, other.time, other.voltage, other.stroke,
         units_in_series=result.units_in_series, rest_length=stack.measured_rest_length)
-    _print(args, recording, start, result, other, validation)
+    calibration = calibrate(recording, result, stack, parameters)
+    _print(args, recording, start, result, calibration, other, validation)
     if args.plot:
         plot(args.plot, recording, result)
     if result.poor:
@@ -209,11 +279,7 @@ def _main(argv):
             print(f'--output {args.output} not written: the fit is poor', file=sys.stderr)
         return EXIT_POOR_FIT
     if args.output:
-        fitted = ', '.join(f'{name} {value:.6g}' for name, value in result.fitted.items())
-        paramfile.write_parameters(
-            args.output, identification.fitted_parameters(parameters, result),
-            comment=f'Fitted by identify to {recording.source}: {fitted} '
-                    f'(rms residual {result.rms_residual * 1e2:.3g} % of the stroke range)')
+        _write(args.output, parameters, recording, result, calibration[0])
     return 0
 
 
