@@ -20,9 +20,12 @@ identify: fit the model to a recording and write the fitted parameter file, no R
     identify DIR ... --preset fig3_viscous [--output-dir FITS/] [--csv] [--workers N]
 
 RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
-fit is hasel_ros.analysis.identification's.  Exit status: 0 for a good fit, 1 for a
-poor one (some phase misfits; the table is printed, --output is not written)
-or when --plot lacks matplotlib, 2 for bad input.  Several recordings, a
+fit is hasel_ros.analysis.identification's, and where the recording has the
+monitored current and the fitted actuator charges, self-sensing's capacitance
+calibration follows (hasel_ros.sensing.calibration; skipped with the reason
+otherwise).  Exit status: 0 for a good fit, 1 for a poor one (some phase
+misfits; the table is printed, --output is not written) or when --plot
+lacks matplotlib, 2 for bad input.  Several recordings, a
 directory of them, or --output-dir, --csv, --workers or --scheduler make a
 campaign (hasel_ros.cli.identify_campaign).  See doc/identify.md.
 The fit and numpy are imported once the options are parsed, so that
@@ -187,7 +190,8 @@ def _parser():
     parser = arguments.parser('Fit actuator parameters to a recording: the model driven by '
                               "the recording's voltage against its stroke (SI units).")
     parser.add_argument('recording', nargs='+',
-                        help='CSV file (time,voltage,stroke columns), rosbag2 bag directory, '
+                        help='CSV file (time,voltage,stroke columns, and current to calibrate '
+                             'self-sensing), rosbag2 bag directory, '
                              'or .mcap/.db3 file; several, or a directory of them, for a '
                              'campaign (doc/identify.md)')
     parser.add_argument('--fit', metavar='NAME', nargs='+', action='extend',
