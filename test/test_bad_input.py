@@ -99,7 +99,8 @@ def test_simulate_exits_0_or_2_within_the_budget(capsys, small_budget, arguments
     event(f'exit {status}')
     if status == 0:
         rows = out.splitlines()
-        assert rows[0] == 'time,voltage,stroke,strain' and 2 <= len(rows) - 1 <= BUDGET
+        assert rows[0] in ('time,voltage,stroke,strain', 'time,voltage,stroke,strain,current')
+        assert 2 <= len(rows) - 1 <= BUDGET
         assert np.all(np.isfinite(np.loadtxt(rows[1:], delimiter=',', ndmin=2)))
         assert not summary or 't_R (ms)' in err
 
