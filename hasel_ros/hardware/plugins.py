@@ -98,3 +98,5 @@ def simulated_sensors(parameters, count):
     """Return ``count`` StrokeSensors of the plant's ``parameters``, seeded seed, seed + 1, ..."""
     return [StrokeSensor(parameters.get('noise_stddev', 0.0), parameters.get('quantization', 0.0),
                          parameters.get('seed', 0) + index) for index in range(count)]
+
+

@@ -215,15 +215,19 @@ class ChargeEstimator:
         self.frozen = False
 
     @property
+    def anchored(self):
+        """Whether the last sample set the charge at rest (C_rest V_pouch; 0 at 0 V)."""
+        return self._anchored
+
+    @property
+    def resting(self):
+        """Whether the last sample found the pouch at rest: its capacitance the rest one."""
+        return self._resting
+
+    @property
     def holding(self):
         """The held voltage, V, and for how long, s (NaN, 0: none)."""
         return self._hold_voltage, self._hold_time
-
-    def update(self, voltage, current):
-        """measure(``current``), then drive(``voltage``): one recorded sample; the Estimate."""
-        estimate = self.measure(current)
-        self.drive(voltage)
-        return estimate
 
     def drive(self, voltage):
         """Note the voltage, V, that the amplifier holds from the sample just measured on."""
