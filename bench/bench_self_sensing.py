@@ -204,21 +204,27 @@ def detect(preset, seed, cycles, load_at):
 
 
 def closed_loop(seeds):
-    """Print the plant's controller on capacitance feedback: a 3 % step from rest."""
-    print('strain control on capacitance feedback, 3 % from rest (viscous goal: <= 5 % '
-          'overshoot, settling <= 2 t_R)')
+    """Print the plant's controller on capacitance (and stroke) feedback: a 3 % step from rest."""
+    print('strain control in the plant, 3 % from rest (viscous goal: <= 5 % overshoot, settling '
+          '<= 2 t_R): until the first polarity reversal (1 s), then the largest departure '
+          'after the reversals')
     for preset in PRESETS:
-        for seed in range(seeds):
-            strains, t_rise = step_on_capacitance(preset, seed, 0.03)
-            overshoot = (strains.max() - 0.03) / 0.03
-            outside = np.flatnonzero(np.abs(strains - 0.03) > 0.02 * 0.03)
-            settled = (outside[-1] + 1) * PERIOD if outside.size else 0.0
-            print(f'  {preset} seed {seed}: overshoot {overshoot * 1e2:.1f} %, settled within '
-                  f'2 % after {settled * 1e3:.0f} ms (t_R {t_rise * 1e3:.0f} ms)')
+        for feedback in ('capacitance', 'stroke'):
+            for seed in range(seeds if feedback == 'capacitance' else 1):
+                strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback)
+                first = strains[:round(1.0 / PERIOD)]
+                outside = np.flatnonzero(np.abs(first - 0.03) > 0.02 * 0.03)
+                settled = ((outside[-1] + 1) * PERIOD if outside.size < first.size
+                           else math.nan)
+                after = np.abs(strains[round(1.0 / PERIOD):] - 0.03).max() / 0.03
+                print(f'  {preset} on {feedback}, seed {seed}: overshoot '
+                      f'{(first.max() - 0.03) / 0.03 * 1e2:.1f} %, within 2 % after '
+                      f'{settled * 1e3:.0f} ms (t_R {t_rise * 1e3:.0f} ms); after the '
+                      f'reversals within {after * 1e2:.1f} %')
 
 
-def step_on_capacitance(preset, seed, setpoint):
-    """Return (the model's strain after the step, t_R) of the plant's loop on capacitance."""
+def step_on_capacitance(preset, seed, setpoint, feedback='capacitance'):
+    """Return (the model's strain after the step, t_R) of the plant's loop on ``feedback``."""
     values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
     stack, backend, sensing = rig(preset, seed)
     limits = GuardLimits(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0)
@@ -228,11 +234,11 @@ def step_on_capacitance(preset, seed, setpoint):
     settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
                     max_voltage=limits.max_voltage)
     loop.control = JointControl([stack], [settings], 0.5, PERIOD)
-    loop.sensing = JointSensing([sensing], [True])
+    loop.sensing = JointSensing([sensing], [feedback == 'capacitance'])
     loop.activate()
     t_rise = predict(stack.model_pouch).t_rise
     strains = []
-    for index in range(round((REST + max(1.0, 6 * t_rise)) / PERIOD)):
+    for index in range(round((REST + 3.0) / PERIOD)):
         if index * PERIOD >= REST and index % 50 == 0:
             loop.control.offer(Setpoints({0: setpoint}))
         sample = loop.step(index)
@@ -274,13 +280,13 @@ def cost():
 
 def main():
     """Run every part; --quick: one seed, 30 unchanged contact cycles, a 1-minute hold."""
+    global NOISE
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seeds', type=int, default=3)
     parser.add_argument('--quick', action='store_true')
     parser.add_argument('--noise', type=float, default=NOISE,
                         help="the monitor's noise, share of its full scale (default 0.01)")
     args = parser.parse_args()
-    global NOISE
     NOISE = args.noise
     seeds = 1 if args.quick else args.seeds
     accuracy(seeds)

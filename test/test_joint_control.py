@@ -268,3 +268,15 @@ def test_setpoints_outside_the_reachable_strain_are_refused():
 def test_bad_trajectories_are_refused_with_the_reason(times, strains, reason):
     with pytest.raises(ValueError, match=reason):
         check_points(times, strains, reachable=0.1)
+
+
+def test_a_step_through_a_series_resistance_settles_within_the_goals():
+    # 20 MOhm: the pouch charges in R C = 28 ms; without the charging lead the
+    # controller overshot this step by 18.5 % (doc/control.md).
+    rig = Rig('fig3_viscous', model={'series_resistance': 2e7})
+    rig.backend.set_actuator(rig.stack.pouch.with_values(series_resistance=2e7), reset=True)
+    strains, applied = rig.run(0.95, 0.03)              # before the first polarity reversal
+    overshoot, settling = overshoot_and_settling(strains[:, 0], 0.03)
+    assert overshoot <= 0.05 and settling <= 2.0 * predict(
+        rig.stack.pouch.with_values(series_resistance=2e7)).t_rise
+    assert applied.max() > 9000.0                         # the lead drives the charge in

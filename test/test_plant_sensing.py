@@ -114,3 +114,49 @@ def test_a_saturated_current_monitor_gives_no_capacitance_and_a_warning(harness)
     status, values = latest_status(diagnostics, 'self-sensing')
     assert status.level == b'\x01' and 'saturated' in status.message
     assert int(values['saturated']) >= 1
+
+
+def test_the_plants_controller_on_capacitance_feedback_steps_and_stops_without_it():
+    from hasel_ros.config.node_settings import PLANT_CONTROL_NAMES
+    from hasel_ros.control.joint_control import JointControl, Setpoints
+    from hasel_ros.hardware.backend import SimulatedBackend
+    from hasel_ros.hardware.sensor import CurrentMonitor
+    from hasel_ros.plant_loop import PlantLoop, SimulatedTime
+    from hasel_ros.safety import GuardLimits
+    from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing
+
+    values = {**load_parameters(preset_path('fig3_viscous')), 'series_resistance': RESISTANCE}
+    stack = PouchStack.from_mapping(values)
+    monitor = CurrentMonitor(0.01 * 6000.0 / RESISTANCE, 0.005 * 6000.0 / RESISTANCE, seed=1)
+    backend = SimulatedBackend(stack.pouch, monitors=monitor)
+    limits = GuardLimits(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0)
+    loop = PlantLoop(('hasel',), limits, 1_000_000, Quiet(), simulated=SimulatedTime(1, 1, 1))
+    loop.configure(backend, limits.max_voltage)
+    settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
+                    max_voltage=limits.max_voltage)
+    loop.control = JointControl([stack], [settings], 0.5, 1e-3)
+    loop.sensing = JointSensing([SelfSensing(stack, 1e-3)], [True])
+    loop.activate()
+    strains = []
+    for index in range(2500):                   # 1.5 s at rest, then 1 s towards 3 %
+        if index >= 1500 and index % 50 == 0:
+            loop.control.offer(Setpoints({0: 0.03}))
+        sample = loop.step(index)
+        strains.append(sample.readings.stroke[0] / stack.rest_length)
+    step = np.array(strains[1500:2450])          # before the first polarity reversal
+    assert step.max() <= 1.05 * 0.03 and abs(step[-1] - 0.03) <= 0.02 * 0.03
+    backend.monitors = [CurrentMonitor(full_scale=1e-9)]        # the monitor saturates
+    applied = []
+    for index in range(2500, 2800):
+        loop.control.offer(Setpoints({0: 0.03}))
+        applied.append(loop.step(index).applied[0])
+    assert applied[-1] == 0.0                    # no measurement: a stale loop stops
+
+
+class Quiet:
+    """A PlantLoop log that drops its lines."""
+
+    def info(self, message, throttle=False):
+        """Drop a line."""
+
+    warning = error = info

@@ -100,12 +100,12 @@ class JointControl:
         for index, (stack, own) in enumerate(zip(stacks, settings)):
             own = dict(own, output_delay=0.5 * sample_period)
             try:
-                self.controllers.append(StrainController(stack.pouch, **own))
+                self.controllers.append(StrainController(stack.model_pouch, **own))
             except ValueError as error:
                 raise ValueError(f'joint {index}: {error}') from None
         self.rest_lengths = np.array([stack.rest_length for stack in stacks])
         """Each joint's rest length, m: a position (stroke, m) over it is the strain."""
-        self.reachable = [reachable_strain(stack.pouch, own['max_voltage'])
+        self.reachable = [reachable_strain(stack.model_pouch, own['max_voltage'])
                           for stack, own in zip(stacks, settings)]
         """Largest strain each joint holds at its max_voltage: goals beyond are refused."""
         self.command_timeout = float(command_timeout)

@@ -71,6 +71,13 @@ force does (doc/control.md has the derivation and how to tune it):
   ``max_voltage``; its sign alternates every ``polarity_reversal_interval``
   with the magnitude unchanged, so Phi^2 and the force run through a
   reversal without a transient.
+- An actuator behind a series resistance R (or a current limit) charges:
+  its pouch's voltage lags the amplifier's by R C, which the model's phi
+  does not know (it overshot a 3 % step of the Fig. 3 viscous actuator
+  behind 20 MOhm by 18.5 %).  ChargingLead adds R dQ_ff/dt to the output,
+  Q_ff = C(alpha_ref) V_ff the charge of the feedforward alone at the
+  reference: the current that brings the pouch to V_ff as the reference
+  moves, from the smooth reference only, never from the measurement's noise.
 - Without a measurement taken within the last ``feedback_timeout`` the output
   falls back to 0 V, or to the feedforward alone (``stale_feedback``), and
   ``status`` says so.  A measurement older than ``feedback_delay_limit`` is
@@ -88,7 +95,7 @@ import math
 
 import numpy as np
 
-from hasel_ros.model import geometry
+from hasel_ros.model import geometry, integrator
 from hasel_ros.settings import check_settings, Setting
 
 CONTROL_SETTINGS = {
@@ -459,6 +466,44 @@ def _linalg():
     return scipy.linalg
 
 
+class ChargingLead:
+    """R dQ_ff/dt: the voltage beyond the pouch's that drives the feedforward's charge via R."""
+
+    def __init__(self, actuator, max_voltage):
+        """``actuator``: the model pouch (a stack's pouch sees N R and carries C); V."""
+        self._actuator, self._max_voltage = actuator, max_voltage
+        self._phi_max = actuator.phi(max_voltage)
+        self._resistance = actuator.source_resistance
+        self._params = integrator.parameters(actuator.with_values(
+            series_resistance=actuator.series_resistance or 1.0, current_limit=0.0))
+        self._charge = None             # C, of the feedforward at the last update
+
+    def apply(self, voltage, polarity, phi, alpha, dt):
+        """
+        Return ``voltage`` (V) plus R dQ_ff/dt, within +-max_voltage.
+
+        ``phi`` is the feedforward's (g phi_ref) at the reference ``alpha``
+        (rad), ``polarity`` the output's sign, ``dt`` (s) the time since the
+        last update.
+        """
+        feedforward = polarity * min(self._actuator.voltage_for_phi(
+            min(max(phi, 0.0), self._phi_max)), self._max_voltage)
+        charge = integrator.pouch_capacitance(alpha, self._params) * feedforward
+        previous, self._charge = self._charge, charge
+        if previous is None or not dt > 0.0 or voltage == 0.0:
+            return voltage
+        voltage += self._resistance * (charge - previous) / dt
+        return min(max(voltage, -self._max_voltage), self._max_voltage)
+
+
+def _finite_time(t):
+    """Return ``t`` (s) as a float; ValueError unless finite."""
+    t = float(t)
+    if not math.isfinite(t):
+        raise ValueError(f'time must be finite, got {t!r} s')
+    return t
+
+
 def polarity_at(elapsed, interval):
     """Return the output's sign, +1 or -1, ``elapsed`` s in: reversed every ``interval`` s."""
     if interval == 0.0:
@@ -482,6 +527,8 @@ class StrainController:
         self._settings = check_settings(CONTROL_SETTINGS, settings)
         self._actuator = actuator
         self._phi_max = actuator.phi(self._settings['max_voltage'])
+        self._lead = (ChargingLead(actuator, self._settings['max_voltage']) if actuator.charging
+                      else None)
         _shape_table()      # now, not in the update that plans the first move (a few ms)
         _linalg()           # likewise, for the first move's DeviationPredictor
         self.reset()
@@ -511,6 +558,7 @@ class StrainController:
         self._move = None
         self._predictor = None
         self._inputs = deque()          # (time s, phi - phi_ref) of each output
+        self._lead = self._lead and ChargingLead(self._actuator, self._settings['max_voltage'])
         self._waiting = None            # [planned at s, first |voltage| V] of a move from rest
         self._status = ControlStatus(
             time=None, mode='zero', feedback_age=None, reference=0.0, move_duration=0.0,
@@ -533,9 +581,7 @@ class StrainController:
         ``setpoint`` is the wanted strain (ValueError outside [0, MAX_STRAIN)),
         or None to keep the last one, or the trajectory given to follow().
         """
-        t = float(t)
-        if not math.isfinite(t):
-            raise ValueError(f'time must be finite, got {t!r} s')
+        t = _finite_time(t)
         if setpoint is None and self._target is None:
             raise ValueError('no setpoint yet')
         setpoint = self._target if setpoint is None else check_setpoint(setpoint)
@@ -563,14 +609,16 @@ class StrainController:
         if not math.isfinite(command):
             command = 0.0
         saturated = command > self._phi_max
-        max_voltage = self._settings['max_voltage']
         applied = min(max(command, 0.0), self._phi_max)
         self._remember(t + lead, applied / self._gain - phi_ref if self._gain > 0.0 else 0.0)
-        magnitude = min(self._actuator.voltage_for_phi(applied), max_voltage)
+        magnitude = min(self._actuator.voltage_for_phi(applied), self._settings['max_voltage'])
         if self._waiting is not None and self._waiting[1] is None:
             self._waiting[1] = magnitude
         polarity = polarity_at(t - self._origin, self._settings['polarity_reversal_interval'])
         voltage = polarity * magnitude if magnitude > 0.0 else 0.0
+        if self._lead is not None:
+            voltage = self._lead.apply(voltage, polarity, self._gain * phi_ref,
+                                       self._move.at(t + lead)[0], dt)
         self._status = ControlStatus(
             time=t, mode=mode, feedback_age=age, reference=reference,
             move_duration=self._move.duration, error=error, gain_correction=self._gain,

@@ -101,7 +101,7 @@ class JointCommand:
             self.signal_key = tuple(sorted(self.signal.settings.items()))
             self.stack = PouchStack.from_mapping(values)
             self.controller = strain_control.StrainController(
-                self.stack.pouch, max_voltage=values['max_voltage'],
+                self.stack.model_pouch, max_voltage=values['max_voltage'],
                 **{name: values[name] for name in CONTROL_NAMES})
             self.capacitance_map = (
                 CapacitanceMap(self.stack.pouch, self.stack.units_in_series,
