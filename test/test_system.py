@@ -17,6 +17,7 @@
 import signal
 import subprocess
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 import rclpy
@@ -32,6 +33,7 @@ from hasel_ros.model import prediction
 from hasel_ros.model.actuator import Actuator
 from hasel_ros.nodes.bringup import parse
 from hasel_ros.nodes.command import CommandNode
+from hasel_ros.testing.probe import latest_status
 
 NAMESPACE = '/rig'
 
@@ -179,3 +181,31 @@ def test_sigterm_leaves_the_actuator_at_zero_volts(install_tree, processes, harn
     harness.spin_until(lambda: commands[-1].data == 0.0 and states[-1].effort[0] == 0.0, 5.0)
     harness.spin_for(0.1)
     assert commands[-1].data == 0.0 and states[-1].effort[0] == 0.0
+
+
+def test_the_stack_senses_the_strain_from_the_amplifiers_current(install_tree, processes,
+                                                                  harness):
+    # The plant's electrical_states, the observer's strain_estimate and its self-sensing
+    # diagnostics, over topics between processes, on a rig behind 20 MOhm.
+    estimates = harness.record(Float64, f'{NAMESPACE}/strain_estimate', depth=10000)
+    strains = harness.record(Float64, f'{NAMESPACE}/strain', depth=10000)
+    electrical = harness.record(JointState, f'{NAMESPACE}/electrical_states', depth=10000)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    processes.append(bringup(install_tree, '--preset', 'fig3_viscous', '--simulated-time',
+                             '--time-scale', '4', '--cycles', '3', '--ros-args',
+                             '-p', 'series_resistance:=2e7', '-p', 'current_noise:=3e-6',
+                             '-p', 'self_sensing:=true'))
+
+    def sensed_cycles():
+        """Return the observer's self-sensing part once it compares two cycles."""
+        status, values = latest_status(diagnostics, 'self-sensing')
+        return status is not None and 'capacitance e_eq' in values
+    harness.spin_until(sensed_cycles, 90.0)
+    status, values = latest_status(diagnostics, 'self-sensing')
+    e_eq = preset_actuator('fig3_viscous').equilibrium_strain()
+    assert float(values['capacitance e_eq']) == pytest.approx(e_eq, rel=0.1)
+    assert abs(float(values['e_eq deviation from the stroke'])) < 0.1
+    assert estimates and max(m.data for m in estimates) == pytest.approx(
+        max(m.data for m in strains), rel=0.15)
+    measured = [m for m in electrical if np.isfinite(m.position[0])]
+    assert measured and all(m.name == ['hasel'] for m in measured)

@@ -325,7 +325,9 @@ class JointObserver:
         if stopped and not self.stopped:
             self.stopped = True
             self._logger.warn(f'joint_states of {self.name!r} stopped: none for {age:.1f} s')
-        dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
+        # Without a stroke sensor a sample without a capacitance (at 0 V) is expected.
+        dropped = (counts['nan'] if self.values['stroke_sensor'] else 0) + counts['duplicate'] \
+            + counts['out_of_order']
         if stopped:
             status.summary(diagnostics.ERROR, f'no joint_states for {age:.1f} s')
         elif dropped or counts['gaps']:

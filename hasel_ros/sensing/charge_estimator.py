@@ -15,31 +15,32 @@
 """
 The charge on a joint and its capacitance, from the amplifier's voltage and current.
 
-ChargeEstimator takes one sample at a time: the voltage the amplifier holds
-from that sample on (V) and the monitored current at the sample (A).  It
-integrates the current into the charge Q, sample interval by sample
+ChargeEstimator takes one sample at a time: measure() the monitored current
+at the sample (A), then drive() the voltage the amplifier holds from it on
+(V).  It integrates the current into the charge Q, sample interval by sample
 interval, as the circuit has it (doc/self_sensing.md): the amplifier's
 step through the series resistance R makes the current jump by dV / R at
 the step's sample, and within an interval the current decays as through an
 RC, so the interval's charge is the logarithmic mean of its start and end
 currents (exact for a constant C), or the trapezoid where they do not
 decay.  The pouch's voltage is the amplifier's less R times the current,
-and the capacitance C = Q / V_pouch.
+and the capacitance C = Q / V_pouch, with its standard error.
 
 What integration alone cannot do, and how the estimator handles it:
 
-- the current monitor's offset: measured at rest (a held voltage below the
-  zipping threshold, where the pouch cannot stay zipped, held for
-  ``rest_time``) as the current's mean less the leakage's;
-- the charge's origin: at rest the pouch's capacitance is the map's rest
-  value, so Q is set to C_rest V_pouch (0 at 0 V), which also ends the walk
-  of integrated noise at every rest;
-- long holds: once the voltage is held, the electrical transient over
-  (``settle_time``) and the current quiet, block mean within ``gate``
-  standard errors of the hold's baseline, for ``quiet_time``, the charge is
-  frozen: the noise of a 10-minute hold does not walk it away.  A block
-  that is not quiet (a grasp, a changed load) integrates again, from that
-  block on;
+- the current monitor's offset: measured at held rests (a voltage below the
+  zipping threshold held for ``settle_time``, or ``rest_time`` unless it is
+  0 V) as the current's mean less the leakage's, over OFFSET_MEMORY of them;
+- the charge's origin: at 0 V held for ``settle_time`` the charge is 0, and
+  below the zipping threshold for ``rest_time`` the pouch rests with the
+  map's rest capacitance, so Q is set to C_rest V_pouch: each such anchor
+  ends the walk of the integrated noise;
+- long holds: once a voltage above the zipping threshold is held for
+  ``settle_time`` and the current's mean over ``quiet_time`` is within
+  WINDOW_GATE standard errors of 0, the charge is frozen: the noise of a
+  10-minute hold does not walk it away.  A block of QUIET_BLOCK whose mean
+  departs by more than GATE standard errors (a grasp, a changed load)
+  integrates again, from that block on;
 - a monitor that saturates or drops out, or NaN: the charge is unknown
   until the next rest, and no capacitance is given meanwhile, never a
   wrong one.
