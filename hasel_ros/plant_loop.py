@@ -139,6 +139,10 @@ class DeviceClock:
         self._device_time = device_time
         return self._offset_ns + device_ns
 
+    def fresh(self, device_time):
+        """Whether a sample at ``device_time`` (s; NaN: no clock) is not the last one stamped."""
+        return device_time != self._device_time
+
     def last_stamp_ns(self, stamp_ns, device_time):
         """Return the stamp of a last sample: after every one before it, on the device's time."""
         if self._offset_ns is None or not math.isfinite(device_time):
@@ -315,12 +319,13 @@ class PlantLoop:
                 return None
             try:
                 readings = self.backend.read_all(sample_time)
-                sensed = take_feedback(self, sample_time, readings)
+                fresh = self.device_clock.fresh(float(readings.time[0]))
+                sensed = take_feedback(self, sample_time, readings, fresh)
                 applied = self._guarded_voltages(sample_time)
                 if applied is None:
                     return None
                 self.backend.apply_all(applied)
-                if self.sensing is not None:
+                if self.sensing is not None and fresh:
                     self.sensing.drive(readings.voltage, applied)
             except (BackendError, SimulationError) as error:
                 self.raise_fault(f'{"backend" if self.hardware else "simulation"} failed: '
@@ -401,17 +406,34 @@ def _due_index(loop):
     return (time.monotonic_ns() - loop.schedule.start_ns) // loop.period_ns
 
 
-def take_feedback(loop, sample_time, readings):
+def take_feedback(loop, sample_time, readings, fresh=True):
     """
     Give a PlantLoop's sensing and control the sample ``readings``.
 
     Return the joints' SensedStrains (a tuple), or None without self-sensing.
+    Sensing measures each of a device's samples once, on the device's clock
+    where it has one: not a repeat of the last one (``fresh`` False), and
+    every sample the device sent since the last read (Backend.unread()),
+    for its current belongs to the device's sample interval, under the
+    voltage the device reported at the sample before.
     """
-    sensed = (None if loop.sensing is None
-              else tuple(loop.sensing.measure(readings.current, sample_time)))
+    sensed = None
+    if loop.sensing is not None:
+        if fresh:
+            for passed in loop.backend.unread():     # the samples between two reads
+                loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
+                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards])
+            loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
+        sensed = tuple(loop.sensing.latest)
     if loop.control is not None:
         offer_control(loop.control, loop.guards, sample_time, readings, loop.sensing)
     return sensed
+
+
+def _sample_clock(readings, sample_time):
+    """Return the device's time of ``readings``, s, or the plant's ``sample_time`` without one."""
+    device_time = float(readings.time[0])
+    return device_time if math.isfinite(device_time) else sample_time
 
 
 def offer_control(control, guards, sample_time, readings, sensing=None):

@@ -20,6 +20,7 @@ import threading
 import numpy as np
 import pytest
 
+from hasel_ros.hardware import protocol
 from hasel_ros.hardware.backend import (
     Backend,
     BackendError,
@@ -28,9 +29,13 @@ from hasel_ros.hardware.backend import (
     Readings,
     SimulatedBackend,
 )
+from hasel_ros.hardware.emulated_device import Device
+from hasel_ros.hardware.sensor import CurrentMonitor
 from hasel_ros.hardware.timing import scheduling
+from hasel_ros.model.actuator import PouchStack
 from hasel_ros.plant_loop import CommandSlot, FAULT, INACTIVE, PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, GuardLimits
+from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing
 
 PERIOD_NS = 1_000_000
 """1 kHz."""
@@ -298,3 +303,79 @@ def test_sampler_priority_is_the_sampling_threads_alone():
     # Root (CI) may raise it; a user without the rtprio limit gets a WARN instead.
     assert sampler.scheduling == 'SCHED_FIFO 1' if not refused else sampler.scheduling == (
         'SCHED_OTHER')
+
+
+class Recorded(Backend):
+    """A device on its own clock, replayed: ``arrivals[i]`` new samples come before read i."""
+
+    def __init__(self, samples, arrivals):
+        self.samples, self._arrivals = samples, iter(arrivals)
+        self._count = 0
+        self._unread = ()
+
+    def configure(self):
+        """Identify as a 'recorded device'."""
+        return DeviceInfo('recorded device', 10000.0)
+
+    def read(self, time):
+        """Return the latest sample that came; keep the ones it passed over."""
+        start, self._count = self._count, self._count + next(self._arrivals)
+        self._unread = tuple(Readings.gather([reading(sample)])
+                             for sample in self.samples[start:self._count - 1])
+        return reading(self.samples[self._count - 1])
+
+    def unread(self):
+        """Return the Readings of the samples the last read passed over."""
+        return self._unread
+
+    def apply(self, voltage):
+        """Ignore ``voltage``: the recording's voltages were applied already."""
+
+
+def reading(sample):
+    """Return the Reading of a protocol.DeviceSample."""
+    return Reading(sample.stroke, 0.0, sample.voltage, sample.current, sample.time)
+
+
+def device_samples(actuator, rate=200.0):
+    """Return an emulated device's samples: 0 V for 1.6 s, then 6 kV, slewed over 6 samples."""
+    device = Device(actuator, protocol.Identity(1, 8000.0, 1000.0 * rate, rate, 10.0, 'unit'),
+                    monitor=CurrentMonitor(3e-7, 1e-6, seed=2))
+    samples = []
+    for k in range(int(2.0 * rate)):
+        now = k / rate
+        command = b'ARM\n' if k == 0 else f'V {6000.0 if now >= 1.6 else 0.0:.1f}\n'.encode()
+        device.handle(command, now)
+        samples.append(protocol.parse_line(device.tick()))
+    return samples
+
+
+def joint_sensing(actuator, rate=200.0):
+    """Return the JointSensing of one self-sensed ``actuator`` sampled at ``rate`` Hz."""
+    return JointSensing([SelfSensing(PouchStack(actuator), 1.0 / rate)], [False])
+
+
+def test_self_sensing_takes_each_device_sample_once_on_the_devices_clock(inertial):
+    # The plant reads the latest sample: on a loaded host some come twice, some are
+    # passed over (a plant slower than the device passes over every other one). The
+    # estimator must see each once, with the device's interval and the voltage the
+    # device held over it, as if it had read every one.
+    actuator = inertial.with_values(series_resistance=2e7)
+    samples = device_samples(actuator)
+    arrivals = [1, 0, 2, 1, 3, 0, 0, 1, 1, 4, 1, 2]
+    arrivals = (arrivals * len(samples))[:len(samples)]
+    while sum(arrivals) > len(samples):
+        arrivals.pop()
+    loop, _ = active_loop(Recorded(samples, arrivals))
+    loop.sensing = joint_sensing(actuator)
+    published = [sample for sample in run(loop, 0, len(arrivals)) if sample is not None]
+    expected = joint_sensing(actuator)
+    by_time = {}
+    for sample in samples[:sum(arrivals)]:
+        by_time[sample.time] = expected.measure([sample.current], sample.time)[0]
+        expected.drive([sample.voltage], [sample.voltage])
+    assert len(published) == sum(1 for n in arrivals if n)      # a repeat is not published
+    got = [sample.sensed[0].estimate.capacitance for sample in published]
+    want = [by_time[sample.readings.time[0]].estimate.capacitance for sample in published]
+    assert np.isfinite(got).sum() > 30                           # the step's capacitances
+    assert got == pytest.approx(want, rel=1e-12, nan_ok=True)

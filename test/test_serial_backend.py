@@ -80,6 +80,31 @@ def test_identify_arm_and_a_step_that_matches_the_model(emulator, viscous):
     assert [(n, v) for _, n, v in log[-2:]] == [('voltage', 0.0), ('armed', 0.0)]
 
 
+def test_unread_gives_each_sample_a_read_passed_over_once(emulator):
+    backend = SerialBackend(emulator().path)
+    backend.configure()
+    backend.activate()
+
+    def consecutive(before, passed, after):
+        """Whether the samples' device times follow each other by one period."""
+        times = [before.time] + [float(readings.time[0]) for readings in passed] + [after.time]
+        return [round((b - a) * RATE) for a, b in zip(times, times[1:])] == [1] * (len(times) - 1)
+    first = backend.read(0.0)
+    time.sleep(0.05)                                # about 10 samples at 200 Hz
+    latest = backend.read(0.0)
+    passed = backend.unread()
+    assert len(passed) >= 3 and consecutive(first, passed, latest)
+    assert all(readings.voltage[0] == 0.0 and readings.current.shape == (1,)
+               for readings in passed)
+    repeats = 0
+    while (following := backend.read(0.0)).time == latest.time:
+        repeats += 1
+        assert backend.unread() == ()               # a repeat passed over nothing
+        time.sleep(0.001)
+    assert repeats and consecutive(latest, backend.unread(), following)
+    backend.cleanup()
+
+
 BRIDGE = """
 import sys, time
 from hasel_ros.hardware.serial_backend import SerialBackend

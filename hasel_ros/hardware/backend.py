@@ -152,6 +152,17 @@ class Backend(abc.ABC):
         """Return the Readings of every actuator at ``time`` (here: one)."""
         return Readings.gather([self.read(time)])
 
+    def unread(self):
+        """
+        Return the Readings of the samples the last read passed over, oldest first.
+
+        A device on its own clock sends samples between two reads (the plant's
+        jitter, or a plant slower than the device); the last read returned
+        only the latest.  Self-sensing integrates the current of every one.
+        Default: none.
+        """
+        return ()
+
     def apply_all(self, voltages):
         """Hold voltages[i] (V) on actuator i from now on (here: one)."""
         (voltage,) = voltages

@@ -50,7 +50,7 @@ from time import monotonic
 import serial
 
 from hasel_ros.hardware import protocol
-from hasel_ros.hardware.backend import Backend, BackendError, DeviceInfo, Reading
+from hasel_ros.hardware.backend import Backend, BackendError, DeviceInfo, Reading, Readings
 
 READ_BOUND = 0.002
 """Longest that ``read()`` spends draining pending lines, s."""
@@ -85,6 +85,8 @@ class SampleCheck:
         """The latest valid protocol.DeviceSample, or None."""
         self.before = None
         """The valid sample before the latest, or None."""
+        self.taken = []
+        """The valid samples taken since the backend's last read, oldest first."""
         self.arrival = None
         """When the latest sample line came, s of the host's monotonic clock; None before."""
         self._previous = None       # the last sample, for the counter
@@ -112,7 +114,7 @@ class SampleCheck:
         previous, self._previous = self._previous, sample
         if not checked:
             if sample.sensor_valid:
-                self.before, self.latest = self.latest, sample
+                self._keep(sample)
             return
         if previous is not None:
             self._check_counter(previous, sample)
@@ -130,7 +132,11 @@ class SampleCheck:
                 raise BackendError(f'device disarmed itself at device time {sample.time:.6f} s')
         if identity is not None:
             self._check_monitor(previous, sample, identity)
+        self._keep(sample)
+
+    def _keep(self, sample):
         self.before, self.latest = self.latest, sample
+        self.taken.append(sample)
 
     def _check_counter(self, previous, sample):
         """Check that ``sample`` follows ``previous`` in counter and device time."""
@@ -395,6 +401,7 @@ class SerialBackend(Backend):
         """The device's protocol.Identity, once configured."""
         self._session = LineSession(self)
         self._samples = SampleCheck(self)
+        self._unread = ()
 
     @property
     def sample(self):
@@ -430,6 +437,7 @@ class SerialBackend(Backend):
         self._samples.restart_monitor()
         self._session.call(protocol.encode_arm(), 'ARM')
         self._samples.armed = True
+        self._samples.taken.clear()         # from before arming: no read passed over them
 
     def read(self, time):
         """
@@ -446,8 +454,14 @@ class SerialBackend(Backend):
         latest, before = self._samples.latest, self._samples.before
         velocity = 0.0 if before is None else (
             (latest.stroke - before.stroke) / (latest.time - before.time))
+        taken, self._samples.taken = self._samples.taken, []
+        self._unread = tuple(Readings.gather([_reading(sample)]) for sample in taken[:-1])
         return Reading(stroke=latest.stroke, velocity=velocity, voltage=latest.voltage,
                        current=latest.current, time=latest.time)
+
+    def unread(self):
+        """Return the Readings of the samples before the latest that came for the last read."""
+        return self._unread
 
     def apply(self, voltage):
         """Send ``voltage`` (V) as the set-voltage, which also feeds the device watchdog."""
@@ -506,6 +520,12 @@ class SerialBackend(Backend):
     def _usable(self):
         if self._session.port is None:
             raise BackendError(f'{self.device} is not open (configure() or activate() first)')
+
+
+def _reading(sample):
+    """Return the Reading of a protocol.DeviceSample (velocity NaN: not differenced)."""
+    return Reading(stroke=sample.stroke, velocity=math.nan, voltage=sample.voltage,
+                   current=sample.current, time=sample.time)
 
 
 def create(parameters):
