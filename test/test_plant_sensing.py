@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The plant's self-sensing: electrical_states, its diagnostics, and the strain controller on it."""
+"""The plant's self-sensing: electrical_states, its diagnostics, the strain controller on it."""
 
 import math
 
@@ -53,7 +53,7 @@ def hold(harness, publisher, volts, seconds):
 
 
 def sensed_run(harness, **overrides):
-    """A plant at 0 V for 1.6 s, then 6 kV for 0.8 s; return (joint_states, electrical_states)."""
+    """Run a plant at 0 V for 1.6 s, then 6 kV for 0.8 s; return it and both states' records."""
     plant = make_plant(harness, **overrides)
     states = harness.record(JointState, 'joint_states')
     electrical = harness.record(JointState, 'electrical_states')
