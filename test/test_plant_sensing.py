@@ -53,13 +53,17 @@ def hold(harness, publisher, volts, seconds):
 
 
 def sensed_run(harness, **overrides):
-    """Run a plant at 0 V for 1.6 s, then 6 kV for 0.8 s; return its messages."""
+    """Run a plant at 0 V until it senses (1.6 s at least), then 6 kV for 0.8 s."""
     plant = make_plant(harness, **overrides)
     states = harness.record(JointState, 'joint_states')
     electrical = harness.record(JointState, 'electrical_states')
     command = harness.node.create_publisher(Float64, 'voltage_command', 10)
     harness.spin_until(lambda: command.get_subscription_count() > 0 and electrical, 10.0)
     hold(harness, command, 0.0, 1.6)
+    # On a loaded machine the sampler misses samples, and the offset takes 1 s of them.
+    timer = harness.node.create_timer(0.02, lambda: command.publish(Float64(data=0.0)))
+    harness.spin_until(lambda: any(math.isfinite(m.position[0]) for m in electrical[-50:]), 10.0)
+    harness.node.destroy_timer(timer)
     hold(harness, command, 6000.0, 0.8)
     return plant, states, electrical
 
