@@ -230,7 +230,7 @@ def collect_simulated_run(harness, seed):
     plant.trigger_activate()
     states, clock = [], []
     # Record without transport: the plant publishes serialized JointStates.
-    plant._joint_publisher.publish = lambda serialized: states.append(
+    plant._samples.joint_states.publish = lambda serialized: states.append(
         deserialize_message(serialized, JointState))
     plant._clock_publisher.publish = clock.append
     for batch in range(6):

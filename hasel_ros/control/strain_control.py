@@ -95,7 +95,7 @@ import math
 
 import numpy as np
 
-from hasel_ros.model import geometry, integrator
+from hasel_ros.model import geometry
 from hasel_ros.settings import check_settings, Setting
 
 CONTROL_SETTINGS = {
@@ -471,9 +471,12 @@ class ChargingLead:
 
     def __init__(self, actuator, max_voltage):
         """``actuator``: the model pouch (a stack's pouch sees N R and carries C); V."""
+        from hasel_ros.model import integrator  # the compiled model: only when it charges
+
         self._actuator, self._max_voltage = actuator, max_voltage
         self._phi_max = actuator.phi(max_voltage)
         self._resistance = actuator.source_resistance
+        self._pouch_capacitance = integrator.pouch_capacitance
         self._params = integrator.parameters(actuator.with_values(
             series_resistance=actuator.series_resistance or 1.0, current_limit=0.0))
         self._charge = None             # C, of the feedforward at the last update
@@ -488,7 +491,7 @@ class ChargingLead:
         """
         feedforward = polarity * min(self._actuator.voltage_for_phi(
             min(max(phi, 0.0), self._phi_max)), self._max_voltage)
-        charge = integrator.pouch_capacitance(alpha, self._params) * feedforward
+        charge = self._pouch_capacitance(alpha, self._params) * feedforward
         previous, self._charge = self._charge, charge
         if previous is None or not dt > 0.0 or voltage == 0.0:
             return voltage

@@ -16,7 +16,7 @@
 The capacitance of a joint as a function of its strain, and strain from capacitance.
 
 CapacitanceMap tabulates the model's C(alpha) of one pouch
-(hasel_ros.model.integrator.capacitance: the zipped films and the liquid's
+(hasel_ros.model.integrator.pouch_capacitance: the zipped films and the liquid's
 wedge, doc/model.md) over the shell angle from rest to fully zipped; a
 stack's pouches are in parallel electrically, so the joint's capacitance is
 units_in_series times the pouch's.  C grows monotonically with the strain,
