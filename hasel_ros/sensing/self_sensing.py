@@ -50,8 +50,14 @@ QUIET_RISE = 0.5
 MIN_QUIET = 0.1
 """s of quiet current at least before a hold's charge is frozen."""
 
-REST_FALLS = 3.0
-"""The pouch is at rest after this many fall times below the zipping threshold."""
+REST_FALLS = 2.0
+"""
+The pouch is at rest after this many fall times below the zipping threshold.
+
+Two: the Fig. 3 viscous pouch is then within a few % of e_eq of rest, and
+the observer has samples of its rest before the next pulse of a square wave
+(whose off-phase is 3 fall times), so that it sees the voltage's edge.
+"""
 
 
 @dataclass(frozen=True)
