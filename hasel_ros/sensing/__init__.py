@@ -18,7 +18,9 @@ Capacitive self-sensing without ROS: strain from the amplifier's voltage and cur
 capacitance_map: the model's capacitance of a joint, C(strain), and its
 inverse with a calibration; charge_estimator: the charge and the pouch's
 voltage from the monitored voltage and current, with the current monitor's
-offset and the drift of long holds handled; contact: a change of the
-equilibrium at the same voltage, from the capacitance alone
-(doc/self_sensing.md).
+offset and the drift of long holds handled; self_sensing: the strain and
+its standard error (SelfSensing), and the plant's joints' (JointSensing);
+contact: a change of the equilibrium at the same voltage, from the
+capacitance alone; calibration: the map's gain and offset from a
+recording; settings: the parameters (doc/self_sensing.md).
 """
