@@ -169,6 +169,10 @@ def test_a_dropout_or_a_saturated_monitor_leaves_the_charge_unknown_until_a_rest
     assert not any(e.valid for e in later) and estimator.counts['dropouts'] == 1
     saturated = estimator.measure(5e-4)
     assert not saturated.valid and 'saturated' in saturated.reason
+    run(estimator, capacitor, [0.0] * 400 + [6000.0] * 100)
+    estimator.drive(math.nan)                           # a voltage that is not known
+    unknown = estimator.measure(capacitor.sample(6000.0))
+    assert not unknown.valid and unknown.reason.startswith('the voltage is unknown')
     estimator.drive(0.0)
     after = run(estimator, capacitor, [0.0] * 400 + [6000.0] * 200)
     assert after[-1].valid and after[-1].capacitance == pytest.approx(1.4e-9, rel=1e-6)

@@ -93,7 +93,7 @@ class SensingCircuit:
     """A, the amplifier's (inf: none)."""
 
     rest_voltage: float = 0.0
-    """V: a held |V| below it leaves the pouch at rest (the zipping threshold)."""
+    """V: below it the pouch cannot stay zipped (a share of the zipping threshold)."""
 
     rest_capacitance: float = 0.0
     """F, the joint's capacitance at rest."""
@@ -104,7 +104,6 @@ class SensingCircuit:
     floor_voltage: float = 100.0
     """V: below this |V_pouch| no capacitance is given."""
 
-
     settle_time: float = 0.0
     """s: the electrical transient of a step (several R C at the zipped capacitance)."""
 
@@ -112,7 +111,7 @@ class SensingCircuit:
     """s of quiet current after which a hold's charge is frozen."""
 
     rest_time: float = 0.5
-    """s held below rest_voltage after which the pouch counts as at rest."""
+    """s below rest_voltage after which the pouch counts as at rest (a few fall times)."""
 
     def settled_voltage(self, voltage):
         """Return the pouch voltage, V, settled under ``voltage`` V (the leak divides it)."""
@@ -254,8 +253,10 @@ class ChargeEstimator:
         drive, before, self._current = self._drive, self._current, current
         resistance = circuit.series_resistance
         corrected = current - self.offset
-        if not math.isfinite(drive):    # before the first drive(): nothing to integrate yet
-            return Estimate(math.nan, math.nan, math.nan, math.nan, self.unknown_reason)
+        if not math.isfinite(drive):
+            if math.isnan(before):      # before the first drive(): nothing to integrate yet
+                return Estimate(math.nan, math.nan, math.nan, math.nan, self.unknown_reason)
+            return self._lose('dropouts', 'the voltage is unknown')
         pouch = drive - resistance * corrected
         if math.isnan(before):          # the first sample (or the first after a dropout)
             self._pouch, self._pouch_error = pouch, resistance * self.noise
