@@ -122,7 +122,7 @@ def fit_calibration(stack, times, voltages, currents, strokes, full_scale=math.i
     identity = sensing.map
     _check_holds(identity, samples, strain)
     model = identity.capacitance(strain)
-    error = np.hypot(error, _slope(identity, strain) * strain_error[known] / stack.rest_length)
+    error = np.hypot(error, identity.slope(strain) * strain_error[known] / stack.rest_length)
     (gain, offset), (gain_error, offset_error) = _fit_line(model, capacitance, error)
     if not gain > 0.0:
         raise ValueError(f'the fitted capacitance gain {gain:.3g} is not > 0: the recording does '
@@ -185,13 +185,6 @@ def _fit_line(x, y, sigma):
     covariance = np.linalg.inv(design.T @ design) * birge
     return tuple(float(v) for v in solution), tuple(float(v) for v in
                                                     np.sqrt(np.diag(covariance)))
-
-
-def _slope(capacitance_map, strain):
-    """Return dC/dstrain, F, of the map at ``strain``."""
-    slopes = np.diff(capacitance_map.capacitances) / np.diff(capacitance_map.strains)
-    index = np.clip(np.searchsorted(capacitance_map.strains, strain) - 1, 0, slopes.size - 1)
-    return slopes[index]
 
 
 def _mean(values):

@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from hasel_ros.model import geometry, integrator
+from hasel_ros.model.charging import capacitance_parameters
 
 TABLE_SIZE = 4097
 """Nodes of the table, uniform in alpha from rest to fully zipped."""
@@ -64,8 +65,7 @@ class CapacitanceMap:
         The capacitance depends on the geometry and the films alone, not on the
         load or the amplifier.
         """
-        params = integrator.parameters(pouch.with_values(series_resistance=1.0,
-                                                         current_limit=0.0))
+        params = capacitance_parameters(pouch)
         alpha = np.linspace(geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, TABLE_SIZE)
         pouch_capacitance = np.array([integrator.pouch_capacitance(a, params) for a in alpha])
         model = units_in_series * pouch_capacitance
@@ -100,6 +100,12 @@ class CapacitanceMap:
         lie within.
         """
         return np.interp(capacitance, self.capacitances, self.strains)
+
+    def slope(self, strain):
+        """Return dC/d strain, F, of the table's interval that holds ``strain`` (arrays too)."""
+        slopes = np.diff(self.capacitances) / np.diff(self.strains)
+        index = np.clip(np.searchsorted(self.strains, strain) - 1, 0, slopes.size - 1)
+        return slopes[index]
 
     def contains(self, capacitance, margin=0.0):
         """Whether ``capacitance`` (F) lies within the map's range widened by ``margin`` x it."""

@@ -134,8 +134,6 @@ class SelfSensing:
         self.map = CapacitanceMap(stack.pouch, stack.units_in_series, calibration)
         self.estimator = ChargeEstimator(sensing_circuit(stack, self.map, full_scale), period)
         self.tolerance = float(tolerance)
-        slopes = np.diff(self.map.capacitances) / np.diff(self.map.strains)
-        self._slopes = np.append(slopes, slopes[-1])
         self.latest = None
         """The SensedStrain of the last sample (None before the first)."""
 
@@ -167,14 +165,13 @@ class SelfSensing:
         """Return the SensedStrain of an Estimate."""
         if not estimate.valid:
             return SensedStrain(math.nan, math.nan, estimate, estimate.reason)
-        index = min(int(np.searchsorted(self.map.capacitances, estimate.capacitance)),
-                    len(self._slopes) - 1)
-        error = estimate.capacitance_error / self._slopes[index]
+        strain = float(self.map.strain(estimate.capacitance))
+        error = estimate.capacitance_error / float(self.map.slope(strain))
         if not error <= self.tolerance:
             return SensedStrain(math.nan, error, estimate,
                                 f'the strain is known to +-{error:.2g} only, above the '
                                 f'tolerance {self.tolerance:g}')
-        return SensedStrain(float(self.map.strain(estimate.capacitance)), error, estimate)
+        return SensedStrain(strain, error, estimate)
 
 
 class JointSensing:
