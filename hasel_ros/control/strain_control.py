@@ -471,14 +471,13 @@ class ChargingLead:
 
     def __init__(self, actuator, max_voltage):
         """``actuator``: the model pouch (a stack's pouch sees N R and carries C); V."""
-        from hasel_ros.model import integrator  # the compiled model: only when it charges
+        from hasel_ros.model import charging, integrator  # compiled: only when it charges
 
         self._actuator, self._max_voltage = actuator, max_voltage
         self._phi_max = actuator.phi(max_voltage)
         self._resistance = actuator.source_resistance
         self._pouch_capacitance = integrator.pouch_capacitance
-        self._params = integrator.parameters(actuator.with_values(
-            series_resistance=actuator.series_resistance or 1.0, current_limit=0.0))
+        self._params = charging.capacitance_parameters(actuator)
         self._charge = None             # C, of the feedforward at the last update
 
     def apply(self, voltage, polarity, phi, alpha, dt):

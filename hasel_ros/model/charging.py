@@ -89,10 +89,21 @@ def check_can_move(actuator, voltage=None):
                          f'{free:.3g} the load alone allows: the actuator cannot move')
 
 
+def capacitance_parameters(actuator):
+    """
+    Return the parameter array of ``actuator`` with its capacitance terms, F.
+
+    integrator.pouch_capacitance(alpha, it) is one pouch's capacitance; the
+    terms depend on the geometry and the films alone, so an ideal source's
+    actuator gets them too (as if charged through 1 Ohm).
+    """
+    return integrator.parameters(
+        actuator.with_values(series_resistance=actuator.series_resistance or 1.0))
+
+
 def pouch_capacitance(actuator, alpha):
     """One pouch's capacitance at ``alpha`` (rad), F: zipped and unzipped parts (doc/model.md)."""
-    return integrator.pouch_capacitance(alpha, integrator.parameters(
-        actuator.with_values(series_resistance=actuator.series_resistance or 1.0)))
+    return integrator.pouch_capacitance(alpha, capacitance_parameters(actuator))
 
 
 def charging_time(actuator, voltage=None):
