@@ -23,6 +23,8 @@ joint of a node with several is ``<node>: <joint>: <part>``, that joint its
 hardware_id.
 """
 
+import math
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
@@ -54,6 +56,11 @@ def _header(node):
     message = DiagnosticArray().header
     message.stamp = node.get_clock().now().to_msg()
     return message
+
+
+def or_na(value):
+    """Return ``value``, or 'n/a' for None or NaN: a value not measured yet."""
+    return 'n/a' if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
 def _text(value):

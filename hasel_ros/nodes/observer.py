@@ -262,8 +262,8 @@ class JointObserver:
         for key, unit in (('t_rise', 's'), ('t_fall', 's'), ('e_eq', ''), ('eta_mu', 'Pa s')):
             summary = statistics[key]
             suffix = f' ({unit})' if unit else ''
-            status.add(f'{key} mean{suffix}', _or_na(summary['mean']))
-            status.add(f'{key} std{suffix}', _or_na(summary['std']))
+            status.add(f'{key} mean{suffix}', diagnostics.or_na(summary['mean']))
+            status.add(f'{key} std{suffix}', diagnostics.or_na(summary['std']))
         status.add('statistics over cycles', statistics['cycles'])
         cycles = self.analyzer.cycles
         if not (cycles and cycles[-1].voltage):
@@ -276,7 +276,7 @@ class JointObserver:
             return
         for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
                                          ('t_fall', latest.t_fall, model.t_fall)):
-            status.add(f'model {key} (s)', _or_na(predicted))
+            status.add(f'model {key} (s)', diagnostics.or_na(predicted))
             if measured is not None and predicted:
                 status.add(f'{key} deviation from model', f'{measured / predicted - 1.0:+.3f}')
 
@@ -297,7 +297,7 @@ class JointObserver:
             status.add('phi', actuator.phi())
             return
         status.add('from the parameters', model.regime)
-        status.add('boundary tau_v / tau_i', _or_na(model.regime_boundary))
+        status.add('boundary tau_v / tau_i', diagnostics.or_na(model.regime_boundary))
         status.add('phi', model.phi)
         if measured == 'unknown' or model.regime == 'unknown':
             status.summary(diagnostics.OK, f'{measured} (no evidence yet)')
@@ -412,10 +412,11 @@ class Identification:
         else:
             for name, value in result.fitted.items():
                 status.add(name, value)
-                status.add(f'{name} standard error', _or_na(result.standard_error[name]))
+                status.add(f'{name} standard error',
+                           diagnostics.or_na(result.standard_error[name]))
             status.add('rms residual (share of the stroke range)', result.rms_residual)
             for phase, rms in result.phase_rms.items():
-                status.add(f'{phase} rms residual', _or_na(rms))
+                status.add(f'{phase} rms residual', diagnostics.or_na(rms))
             fitted = ', '.join(f'{k} {v:.4g}' for k, v in result.fitted.items())
             if result.poor:
                 status.summary(diagnostics.WARN, f'poor fit ({fitted}): the model cannot '
@@ -533,10 +534,6 @@ def _prediction(actuator, voltage):
         return prediction.predict(actuator, voltage), None
     except (prediction.OutsideModelRange, charging.CannotMove) as refusal:
         return None, refusal
-
-
-def _or_na(value):
-    return 'n/a' if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
 def _text(value, scale, unit):

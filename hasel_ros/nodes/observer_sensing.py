@@ -142,7 +142,7 @@ class SensedJoint:
             stroke = next((c for c in reversed(stroke_cycles) if c.t_on == latest.t_on), None)
             for key in ('e_eq', 't_rise', 't_fall'):
                 value = getattr(latest, key)
-                status.add(f'capacitance {key}', _or_na(value))
+                status.add(f'capacitance {key}', diagnostics.or_na(value))
                 measured = None if stroke is None else getattr(stroke, key)
                 if value is not None and measured:
                     status.add(f'{key} deviation from the stroke', f'{value / measured - 1:+.3f}')
@@ -154,7 +154,3 @@ def _keep(waiting, stamp, value, samples):
     if len(waiting) > PAIRING:
         waiting.popitem(last=False)
         samples['unpaired'] += 1
-
-
-def _or_na(value):
-    return 'n/a' if value is None else value
