@@ -105,6 +105,24 @@ def test_unread_gives_each_sample_a_read_passed_over_once(emulator):
     backend.cleanup()
 
 
+def test_re_arming_after_a_pause_longer_than_the_sample_timeout_reads_a_fresh_sample(emulator):
+    # At 20 Hz the resync and the ARM come back between two samples: the
+    # first read after activate() must not see the pause as a dropout.
+    backend = SerialBackend(emulator('--rate', '20').path)
+    backend.configure()
+    for _ in range(3):
+        backend.activate()
+        armed_at = backend.sample.time
+        backend.read(0.0)
+        backend.deactivate()
+        time.sleep(2.0 * backend.sample_timeout)    # inactive: nobody reads
+        backend.activate()
+        reading = backend.read(0.0)
+        assert reading.time > armed_at and backend.sample.armed
+        backend.deactivate()
+    backend.cleanup()
+
+
 BRIDGE = """
 import sys, time
 from hasel_ros.hardware.serial_backend import SerialBackend

@@ -421,7 +421,13 @@ class SerialBackend(Backend):
                           watchdog_period=identity.watchdog_period)
 
     def activate(self):
-        """Arm the device (reopening a lost port, else resyncing); the output is 0 V."""
+        """
+        Arm the device (reopening a lost port, else resyncing); the output is 0 V.
+
+        Returns once a sample that the device sent armed has come, so the
+        first read is of the armed device, not of a sample from before the
+        pause; none within ``sample_timeout`` s is a sensor dropout.
+        """
         if self.identity is None:
             raise BackendError('activate() before configure()')
         if self._session.port is None:
@@ -438,6 +444,8 @@ class SerialBackend(Backend):
         self._session.call(protocol.encode_arm(), 'ARM')
         self._samples.armed = True
         self._samples.taken.clear()         # from before arming: no read passed over them
+        self._session.wait(lambda: self._samples.taken, 'a sample after ARM',
+                           cause='sensor dropout', timeout=self.sample_timeout)
 
     def read(self, time):
         """
