@@ -379,3 +379,33 @@ def test_self_sensing_takes_each_device_sample_once_on_the_devices_clock(inertia
     want = [by_time[sample.readings.time[0]].estimate.capacitance for sample in published]
     assert np.isfinite(got).sum() > 30                           # the step's capacitances
     assert got == pytest.approx(want, rel=1e-12, nan_ok=True)
+
+
+def sensed_capacitances(actuator, indices, sample_period):
+    """Return {index: capacitance, F} of a loop stepped at ``indices``: 6 kV from sample 1600."""
+    loop, _ = active_loop(SimulatedBackend(actuator, sample_period=sample_period))
+    loop.sensing = joint_sensing(actuator, rate=1e9 / PERIOD_NS)
+    capacitances = {}
+    for index in indices:
+        loop.offer([6000.0 if index >= 1600 else 0.0])
+        sample = loop.step(index)
+        capacitances[index] = sample.sensed[0].estimate.capacitance
+    return capacitances
+
+
+def test_a_late_read_of_the_simulated_actuator_passes_over_its_monitors_samples(inertial):
+    # A real-time plant on a loaded host misses samples, some during the zipping.
+    # The simulated monitor samples on its own clock, as a device's does, so the
+    # estimator integrates the current of every sample, not one across the gap.
+    actuator = inertial.with_values(series_resistance=2e7)
+    gaps = [1, 7, 1, 13, 2, 25, 1, 1, 30, 3] * 4
+    late = list(range(1601)) + [1600 + sum(gaps[:k + 1]) for k in range(len(gaps))]
+    every = sensed_capacitances(actuator, range(late[-1] + 1), PERIOD_NS * 1e-9)
+    passed = sensed_capacitances(actuator, late, PERIOD_NS * 1e-9)
+    across = sensed_capacitances(actuator, late, None)
+    after = [index for index in late[1601:] if math.isfinite(every[index])]
+    assert len(after) > 20
+    assert [passed[k] for k in after] == pytest.approx([every[k] for k in after], rel=1e-9)
+    errors = [abs(across[k] / every[k] - 1.0) for k in after]
+    assert max(errors) > 0.01       # without the clock the gaps during the zipping show
+

@@ -169,6 +169,10 @@ class Backend(abc.ABC):
         self.apply(voltage)
 
 
+MAX_PASSED = 100
+"""The most samples one read of the simulated backend passes over (0.1 s at 1 kHz)."""
+
+
 class SimulatedBackend(Backend):
     """
     The model of hasel_ros.model.ensemble for one or several actuators (joints), stepped together.
@@ -180,17 +184,23 @@ class SimulatedBackend(Backend):
     own voltage acts, through its own CurrentMonitor (noise, offset,
     saturation); with an ideal source it is not (NaN).  The monitored
     voltage is NaN: the plant's applied voltage is the amplifier's output.
+
+    With a ``sample_period`` the monitored actuator samples on that clock,
+    as a device's monitor does: a read later than one period passes over
+    the samples between (unread(), up to MAX_PASSED, at their model time).
     """
 
     can_reset = True
     live_parameters = True
 
-    def __init__(self, actuators, units_in_series=1, sensors=None, monitors=None):
+    def __init__(self, actuators, units_in_series=1, sensors=None, monitors=None,
+                 sample_period=None):
         """
         ``actuators``: one hasel_ros.model.actuator.Actuator, or a sequence of them.
 
         ``units_in_series``, ``sensors`` (StrokeSensor) and ``monitors``
-        (CurrentMonitor): one for all, or one per actuator.
+        (CurrentMonitor): one for all, or one per actuator.  ``sample_period``
+        (s): the monitor's clock; None samples at the reads only.
         """
         self._actuators = [actuators] if not isinstance(actuators, (list, tuple)) \
             else list(actuators)
@@ -211,6 +221,8 @@ class SimulatedBackend(Backend):
         self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
         self._voltages = np.zeros(count)
         self._origin = 0.0
+        self.sample_period = sample_period
+        self._passed = ()
 
     @property
     def sensors(self):
@@ -261,9 +273,28 @@ class SimulatedBackend(Backend):
 
     def read_all(self, time):
         """Advance the model under the held voltages to ``time`` and sample every actuator."""
+        self._passed = tuple(self._pass_over(time))
         elapsed = time - self._origin - self.simulator.time
         state = (self.simulator.advance(elapsed, self._voltages) if elapsed > 0.0
                  else self.simulator.state())
+        return self._sample(state, self._nan)
+
+    def unread(self):
+        """Return the Readings that the last read passed over, oldest first, at their time."""
+        return self._passed
+
+    def _pass_over(self, time):
+        """Yield the monitor's samples on its clock before ``time`` (s), the last period apart."""
+        period = self.sample_period
+        if period is None or not np.isfinite(self.simulator.electrical()[1]).any():
+            return
+        elapsed = time - self._origin - self.simulator.time
+        for _ in range(min(round(elapsed / period) - 1, MAX_PASSED)):
+            state = self.simulator.advance(period, self._voltages)
+            yield self._sample(state, np.full(len(self._actuators), self._origin + state.time))
+
+    def _sample(self, state, times):
+        """Return the Readings of the model's ``state``, through the sensors and the monitors."""
         strokes = self.units_in_series * state.stroke
         for index in self._measured:
             strokes[index] = self._sensors[index].measure(float(strokes[index]))
@@ -272,7 +303,7 @@ class SimulatedBackend(Backend):
             if not monitor.ideal and math.isfinite(current[index]):
                 current[index] = monitor.measure(float(current[index]))
         return Readings(stroke=strokes, velocity=self.units_in_series * state.velocity,
-                        voltage=self._nan, current=current, time=self._nan)
+                        voltage=self._nan, current=current, time=times)
 
     def apply(self, voltage):
         """Hold ``voltage`` (V) on the first actuator until the next one."""

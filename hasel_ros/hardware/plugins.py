@@ -71,13 +71,16 @@ def create_simulated(parameters):
 
     With ``joints``, one actuator per joint, each with its own parameters
     (hasel_ros.settings.per_joint_values) and its own sensor noise (seed + its index).
+    The current monitors sample at ``sample_rate``, the plant's rate.
     """
     per_joint = per_joint_values(parameters)
     stacks = [PouchStack.from_mapping(values) for values in per_joint]
+    rate = parameters.get('sample_rate')
     return SimulatedBackend([stack.pouch for stack in stacks],
                             [stack.units_in_series for stack in stacks],
                             simulated_sensors(parameters, len(per_joint)),
-                            simulated_monitors(parameters))
+                            simulated_monitors(parameters),
+                            sample_period=None if rate is None else 1.0 / rate)
 
 
 def simulated_monitors(parameters):
