@@ -410,6 +410,42 @@ def test_a_gap_over_the_voltage_off_edge_is_no_fall_time(clean):
     assert first.t_fall is None and FLAG_GAP_AT_TRANSITION in first.flags
 
 
+
+def test_a_strain_missing_at_the_edges_keeps_their_instants(clean):
+    # A stroke sensor, or a capacitance, with no value at the edges: the
+    # voltage still says when each phase began, and t_R and t_F count from it.
+    actuator, (times, voltages, strain), tau = clean
+    on, off = round(DELAY * 1000), round((DELAY + 20 * tau) * 1000)
+    strain = strain.copy()
+    strain[on:on + 10] = np.nan             # the rise's first 10 ms
+    strain[off:off + 10] = np.nan           # the fall's
+    first, second = run(actuator, times, voltages, strain).cycles
+    assert (first.t_on, first.t_off) == (times[on], times[off])
+    assert first.t_rise == pytest.approx(tau * LN10, abs=1e-5)
+    assert first.t_fall == pytest.approx(tau * LN10, abs=1e-5)
+    assert FLAG_NAN in first.flags and FLAG_NAN not in second.flags
+
+
+def test_an_off_phase_without_a_strain_still_ends_its_cycle(clean):
+    actuator, (times, voltages, strain), tau = clean
+    off, on = round((DELAY + 20 * tau) * 1000), round((DELAY + 40 * tau) * 1000)
+    strain = strain.copy()
+    strain[off - 20:on + 10] = np.nan       # from the plateau's end into the next rise
+    first, second = run(actuator, times, voltages, strain).cycles
+    assert (first.t_off, second.t_on) == (times[off], times[on])
+    assert first.t_fall is None and first.e_eq == pytest.approx(second.e_eq, rel=1e-3)
+    assert second.t_rise == pytest.approx(tau * LN10, abs=1e-5)
+
+
+def test_a_fall_first_seen_below_its_level_has_no_fall_time(clean):
+    actuator, (times, voltages, strain), tau = clean
+    off = round((DELAY + 20 * tau) * 1000)
+    strain = strain.copy()
+    strain[off:off + 200] = np.nan          # 0.1 e_eq comes at 115 ms
+    first, _ = run(actuator, times, voltages, strain).cycles
+    assert first.t_off == times[off] and first.t_fall is None
+    assert first.t_rise == pytest.approx(tau * LN10, abs=1e-5)
+
 def test_no_voltage_edge_gives_no_cycle():
     actuator = fig3(0.96)
     times = np.arange(3000) / 1000.0

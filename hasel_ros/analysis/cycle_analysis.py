@@ -387,8 +387,12 @@ class OnPhase:
         return self._strains[-1] if self._strains else None
 
     def append(self, sample):
-        """Keep ``sample``, a sample_input.StrainSample with the voltage on."""
+        """Keep ``sample``, a StrainSample with the voltage on (of an edge: the voltage only)."""
         if self.overflow:
+            return
+        if math.isnan(sample.strain):
+            self._magnitudes.append(abs(sample.voltage))
+            self._voltage_sum += sample.voltage
             return
         if len(self._times) >= self._max_samples:
             self.overflow = True
@@ -415,8 +419,9 @@ class OnPhase:
         phi = actuator.phi(actuator.settled_voltage(magnitude))
         e_model = float(actuator.equilibrium_strain(magnitude))
         result = {'voltage': math.copysign(magnitude, self._voltage_sum), 'phi': phi,
-                  'e_eq_model': e_model, 'peak_strain': float(strain.max())}
-        level = settled_level(times, strain, end, settings)
+                  'e_eq_model': e_model,
+                  'peak_strain': float(strain.max()) if strain.size else None}
+        level = settled_level(times, strain, end, settings) if strain.size else None
         flags = set()
         if level is None:
             flags.add(FLAG_TOO_FEW_SAMPLES)
@@ -471,8 +476,9 @@ class FallWatch:
         self._t_off = sample.time
         self._level = level
         self._max_samples = max_samples
-        self._times = array('d', [sample.time])
-        self._strains = array('d', [sample.strain])
+        seen = not math.isnan(sample.strain)        # NaN: an edge without a strain
+        self._times = array('d', [sample.time] if seen else [])
+        self._strains = array('d', [sample.strain] if seen else [])
         self.fell = False
         """Whether the strain fell to the level (else the off-phase outgrew max_samples)."""
         self.t_fall = None
@@ -487,7 +493,7 @@ class FallWatch:
         if sample.strain > self._level:
             return False
         self.fell = True
-        if not sample.gap:
+        if not sample.gap and len(self._times) > 1:     # else no sample before the crossing
             times = np.frombuffer(self._times, dtype=float).copy()
             strain = np.frombuffer(self._strains, dtype=float).copy()
             crossing = first_crossing(times, strain, self._t_off, self._level, False)
@@ -761,7 +767,8 @@ class CycleAnalyzer:
 
     def _process(self, sample):
         time, voltage, strain, on, gap, flags = sample
-        self._latest = (time, strain)
+        if not math.isnan(strain):
+            self._latest = (time, strain)
         previous = self._last_processed
         self._last_processed = time
         if flags or gap:

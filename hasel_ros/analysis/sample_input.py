@@ -18,8 +18,11 @@ The input stage of the cycle analysis: raw samples in, checked and smoothed Samp
 A SampleInput takes (time s, applied voltage V, stroke m), drops what cannot
 be used (NaN, a repeated or earlier stamp) and counts it, marks gaps, decides
 whether the voltage is on (with hysteresis), converts stroke to strain and,
-optionally, smooths the strain.  A clock that goes back for good (a restarted
-simulation) ends the stream with CLOCK_RESTART before the samples that follow.
+optionally, smooths the strain.  A sample whose stroke alone is NaN is
+dropped too, but where its voltage turns on or off it passes as an edge
+(strain NaN), so the phase begins at its true instant.  A clock that goes
+back for good (a restarted simulation) ends the stream with CLOCK_RESTART
+before the samples that follow.
 """
 
 from collections import Counter, deque
@@ -44,7 +47,7 @@ class StrainSample(NamedTuple):
     """Applied voltage, V, signed (polarity)."""
 
     strain: float
-    """Stroke / l0 (smoothed if a filter is on), dimensionless."""
+    """Stroke / l0 (smoothed if a filter is on), dimensionless; NaN at an edge without one."""
 
     on: bool
     """Whether the voltage is on (hysteresis between the on- and off-level)."""
@@ -92,8 +95,10 @@ class SampleInput:
     def push(self, time, voltage, stroke):
         """Take one sample (s, V, m); return the Samples (and CLOCK_RESTART) now ready."""
         time, voltage, stroke = float(time), float(voltage), float(stroke)
-        if not (math.isfinite(time) and math.isfinite(voltage) and math.isfinite(stroke)):
+        if not (math.isfinite(time) and math.isfinite(voltage)):
             return self._drop('nan', FLAG_NAN)
+        if not math.isfinite(stroke):
+            return self._edge_without_strain(time, voltage)
         gap = False
         if self._last_time is not None:
             interval = time - self._last_time
@@ -104,9 +109,9 @@ class SampleInput:
                 if self._backward < _TIME_JUMP_SAMPLES:
                     return self._drop('out_of_order', FLAG_OUT_OF_ORDER)
                 return self._clock_restart(time, voltage, stroke)
-            gap = self._is_gap(interval)
+            gap = self._is_gap(time - self._strain_time)
         self._backward = 0
-        self._last_time = time
+        self._last_time = self._strain_time = time
         self._counts['accepted'] += 1
         on = abs(voltage) >= (self._off_level if self._on else self._on_level)
         edge = self._on is not None and on != self._on
@@ -119,13 +124,27 @@ class SampleInput:
         ready = self._smoother.flush() if edge or gap else []
         return ready + self._smoother.push(sample)
 
+    def _edge_without_strain(self, time, voltage):
+        """Drop a sample with no stroke; return it as an edge if its voltage turns on or off."""
+        self._drop('nan', FLAG_NAN)
+        if self._on is None or time <= self._last_time:
+            return []
+        on = abs(voltage) >= (self._off_level if self._on else self._on_level)
+        if on == self._on:
+            return []
+        self._on, self._last_time = on, time
+        edge = StrainSample(time, voltage, math.nan, on, False, frozenset(self._dropped))
+        self._dropped.clear()
+        return self.flush() + [edge]
+
     def flush(self):
         """End of the samples: return those the filter still holds."""
         return [] if self._smoother is None else self._smoother.flush()
 
     def _restart(self):
         """Forget the stream's timing and voltage state (not the counts)."""
-        self._last_time = None
+        self._last_time = None      # of the last sample passed on, s
+        self._strain_time = None    # of the last one with a strain, s: gaps are between these
         self._on = None
         self._backward = 0
         self._intervals.clear()
