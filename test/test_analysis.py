@@ -604,6 +604,20 @@ def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
                             'gaps': 0, 'time_jumps': 1}
 
 
+
+def test_the_input_stage_passes_an_edge_without_a_strain():
+    stage = sample_input.SampleInput(rest_length=0.04, on_level=1000.0, off_level=500.0)
+    assert stage.push(0.0, 0.0, math.nan) == []             # no state yet: nothing to edge
+    stage.push(1e-3, 0.0, 0.0)
+    assert stage.push(2e-3, 0.0, math.nan) == []            # no edge: only dropped
+    (edge,) = stage.push(3e-3, 2000.0, math.nan)
+    assert edge.on and math.isnan(edge.strain) and edge.time == 3e-3
+    assert edge.flags == {FLAG_NAN} and not edge.gap
+    assert stage.push(3e-3, 2000.0, 1e-3) == []              # its stamp again: a duplicate
+    (after,) = stage.push(4e-3, 2000.0, 1e-3)
+    assert after.on and after.strain == pytest.approx(0.025)
+    assert stage.counts['nan'] == 3 and stage.counts['duplicate'] == 1
+
 def test_an_overlong_on_phase_is_not_measured(clean):
     actuator, (times, voltages, strain), _ = clean
     analyzer = run(actuator, times, voltages, strain, max_phase_samples=500)
