@@ -284,7 +284,7 @@ class SimulatedBackend(Backend):
         return self._passed
 
     def _pass_over(self, time):
-        """Yield the monitor's samples on its clock before ``time`` (s), the last period apart."""
+        """Yield the samples, one period apart, that a read at ``time`` (s) passes over."""
         period = self.sample_period
         if period is None or not np.isfinite(self.simulator.electrical()[1]).any():
             return

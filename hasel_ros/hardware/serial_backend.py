@@ -424,7 +424,7 @@ class SerialBackend(Backend):
         """
         Arm the device (reopening a lost port, else resyncing); the output is 0 V.
 
-        Returns once a sample that the device sent armed has come, so the
+        It returns once a sample that the device sent armed has come, so the
         first read is of the armed device, not of a sample from before the
         pause; none within ``sample_timeout`` s is a sensor dropout.
         """
