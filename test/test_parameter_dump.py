@@ -22,6 +22,7 @@ The CLI gives up unless each name gets a value.
 """
 
 import subprocess
+import time
 
 import pytest
 from rcl_interfaces.msg import ParameterType
@@ -35,15 +36,33 @@ NODES = ('plant', 'command', 'observer')
 TIMEOUT = 30.0
 """s for a service to appear and to answer."""
 
+RESEND = 5.0
+"""
+s after which a request without a response is sent again, until TIMEOUT.
+
+rmw_fastrtps drops a response whose writer has not yet matched the client's
+reader after 100 ms (ros2/rmw_fastrtps#842, open for Jazzy): a client ready
+to send may still get no answer while a process starts many nodes at once.
+The parameter services are idempotent, so the request is sent again, as a
+careful client would (CI lost one to a starting bringup, a 30 s timeout).
+"""
+
 
 def call(harness, service_type, service, request):
     """Return the response of ``service`` to ``request``, spinning the harness."""
     client = harness.node.create_client(service_type, service)
     try:
         harness.spin_until(lambda: client.service_is_ready(), TIMEOUT)
-        future = client.call_async(request)
-        harness.spin_until(future.done, TIMEOUT)
-        return future.result()
+        deadline = time.monotonic() + TIMEOUT
+        while True:
+            future = client.call_async(request)
+            resend = min(time.monotonic() + RESEND, deadline)
+            harness.spin_until(lambda: future.done() or time.monotonic() > resend, TIMEOUT)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() > deadline:
+                pytest.fail(f'{service}: no response within {TIMEOUT} s')
     finally:
         harness.node.destroy_client(client)
 
