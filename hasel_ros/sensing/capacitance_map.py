@@ -76,6 +76,7 @@ class CapacitanceMap:
         self.strains[0] = 0.0
         self.capacitances = calibration.gain * model + calibration.offset
         """The table: the joint's calibrated capacitance at each of ``strains``, F."""
+        self._slopes = np.diff(self.capacitances) / np.diff(self.strains)
 
     @property
     def rest(self):
@@ -103,9 +104,8 @@ class CapacitanceMap:
 
     def slope(self, strain):
         """Return dC/d strain, F, of the table's interval that holds ``strain`` (arrays too)."""
-        slopes = np.diff(self.capacitances) / np.diff(self.strains)
-        index = np.clip(np.searchsorted(self.strains, strain) - 1, 0, slopes.size - 1)
-        return slopes[index]
+        index = np.clip(np.searchsorted(self.strains, strain) - 1, 0, self._slopes.size - 1)
+        return self._slopes[index]
 
     def contains(self, capacitance, margin=0.0):
         """Whether ``capacitance`` (F) lies within the map's range widened by ``margin`` x it."""
