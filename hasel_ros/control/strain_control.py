@@ -478,6 +478,10 @@ class ChargingLead:
         self._resistance = actuator.source_resistance
         self._pouch_capacitance = integrator.pouch_capacitance
         self._params = charging.capacitance_parameters(actuator)
+        self.reset()
+
+    def reset(self):
+        """Forget the last feedforward's charge: the next apply() adds nothing."""
         self._charge = None             # C, of the feedforward at the last update
 
     def apply(self, voltage, polarity, phi, alpha, dt):
@@ -560,7 +564,8 @@ class StrainController:
         self._move = None
         self._predictor = None
         self._inputs = deque()          # (time s, phi - phi_ref) of each output
-        self._lead = self._lead and ChargingLead(self._actuator, self._settings['max_voltage'])
+        if self._lead is not None:
+            self._lead.reset()
         self._waiting = None            # [planned at s, first |voltage| V] of a move from rest
         self._status = ControlStatus(
             time=None, mode='zero', feedback_age=None, reference=0.0, move_duration=0.0,
