@@ -113,7 +113,7 @@ class SampleInput:
         self._backward = 0
         self._last_time = self._strain_time = time
         self._counts['accepted'] += 1
-        on = abs(voltage) >= (self._off_level if self._on else self._on_level)
+        on = self._is_on(voltage)
         edge = self._on is not None and on != self._on
         self._on = on
         sample = StrainSample(time, voltage, stroke / self._rest_length, on, gap,
@@ -129,13 +129,17 @@ class SampleInput:
         self._drop('nan', FLAG_NAN)
         if self._on is None or time <= self._last_time:
             return []
-        on = abs(voltage) >= (self._off_level if self._on else self._on_level)
+        on = self._is_on(voltage)
         if on == self._on:
             return []
         self._on, self._last_time = on, time
         edge = StrainSample(time, voltage, math.nan, on, False, frozenset(self._dropped))
         self._dropped.clear()
         return self.flush() + [edge]
+
+    def _is_on(self, voltage):
+        """Whether ``voltage`` (V) is on: the on-level turns it on, the off-level off."""
+        return abs(voltage) >= (self._off_level if self._on else self._on_level)
 
     def flush(self):
         """End of the samples: return those the filter still holds."""
