@@ -55,8 +55,8 @@ REST_FALLS = 2.0
 The pouch is at rest after this many fall times below the zipping threshold.
 
 Two: the Fig. 3 viscous pouch is then within a few % of e_eq of rest, and
-the observer has samples of its rest before the next pulse of a square wave
-(whose off-phase is 3 fall times), so that it sees the voltage's edge.
+the rest's anchor (and the offset measured there) comes within the
+off-phase of the paper's square wave, which lasts 3 fall times.
 """
 
 
