@@ -464,8 +464,7 @@ class SerialBackend(Backend):
             (latest.stroke - before.stroke) / (latest.time - before.time))
         taken, self._samples.taken = self._samples.taken, []
         self._unread = tuple(Readings.gather([_reading(sample)]) for sample in taken[:-1])
-        return Reading(stroke=latest.stroke, velocity=velocity, voltage=latest.voltage,
-                       current=latest.current, time=latest.time)
+        return _reading(latest)._replace(velocity=velocity)
 
     def unread(self):
         """Return the Readings of the samples before the latest that came for the last read."""
@@ -531,7 +530,7 @@ class SerialBackend(Backend):
 
 
 def _reading(sample):
-    """Return the Reading of a protocol.DeviceSample (velocity NaN: not differenced)."""
+    """Return the Reading of a protocol.DeviceSample (velocity NaN: not differenced here)."""
     return Reading(stroke=sample.stroke, velocity=math.nan, voltage=sample.voltage,
                    current=sample.current, time=sample.time)
 
