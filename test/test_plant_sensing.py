@@ -22,6 +22,7 @@ import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from test_plant_loop import Log
 
 from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.model.actuator import PouchStack
@@ -134,7 +135,7 @@ def test_the_plants_controller_on_capacitance_feedback_steps_and_stops_without_i
     monitor = CurrentMonitor(0.01 * 6000.0 / RESISTANCE, 0.005 * 6000.0 / RESISTANCE, seed=1)
     backend = SimulatedBackend(stack.pouch, monitors=monitor)
     limits = GuardLimits(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0)
-    loop = PlantLoop(('hasel',), limits, 1_000_000, Quiet(), simulated=SimulatedTime(1, 1, 1))
+    loop = PlantLoop(('hasel',), limits, 1_000_000, Log(), simulated=SimulatedTime(1, 1, 1))
     loop.configure(backend, limits.max_voltage)
     settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
                     max_voltage=limits.max_voltage)
@@ -160,12 +161,3 @@ def test_the_plants_controller_on_capacitance_feedback_steps_and_stops_without_i
         loop.control.offer(Setpoints({0: 0.03}))
         applied.append(loop.step(index).applied[0])
     assert applied[-1] == 0.0                    # no measurement: a stale loop stops
-
-
-class Quiet:
-    """A PlantLoop log that drops its lines."""
-
-    def info(self, message, throttle=False):
-        """Drop a line."""
-
-    warning = error = info
