@@ -87,24 +87,33 @@ def test_a_voltage_outside_the_model_is_n_a_in_the_table(capsys, viscous_csv, tm
     assert len(run_json(capsys, absurd, '--preset', 'fig3_viscous')) == 2
 
 
-def test_a_bag_gives_the_same_cycles_as_the_csv(capsys, viscous_csv, tmp_path):
-    data = np.genfromtxt(viscous_csv, delimiter=',', names=True)
+def write_bag(bag, csv_path, joint='hasel', topic='/joint_states', others=()):
+    """Write a simulate CSV as ``joint`` on ``topic``, and one Float64 on each of ``others``."""
+    data = np.genfromtxt(csv_path, delimiter=',', names=True)
     typestore = get_typestore(Stores.ROS2_JAZZY)
     types = typestore.types
     message_type = 'sensor_msgs/msg/JointState'
-    bag = tmp_path / 'bag'
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connection = writer.add_connection('/joint_states', message_type, typestore=typestore)
+        connection = writer.add_connection(topic, message_type, typestore=typestore)
+        for other in others:
+            writer.write(writer.add_connection(other, 'std_msgs/msg/Float64', typestore=typestore),
+                         1, typestore.serialize_cdr(types['std_msgs/msg/Float64'](data=0.1),
+                                                    'std_msgs/msg/Float64'))
         for time, voltage, stroke in zip(data['time'], data['voltage'], data['stroke']):
             nanoseconds = int(round(time * 1e9))
             stamp = types['builtin_interfaces/msg/Time'](sec=nanoseconds // 10 ** 9,
                                                          nanosec=nanoseconds % 10 ** 9)
             message = types[message_type](
                 header=types['std_msgs/msg/Header'](stamp=stamp, frame_id=''),
-                name=['hasel'], position=np.array([stroke]), velocity=np.array([0.0]),
+                name=[joint], position=np.array([stroke]), velocity=np.array([0.0]),
                 effort=np.array([voltage]))
             writer.write(connection, nanoseconds,
                          typestore.serialize_cdr(message, message_type))
+    return bag
+
+
+def test_a_bag_gives_the_same_cycles_as_the_csv(capsys, viscous_csv, tmp_path):
+    bag = write_bag(tmp_path / 'bag', viscous_csv)
     from_csv = run_json(capsys, viscous_csv, '--preset', 'fig3_viscous')
     from_bag = run_json(capsys, bag, '--preset', 'fig3_viscous')
     assert len(from_bag) == len(from_csv) == 2
@@ -165,6 +174,28 @@ def test_bad_recordings_exit_2_with_a_message(capsys, tmp_path):
         assert analyze.main([str(path), '--preset', 'fig3_viscous']) == 2
         err = capsys.readouterr().err
         assert message in err and 'Traceback' not in err
+
+
+def test_a_missing_topic_or_joint_lists_what_the_bag_has(capsys, viscous_csv, tmp_path):
+    # bringup --actuators finger1 publishes joint finger1 on /joint_states
+    bag = write_bag(tmp_path / 'run1', viscous_csv, joint='finger1',
+                    others=('/finger1/rise_time',))
+    assert analyze.main([str(bag), '--preset', 'fig3_viscous',
+                         '--topic', '/finger1/joint_states']) == 2
+    err = capsys.readouterr().err
+    assert ("has no topic '/finger1/joint_states'; it has: "
+            '/joint_states (sensor_msgs/msg/JointState), '
+            '/finger1/rise_time (std_msgs/msg/Float64)') in err
+    assert analyze.main([str(bag), '--preset', 'fig3_viscous',
+                         '--topic', '/finger1/rise_time']) == 2
+    err = capsys.readouterr().err
+    assert 'carries std_msgs/msg/Float64, not sensor_msgs/msg/JointState' in err
+    assert 'it has: /joint_states (sensor_msgs/msg/JointState)' in err
+    assert analyze.main([str(bag), '--preset', 'fig3_viscous']) == 2     # joint_name: hasel
+    err = capsys.readouterr().err
+    assert "no message on /joint_states has joint 'hasel'; its joints: finger1" in err
+    assert '--joint NAME' in err and 'Traceback' not in err
+    assert len(run_json(capsys, bag, '--preset', 'fig3_viscous', '--joint', 'finger1')) == 2
 
 
 @pytest.mark.parametrize('option', ['--csv', '--plot'])

@@ -18,6 +18,7 @@ import json
 
 import numpy as np
 import pytest
+from test_analyze_cli import write_bag
 from test_calibration import GAIN, RESISTANCE, rig_recording, rig_stack, STRAY
 
 from hasel_ros.cli import identify
@@ -103,6 +104,20 @@ def test_bad_input_exits_2_with_the_reason(tmp_path, make_fig3, capsys, edit, ar
     assert identify.main([path, '--preset', 'fig3_viscous', *arguments]) == 2
     error = capsys.readouterr().err
     assert message in error and 'Traceback' not in error
+
+
+def test_a_bag_without_the_topic_or_joint_lists_what_it_has(tmp_path, make_fig3, capsys):
+    csv_path = write_csv(tmp_path / 'run.csv', *square(make_fig3(1.4)))
+    bag = write_bag(tmp_path / 'run1', csv_path, joint='finger1', others=('/finger1/strain',))
+    assert identify.main([str(bag), '--preset', 'fig3_viscous', '--joint', 'finger1',
+                          '--topic', '/finger1/joint_states']) == 2
+    error = capsys.readouterr().err
+    assert ("has no topic '/finger1/joint_states'; it has: /joint_states "
+            '(sensor_msgs/msg/JointState), /finger1/strain (std_msgs/msg/Float64)') in error
+    assert identify.main([str(bag), '--preset', 'fig3_viscous']) == 2
+    error = capsys.readouterr().err
+    assert "has joint 'hasel'; its joints: finger1 (--joint NAME chooses one)" in error
+    assert 'Traceback' not in error
 
 
 # the capacitance calibration ----------------------------------------------------------

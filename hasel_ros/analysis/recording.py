@@ -228,7 +228,7 @@ def _bag_library():
 
 
 def _choose_topic(topics, topic, path):
-    """Return the bag topic that ``topic`` (absolute or relative) names."""
+    """Return the bag topic that ``topic`` (absolute or relative) names in {name: type}."""
     wanted = topic if topic.startswith('/') else '/' + topic
     if wanted in topics:
         return wanted
@@ -240,8 +240,21 @@ def _choose_topic(topics, topic, path):
     if candidates:
         raise RecordingError(f'{path}: topic {topic!r} is ambiguous: '
                              f'{", ".join(candidates)}; give the full name')
-    raise RecordingError(f'{path} has no topic {topic!r}; it has: '
-                         f'{", ".join(sorted(topics)) or "none"}')
+    raise RecordingError(f'{path} has no topic {topic!r}; it has: {_listing(topics)}')
+
+
+def _topic_types(connections):
+    """Return {topic: its message type} of a bag's connections (types joined if several)."""
+    types = {}
+    for connection in connections:
+        types.setdefault(connection.topic, set()).add(connection.msgtype)
+    return {topic: ', '.join(sorted(names)) for topic, names in types.items()}
+
+
+def _listing(topics):
+    """Return 'name (type), ...' of ``topics`` ({name: type}), JointState topics first."""
+    order = sorted(topics, key=lambda name: (topics[name] != JOINT_STATE, name))
+    return ', '.join(f'{name} ({topics[name]})' for name in order) or 'no topics'
 
 
 def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
@@ -263,8 +276,11 @@ def read_bag(path, topic=DEFAULT_TOPIC, joint_name=None):
                              'recording was not closed (ros2 bag reindex can rebuild it)')
     try:
         with reader_class(path) as reader:
-            topics = {connection.topic for connection in reader.connections}
+            topics = _topic_types(reader.connections)
             chosen = _choose_topic(topics, topic, path)
+            if topics[chosen] != JOINT_STATE:
+                raise RecordingError(f'{path}: topic {chosen} carries {topics[chosen]}, not '
+                                     f'{JOINT_STATE}; it has: {_listing(topics)}')
             samples, stamps, joint_name = _joint_samples(reader, typestore, path, chosen,
                                                          joint_name)
             electrical = chosen.rpartition('/')[0] + '/' + ELECTRICAL_TOPIC
@@ -305,7 +321,7 @@ def _messages(reader, typestore, path, topic):
 
 def _joint_samples(reader, typestore, path, topic, joint_name):
     """Return the (time, voltage, stroke) samples on ``topic``, their stamps (ns) and the joint."""
-    samples, stamps, read = [], [], 0
+    samples, stamps, read, seen = [], [], 0, {}
     for message in _messages(reader, typestore, path, topic):
         read += 1
         if joint_name is None:
@@ -314,10 +330,13 @@ def _joint_samples(reader, typestore, path, topic, joint_name):
         if sample is not None:
             samples.append(sample)
             stamps.append(_nanoseconds(message.header.stamp))
+        elif not samples:
+            seen.update(dict.fromkeys(message.name))
     if not read:
         raise RecordingError(f'{path}: no message on {topic}')
     if not samples:
-        raise RecordingError(f'{path}: no message on {topic} has joint {joint_name!r}')
+        raise RecordingError(f'{path}: no message on {topic} has joint {joint_name!r}; its '
+                             f'joints: {", ".join(seen) or "none"} (--joint NAME chooses one)')
     return samples, stamps, joint_name
 
 
