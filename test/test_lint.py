@@ -43,3 +43,13 @@ def test_copyright_headers(repo):
     missing = [str(path.relative_to(repo)) for path in sources
                if not all(line in path.read_text() for line in LICENSE_LINES)]
     assert not missing, f'no Apache-2.0 copyright header in {missing}'
+
+
+@pytest.mark.linter
+def test_the_license_file_is_the_apache_2_text_that_package_xml_and_setup_py_name(repo):
+    text = (repo / 'LICENSE').read_text()
+    assert text.lstrip().startswith('Apache License\n                           Version 2.0, '
+                                    'January 2004\n')
+    assert 'END OF TERMS AND CONDITIONS' in text and 'APPENDIX: How to apply' in text
+    assert '<license>Apache-2.0</license>' in (repo / 'package.xml').read_text()
+    assert "license='Apache-2.0'" in (repo / 'setup.py').read_text()
