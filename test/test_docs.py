@@ -15,6 +15,7 @@
 """doc/: the generated parameter tables are those of the code."""
 
 import importlib.util
+import re
 
 import pytest
 
@@ -46,3 +47,33 @@ def test_the_tables_name_every_parameter_once_per_node(parameter_table):
             assert own.count(f'| `{name}` |') == (0 if shared else 1), (node, name)
     for name in parameter_table.ACTUATOR:
         assert tables.count(f'| `{name}` |') == 1, name
+
+
+def anchors(path):
+    """Return the anchors of a markdown page's headings, as GitHub makes them."""
+    found, counts = set(), {}
+    for line in path.read_text().splitlines():
+        heading = re.match(r'^#{1,6} (.*)$', line)
+        if not heading:
+            continue
+        slug = re.sub(r'[^\w\- ]', '', heading.group(1).strip().lower()).replace(' ', '-')
+        counts[slug] = counts.get(slug, -1) + 1
+        found.add(slug if not counts[slug] else f'{slug}-{counts[slug]}')
+    return found
+
+
+def test_every_link_between_the_pages_reaches_a_file_and_its_heading(repo):
+    pages = [repo / 'README.md', *sorted((repo / 'doc').glob('*.md'))]
+    broken = []
+    for page in pages:
+        text = re.sub(r'^```.*?^```', '', page.read_text(), flags=re.S | re.M)
+        for target in re.findall(r'\]\(([^)\s]+)\)', text):
+            if re.match(r'^[a-z]+:', target):
+                continue                                    # http:, https:, mailto:
+            name, _, anchor = target.partition('#')
+            linked = (page.parent / name).resolve() if name else page
+            if not linked.exists():
+                broken.append(f'{page.name}: {target} (no such file)')
+            elif anchor and linked.suffix == '.md' and anchor not in anchors(linked):
+                broken.append(f'{page.name}: {target} (no such heading)')
+    assert not broken, '\n'.join(broken)
