@@ -21,11 +21,11 @@
     max_voltage: 10000.0           # V
     command_timeout: 0.5           # s
     # closed loop (mode: closed_loop): kd of control.autotune(bandwidth=1.1), kp and ki raised
-    # for the load disturbance at 1 % (doc/control.md); it needs publish_rate >= 500 Hz
+    # for the load disturbance at 1 % (doc/control_results.md); it needs publish_rate >= 500 Hz
     publish_rate: 1000.0           # Hz
     proportional_gain: 4.0
     integral_gain: 160.0        # 1/s
     derivative_gain: 0.0334     # s
     output_delay: 0.0015           # s: the plant applies a command from its next sample
-    minimum_move_time: 0.04        # s: shortest move: tolerates late commands (doc/control.md)
-    feedback_delay_limit: 0.01     # s: an older measurement is too late to act on (doc/control.md)
+    minimum_move_time: 0.04        # s: shortest move: tolerates late commands (doc/control_results.md)
+    feedback_delay_limit: 0.01     # s: an older measurement is too late to act on (doc/control_tuning.md)

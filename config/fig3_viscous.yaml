@@ -20,7 +20,7 @@
     start_delay: 0.5               # s
     max_voltage: 10000.0           # V
     command_timeout: 0.5           # s
-    # closed loop (mode: closed_loop): gains of control.autotune(), doc/control.md;
+    # closed loop (mode: closed_loop): gains of control.autotune(), doc/control_tuning.md;
     # it needs publish_rate >= 500 Hz
     publish_rate: 1000.0           # Hz
     proportional_gain: 2.0

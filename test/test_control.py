@@ -17,7 +17,7 @@ The strain controller, in closed loop with the simulator at 1 kHz (no ROS).
 
 "After settling" means: over the last SETTLED_WINDOW seconds of a run, the
 largest |strain - setpoint|, not its mean, so residual ringing counts.  The
-goals of issue 14 (doc/control.md) are checked on simulated time: overshoot
+goals of issue 14 (doc/control_results.md) are checked on simulated time: overshoot
 and 2 % settling of steps, of a load disturbance, with a wrong model and
 with a delayed, jittery measurement.
 """
@@ -251,7 +251,7 @@ def test_the_presets_shortest_move_tolerates_late_commands(inertial):
     # output_delay says: the fastest move to 1 % (16 ms) overshoots by 18 %,
     # the preset's shortest move (40 ms) by about 1 %.  It settles within the
     # goal at 1 and 3 % (35 ms); the 5 % step takes 49 ms, within the factor
-    # of 2 that the goals allow for a wrong model (doc/control.md).
+    # of 2 that the goals allow for a wrong model (doc/control_results.md).
     goal = goal_time(inertial, 'inertial')
     assert INERTIAL_GAINS['minimum_move_time'] == 0.04
     for setpoint in (0.01, 0.03, 0.05):
@@ -403,7 +403,7 @@ def test_autotune_follows_the_linearized_model(inertial, viscous):
     assert closed_loop_poles(inertial, **autotune(inertial, bandwidth=1.1)) == pytest.approx(
         [-1.1 * omega] * 3, rel=1e-3)
     # the viscous preset ships autotune's gains; the inertial one its kd at bandwidth 1.1,
-    # with kp and ki raised (doc/control.md): a damped pair and a slower integral root
+    # with kp and ki raised (doc/control_results.md): a damped pair and a slower integral root
     assert preset_gains('fig3_viscous') == pytest.approx(autotune(viscous), rel=5e-3, abs=1e-4)
     shipped = preset_gains('fig3_inertial')
     tuned = autotune(inertial, bandwidth=1.1)

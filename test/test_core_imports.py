@@ -87,7 +87,8 @@ def test_the_plant_starts_without_the_slow_scipy_modules(repo):
 
 def test_the_first_move_of_a_controller_imports_nothing(repo):
     # The controller's first move once waited 150-250 ms for scipy.optimize (brentq in
-    # geometry.phi_for_strain): the first step of a closed-loop run overshot (doc/control.md).
+    # geometry.phi_for_strain): the first step of a closed-loop run overshot
+    # (doc/control_results.md).
     code = ('import sys\n'
             'from hasel_ros.model.actuator import Actuator\n'
             'from hasel_ros.control.strain_control import StrainController\n'

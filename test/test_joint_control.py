@@ -272,7 +272,7 @@ def test_bad_trajectories_are_refused_with_the_reason(times, strains, reason):
 
 def test_a_step_through_a_series_resistance_settles_within_the_goals():
     # 20 MOhm: the pouch charges in R C = 28 ms; without the charging lead the
-    # controller overshot this step by 18.5 % (doc/control.md).
+    # controller overshot this step by 18.5 % (doc/control_tuning.md).
     rig = Rig('fig3_viscous', model={'series_resistance': 2e7})
     rig.backend.set_actuator(rig.stack.pouch.with_values(series_resistance=2e7), reset=True)
     strains, applied = rig.run(0.95, 0.03)              # before the first polarity reversal

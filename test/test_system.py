@@ -116,7 +116,7 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
 
 # The inertial actuator's closed loop runs in the plant's own loop (the next
 # test): over topics, on a loaded machine, the command node's home missed
-# the 0.5 % band within 68 s (doc/control.md).
+# the 0.5 % band within 68 s (doc/control_results.md).
 @pytest.mark.parametrize('preset, setpoint, gains, seconds', [
     ('fig3_viscous', 0.03, (2.0, 97.8), 6.0)])
 def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, preset,
@@ -136,7 +136,7 @@ def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, 
         """One second of strain samples within 0.5 % of the setpoint."""
         last = np.array([m.data for m in strain[-1000:]])
         return np.max(np.abs(last - setpoint)) < 0.005 * setpoint
-    # How fast it settles is bench_control's (doc/control.md); a loaded machine
+    # How fast it settles is bench_control's (doc/control_results.md); a loaded machine
     # slows the loop's updates, so here it gets up to three times as long.
     harness.spin_until(settled, 20.0 + 12 * seconds)
     assert len(strain) < 100 + 3000 * seconds

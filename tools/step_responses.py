@@ -19,7 +19,7 @@ Closed-loop step responses over topics: plant, observer and command (bringup).
 
 For each Fig. 3 actuator and strain setpoints of 1 %, 3 % and 5 %, runs
 bringup on real time with the command node in closed loop (the preset's
-gains, doc/control.md), publishes the setpoint
+gains, doc/control_results.md), publishes the setpoint
 on ``strain_setpoint`` once it hears the nodes, and measures, on the
 observer's ``strain`` topic: the rise time (from the first non-zero voltage
 command to the first strain >= 0.9 setpoint), the overshoot (peak / setpoint

@@ -18,7 +18,7 @@ Closed-loop strain control of a Peano-HASEL actuator, stepped by the command nod
 ``StrainController.update(t, strain, setpoint, strain_rate, measured_at)``
 returns the voltage, V, to hold until the next update.  The command is built
 on the dimensionless voltage phi, which goes with Phi^2 as the electrostatic
-force does (doc/control.md has the derivation and how to tune it):
+force does (doc/control_tuning.md has the derivation and how to tune it):
 
     phi_command = g phi_ref(t) + S (kp (e_ref(t_m) - e) + kd (de_ref/dt(t_m) - de/dt))
 
@@ -804,7 +804,7 @@ def closed_loop_poles(actuator, proportional_gain, integral_gain, derivative_gai
     Return the roots, 1/s, of the closed loop that autotune() designs with these gains.
 
     The characteristic polynomial of autotune()'s docstring, linearized about
-    the middle of ``strains``: a check of gains set by hand (doc/control.md).
+    the middle of ``strains``: a check of gains set by hand (doc/control_tuning.md).
     """
     omega, zeta = _design_point(actuator, strains)
     return np.roots([1.0, 2.0 * zeta * omega + omega * omega * derivative_gain,
