@@ -186,6 +186,14 @@ def test_the_pages_have_shell_blocks_and_well_formed_marks():
             assert re.fullmatch(r'"[^"]+"', argument), f'{block}: prints needs "TEXT"'
         assert not ('skip' in block.marks and len(block.marks) > 1), (
             f'{block}: a skipped block has no other mark')
+    for page in PAGES:
+        lines = page.read_text().splitlines()
+        for index, line in enumerate(lines):
+            if line.startswith('<!-- doc-test:'):
+                below = next(k for k in range(index, len(lines))
+                             if not lines[k].startswith('<!-- doc-test:'))
+                assert re.match(r'^```(' + '|'.join(SHELLS) + r')\s*$', lines[below]), (
+                    f'{page.name}:{index + 1}: a doc-test mark stands right above a shell block')
 
 
 @pytest.mark.parametrize('block', BLOCKS, ids=str)
