@@ -51,7 +51,9 @@ TOOLS = ('predict', 'simulate', 'analyze', 'sweep', 'identify', 'emulator', 'pla
 MARK = re.compile(r'^<!-- doc-test: (?P<kind>skip|in the checkout|prints) (?P<argument>.*) -->$')
 TOOL_PATH = re.compile(r'"\$HASEL_ROS_BIN"/(?:' + '|'.join(TOOLS) + r')\b')
 HEREDOC = re.compile(r"<<-?\s*'?(\w+)'?")
-COMMAND_START = {'&&', '||', '|', ';', '&', '(', '$(', 'then', 'do', 'else', 'time'}
+COMMAND_START = {'&&', '||', '|', ';', '&', '(', '$(', 'then', 'do', 'else'}
+WRAPPERS = {'time', 'timeout', 'chrt', 'nohup', 'env', 'exec', 'sudo', 'taskset', 'nice'}
+"""Commands that run the command after their options (and numbers, signal names)."""
 BLOCK_TIMEOUT = 120.0
 """s a block may take; the longest, ./run_demo.sh, takes about 25 s."""
 
@@ -119,13 +121,16 @@ def command_words(line):
     lexer = shlex.shlex(line, posix=True, punctuation_chars=';&|()')
     lexer.commenters = '#'
     lexer.wordchars += '$/.-=:{}*+%@,~[]'
-    words, starts = [], True
+    words, starts, wrapped = [], True, False
     for token in lexer:
         if token in COMMAND_START or set(token) <= set(';&|()'):
-            starts = True
+            starts, wrapped = True, False
             continue
-        if starts and not re.match(r'^\w+=', token):
+        if wrapped and re.match(r'^(-.*|[0-9.,]+[smhd]?|[A-Z]+)$', token):
+            continue
+        if (starts or wrapped) and not re.match(r'^\w+=', token):
             words.append(token)
+            wrapped = token in WRAPPERS
             starts = False
     return words
 
