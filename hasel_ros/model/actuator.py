@@ -24,7 +24,9 @@ files in config/ (see hasel_ros.config.paramfile).
 from dataclasses import dataclass, fields, MISSING, replace
 import math
 
-from hasel_ros.model import dynamics, geometry
+import numpy as np
+
+from hasel_ros.model import dynamics, geometry, sensor_chain
 from hasel_ros.settings import Setting
 
 ACTUATOR_SETTINGS = {
@@ -50,17 +52,36 @@ ACTUATOR_SETTINGS = {
                          high=1e6),
     'leakage_resistance': Setting(0.0, 'Ohm', "the actuator's leakage resistance across its "
                                   'terminals (0 = none)', low=0.0, high=1e16),
+    'liquid_layer': Setting(0.0, 'm', 'thickness of the liquid dielectric left between the '
+                            'zipped films, in series with them (0 = none)', low=0.0, high=1e-3),
+    'sensor_window': Setting(0.0, 's', 'length of the moving average over which the stroke '
+                             'sensor reports the stroke (0 = none)', low=0.0, high=10.0),
+    'sensor_time_constant': Setting(0.0, 's', "time constant of the stroke sensor's "
+                                    'first-order lag (0 = none)', low=0.0, high=10.0),
+    'sensor_delay': Setting(0.0, 's', "the stroke sensor's delay (0 = none)", low=0.0,
+                            high=10.0),
+    'stroke_offset': Setting(0.0, 'm', 'constant the stroke sensor adds to the stack stroke '
+                             '(0 = none)', low=-1.0, high=1.0),
 }
 """
 The actuator parameters as Settings: unit, meaning, allowed closed range.
 
 Defaults are the Actuator's; NaN where it has none (the value must be given).
-The last four are the model's extensions (doc/model.md), each off at 0: the
-joint's values, which PouchStack.model_pouch shares out among its pouches.
+From series_resistance on, the model's terms (doc/model.md), each off at 0:
+EXTENSIONS, the liquid layer and the MEASUREMENT_CHAIN.
 """
 
 EXTENSIONS = ('series_resistance', 'current_limit', 'stiffness', 'leakage_resistance')
-"""The model's optional extensions, off at 0 (doc/model.md)."""
+"""
+The model's extensions of the dynamics, off at 0 (doc/model.md): the joint's
+values, which PouchStack.model_pouch shares out among its pouches.
+"""
+
+MEASUREMENT_CHAIN = ('sensor_window', 'sensor_time_constant', 'sensor_delay', 'stroke_offset')
+"""
+What the stroke sensor does to the stack's stroke, off at 0 (hasel_ros.model.sensor_chain,
+doc/model.md): they change what it reports, never the actuator's state.
+"""
 
 ELECTRICAL = ('series_resistance', 'current_limit', 'leakage_resistance')
 """The extensions of the amplifier's circuit: with any of them the pouch's charge is a state."""
@@ -113,6 +134,11 @@ class Actuator:
     current_limit: float = 0.0
     stiffness: float = 0.0
     leakage_resistance: float = 0.0
+    liquid_layer: float = 0.0
+    sensor_window: float = 0.0
+    sensor_time_constant: float = 0.0
+    sensor_delay: float = 0.0
+    stroke_offset: float = 0.0
 
     def __post_init__(self):
         """Validate every field (ParameterError on the first bad one)."""
@@ -170,20 +196,29 @@ class Actuator:
         """
         voltage = self.amplitude if voltage is None else voltage
         return (voltage * voltage * dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity
-                * self.width / (self.load_mass * self.gravity * self.film_thickness))
+                * self.width / (self.load_mass * self.gravity * self.effective_thickness))
 
     def voltage_for_phi(self, phi):
         """Inverse of phi(): the voltage magnitude, V, giving dimensionless voltage ``phi``."""
-        return math.sqrt(phi * self.load_mass * self.gravity * self.film_thickness
+        return math.sqrt(phi * self.load_mass * self.gravity * self.effective_thickness
                          / (dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity
                             * self.width))
 
+    @property
+    def effective_thickness(self):
+        """
+        Film thickness h, m, that the zipped films' force and capacitance act through.
+
+        With a liquid layer d between the zipped films (permittivity
+        LIQUID_PERMITTIVITY, in series with the two films): h + d eps_r / (2 eps_liquid).
+        """
+        return self.film_thickness + (self.liquid_layer * self.relative_permittivity
+                                      / (2.0 * LIQUID_PERMITTIVITY))
+
     def describe_extensions(self):
-        """Return the extensions that are on, in words ('the paper's model': none)."""
-        units = {'series_resistance': 'Ohm', 'current_limit': 'A', 'stiffness': 'N/m',
-                 'leakage_resistance': 'Ohm'}
-        on = [f'{name} {getattr(self, name):g} {unit}' for name, unit in units.items()
-              if getattr(self, name)]
+        """Return the dynamics' terms that are on, in words ('the paper's model': none)."""
+        on = [f'{name} {getattr(self, name):g} {ACTUATOR_SETTINGS[name].unit}'
+              for name in (*EXTENSIONS, 'liquid_layer') if getattr(self, name)]
         return 'the model with ' + ', '.join(on) if on else "the paper's model"
 
     @property
@@ -207,7 +242,7 @@ class Actuator:
     def zipped_capacitance(self):
         """Capacitance of the fully zipped pouch, F (two films in series over w L / 2)."""
         return (dynamics.VACUUM_PERMITTIVITY * self.relative_permittivity * self.width
-                * self.length / (4.0 * self.film_thickness))
+                * self.length / (4.0 * self.effective_thickness))
 
     def settled_voltage(self, voltage=None):
         """
@@ -334,6 +369,16 @@ class PouchStack:
                                  current_limit=pouch.current_limit / units,
                                  stiffness=units * pouch.stiffness,
                                  leakage_resistance=units * pouch.leakage_resistance)
+
+    def reported_stroke(self, times, pouch_strokes):
+        """
+        Return the stack's stroke as its sensor reports it, m, at ``times`` (s).
+
+        ``pouch_strokes``: one pouch's (m; one history per row too), through the
+        pouch's MEASUREMENT_CHAIN (hasel_ros.model.sensor_chain).
+        """
+        return sensor_chain.reported(sensor_chain.ChainTerms.of(self.pouch), times,
+                                     self.stroke(np.asarray(pouch_strokes, dtype=float)))
 
     def describe(self):
         """Return 'one pouch' or 'a stack of N pouches', for the tools' output."""

@@ -947,7 +947,7 @@ def parameters(actuator, rtol=RTOL, atol=ATOL):
         result[PARAM_FRINGE_CAPACITANCE] = (0.5 * dynamics.VACUUM_PERMITTIVITY
                                             * LIQUID_PERMITTIVITY * actuator.width)
         result[PARAM_FRINGE_RATIO] = (actuator.length * actuator.relative_permittivity
-                                      / (actuator.film_thickness * LIQUID_PERMITTIVITY))
+                                      / (actuator.effective_thickness * LIQUID_PERMITTIVITY))
         result[PARAM_CHARGE_ATOL] = CHARGE_ATOL * zipped
     return result
 
