@@ -76,15 +76,37 @@ def test_plot_writes_a_png(tmp_path, good_run, capsys):
     assert path.read_bytes().startswith(b'\x89PNG')
 
 
-def test_a_poor_fit_exits_1_with_the_table_and_no_file(tmp_path, make_fig3, capsys):
+def spliced_run(tmp_path, make_fig3):
+    """A recording whose rise is a faster oil's than its fall: no one viscosity fits both."""
     times, voltages, rise = square(make_fig3(0.3), seconds=12.0, on=(0.05, 4.05))
     _, _, fall = square(make_fig3(3.0), seconds=12.0, on=(0.05, 4.05))
-    path = write_csv(tmp_path / 'spliced.csv', times, voltages,
+    return write_csv(tmp_path / 'spliced.csv', times, voltages,
                      np.where(times < 4.05, rise, fall))
+
+
+def test_a_poor_fit_exits_0_and_writes_its_verdict_in_the_file(tmp_path, make_fig3, capsys):
+    path = spliced_run(tmp_path, make_fig3)
     output = tmp_path / 'fitted.yaml'
-    assert identify.main([path, '--preset', 'fig3_viscous', '--output', str(output)]) == 1
+    assert identify.main([path, '--preset', 'fig3_viscous', '--output', str(output)]) == 0
     captured = capsys.readouterr()
     assert 'poor fit: the model cannot follow the rise, fall' in captured.out
+    header = output.read_text().splitlines()[0]
+    assert 'Verdict: poor: the model cannot follow the rise, fall' in header
+    assert 'misfit phases: rise, fall' in header
+    assert load_parameters(output)['viscosity'] > 0.0
+    assert identify.main([path, '--preset', 'fig3_viscous', '--json']) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document['poor'] and document['verdict'].startswith('poor')
+    assert document['misfit_phases'] == ['rise', 'fall']
+
+
+def test_strict_makes_a_poor_fit_exit_1_without_the_file(tmp_path, make_fig3, capsys):
+    path = spliced_run(tmp_path, make_fig3)
+    output = tmp_path / 'fitted.yaml'
+    assert identify.main([path, '--preset', 'fig3_viscous', '--output', str(output),
+                          '--strict']) == 1
+    captured = capsys.readouterr()
+    assert 'poor fit' in captured.out
     assert 'not written' in captured.err and not output.exists()
 
 

@@ -71,7 +71,15 @@ def test_one_step_fits_the_resistance_and_the_spring_and_the_times(fitted):
     for name in FIT:
         assert abs(fitted.fitted[name] - getattr(TRUTH, name)) <= 3.0 * fitted.standard_error[name]
     assert set(fitted.correlation) == {(a, b) for i, a in enumerate(FIT) for b in FIT[i + 1:]}
-    assert fitted.unidentifiable == []
+    strong = [pair for pair, value in fitted.correlation.items() if abs(value) >= 0.99]
+    assert fitted.unidentifiable == strong
+
+
+def test_one_step_cannot_tell_the_permittivity_from_the_spring(fitted):
+    pair = ('relative_permittivity', 'stiffness')
+    assert abs(fitted.correlation[pair]) >= identification.CORRELATION_LIMIT
+    assert pair in fitted.unidentifiable
+    assert 'pulse train' in fitted.as_dict()['separated_by'][' '.join(pair)]
 
 
 def test_the_paper_model_cannot_follow_the_same_step():
@@ -101,14 +109,15 @@ def test_known_resistance_and_stiffness_are_recovered_within_two_standard_errors
         assert abs(result.fitted[name] - getattr(TRUTH, name)) <= 2.0 * result.standard_error[name]
 
 
-def test_a_correlated_pair_with_loose_errors_is_called_unidentifiable(fitted):
-    pair = ('relative_permittivity', 'stiffness')
-    tight = replace(fitted, correlation={**fitted.correlation, pair: 0.999})
-    assert tight.unidentifiable == []        # correlated, yet both errors are small
-    loose = replace(tight, standard_error={**fitted.standard_error,
-                                           'stiffness': 0.5 * fitted.fitted['stiffness']})
-    assert loose.unidentifiable == [pair]
-    assert loose.as_dict()['unidentifiable'] == [list(pair)]
+def test_a_correlation_alone_flags_a_pair_whatever_the_errors(fitted):
+    pair = ('viscosity', 'series_resistance')
+    others = {key: 0.0 for key in fitted.correlation}
+    weak = replace(fitted, correlation={**others, pair: 0.989})
+    assert weak.unidentifiable == []
+    strong = replace(weak, correlation={**others, pair: -0.99})
+    assert strong.unidentifiable == [pair]      # however small the standard errors
+    assert 'several voltages' in strong.as_dict()['separated_by']['viscosity series_resistance']
+    assert strong.as_dict()['unidentifiable'] == [list(pair)]
 
 
 def write_csv(path, times, voltages, strokes):

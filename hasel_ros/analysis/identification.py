@@ -47,33 +47,71 @@ from hasel_ros.analysis.cycle import (
     STATUS_TOO_LONG,
 )
 from hasel_ros.model import charging, geometry, prediction
-from hasel_ros.model.actuator import ACTUATOR_SETTINGS, PouchStack, UNITS_IN_SERIES
+from hasel_ros.model.actuator import (
+    ACTUATOR_SETTINGS,
+    LIQUID_PERMITTIVITY,
+    PouchStack,
+    UNITS_IN_SERIES,
+)
 from hasel_ros.model.ensemble import simulate_batch
 from hasel_ros.model.simulator import check_history, SimulationError
 
+LINEAR = ('stroke_offset',)
+"""Fitted parameters that take either sign: fitted linearly, in shares of the stroke range."""
+
 CONTINUOUS = ('viscosity', 'relative_permittivity', 'load_mass', 'eta', 'stiffness',
-              'series_resistance', 'current_limit', 'leakage_resistance')
-"""Actuator parameters that can be fitted by least squares (positive, fitted in log space)."""
+              'series_resistance', 'current_limit', 'leakage_resistance', 'liquid_layer',
+              'sensor_window', 'sensor_time_constant', 'sensor_delay') + LINEAR
+"""
+Actuator parameters that can be fitted by least squares: positive ones in log
+space, LINEAR ones linearly.
+"""
 
 EXTENSION_BOUNDS = {'stiffness': (1e-3, 1e6), 'series_resistance': (1e3, 1e12),
-                    'current_limit': (1e-8, 1.0), 'leakage_resistance': (1e5, 1e16)}
+                    'current_limit': (1e-8, 1.0), 'leakage_resistance': (1e5, 1e16),
+                    'liquid_layer': (1e-8, 1e-3), 'sensor_window': (1e-4, 10.0),
+                    'sensor_time_constant': (1e-4, 10.0), 'sensor_delay': (1e-5, 10.0)}
 """
-The fit's range of each model extension (SI units): their settings allow 0
-(off), which log space cannot take; a fit of one starts it within.
+The fit's range of each model term that is off at 0 (SI units, the joint's):
+their settings allow 0, which log space cannot take; a fit of one starts it within.
+"""
+
+STACK_SCALED = {'series_resistance': 1, 'stiffness': 1, 'leakage_resistance': 1,
+                'current_limit': -1}
+"""
+Terms that PouchStack.model_pouch scales by units_in_series (to this power):
+the fit's bound applies to the model pouch's value.
 """
 
 CORRELATION_LIMIT = 0.99
-"""
-|correlation| of two fitted parameters (log space) above which, if either has a
-standard error over RELATIVE_ERROR_LIMIT of its value, the recording cannot tell
-them apart.
-"""
-
-RELATIVE_ERROR_LIMIT = 0.1
-"""Relative standard error that, with a correlation above CORRELATION_LIMIT, marks a pair."""
+"""|correlation| of two fitted parameters above which the recording cannot tell them apart."""
 
 FITTABLE = CONTINUOUS + ('units_in_series',)
 """Everything --fit accepts."""
+
+_STATIC = ('relative_permittivity', 'load_mass', 'liquid_layer')
+_CHAIN = ('sensor_window', 'sensor_time_constant', 'sensor_delay')
+
+SEPARATING = (
+    (_STATIC, ('stiffness',), 'a pulse train over the static curve (steps to several '
+     'voltages, each held to its plateau)'),
+    (_STATIC + ('stiffness',), ('stroke_offset',), 'a recording that starts at rest before '
+     'the first voltage-on'),
+    (('viscosity', 'eta'), ('series_resistance', 'current_limit') + _CHAIN,
+     'steps to several voltages (the viscous times scale with the voltage; the charging '
+     "and the sensor's do not)"),
+    (_CHAIN, _CHAIN, 'a step sampled at 1 kHz or faster over its first 100 ms (the dead '
+     "time, the lag's exponential and the average's ramp differ there)"),
+    (('leakage_resistance',), CONTINUOUS, 'a long hold at one voltage (the leakage drifts '
+     'over its R C time)'),
+    (('series_resistance', 'current_limit'), ('series_resistance', 'current_limit'),
+     'steps to several voltages (the current limit acts only on large ones)'),
+)
+"""For pairs of fitted names, one from each group: the recording that would separate them."""
+
+OTHER_RECORDING = ('a recording that moves the two differently: other voltages, holds or '
+                   'sample rates')
+"""What separates a pair that SEPARATING does not name."""
 
 DEFAULT_FIT = ('viscosity', 'relative_permittivity')
 """The time scale and the strain: what a recording identifies best."""
@@ -121,6 +159,15 @@ _IDENTIFIABLE = {'relative_permittivity': (1, 0, 0, 0, 0, 0), 'load_mass': (-1, 
                  'viscosity': (0, 1, 0, 0, 0, 0), 'eta': (0, 1, 0, 0, 0, 0),
                  'stiffness': (0, 0, 1, 0, 0, 0), 'series_resistance': (0, 0, 0, 1, 0, 0),
                  'current_limit': (0, 0, 0, 0, 1, 0), 'leakage_resistance': (0, 0, 0, 0, 0, 1)}
+
+
+def separating_recording(pair):
+    """Return the recording that would tell the two names of ``pair`` apart, in words."""
+    a, b = pair
+    for first, second, text in SEPARATING:
+        if (a in first and b in second) or (b in first and a in second):
+            return text
+    return OTHER_RECORDING
 
 
 class IdentificationError(ValueError):
@@ -180,30 +227,86 @@ class Identification:
     evaluations: int
     """Model evaluations (simulated parameter sets) the fit took."""
 
+    recordings: tuple = ()
+    """Of a shared fit (identify_shared): one RecordingFit per recording; else empty."""
+
     @property
     def poor(self):
         """Whether some phase misfits (the model cannot follow the recording)."""
         return bool(self.misfit_phases)
 
     @property
-    def unidentifiable(self):
-        """Pairs of fitted names the recording cannot tell apart (CORRELATION_LIMIT), a list."""
-        def loose(name):
-            error = self.standard_error[name]
-            return not error <= RELATIVE_ERROR_LIMIT * abs(self.fitted[name])
+    def verdict(self):
+        """'good', or 'poor: the model cannot follow the <phases>' (doc/identify.md)."""
+        if not self.poor:
+            return 'good'
+        return 'poor: the model cannot follow the ' + ', '.join(self.misfit_phases)
 
+    @property
+    def unidentifiable(self):
+        """
+        Pairs of fitted names the recording cannot tell apart, a list.
+
+        Those whose |correlation| reaches CORRELATION_LIMIT (or is NaN: a
+        singular Jacobian), whatever their standard errors say.
+        """
         return [pair for pair, value in self.correlation.items()
-                if not abs(value) <= CORRELATION_LIMIT and (loose(pair[0]) or loose(pair[1]))]
+                if not abs(value) < CORRELATION_LIMIT]
 
     def as_dict(self):
         """Return the JSON contract of ``identify --json`` (doc/identify.md)."""
-        return {'fitted': dict(self.fitted), 'standard_error': dict(self.standard_error),
-                'correlation': {f'{a} {b}': value for (a, b), value in self.correlation.items()},
-                'unidentifiable': [list(pair) for pair in self.unidentifiable],
-                'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
-                'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
-                'poor': self.poor, 'measured': dict(self.measured), 'model': dict(self.model),
-                'model_basis': dict(self.model_basis)}
+        result = {'fitted': dict(self.fitted), 'standard_error': dict(self.standard_error),
+                  'correlation': {f'{a} {b}': value
+                                  for (a, b), value in self.correlation.items()},
+                  'unidentifiable': [list(pair) for pair in self.unidentifiable],
+                  'separated_by': {f'{a} {b}': separating_recording((a, b))
+                                   for a, b in self.unidentifiable},
+                  'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
+                  'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
+                  'poor': self.poor, 'verdict': self.verdict, 'measured': dict(self.measured),
+                  'model': dict(self.model), 'model_basis': dict(self.model_basis)}
+        if self.recordings:
+            result['recordings'] = [fit.as_dict() for fit in self.recordings]
+        return result
+
+
+@dataclass(frozen=True)
+class RecordingFit:
+    """One recording of a shared fit: its residuals and times under the shared parameters."""
+
+    file: str
+    """The recording's name (its path, as given)."""
+
+    rms_residual: float
+    """RMS of model - measured stroke, share of this recording's stroke range."""
+
+    phase_rms: dict
+    """Phase -> RMS residual there, share of the range (None: no sample)."""
+
+    noise: float
+    """Estimated sensor noise, share of the range."""
+
+    misfit_phases: tuple
+    """Phases of this recording whose systematic residual exceeds MISFIT_THRESHOLD."""
+
+    measured: dict
+    """t_rise, t_fall (s), e_eq of the recording (None: not measured)."""
+
+    model: dict
+    """The same of the fitted model (see model_basis)."""
+
+    model_basis: dict
+    """Key of ``model`` -> where its value comes from, in words."""
+
+    fitted_stroke: np.ndarray
+    """The fitted model's stroke (as the sensor reports it), m."""
+
+    def as_dict(self):
+        """Return this recording's entry of ``recordings`` in ``identify --json``."""
+        return {'file': self.file, 'rms_residual': self.rms_residual,
+                'phase_rms': dict(self.phase_rms), 'noise': self.noise,
+                'misfit_phases': list(self.misfit_phases), 'measured': dict(self.measured),
+                'model': dict(self.model), 'model_basis': dict(self.model_basis)}
 
 
 def check_fit_names(names, actuator=None):
@@ -227,10 +330,15 @@ def check_fit_names(names, actuator=None):
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise IdentificationError('--fit names ' + ', '.join(repeated) + ' more than once')
-    continuous = [name for name in names if name in CONTINUOUS]
+    continuous = [name for name in names if name in _IDENTIFIABLE]
     matrix = np.array([_IDENTIFIABLE[name] for name in continuous], dtype=float).reshape(-1, 6)
     if 'stiffness' not in names and not (actuator is not None and actuator.stiffness > 0.0):
         matrix[:, 2] = 0.0      # no spring: load_mass acts through eps_r / M, eta mu / M only
+    if 'liquid_layer' in names and 'relative_permittivity' in names:
+        raise IdentificationError(
+            'cannot fit relative_permittivity and liquid_layer together: the zipped films '
+            'pull with eps_r / (h + d eps_r / (2 eps_liquid)) only, so their fits are not '
+            "unique; fix relative_permittivity at the film's value and fit liquid_layer")
     if np.linalg.matrix_rank(matrix) < len(continuous):
         raise IdentificationError(
             'cannot fit ' + ', '.join(continuous) + ' together: the model depends on them '
@@ -302,59 +410,117 @@ def _longest_run(flags):
     return int(lengths[best]), int(edges[2 * best])
 
 
-class _Problem:
-    """The residual of one choice of fitted names and units, with evaluation counting."""
+class _Recording:
+    """One recording of a fit: its voltage history, its usable strokes and their weight."""
 
-    def __init__(self, base, names, units, times, voltages, strokes, usable):
-        self.base, self.names, self.units = base, names, units
-        self.times, self.voltages = times, voltages
+    def __init__(self, times, voltages, strokes, usable, weight=1.0):
+        self.times, self.voltages, self.usable = times, voltages, usable
+        self.strokes = strokes
         self.measured = strokes[usable]
-        self.usable = usable
         self.scale = float(np.ptp(self.measured))
-        self.evaluations = 0
-        bounds = [EXTENSION_BOUNDS.get(name, (ACTUATOR_SETTINGS[name].low,
-                                              ACTUATOR_SETTINGS[name].high)) for name in names]
-        self.lower = np.log([b[0] for b in bounds]).reshape(-1) + 2.0 * STEP
-        self.upper = np.log([b[1] for b in bounds]).reshape(-1) - 2.0 * STEP
-        self._last = (None, None)
+        self.weight = weight
 
     def thinned(self, samples):
-        """Return the problem on every k-th sample (about ``samples``) and every voltage change."""
+        """Return it on every k-th sample (about ``samples``) and every voltage change."""
         step = max(1, self.times.size // samples)
         keep = np.zeros(self.times.size, dtype=bool)
         keep[::step] = True
         keep[1:] |= self.voltages[1:] != self.voltages[:-1]
-        strokes = np.full(self.times.size, np.nan)
-        strokes[self.usable] = self.measured
-        return _Problem(self.base, self.names, self.units, self.times[keep],
-                        self.voltages[keep], strokes[keep], self.usable[keep])
+        return _Recording(self.times[keep], self.voltages[keep], self.strokes[keep],
+                          self.usable[keep], self.weight)
+
+
+class _Problem:
+    """
+    The residual of one choice of fitted names and units, with evaluation counting.
+
+    Over one recording or several (``recordings``: _Recording), their residuals
+    one vector, each in shares of its own stroke range and weighted so that
+    each recording's mean square counts alike.
+    """
+
+    def __init__(self, base, names, units, recordings):
+        self.base, self.names, self.units = base, names, units
+        self.recordings = recordings
+        self.evaluations = 0
+        first = recordings[0]
+        self.times, self.voltages, self.usable = first.times, first.voltages, first.usable
+        self.measured, self.scale = first.measured, first.scale
+        bounds = []
+        for name in names:
+            if name in LINEAR:
+                bounds.append((-1.0, 1.0))      # shares of the stroke range
+                continue
+            low, high = EXTENSION_BOUNDS.get(name, (ACTUATOR_SETTINGS[name].low,
+                                                    ACTUATOR_SETTINGS[name].high))
+            power = STACK_SCALED.get(name, 0)
+            setting = ACTUATOR_SETTINGS[name]
+            if power:       # the model pouch's value must stay within the setting's range
+                high = min(high, setting.high / units ** power if power > 0 else high)
+                low = max(low, setting.low / units ** power if power < 0 else low)
+            bounds.append((math.log(low) + 2.0 * STEP, math.log(high) - 2.0 * STEP))
+        self.lower = np.array([b[0] for b in bounds], dtype=float)
+        self.upper = np.array([b[1] for b in bounds], dtype=float)
+        self._last = (None, None)
+
+    @classmethod
+    def of(cls, base, names, units, times, voltages, strokes, usable):
+        """Return the problem of one recording."""
+        return cls(base, names, units, [_Recording(times, voltages, strokes, usable)])
+
+    def thinned(self, samples):
+        """Return the problem on every k-th sample (about ``samples`` each) and every edge."""
+        return _Problem(self.base, self.names, self.units,
+                        [recording.thinned(samples) for recording in self.recordings])
+
+    def value(self, name, coordinate):
+        """Return the SI value of fitted ``name`` at its fit coordinate."""
+        if name in LINEAR:
+            return float(coordinate) * self.scale
+        return float(math.exp(coordinate))
+
+    def coordinate(self, name, value):
+        """Return the fit coordinate of ``name`` at its SI ``value``."""
+        return value / self.scale if name in LINEAR else math.log(value)
 
     def actuator(self, x):
-        """Return the actuator with the fitted names at exp(x)."""
-        return self.base.with_values(**{n: float(math.exp(v)) for n, v in zip(self.names, x)})
+        """Return the actuator with the fitted names at coordinates ``x``."""
+        return self.base.with_values(**{n: self.value(n, v) for n, v in zip(self.names, x)})
 
     def strokes(self, points):
-        """Simulate the stack at every row of ``points`` (log parameters) in one batch, m."""
+        """Simulate each recording at every row of ``points`` in one batch: a list, m."""
         return self.stack_strokes([self.actuator(x) for x in points])
 
     def stack_strokes(self, pouches):
-        """Simulate the stack of each of ``pouches`` (Actuator) in one batch, m."""
+        """
+        Simulate the stack of each of ``pouches`` (Actuator) on each recording, m.
+
+        A list (one array per recording, a row per pouch): the stroke as the
+        pouch's measurement chain reports it.
+        """
         actuators = [PouchStack(pouch, self.units).model_pouch for pouch in pouches]
         self.evaluations += len(actuators)
-        try:
-            trajectory = simulate_batch(actuators, self.times,
-                                        np.broadcast_to(self.voltages,
-                                                        (len(actuators), self.times.size)))
-        except SimulationError as error:
-            raise IdentificationError(f'the model failed during the fit: {error}')
-        return self.units * trajectory.stroke
+        result = []
+        for recording in self.recordings:
+            try:
+                trajectory = simulate_batch(actuators, recording.times,
+                                            np.broadcast_to(recording.voltages,
+                                                            (len(actuators),
+                                                             recording.times.size)))
+            except SimulationError as error:
+                raise IdentificationError(f'the model failed during the fit: {error}')
+            result.append(np.array([PouchStack(pouch, self.units).reported_stroke(
+                recording.times, row) for pouch, row in zip(pouches, trajectory.stroke)]))
+        return result
 
     def residuals_of(self, strokes):
-        """Residuals (share of the range) of simulated stack strokes, one row per set."""
-        return (strokes[..., self.usable] - self.measured) / self.scale
+        """Residuals (shares of the ranges, weighted) of simulated strokes, one row per set."""
+        return np.concatenate([(rows[..., recording.usable] - recording.measured)
+                               * (recording.weight / recording.scale)
+                               for rows, recording in zip(strokes, self.recordings)], axis=-1)
 
     def residuals(self, x):
-        """Return the residual vector at log parameters ``x``."""
+        """Return the residual vector at coordinates ``x``."""
         if self._last[0] is None or not np.array_equal(self._last[0], x):
             self._last = (np.array(x), self.residuals_of(self.strokes([x]))[0])
         return self._last[1]
@@ -392,17 +558,46 @@ def _plateau(actuator, voltages, strokes, usable, units):
     return float(np.median(levels)) / (units * actuator.rest_length), float(np.median(applied))
 
 
+def _scale_step(actuator, name, ratio):
+    """Return the step in log ``name`` (of _STATIC) that multiplies phi by ``ratio``."""
+    if name == 'load_mass':
+        return -math.log(ratio)
+    if name == 'relative_permittivity':
+        return math.log(ratio)
+    thickness = actuator.effective_thickness / ratio - actuator.film_thickness
+    if thickness <= 0.0:
+        return 0.0
+    layer = thickness * 2.0 * LIQUID_PERMITTIVITY / actuator.relative_permittivity
+    return math.log(layer / actuator.liquid_layer)
+
+
 def _grid_points(problem, x, axes):
-    """Return every combination of log(factors) added to ``x``; ``axes``: [(index, factors)]."""
+    """
+    Return every combination of the axes' steps added to ``x``; ``axes``: [(index, factors)].
+
+    Factors multiply a log-space name; a LINEAR name's axis gives shares of the range to add.
+    """
     points = np.tile(x, (1, 1))
     for index, factors in axes:
+        steps = factors if problem.names[index] in LINEAR else np.log(factors)
         points = np.repeat(points, len(factors), axis=0)
-        points[:, index] += np.tile(np.log(factors), len(points) // len(factors))
+        points[:, index] += np.tile(steps, len(points) // len(factors))
     return np.unique(np.array([problem.clip(p) for p in points]), axis=0)
 
 
 EXTENSION_FACTORS = 10.0 ** np.linspace(-1.5, 1.5, 7)
 """The start grid's factors on each fitted extension, one at a time, after the coarse grid."""
+
+OFFSET_STEPS = np.linspace(-0.05, 0.05, 5)
+"""The start grid's steps on a fitted stroke offset, shares of the stroke range."""
+
+
+def _offset_start(problem, strokes):
+    """Return the stroke before the first voltage-on (m): a fitted offset's start."""
+    on, _ = cycle_analysis.CycleAnalyzer(problem.base).voltage_levels
+    first = np.flatnonzero(np.abs(problem.voltages) >= on)
+    before = problem.usable[:first[0]] if first.size else problem.usable[:0]
+    return float(np.median(strokes[:first[0]][before])) if before.any() else 0.0
 
 RISE_SHARE = 0.3
 """A fitted charging starts with its time (RC, C V / current_limit) this share of the rise."""
@@ -412,6 +607,12 @@ ELASTIC_SHARE = 0.2
 
 RETENTION = 30.0
 """A fitted leakage starts with its time (R_leak C) this many times the recording's length."""
+
+LIQUID_SHARE = 1.0
+"""A fitted liquid layer starts this share of the film's thickness."""
+
+CHAIN_SHARES = {'sensor_window': 1.0, 'sensor_time_constant': 0.2, 'sensor_delay': 0.05}
+"""A fitted sensor term starts at this share of the measured rise time (the average: all of it)."""
 
 
 def _extension_start(problem, name, strain, voltage, strokes):
@@ -424,6 +625,8 @@ def _extension_start(problem, name, strain, voltage, strokes):
     base, units = problem.base, problem.units
     if getattr(base, name) > 0.0:
         return getattr(base, name)
+    if name == 'liquid_layer':
+        return LIQUID_SHARE * base.film_thickness
     strain = strain if strain is not None and 0.0 < strain < geometry.MAX_STRAIN else \
         base.equilibrium_strain()
     voltage = voltage or base.amplitude
@@ -435,6 +638,8 @@ def _extension_start(problem, name, strain, voltage, strokes):
     analyzed = _cycle_means(cycle_analysis.analyze(base, problem.times, problem.voltages,
                                                    strokes, rest_length=units * base.rest_length))
     rise = analyzed['t_rise'] or base.tau_inertial * (1.0 + 24.0 * base.eta * base.tau_ratio)
+    if name in CHAIN_SHARES:
+        return CHAIN_SHARES[name] * rise
     if name == 'series_resistance':
         return RISE_SHARE * rise / stack
     return stack * voltage / (RISE_SHARE * rise)
@@ -454,21 +659,25 @@ def _start(problem, strokes):
     """
     base, names = problem.base, problem.names
     strain, voltage = _plateau(base, problem.voltages, strokes, problem.usable, problem.units)
-    x = np.log([_extension_start(problem, name, strain, voltage, strokes)
-                if name in EXTENSION_BOUNDS else getattr(base, name) for name in names])
-    scale = [names.index(n) for n in ('relative_permittivity', 'load_mass') if n in names]
+    x = np.array([problem.coordinate(name, _offset_start(problem, strokes))
+                  if name in LINEAR else math.log(
+                      _extension_start(problem, name, strain, voltage, strokes)
+                      if name in EXTENSION_BOUNDS else getattr(base, name))
+                  for name in names], dtype=float)
+    scale = [names.index(n) for n in _STATIC if n in names]
     timescale = [names.index(n) for n in ('viscosity', 'eta') if n in names]
+    x = problem.clip(x)
     if scale and strain is not None and 0.0 < strain < geometry.MAX_STRAIN:
         start = PouchStack(problem.actuator(x), problem.units).model_pouch
         wanted = geometry.phi_for_strain(strain, start.elastic_ratio)
         now = start.phi(start.settled_voltage(voltage))
         if wanted > 0.0 and now > 0.0:
-            sign = -1.0 if names[scale[0]] == 'load_mass' else 1.0
-            x[scale[0]] += sign * math.log(wanted / now)
+            x[scale[0]] += _scale_step(start, names[scale[0]], wanted / now)
     x = problem.clip(x)
     coarse = problem.thinned(GRID_SAMPLES)
     extensions = [[(i, EXTENSION_FACTORS)] for i, name in enumerate(names)
                   if name in EXTENSION_BOUNDS]
+    extensions += [[(i, OFFSET_STEPS)] for i, name in enumerate(names) if name in LINEAR]
     for number, (strain_factors, time_factors) in enumerate(GRIDS):
         grids = [[(i, strain_factors) for i in scale[:1]]
                  + [(i, time_factors) for i in timescale[:1]]]
@@ -491,13 +700,14 @@ def _fit(problem, strokes):
     return result.x, problem.residuals(result.x), result.jac
 
 
-def _standard_errors(names, x, residuals, jac):
+def _standard_errors(problem, x, residuals, jac):
     """
     Return (standard errors SI units, correlations) from cov = s^2 (J^T J)^-1 in log space.
 
     Delta-method errors; the correlations of each pair of names (NaN: the
     Jacobian is singular, the errors inf).
     """
+    names = problem.names
     if jac is None:
         return {}, {}
     dof = max(residuals.size - len(names), 1)
@@ -508,7 +718,7 @@ def _standard_errors(names, x, residuals, jac):
     except np.linalg.LinAlgError:
         return {name: math.inf for name in names}, {pair: math.nan for pair in pairs}
     spread = np.sqrt(np.maximum(np.diag(covariance), 0.0))
-    errors = {name: float(math.exp(value) * spread[i])
+    errors = {name: float((problem.scale if name in LINEAR else math.exp(value)) * spread[i])
               for i, (name, value) in enumerate(zip(names, x))}
     with np.errstate(invalid='ignore', divide='ignore'):
         correlation = covariance / np.outer(spread, spread)
@@ -614,11 +824,10 @@ def _phases(times, measured, model):
     return masks
 
 
-def _fit_units(actuator, names, units, times, voltages, strokes, usable):
+def _fit_units(actuator, names, units, recordings):
     """Fit the continuous names for ``units`` pouches: (problem, x, residuals, jac)."""
-    problem = _Problem(actuator, [n for n in names if n in CONTINUOUS], units, times,
-                       voltages, strokes, usable)
-    return (problem, *_fit(problem, strokes))
+    problem = _Problem(actuator, [n for n in names if n in CONTINUOUS], units, recordings)
+    return (problem, *_fit(problem, recordings[0].strokes))
 
 
 def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_series=1,
@@ -628,26 +837,59 @@ def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_serie
 
     ``actuator`` (hasel_ros.model.actuator.Actuator) is the start and holds the
     fixed parameters; times s, voltages V, strokes m (of the stack of
-    ``units_in_series`` pouches, zero at rest, the model starting at rest at
-    times[0]).  ``rest_length`` (m; 0: the stack's from the model) is what
-    the reported strains divide by, as the observer's.  Returns an
+    ``units_in_series`` pouches as its sensor reports them, the model starting
+    at rest at times[0]).  ``rest_length`` (m; 0: the stack's from the model)
+    is what the reported strains divide by, as the observer's.  Returns an
     Identification; IdentificationError for a recording or a choice of
     names that cannot be fitted.
     """
+    return _identify(actuator, [(times, voltages, strokes)], fit, units_in_series, rest_length)
+
+
+def identify_shared(actuator, recordings, fit=DEFAULT_FIT, units_in_series=1, rest_length=0.0):
+    """
+    Fit one parameter set to several recordings of one actuator at once.
+
+    ``recordings``: (name, times, voltages, strokes) each, with its own voltage
+    history and rate (arguments as identify()'s).  Each recording's residual
+    is in shares of its own stroke range and each counts alike, whatever its
+    samples: the Identification's rms_residual is the root of the mean of
+    their mean squares, its phases and times those of the first recording,
+    and ``recordings`` one RecordingFit each.
+    """
+    recordings = list(recordings)
+    if len(recordings) < 2:
+        raise IdentificationError('a shared fit needs two recordings or more')
+    result = _identify(actuator, [r[1:] for r in recordings], fit, units_in_series, rest_length)
+    names = [r[0] for r in recordings]
+    return replace(result, recordings=tuple(replace(fit, file=name)
+                                            for fit, name in zip(result.recordings, names)))
+
+
+def _identify(actuator, histories, fit, units_in_series, rest_length):
+    """identify() over one or several (times, voltages, strokes) histories."""
     names = check_fit_names(fit, actuator)
-    times, voltages, strokes, usable = check_recording(actuator, times, voltages, strokes)
+    checked = [check_recording(actuator, *history) for history in histories]
+    weight = 1.0
+    recordings = []
+    for times, voltages, strokes, usable in checked:
+        if len(checked) > 1:
+            total = sum(int(c[3].sum()) for c in checked)
+            weight = math.sqrt(total / (len(checked) * int(usable.sum())))
+        recordings.append(_Recording(times, voltages, strokes, usable, weight))
     units = UNITS_IN_SERIES.check('units_in_series', units_in_series)
     if 'units_in_series' in names:
-        if not ({'relative_permittivity', 'load_mass'} & set(names)):
-            strain, voltage = _plateau(actuator, voltages, strokes, usable, 1)
+        first = recordings[0]
+        if not (set(_STATIC) & set(names)):
+            strain, voltage = _plateau(actuator, first.voltages, first.strokes, first.usable, 1)
             if strain is not None and strain > 0.0:
                 units = int(np.clip(round(strain / actuator.equilibrium_strain(voltage)),
                                     UNITS_IN_SERIES.low, UNITS_IN_SERIES.high))
-        tried = _search_units(actuator, names, units, times, voltages, strokes, usable)
+        tried = _search_units(actuator, names, units, recordings)
     else:
-        tried = [_fit_units(actuator, names, units, times, voltages, strokes, usable)]
+        tried = [_fit_units(actuator, names, units, recordings)]
     problem, x, residuals, jac = min(tried, key=lambda fit: float(fit[2] @ fit[2]))
-    result = _result(problem, x, residuals, jac, strokes, rest_length)
+    result = _result(problem, x, residuals, jac, rest_length)
     evaluations = sum(fit[0].evaluations for fit in tried)
     if 'units_in_series' not in names:
         return replace(result, evaluations=evaluations)
@@ -656,7 +898,7 @@ def identify(actuator, times, voltages, strokes, fit=DEFAULT_FIT, units_in_serie
                    standard_error={**result.standard_error, 'units_in_series': None})
 
 
-def _search_units(actuator, names, start, times, voltages, strokes, usable):
+def _search_units(actuator, names, start, recordings):
     """Fit at ``start`` pouches, step to neighbouring integers while the cost falls; return all."""
     def cost(fit):
         return float(fit[2] @ fit[2])
@@ -665,7 +907,7 @@ def _search_units(actuator, names, start, times, voltages, strokes, usable):
 
     def at(units):
         if units not in tried:
-            tried[units] = _fit_units(actuator, names, units, times, voltages, strokes, usable)
+            tried[units] = _fit_units(actuator, names, units, recordings)
         return tried[units]
 
     best = start
@@ -676,26 +918,26 @@ def _search_units(actuator, names, start, times, voltages, strokes, usable):
     return list(tried.values())
 
 
-def _result(problem, x, residuals, jac, strokes, measured_rest_length):
-    """Assemble the Identification of the fit at ``x``."""
-    names = problem.names
-    fitted_actuator = problem.actuator(x)
-    rest_length = PouchStack(fitted_actuator, problem.units, measured_rest_length).rest_length
-    fitted_stroke = problem.strokes([x])[0]
-    initial_stroke = problem.stack_strokes([problem.base])[0]
-    fitted = {name: float(math.exp(value)) for name, value in zip(names, x)}
-    errors, correlation = _standard_errors(names, x, residuals, jac)
+def _judge(problem, recording, fitted_actuator, fitted_stroke, rest_length):
+    """
+    Return the RecordingFit (file '') of the fitted model on ``recording``.
+
+    Its RMS residual, per phase, the phases that misfit and the measured and
+    fitted t_R, t_F and e_eq.
+    """
     model_pouch = PouchStack(fitted_actuator, problem.units).model_pouch
-    measured = cycle_analysis.analyze(model_pouch, problem.times, problem.voltages, strokes,
+    times, voltages, strokes, usable = (recording.times, recording.voltages, recording.strokes,
+                                        recording.usable)
+    measured = cycle_analysis.analyze(model_pouch, times, voltages, strokes,
                                       rest_length=rest_length)
-    model = cycle_analysis.analyze(model_pouch, problem.times, problem.voltages, fitted_stroke,
+    model = cycle_analysis.analyze(model_pouch, times, voltages, fitted_stroke,
                                    rest_length=rest_length)
-    noise = noise_level(strokes, problem.usable) / problem.scale
-    full = np.zeros(problem.times.size)
-    full[problem.usable] = residuals
+    noise = noise_level(strokes, usable) / recording.scale
+    full = np.zeros(times.size)
+    full[usable] = (fitted_stroke[usable] - recording.measured) / recording.scale
     phase_rms, misfits = {}, []
-    for phase, mask in _phases(problem.times, measured, model).items():
-        mask &= problem.usable
+    for phase, mask in _phases(times, measured, model).items():
+        mask &= usable
         if not mask.any():
             phase_rms[phase] = None
             continue
@@ -703,17 +945,36 @@ def _result(problem, x, residuals, jac, strokes, measured_rest_length):
         phase_rms[phase] = rms
         if math.sqrt(max(rms * rms - noise * noise, 0.0)) > MISFIT_THRESHOLD:
             misfits.append(phase)
-    _, plateau_voltage = _plateau(fitted_actuator, problem.voltages, strokes, problem.usable,
-                                  problem.units)
+    _, plateau_voltage = _plateau(fitted_actuator, voltages, strokes, usable, problem.units)
     model_values, model_basis = _model_times(model_pouch, model, plateau_voltage)
+    return RecordingFit(file='', rms_residual=float(np.sqrt(np.mean(full[usable] ** 2))),
+                        phase_rms=phase_rms, noise=noise, misfit_phases=tuple(misfits),
+                        measured=_cycle_means(measured), model=model_values,
+                        model_basis=model_basis, fitted_stroke=fitted_stroke)
+
+
+def _result(problem, x, residuals, jac, measured_rest_length):
+    """Assemble the Identification of the fit at ``x``."""
+    names = problem.names
+    fitted_actuator = problem.actuator(x)
+    rest_length = PouchStack(fitted_actuator, problem.units, measured_rest_length).rest_length
+    fitted_strokes = [rows[0] for rows in problem.strokes([x])]
+    initial_stroke = problem.stack_strokes([problem.base])[0][0]
+    fitted = {name: problem.value(name, value) for name, value in zip(names, x)}
+    errors, correlation = _standard_errors(problem, x, residuals, jac)
+    judged = [_judge(problem, recording, fitted_actuator, stroke, rest_length)
+              for recording, stroke in zip(problem.recordings, fitted_strokes)]
+    first = judged[0]
+    shared = len(judged) > 1
+    misfits = tuple(phase for phase in PHASES if any(phase in j.misfit_phases for j in judged))
     return Identification(
         actuator=fitted_actuator, units_in_series=problem.units, fitted=fitted,
         standard_error=errors, correlation=correlation,
-        rms_residual=float(np.sqrt(np.mean(residuals ** 2))),
-        phase_rms=phase_rms, noise=noise, misfit_phases=tuple(misfits),
-        measured=_cycle_means(measured), model=model_values, model_basis=model_basis,
-        initial_stroke=initial_stroke, fitted_stroke=fitted_stroke,
-        evaluations=problem.evaluations)
+        rms_residual=float(np.sqrt(np.mean([j.rms_residual ** 2 for j in judged]))),
+        phase_rms=first.phase_rms, noise=first.noise, misfit_phases=misfits,
+        measured=first.measured, model=first.model, model_basis=first.model_basis,
+        initial_stroke=initial_stroke, fitted_stroke=first.fitted_stroke,
+        evaluations=problem.evaluations, recordings=tuple(judged) if shared else ())
 
 
 @dataclass(frozen=True)
@@ -750,9 +1011,9 @@ def validate(actuator, times, voltages, strokes, units_in_series=1, rest_length=
     """
     times, voltages, strokes, usable = check_recording(actuator, times, voltages, strokes)
     units = UNITS_IN_SERIES.check('units_in_series', units_in_series)
-    problem = _Problem(actuator, [], units, times, voltages, strokes, usable)
-    stroke = problem.strokes([np.empty(0)])[0]
-    residuals = problem.residuals_of(stroke)
+    problem = _Problem.of(actuator, [], units, times, voltages, strokes, usable)
+    stroke = problem.strokes([np.empty(0)])[0][0]
+    residuals = problem.residuals_of([stroke])
     model_pouch = PouchStack(actuator, units).model_pouch
     length = PouchStack(actuator, units, rest_length).rest_length
     analyzed = [_cycle_means(cycle_analysis.analyze(model_pouch, times, voltages, values,

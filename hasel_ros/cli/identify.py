@@ -17,17 +17,22 @@ identify: fit the model to a recording and write the fitted parameter file, no R
 
     identify run.csv --preset fig3_viscous [--fit viscosity relative_permittivity]
                      [--output fitted.yaml] [--validate other.csv] [--json] [--plot fit.png]
+                     [--strict]
+    identify step.csv train.csv --shared --params rig.yaml [--fit ...] [--output fitted.yaml]
     identify DIR ... --preset fig3_viscous [--output-dir FITS/] [--csv] [--workers N]
 
 RECORDING is anything ``analyze`` reads (CSV, rosbag2 bag, bare .mcap); the
 fit is hasel_ros.analysis.identification's, and where the recording has the
 monitored current and the fitted actuator charges, self-sensing's capacitance
 calibration follows (hasel_ros.sensing.calibration; skipped with the reason
-otherwise).  Exit status: 0 for a good fit, 1 for a poor one (some phase
-misfits; the table is printed, --output is not written) or when --plot
-lacks matplotlib, 2 for bad input.  Several recordings, a
+otherwise).  A fit that converged writes --output also when it is poor (some
+phase misfits), with the verdict and the misfit phases in the file's header
+comment and in --json.  Exit status: 0 for a fit (good or poor), 1 for a
+poor one under --strict (nothing written) or when --plot lacks matplotlib,
+2 for bad input.  ``--shared`` fits one parameter set to several recordings
+at once (identification.identify_shared); otherwise several recordings, a
 directory of them, or --output-dir, --csv, --workers or --scheduler make a
-campaign (hasel_ros.cli.identify_campaign).  See doc/identify.md.
+campaign of one fit each (hasel_ros.cli.identify_campaign).  See doc/identify.md.
 The fit and numpy are imported once the options are parsed, so that
 ``--help`` answers at once.
 """
@@ -39,13 +44,14 @@ import sys
 from hasel_ros.cli import arguments, identify_campaign
 
 EXIT_POOR_FIT = 1
-"""Exit status when the model cannot follow the recording (or --plot cannot plot)."""
+"""Exit status of a poor fit under --strict (or when --plot cannot plot)."""
 
 UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'eta': '',
          'stiffness': 'N/m', 'series_resistance': 'Ohm', 'current_limit': 'A',
-         'leakage_resistance': 'Ohm', 'units_in_series': ''}
+         'leakage_resistance': 'Ohm', 'liquid_layer': 'm', 'sensor_window': 's',
+         'sensor_time_constant': 's', 'sensor_delay': 's', 'stroke_offset': 'm',
+         'units_in_series': ''}
 """The unit of each parameter that --fit takes (identification.FITTABLE), in its order."""
-
 
 
 def json_object(result):
@@ -57,6 +63,8 @@ def _clean(value):
     """Return ``value`` (nested dicts too) with every non-finite float as None."""
     if isinstance(value, dict):
         return {key: _clean(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_clean(item) for item in value]
     return arguments.finite_or_none(value)
 
 
@@ -76,7 +84,9 @@ def format_report(source, samples, start, result):
         lines.append(f'  {name + unit:<28}{_number(start[name]):>12}{_number(value, digits=6):>14}'
                      f'{_number(error, digits=3):>14}{share}')
     lines += [f'  correlation {a} / {b}: {value:+.3f}' + (
-        '  (cannot be told apart: fix one of them)' if (a, b) in result.unidentifiable else '')
+        '  (cannot be told apart: fix one of them, or add '
+        f'{identification.separating_recording((a, b))})'
+        if (a, b) in result.unidentifiable else '')
         for (a, b), value in result.correlation.items()]
     phases = ', '.join(f'{phase} {_number(rms, 1e2, 3)} %'
                        for phase, rms in result.phase_rms.items())
@@ -95,6 +105,16 @@ def format_report(source, samples, start, result):
         lines.append(f'  {label:<12}{_number(result.measured[key], scale):>12}'
                      f'{_number(result.model[key], scale):>12}{mark}')
     lines += [f'  {"*" * number} model: {note}' for number, note in enumerate(notes, start=1)]
+    for fit in result.recordings:
+        phases = ', '.join(f'{phase} {_number(rms, 1e2, 3)} %'
+                           for phase, rms in fit.phase_rms.items())
+        lines.append(f'  {fit.file}: rms residual {fit.rms_residual * 1e2:.3g} % of its '
+                     f'stroke range; {phases}; t_R {_number(fit.measured["t_rise"], 1e3)} / '
+                     f'{_number(fit.model["t_rise"], 1e3)} ms, t_F '
+                     f'{_number(fit.measured["t_fall"], 1e3)} / '
+                     f'{_number(fit.model["t_fall"], 1e3)} ms (measured / model)'
+                     + (f'; misfits the {", ".join(fit.misfit_phases)}'
+                        if fit.misfit_phases else ''))
     if result.poor:
         threshold = identification.MISFIT_THRESHOLD * 1e2
         lines.append('  poor fit: the model cannot follow the ' + ', '.join(result.misfit_phases)
@@ -202,7 +222,13 @@ def _parser():
                         help="joint name in a bag (default: the parameter file's joint_name, "
                              'or the only joint)')
     parser.add_argument('--output', metavar='FITTED.yaml',
-                        help='write the parameter file with the fitted values (a good fit only)')
+                        help='write the parameter file with the fitted values (a poor fit too, '
+                             'its verdict in the header, unless --strict)')
+    parser.add_argument('--shared', action='store_true',
+                        help='fit one parameter set to all the recordings given (each with its '
+                             'own voltage history and rate) instead of one fit each')
+    parser.add_argument('--strict', action='store_true',
+                        help='a poor fit exits 1 and writes nothing')
     parser.add_argument('--validate', metavar='OTHER_RECORDING',
                         help='run the fitted model, unfitted, on a second recording of the same '
                              'actuator and report its residual there')
@@ -213,7 +239,7 @@ def _parser():
     return parser
 
 
-def _print(args, recording, start, result, calibration, other, validation):
+def _print(args, source, samples, start, result, calibration, other, validation):
     """Print the table (or --json) of the fit, the calibration, and --validate's if given."""
     if args.json:
         document = json_object(result)
@@ -222,14 +248,14 @@ def _print(args, recording, start, result, calibration, other, validation):
             document['validation'] = json_object(validation)
         print(json.dumps(document, allow_nan=False))
         return
-    print(format_report(recording.source, len(recording), start, result))
+    print(format_report(source, samples, start, result))
     print(format_calibration(*calibration))
     if validation is not None:
         print(format_validation(other.source, validation))
 
 
-def _write(path, parameters, recording, result, calibration):
-    """Write the fitted parameter file: the fitted values, and the calibration if fitted."""
+def _write(path, parameters, source, result, calibration):
+    """Write the fitted parameter file: the fitted values, the calibration, the verdict."""
     from hasel_ros.analysis import identification
     from hasel_ros.config import paramfile
     values = identification.fitted_parameters(parameters, result)
@@ -238,10 +264,11 @@ def _write(path, parameters, recording, result, calibration):
         values.update(capacitance_gain=calibration.gain, capacitance_offset=calibration.offset)
         fitted += (f'; capacitance_gain {calibration.gain:.6g}, capacitance_offset '
                    f'{calibration.offset:.6g} F')
+    misfits = ', '.join(result.misfit_phases) or 'none'
     paramfile.write_parameters(
-        path, values, comment=f'Fitted by identify to {recording.source}: {fitted} '
+        path, values, comment=f'Fitted by identify to {source}: {fitted} '
                               f'(rms residual {result.rms_residual * 1e2:.3g} % of the stroke '
-                              'range)')
+                              f'range). Verdict: {result.verdict}; misfit phases: {misfits}')
 
 
 def _main(argv):
@@ -257,33 +284,52 @@ def _main(argv):
             if path == '-':
                 raise ValueError(f'{option} takes a file name, not -')
             arguments.check_output(option, path)
-    if identify_campaign.is_campaign(args):
+    if args.shared:
+        for option, given in (('--output-dir', args.output_dir), ('--csv', args.csv),
+                              ('--workers', args.workers), ('--scheduler', args.scheduler)):
+            if given:
+                raise ValueError(f'{option} belongs to a campaign (one fit each); --shared '
+                                 'makes one fit of all the recordings')
+    elif identify_campaign.is_campaign(args):
         if args.validate:
             raise ValueError('--validate runs the fit of one recording on another; a '
                              'campaign fits each of its recordings')
         return identify_campaign.run(args, names, stack, parameters)
     where = {'joint_name': args.joint or parameters.get('joint_name'),
              'topic': DEFAULT_TOPIC if args.topic is None else args.topic}
-    recording = read_recording(args.recording[0], **where)
+    paths = identify_campaign.recordings(args.recording) if args.shared else args.recording[:1]
+    if args.shared and len(paths) < 2:
+        raise ValueError(f'--shared needs two recordings or more, got {len(paths)}')
+    recordings = [read_recording(path, **where) for path in paths]
+    recording = recordings[0]
     other = None if args.validate is None else read_recording(args.validate, **where)
     start = {**stack.pouch.as_dict(), 'units_in_series': stack.units_in_series}
-    result = identification.identify(stack.pouch, recording.time, recording.voltage,
-                                     recording.stroke, fit=names,
-                                     units_in_series=stack.units_in_series,
-                                     rest_length=stack.measured_rest_length)
+    options = {'fit': names, 'units_in_series': stack.units_in_series,
+               'rest_length': stack.measured_rest_length}
+    if args.shared:
+        result = identification.identify_shared(
+            stack.pouch, [(r.source, r.time, r.voltage, r.stroke) for r in recordings],
+            **options)
+        source = ' + '.join(r.source for r in recordings)
+    else:
+        result = identification.identify(stack.pouch, recording.time, recording.voltage,
+                                         recording.stroke, **options)
+        source = recording.source
     validation = None if other is None else identification.validate(
         result.actuator, other.time, other.voltage, other.stroke,
         units_in_series=result.units_in_series, rest_length=stack.measured_rest_length)
     calibration = calibrate(recording, result, stack, parameters)
-    _print(args, recording, start, result, calibration, other, validation)
+    _print(args, source, sum(len(r) for r in recordings), start, result, calibration, other,
+           validation)
     if args.plot:
         plot(args.plot, recording, result)
-    if result.poor:
+    if result.poor and args.strict:
         if args.output:
-            print(f'--output {args.output} not written: the fit is poor', file=sys.stderr)
+            print(f'--output {args.output} not written: the fit is poor (--strict)',
+                  file=sys.stderr)
         return EXIT_POOR_FIT
     if args.output:
-        _write(args.output, parameters, recording, result, calibration[0])
+        _write(args.output, parameters, source, result, calibration[0])
     return 0
 
 
