@@ -26,7 +26,11 @@ The CSV has the columns ``time,voltage,stroke,strain`` (s, V, m, -), one row
 per sample; ``voltage`` is the value held from that sample to the next.
 ``stroke`` and ``strain`` are the joint's, as the plant publishes them: for
 a stack (``units_in_series`` > 1, hasel_ros.model.actuator.PouchStack) the
-stack's, and a column ``pouch_stroke`` (m) gives one pouch's.  When the model
+stack's, and a column ``pouch_stroke`` (m) gives one pouch's.  With a
+measurement chain (sensor_window, sensor_time_constant, sensor_delay,
+stroke_offset; hasel_ros.model.sensor_chain) ``stroke`` and ``strain`` are
+what the sensor reports and a column ``actuator_stroke`` (m) is the stack's
+own stroke.  When the model
 charges (series_resistance or current_limit > 0) a last column ``current``
 (A) is the amplifier's current at each sample, before the sample's voltage
 acts, as its monitor reads it (``current_noise``, ``current_offset``,
@@ -347,6 +351,7 @@ def _main(argv):
     args = _parser().parse_args(argv)
     import numpy as np
 
+    from hasel_ros.model.actuator import MEASUREMENT_CHAIN
     from hasel_ros.model.charging import check_can_move
     from hasel_ros.model.prediction import check_model_range, predict
     from hasel_ros.model.simulator import simulate
@@ -369,9 +374,12 @@ def _main(argv):
     arguments.check_output('--output', args.output)
     model = predict(actuator) if args.summary else None
     trajectory = simulate(actuator, times, voltages, current=actuator.charging)
-    columns = [trajectory.time, trajectory.voltage, stack.stroke(trajectory.stroke),
-               stack.strain(trajectory.stroke)]
+    reported = stack.reported_stroke(trajectory.time, trajectory.stroke)
+    columns = [trajectory.time, trajectory.voltage, reported, reported / stack.rest_length]
     header = 'time,voltage,stroke,strain'
+    if any(getattr(stack.pouch, name) for name in MEASUREMENT_CHAIN):
+        columns.append(stack.stroke(trajectory.stroke))
+        header += ',actuator_stroke'
     if stack.units_in_series > 1:
         columns.append(trajectory.stroke)
         header += ',pouch_stroke'

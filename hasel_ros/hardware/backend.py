@@ -43,6 +43,7 @@ from hasel_ros.hardware.sensor import CurrentMonitor, StrokeSensor
 from hasel_ros.model import integrator
 from hasel_ros.model.actuator import PouchStack, UNITS_IN_SERIES
 from hasel_ros.model.ensemble import BatchSimulator
+from hasel_ros.model.sensor_chain import ChainTerms, SensorChain
 
 
 class BackendError(RuntimeError):
@@ -178,7 +179,10 @@ class SimulatedBackend(Backend):
     The model of hasel_ros.model.ensemble for one or several actuators (joints), stepped together.
 
     Each actuator is a stack of ``units_in_series`` identical pouches under one
-    load, so the strokes add up, seen through its own StrokeSensor.  With a
+    load, so the strokes add up, seen through its measurement chain (the
+    actuator's sensor_window, sensor_time_constant, sensor_delay and
+    stroke_offset: hasel_ros.model.sensor_chain, causal, at the samples' model
+    time) and then its own StrokeSensor; the velocity stays the actuator's.  With a
     series resistance or a current limit the amplifier's current monitor is
     modelled: the current into the stack at the sample, before the sample's
     own voltage acts, through its own CurrentMonitor (noise, offset,
@@ -219,6 +223,7 @@ class SimulatedBackend(Backend):
         self._nan = np.full(count, math.nan)       # no device clock
         self._nan.flags.writeable = False
         self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
+        self._chains = [SensorChain(ChainTerms.of(actuator)) for actuator in self._actuators]
         self._voltages = np.zeros(count)
         self._origin = 0.0
         self.sample_period = sample_period
@@ -260,6 +265,9 @@ class SimulatedBackend(Backend):
         self._actuators[index] = actuator
         self.simulator.set_actuator(index, self._model_pouch(index), reset=reset,
                                     voltage=float(self._voltages[index]))
+        terms = ChainTerms.of(actuator)
+        if reset or terms != self._chains[index].terms:
+            self._chains[index] = SensorChain(terms)
 
     def set_units_in_series(self, index, units):
         """Stack ``units`` pouches (a whole number >= 1) for actuator ``index``."""
@@ -296,6 +304,11 @@ class SimulatedBackend(Backend):
     def _sample(self, state, times):
         """Return the Readings of the model's ``state``, through the sensors and the monitors."""
         strokes = self.units_in_series * state.stroke
+        now = np.broadcast_to(state.time, strokes.shape)
+        for index, chain in enumerate(self._chains):
+            if not chain.terms.off:
+                strokes[index] = chain.report(self._origin + float(now[index]),
+                                              float(strokes[index]))
         for index in self._measured:
             strokes[index] = self._sensors[index].measure(float(strokes[index]))
         current = self.units_in_series * self.simulator.electrical()[1]
@@ -319,9 +332,12 @@ class SimulatedBackend(Backend):
             self._origin += self.simulator.time
             self.simulator.reset()
             self._voltages[:] = 0.0
+            for chain in self._chains:
+                chain.reset()
         else:
             self.simulator.reset(index)
             self._voltages[index] = 0.0
+            self._chains[index].reset()
 
 
 def _check_units(units):

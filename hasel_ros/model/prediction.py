@@ -260,20 +260,27 @@ class Prediction:
     """Fall time t_F from e_eq to 0.1 e_eq, s; None when the actuator does not zip."""
 
     source: str
-    """Where t_rise and t_fall come from: 'table', 'simulation', or None (no zipping)."""
+    """
+    Where t_rise and t_fall come from: 'table', 'simulation', 'sensor chain' (a
+    simulated step seen through the measurement chain), or None (no zipping).
+    """
 
     def as_dict(self):
         """Return the fields as a plain dict (``predict --json``; SI units)."""
         return asdict(self)
 
 
-def predict(actuator, voltage=None):
+def predict(actuator, voltage=None, rest_length=None):
     """
     Return the model's Prediction for ``actuator`` at ``voltage`` (V, default: amplitude).
 
     With the model's extensions (hasel_ros.model.actuator.EXTENSIONS) phi is the
     pouch's settled voltage's, e_eq honours the stiffness, and the times come
-    from direct simulation (hasel_ros.model.ensemble.transition_times).  Raises
+    from direct simulation (hasel_ros.model.ensemble.transition_times).  With a
+    measurement chain (hasel_ros.model.actuator.MEASUREMENT_CHAIN) t_rise,
+    t_fall and e_eq are those the sensor would report: of a simulated step
+    through the chain, the offset as a strain over ``rest_length`` (m; None:
+    the pouch's l0).  Raises
     OutsideModelRange when phi exceeds PHI_MAX or is not finite, when
     eta * tau_v / tau_i exceeds DAMPING_MAX, or when the direct simulation
     outside the table does not finish within hasel_ros.model.ensemble.TIME_LIMIT;
@@ -297,6 +304,18 @@ def predict(actuator, voltage=None):
     if phi <= geometry.PHI_ZIPPING_THRESHOLD:
         return result
     boundary = regime_boundary(phi, actuator.eta)
+    result = _actuator_times(actuator, voltage, result, ratio, boundary, extended, damping)
+    from hasel_ros.model.actuator import MEASUREMENT_CHAIN
+    if any(getattr(actuator, name) for name in MEASUREMENT_CHAIN):
+        return _through_sensor(actuator, voltage, result,
+                               actuator.rest_length if rest_length is None else rest_length)
+    return result
+
+
+def _actuator_times(actuator, voltage, result, ratio, boundary, extended, damping):
+    """Return ``result`` with the actuator's own t_rise, t_fall, regime and their source."""
+    tau_i = actuator.tau_inertial
+    phi = result.phi
     if extended:
         from hasel_ros.model import ensemble
         rise, fall = (float(t[0]) for t in ensemble.transition_times([actuator], [voltage]))
@@ -315,3 +334,38 @@ def predict(actuator, voltage=None):
     return replace(result, regime='viscous' if ratio > boundary else 'inertial',
                    regime_boundary=boundary, t_rise=rise * tau_i, t_fall=fall * tau_i,
                    source=source)
+
+
+SENSOR_STEP_SAMPLES = 100
+"""Samples per shortest time (t_R, t_F, the window, the lag) of the step seen by the sensor."""
+
+MAX_SENSOR_SAMPLES = 200_000
+"""Most samples of that step (a coarser grid beyond)."""
+
+
+def _through_sensor(actuator, voltage, result, rest_length):
+    """
+    Return ``result`` with t_rise, t_fall and e_eq as the measurement chain reports them.
+
+    A step from rest to ``voltage`` held until the actuator and the chain have
+    settled, then to 0 V, simulated and passed through the chain
+    (hasel_ros.model.sensor_chain); the offset adds stroke_offset / rest_length.
+    """
+    from hasel_ros.model import sensor_chain, transitions
+    from hasel_ros.model.simulator import simulate
+    terms = sensor_chain.ChainTerms.of(actuator)
+    own = max(result.t_rise, result.t_fall)
+    hold = 10.0 * own + 2.0 * terms.lookback + 10.0 * terms.time_constant
+    shortest = min(t for t in (result.t_rise, result.t_fall, terms.window or math.inf,
+                               terms.time_constant or math.inf))
+    step = max(shortest / SENSOR_STEP_SAMPLES, 2.0 * hold / MAX_SENSOR_SAMPLES)
+    times = np.arange(int(math.ceil(2.0 * hold / step))) * step
+    voltages = np.where(times < hold, voltage, 0.0)
+    strain = simulate(actuator, times, voltages).strain
+    offset = terms.offset / rest_length
+    seen = sensor_chain.reported(replace(terms, offset=0.0), times, strain) + offset
+    e_eq = result.e_eq + offset
+    rise = transitions.rise_time(times, seen, 0.0, e_eq)
+    fall = transitions.fall_time(times, seen, float(times[voltages == 0.0][0]), e_eq)
+    return replace(result, e_eq=e_eq, t_rise=None if rise is None else float(rise),
+                   t_fall=None if fall is None else float(fall), source='sensor chain')

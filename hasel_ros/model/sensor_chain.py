@@ -71,7 +71,7 @@ class ChainTerms:
 
 def _integral_at(query, times, values, integrals, index):
     """
-    The integral of the piecewise-linear stroke from times[0] to ``query`` (s), m s.
+    Return the integral of the piecewise-linear stroke from times[0] to ``query`` (s), m s.
 
     ``index``: the sample at or before ``query`` (-1: before the first, where
     the stroke is its first value); numpy arrays or floats alike.
@@ -89,7 +89,7 @@ def _integral_at(query, times, values, integrals, index):
 
 
 def _value_at(query, times, values, index):
-    """The piecewise-linear stroke at ``query`` (s), m; ``index`` as _integral_at's."""
+    """Return the piecewise-linear stroke at ``query`` (s), m; ``index`` as _integral_at's."""
     last = len(times) - 1
     j = np.clip(index, 0, last)
     following = np.minimum(j + 1, last)
@@ -101,7 +101,7 @@ def _value_at(query, times, values, index):
 
 def _averaged(terms, now, times, values, integrals, late, early):
     """
-    The delayed moving average at ``now`` (s).
+    Return the delayed moving average at ``now`` (s).
 
     ``late``, ``early``: the samples at or before now - delay and now - delay - window.
     """
@@ -112,7 +112,7 @@ def _averaged(terms, now, times, values, integrals, late, early):
 
 
 def _lag_step(previous_output, previous_input, new_input, dt, time_constant):
-    """One step of the lag, exact for an input linear over the step ``dt`` (s)."""
+    """Return one step of the lag, exact for an input linear over the step ``dt`` (s)."""
     decay = math.exp(-dt / time_constant)
     slope = (new_input - previous_input) / dt
     return new_input + decay * (previous_output - previous_input) - \
@@ -144,7 +144,7 @@ def reported(terms, times, strokes):
 
 
 def _lagged(times, inputs, time_constant):
-    """The lag of ``inputs`` (last axis along ``times``), settled at the first sample."""
+    """Return the lag of ``inputs`` (last axis along ``times``), settled at the first sample."""
     steps = np.diff(times)
     if steps.size and np.ptp(steps) <= 1e-9 * steps[0]:
         from scipy.signal import lfilter
@@ -175,13 +175,20 @@ class SensorChain:
         self._input = self._output = None
 
     def report(self, time, stroke):
-        """Take the actuator's ``stroke`` (m) at ``time`` (s, after the last); return the reported."""
+        """
+        Take the actuator's ``stroke`` (m) at ``time`` (s): return the reported one.
+
+        ``time`` must follow the last; at the last's time again, the last's report.
+        """
         terms = self.terms
         if terms.off:
             return stroke
         if self._times:
+            if time == self._times[-1]:
+                return self._report
             if not time > self._times[-1]:
-                raise ValueError(f'sensor chain: time {time!r} s is not after {self._times[-1]!r} s')
+                raise ValueError(f'sensor chain: time {time!r} s is not after '
+                                 f'{self._times[-1]!r} s')
             self._integrals.append(self._integrals[-1] + 0.5 * (stroke + self._values[-1])
                                    * (time - self._times[-1]))
         else:
@@ -203,7 +210,8 @@ class SensorChain:
                                          time - self._previous, terms.time_constant)
             self._input, self._previous = value, time
             value = self._output
-        return value + terms.offset
+        self._report = value + terms.offset
+        return self._report
 
     def _forget(self, oldest):
         """Drop the samples before the one at or before ``oldest`` (s), now and then."""

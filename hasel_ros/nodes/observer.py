@@ -269,11 +269,16 @@ class JointObserver:
         if not (cycles and cycles[-1].voltage):
             return
         latest = cycles[-1]
-        model, refusal = _prediction(self.analyzer.actuator, abs(latest.voltage))
+        model, refusal = _prediction(self.analyzer.actuator, abs(latest.voltage),
+                                     self.analyzer.rest_length)
         if refusal is not None:
             status.merge_summary(diagnostics.WARN, f'no model prediction at '
                                  f'{abs(latest.voltage):.4g} V: {refusal}')
             return
+        if model.source == 'sensor chain':
+            status.add('model seen through', 'the measurement chain (sensor_window, '
+                       'sensor_time_constant, sensor_delay, stroke_offset): t_rise, t_fall '
+                       'and e_eq as the stroke sensor reports them')
         for key, measured, predicted in (('t_rise', latest.t_rise, model.t_rise),
                                          ('t_fall', latest.t_fall, model.t_fall)):
             status.add(f'model {key} (s)', diagnostics.or_na(predicted))
@@ -522,16 +527,18 @@ class ObserverNode(Node):
 
 
 @lru_cache(maxsize=16)
-def _prediction(actuator, voltage):
+def _prediction(actuator, voltage, rest_length=None):
     """
-    Return (prediction.predict(actuator, voltage), None), or (None, its refusal).
+    Return (prediction.predict(actuator, voltage, rest_length), None), or (None, its refusal).
 
-    Cached by actuator and voltage (V; None: the amplitude), refusals too, so
+    The times and e_eq the stroke sensor would report (its measurement chain,
+    the strain over ``rest_length``, m).  Cached by actuator, voltage (V; None:
+    the amplitude) and rest length, refusals too, so
     the 1 Hz diagnostics predict again only when either changes: a prediction
     outside the shipped table simulates (60 ms, up to its time limit).
     """
     try:
-        return prediction.predict(actuator, voltage), None
+        return prediction.predict(actuator, voltage, rest_length), None
     except (prediction.OutsideModelRange, charging.CannotMove) as refusal:
         return None, refusal
 
