@@ -139,6 +139,13 @@ MAX_SAMPLES = 2_000_000
 STEP = 1e-3
 """Finite-difference step of the Jacobian, in log parameter (0.1 %)."""
 
+TOLERANCE = 1e-8
+"""
+The least-squares fit stops when the cost, the step or the gradient changes by
+less than this (relative; scipy.optimize.least_squares's ftol, xtol, gtol):
+far below the standard errors, yet no iterations spent on a flat cost.
+"""
+
 GRIDS = (
     (10.0 ** np.linspace(-0.3, 0.3, 7), 10.0 ** np.linspace(-1.5, 1.5, 13)),
     (10.0 ** np.linspace(-0.12, 0.12, 9), 10.0 ** np.linspace(-0.25, 0.25, 5)),
@@ -655,7 +662,8 @@ def _start(problem, strokes):
     (viscosity or eta), simulated in one batch on a thinned copy of the
     recording (a ringing response fits only within a few per cent of its
     strain scale, so a local fit needs a start that close), then of a grid
-    over each extension in turn, then of the fine grid.
+    over each extension in turn, then of the fine grid.  Of a shared fit, on
+    its first recording only: the grid costs as the simulated time does.
     """
     base, names = problem.base, problem.names
     strain, voltage = _plateau(base, problem.voltages, strokes, problem.usable, problem.units)
@@ -674,7 +682,7 @@ def _start(problem, strokes):
         if wanted > 0.0 and now > 0.0:
             x[scale[0]] += _scale_step(start, names[scale[0]], wanted / now)
     x = problem.clip(x)
-    coarse = problem.thinned(GRID_SAMPLES)
+    coarse = _Problem(base, names, problem.units, [problem.recordings[0].thinned(GRID_SAMPLES)])
     extensions = [[(i, EXTENSION_FACTORS)] for i, name in enumerate(names)
                   if name in EXTENSION_BOUNDS]
     extensions += [[(i, OFFSET_STEPS)] for i, name in enumerate(names) if name in LINEAR]
@@ -696,7 +704,8 @@ def _fit(problem, strokes):
         return np.empty(0), problem.residuals(np.empty(0)), None
     result = least_squares(problem.residuals, _start(problem, strokes), jac=problem.jacobian,
                            bounds=(problem.lower, problem.upper), method='trf',
-                           x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=100)
+                           x_scale=1.0, xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE,
+                           max_nfev=100)
     return result.x, problem.residuals(result.x), result.jac
 
 
