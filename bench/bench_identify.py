@@ -13,10 +13,11 @@
 # limitations under the License.
 
 """
-Benchmark of identify (issue 13): fitting 10 s of a 1 kHz recording.
+Benchmark of identify: a synthetic fit against a baseline, and a real rig's recordings.
 
-    python bench/bench_identify.py
+    python bench/bench_identify.py [--lab DIR]       (or HASEL_ROS_LAB_DATA=DIR)
 
+Part 1 (issue 13): fitting 10 s of a 1 kHz recording.
 The recording: the Fig. 3 actuator with 1.3 Pa s and eps_r 3.2, two 0.25 Hz
 square cycles after 0.5 s, 1 % sensor noise; the fit starts from the preset
 (0.96 Pa s, 3.5).  Prints the time of hasel_ros.analysis.identification.identify()
@@ -24,11 +25,29 @@ and, measured in the same run, of the baseline: scipy.optimize.minimize
 (Nelder-Mead, log parameters) over solve_ivp (LSODA, rtol 1e-6) of the
 equation of motion (hasel_ros.model.dynamics), voltage segment by voltage segment
 with the unzipped stop as an event.  Goal: identify under 10 s.
+
+Part 2 (issue 33), where DIR holds the Data/ files of the lab behind
+github.com/amrkzp/PH-HASEL-Python (Step_Ref_Short.txt, Step_Ref_Voltage_Short.txt,
+Step_DS.txt, Step_Voltage_DS.txt; never part of this repository, see
+doc/identify.md): the 10 kHz step averaged to 1 kHz and the 100 Hz pulse
+train, in m, fitted at once (identify --shared) with the measurement chain, the
+liquid layer and the spring, the film's permittivity fixed; each recording's
+RMS residual, the step's t_R and t_F against measured, the fit's wall time;
+then fitted on one, the other predicted unfitted (simulate --voltage-file).
+Baseline in the same run: the paper's model (the default fit, viscosity and
+relative_permittivity) fitted to both at once.  Goals: exit 0, each
+recording <= 2.0 % RMS, t_R and t_F within 10 %, held out <= 3.5 %, the fit
+<= 20 s.  Skipped with a message when the data are not there.
 """
 
+import argparse
+import json
 import math
+import os
 from pathlib import Path
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -108,7 +127,136 @@ def baseline(start, times, voltages, strokes):
     return {n: math.exp(v) for n, v in zip(names, result.x)}, result.nfev
 
 
+LAB_FILES = ('Step_Ref_Short.txt', 'Step_Ref_Voltage_Short.txt', 'Step_DS.txt',
+             'Step_Voltage_DS.txt')
+"""The lab's recordings: the step's stroke (mm) and voltage (V) at 10 kHz, the pulse train's."""
+
+LAB_RIG = {'width': 0.09025, 'length': 0.00986, 'film_thickness': 15e-6,
+           'relative_permittivity': 3.15, 'viscosity': 0.05, 'load_mass': 0.17,
+           'amplitude': 5500.0, 'units_in_series': 14}
+"""What the lab states of its rig; the viscosity (its oil's) is a guess, not fitted."""
+
+LAB_FIT = ('liquid_layer', 'stiffness', 'sensor_window', 'stroke_offset')
+"""The fitted terms: the statics (liquid layer, spring) and the measurement chain."""
+
+STEP_AVERAGE = 10
+"""The 10 kHz step is averaged over this many samples (centred) and kept at every 10th: 1 kHz."""
+
+
+def lab_recordings(directory, folder):
+    """Write the lab's step (1 kHz) and pulse train (100 Hz) as CSV in ``folder``, in m."""
+    step, step_volts, train, train_volts = (np.loadtxt(Path(directory) / name)
+                                            for name in LAB_FILES)
+    times = np.arange(step.size) / 10_000.0
+    smooth = np.convolve(step, np.ones(STEP_AVERAGE) / STEP_AVERAGE, mode='same')
+    keep = slice(STEP_AVERAGE, -STEP_AVERAGE, STEP_AVERAGE)
+    paths = {}
+    for name, columns in (('step', (times[keep], step_volts[keep], 1e-3 * smooth[keep])),
+                          ('train', (np.arange(train.size) / 100.0, train_volts,
+                                     1e-3 * train))):
+        paths[name] = str(Path(folder) / f'{name}.csv')
+        np.savetxt(paths[name], np.column_stack(columns), delimiter=',',
+                   header='time,voltage,stroke', comments='', fmt='%.9g')
+    rig = Path(folder) / 'rig.yaml'
+    rig.write_text('/**:\n  ros__parameters:\n' + ''.join(
+        f'    {key}: {value!r}\n' for key, value in LAB_RIG.items()))
+    return paths, str(rig)
+
+
+def tool(name):
+    """Return the command of tool ``name``: installed (HASEL_ROS_BIN), else the module."""
+    folder = os.environ.get('HASEL_ROS_BIN')
+    if folder and Path(folder, name).exists():
+        return [str(Path(folder, name))]
+    return [sys.executable, '-m', f'hasel_ros.cli.{name}']
+
+
+def run_identify(recordings, rig, names, output):
+    """Run identify on ``recordings`` (shared if several): (exit status, JSON, wall time s)."""
+    command = tool('identify') + list(recordings) + (['--shared'] if len(recordings) > 1
+                                                     else [])
+    command += ['--params', rig, '--fit', *names, '--json', '--output', output]
+    began = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    seconds = time.perf_counter() - began
+    document = json.loads(done.stdout) if done.stdout.strip() else None
+    if document is None:
+        print(done.stderr.strip())
+    return done.returncode, document, seconds
+
+
+def held_out(fitted, recording, folder):
+    """RMS residual (share of the range) of ``fitted`` run unfitted on ``recording``."""
+    table = np.loadtxt(recording, delimiter=',', skiprows=1)
+    rate = 1.0 / np.median(np.diff(table[:, 0]))
+    voltage_file = Path(folder) / 'held_out_voltage.csv'
+    np.savetxt(voltage_file, np.column_stack((table[:, 0] - table[0, 0], table[:, 1])),
+               delimiter=',', header='time,voltage', comments='', fmt='%.9g')
+    output = Path(folder) / 'held_out.csv'
+    subprocess.run(tool('simulate') + ['--params', fitted, '--voltage-file', str(voltage_file),
+                                       '--rate', f'{rate:.6g}', '--output', str(output)],
+                   check=True, capture_output=True)
+    model = np.genfromtxt(output, delimiter=',', names=True)
+    stroke = np.interp(table[:, 0] - table[0, 0], model['time'], model['stroke'])
+    return float(np.sqrt(np.mean((stroke - table[:, 2]) ** 2)) / np.ptp(table[:, 2]))
+
+
+def lab(directory):
+    """Part 2: the lab's recordings, fitted at once and held out; print the goals."""
+    missing = [name for name in LAB_FILES if not (Path(directory) / name).is_file()]
+    if missing:
+        print(f'lab data: skipped, {directory} lacks {", ".join(missing)} (doc/identify.md '
+              'says how to fetch them)')
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        paths, rig = lab_recordings(directory, folder)
+        both = [paths['step'], paths['train']]
+        fitted = str(Path(folder) / 'fitted.yaml')
+        status, result, seconds = run_identify(both, rig, LAB_FIT, fitted)
+        _, plain, plain_seconds = run_identify(both, rig, identification.DEFAULT_FIT,
+                                               str(Path(folder) / 'plain.yaml'))
+        print(f'lab rig, step (1 kHz) + pulse train (100 Hz), identify --shared --fit '
+              f'{" ".join(LAB_FIT)}: exit {status} (goal 0), {seconds:.1f} s wall '
+              f'(goal <= 20 s: {"met" if seconds <= 20.0 else "MISSED"}), verdict '
+              f'{result["verdict"]}')
+        print('  fitted: ' + ', '.join(f'{k} {v:.4g}' for k, v in result['fitted'].items()))
+        for entry, baseline in zip(result['recordings'], plain['recordings']):
+            rms = entry['rms_residual'] * 1e2
+            print(f'  {Path(entry["file"]).name:<10} rms {rms:.2f} % of its range (goal <= 2.0 %: '
+                  f'{"met" if rms <= 2.0 else "MISSED"}); the paper\'s model fitted alike '
+                  f'{baseline["rms_residual"] * 1e2:.2f} % '
+                  f'({baseline["rms_residual"] / entry["rms_residual"]:.1f}x)')
+        step = result['recordings'][0]
+        for key in ('t_rise', 't_fall'):
+            measured, model = step['measured'][key], step['model'][key]
+            off = model / measured - 1.0
+            print(f'  step {key}: measured {measured * 1e3:.0f} ms, model {model * 1e3:.0f} ms '
+                  f'({off:+.1%}; goal within 10 %: {"met" if abs(off) <= 0.1 else "MISSED"})')
+        print(f"  baseline fit (paper's model) {plain_seconds:.1f} s wall")
+        for fit_on, predict in (('step', 'train'), ('train', 'step')):
+            part = str(Path(folder) / f'fitted_{fit_on}.yaml')
+            status, alone, _ = run_identify([paths[fit_on]], rig, LAB_FIT, part)
+            rms = held_out(part, paths[predict], folder) * 1e2
+            print(f'  fitted on the {fit_on} alone (exit {status}, its rms '
+                  f'{alone["rms_residual"] * 1e2:.2f} %), the {predict} held out: rms {rms:.2f} % '
+                  f'(goal <= 3.5 %: {"met" if rms <= 3.5 else "MISSED"})')
+
+
 def main():
+    """Part 1: time identify() and the baseline on the same recording; then part 2."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--lab', metavar='DIR', default=os.environ.get('HASEL_ROS_LAB_DATA'),
+                        help="the lab's Data/ files (default: $HASEL_ROS_LAB_DATA)")
+    args = parser.parse_args()
+    synthetic()
+    if args.lab:
+        lab(args.lab)
+    else:
+        print('lab data: skipped, no --lab DIR or HASEL_ROS_LAB_DATA (doc/identify.md says '
+              'how to fetch them)')
+
+
+def synthetic():
     """Time identify() and the baseline on the same recording; print both."""
     start = Actuator.from_mapping(load_parameters(preset_path('fig3_viscous')))
     integrator.warm_up(batch=True)

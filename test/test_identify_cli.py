@@ -77,7 +77,7 @@ def test_plot_writes_a_png(tmp_path, good_run, capsys):
 
 
 def spliced_run(tmp_path, make_fig3):
-    """A recording whose rise is a faster oil's than its fall: no one viscosity fits both."""
+    """Return a recording whose rise is a faster oil's than its fall: no viscosity fits both."""
     times, voltages, rise = square(make_fig3(0.3), seconds=12.0, on=(0.05, 4.05))
     _, _, fall = square(make_fig3(3.0), seconds=12.0, on=(0.05, 4.05))
     return write_csv(tmp_path / 'spliced.csv', times, voltages,

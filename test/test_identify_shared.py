@@ -50,13 +50,13 @@ NOISE = 2e-5
 
 
 def reported(times, voltages):
-    """The stack's stroke as the rig's sensor reports it, m, without noise."""
+    """Return the stack's stroke as the rig's sensor reports it, m, without noise."""
     stack = PouchStack(TRUTH, UNITS)
     return stack.reported_stroke(times, simulate(stack.model_pouch, times, voltages).stroke)
 
 
 def step(seed):
-    """A 5.5 kV step, 1.5 s on: at 2 kHz, interpolated to 10 kHz, averaged to 1 kHz."""
+    """Return a 5.5 kV step, 1.5 s on: at 2 kHz, interpolated to 10 kHz, averaged to 1 kHz."""
     coarse = np.arange(6000) / 2000.0
     volts = np.where((coarse >= 0.5) & (coarse < 2.0), 5500.0, 0.0)
     fine = np.arange(29995) / 10000.0
@@ -70,7 +70,7 @@ def step(seed):
 
 
 def pulse_train(seed, levels=(2000.0, 3000.0, 4000.0, 5000.0, 6000.0)):
-    """Pulses 0 -> V -> 0 at ``levels`` (V), 1.5 s on, 1 s off, at 100 Hz."""
+    """Return pulses 0 -> V -> 0 at ``levels`` (V), 1.5 s on, 1 s off, at 100 Hz."""
     times = np.arange(int(len(levels) * 250)) / 100.0
     phase = np.round(times % 2.5, 6)
     index = np.minimum((times // 2.5).astype(int), len(levels) - 1)
@@ -121,7 +121,7 @@ def test_the_film_permittivity_and_the_liquid_layer_are_not_fitted_together():
 
 @pytest.fixture(scope='module')
 def rig(tmp_path_factory):
-    """The rig's parameter file (what the lab knows) and its two recordings, as CSV."""
+    """Return the rig's parameter file (what the lab knows) and its two recordings, as CSV."""
     folder = tmp_path_factory.mktemp('rig')
     params = folder / 'rig.yaml'
     write_parameters(params, {**START.as_dict(), 'units_in_series': UNITS})
