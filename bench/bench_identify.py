@@ -139,6 +139,12 @@ LAB_RIG = {'width': 0.09025, 'length': 0.00986, 'film_thickness': 15e-6,
 LAB_FIT = ('liquid_layer', 'stiffness', 'sensor_window', 'stroke_offset')
 """The fitted terms: the statics (liquid layer, spring) and the measurement chain."""
 
+STEP_FIT = ('liquid_layer', 'sensor_window', 'stroke_offset')
+"""
+Fitted to the step alone: one point of the static curve holds one static term,
+the liquid layer (the spring and the layer are one correlation there).
+"""
+
 STEP_AVERAGE = 10
 """The 10 kHz step is averaged over this many samples (centred) and kept at every 10th: 1 kHz."""
 
@@ -235,11 +241,12 @@ def lab(directory):
         print(f"  baseline fit (paper's model) {plain_seconds:.1f} s wall")
         for fit_on, predict in (('step', 'train'), ('train', 'step')):
             part = str(Path(folder) / f'fitted_{fit_on}.yaml')
-            status, alone, _ = run_identify([paths[fit_on]], rig, LAB_FIT, part)
+            names = STEP_FIT if fit_on == 'step' else LAB_FIT
+            status, alone, _ = run_identify([paths[fit_on]], rig, names, part)
             rms = held_out(part, paths[predict], folder) * 1e2
-            print(f'  fitted on the {fit_on} alone (exit {status}, its rms '
-                  f'{alone["rms_residual"] * 1e2:.2f} %), the {predict} held out: rms {rms:.2f} % '
-                  f'(goal <= 3.5 %: {"met" if rms <= 3.5 else "MISSED"})')
+            print(f'  fitted on the {fit_on} alone (--fit {" ".join(names)}; exit {status}, '
+                  f'its rms {alone["rms_residual"] * 1e2:.2f} %), the {predict} held out: rms '
+                  f'{rms:.2f} % (goal <= 3.5 %: {"met" if rms <= 3.5 else "MISSED"})')
 
 
 def main():
