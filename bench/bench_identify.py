@@ -76,6 +76,12 @@ def recording(start):
     return times, voltages, stroke + rng.normal(0.0, 0.01 * np.ptp(stroke), stroke.size)
 
 
+def _pulls_away(alpha, coefficients):
+    """Return the static force (k_e Z' - k_g X') at rest at ``alpha``: > 0 leaves the stop."""
+    x1, _, z1 = geometry.derivatives(alpha)
+    return coefficients.electrostatic * z1 - coefficients.gravity * x1
+
+
 def solve_ivp_strokes(actuator, times, voltages):
     """Stroke, m, under the zero-order-held voltages: solve_ivp per constant-voltage segment."""
     edges = np.concatenate(([0], np.flatnonzero(np.diff(voltages)) + 1, [times.size]))
@@ -85,7 +91,7 @@ def solve_ivp_strokes(actuator, times, voltages):
         coefficients = actuator.coefficients(voltages[a])
         end = times[b] if b < times.size else times[-1]
         segment = times[a:b]
-        if alpha <= low and dynamics.static_force(low, coefficients) <= 0.0:
+        if alpha <= low and _pulls_away(low, coefficients) <= 0.0:
             out[a:b] = 0.0
             continue
 
