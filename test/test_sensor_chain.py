@@ -22,7 +22,9 @@ import pytest
 from hasel_ros.analysis import cycle_analysis
 from hasel_ros.cli import simulate as simulate_cli
 from hasel_ros.config.paramfile import write_parameters
+from hasel_ros.hardware import protocol
 from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.hardware.emulated_device import Device
 from hasel_ros.model import geometry, prediction
 from hasel_ros.model.actuator import Actuator, ParameterError, PouchStack
 from hasel_ros.model.sensor_chain import ChainTerms, reported, SensorChain
@@ -155,3 +157,28 @@ def test_a_liquid_layer_raises_the_threshold_as_a_thicker_film_would():
     assert wet.equilibrium_strain(5500.0) < POUCH.equilibrium_strain(5500.0)
     assert wet.zipped_capacitance == pytest.approx(
         POUCH.zipped_capacitance * POUCH.film_thickness / thickness)
+
+
+def emulated_strokes(actuator, count=400, rate=200.0):
+    """Return the strokes (m) an emulated 14-pouch device reports, 5 kV from sample 40."""
+    unit = Device(actuator, protocol.Identity(1, 8000.0, 4e5, rate, 1.0, 'unit'),
+                  units_in_series=14)
+    strokes = []
+    for k in range(count):
+        now = k / rate
+        if k == 1:
+            assert unit.handle(b'ARM\n', now) == b'OK ARM\n'
+        if k >= 1:
+            assert unit.handle(f'V {5000.0 if k >= 40 else 0.0:.1f}\n'.encode(),
+                               now) == b'OK V\n'
+        strokes.append(protocol.parse_line(unit.tick()).stroke)
+    return np.arange(count) / rate, np.array(strokes)
+
+
+def test_the_emulated_device_reports_through_the_chain():
+    chained = POUCH.with_values(**CHAIN)
+    times, seen = emulated_strokes(chained)
+    _, own = emulated_strokes(POUCH)
+    assert np.allclose(seen, reported(ChainTerms.of(chained), times, own), rtol=1e-8,
+                       atol=1e-12)
+    assert seen[0] == pytest.approx(CHAIN['stroke_offset']) and np.ptp(own) > 1e-3

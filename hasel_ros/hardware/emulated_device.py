@@ -70,13 +70,15 @@ class Device:
         ``identity`` gives the limits; ``log`` is a text file for state changes, or None.
 
         The stroke sensor measures a stack of ``units_in_series`` pouches, each
-        ``actuator`` (hasel_ros.model.actuator.PouchStack's rule); ``monitor``
+        ``actuator`` (hasel_ros.model.actuator.PouchStack's rule), through the
+        actuator's measurement chain (hasel_ros.model.sensor_chain); ``monitor``
         (hasel_ros.hardware.sensor.CurrentMonitor, default ideal) reports the
         amplifier's current.
         """
         from hasel_ros.hardware.sensor import CurrentMonitor
         from hasel_ros.model.actuator import PouchStack
         from hasel_ros.model.charging import pouch_capacitance
+        from hasel_ros.model.sensor_chain import ChainTerms, SensorChain
         from hasel_ros.model.simulator import ActuatorSimulator
         self.identity = identity
         self.faults = list(faults)
@@ -86,6 +88,7 @@ class Device:
         pouch = PouchStack(actuator, units_in_series).model_pouch
         self._simulator = ActuatorSimulator(pouch)
         self._units = units_in_series
+        self._chain = SensorChain(ChainTerms.of(actuator))
         self._monitor = monitor or CurrentMonitor()
         self._capacitance = functools.partial(pouch_capacitance, pouch)     # F at alpha rad
         self._charge = 0.0      # an ideal source's pouch charge at the last sample, C
@@ -192,14 +195,14 @@ class Device:
                              now)
         monitor = self.fault('monitor')
         dropout = self.fault('dropout')
+        stroke = self._chain.report(now, self._units * state.stroke)
         if dropout is not None and dropout.value == 'absent':
             return None
         flags = ((protocol.ARMED if self.armed else 0) | (protocol.TRIPPED if self.tripped else 0)
                  | (protocol.WATCHDOG if self.watchdog_expired else 0)
                  | (protocol.SENSOR_INVALID if dropout is not None else 0))
         return protocol.format_sample(protocol.DeviceSample(
-            counter=self.counter, time=now,
-            stroke=math.nan if dropout is not None else self._units * state.stroke,
+            counter=self.counter, time=now, stroke=math.nan if dropout is not None else stroke,
             voltage=self.output + (monitor.value if monitor is not None else 0.0),
             current=current, flags=flags))
 
