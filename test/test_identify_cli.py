@@ -186,3 +186,18 @@ def test_the_calibration_is_skipped_with_the_reason(rig_run, tmp_path, make_fig3
         assert identify.main([path, *arguments, '--output', str(output)]) == 0
         assert f'capacitance calibration skipped: {reason}' in capsys.readouterr().out
         assert 'capacitance_gain' not in load_parameters(output)
+
+
+def test_a_fit_that_does_not_converge_exits_1_without_the_file(tmp_path, good_run, capsys,
+                                                               monkeypatch):
+    from hasel_ros.analysis import identification
+
+    def one_step(*args, **kwargs):
+        return least_squares(*args, **{**kwargs, 'max_nfev': 1})
+    least_squares = identification.least_squares
+    monkeypatch.setattr(identification, 'least_squares', one_step)
+    output = tmp_path / 'fitted.yaml'
+    assert identify.main([good_run, '--preset', 'fig3_viscous', '--output', str(output),
+                          '--json']) == 1
+    assert json.loads(capsys.readouterr().out)['converged'] is False
+    assert not output.exists()

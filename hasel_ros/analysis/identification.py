@@ -234,6 +234,9 @@ class Identification:
     evaluations: int
     """Model evaluations (simulated parameter sets) the fit took."""
 
+    converged: bool = True
+    """Whether the least-squares fit met its tolerances (False: its evaluations ran out)."""
+
     recordings: tuple = ()
     """Of a shared fit (identify_shared): one RecordingFit per recording; else empty."""
 
@@ -270,7 +273,8 @@ class Identification:
                                    for a, b in self.unidentifiable},
                   'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
                   'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
-                  'poor': self.poor, 'verdict': self.verdict, 'measured': dict(self.measured),
+                  'poor': self.poor, 'verdict': self.verdict, 'converged': self.converged,
+                  'measured': dict(self.measured),
                   'model': dict(self.model), 'model_basis': dict(self.model_basis)}
         if self.recordings:
             result['recordings'] = [fit.as_dict() for fit in self.recordings]
@@ -450,6 +454,7 @@ class _Problem:
         self.base, self.names, self.units = base, names, units
         self.recordings = recordings
         self.evaluations = 0
+        self.converged = True
         first = recordings[0]
         self.times, self.voltages, self.usable = first.times, first.voltages, first.usable
         self.measured, self.scale = first.measured, first.scale
@@ -706,6 +711,7 @@ def _fit(problem, strokes):
                            bounds=(problem.lower, problem.upper), method='trf',
                            x_scale=1.0, xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE,
                            max_nfev=100)
+    problem.converged = result.status > 0       # 0: the evaluations ran out first
     return result.x, problem.residuals(result.x), result.jac
 
 
@@ -983,7 +989,8 @@ def _result(problem, x, residuals, jac, measured_rest_length):
         phase_rms=first.phase_rms, noise=first.noise, misfit_phases=misfits,
         measured=first.measured, model=first.model, model_basis=first.model_basis,
         initial_stroke=initial_stroke, fitted_stroke=first.fitted_stroke,
-        evaluations=problem.evaluations, recordings=tuple(judged) if shared else ())
+        evaluations=problem.evaluations, converged=problem.converged,
+        recordings=tuple(judged) if shared else ())
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,12 @@ calibration follows (hasel_ros.sensing.calibration; skipped with the reason
 otherwise).  A fit that converged writes --output also when it is poor (some
 phase misfits), with the verdict and the misfit phases in the file's header
 comment and in --json.  Exit status: 0 for a fit (good or poor), 1 for a
-poor one under --strict (nothing written) or when --plot lacks matplotlib,
-2 for bad input.  ``--shared`` fits one parameter set to several recordings
-at once (identification.identify_shared); otherwise several recordings, a
-directory of them, or --output-dir, --csv, --workers or --scheduler make a
-campaign of one fit each (hasel_ros.cli.identify_campaign).  See doc/identify.md.
+poor one under --strict or one that did not converge (nothing written) or
+when --plot lacks matplotlib, 2 for bad input.  ``--shared`` fits one
+parameter set to several recordings at once (identification.identify_shared);
+otherwise several recordings, a directory of them, or --output-dir, --csv,
+--workers or --scheduler make a campaign of one fit each
+(hasel_ros.cli.identify_campaign).  See doc/identify.md.
 The fit and numpy are imported once the options are parsed, so that
 ``--help`` answers at once.
 """
@@ -323,6 +324,11 @@ def _main(argv):
            validation)
     if args.plot:
         plot(args.plot, recording, result)
+    if not result.converged:
+        print('the fit did not converge (its model evaluations ran out): fix a parameter or '
+              'give a better start' + (f'; --output {args.output} not written'
+                                       if args.output else ''), file=sys.stderr)
+        return EXIT_POOR_FIT
     if result.poor and args.strict:
         if args.output:
             print(f'--output {args.output} not written: the fit is poor (--strict)',
