@@ -274,9 +274,9 @@ def test_observer_predicts_once_per_actuator_and_voltage(harness, viscous, monke
     observer = harness.add(ObserverNode(context=harness.context))
     calls = []
 
-    def counted(actuator, voltage=None):
+    def counted(actuator, voltage=None, rest_length=None):
         calls.append((actuator, voltage))
-        return real(actuator, voltage)
+        return real(actuator, voltage, rest_length)
 
     real = prediction.predict
     monkeypatch.setattr(prediction, 'predict', counted)

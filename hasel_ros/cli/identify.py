@@ -272,6 +272,30 @@ def _write(path, parameters, source, result, calibration):
                               f'range). Verdict: {result.verdict}; misfit phases: {misfits}')
 
 
+def _fit(args, names, stack, where):
+    """
+    Read the recordings and fit them: (recordings, their name, the Identification).
+
+    One recording, or with --shared all of them (directories' contents too) at once.
+    """
+    from hasel_ros.analysis import identification
+    from hasel_ros.analysis.recording import read_recording
+    paths = identify_campaign.recordings(args.recording) if args.shared else args.recording[:1]
+    if args.shared and len(paths) < 2:
+        raise ValueError(f'--shared needs two recordings or more, got {len(paths)}')
+    recordings = [read_recording(path, **where) for path in paths]
+    options = {'fit': names, 'units_in_series': stack.units_in_series,
+               'rest_length': stack.measured_rest_length}
+    if args.shared:
+        return recordings, ' + '.join(r.source for r in recordings), \
+            identification.identify_shared(
+                stack.pouch, [(r.source, r.time, r.voltage, r.stroke) for r in recordings],
+                **options)
+    (recording,) = recordings
+    return recordings, recording.source, identification.identify(
+        stack.pouch, recording.time, recording.voltage, recording.stroke, **options)
+
+
 def _main(argv):
     args = _parser().parse_args(argv)
     from hasel_ros.analysis import identification
@@ -298,24 +322,10 @@ def _main(argv):
         return identify_campaign.run(args, names, stack, parameters)
     where = {'joint_name': args.joint or parameters.get('joint_name'),
              'topic': DEFAULT_TOPIC if args.topic is None else args.topic}
-    paths = identify_campaign.recordings(args.recording) if args.shared else args.recording[:1]
-    if args.shared and len(paths) < 2:
-        raise ValueError(f'--shared needs two recordings or more, got {len(paths)}')
-    recordings = [read_recording(path, **where) for path in paths]
+    recordings, source, result = _fit(args, names, stack, where)
     recording = recordings[0]
     other = None if args.validate is None else read_recording(args.validate, **where)
     start = {**stack.pouch.as_dict(), 'units_in_series': stack.units_in_series}
-    options = {'fit': names, 'units_in_series': stack.units_in_series,
-               'rest_length': stack.measured_rest_length}
-    if args.shared:
-        result = identification.identify_shared(
-            stack.pouch, [(r.source, r.time, r.voltage, r.stroke) for r in recordings],
-            **options)
-        source = ' + '.join(r.source for r in recordings)
-    else:
-        result = identification.identify(stack.pouch, recording.time, recording.voltage,
-                                         recording.stroke, **options)
-        source = recording.source
     validation = None if other is None else identification.validate(
         result.actuator, other.time, other.voltage, other.stroke,
         units_in_series=result.units_in_series, rest_length=stack.measured_rest_length)
