@@ -787,13 +787,14 @@ def _why_unmeasured(analyzer, key):
     return ', '.join(flag.replace('_', ' ') for flag in first.flags) or 'not measured'
 
 
-def _model_times(fitted_actuator, under_recording, voltage):
+def _model_times(fitted_actuator, under_recording, voltage, rest_length):
     """
     Return (t_rise, t_fall, e_eq of the fitted model, where each comes from).
 
     From the analysis of the model under the recorded voltage; what that
     does not measure, from the model's own step from rest to ``voltage`` (V,
-    the recording's plateau; None: no plateau), or why it does not exist.
+    the recording's plateau; None: no plateau), as its sensor reports it
+    over ``rest_length`` (m), or why it does not exist.
     """
     values = _cycle_means(under_recording)
     basis = {key: UNDER_RECORDING for key in values}
@@ -806,7 +807,7 @@ def _model_times(fitted_actuator, under_recording, voltage):
         reason = 'the recording has no voltage plateau to step to'
     else:
         try:
-            step = prediction.predict(fitted_actuator, voltage)
+            step = prediction.predict(fitted_actuator, voltage, rest_length)
         except (prediction.OutsideModelRange, charging.CannotMove) as error:
             reason = str(error)
         else:
@@ -961,7 +962,7 @@ def _judge(problem, recording, fitted_actuator, fitted_stroke, rest_length):
         if math.sqrt(max(rms * rms - noise * noise, 0.0)) > MISFIT_THRESHOLD:
             misfits.append(phase)
     _, plateau_voltage = _plateau(fitted_actuator, voltages, strokes, usable, problem.units)
-    model_values, model_basis = _model_times(model_pouch, model, plateau_voltage)
+    model_values, model_basis = _model_times(model_pouch, model, plateau_voltage, rest_length)
     return RecordingFit(file='', rms_residual=float(np.sqrt(np.mean(full[usable] ** 2))),
                         phase_rms=phase_rms, noise=noise, misfit_phases=tuple(misfits),
                         measured=_cycle_means(measured), model=model_values,

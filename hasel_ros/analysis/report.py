@@ -142,14 +142,16 @@ def _ms(seconds):
     return 'n/a' if seconds is None else f'{seconds * 1e3:.2f} ms'
 
 
-def format_model(actuator, voltage=None):
+def format_model(actuator, voltage=None, rest_length=None):
     """
     Return the model's numbers at ``voltage`` (V; None: the amplitude) as one line.
+
+    As the stroke sensor reports them, over ``rest_length`` (m; None: the pouch's).
 
     Outside the model's range that is 'n/a' and the reason.
     """
     try:
-        model = predict(actuator, voltage)
+        model = predict(actuator, voltage, rest_length)
     except OutsideModelRange as refusal:
         return f'n/a ({refusal})'
     return (f'phi = {model.phi:.3g}, tau_v/tau_i = {model.tau_ratio:.3g} -> {model.regime}, '
@@ -170,7 +172,7 @@ def format_summary(analyzer, recording, joint='one pouch'):
     if voltages:
         voltage = float(np.median(voltages))
         lines.append(f'model at {voltage / 1e3:.3g} kV: '
-                     + format_model(analyzer.actuator, voltage))
+                     + format_model(analyzer.actuator, voltage, analyzer.rest_length))
     stats = analyzer.statistics()
     for key, label, scale, unit in (('e_eq', 'e_eq', 1e2, '%'), ('t_rise', 't_R', 1e3, 'ms'),
                                     ('t_fall', 't_F', 1e3, 'ms'),

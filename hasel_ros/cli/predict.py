@@ -51,7 +51,7 @@ rest_length differs from the pouches' (hasel_ros.model.actuator.PouchStack).
 def prediction_of(stack, voltage=None):
     """Return the ``--json`` object: predict()'s numbers, with the stack's length and stroke."""
     from hasel_ros.model.prediction import predict
-    result = predict(stack.model_pouch, voltage).as_dict()
+    result = predict(stack.model_pouch, voltage, stack.rest_length).as_dict()
     result.update(units_in_series=stack.units_in_series, rest_length=stack.rest_length,
                   stroke_eq=stack.stroke(result['e_eq'] * stack.pouch.rest_length))
     return result

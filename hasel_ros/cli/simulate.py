@@ -372,7 +372,7 @@ def _main(argv):
                       actuator.eta * actuator.tau_ratio)
     check_can_move(actuator, float(np.max(np.abs(voltages))))
     arguments.check_output('--output', args.output)
-    model = predict(actuator) if args.summary else None
+    model = predict(actuator, rest_length=stack.rest_length) if args.summary else None
     trajectory = simulate(actuator, times, voltages, current=actuator.charging)
     reported = stack.reported_stroke(trajectory.time, trajectory.stroke)
     columns = [trajectory.time, trajectory.voltage, reported, reported / stack.rest_length]

@@ -118,8 +118,9 @@ def summary_of(observer):
     blocks = []
     for joint, analyzer in observer.analyzers.items():
         analyzer.finish()
-        blocks.append(f'{joint}: measured regime {analyzer.regime}; model: '
-                      f'{format_model(analyzer.actuator)}\n' + format_table(analyzer.cycles))
+        model = format_model(analyzer.actuator, rest_length=analyzer.rest_length)
+        blocks.append(f'{joint}: measured regime {analyzer.regime}; model: {model}\n'
+                      + format_table(analyzer.cycles))
     return '\n'.join(blocks)
 
 
