@@ -787,14 +787,14 @@ def _why_unmeasured(analyzer, key):
     return ', '.join(flag.replace('_', ' ') for flag in first.flags) or 'not measured'
 
 
-def _model_times(fitted_actuator, under_recording, voltage, rest_length):
+def _model_times(fitted_actuator, under_recording, voltage, rest_length=None):
     """
     Return (t_rise, t_fall, e_eq of the fitted model, where each comes from).
 
     From the analysis of the model under the recorded voltage; what that
     does not measure, from the model's own step from rest to ``voltage`` (V,
     the recording's plateau; None: no plateau), as its sensor reports it
-    over ``rest_length`` (m), or why it does not exist.
+    over ``rest_length`` (m; None: the pouch's), or why it does not exist.
     """
     values = _cycle_means(under_recording)
     basis = {key: UNDER_RECORDING for key in values}
