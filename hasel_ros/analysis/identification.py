@@ -17,9 +17,12 @@ System identification: the actuator parameters that make the model fit a recordi
 
 identify() drives the model (hasel_ros.model.simulator) with the recording's own
 voltage history and minimises the stroke error, a stack of units_in_series
-pouches giving units x one pouch's stroke, over a few parameters in log space
-(scipy.optimize.least_squares; the Jacobian by central differences, all the
-perturbed parameter sets in one hasel_ros.model.ensemble.simulate_batch call).  The
+pouches giving units x one pouch's stroke as its measurement chain reports it
+(hasel_ros.model.sensor_chain), over a few parameters in log space (the stroke
+offset linearly; scipy.optimize.least_squares; the Jacobian by central
+differences, all the perturbed parameter sets in one
+hasel_ros.model.ensemble.simulate_batch call); identify_shared() fits one set to
+several recordings at once, each in shares of its own range.  The
 start: the given parameters, the strain scale set from the measured plateau
 and the time scale from a coarse grid, so a guess off by 10x still converges.
 ``units_in_series`` is an integer: it is fitted by trying integers around the
@@ -27,7 +30,9 @@ best.  The result carries standard errors (cov = s^2 (J^T J)^-1 at the
 optimum), the RMS residual, per phase (rise, plateau, fall) as well, and the
 measured and fitted t_R, t_F and e_eq (hasel_ros.analysis.cycle_analysis on both).  A phase
 whose systematic residual exceeds MISFIT_THRESHOLD makes the fit poor: the
-model cannot follow the recording there.  See doc/identify.md.
+model cannot follow the recording there (the verdict).  A pair of fitted names
+correlated beyond CORRELATION_LIMIT is unidentifiable, with the recording that
+would separate them (SEPARATING).  See doc/identify.md.
 """
 
 from dataclasses import dataclass, replace
