@@ -291,6 +291,20 @@ def test_observer_predicts_once_per_actuator_and_voltage(harness, viscous, monke
     assert float(status.values['model t_rise (s)']) > 0.0
 
 
+def test_observer_predicts_what_its_stroke_sensor_would_see(harness, viscous):
+    from rclpy.parameter import Parameter
+    observer = harness.add(ObserverNode(context=harness.context, parameter_overrides=[
+        Parameter('sensor_window', value=0.4)]))
+    feed_one_cycle(observer, viscous, viscous.amplitude)
+    status = diagnostics.Status()
+    observer._joints[0].cycles_status(status)
+    assert 'the measurement chain' in status.values['model seen through']
+    own = prediction.predict(viscous, viscous.amplitude)
+    assert float(status.values['model t_rise (s)']) == pytest.approx(prediction.predict(
+        viscous.with_values(sensor_window=0.4), viscous.amplitude).t_rise)
+    assert float(status.values['model t_rise (s)']) > own.t_rise
+
+
 def test_observer_diagnostics_say_why_there_is_no_prediction(harness, viscous):
     limit = f'at most {prediction.PHI_MAX:g}'
     observer = harness.add(ObserverNode(context=harness.context))
