@@ -33,7 +33,8 @@ doc/identify.md): the 10 kHz step averaged to 1 kHz and the 100 Hz pulse
 train, in m, fitted at once (identify --shared) with the measurement chain, the
 liquid layer and the spring, the film's permittivity fixed; each recording's
 RMS residual, the step's t_R and t_F against measured, the fit's wall time;
-then fitted on one, the other predicted unfitted (simulate --voltage-file).
+then fitted on one, the other predicted unfitted (simulate --voltage-file),
+and the step with half the pulse train fitted, the other half predicted.
 Baseline in the same run: the paper's model (the default fit, viscosity and
 relative_permittivity) fitted to both at once.  Goals: exit 0, each
 recording <= 2.0 % RMS, t_R and t_F within 10 %, held out <= 3.5 %, the fit
@@ -151,6 +152,9 @@ Fitted to the step alone: one point of the static curve holds one static term,
 the liquid layer (the spring and the layer are one correlation there).
 """
 
+SPLIT_PULSE = 16
+"""The pulse train split before this pulse (4.5 kV): its lower and upper halves."""
+
 STEP_AVERAGE = 10
 """The 10 kHz step is averaged over this many samples (centred) and kept at every 10th: 1 kHz."""
 
@@ -169,6 +173,13 @@ def lab_recordings(directory, folder):
         paths[name] = str(Path(folder) / f'{name}.csv')
         np.savetxt(paths[name], np.column_stack(columns), delimiter=',',
                    header='time,voltage,stroke', comments='', fmt='%.9g')
+    on = np.flatnonzero(np.diff((np.abs(train_volts) >= 200.0).astype(int)) == 1) + 1
+    cut = on[SPLIT_PULSE] - 100         # 1 s before that pulse: at rest
+    for name, part in (('train_low', slice(None, cut)), ('train_high', slice(cut, None))):
+        paths[name] = str(Path(folder) / f'{name}.csv')
+        np.savetxt(paths[name], np.column_stack((np.arange(train[part].size) / 100.0,
+                                                  train_volts[part], 1e-3 * train[part])),
+                   delimiter=',', header='time,voltage,stroke', comments='', fmt='%.9g')
     rig = Path(folder) / 'rig.yaml'
     rig.write_text('/**:\n  ros__parameters:\n' + ''.join(
         f'    {key}: {value!r}\n' for key, value in LAB_RIG.items()))
@@ -245,14 +256,16 @@ def lab(directory):
             print(f'  step {key}: measured {measured * 1e3:.0f} ms, model {model * 1e3:.0f} ms '
                   f'({off:+.1%}; goal within 10 %: {"met" if abs(off) <= 0.1 else "MISSED"})')
         print(f"  baseline fit (paper's model) {plain_seconds:.1f} s wall")
-        for fit_on, predict in (('step', 'train'), ('train', 'step')):
-            part = str(Path(folder) / f'fitted_{fit_on}.yaml')
-            names = STEP_FIT if fit_on == 'step' else LAB_FIT
-            status, alone, _ = run_identify([paths[fit_on]], rig, names, part)
+        for fit_on, predict in ((('step',), 'train'), (('train',), 'step'),
+                                (('step', 'train_low'), 'train_high'),
+                                (('step', 'train_high'), 'train_low')):
+            part = str(Path(folder) / f'fitted_{"_".join(fit_on)}.yaml')
+            names = STEP_FIT if fit_on == ('step',) else LAB_FIT
+            status, alone, _ = run_identify([paths[name] for name in fit_on], rig, names, part)
             rms = held_out(part, paths[predict], folder) * 1e2
-            print(f'  fitted on the {fit_on} alone (--fit {" ".join(names)}; exit {status}, '
-                  f'its rms {alone["rms_residual"] * 1e2:.2f} %), the {predict} held out: rms '
-                  f'{rms:.2f} % (goal <= 3.5 %: {"met" if rms <= 3.5 else "MISSED"})')
+            print(f'  fitted on the {" + ".join(fit_on)} (--fit {" ".join(names)}; exit '
+                  f'{status}, rms {alone["rms_residual"] * 1e2:.2f} %), the {predict} held '
+                  f'out: rms {rms:.2f} % (goal <= 3.5 %: {"met" if rms <= 3.5 else "MISSED"})')
 
 
 def main():
