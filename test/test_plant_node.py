@@ -14,6 +14,7 @@
 
 """The plant node in-process: safety layer, watchdog, parameters, reset, determinism."""
 
+import functools
 import math
 import threading
 
@@ -29,6 +30,7 @@ from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from hasel_ros.model.actuator import ParameterError
+from hasel_ros.model.simulator import ActuatorSimulator
 from hasel_ros.nodes import plant as plant_module
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.plant import BATCH_TIMEOUT_SHARE, PlantNode
@@ -181,7 +183,7 @@ def test_rejected_parameters_keep_the_old_value(harness):
     assert plant.get_parameter('max_voltage').value == 6000.0
 
 
-def test_geometry_change_resets_load_change_does_not(harness):
+def test_geometry_change_resets_load_change_does_not(harness, viscous):
     plant = make_plant(harness)
     states, command = connect(harness)
     Commander(harness, command, 6000.0)
@@ -194,11 +196,22 @@ def test_geometry_change_resets_load_change_does_not(harness):
     assert min(state.position[0] for state in states[before:]) > 5e-4
     before = len(states)
     assert plant.set_parameters([Parameter('width', value=0.1)])[0].successful
+    narrower = viscous.with_values(width=0.1, load_mass=0.7)
 
-    def back_at_rest():
-        """Return whether a sample after the geometry change is at rest."""
-        return any(state.position[0] < 1e-5 for state in states[before:])
-    harness.spin_until(back_at_rest, 5.0)
+    @functools.lru_cache
+    def rise_from_rest(interval_ns):
+        """Return the stroke of ``narrower`` after ``interval_ns`` at 6 kV from rest, m."""
+        return ActuatorSimulator(narrower).advance(interval_ns * 1e-9, 6000.0).stroke
+
+    def restarted_from_rest():
+        """Return whether a sample after the change rose from rest over its own interval."""
+        # The reset comes at the model's time of the last sample before it, and
+        # the next sample is taken one period later, or later still when the
+        # sampler missed deadlines: the model advances over the gap.
+        return any(math.isclose(state.position[0], rise_from_rest(
+            stamp_nanoseconds(state) - stamp_nanoseconds(previous)), rel_tol=1e-3)
+            for previous, state in zip(states[before - 1:], states[before:]))
+    harness.spin_until(restarted_from_rest, 5.0)
 
 
 def test_reset_service_puts_the_actuator_at_rest(harness):
