@@ -17,8 +17,12 @@ The parameters of every hasel_ros node, as Setting tables, without ROS.
 
 PLANT, COMMAND and OBSERVER map each node's parameter names to Settings; the
 nodes declare them (hasel_ros.nodes.parameters).  A parameter file is
-checked against KNOWN_NAMES, by the nodes and by the tools alike: a name
-that no hasel_ros node declares is a typo, and an error.
+checked by the nodes and by the tools alike.  In a section addressed to a
+node by name (``plant:``, ``/gripper/plant:``) a name that no hasel_ros
+node declares (KNOWN_NAMES) is a typo, and an error.  A wildcard section
+(``/**``, ``/gripper/*``) is shared with other packages' nodes: a name
+unknown to hasel_ros is theirs and ignored, unless it is one edit from a
+name that the reader declares (ignored_names).
 
 A node given ``joints`` drives several actuators (doc/multi.md): each joint
 has its own copy of the node's PER_JOINT parameters, ``<joint>.<name>``
@@ -259,14 +263,84 @@ def _unknown(name):
     return f'unknown parameter {name!r}: no hasel_ros node declares it{hint}'
 
 
+def is_known(name):
+    """Whether a hasel_ros node or rclpy declares ``name`` (or it is a joint's own one)."""
+    return name in KNOWN_NAMES or name.startswith(ROS_PREFIX) or _is_joint_parameter(name)
+
+
+def one_edit_apart(name, other):
+    """
+    Whether ``name`` is ``other`` with one edit: a character inserted, deleted or replaced.
+
+    Or two neighbours swapped (``max_votlage``): the Damerau-Levenshtein
+    distance 1 of the slips a hand makes.  One edit and no more, because a
+    wildcard section holds other packages' names, and those must not be
+    taken for typos of ours (``update_rate`` is 5 edits from ``sample_rate``).
+    """
+    if name == other or abs(len(name) - len(other)) > 1:
+        return False
+    shorter, longer = sorted((name, other), key=len)
+    first = next((i for i, (a, b) in enumerate(zip(shorter, longer)) if a != b), len(shorter))
+    if len(shorter) < len(longer):
+        return shorter[first:] == longer[first + 1:]
+    replaced = name[first + 1:] == other[first + 1:]
+    swapped = (name[first:first + 2] == other[first:first + 2][::-1]
+               and name[first + 2:] == other[first + 2:])
+    return replaced or swapped
+
+
+def ignored_names(names, declared, per_joint=(), where=''):
+    """
+    Return the ``names`` of a wildcard section that the reader ignores: those not ``declared``.
+
+    A name that no hasel_ros node declares (is_known) but that is one edit
+    from a ``declared`` one, or ``<joint>.<name>`` one edit from one of
+    ``per_joint``, is a typo: ParameterError, starting with ``where``, with
+    "did you mean".  rclpy's own names (ROS_NAMES, ROS_PREFIX) are rclpy's
+    business, never ignored here.
+    """
+    ignored = [name for name in names if name not in declared and name not in ROS_NAMES
+               and not name.startswith(ROS_PREFIX)]
+    typos = {name: close for name in ignored if not is_known(name)
+             and (close := _one_edit_from(name, declared, per_joint))}
+    if typos:
+        raise ParameterError(where + '; '.join(
+            f'unknown parameter {name!r}: no hasel_ros node declares it; did you mean {close}?'
+            for name, close in typos.items()))
+    return ignored
+
+
+def _one_edit_from(name, declared, per_joint):
+    """Return the name of ``declared`` (or ``<joint>.<per_joint>``) one edit from ``name``."""
+    close = [other for other in sorted(declared) if one_edit_apart(name, other)]
+    joint, dot, own = name.rpartition('.')
+    if dot and NAME.fullmatch(joint):
+        close += [f'{joint}.{other}' for other in sorted(per_joint) if one_edit_apart(own, other)]
+    return close[0] if close else None
+
+
+def is_wildcard_section(key):
+    """Whether a parameter file's section ``key`` names no node: its last part is * or **."""
+    return key.rsplit('/', 1)[-1] in ('*', '**')
+
+
 def check_sections(sections, where=''):
     """
-    Raise ParameterError for an unknown name in a section that applies to a hasel_ros node.
+    Check the sections of a parameter file that apply to a hasel_ros node, for a tool.
 
     ``sections`` maps a parameter file's section keys (``/**``,
     ``/gripper/plant``, ...) to their parameters; sections of other nodes
-    are not ours to judge.
+    are not ours to judge.  A section named after a hasel_ros node raises
+    ParameterError for a name that no hasel_ros node declares; a wildcard
+    section only for a typo of one (ignored_names).  Return {key: the names
+    ignored} of the wildcard sections.
     """
+    ignored = {}
     for key, parameters in sections.items():
-        if key.rsplit('/', 1)[-1] in NODE_NAMES + ('*', '**'):
+        if is_wildcard_section(key):
+            ignored[key] = ignored_names(
+                [name for name in parameters if not is_known(name)], KNOWN_NAMES,
+                PER_JOINT_NAMES, f'{where}section {key}: ')
+        elif key.rsplit('/', 1)[-1] in NODE_NAMES:
             check_names(parameters, f'{where}section {key}: ')
+    return ignored

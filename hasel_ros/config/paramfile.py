@@ -23,8 +23,11 @@ A parameter file is the YAML that the nodes take::
         ...
 
 The ``/**`` section applies to every node; sections named after a node add
-to it or override it for that node.  Numbers are read as rcl reads them:
-``1e-3``, which YAML 1.1 (and so PyYAML) takes for a string, is a float.
+to it or override it for that node.  A section's key matches node names as
+rcl matches them (section_applies): ``*`` stands for one part of the name,
+``**`` for any number of parts, and a key without a leading ``/`` is taken
+from the root.  Numbers are read as rcl reads them: ``1e-3``, which YAML
+1.1 (and so PyYAML) takes for a string, is a float.
 """
 
 from pathlib import Path
@@ -32,7 +35,7 @@ import re
 
 import yaml
 
-from hasel_ros.config.node_settings import check_sections
+from hasel_ros.config.node_settings import check_sections, is_wildcard_section
 
 WILDCARD = '/**'
 
@@ -83,6 +86,36 @@ def read_sections(path):
     return sections
 
 
+def section_applies(key, node_name):
+    """
+    Whether the section ``key`` of a parameter file applies to the node ``node_name``.
+
+    ``node_name`` is fully qualified (``/gripper/plant``); ``key`` as rcl
+    reads it: ``/**`` matches every node, ``/gripper/*`` every node in
+    /gripper, ``/**/plant`` a plant in any namespace, and ``plant`` is
+    ``/plant``.
+    """
+    pattern = ''.join('(?:/[^/]+)*' if part == '**' else '/[^/]+' if part == '*'
+                      else '/' + re.escape(part) for part in key.strip('/').split('/'))
+    return re.fullmatch(pattern, node_name) is not None
+
+
+def wildcard_names(paths, node_name):
+    """
+    Return the names that only wildcard sections (``/**``, ``/gripper/*``) give ``node_name``.
+
+    Of the parameter files ``paths``, the sections that apply to the node
+    (section_applies); a name that a section naming the node gives as well
+    is not among them.
+    """
+    wildcard, named = set(), set()
+    for path in paths:
+        for key, parameters in read_sections(path).items():
+            if section_applies(key, node_name):
+                (wildcard if is_wildcard_section(key) else named).update(parameters)
+    return wildcard - named
+
+
 def parse_value(text):
     """
     Return one parameter value written as in a file: a YAML scalar or list (``--set``).
@@ -115,16 +148,22 @@ def load_parameters(path):
 
     Those are its ``/**`` section, or its only section; node sections are the
     nodes' business (rcl matches them against namespaced node names).  A
-    name that no hasel_ros node declares, in any section that applies to one,
-    raises ParameterError (hasel_ros.config.node_settings).
+    name that no hasel_ros node declares raises ParameterError
+    (hasel_ros.config.node_settings.check_sections) in a section named after
+    a hasel_ros node; in a wildcard section, where other packages' nodes
+    have their names, only when it is one edit from a hasel_ros name, and
+    otherwise it is left out.
     """
     sections = read_sections(path)
-    check_sections(sections, f'{path}: ')
+    ignored = check_sections(sections, f'{path}: ')
     if WILDCARD in sections:
-        return dict(sections[WILDCARD])
-    if len(sections) == 1:
-        return dict(*sections.values())
-    raise ParameterFileError(f'{path}: no "/**" section')
+        key = WILDCARD
+    elif len(sections) == 1:
+        key, = sections
+    else:
+        raise ParameterFileError(f'{path}: no "/**" section')
+    return {name: value for name, value in sections[key].items()
+            if name not in ignored.get(key, ())}
 
 
 def config_directory():

@@ -29,7 +29,14 @@ as ``[]`` of any type.
 At start-up, every parameter that applies to the node (its parameter files'
 ``/**`` and node sections, ``-p`` and the constructor's overrides) must be
 known to some hasel_ros node: the node ignores names that only other nodes
-use, and refuses the others.  A deprecated name (hasel_ros.config.node_settings.
+use, and refuses the others.  A wildcard section (``/**``, ``/gripper/*``)
+is shared with other packages' nodes (one file for a whole launch): its
+names that no hasel_ros node declares are ignored, with one INFO line naming
+them, unless one is one edit from a name that this node declares: then it
+is a typo, and refused with "did you mean" (hasel_ros.config.node_settings.
+ignored_names).  Which names came from a wildcard section only, the node
+reads off the parameter files of the command line (runner.parameter_files_of).
+A deprecated name (hasel_ros.config.node_settings.
 DEPRECATED, e.g. ``rate`` for the plant's ``sample_rate``) sets the new
 one, with a WARN; giving both is an error.  Only the new name is declared.
 
@@ -51,9 +58,17 @@ from rcl_interfaces.msg import (
 )
 from rclpy.parameter import Parameter
 
-from hasel_ros.config.node_settings import check_names, DEPRECATED, split_joint_parameter
+from hasel_ros.config.node_settings import (
+    check_names,
+    DEPRECATED,
+    ignored_names,
+    is_known,
+    split_joint_parameter,
+)
+from hasel_ros.config.paramfile import ParameterFileError, wildcard_names
 from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes.rclpy_private import parameter_overrides
+from hasel_ros.nodes.runner import parameter_files_of
 from hasel_ros.settings import Setting
 
 ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
@@ -150,6 +165,35 @@ def specs_from(settings):
     return [Spec(name, setting) for name, setting in settings.items()]
 
 
+def _foreign_names(node, given, specs, per_joint):
+    """
+    Check the names ``given`` to ``node`` ({name: value}); return those to ignore.
+
+    Those are the names that only a wildcard section of the parameter files
+    gives, and that no hasel_ros node declares: one INFO line names them.
+    ParameterError for an unknown name from anywhere else, and for one from
+    a wildcard section one edit from a name in ``specs`` or its DEPRECATED
+    old names (or ``<joint>.`` one of ``per_joint``).
+    """
+    where = f'{node.get_fully_qualified_name()}: '
+    undeclared = [name for name in given if name not in specs]
+    try:
+        shared = wildcard_names(parameter_files_of(node.context),
+                                node.get_fully_qualified_name())
+    except ParameterFileError:      # rcl read the files; no longer readable: no leniency
+        shared = set()
+    check_names([name for name in undeclared if name not in shared], where)
+    old_names = {old for renames in DEPRECATED.values() for old, new in renames.items()
+                 if new in specs}
+    foreign = [name for name in ignored_names([name for name in undeclared if name in shared],
+                                              {*specs, *old_names}, per_joint, where)
+               if not is_known(name)]
+    if foreign:
+        node.get_logger().info("ignoring what the parameter file's wildcard section gives "
+                               f'and no hasel_ros node declares: {", ".join(foreign)}')
+    return foreign
+
+
 def _renamed(node, given, specs):
     """
     Return ``given`` ({name: value}) with each DEPRECATED name of ``specs`` under its new one.
@@ -189,11 +233,12 @@ class NodeParameters:
         self.values = {}
         # rclpy keeps what applies to this node from the parameter files (after
         # /** and node-name matching), -p and the constructor, and declares none of it.
-        overrides = parameter_overrides(node)
+        overrides = {name: parameter.value for name, parameter in
+                     parameter_overrides(node).items()}
         where = f'{node.get_fully_qualified_name()}: '
-        check_names([name for name in overrides if name not in self._specs], where)
-        given = _renamed(node, {name: parameter.value for name, parameter in overrides.items()},
-                         self._specs)
+        foreign = _foreign_names(node, overrides, self._specs, per_joint)
+        given = _renamed(node, {name: value for name, value in overrides.items()
+                                if name not in foreign}, self._specs)
         own_defaults = defaults(given) if defaults is not None else {}
         for spec in specs:
             self.values[spec.name] = spec.check(

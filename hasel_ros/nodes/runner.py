@@ -38,6 +38,7 @@ import signal
 import sys
 import threading
 import traceback
+import weakref
 
 import rclpy
 from rclpy.duration import Duration
@@ -82,9 +83,11 @@ def run(factories, args=None, until=None):
     """
     try:
         # rcl takes an empty file for no parameters, and a missing one for an RCLError.
-        for path in parameter_files(sys.argv if args is None else args):
+        paths = parameter_files(sys.argv if args is None else args)
+        for path in paths:
             read_sections(path)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        _PARAMETER_FILES[rclpy.get_default_context()] = paths
     except ParameterFileError as error:
         print(f'error: {error}', file=sys.stderr)
         return 1
@@ -127,6 +130,23 @@ def run(factories, args=None, until=None):
         for number, handler in previous.items():
             signal.signal(number, handler)
     return status
+
+
+_PARAMETER_FILES = weakref.WeakKeyDictionary()
+"""The --params-file paths of each context that run() initialised."""
+
+
+def parameter_files_of(context):
+    """
+    Return the ``--params-file`` paths of the command line that ``context`` started with.
+
+    A context that run() initialised: its command line's; another: those of
+    ``sys.argv``, the command line that rclpy.init takes without one.
+    """
+    try:
+        return _PARAMETER_FILES[context]
+    except KeyError:
+        return parameter_files(sys.argv)
 
 
 def parameter_files(args):
