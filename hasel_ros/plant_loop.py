@@ -24,7 +24,8 @@ and runs read -> guard -> write once per sample (``step``).  The plant node
 (hasel_ros.nodes.plant) only hosts it: parameters, topics, services,
 lifecycle transitions and diagnostics.  Every method takes the loop's lock.
 A Sampler takes the samples: in real time in a thread of its own, on
-simulated time in batches that the host starts.
+simulated time in batches that the host starts, or on a clock that another
+node publishes as that clock advances (the host hands it each time).
 
 A fault (a backend that raises, the watchdog on hardware, an emergency stop
 on hardware) holds 0 V at once, disarms the device and sets ``fault``; the
@@ -43,7 +44,13 @@ import numpy as np
 
 from hasel_ros.control.joint_control import STOP
 from hasel_ros.hardware.backend import BackendError
-from hasel_ros.hardware.timing import RealTimeSchedule, scheduling, SimulatedSchedule, TimingWindow
+from hasel_ros.hardware.timing import (
+    ClockSchedule,
+    RealTimeSchedule,
+    scheduling,
+    SimulatedSchedule,
+    TimingWindow,
+)
 from hasel_ros.model.simulator import SimulationError
 from hasel_ros.safety import EMERGENCY_STOP, GuardBank
 
@@ -67,6 +74,14 @@ class SimulatedTime:
 
     command_wait: float
     """Real seconds a batch waits for a command in answer to the previous batch's clock, s."""
+
+
+@dataclass(frozen=True)
+class OutsideClock:
+    """How the loop follows a clock that another node publishes (doc/nodes.md)."""
+
+    most: float
+    """Longest step of the clock sampled period by period, s; a longer one is one sample."""
 
 
 @dataclass(frozen=True)
@@ -164,8 +179,10 @@ class PlantLoop:
         is the sample period.  ``log`` has info, warning and error taking
         (message, throttle=False).  On ``hardware`` the watchdog and an
         emergency stop are faults.  ``simulated`` (SimulatedTime) runs on
-        simulated time in batches, else on the steady clock.  Stamps are
-        ``stamp_origin_ns + index * period_ns``.  ``decode(command)`` turns
+        simulated time in batches, (OutsideClock) on the times of another
+        node's clock, else on the steady clock.  Stamps are
+        ``stamp_origin_ns + index * period_ns``, on an outside clock its
+        time of the sample.  ``decode(command)`` turns
         a command given to offer() into one voltage per joint (V), or raises
         ValueError; default: the command is that sequence.
         """
@@ -175,6 +192,7 @@ class PlantLoop:
         self.period_ns = int(period_ns)
         self.hardware = hardware
         self.simulated = simulated is not None
+        self.follows_clock = isinstance(simulated, OutsideClock)
         self.log = log
         self._decode = decode or (lambda command: command)
         self.backend = None
@@ -199,11 +217,7 @@ class PlantLoop:
         """hasel_ros.control.joint_control.JointControl in control_mode strain, else None."""
         self.sensing = None
         """hasel_ros.sensing.self_sensing.JointSensing of the self-sensed joints, else None."""
-        start_ns = time.monotonic_ns()
-        self.schedule = (SimulatedSchedule(self.period_ns, start_ns, simulated.budget * 1e9,
-                                           simulated.catch_up * 1e9,
-                                           simulated.command_wait * 1e9)
-                         if self.simulated else RealTimeSchedule(self.period_ns, start_ns))
+        self.schedule = _schedule(self.period_ns, simulated)
         self.lock = threading.RLock()
 
     # backend life ------------------------------------------------------------
@@ -373,6 +387,8 @@ class PlantLoop:
 
     def stamp_ns(self, index):
         """Return the stamp of sample ``index``, ns."""
+        if self.follows_clock:
+            return self.schedule.stamp_ns(index)
         return self._stamp_origin_ns + index * self.period_ns
 
     def last_sample(self):
@@ -399,8 +415,20 @@ class PlantLoop:
             return PlantSample(stamp_ns, readings, zeros)
 
 
+def _schedule(period_ns, simulated):
+    """Return the schedule of a loop on ``simulated``'s time (see PlantLoop), from now."""
+    if isinstance(simulated, OutsideClock):
+        return ClockSchedule(period_ns, simulated.most * 1e9)
+    if simulated is not None:
+        return SimulatedSchedule(period_ns, time.monotonic_ns(), simulated.budget * 1e9,
+                                 simulated.catch_up * 1e9, simulated.command_wait * 1e9)
+    return RealTimeSchedule(period_ns, time.monotonic_ns())
+
+
 def _due_index(loop):
     """Return the index of the sample due now (on simulated time: the next one)."""
+    if loop.follows_clock:
+        return loop.schedule.due_index()
     if loop.simulated:
         return loop.schedule.index
     return (time.monotonic_ns() - loop.schedule.start_ns) // loop.period_ns
@@ -539,6 +567,31 @@ class Sampler:
                 count += 1
             self.window.count(count)
             return count
+
+
+    # a clock that another node publishes: the host hands its times --------------------
+
+    def follow(self, clock_ns, publish):
+        """
+        Take the samples due at the outside clock's new time ``clock_ns``, ``publish``-ing each.
+
+        Return how many ran; inactive, none, and the clock's time is kept for
+        the activation.  A clock that went back is a WARN.
+        """
+        loop = self.loop
+        with loop.lock:
+            if loop.schedule.hear(clock_ns):
+                loop.log.warning(f'/clock went back to {clock_ns * 1e-9:.6f} s: the stamps '
+                                 'of the samples follow it, the actuator goes on', throttle=True)
+            if not loop.active:
+                return 0
+            indices, missed = loop.schedule.take()
+            for index in indices:
+                sample = loop.step(index)
+                if sample is not None:
+                    publish(sample)
+            self.window.count(len(indices), missed)
+            return len(indices)
 
 
 def _cleanup_quietly(backend, log):

@@ -33,7 +33,15 @@ from hasel_ros.hardware.emulated_device import Device
 from hasel_ros.hardware.sensor import CurrentMonitor
 from hasel_ros.hardware.timing import scheduling
 from hasel_ros.model.actuator import PouchStack
-from hasel_ros.plant_loop import CommandSlot, FAULT, INACTIVE, PlantLoop, Sampler, SimulatedTime
+from hasel_ros.plant_loop import (
+    CommandSlot,
+    FAULT,
+    INACTIVE,
+    OutsideClock,
+    PlantLoop,
+    Sampler,
+    SimulatedTime,
+)
 from hasel_ros.safety import EMERGENCY_STOP, GuardLimits
 from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing
 
@@ -159,6 +167,37 @@ def test_a_one_shot_command_is_applied_and_held_until_the_watchdog():
     assert applied[:50] == [2000.0] * 50           # within command_timeout = 50 samples
     assert applied[-1] == 0.0 and loop.guards.watchdog_trips == 1
     assert any('watchdog holds 0 V' in message for _, message in log.lines)
+
+
+def test_on_an_outside_clock_samples_are_its_times_and_the_watchdog_counts_its_time():
+    loop, _ = active_loop(simulated=OutsideClock(most=1.0))
+    sampler, samples = Sampler(loop), []
+    start = 7000 * PERIOD_NS                        # the clock's first time heard: 7 s
+    sampler.follow(start, samples.append)
+    loop.offer([2000.0])
+    for k in range(1, 41):
+        sampler.follow(start + k * PERIOD_NS, samples.append)
+    for _ in range(100):                            # paused: it repeats its time
+        assert sampler.follow(start + 40 * PERIOD_NS, samples.append) == 0
+    assert [sample.stamp_ns for sample in samples] == [start + k * PERIOD_NS for k in range(41)]
+    assert [sample.applied[0] for sample in samples[1:]] == [2000.0] * 40
+    # command_timeout is 50 periods of the clock after the command's sample (0)
+    sampler.follow(start + 60 * PERIOD_NS, samples.append)
+    applied = [sample.applied[0] for sample in samples]
+    assert applied[41:51] == [2000.0] * 10 and applied[51:] == [0.0] * 10
+    assert loop.guards.watchdog_trips == 1
+
+
+def test_on_an_outside_clock_an_activation_starts_at_its_latest_time():
+    loop = PlantLoop(('hasel',), LIMITS, PERIOD_NS, Log(), simulated=OutsideClock(most=1.0))
+    loop.configure(Amplifier(), max_voltage=LIMITS.max_voltage)
+    sampler, samples = Sampler(loop), []
+    for k in range(5):                              # inactive: the clock's time only
+        assert sampler.follow(k * PERIOD_NS, samples.append) == 0
+    loop.activate()
+    sampler.follow(5 * PERIOD_NS, samples.append)
+    assert [sample.stamp_ns for sample in samples] == [5 * PERIOD_NS]
+    assert loop.time == pytest.approx(5e-3) and sampler.window.missed_total == 0
 
 
 def test_the_hand_off_loses_no_command_offered_while_a_sample_runs():

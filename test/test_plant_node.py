@@ -25,6 +25,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
@@ -390,10 +391,18 @@ def test_another_publisher_of_the_joint_later_is_an_error(harness):
         and '/harness' in status.message), timeout=10.0)
 
 
-def test_use_sim_time_without_simulated_time_is_refused(harness):
-    with pytest.raises(ParameterError, match='use_sim_time needs simulated_time'):
-        make_plant(harness, use_sim_time=True)
-    make_plant(harness, use_sim_time=True, simulated_time=True)
+def test_a_real_actuator_refuses_simulated_time_of_either_kind(harness):
+    for name in ('use_sim_time', 'simulated_time'):
+        with pytest.raises(ParameterError, match=f'{name} needs the simulated backend'):
+            make_plant(harness, backend='serial', **{name: True})
+
+
+def test_simulated_time_refuses_to_be_a_second_clock(harness):
+    harness.node.create_publisher(Clock, '/clock', 10)
+    with pytest.raises(ParameterError, match=r'second /clock \(published by /harness\).*'
+                                             'use_sim_time: true without simulated_time'):
+        make_plant(harness, simulated_time=True)
+    make_plant(harness, use_sim_time=True)      # it follows that clock instead
 
 
 def test_autostart_activates_once_spun_not_in_the_constructor(harness):

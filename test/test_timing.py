@@ -20,6 +20,7 @@ import sys
 import pytest
 
 from hasel_ros.hardware.timing import (
+    ClockSchedule,
     MISSED_SHARE_WARN,
     RealTimeSchedule,
     scheduling,
@@ -45,6 +46,40 @@ def test_real_time_takes_each_deadline_and_counts_the_skipped_ones():
 def test_a_non_positive_period_is_refused():
     with pytest.raises(ValueError):
         RealTimeSchedule(0, 0)
+
+
+def test_an_outside_clock_takes_every_sample_it_passes_from_its_first_time():
+    schedule = ClockSchedule(MS, most_ns=10 * MS)
+    assert schedule.take() == (range(0), 0)         # no time heard yet
+    schedule.hear(1000 * MS + 300_000)
+    assert schedule.take() == (range(0, 1), 0)      # sample 0 at the clock's first time
+    schedule.hear(1003 * MS + 300_000)              # a step of 3 periods: every sample
+    assert schedule.take() == (range(1, 4), 0)
+    assert schedule.stamp_ns(3) == 1003 * MS + 300_000
+    schedule.hear(1003 * MS + 900_000)              # not a period further: none
+    assert schedule.take() == (range(0), 0) and schedule.index == 3
+
+
+def test_an_outside_clock_that_stands_takes_nothing_and_a_jump_is_one_sample():
+    schedule = ClockSchedule(MS, most_ns=10 * MS)
+    schedule.hear(0)
+    schedule.take()
+    for _ in range(3):                              # a paused clock repeats its time
+        schedule.hear(0)
+        assert not schedule.take()[0]
+    schedule.hear(60 * MS)                          # 60 periods > most: the last, 59 missed
+    assert schedule.take() == (range(60, 61), 59)
+
+
+def test_an_outside_clock_that_goes_back_moves_the_origin_not_the_count():
+    schedule = ClockSchedule(MS, most_ns=10 * MS)
+    schedule.hear(5000 * MS)
+    schedule.hear(5002 * MS)
+    assert schedule.take() == (range(0, 3), 0)
+    assert schedule.hear(10 * MS)                   # a replay starts again, say
+    assert schedule.take() == (range(3, 4), 0)
+    assert schedule.stamp_ns(3) == 10 * MS and schedule.stamp_ns(4) == 11 * MS
+    assert not schedule.hear(11 * MS)
 
 
 class FakeClock:

@@ -19,9 +19,10 @@ Sample k is due at ``start + k * period`` on a monotonic clock (integer ns).
 In real time a sample whose deadline passed by a whole period is not taken
 late but counted as missed (RealTimeSchedule); on simulated time the samples
 come in batches sized by real time, with commands taken between batches
-(SimulatedSchedule).  TimingWindow keeps the statistics that diagnostics
-report.  No ROS here: the plant node drives these from its sampling thread or
-its timer.
+(SimulatedSchedule), or, on a clock that another node publishes, as that
+clock advances (ClockSchedule).  TimingWindow keeps the statistics that
+diagnostics report.  No ROS here: the plant node drives these from its
+sampling thread, its timer or its /clock subscription.
 """
 
 from collections import deque
@@ -131,6 +132,63 @@ class SimulatedSchedule:
             yield self.index
         if self.index >= first:
             self.ended_ns = clock()
+
+
+class ClockSchedule:
+    """
+    Samples on a clock that another node publishes: sample k is due at its ``origin + k * period``.
+
+    The origin is the clock's first time heard, so sample 0 is due then.  A
+    clock that goes back, to before the last sample taken, moves the origin
+    so that the next sample is due at its new time: the stamps follow the
+    clock, the sample count goes on.  A step of the clock over more than
+    ``most_ns`` is one sample at its end, the ones between missed.
+    """
+
+    def __init__(self, period_ns, most_ns):
+        """Sample every ``period_ns``, one by one over a step of up to ``most_ns`` (ns)."""
+        if period_ns <= 0:
+            raise ValueError(f'the period must be positive, got {period_ns!r} ns')
+        self.period_ns = int(period_ns)
+        self.most = max(1, int(most_ns) // self.period_ns)
+        self.origin_ns = None
+        """The clock's time of sample 0, ns (None before the clock's first time)."""
+        self.clock_ns = None
+        """The clock's latest time, ns (None before the first)."""
+        self.index = -1
+        """The last sample taken (-1 before the first)."""
+
+    def hear(self, clock_ns):
+        """Take the clock's time ``clock_ns``; return whether it went back (the origin moved)."""
+        back = self.origin_ns is not None and clock_ns < self.stamp_ns(self.index)
+        if self.origin_ns is None or back:
+            self.origin_ns = int(clock_ns) - (self.index + 1) * self.period_ns
+        self.clock_ns = int(clock_ns)
+        return back
+
+    def stamp_ns(self, index):
+        """Return the clock's time of sample ``index``, ns (before the clock's first: from 0)."""
+        return (self.origin_ns or 0) + index * self.period_ns
+
+    def due_index(self):
+        """Return the index of the sample due at the clock's latest time (before it: ``index``)."""
+        if self.clock_ns is None:
+            return self.index
+        return (self.clock_ns - self.origin_ns) // self.period_ns
+
+    def take(self):
+        """
+        Return (the sample indices due since the last take, deadlines missed); count them taken.
+
+        Every sample up to the clock's latest time, or only the latest when
+        more than ``most`` are due.
+        """
+        due = self.due_index()
+        first = due if due - self.index > self.most else self.index + 1
+        missed = max(first - self.index - 1, 0)
+        taken = range(first, due + 1)
+        self.index = max(self.index, due)
+        return taken, missed
 
 
 def scheduling():

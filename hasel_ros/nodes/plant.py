@@ -66,8 +66,13 @@ real time (0 = as fast as it can), in batches sized by real time; while a
 node publishes voltage_command or joint_commands (in strain mode:
 strain_setpoint or joint_commands), each batch waits (COMMAND_WAIT at most)
 for a command computed on the previous batch's /clock, which applies from
-the sample of that clock's time.  It never follows another node's /clock:
-``use_sim_time`` without ``simulated_time`` is refused at start.
+the sample of that clock's time; another node that publishes /clock already
+when the plant starts refuses the start.  An outside clock (``use_sim_time:
+true`` without ``simulated_time``, simulated backend only): the plant
+follows the /clock that another node publishes (a simulator's), taking the
+samples as it advances, each stamped with the clock's time of it, from the
+clock's first time heard; a paused clock takes none, and the watchdog counts
+the clock's time (OUTSIDE_CLOCK).
 
 ``control_mode: strain`` runs the strain controller in the plant's loop,
 on each sample, towards the goals of hasel_ros.nodes.plant_commands
@@ -80,6 +85,8 @@ import math
 
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMessage
 from std_srvs.srv import Trigger
 
@@ -100,7 +107,7 @@ from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
 from hasel_ros.nodes.plant_samples import SampleTopics, time_message
-from hasel_ros.plant_loop import PlantLoop, Sampler, SimulatedTime
+from hasel_ros.plant_loop import OutsideClock, PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
 from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
@@ -147,6 +154,13 @@ CATCH_UP = 0.01
 
 COMMAND_WAIT = 5e-3
 """Real seconds that a batch waits for a command in answer to the previous batch's /clock."""
+
+OUTSIDE_CLOCK = OutsideClock(most=1.0)
+"""Following another node's /clock: a step of it up to 1 s is sampled period by period, a
+longer one (a jump) is one sample at its end, the model advanced over the gap."""
+
+CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""The plant's subscription to an outside /clock: best effort takes reliable publishers too."""
 
 AUTOSTART_DELAY = 1e-3
 """s after start-up that autostart configures and activates (once the executor spins)."""
@@ -205,12 +219,14 @@ class PlantNode(LifecycleNode):
         self.hardware = values['backend'] != 'simulated'
         self.several = bool(values['joints'])
         self.joints = values['joints'] or (values['joint_name'],)
-        _check_combination(values, self.hardware, self.get_parameter('use_sim_time').value)
+        use_sim_time = self.get_parameter('use_sim_time').value
+        _check_combination(values, self.hardware, use_sim_time)
         simulated = (SimulatedTime(BATCH_BUDGET, CATCH_UP, COMMAND_WAIT)
                      if values['simulated_time'] else None)
         self.loop = PlantLoop(
             self.joints, plant_limits(values), int(round(1e9 / values['sample_rate'])),
-            NodeLog(self.get_logger()), hardware=self.hardware, simulated=simulated,
+            NodeLog(self.get_logger()), hardware=self.hardware,
+            simulated=simulated or (OUTSIDE_CLOCK if use_sim_time else None),
             stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
             decode=functools.partial(decode_voltages, self.several))
         self.sampler = Sampler(self.loop, values['sampler_priority'])
@@ -223,6 +239,14 @@ class PlantNode(LifecycleNode):
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
                                  'joint_name or namespace')
+        clocks = _other_clocks(self) if simulated else []
+        if clocks:
+            self.claim.release()
+            raise ParameterError(f'simulated_time: the plant would publish a second /clock '
+                                 f'(published by {", ".join(clocks)}); to follow that clock, '
+                                 'give use_sim_time: true without simulated_time')
+        if self.loop.follows_clock:
+            self.create_subscription(ClockMessage, '/clock', self._on_clock, CLOCK_QOS)
         self.commands = CommandTopics(self)
         self.create_service(Trigger, '~/reset', self._on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -398,6 +422,10 @@ class PlantNode(LifecycleNode):
             self._clock_publisher.publish(ClockMessage(
                 clock=time_message(self.loop.stamp_ns(self.loop.schedule.index + 1))))
 
+    def _on_clock(self, message):
+        """Take the samples that another node's /clock makes due (an outside clock)."""
+        self.sampler.follow(Time.from_msg(message.clock).nanoseconds, self._samples.publish)
+
     # exit ------------------------------------------------------------------------
 
     def stop(self):
@@ -549,13 +577,19 @@ def _check_combination(values, hardware, use_sim_time):
         raise ParameterError(f'joints needs the simulated backend, not {values["backend"]!r}: '
                              'a hardware backend drives one amplifier channel; run one plant '
                              'per channel')
-    if use_sim_time and not values['simulated_time']:
-        raise ParameterError('use_sim_time needs simulated_time: true. The plant does not '
-                             'follow an external /clock; on simulated time it is the clock '
-                             '(it publishes /clock)')
-    if hardware and values['simulated_time']:
-        raise ParameterError(f'simulated_time needs the simulated backend, not '
-                             f'{values["backend"]!r}: a real actuator runs in real time')
+    for name, wanted in (('simulated_time', values['simulated_time']),
+                         ('use_sim_time', use_sim_time)):
+        if hardware and wanted:
+            raise ParameterError(f'{name} needs the simulated backend, not '
+                                 f'{values["backend"]!r}: a real actuator runs in real time')
+
+
+def _other_clocks(node):
+    """Return the nodes besides the plant ``node`` that publish /clock, by name."""
+    return sorted(f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                  for info in node.get_publishers_info_by_topic('/clock')
+                  if (info.node_name, info.node_namespace)
+                  != (node.get_name(), node.get_namespace()))
 
 
 def _own_name(name):

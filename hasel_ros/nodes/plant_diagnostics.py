@@ -196,10 +196,13 @@ def timing_status(plant, status):
     """Fill ``status`` with how the samples kept their deadlines (or the time scale)."""
     loop, sampler = plant.loop, plant.sampler
     with loop.lock:
-        scale = plant.values['time_scale'] if loop.simulated else None
+        # an outside clock's pace is its publisher's: nothing to fall short of
+        scale = (0.0 if loop.follows_clock else plant.values['time_scale'] if loop.simulated
+                 else None)
         warn, message, values = sampler.window.close(time.monotonic_ns(), loop.period_ns, scale)
     status.summary(diagnostics.WARN if warn else diagnostics.OK, message)
-    status.add('mode', 'simulated' if loop.simulated else 'real time')
+    status.add('mode', 'outside /clock' if loop.follows_clock
+               else 'simulated' if loop.simulated else 'real time')
     status.add('scheduling', sampler.scheduling)
     status.add('sample time (s)', loop.time)
     for key, value in values.items():
