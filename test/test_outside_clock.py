@@ -15,6 +15,7 @@
 """The installed plant on the /clock of another process (use_sim_time), over topics."""
 
 import math
+import signal
 import subprocess
 
 from clock_process import Clock
@@ -42,6 +43,13 @@ def stamp_ns(state):
     return Time.from_msg(state.header.stamp).nanoseconds
 
 
+def start(install_tree, tmp_path, name, *arguments):
+    """Start the installed executable ``name``; its output goes to ``tmp_path``/name.log."""
+    with (tmp_path / f'{name}.log').open('w') as log:
+        return subprocess.Popen([str(install_tree / 'lib' / 'hasel_ros' / name), *arguments],
+                                stdout=log, stderr=subprocess.STDOUT)
+
+
 @pytest.fixture
 def outside_clock(ros_domain):
     """Yield a Clock (test/clock_process.py) on the test's domain; stop it at the end."""
@@ -51,7 +59,7 @@ def outside_clock(ros_domain):
 
 
 def test_the_plant_samples_an_outside_clock_at_its_times_and_stands_when_it_stands(
-        harness, processes, install_tree, outside_clock, viscous):
+        harness, processes, install_tree, tmp_path, outside_clock, viscous):
     simulator, rise = ActuatorSimulator(viscous), [0.0]
 
     def rise_at(interval_ns):
@@ -63,10 +71,8 @@ def test_the_plant_samples_an_outside_clock_at_its_times_and_stands_when_it_stan
         return rise[periods]
     rise_at(300 * MS)       # the model's first steps in this process, before the commands
 
-    processes.append(subprocess.Popen(
-        [str(install_tree / 'lib' / 'hasel_ros' / 'plant'), '--ros-args', '--params-file',
-         str(preset_path('fig3_viscous')), '-p', 'use_sim_time:=true'],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    processes.append(start(install_tree, tmp_path, 'plant', '--ros-args', '--params-file',
+                           str(preset_path('fig3_viscous')), '-p', 'use_sim_time:=true'))
     states = harness.record(JointState, 'joint_states')
     command = harness.node.create_publisher(Float64, 'voltage_command', 10)
     commanding = harness.node.create_timer(0.02, lambda: command.publish(Float64(data=6000.0)))
@@ -105,3 +111,33 @@ def test_the_plant_samples_an_outside_clock_at_its_times_and_stands_when_it_stan
     # The watchdog counted the clock's time, and the actuator did not move while it stood.
     assert {state.effort[0] for state in after} == {6000.0}
     assert off_the_rise(after) == []
+
+
+def test_a_launchs_shared_file_runs_the_three_nodes_on_the_simulators_clock(
+        harness, processes, install_tree, tmp_path, outside_clock):
+    # One file for every node of a launch, as with a simulator (Gazebo): its
+    # use_sim_time and parameters of its own in /**.
+    shared = tmp_path / 'shared.yaml'
+    shared.write_text(preset_path('fig3_viscous').read_text().replace(
+        '  ros__parameters:\n', '  ros__parameters:\n    use_sim_time: true\n'
+        '    update_rate: 100\n    physics:\n      max_step_size: 0.001\n', 1))
+    names = ('plant', 'observer', 'command')
+    processes.extend(start(install_tree, tmp_path, name, '--ros-args', '--params-file',
+                           str(shared)) for name in names)
+    states = harness.record(JointState, 'joint_states')
+    strains = harness.record(Float64, 'strain')
+
+    def driven():
+        """Return whether the command's 6 kV reached the plant and the observer reports."""
+        return strains and any(state.effort[0] == 6000.0 for state in states)
+    harness.spin_until(driven, 60.0)
+    # the command's start_delay and the plant's samples are on the clock, from 1000 s on
+    assert min(stamp_ns(state) for state in states) >= round(START * 1e9)
+    for name, process in zip(names, processes):
+        assert process.poll() is None, (tmp_path / f'{name}.log').read_text()
+        process.send_signal(signal.SIGINT)
+    for name, process in zip(names, processes):
+        log = (tmp_path / f'{name}.log').read_text()
+        assert process.wait(timeout=20.0) == 0, log
+        assert ('[INFO]' in log and "ignoring what the parameter file's wildcard section gives "
+                'and no hasel_ros node declares: update_rate, physics.max_step_size' in log), log

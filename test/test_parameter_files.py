@@ -106,6 +106,43 @@ def test_names_of_other_nodes_and_of_ros_are_ignored(ros_domain, tmp_path, capfd
     assert (status, errors(stderr)) == (0, [])
 
 
+SHARED = ('    use_sim_time: true\n    update_rate: 100\n'
+          '    physics:\n      max_step_size: 0.001\n')
+"""Lines of a launch's shared /** section: another package's parameters (a simulator's)."""
+
+
+@pytest.mark.parametrize('node', ['plant', 'command', 'observer', 'bringup'])
+def test_another_packages_names_in_the_wildcard_section_are_ignored_with_an_info_line(
+        ros_domain, tmp_path, capfd, node):
+    status, stderr = start(node, preset_with(tmp_path, SHARED), capfd)
+    assert (status, errors(stderr)) == (0, [])
+    ignoring = [line for line in stderr.splitlines() if 'ignoring' in line]
+    assert len(ignoring) == (3 if node == 'bringup' else 1)
+    assert all('[INFO]' in line and line.endswith('no hasel_ros node declares: update_rate, '
+                                                  'physics.max_step_size') for line in ignoring)
+
+
+@pytest.mark.parametrize('typo, meant', [('max_votlage', 'max_voltage'),
+                                         ('sample_rat', 'sample_rate'),
+                                         ('seeds', 'seed')])
+def test_a_name_one_edit_from_the_nodes_own_in_the_wildcard_section_stops_it(
+        ros_domain, tmp_path, capfd, typo, meant):
+    status, stderr = start('plant', preset_with(tmp_path, SHARED + f'    {typo}: 1\n'), capfd)
+    assert status == 1
+    assert f"'{typo}'" in errors(stderr)[0] and f'did you mean {meant}?' in errors(stderr)[0]
+
+
+@pytest.mark.parametrize('key', ['plant', '/plant', '/**/plant'])
+def test_a_section_that_names_the_node_refuses_another_packages_name(ros_domain, tmp_path,
+                                                                     capfd, key):
+    path = preset_with(tmp_path, sections=f'{key}:\n  ros__parameters:\n    update_rate: 100\n')
+    status, stderr = start('plant', path, capfd)
+    assert status == 1
+    assert errors(stderr)[0].startswith("error: /plant: unknown parameter 'update_rate'")
+    status, stderr = start('observer', path, capfd)          # a section not for it
+    assert (status, errors(stderr)) == (0, [])
+
+
 @pytest.mark.parametrize('text, message', [
     ('', 'holds no parameter sections'),
     ('/**:\n  ros__parameters: {}\n', 'holds no parameters'),
@@ -160,6 +197,15 @@ def test_the_tools_refuse_a_misspelt_name(tmp_path, capsys, tool):
     path = preset_with(tmp_path, '    viscocity: 0.5\n')
     assert tool.main(['--params', str(path)]) == 2
     assert 'did you mean viscosity?' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('tool', [predict, simulate])
+def test_the_tools_take_a_shared_file_and_refuse_a_typo_in_it(tmp_path, capsys, tool):
+    assert tool.main(['--params', str(preset_with(tmp_path, SHARED))]) == 0
+    capsys.readouterr()
+    path = preset_with(tmp_path, SHARED + '    amplitdue: 5000.0\n')
+    assert tool.main(['--params', str(path)]) == 2
+    assert 'did you mean amplitude?' in capsys.readouterr().err
 
 
 @pytest.mark.parametrize('text, message', [

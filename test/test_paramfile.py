@@ -16,11 +16,14 @@
 
 import pytest
 
+from hasel_ros.config.node_settings import one_edit_apart
 from hasel_ros.config.paramfile import (
     load_parameters,
     ParameterFileError,
     preset_names,
     preset_path,
+    section_applies,
+    wildcard_names,
 )
 from hasel_ros.model.actuator import Actuator, ParameterError
 
@@ -103,3 +106,45 @@ def test_names_of_other_hasel_nodes_and_of_ros_are_known(tmp_path):
     assert load_parameters(path) == {
         'amplitude': 6000.0, 'rate': 100.0, 'input_timeout': 2.0, 'use_sim_time': True,
         'qos_overrides./joint_states.publisher.depth': 10}
+
+
+SECTIONS = {'/**': {'/plant', '/ns/plant', '/a/ns/plant'}, '/*': {'/plant'},
+            'plant': {'/plant'}, '/plant': {'/plant'}, 'ns/plant': {'/ns/plant'},
+            '/ns/plant': {'/ns/plant'}, '/**/plant': {'/plant', '/ns/plant', '/a/ns/plant'},
+            '/ns/*': {'/ns/plant'}, '/ns/**': {'/ns/plant'}, '/*/plant': {'/ns/plant'}}
+"""Section keys and the plants they apply to, of /plant, /ns/plant, /a/ns/plant: as rcl
+(Jazzy) gave a node its parameters from each."""
+
+
+@pytest.mark.parametrize('key, nodes', SECTIONS.items())
+def test_sections_apply_to_nodes_as_rcl_matches_them(key, nodes):
+    assert {node for node in ('/plant', '/ns/plant', '/a/ns/plant')
+            if section_applies(key, node)} == nodes
+
+
+def test_the_wildcard_names_of_a_node_are_those_no_section_naming_it_gives(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters: {a: 1, b: 1}\n'
+                           '/ns/*:\n  ros__parameters: {c: 1}\n'
+                           '/**/plant:\n  ros__parameters: {b: 2, d: 1}\n')
+    assert wildcard_names([path], '/ns/plant') == {'a', 'c'}
+    assert wildcard_names([path], '/plant') == {'a'}
+    assert wildcard_names([path], '/ns/observer') == {'a', 'b', 'c'}
+
+
+@pytest.mark.parametrize('name, other, apart', [
+    ('viscocity', 'viscosity', True), ('max_votlage', 'max_voltage', True),
+    ('widh', 'width', True), ('widths', 'width', True), ('xwidth', 'width', True),
+    ('width', 'width', False), ('update_rate', 'sample_rate', False),
+    ('abc', 'bca', False), ('wdiht', 'width', False),
+])
+def test_one_edit_is_one_insertion_deletion_replacement_or_swap(name, other, apart):
+    assert one_edit_apart(name, other) == apart and one_edit_apart(other, name) == apart
+
+
+def test_the_tools_leave_out_another_packages_names_of_a_wildcard_section(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    width: 0.1\n    update_rate: 100\n'
+                           '    use_sim_time: true\n    gz:\n      physics: ode\n')
+    assert load_parameters(path) == {'width': 0.1, 'use_sim_time': True}
+    with pytest.raises(ParameterError, match="section /\\*\\*: unknown parameter 'widht'.*"
+                                             'did you mean width'):
+        load_parameters(write(tmp_path, '/**:\n  ros__parameters:\n    widht: 0.1\n'))
