@@ -18,7 +18,7 @@ import functools
 import math
 import threading
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -403,6 +403,29 @@ def test_simulated_time_refuses_to_be_a_second_clock(harness):
                                              'use_sim_time: true without simulated_time'):
         make_plant(harness, simulated_time=True)
     make_plant(harness, use_sim_time=True)      # it follows that clock instead
+
+
+def test_on_an_outside_clock_the_plant_waits_for_it_then_samples_at_its_times(harness):
+    make_plant(harness, use_sim_time=True)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    states = harness.record(JointState, 'joint_states')
+
+    def waiting():
+        """Return whether timing is a WARN that the plant waits for /clock."""
+        status, values = latest_status(diagnostics, 'timing')
+        return (status is not None and status.level == DiagnosticStatus.WARN
+                and 'waiting for /clock' in status.message
+                and values['mode'] == 'outside /clock')
+    harness.spin_until(waiting, 5.0)
+    assert not states
+    clock = harness.node.create_publisher(Clock, '/clock', 10)
+    times = iter(range(5_000_000_000, 5_100_000_000, 2_000_000))   # 5 s on, 2 ms steps
+    harness.node.create_timer(0.01, lambda: clock.publish(Clock(clock=Time(
+        nanoseconds=next(times, 5_100_000_000)).to_msg())))
+    harness.spin_until(lambda: states and stamp_nanoseconds(states[-1]) == 5_100_000_000, 10.0)
+    stamps = [stamp_nanoseconds(state) for state in states]
+    assert stamps == list(range(stamps[0], 5_100_000_001, 1_000_000))
+    assert stamps[0] >= 5_000_000_000
 
 
 def test_autostart_activates_once_spun_not_in_the_constructor(harness):

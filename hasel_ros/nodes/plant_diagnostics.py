@@ -200,6 +200,8 @@ def timing_status(plant, status):
         scale = (0.0 if loop.follows_clock else plant.values['time_scale'] if loop.simulated
                  else None)
         warn, message, values = sampler.window.close(time.monotonic_ns(), loop.period_ns, scale)
+        if loop.follows_clock and loop.schedule.clock_ns is None:
+            warn, message = True, 'waiting for /clock (use_sim_time): no sample yet'
     status.summary(diagnostics.WARN if warn else diagnostics.OK, message)
     status.add('mode', 'outside /clock' if loop.follows_clock
                else 'simulated' if loop.simulated else 'real time')
