@@ -14,21 +14,24 @@
 
 """The plant node in-process: safety layer, watchdog, parameters, reset, determinism."""
 
+import functools
 import math
 import threading
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
 
 from hasel_ros.model.actuator import ParameterError
+from hasel_ros.model.simulator import ActuatorSimulator
 from hasel_ros.nodes import plant as plant_module
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
 from hasel_ros.nodes.plant import BATCH_TIMEOUT_SHARE, PlantNode
@@ -181,7 +184,7 @@ def test_rejected_parameters_keep_the_old_value(harness):
     assert plant.get_parameter('max_voltage').value == 6000.0
 
 
-def test_geometry_change_resets_load_change_does_not(harness):
+def test_geometry_change_resets_load_change_does_not(harness, viscous):
     plant = make_plant(harness)
     states, command = connect(harness)
     Commander(harness, command, 6000.0)
@@ -194,11 +197,22 @@ def test_geometry_change_resets_load_change_does_not(harness):
     assert min(state.position[0] for state in states[before:]) > 5e-4
     before = len(states)
     assert plant.set_parameters([Parameter('width', value=0.1)])[0].successful
+    narrower = viscous.with_values(width=0.1, load_mass=0.7)
 
-    def back_at_rest():
-        """Return whether a sample after the geometry change is at rest."""
-        return any(state.position[0] < 1e-5 for state in states[before:])
-    harness.spin_until(back_at_rest, 5.0)
+    @functools.lru_cache
+    def rise_from_rest(interval_ns):
+        """Return the stroke of ``narrower`` after ``interval_ns`` at 6 kV from rest, m."""
+        return ActuatorSimulator(narrower).advance(interval_ns * 1e-9, 6000.0).stroke
+
+    def restarted_from_rest():
+        """Return whether a sample after the change rose from rest over its own interval."""
+        # The reset comes at the model's time of the last sample before it, and
+        # the next sample is taken one period later, or later still when the
+        # sampler missed deadlines: the model advances over the gap.
+        return any(math.isclose(state.position[0], rise_from_rest(
+            stamp_nanoseconds(state) - stamp_nanoseconds(previous)), rel_tol=1e-3)
+            for previous, state in zip(states[before - 1:], states[before:]))
+    harness.spin_until(restarted_from_rest, 5.0)
 
 
 def test_reset_service_puts_the_actuator_at_rest(harness):
@@ -377,10 +391,41 @@ def test_another_publisher_of_the_joint_later_is_an_error(harness):
         and '/harness' in status.message), timeout=10.0)
 
 
-def test_use_sim_time_without_simulated_time_is_refused(harness):
-    with pytest.raises(ParameterError, match='use_sim_time needs simulated_time'):
-        make_plant(harness, use_sim_time=True)
-    make_plant(harness, use_sim_time=True, simulated_time=True)
+def test_a_real_actuator_refuses_simulated_time_of_either_kind(harness):
+    for name in ('use_sim_time', 'simulated_time'):
+        with pytest.raises(ParameterError, match=f'{name} needs the simulated backend'):
+            make_plant(harness, backend='serial', **{name: True})
+
+
+def test_simulated_time_refuses_to_be_a_second_clock(harness):
+    harness.node.create_publisher(Clock, '/clock', 10)
+    with pytest.raises(ParameterError, match=r'second /clock \(published by /harness\).*'
+                                             'use_sim_time: true without simulated_time'):
+        make_plant(harness, simulated_time=True)
+    make_plant(harness, use_sim_time=True)      # it follows that clock instead
+
+
+def test_on_an_outside_clock_the_plant_waits_for_it_then_samples_at_its_times(harness):
+    make_plant(harness, use_sim_time=True)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    states = harness.record(JointState, 'joint_states')
+
+    def waiting():
+        """Return whether timing is a WARN that the plant waits for /clock."""
+        status, values = latest_status(diagnostics, 'timing')
+        return (status is not None and status.level == DiagnosticStatus.WARN
+                and 'waiting for /clock' in status.message
+                and values['mode'] == 'outside /clock')
+    harness.spin_until(waiting, 5.0)
+    assert not states
+    clock = harness.node.create_publisher(Clock, '/clock', 10)
+    times = iter(range(5_000_000_000, 5_100_000_000, 2_000_000))   # 5 s on, 2 ms steps
+    harness.node.create_timer(0.01, lambda: clock.publish(Clock(clock=Time(
+        nanoseconds=next(times, 5_100_000_000)).to_msg())))
+    harness.spin_until(lambda: states and stamp_nanoseconds(states[-1]) == 5_100_000_000, 10.0)
+    stamps = [stamp_nanoseconds(state) for state in states]
+    assert stamps == list(range(stamps[0], 5_100_000_001, 1_000_000))
+    assert stamps[0] >= 5_000_000_000
 
 
 def test_autostart_activates_once_spun_not_in_the_constructor(harness):
