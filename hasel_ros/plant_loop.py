@@ -326,7 +326,7 @@ class PlantLoop:
                     return None
                 self.backend.apply_all(applied)
                 if self.sensing is not None and fresh:
-                    self.sensing.drive(readings.voltage, applied)
+                    self.sensing.drive(readings.voltage, applied, self.guards.probes)
             except (BackendError, SimulationError) as error:
                 self.raise_fault(f'{"backend" if self.hardware else "simulation"} failed: '
                                  f'{error}')
@@ -358,9 +358,16 @@ class PlantLoop:
             self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
 
     def _guarded_voltages(self, sample_time):
-        """Return the guards' voltages at ``sample_time``; None if the watchdog faulted."""
+        """
+        Return the guards' voltages at ``sample_time`` (with the probes); None on a watchdog fault.
+
+        Each self-sensed joint's probe (JointSensing.probe_voltages) goes
+        through its guard: within max_voltage and the slew limit, 0 V while held.
+        """
         trips = self.guards.watchdog_trips
-        voltages = self.guards.update(sample_time)
+        probes = (self.sensing.probe_voltages(sample_time)
+                  if self.sensing is not None and self.sensing.probing else None)
+        voltages = self.guards.update(sample_time, probes)
         if self.guards.watchdog_trips > trips:
             message = (f'no {"voltage command" if self.control is None else "strain goal"} '
                        f'for over {self.guards.limits.command_timeout:g} s '
@@ -422,7 +429,8 @@ def take_feedback(loop, sample_time, readings, fresh=True):
         if fresh:
             for passed in loop.backend.unread():     # the samples between two reads
                 loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
-                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards])
+                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards],
+                                   loop.guards.probes)
             loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
         sensed = tuple(loop.sensing.latest)
     if loop.control is not None:

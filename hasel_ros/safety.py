@@ -118,6 +118,7 @@ class VoltageGuard:
         self._holds = set()
         self._shut_down = False
         self._stop = False
+        self._probe = 0.0
 
     @property
     def target(self):
@@ -128,6 +129,11 @@ class VoltageGuard:
     def output(self):
         """The voltage most recently returned by ``update()``, V."""
         return self._output
+
+    @property
+    def probe(self):
+        """The self-sensing probe's voltage in the last ``output``, V (0 while held)."""
+        return self._probe
 
     @property
     def watchdog_tripped(self):
@@ -179,8 +185,16 @@ class VoltageGuard:
         self.counters.last_refusal = reason
         return False
 
-    def update(self, now):
-        """Return the voltage to apply from ``now`` (s) on, V."""
+    def update(self, now, probe=0.0):
+        """
+        Return the voltage to apply from ``now`` (s) on, V.
+
+        ``probe`` (V, the self-sensing probe's, doc/self_sensing.md) is added
+        to the target before the slew limit and max_voltage, and only while
+        commands pass: 0 V under a hold, a stop, the watchdog or before the
+        first command.
+        """
+        self._probe = 0.0
         timeout = self.limits.command_timeout
         if timeout is not None and self._last_command_time is not None and (
                 now - self._last_command_time > timeout) and not self._watchdog_tripped:
@@ -191,14 +205,17 @@ class VoltageGuard:
             # A stop: 0 V at once, whatever the slew limit.
             self._target = 0.0
             return self._emit(0.0, now)
-        goal = self._target
+        if probe and math.isfinite(probe):
+            self._probe = float(probe)
+        goal = self._target + self._probe
         rate = self.limits.slew_rate
         if rate > 0.0:
             # The first output has no elapsed time to slew over: it stays at 0 V.
             elapsed = 0.0 if self._output_time is None else max(now - self._output_time, 0.0)
             step = rate * elapsed
             goal = max(self._output - step, min(self._output + step, goal))
-        return self._emit(goal, now)
+        limit = self.limits.max_voltage
+        return self._emit(max(-limit, min(limit, goal)), now)
 
     def _emit(self, voltage, now):
         self._output = voltage
@@ -219,7 +236,7 @@ class VoltageGuard:
     def shutdown(self):
         """Drop to 0 V at once and refuse every later command; returns 0.0."""
         self._shut_down = True
-        self._target = self._output = 0.0
+        self._target = self._output = self._probe = 0.0
         return 0.0
 
     def reset_counters(self):
@@ -299,9 +316,16 @@ class GuardBank:
         return [self.guards[index].counters.last_refusal for index, voltage in voltages.items()
                 if not self.guards[index].command(voltage, now)]
 
-    def update(self, now):
-        """Return each guard's voltage to apply from ``now`` (s) on, V."""
-        return [guard.update(now) for guard in self.guards]
+    def update(self, now, probes=None):
+        """Return each guard's voltage to apply from ``now`` (s) on, V (``probes``: V each)."""
+        if probes is None:
+            return [guard.update(now) for guard in self.guards]
+        return [guard.update(now, probe) for guard, probe in zip(self.guards, probes)]
+
+    @property
+    def probes(self):
+        """Each guard's probe voltage in its last output, V."""
+        return [guard.probe for guard in self.guards]
 
     @property
     def watchdog_trips(self):

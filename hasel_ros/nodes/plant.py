@@ -102,6 +102,7 @@ from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
 from hasel_ros.nodes.plant_samples import SampleTopics, time_message
 from hasel_ros.plant_loop import PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
+from hasel_ros.sensing.probe import Probe, probe_problem
 from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
 
@@ -462,9 +463,17 @@ def joint_sensing(values):
         else:
             sensings.append(SelfSensing(stack, 1.0 / values['sample_rate'], calibration_of(own),
                                         own['current_full_scale'] or math.inf,
-                                        own['sensing_tolerance']))
+                                        own['sensing_tolerance'], joint_probe(own)))
         feedback.append(wanted)
     return JointSensing(sensings, feedback) if any(sensings) else None
+
+
+def joint_probe(own):
+    """Return the Probe of a joint's parameter values ``own``, or None (amplitude 0)."""
+    if not own['sensing_probe_amplitude']:
+        return None
+    return Probe(own['sensing_probe_amplitude'], own['sensing_probe_frequency'],
+                 own['sensing_probe_window'])
 
 
 def reset(loop):
@@ -489,9 +498,11 @@ def plant_limits(values):
 
 def check_values(values, device=None):
     """
-    Raise ParameterError unless every joint's actuator and the limits are good.
+    Raise ParameterError unless every joint's actuator, its probe and the limits are good.
 
-    An actuator that the model's extensions hold still at max_voltage is refused.
+    An actuator that the model's extensions hold still at max_voltage is
+    refused, and a probe above a tenth of max_voltage, above a quarter of
+    the sample rate or with fewer than 2 periods per analysis window.
     """
     for own in per_joint_values(values):
         try:
@@ -500,6 +511,12 @@ def check_values(values, device=None):
                 check_can_move(stack.model_pouch, values['max_voltage'])
             except CannotMove as error:
                 raise ParameterError(f'{error} (at max_voltage)') from None
+            problem = probe_problem(own['sensing_probe_amplitude'],
+                                    own['sensing_probe_frequency'],
+                                    own['sensing_probe_window'], values['max_voltage'],
+                                    1.0 / values['sample_rate'])
+            if problem:
+                raise ParameterError(f'{problem} (doc/self_sensing.md)')
         except ParameterError as error:
             raise ParameterError(f'joint {own["joint_name"]!r}: {error}'
                                  if values['joints'] else str(error))

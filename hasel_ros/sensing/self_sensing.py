@@ -20,10 +20,17 @@ circuit comes from the joint's parameters (the series resistance or
 current limit, the leakage, the model's zipping threshold, R C and step
 times), the capacitance C = Q / V_pouch from the estimator, the strain
 from the calibrated map, and the strain's standard error from the
-capacitance's through the map's slope.  A sample whose strain is not
-known to ``tolerance`` is not a measurement.
+capacitance's through the map's slope.  With a probe (hasel_ros.sensing.
+probe) the lock-in measures the capacitance too, at any voltage; the
+sample takes the charge's strain while the drive is above the rest voltage
+(there the probe's own small motion, times the drive, adds a current at the
+probe's frequency), else whichever of the two has the smaller standard error;
+the estimator then integrates the current less the probe's (the model's
+at the latest capacitance) under the voltage less the probe.  A sample
+whose strain is not known to ``tolerance`` is not a measurement.
 """
 
+from collections import deque
 from dataclasses import dataclass
 import math
 
@@ -33,6 +40,7 @@ from hasel_ros.model import geometry, prediction
 from hasel_ros.model.charging import CannotMove, time_scale
 from hasel_ros.sensing.capacitance_map import Calibration, CapacitanceMap
 from hasel_ros.sensing.charge_estimator import ChargeEstimator, Estimate, SensingCircuit
+from hasel_ros.sensing.probe import LockIn
 from hasel_ros.sensing.settings import SENSING_SETTINGS
 
 TOLERANCE = SENSING_SETTINGS['sensing_tolerance'].default
@@ -49,6 +57,12 @@ QUIET_RISE = 0.5
 
 MIN_QUIET = 0.1
 """s of quiet current at least before a hold's charge is frozen."""
+
+STEP_SHARE = 0.1
+"""The drive steps where its second difference exceeds this share of the probe's amplitude."""
+
+TRANSIENT_RC = 3.0
+"""After a step of the drive the lock-in waits this many R C (at the latest capacitance)."""
 
 REST_FALLS = 2.0
 """
@@ -121,44 +135,119 @@ class SelfSensing:
     """One joint's strain from its amplifier's voltage and current, sample by sample."""
 
     def __init__(self, stack, period, calibration=Calibration(), full_scale=math.inf,
-                 tolerance=TOLERANCE):
+                 tolerance=TOLERANCE, probe=None):
         """
         ``stack``: the joint (PouchStack); ``period``: the sample period, s.
 
         ``calibration`` maps the model's capacitance to the rig's;
         ``full_scale`` (A) is where the current monitor saturates; ``tolerance``
-        the largest standard error of a strain that is a measurement.
+        the largest standard error of a strain that is a measurement;
+        ``probe`` (hasel_ros.sensing.probe.Probe, None: none) the sinusoid
+        the plant adds to the joint's voltage.
         """
         if not (math.isfinite(tolerance) and tolerance > 0.0):
             raise ValueError(f'sensing tolerance must be finite and > 0, got {tolerance!r}')
         self.map = CapacitanceMap(stack.pouch, stack.units_in_series, calibration)
-        self.estimator = ChargeEstimator(sensing_circuit(stack, self.map, full_scale), period)
+        circuit = sensing_circuit(stack, self.map, full_scale)
+        self.estimator = ChargeEstimator(circuit, period)
         self.tolerance = float(tolerance)
+        self.probe = probe
+        self.lock_in = None if probe is None else LockIn(probe.frequency, probe.window, period)
+        """The probe's LockIn (None without a probe)."""
         self.latest = None
         """The SensedStrain of the last sample (None before the first)."""
+        self.lock_in_latest = None
+        """The lock-in's CircuitEstimate of the last sample (None without a probe)."""
+        self.reset()
 
     def reset(self):
-        """Forget the charge: no strain until the next rest."""
+        """Forget the charge (no strain until the next rest) and the lock-in's window."""
         self.estimator.reset()
-        self.latest = None
+        self.latest = self.lock_in_latest = None
+        self._voltage = self._probe_voltage = math.nan   # V, held since the last sample
+        self._probe_pouch = 0.0         # V, the probe's share on the pouches (the model's)
+        self._capacitance = self.map.rest   # F, the latest measured one
+        self._drives = deque(maxlen=3)  # V, the last drives (the voltage less the probe)
+        self._quiet = 0                 # samples since the drive last stepped, or was lost
+        if self.lock_in is not None:
+            self.lock_in.reset()
 
-    def drive(self, voltage):
-        """Note the voltage, V, held from the sample just measured on."""
-        self.estimator.drive(voltage)
+    def drive(self, voltage, probe=0.0):
+        """Note the voltage, V, held from the sample just measured on (``probe`` V of it)."""
+        self._voltage, self._probe_voltage = float(voltage), float(probe)
+        drive = self._voltage - self._probe_voltage
+        self.estimator.drive(drive)
+        if self.probe is not None:
+            drives = self._drives
+            drives.append(drive)
+            if len(drives) == 3 and abs(drives[2] - 2.0 * drives[1] + drives[0]) > (
+                    STEP_SHARE * self.probe.amplitude):
+                self._quiet = 0
 
     def measure(self, current, interval=None):
         """Take one sample's monitored ``current`` (A); return its SensedStrain.
 
         ``interval``: s since the last sample (default: the period).
         """
-        estimate = self.estimator.measure(current, interval)
-        self.latest = self.sense(estimate)
+        if self.probe is None:
+            self.latest = self.sense(self.estimator.measure(current, interval))
+            return self.latest
+        probe_current = self._probe_current(interval)
+        estimate = self.estimator.measure(current - probe_current, interval)
+        by_charge = self.sense(estimate)
+        by_lock_in = self.sense(self._lock_in(current, estimate))
+        driven = abs(self._voltage - self._probe_voltage) >= self.estimator.circuit.rest_voltage
+        candidates = [sensed for sensed in ((by_charge,) if driven and by_charge.valid
+                                            else (by_charge, by_lock_in)) if sensed.valid]
+        if candidates:
+            self.latest = min(candidates, key=lambda sensed: sensed.error)
+            self._capacitance = self.latest.estimate.capacitance
+        else:
+            self.latest = SensedStrain(math.nan, math.nan, estimate,
+                                       f'{by_charge.reason}; lock-in: {by_lock_in.reason}')
         return self.latest
 
-    def update(self, voltage, current):
-        """measure(``current``), then drive(``voltage``): one recorded sample."""
+    def _probe_current(self, interval):
+        """Return the probe's current, A, at this sample: the model's at the latest C."""
+        probe = self._probe_voltage
+        if not math.isfinite(probe):
+            return 0.0
+        circuit = self.estimator.circuit
+        resistance, leakage = circuit.series_resistance, circuit.leakage_resistance
+        share = 1.0 if math.isinf(leakage) else leakage / (leakage + resistance)
+        decay = math.exp(-(self.estimator.period if interval is None else interval)
+                         / (self._capacitance * resistance * share))
+        self._probe_pouch = decay * self._probe_pouch + (1.0 - decay) * share * probe
+        return (probe - self._probe_pouch) / resistance
+
+    def _lock_in(self, current, estimate):
+        """Add the sample to the lock-in; return its capacitance as an Estimate."""
+        lock_in, circuit = self.lock_in, self.estimator.circuit
+        self._quiet += 1
+        if not (math.isfinite(current) and abs(current) < circuit.full_scale
+                and math.isfinite(self._voltage)):
+            lock_in.reset()
+            self._quiet = 0
+            reason = 'the current monitor gave no value, or saturated, in the analysis window'
+            self.lock_in_latest = None
+            return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan, reason)
+        lock_in.add(self._voltage, current)
+        transient = TRANSIENT_RC * circuit.series_resistance * self._capacitance
+        wait = lock_in.samples + math.ceil(transient / self.estimator.period)
+        result = lock_in.estimate(self.estimator.noise, circuit.leakage_resistance)
+        self.lock_in_latest = result
+        if self._quiet < wait:
+            return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan,
+                            'a step of the drive in the analysis window')
+        if not result.valid:
+            return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan, result.reason)
+        return Estimate(result.capacitance * estimate.pouch_voltage, estimate.pouch_voltage,
+                        result.capacitance, result.capacitance_error)
+
+    def update(self, voltage, current, probe=0.0):
+        """measure(``current``), then drive(``voltage``, ``probe``): one recorded sample."""
         sensed = self.measure(current)
-        self.drive(voltage)
+        self.drive(voltage, probe)
         return sensed
 
     def sense(self, estimate):
@@ -213,16 +302,29 @@ class JointSensing:
                        for sensing, current in zip(self.sensings, currents)]
         return self.latest
 
-    def drive(self, monitored, applied):
+    def drive(self, monitored, applied, probes=None):
         """
         Note each joint's voltage, V, held from the sample just measured on.
 
         ``monitored``: the amplifier's monitored voltages (NaN: not monitored,
-        then the ``applied`` one is the output).
+        then the ``applied`` one is the output); ``probes``: the probe's
+        voltage in each applied one, V (None: no probe).
         """
-        for sensing, voltage, own in zip(self.sensings, monitored, applied):
+        probes = [0.0] * len(self.sensings) if probes is None else probes
+        for sensing, voltage, own, probe in zip(self.sensings, monitored, applied, probes):
             if sensing is not None:
-                sensing.drive(float(voltage if math.isfinite(voltage) else own))
+                sensing.drive(float(voltage if math.isfinite(voltage) else own), float(probe))
+
+    def probe_voltages(self, time):
+        """Return each joint's probe voltage at ``time`` s, V (0 for a joint without one)."""
+        return [sensing.probe.voltage(time) if sensing is not None and sensing.probe is not None
+                else 0.0 for sensing in self.sensings]
+
+    @property
+    def probing(self):
+        """Whether any joint has a probe."""
+        return any(sensing is not None and sensing.probe is not None
+                   for sensing in self.sensings)
 
     def strains(self, measured):
         """Return ``measured`` strains with the sensed ones (NaN if invalid) where fed back."""

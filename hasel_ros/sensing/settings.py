@@ -30,6 +30,16 @@ SENSING_SETTINGS = {
     'current_full_scale': Setting(0.0, 'A', 'where the current monitor saturates (0 = never): a '
                                   'saturated sample leaves the charge unknown until a rest',
                                   low=0.0, high=10.0),
+    'sensing_probe_amplitude': Setting(0.0, 'V', 'self-sensing probe: amplitude of the sinusoid '
+                                       "added to the joint's voltage (0 = off), at most a "
+                                       'tenth of max_voltage', low=0.0, high=1000.0),
+    'sensing_probe_frequency': Setting(50.0, 'Hz', 'self-sensing probe: its frequency, at most '
+                                       'a quarter of the sample rate and at least 2 periods '
+                                       'per sensing_probe_window', low=0.0, low_open=True,
+                                       high=10000.0),
+    'sensing_probe_window': Setting(0.04, 's', "self-sensing probe: the lock-in's analysis "
+                                    'window, a whole number of probe periods', low=0.0,
+                                    low_open=True, high=10.0),
     'current_noise': Setting(0.0, 'A', "standard deviation of the simulated current monitor's "
                              'noise', low=0.0, high=1.0),
     'current_offset': Setting(0.0, 'A', 'offset of the simulated current monitor',

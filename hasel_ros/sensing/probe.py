@@ -1,0 +1,255 @@
+# Copyright 2026 The hasel_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The self-sensing probe: a small sinusoid on the drive, and the lock-in that demodulates it.
+
+Probe is the sinusoid that the plant adds to a self-sensed joint's voltage
+(sensing_probe_amplitude, sensing_probe_frequency), through the joint's
+guard.  LockIn fits, over a sliding window of whole probe periods ending at each
+sample, a quadratic trend plus a sinusoid at the probe's frequency to the
+applied voltage and to the monitored current (least squares, the same
+weights for both): the trend takes the monitor's offset and the drive's
+slow current, the sinusoids' ratio is the circuit's admittance at the probe
+frequency.  The amplifier holds each sample's voltage until the next
+sample, and the monitor reads the current at the end of that interval, so
+the admittance is the sampled one of a series R and a C with a leak R_l
+across it (doc/self_sensing.md):
+
+    W = I_{k+1} / V_k = (z - a - z b) / ((z - a) R),   z = exp(j 2 pi f T)
+
+with a = exp(-T / tau), tau = C R R_l / (R + R_l), b = (1 - a) R_l / (R + R_l).
+circuit_of() inverts it for R and C: in closed form without a leak, by
+Newton's method from that with one.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+MIN_PERIODS = 2.0
+"""Probe periods per analysis window at least."""
+
+MAX_FREQUENCY_SHARE = 0.25
+"""The probe's frequency is at most this share of the sample rate."""
+
+NEWTON_STEPS = 8
+"""Newton iterations of the inversion with a leak (it converges in 3 to 4)."""
+
+
+class CircuitEstimate(NamedTuple):
+    """What one window of the lock-in says (SI units)."""
+
+    capacitance: float
+    """F (NaN: no measurement; ``reason`` says why)."""
+
+    resistance: float
+    """Ohm, the series resistance (NaN: none)."""
+
+    capacitance_error: float
+    """F, the capacitance's standard error from the monitor's noise (NaN: unknown)."""
+
+    reason: str = ''
+    """Why there is no capacitance ('' when there is one)."""
+
+    @property
+    def valid(self):
+        """Whether ``capacitance`` is a measurement."""
+        return not self.reason
+
+
+def probe_problem(amplitude, frequency, window, max_voltage, period):
+    """
+    Return why a probe is refused ('' if it is good).
+
+    ``amplitude`` (V, 0 = off) at most a tenth of ``max_voltage`` (V);
+    ``frequency`` (Hz) at most a quarter of the sample rate 1 / ``period``
+    (s) and at least MIN_PERIODS periods per analysis ``window`` (s).
+    """
+    if not (math.isfinite(amplitude) and amplitude >= 0.0):
+        return f'sensing_probe_amplitude must be finite and >= 0 V, got {amplitude!r}'
+    if amplitude == 0.0:
+        return ''
+    if amplitude > 0.1 * max_voltage:
+        return (f'sensing_probe_amplitude {amplitude:g} V is above a tenth of max_voltage '
+                f'({0.1 * max_voltage:g} V)')
+    rate = 1.0 / period
+    if not (math.isfinite(frequency) and frequency > 0.0):
+        return f'sensing_probe_frequency must be finite and > 0 Hz, got {frequency!r}'
+    if frequency > MAX_FREQUENCY_SHARE * rate:
+        return (f'sensing_probe_frequency {frequency:g} Hz is above a quarter of the sample '
+                f'rate ({MAX_FREQUENCY_SHARE * rate:g} Hz)')
+    if not (math.isfinite(window) and frequency * window >= MIN_PERIODS - 1e-9):
+        return (f'sensing_probe_frequency {frequency:g} Hz gives {frequency * window:.3g} '
+                f'periods per analysis window of {window:g} s, fewer than {MIN_PERIODS:g}')
+    return ''
+
+
+class Probe:
+    """A sinusoid of ``amplitude`` V and ``frequency`` Hz, demodulated over ``window`` s."""
+
+    def __init__(self, amplitude, frequency, window):
+        """ValueError for an amplitude that is not > 0 or a window without 2 periods."""
+        if not (math.isfinite(amplitude) and amplitude > 0.0):
+            raise ValueError(f'the probe amplitude must be finite and > 0 V, got {amplitude!r}')
+        if not (math.isfinite(frequency) and frequency > 0.0
+                and frequency * window >= MIN_PERIODS - 1e-9):
+            raise ValueError(f'the probe frequency {frequency!r} Hz needs {MIN_PERIODS:g} '
+                             f'periods per analysis window ({window!r} s)')
+        self.amplitude, self.frequency, self.window = (float(amplitude), float(frequency),
+                                                       float(window))
+
+    def voltage(self, time):
+        """Return the probe's voltage at ``time`` s, V."""
+        return self.amplitude * math.sin(2.0 * math.pi * self.frequency * time)
+
+
+def sampled_admittance(resistance, capacitance, leakage, frequency, period):
+    """Return W = I_{k+1} / V_k (S, complex) of the sampled series R-C-leak circuit."""
+    parallel = resistance if math.isinf(leakage) else resistance * leakage / (resistance
+                                                                             + leakage)
+    share = 1.0 if math.isinf(leakage) else leakage / (resistance + leakage)
+    a = math.exp(-period / (capacitance * parallel))
+    b = (1.0 - a) * share
+    z = complex(math.cos(2.0 * math.pi * frequency * period),
+                math.sin(2.0 * math.pi * frequency * period))
+    return (z - a - z * b) / ((z - a) * resistance)
+
+
+def circuit_of(admittance, frequency, period, leakage=math.inf):
+    """
+    Return (R Ohm, C F) of a sampled admittance W (S, complex); NaNs if no circuit has it.
+
+    ``leakage``: the known leak across C, Ohm (inf: none).
+    """
+    theta = 2.0 * math.pi * frequency * period
+    z = complex(math.cos(theta), math.sin(theta))
+    if admittance == 0.0 or not math.isfinite(abs(admittance)):
+        return math.nan, math.nan
+    q = (z - 1.0) / admittance          # = s z - R, s = R / a: linear in s and R
+    s = q.imag / math.sin(theta)
+    resistance = s * math.cos(theta) - q.real
+    if not (resistance > 0.0 and s > resistance):
+        return math.nan, math.nan
+    capacitance = period / (resistance * math.log(s / resistance))
+    if math.isinf(leakage):
+        return resistance, capacitance
+    for _ in range(NEWTON_STEPS):       # the leak: Newton on log R, log C from the leak-free one
+        model = sampled_admittance(resistance, capacitance, leakage, frequency, period)
+        h = 1e-6
+        d_r = (sampled_admittance(resistance * (1 + h), capacitance, leakage, frequency,
+                                  period) - model) / h
+        d_c = (sampled_admittance(resistance, capacitance * (1 + h), leakage, frequency,
+                                  period) - model) / h
+        jacobian = np.array([[d_r.real, d_c.real], [d_r.imag, d_c.imag]])
+        miss = admittance - model
+        try:
+            step = np.linalg.solve(jacobian, [miss.real, miss.imag])
+        except np.linalg.LinAlgError:
+            return math.nan, math.nan
+        step = np.clip(step, -0.5, 0.5)
+        resistance *= math.exp(step[0])
+        capacitance *= math.exp(step[1])
+    model = sampled_admittance(resistance, capacitance, leakage, frequency, period)
+    if not abs(model - admittance) <= 1e-9 * abs(admittance):
+        return math.nan, math.nan
+    return resistance, capacitance
+
+
+class LockIn:
+    """The applied voltage's and the monitored current's phasors at the probe frequency."""
+
+    def __init__(self, frequency, window, period):
+        """
+        ``frequency`` (Hz), analysis ``window`` (s), sample ``period`` (s).
+
+        ValueError unless the frequency is at most a quarter of the sample
+        rate and the window holds at least MIN_PERIODS of its periods.  The
+        window is rounded to the nearest whole number of probe periods.
+        """
+        problem = probe_problem(1.0, frequency, window, math.inf, period)
+        if problem:
+            raise ValueError(problem)
+        self.frequency, self.period = float(frequency), float(period)
+        periods = max(MIN_PERIODS, round(frequency * window))
+        self.samples = int(round(periods / (frequency * period)))
+        """Samples per analysis window."""
+        index = np.arange(self.samples)
+        phase = 2.0 * math.pi * frequency * period * index
+        trend = (index - 0.5 * (self.samples - 1)) / self.samples
+        design = np.column_stack([np.ones(self.samples), trend, trend ** 2,
+                                  np.cos(phase), np.sin(phase)])
+        solution = np.linalg.pinv(design)
+        self.weights = solution[3] - 1j * solution[4]
+        """Complex weights: the phasor of a window x is weights . x (oldest sample first)."""
+        self.noise_gains = (float(np.linalg.norm(solution[3])),
+                            float(np.linalg.norm(solution[4])))
+        """Standard deviations of the phasor's real and imaginary parts per A of white noise."""
+        self._voltages = np.zeros(2 * self.samples)
+        self._currents = np.zeros(2 * self.samples)
+        self.reset()
+
+    def reset(self):
+        """Forget the window."""
+        self._next = 0
+        self.filled = 0
+        """Samples in the window (the phasors are known once it is full)."""
+
+    def add(self, voltage, current):
+        """Add one pair: the ``voltage`` (V) held over the interval that ends at ``current`` (A)."""
+        at = self._next
+        self._voltages[at] = self._voltages[at + self.samples] = voltage
+        self._currents[at] = self._currents[at + self.samples] = current
+        self._next = (at + 1) % self.samples
+        self.filled = min(self.filled + 1, self.samples)
+
+    @property
+    def full(self):
+        """Whether the window holds a whole analysis window of samples."""
+        return self.filled == self.samples
+
+    def phasors(self):
+        """Return (voltage phasor V, current phasor A) of the window, complex (oldest first)."""
+        start = self._next
+        window = slice(start, start + self.samples)
+        return (complex(np.dot(self.weights, self._voltages[window])),
+                complex(np.dot(self.weights, self._currents[window])))
+
+    def estimate(self, noise, leakage=math.inf):
+        """
+        Return the CircuitEstimate of the window, the monitor's ``noise`` (A, std) given.
+
+        ``leakage``: the known leak across the pouches, Ohm (inf: none).
+        """
+        if not self.full:
+            return CircuitEstimate(math.nan, math.nan, math.nan,
+                                   f'filling the analysis window: {self.filled} of '
+                                   f'{self.samples} samples')
+        voltage, current = self.phasors()
+        if not abs(voltage) > 0.0:
+            return CircuitEstimate(math.nan, math.nan, math.nan, 'no probe in the window')
+        admittance = current / voltage
+        resistance, capacitance = circuit_of(admittance, self.frequency, self.period, leakage)
+        if not capacitance > 0.0:
+            return CircuitEstimate(math.nan, math.nan, math.nan,
+                                   f'the admittance {admittance:.4g} S is no series R-C')
+        error = math.nan
+        if math.isfinite(noise):
+            shifts = (self.noise_gains[0] * noise / voltage,
+                      1j * self.noise_gains[1] * noise / voltage)
+            changes = [circuit_of(admittance + shift, self.frequency, self.period, leakage)[1]
+                       - capacitance for shift in shifts]
+            error = math.hypot(*changes)
+        return CircuitEstimate(capacitance, resistance, error)
