@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Benchmark of capacitive self-sensing (issue 25): accuracy, drift, contacts, closed loop, cost.
+Benchmark of capacitive self-sensing (issues 25, 35): accuracy, drift, contacts, closed loop, cost.
 
     python bench/bench_self_sensing.py [--seeds 3] [--quick]
 
@@ -37,9 +37,17 @@ of 0.5 % of it, sampled at 1 kHz; self-sensing as the plant runs it
   simulated actuator's step, measured in the same run (the observer's cost
   with self_sensing on against off is bench/bench_observer.py's).
 
+The square waves, the times and the closed loop run twice: without a probe
+(the charge alone) and with the probe PROBE (sensing_probe_amplitude 600 V,
+sensing_probe_frequency 50 Hz, sensing_probe_window 0.06 s) through the
+joint's guard, and the probe's cost: e_eq (the mean strain over the last
+2 s of a 10 s hold at the amplitude) with it against without.
+
 Goals: RMS <= 5 % of e_eq, t_R and t_F within 10 %, drift < 2 % of e_eq over
 10 minutes, a 20 % load change flagged within 3 cycles and no false alarm
-in 100, the viscous closed loop <= 5 % overshoot and settling <= 2 t_R.
+in 100, the viscous closed loop <= 5 % overshoot and settling <= 2 t_R;
+with the probe: a strain on >= 95 % of the samples of the square waves, and
+e_eq changed by <= 0.5 %.
 """
 
 import argparse
@@ -62,8 +70,9 @@ from hasel_ros.hardware.sensor import CurrentMonitor  # noqa: E402
 from hasel_ros.model.actuator import PouchStack  # noqa: E402
 from hasel_ros.model.prediction import predict  # noqa: E402
 from hasel_ros.plant_loop import PlantLoop, SimulatedTime  # noqa: E402
-from hasel_ros.safety import GuardLimits  # noqa: E402
+from hasel_ros.safety import GuardLimits, VoltageGuard  # noqa: E402
 from hasel_ros.sensing.contact import ContactDetector  # noqa: E402
+from hasel_ros.sensing.probe import Probe  # noqa: E402
 from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing  # noqa: E402
 
 PRESETS = ('fig3_viscous', 'fig3_inertial')
@@ -74,6 +83,12 @@ NOISE, OFFSET = 0.01, 0.005
 """The current monitor's noise and offset, shares of its full scale (amplitude / R)."""
 
 PERIOD = 1e-3
+PROBE = Probe(600.0, 50.0, 0.06)
+"""The probe of the runs with one: a tenth of the amplitude, 50 Hz, 3 periods per window."""
+
+MAX_VOLTAGE = 10000.0
+"""V, the presets' max_voltage: the guard's limit."""
+
 FILTER = 21
 """Samples of the observer's noise filter (filter_window 21 ms) on the capacitance's strain."""
 
@@ -81,14 +96,14 @@ REST = 1.5
 """s at 0 V before the signal: the monitor's offset is measured there."""
 
 
-def rig(preset, seed, load=None):
+def rig(preset, seed, probe=None):
     """Return (stack, backend, SelfSensing) of ``preset`` behind the rig's R and monitor."""
     values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
     stack = PouchStack.from_mapping(values)
     full_scale = stack.pouch.amplitude / RESISTANCE
     monitor = CurrentMonitor(NOISE * full_scale, OFFSET * full_scale, seed=seed)
     backend = SimulatedBackend(stack.pouch, monitors=monitor)
-    return stack, backend, SelfSensing(stack, PERIOD)
+    return stack, backend, SelfSensing(stack, PERIOD, probe=probe)
 
 
 def signal(preset, kind, seconds=None, cycles=4):
@@ -108,44 +123,72 @@ def signal(preset, kind, seconds=None, cycles=4):
     return times, np.where(times >= REST, amplitude, 0.0)
 
 
-def sense(preset, kind, seed, seconds=None, cycles=4, load_at=None):
-    """Run the rig; return (stack, times, voltages, true strain, sensed strain, capacitances)."""
-    stack, backend, sensing = rig(preset, seed)
+def sense(preset, kind, seed, seconds=None, cycles=4, load_at=None, probe=None):
+    """
+    Run the rig; return (stack, times, voltages, true strain, sensed strain, capacitances).
+
+    The voltages go through a VoltageGuard, which adds the ``probe`` (a Probe, or None).
+    """
+    stack, backend, sensing = rig(preset, seed, probe)
     times, voltages = signal(preset, kind, seconds, cycles)
+    guard = VoltageGuard(GuardLimits(MAX_VOLTAGE))
     true, sensed, capacitance = (np.full(len(times), np.nan) for _ in range(3))
-    for k, (t, voltage) in enumerate(zip(times, voltages)):
+    for k, (t, voltage) in enumerate(zip(times.tolist(), voltages.tolist())):
         if load_at is not None and k == round(load_at / PERIOD):
             backend.set_actuator(stack.pouch.with_values(load_mass=1.2 * stack.pouch.load_mass),
                                  reset=False)
         reading = backend.read(t)
         true[k] = reading.stroke / stack.rest_length
-        result = sensing.update(voltage, reading.current)
+        result = sensing.measure(reading.current)
         if result.valid:
             sensed[k], capacitance[k] = result.strain, result.estimate.capacitance
-        backend.apply(voltage)
+        guard.command(voltage, t)
+        applied = guard.update(t, probe.voltage(t) if probe is not None else 0.0)
+        sensing.drive(applied, guard.probe)
+        backend.apply(applied)
     return stack, times, voltages, true, sensed, capacitance
 
 
 def accuracy(seeds):
     """Print the RMS of the sensed strain and its cycles' times against the model's."""
-    print('strain from the capacitance against the model (RMS share of e_eq, goal <= 5 %)')
+    print('strain from the capacitance against the model (RMS share of e_eq, goal <= 5 %, '
+          'on >= 95 % of the samples with the probe)')
     for preset in PRESETS:
         for kind in ('square', 'sine'):
-            rows = []
-            for seed in range(seeds):
-                stack, times, voltages, true, sensed, _ = sense(preset, kind, seed)
-                e_eq = stack.pouch.equilibrium_strain()
-                valid = np.isfinite(sensed) & (times >= REST)
-                rms = np.sqrt(np.mean((sensed[valid] - true[valid]) ** 2)) / e_eq
-                rows.append((rms, valid.sum() / (times >= REST).sum()))
-                if kind == 'square':
-                    times_report(preset, seed, stack, times, voltages, true, sensed)
-            print(f'  {preset:14s} {kind:6s}: RMS {", ".join(f"{r * 1e2:.2f}" for r, _ in rows)}'
-                  f' % of e_eq over {", ".join(f"{v * 1e2:.0f}" for _, v in rows)} % of the '
-                  'samples')
+            for probe in (None, PROBE):
+                rows = []
+                for seed in range(seeds):
+                    stack, times, voltages, true, sensed, _ = sense(preset, kind, seed,
+                                                                    probe=probe)
+                    e_eq = stack.pouch.equilibrium_strain()
+                    valid = np.isfinite(sensed) & (times >= REST)
+                    rms = np.sqrt(np.mean((sensed[valid] - true[valid]) ** 2)) / e_eq
+                    rows.append((rms, valid.sum() / (times >= REST).sum()))
+                    if kind == 'square':
+                        times_report(preset, seed, stack, times, voltages, true, sensed, probe)
+                print(f'  {preset:14s} {kind:6s} {_named(probe):14s}: RMS '
+                      f'{", ".join(f"{r * 1e2:.2f}" for r, _ in rows)} % of e_eq over '
+                      f'{", ".join(f"{v * 1e2:.1f}" for _, v in rows)} % of the samples')
 
 
-def times_report(preset, seed, stack, times, voltages, true, sensed):
+def _named(probe):
+    """Return a short name of ``probe`` (None: today's design, the charge alone)."""
+    return 'no probe' if probe is None else f'probe {probe.amplitude:g} V {probe.frequency:g} Hz'
+
+
+def probe_cost():
+    """Print e_eq (the mean strain of the last 2 s of a 10 s hold) with the probe and without."""
+    print("the probe's cost in strain: e_eq with it against without (goal <= 0.5 %)")
+    for preset in PRESETS:
+        means = []
+        for probe in (None, PROBE):
+            _, times, _, true, _, _ = sense(preset, 'hold', 0, seconds=10.0, probe=probe)
+            means.append(true[times >= times[-1] - 2.0].mean())
+        print(f'  {preset}: e_eq {means[0] * 1e2:.4f} % without, {means[1] * 1e2:.4f} % with '
+              f'{_named(PROBE)}: {(means[1] / means[0] - 1.0) * 1e2:+.3f} %')
+
+
+def times_report(preset, seed, stack, times, voltages, true, sensed, probe=None):
     """Print each cycle's t_R, t_F and e_eq from the capacitance against the stroke's."""
     settings = AnalysisSettings()
     length = stack.rest_length
@@ -157,7 +200,7 @@ def times_report(preset, seed, stack, times, voltages, true, sensed):
                                                                           by_sensing.cycles)
                   if getattr(a, key) and getattr(b, key)]
         missing = len(by_stroke.cycles) - len(ratios)
-        print(f'    {preset} seed {seed} {key}: '
+        print(f'    {preset} seed {seed} {_named(probe)} {key}: '
               + (', '.join(f'{r * 1e2:+.1f}' for r in ratios) or '-')
               + ' % against the stroke' + (f' ({missing} cycles without)' if missing else ''))
 
@@ -204,30 +247,42 @@ def detect(preset, seed, cycles, load_at):
 
 
 def closed_loop(seeds):
-    """Print the plant's controller on capacitance (and stroke) feedback: a 3 % step from rest."""
-    print('strain control in the plant, 3 % from rest (viscous goal: <= 5 % overshoot, settling '
-          '<= 2 t_R): until the first polarity reversal (1 s), then the largest departure '
-          'after the reversals')
+    """Print the plant's controller on capacitance (and stroke) feedback: 3 % steps with a rest."""
+    print('strain control in the plant: setpoint 3 % from rest for 2 s, 0 for 2 s, 3 % for 2 s '
+          '(goal, each step: <= 5 % overshoot, 2 % settling <= 2 t_R); the largest departure '
+          'from 3 % after 1 s of each step (the polarity reversals)')
     for preset in PRESETS:
-        for feedback in ('capacitance', 'stroke'):
+        for feedback, probe in (('capacitance', None), ('capacitance', PROBE), ('stroke', None)):
             for seed in range(seeds if feedback == 'capacitance' else 1):
-                strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback)
-                first = strains[:round(1.0 / PERIOD)]
-                outside = np.flatnonzero(np.abs(first - 0.03) > 0.02 * 0.03)
-                settled = ((outside[-1] + 1) * PERIOD if outside.size < first.size
-                           else math.nan)
-                after = np.abs(strains[round(1.0 / PERIOD):] - 0.03).max() / 0.03
-                print(f'  {preset} on {feedback}, seed {seed}: overshoot '
-                      f'{(first.max() - 0.03) / 0.03 * 1e2:.1f} %, within 2 % after '
-                      f'{settled * 1e3:.0f} ms (t_R {t_rise * 1e3:.0f} ms); after the '
-                      f'reversals within {after * 1e2:.1f} %')
+                strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback, probe)
+                parts = []
+                for start in (0.0, 4.0):
+                    step = strains[round(start / PERIOD):round((start + 2.0) / PERIOD)]
+                    first = step[:round(1.0 / PERIOD)]
+                    outside = np.flatnonzero(np.abs(first - 0.03) > 0.02 * 0.03)
+                    settled = ((outside[-1] + 1) * PERIOD if outside.size < first.size
+                               else math.nan)
+                    after = np.abs(step[round(1.0 / PERIOD):] - 0.03).max() / 0.03
+                    parts.append(f'overshoot {(first.max() - 0.03) / 0.03 * 1e2:.1f} %, within '
+                                 f'2 % after {settled * 1e3:.0f} ms, then within '
+                                 f'{after * 1e2:.1f} %')
+                rest = strains[round(3.0 / PERIOD):round(4.0 / PERIOD)]
+                print(f'  {preset} on {feedback} ({_named(probe)}), seed {seed}, t_R '
+                      f'{t_rise * 1e3:.0f} ms: first step {parts[0]}; at 0 %: strain '
+                      f'{rest.max() * 1e2:.3f} % at most in its second second; step after the '
+                      f'rest {parts[1]}')
 
 
-def step_on_capacitance(preset, seed, setpoint, feedback='capacitance'):
-    """Return (the model's strain after the step, t_R) of the plant's loop on ``feedback``."""
+def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=None):
+    """
+    Return (the model's strain from the first step on, t_R) of the plant's loop on ``feedback``.
+
+    The setpoint is ``setpoint`` for 2 s, 0 for 2 s, ``setpoint`` for 2 s,
+    after REST s at rest; the ``probe`` (Probe or None) goes through the guard.
+    """
     values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
-    stack, backend, sensing = rig(preset, seed)
-    limits = GuardLimits(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0)
+    stack, backend, sensing = rig(preset, seed, probe)
+    limits = GuardLimits(max_voltage=MAX_VOLTAGE, command_timeout=0.5, slew_rate=0.0)
     loop = PlantLoop(('j',), limits, round(PERIOD * 1e9), _Quiet(),
                      simulated=SimulatedTime(1.0, 1.0, 1.0))
     loop.configure(backend, limits.max_voltage)
@@ -238,11 +293,12 @@ def step_on_capacitance(preset, seed, setpoint, feedback='capacitance'):
     loop.activate()
     t_rise = predict(stack.model_pouch).t_rise
     strains = []
-    for index in range(round((REST + 3.0) / PERIOD)):
-        if index * PERIOD >= REST and index % 50 == 0:
-            loop.control.offer(Setpoints({0: setpoint}))
+    for index in range(round((REST + 6.0) / PERIOD)):
+        since = index * PERIOD - REST
+        if since >= 0.0 and index % 50 == 0:
+            loop.control.offer(Setpoints({0: 0.0 if 2.0 <= since < 4.0 else setpoint}))
         sample = loop.step(index)
-        if index * PERIOD >= REST:
+        if since >= 0.0:
             strains.append(sample.readings.stroke[0] / stack.rest_length)
     return np.array(strains), t_rise
 
@@ -290,6 +346,7 @@ def main():
     NOISE = args.noise
     seeds = 1 if args.quick else args.seeds
     accuracy(seeds)
+    probe_cost()
     drift(1.0 if args.quick else 10.0)
     contacts(seeds, 30 if args.quick else 100)
     closed_loop(seeds)

@@ -208,7 +208,7 @@ class LockIn:
         """Samples in the window (the phasors are known once it is full)."""
 
     def add(self, voltage, current):
-        """Add one pair: the ``voltage`` (V) held over the interval that ends at ``current`` (A)."""
+        """Add the ``voltage`` (V) held over the interval that ends at the ``current`` (A)."""
         at = self._next
         self._voltages[at] = self._voltages[at + self.samples] = voltage
         self._currents[at] = self._currents[at + self.samples] = current

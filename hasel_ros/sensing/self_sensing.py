@@ -61,7 +61,7 @@ MIN_QUIET = 0.1
 STEP_SHARE = 0.1
 """The drive steps where its second difference exceeds this share of the probe's amplitude."""
 
-TRANSIENT_RC = 3.0
+TRANSIENT_RC = 1.5
 """After a step of the drive the lock-in waits this many R C (at the latest capacitance)."""
 
 REST_FALLS = 2.0
