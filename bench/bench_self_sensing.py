@@ -37,11 +37,11 @@ of 0.5 % of it, sampled at 1 kHz; self-sensing as the plant runs it
   simulated actuator's step, measured in the same run (the observer's cost
   with self_sensing on against off is bench/bench_observer.py's).
 
-The square waves, the times and the closed loop run twice: without a probe
-(the charge alone) and with the probe PROBE (sensing_probe_amplitude 600 V,
-sensing_probe_frequency 50 Hz, sensing_probe_window 0.06 s) through the
-joint's guard, and the probe's cost: e_eq (the mean strain over the last
-2 s of a 10 s hold at the amplitude) with it against without.
+The square waves, the sines, the times and the closed loop run twice: without
+a probe (the charge alone: today's design) and with the preset's probe of
+PROBES through the joint's guard; and the probe's cost: e_eq (the mean
+strain over the last 2 s of a 10 s hold at the amplitude) and the strain's
+ripple (its standard deviation there) with it against without.
 
 Goals: RMS <= 5 % of e_eq, t_R and t_F within 10 %, drift < 2 % of e_eq over
 10 minutes, a 20 % load change flagged within 3 cycles and no false alarm
@@ -83,8 +83,12 @@ NOISE, OFFSET = 0.01, 0.005
 """The current monitor's noise and offset, shares of its full scale (amplitude / R)."""
 
 PERIOD = 1e-3
-PROBE = Probe(600.0, 50.0, 0.06)
-"""The probe of the runs with one: a tenth of the amplitude, 50 Hz, 3 periods per window."""
+PROBES = {'fig3_viscous': Probe(1000.0, 25.0, 0.08), 'fig3_inertial': Probe(300.0, 100.0, 0.04)}
+"""
+Each preset's probe (doc/self_sensing.md): the viscous pouch does not ring, so a
+low frequency where the capacitance's current stands out of R's, at a tenth of
+max_voltage; the inertial one rings at 18 Hz, so 100 Hz, and a smaller amplitude.
+"""
 
 MAX_VOLTAGE = 10000.0
 """V, the presets' max_voltage: the guard's limit."""
@@ -155,7 +159,7 @@ def accuracy(seeds):
           'on >= 95 % of the samples with the probe)')
     for preset in PRESETS:
         for kind in ('square', 'sine'):
-            for probe in (None, PROBE):
+            for probe in (None, PROBES[preset]):
                 rows = []
                 for seed in range(seeds):
                     stack, times, voltages, true, sensed, _ = sense(preset, kind, seed,
@@ -177,15 +181,18 @@ def _named(probe):
 
 
 def probe_cost():
-    """Print e_eq (the mean strain of the last 2 s of a 10 s hold) with the probe and without."""
+    """Print e_eq and the ripple (the last 2 s of a 10 s hold) with the probe and without."""
     print("the probe's cost in strain: e_eq with it against without (goal <= 0.5 %)")
     for preset in PRESETS:
-        means = []
-        for probe in (None, PROBE):
+        held = []
+        for probe in (None, PROBES[preset]):
             _, times, _, true, _, _ = sense(preset, 'hold', 0, seconds=10.0, probe=probe)
-            means.append(true[times >= times[-1] - 2.0].mean())
-        print(f'  {preset}: e_eq {means[0] * 1e2:.4f} % without, {means[1] * 1e2:.4f} % with '
-              f'{_named(PROBE)}: {(means[1] / means[0] - 1.0) * 1e2:+.3f} %')
+            held.append(true[times >= times[-1] - 2.0])
+        (without, ripple), (with_probe, probed) = ((h.mean(), h.std()) for h in held)
+        print(f'  {preset}: e_eq {without * 1e2:.4f} % without, {with_probe * 1e2:.4f} % with '
+              f'{_named(PROBES[preset])}: {(with_probe / without - 1.0) * 1e2:+.3f} %; ripple '
+              f'{ripple / without * 1e2:.3f} % of e_eq without, {probed / without * 1e2:.3f} % '
+              'with')
 
 
 def times_report(preset, seed, stack, times, voltages, true, sensed, probe=None):
@@ -252,7 +259,8 @@ def closed_loop(seeds):
           '(goal, each step: <= 5 % overshoot, 2 % settling <= 2 t_R); the largest departure '
           'from 3 % after 1 s of each step (the polarity reversals)')
     for preset in PRESETS:
-        for feedback, probe in (('capacitance', None), ('capacitance', PROBE), ('stroke', None)):
+        for feedback, probe in (('capacitance', None), ('capacitance', PROBES[preset]),
+                                ('stroke', None)):
             for seed in range(seeds if feedback == 'capacitance' else 1):
                 strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback, probe)
                 parts = []

@@ -112,8 +112,8 @@ class Probe:
                                                        float(window))
 
     def voltage(self, time):
-        """Return the probe's voltage at ``time`` s, V."""
-        return self.amplitude * math.sin(2.0 * math.pi * self.frequency * time)
+        """Return the probe's voltage at ``time`` s (a float or an array), V."""
+        return self.amplitude * np.sin(2.0 * math.pi * self.frequency * time)
 
 
 def sampled_admittance(resistance, capacitance, leakage, frequency, period):
@@ -194,9 +194,9 @@ class LockIn:
         solution = np.linalg.pinv(design)
         self.weights = solution[3] - 1j * solution[4]
         """Complex weights: the phasor of a window x is weights . x (oldest sample first)."""
-        self.noise_gains = (float(np.linalg.norm(solution[3])),
-                            float(np.linalg.norm(solution[4])))
-        """Standard deviations of the phasor's real and imaginary parts per A of white noise."""
+        self.noise_covariance = np.array([[solution[3] @ solution[3], -solution[3] @ solution[4]],
+                                          [-solution[3] @ solution[4], solution[4] @ solution[4]]])
+        """Covariance of the phasor's real and imaginary parts per A^2 of white noise."""
         self._voltages = np.zeros(2 * self.samples)
         self._currents = np.zeros(2 * self.samples)
         self.reset()
@@ -246,10 +246,11 @@ class LockIn:
             return CircuitEstimate(math.nan, math.nan, math.nan,
                                    f'the admittance {admittance:.4g} S is no series R-C')
         error = math.nan
-        if math.isfinite(noise):
-            shifts = (self.noise_gains[0] * noise / voltage,
-                      1j * self.noise_gains[1] * noise / voltage)
-            changes = [circuit_of(admittance + shift, self.frequency, self.period, leakage)[1]
-                       - capacitance for shift in shifts]
-            error = math.hypot(*changes)
+        if math.isfinite(noise):        # linearized: C's gradient in the current phasor
+            step = 1e-6 * abs(current)
+            gradient = np.array([(circuit_of((current + shift) / voltage, self.frequency,
+                                             self.period, leakage)[1] - capacitance) / step
+                                 for shift in (step, 1j * step)])
+            error = noise * math.sqrt(max(float(gradient @ self.noise_covariance @ gradient),
+                                          0.0))
         return CircuitEstimate(capacitance, resistance, error)

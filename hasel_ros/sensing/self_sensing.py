@@ -165,7 +165,7 @@ class SelfSensing:
         self.estimator.reset()
         self.latest = self.lock_in_latest = None
         self._voltage = self._probe_voltage = math.nan   # V, held since the last sample
-        self._probe_pouch = 0.0         # V, the probe's share on the pouches (the model's)
+        self._model_pouch = [0.0, 0.0]  # V on the model's pouches: the drive's, the probe's
         self._capacitance = self.map.rest   # F, the latest measured one
         self._drives = deque(maxlen=3)  # V, the last drives (the voltage less the probe)
         self._quiet = 0                 # samples since the drive last stepped, or was lost
@@ -192,10 +192,13 @@ class SelfSensing:
         if self.probe is None:
             self.latest = self.sense(self.estimator.measure(current, interval))
             return self.latest
-        probe_current = self._probe_current(interval)
-        estimate = self.estimator.measure(current - probe_current, interval)
+        drive_current, probe_current = self._model_currents(interval)
+        in_range = abs(current) < self.estimator.circuit.full_scale   # False for NaN too
+        estimate = self.estimator.measure(current - probe_current if in_range else current,
+                                          interval)
         by_charge = self.sense(estimate)
-        by_lock_in = self.sense(self._lock_in(current, estimate))
+        residual = current - drive_current if in_range else math.nan
+        by_lock_in = self.sense(self._lock_in(residual, estimate))
         driven = abs(self._voltage - self._probe_voltage) >= self.estimator.circuit.rest_voltage
         candidates = [sensed for sensed in ((by_charge,) if driven and by_charge.valid
                                             else (by_charge, by_lock_in)) if sensed.valid]
@@ -207,38 +210,53 @@ class SelfSensing:
                                        f'{by_charge.reason}; lock-in: {by_lock_in.reason}')
         return self.latest
 
-    def _probe_current(self, interval):
-        """Return the probe's current, A, at this sample: the model's at the latest C."""
-        probe = self._probe_voltage
-        if not math.isfinite(probe):
-            return 0.0
+    def _model_currents(self, interval):
+        """
+        Return the model's currents, A, of the drive and of the probe at this sample.
+
+        The circuit (series R, the leak) with the latest measured capacitance,
+        under the voltages held over the ``interval`` (s) that ends here.
+        """
+        if not math.isfinite(self._voltage):
+            return 0.0, 0.0
         circuit = self.estimator.circuit
         resistance, leakage = circuit.series_resistance, circuit.leakage_resistance
         share = 1.0 if math.isinf(leakage) else leakage / (leakage + resistance)
         decay = math.exp(-(self.estimator.period if interval is None else interval)
                          / (self._capacitance * resistance * share))
-        self._probe_pouch = decay * self._probe_pouch + (1.0 - decay) * share * probe
-        return (probe - self._probe_pouch) / resistance
+        currents = []
+        for part, voltage in enumerate((self._voltage - self._probe_voltage,
+                                        self._probe_voltage)):
+            pouch = self._model_pouch[part] = (decay * self._model_pouch[part]
+                                               + (1.0 - decay) * share * voltage)
+            currents.append((voltage - pouch) / resistance)
+        return currents
 
-    def _lock_in(self, current, estimate):
-        """Add the sample to the lock-in; return its capacitance as an Estimate."""
+    def _lock_in(self, residual, estimate):
+        """
+        Add the probe's voltage and the ``residual`` current (A: less the drive's model's).
+
+        Return the lock-in's capacitance as an Estimate.  The residual is
+        continuous across a step of the drive (the model's current jumps by
+        dV / R as the pouch's does), and what is left of the step's
+        transient is slow: the trend takes it, after TRANSIENT_RC time
+        constants.
+        """
         lock_in, circuit = self.lock_in, self.estimator.circuit
         self._quiet += 1
-        if not (math.isfinite(current) and abs(current) < circuit.full_scale
-                and math.isfinite(self._voltage)):
+        if not (math.isfinite(residual) and math.isfinite(self._voltage)):
             lock_in.reset()
             self._quiet = 0
             reason = 'the current monitor gave no value, or saturated, in the analysis window'
             self.lock_in_latest = None
             return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan, reason)
-        lock_in.add(self._voltage, current)
-        transient = TRANSIENT_RC * circuit.series_resistance * self._capacitance
-        wait = lock_in.samples + math.ceil(transient / self.estimator.period)
+        lock_in.add(self._probe_voltage, residual)
         result = lock_in.estimate(self.estimator.noise, circuit.leakage_resistance)
         self.lock_in_latest = result
-        if self._quiet < wait:
+        transient = TRANSIENT_RC * circuit.series_resistance * self._capacitance
+        if self._quiet * self.estimator.period < transient:
             return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan,
-                            'a step of the drive in the analysis window')
+                            "a step of the drive: its transient's tail")
         if not result.valid:
             return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan, result.reason)
         return Estimate(result.capacitance * estimate.pouch_voltage, estimate.pouch_voltage,

@@ -33,7 +33,7 @@ SENSING_SETTINGS = {
     'sensing_probe_amplitude': Setting(0.0, 'V', 'self-sensing probe: amplitude of the sinusoid '
                                        "added to the joint's voltage (0 = off), at most a "
                                        'tenth of max_voltage', low=0.0, high=1000.0),
-    'sensing_probe_frequency': Setting(50.0, 'Hz', 'self-sensing probe: its frequency, at most '
+    'sensing_probe_frequency': Setting(100.0, 'Hz', 'self-sensing probe: its frequency, at most '
                                        'a quarter of the sample rate and at least 2 periods '
                                        'per sensing_probe_window', low=0.0, low_open=True,
                                        high=10000.0),
