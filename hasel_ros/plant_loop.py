@@ -85,6 +85,9 @@ class PlantSample:
     sensed: tuple = None
     """Each joint's hasel_ros.sensing.self_sensing.SensedStrain (None: not self-sensed)."""
 
+    probes: np.ndarray = None
+    """The self-sensing probe's voltage in each applied one, V (None: no probe)."""
+
 
 class CommandSlot:
     """The latest command, handed from any thread to the sampler: none is lost, none read twice."""
@@ -335,7 +338,9 @@ class PlantLoop:
             stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
             if stamp_ns is None:
                 return None
-            return PlantSample(stamp_ns, readings, np.array(applied), sensed)
+            probes = (np.array(self.guards.probes) if self.sensing is not None
+                      and self.sensing.probing else None)
+            return PlantSample(stamp_ns, readings, np.array(applied), sensed, probes)
 
     def _take_command(self):
         command = self._commands.take()
@@ -456,7 +461,7 @@ def offer_control(control, guards, sample_time, readings, sensing=None):
         strokes = sensing.strains(strokes / control.rest_lengths) * control.rest_lengths
         velocities = np.where(sensing.feedback, math.nan, velocities)
     outputs = control.step(sample_time, strokes, velocities,
-                           [guard.output for guard in guards],
+                           [guard.output - guard.probe for guard in guards],
                            [bool(guard.holds) for guard in guards])
     for guard, output, since in zip(guards, outputs, control.command_times()):
         if output is STOP:

@@ -62,6 +62,8 @@ class SampleTopics:
         """Publish one PlantSample on every topic it has values for."""
         readings = sample.readings
         effort = np.where(np.isfinite(readings.voltage), readings.voltage, sample.applied)
+        if sample.probes is not None:   # the drive: the probe is a sensing signal
+            effort = effort - sample.probes
         self.joint_states.publish(self.frame.serialize(sample.stamp_ns, readings.stroke,
                                                        readings.velocity, effort))
         self.published += 1
