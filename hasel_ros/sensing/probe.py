@@ -45,6 +45,9 @@ MIN_PERIODS = 2.0
 MAX_FREQUENCY_SHARE = 0.25
 """The probe's frequency is at most this share of the sample rate."""
 
+FIT_LIMIT = 4.0
+"""Standard errors by which a window's residual may exceed the monitor's noise (a transient)."""
+
 NEWTON_STEPS = 8
 """Newton iterations of the inversion with a leak (it converges in 3 to 4)."""
 
@@ -192,6 +195,8 @@ class LockIn:
         design = np.column_stack([np.ones(self.samples), trend, trend ** 2,
                                   np.cos(phase), np.sin(phase)])
         solution = np.linalg.pinv(design)
+        self._fit = solution            # the fit's coefficients of a window x: solution @ x
+        self._gram = design.T @ design  # x's fitted part's square: b . gram . b
         self.weights = solution[3] - 1j * solution[4]
         """Complex weights: the phasor of a window x is weights . x (oldest sample first)."""
         self.noise_covariance = np.array([[solution[3] @ solution[3], -solution[3] @ solution[4]],
@@ -227,6 +232,21 @@ class LockIn:
         return (complex(np.dot(self.weights, self._voltages[window])),
                 complex(np.dot(self.weights, self._currents[window])))
 
+    def misfit(self, noise):
+        """
+        Return the window's current's misfit: its residual from the fit over the noise's.
+
+        The residual's mean square over the degrees of freedom, less 1, in
+        standard errors of that (0: as noisy as the monitor; NaN: noise unknown).
+        """
+        if not (math.isfinite(noise) and noise > 0.0):
+            return math.nan
+        window = self._currents[self._next:self._next + self.samples]
+        coefficients = self._fit @ window
+        residual = max(float(window @ window - coefficients @ self._gram @ coefficients), 0.0)
+        freedom = self.samples - len(coefficients)
+        return (residual / (freedom * noise * noise) - 1.0) / math.sqrt(2.0 / freedom)
+
     def estimate(self, noise, leakage=math.inf):
         """
         Return the CircuitEstimate of the window, the monitor's ``noise`` (A, std) given.
@@ -240,6 +260,11 @@ class LockIn:
         voltage, current = self.phasors()
         if not abs(voltage) > 0.0:
             return CircuitEstimate(math.nan, math.nan, math.nan, 'no probe in the window')
+        misfit = self.misfit(noise)
+        if misfit > FIT_LIMIT:
+            return CircuitEstimate(math.nan, math.nan, math.nan,
+                                   f"the window's current departs from a sinusoid and a slow "
+                                   f'trend by {misfit:.3g} of its noise (a transient)')
         admittance = current / voltage
         resistance, capacitance = circuit_of(admittance, self.frequency, self.period, leakage)
         if not capacitance > 0.0:
