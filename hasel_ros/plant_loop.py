@@ -338,8 +338,7 @@ class PlantLoop:
             stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
             if stamp_ns is None:
                 return None
-            probes = (np.array(self.guards.probes) if self.sensing is not None
-                      and self.sensing.probing else None)
+            probes = None if _probes(self.sensing, 0.0) is None else np.array(self.guards.probes)
             return PlantSample(stamp_ns, readings, np.array(applied), sensed, probes)
 
     def _take_command(self):
@@ -363,16 +362,9 @@ class PlantLoop:
             self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
 
     def _guarded_voltages(self, sample_time):
-        """
-        Return the guards' voltages at ``sample_time`` (with the probes); None on a watchdog fault.
-
-        Each self-sensed joint's probe (JointSensing.probe_voltages) goes
-        through its guard: within max_voltage and the slew limit, 0 V while held.
-        """
+        """Return the guards' voltages (probes in) at ``sample_time``; None on a watchdog fault."""
         trips = self.guards.watchdog_trips
-        probes = (self.sensing.probe_voltages(sample_time)
-                  if self.sensing is not None and self.sensing.probing else None)
-        voltages = self.guards.update(sample_time, probes)
+        voltages = self.guards.update(sample_time, _probes(self.sensing, sample_time))
         if self.guards.watchdog_trips > trips:
             message = (f'no {"voltage command" if self.control is None else "strain goal"} '
                        f'for over {self.guards.limits.command_timeout:g} s '
@@ -409,6 +401,19 @@ class PlantLoop:
             stamp_ns = self.device_clock.last_stamp_ns(self.stamp_ns(index),
                                                        float(readings.time[0]))
             return PlantSample(stamp_ns, readings, zeros)
+
+
+def _probes(sensing, sample_time):
+    """
+    Return each joint's self-sensing probe at ``sample_time`` (V), or None without one.
+
+    ``sensing``: a JointSensing or None.  A probe goes through its joint's
+    guard (hasel_ros.safety.VoltageGuard.update): within max_voltage and the
+    slew limit, 0 V while held.
+    """
+    if sensing is None or not sensing.probing:
+        return None
+    return sensing.probe_voltages(sample_time)
 
 
 def _due_index(loop):
