@@ -99,6 +99,13 @@ def sensing_status(plant, status, index):
                            ('pouch voltage (V)', sensed.estimate.pouch_voltage)):
             status.add(key, value)
     status.add('feedback', 'capacitance' if feedback else 'stroke')
+    if sensing.probe is not None:
+        lock_in = sensing.lock_in_latest
+        status.add('probe', f'{sensing.probe.amplitude:g} V at {sensing.probe.frequency:g} Hz')
+        status.add('lock-in capacitance (F)', math.nan if lock_in is None else lock_in.capacitance)
+        status.add('lock-in series resistance (Ohm)',
+                   math.nan if lock_in is None else lock_in.resistance)
+        status.add('lock-in', 'no window' if lock_in is None else lock_in.reason or 'measuring')
     status.add('current offset (A)', estimator.offset)
     status.add('current noise (A)', estimator.noise)
     status.add('frozen hold', estimator.frozen)
