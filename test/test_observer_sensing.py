@@ -30,7 +30,9 @@ from hasel_ros.hardware.backend import SimulatedBackend
 from hasel_ros.hardware.sensor import CurrentMonitor
 from hasel_ros.model.actuator import Actuator, ParameterError, PouchStack
 from hasel_ros.nodes.observer import ObserverNode
+from hasel_ros.safety import GuardLimits, VoltageGuard
 from hasel_ros.sensing.capacitance_map import CapacitanceMap
+from hasel_ros.sensing.probe import Probe
 from hasel_ros.sensing.self_sensing import SelfSensing
 from hasel_ros.testing.probe import latest_status
 
@@ -38,26 +40,39 @@ RESISTANCE = 2e7
 PERIOD = 1e-3
 
 
-@pytest.fixture(scope='module')
-def rig():
-    """Sense 4 cycles of the viscous Fig. 3 actuator behind 20 MOhm, its monitor at 1 % noise."""
+def sensed_rig(probe=None):
+    """
+    Sense 4 cycles of the viscous Fig. 3 actuator behind 20 MOhm, its monitor at 1 % noise.
+
+    The voltages go through a VoltageGuard, which adds the ``probe`` (Probe or None).
+    """
     values = {**load_parameters(preset_path('fig3_viscous')), 'series_resistance': RESISTANCE}
     actuator = Actuator.from_mapping(values)
     peak = actuator.amplitude / RESISTANCE
     backend = SimulatedBackend(actuator, monitors=CurrentMonitor(0.01 * peak, 0.005 * peak,
                                                                  seed=2))
-    sensing = SelfSensing(PouchStack(actuator), PERIOD)
+    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=probe)
+    guard = VoltageGuard(GuardLimits(10000.0))
     times = np.arange(round((1.5 + 4 / 0.25) / PERIOD)) * PERIOD
     voltages = waveforms.square(times, actuator.amplitude, 0.25, start_delay=1.5, cycles=4)
     strokes, capacitances = np.empty(len(times)), np.full(len(times), np.nan)
-    for k, (t, voltage) in enumerate(zip(times, voltages)):
+    for k, (t, voltage) in enumerate(zip(times.tolist(), voltages.tolist())):
         reading = backend.read(t)
         strokes[k] = reading.stroke
-        sensed = sensing.update(voltage, reading.current)
+        sensed = sensing.measure(reading.current)
         if sensed.valid:
             capacitances[k] = sensed.estimate.capacitance
-        backend.apply(voltage)
+        guard.command(voltage, t)
+        applied = guard.update(t, 0.0 if probe is None else probe.voltage(t))
+        sensing.drive(applied, guard.probe)
+        backend.apply(applied)
     return values, actuator, 100.0 + times, voltages, strokes, capacitances
+
+
+@pytest.fixture(scope='module')
+def rig():
+    """Return the viscous rig without a probe: today's charge alone."""
+    return sensed_rig()
 
 
 def stamped(time, position, effort):
@@ -140,6 +155,23 @@ def test_without_a_stroke_sensor_the_capacitance_is_the_strain(harness, rig):
     reference = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
     assert [m.data for m in rises[:2]] == pytest.approx([c.t_rise for c in reference[:2]],
                                                         rel=0.1)
+
+
+def test_with_the_probe_the_fall_times_come_from_the_capacitance_too(harness, rig):
+    probed = sensed_rig(Probe(1000.0, 25.0, 0.08))      # bench/bench_self_sensing.py's
+    values, actuator, times, voltages, strokes, capacitances = probed
+    observer = make_observer(harness, values, stroke_sensor=False)
+    falls = harness.record(Float64, 'fall_time')
+    rises = harness.record(Float64, 'rise_time')
+    feed(harness, observer, probed)
+    reference = cycle_analysis.analyze(actuator, times, voltages, strokes).cycles
+    harness.spin_until(lambda: len(falls) >= 3 and len(rises) >= 3, 5.0)
+    assert [m.data for m in falls[:3]] == pytest.approx([c.t_fall for c in reference[:3]],
+                                                        rel=0.1)
+    assert [m.data for m in rises[:3]] == pytest.approx([c.t_rise for c in reference[:3]],
+                                                        rel=0.1)
+    blind = rig[5]                  # without the probe the fall has no capacitance
+    assert np.isfinite(capacitances).mean() > 0.85 > 0.7 > np.isfinite(blind).mean()
 
 
 def test_self_sensing_an_ideal_source_is_refused(harness, rig):
