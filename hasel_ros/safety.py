@@ -118,6 +118,7 @@ class VoltageGuard:
         self._holds = set()
         self._shut_down = False
         self._stop = False
+        self._stop_now = False          # whether the next update is a stop's first
         self._probe = 0.0
 
     @property
@@ -168,7 +169,7 @@ class VoltageGuard:
             self.counters.clamped += 1
             voltage = math.copysign(limit, voltage)
         self.counters.accepted += 1
-        self._stop = False
+        self._stop = self._stop_now = False
         self._target = float(voltage)
         self._last_command_time = now
         self._watchdog_tripped = False
@@ -177,7 +178,7 @@ class VoltageGuard:
     def stop(self, now):
         """Command 0 V at ``now`` (s), reached at the next update whatever the slew limit."""
         accepted = self.command(0.0, now)
-        self._stop = accepted
+        self._stop = self._stop_now = accepted
         return accepted
 
     def _refuse(self, reason):
@@ -190,9 +191,10 @@ class VoltageGuard:
         Return the voltage to apply from ``now`` (s) on, V.
 
         ``probe`` (V, the self-sensing probe's, doc/self_sensing.md) is added
-        to the target before the slew limit and max_voltage, and only while
-        commands pass: 0 V under a hold, a stop, the watchdog or before the
-        first command.
+        to the target before the slew limit and max_voltage while commands
+        pass, a commanded stop included (0 V at once, then the probe within
+        the slew limit); it is 0 V under a hold, the watchdog, after
+        shutdown and before the first command.
         """
         self._probe = 0.0
         timeout = self.limits.command_timeout
@@ -200,20 +202,22 @@ class VoltageGuard:
                 now - self._last_command_time > timeout) and not self._watchdog_tripped:
             self.counters.watchdog_trips += 1
             self._watchdog_tripped = True
-        if self._shut_down or self._holds or self._watchdog_tripped or self._stop or (
+        if self._shut_down or self._holds or self._watchdog_tripped or (
                 timeout is not None and self._last_command_time is None):
-            # A stop: 0 V at once, whatever the slew limit.
             self._target = 0.0
             return self._emit(0.0, now)
         if probe and math.isfinite(probe):
             self._probe = float(probe)
+        if self._stop:
+            self._target = 0.0
         goal = self._target + self._probe
         rate = self.limits.slew_rate
-        if rate > 0.0:
+        if rate > 0.0 and not self._stop_now:
             # The first output has no elapsed time to slew over: it stays at 0 V.
             elapsed = 0.0 if self._output_time is None else max(now - self._output_time, 0.0)
             step = rate * elapsed
             goal = max(self._output - step, min(self._output + step, goal))
+        self._stop_now = False          # a stop: 0 V at once, whatever the slew limit
         limit = self.limits.max_voltage
         return self._emit(max(-limit, min(limit, goal)), now)
 
