@@ -126,7 +126,7 @@ def test_the_probe_goes_through_the_guard_limits_and_holds():
     assert outputs[-40:].min() < 870.0                          # the probe is there
     guard.stop(0.4)                     # a commanded stop: 0 V at once, the probe goes on
     assert guard.update(0.4, 90.0) == 90.0 and guard.probe == 90.0
-    assert guard.update(0.401, 0.0) == 70.0                     # slew-limited again
+    assert guard.update(0.401, 0.0) == pytest.approx(70.0)      # slew-limited again
     guard.hold(EMERGENCY_STOP)
     assert guard.update(0.5, 90.0) == 0.0 and guard.probe == 0.0
 
