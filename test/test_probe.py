@@ -71,6 +71,21 @@ def test_the_lock_in_recovers_the_series_resistance_and_the_capacitance(leakage)
         assert abs(lock_in.estimate(0.0).capacitance / 1.2e-9 - 1.0) > 1e-3
 
 
+def test_the_lock_in_divides_out_the_current_monitors_bandwidth():
+    times = np.arange(2000) * PERIOD
+    voltages = 800.0 + PROBE.voltage(times)
+    currents = sampled_circuit(voltages, RESISTANCE, 1.2e-9)
+    monitor = CurrentMonitor(bandwidth=60.0)
+    monitored = [monitor.measure(current, t) for current, t in zip(currents, times)]
+    assert abs(monitored[-1] / currents[-1] - 1.0) > 0.05     # the monitor lags
+    for bandwidth, exact in ((60.0, True), (0.0, False)):
+        lock_in = LockIn(PROBE.frequency, PROBE.window, PERIOD, bandwidth)
+        for voltage, current in zip(voltages, monitored):
+            lock_in.add(voltage, current)
+        estimate = lock_in.estimate(0.0)
+        assert (abs(estimate.capacitance / 1.2e-9 - 1.0) < 1e-5) == exact
+
+
 def test_the_lock_in_noise_is_its_standard_error():
     noise, capacitance = 3e-7, 1.2e-9     # 1 % of C per window: the linear regime
     times = np.arange(60000) * PERIOD

@@ -278,12 +278,12 @@ def _parser():
 
 
 def current_monitor(parameters):
-    """Return the CurrentMonitor of the parameters current_noise, current_offset, ..., seed."""
+    """Return the CurrentMonitor of the parameters current_noise, ..., current_bandwidth, seed."""
     from hasel_ros.hardware.sensor import CurrentMonitor
     return CurrentMonitor(parameters.get('current_noise', 0.0),
                           parameters.get('current_offset', 0.0),
                           parameters.get('current_full_scale', 0.0) or math.inf,
-                          parameters.get('seed', 0))
+                          parameters.get('seed', 0), parameters.get('current_bandwidth', 0.0))
 
 
 def _main(argv):

@@ -340,7 +340,8 @@ def monitored_current(stack, trajectory, parameters):
     current = stack.units_in_series * trajectory.current
     if monitor.ideal:
         return current
-    return np.array([monitor.measure(value) for value in current.tolist()])
+    return np.array([monitor.measure(value, time) for value, time
+                     in zip(current.tolist(), trajectory.time.tolist())])
 
 
 def _main(argv):

@@ -301,7 +301,7 @@ class SimulatedBackend(Backend):
         current = self.units_in_series * self.simulator.electrical()[1]
         for index, monitor in enumerate(self.monitors):
             if not monitor.ideal and math.isfinite(current[index]):
-                current[index] = monitor.measure(float(current[index]))
+                current[index] = monitor.measure(float(current[index]), state.time)
         return Readings(stroke=strokes, velocity=self.units_in_series * state.velocity,
                         voltage=self._nan, current=current, time=times)
 

@@ -174,8 +174,8 @@ class Device:
             state = self._simulator.advance(self.period, held)
         else:
             state = self._simulator.state()
-        current = self._monitor.measure(self._units * self._current(state, held))
         now = self.time = self.counter * self.period
+        current = self._monitor.measure(self._units * self._current(state, held), now)
         tripping = self.fault('trip') is not None
         if tripping != self.tripped:
             self.tripped = tripping

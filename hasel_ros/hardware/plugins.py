@@ -87,13 +87,14 @@ def simulated_monitors(parameters):
     """
     Return each joint's CurrentMonitor of the plant's ``parameters``.
 
-    current_noise, current_offset and current_full_scale (0: none) are the
-    joint's own; the noise is seeded by (seed, the joint's index), apart from
-    the stroke sensors'.
+    current_noise, current_offset, current_full_scale (0: none) and
+    current_bandwidth (0: none) are the joint's own; the noise is seeded by
+    (seed, the joint's index), apart from the stroke sensors'.
     """
     return [CurrentMonitor(values.get('current_noise', 0.0), values.get('current_offset', 0.0),
                            values.get('current_full_scale', 0.0) or math.inf,
-                           (parameters.get('seed', 0), index))
+                           (parameters.get('seed', 0), index),
+                           values.get('current_bandwidth', 0.0))
             for index, values in enumerate(per_joint_values(parameters))]
 
 

@@ -52,13 +52,19 @@ class StrokeSensor:
 class CurrentMonitor:
     """Turns the true current (A) into what an amplifier's current monitor would report."""
 
-    def __init__(self, noise_stddev=0.0, offset=0.0, full_scale=math.inf, seed=0):
+    def __init__(self, noise_stddev=0.0, offset=0.0, full_scale=math.inf, seed=0,
+                 bandwidth=0.0):
         """
-        Gaussian noise (A, standard deviation) and a constant offset (A), then saturation.
+        Model a first-order low-pass, Gaussian noise (A, std), an offset (A), saturation.
 
-        A current beyond ``full_scale`` (A) reads as +-full_scale, as a
-        saturated monitor does; the same seed gives the same noise sequence.
+        ``bandwidth`` (Hz, 0: none) is the monitor's -3 dB frequency, applied
+        to the samples given with their time (a discrete first-order filter
+        of each sample interval).  A current beyond ``full_scale`` (A) reads
+        as +-full_scale, as a saturated monitor does; the same seed gives the
+        same noise sequence.
         """
+        if not (math.isfinite(bandwidth) and bandwidth >= 0.0):
+            raise ValueError(f'current_bandwidth must be finite and >= 0 Hz, got {bandwidth!r}')
         for name, value in (('current_noise', noise_stddev), ('current_full_scale', full_scale)):
             if math.isnan(value) or value < 0.0 or (name == 'current_noise'
                                                     and not math.isfinite(value)):
@@ -70,15 +76,24 @@ class CurrentMonitor:
         self.noise_stddev = float(noise_stddev)
         self.offset = float(offset)
         self.full_scale = float(full_scale)
+        self.bandwidth = float(bandwidth)
         self._random = np.random.default_rng(seed)
+        self._filtered = None           # (time s, low-passed current A) of the last sample
 
     @property
     def ideal(self):
         """Whether it reports the true current."""
-        return self.noise_stddev == 0.0 and self.offset == 0.0 and self.full_scale == math.inf
+        return (self.noise_stddev == 0.0 and self.offset == 0.0 and self.full_scale == math.inf
+                and self.bandwidth == 0.0)
 
-    def measure(self, current):
-        """Return the reported current, A (NaN stays NaN)."""
+    def measure(self, current, time=None):
+        """Return the reported current, A (NaN stays NaN), of the sample at ``time`` s."""
+        if self.bandwidth > 0.0 and time is not None and math.isfinite(current):
+            if self._filtered is not None and time > self._filtered[0]:
+                share = 1.0 - math.exp(-2.0 * math.pi * self.bandwidth
+                                       * (time - self._filtered[0]))
+                current = self._filtered[1] + share * (current - self._filtered[1])
+            self._filtered = (time, current)
         current += self.offset
         if self.noise_stddev > 0.0:
             current += self.noise_stddev * float(self._random.standard_normal())

@@ -115,7 +115,8 @@ ACTUATOR_NAMES = frozenset(PER_JOINT['plant'])
 SENSOR_NAMES = frozenset({'noise_stddev', 'quantization', 'seed'})
 """Parameters of the simulated stroke sensors (one per joint, seeds seed, seed + 1, ...)."""
 
-MONITOR_NAMES = frozenset({'current_noise', 'current_offset', 'current_full_scale', 'seed'})
+MONITOR_NAMES = frozenset({'current_noise', 'current_offset', 'current_full_scale',
+                           'current_bandwidth', 'seed'})
 """Parameters of the simulated current monitors (each joint's own)."""
 
 SENSING_CHANGES = frozenset({*PLANT_SENSING_NAMES, 'series_resistance', 'current_limit',
@@ -463,7 +464,8 @@ def joint_sensing(values):
         else:
             sensings.append(SelfSensing(stack, 1.0 / values['sample_rate'], calibration_of(own),
                                         own['current_full_scale'] or math.inf,
-                                        own['sensing_tolerance'], joint_probe(own)))
+                                        own['sensing_tolerance'], joint_probe(own),
+                                        own['current_bandwidth']))
         feedback.append(wanted)
     return JointSensing(sensings, feedback) if any(sensings) else None
 

@@ -174,13 +174,16 @@ def circuit_of(admittance, frequency, period, leakage=math.inf):
 class LockIn:
     """The applied voltage's and the monitored current's phasors at the probe frequency."""
 
-    def __init__(self, frequency, window, period):
+    def __init__(self, frequency, window, period, bandwidth=0.0):
         """
         ``frequency`` (Hz), analysis ``window`` (s), sample ``period`` (s).
 
         ValueError unless the frequency is at most a quarter of the sample
         rate and the window holds at least MIN_PERIODS of its periods.  The
-        window is rounded to the nearest whole number of probe periods.
+        window is rounded to the nearest whole number of probe periods.  The
+        current monitor's first-order ``bandwidth`` (Hz, 0: none;
+        hasel_ros.hardware.sensor.CurrentMonitor) is divided out of the
+        current's phasor.
         """
         problem = probe_problem(1.0, frequency, window, math.inf, period)
         if problem:
@@ -202,6 +205,13 @@ class LockIn:
         self.noise_covariance = np.array([[solution[3] @ solution[3], -solution[3] @ solution[4]],
                                           [-solution[3] @ solution[4], solution[4] @ solution[4]]])
         """Covariance of the phasor's real and imaginary parts per A^2 of white noise."""
+        self.monitor_response = 1.0
+        """The monitor's response at the probe frequency (complex; 1: unlimited bandwidth)."""
+        if bandwidth > 0.0:
+            share = 1.0 - math.exp(-2.0 * math.pi * bandwidth * period)
+            delay = complex(math.cos(2.0 * math.pi * frequency * period),
+                            -math.sin(2.0 * math.pi * frequency * period))
+            self.monitor_response = share / (1.0 - (1.0 - share) * delay)
         self._voltages = np.zeros(2 * self.samples)
         self._currents = np.zeros(2 * self.samples)
         self.reset()
@@ -226,11 +236,11 @@ class LockIn:
         return self.filled == self.samples
 
     def phasors(self):
-        """Return (voltage phasor V, current phasor A) of the window, complex (oldest first)."""
+        """Return the window's (voltage phasor V, current phasor A), the monitor's response out."""
         start = self._next
         window = slice(start, start + self.samples)
         return (complex(np.dot(self.weights, self._voltages[window])),
-                complex(np.dot(self.weights, self._currents[window])))
+                complex(np.dot(self.weights, self._currents[window])) / self.monitor_response)
 
     def misfit(self, noise):
         """
@@ -277,5 +287,5 @@ class LockIn:
                                              self.period, leakage)[1] - capacitance) / step
                                  for shift in (step, 1j * step)])
             error = noise * math.sqrt(max(float(gradient @ self.noise_covariance @ gradient),
-                                          0.0))
+                                          0.0)) / abs(self.monitor_response)
         return CircuitEstimate(capacitance, resistance, error)

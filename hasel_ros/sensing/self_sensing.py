@@ -135,7 +135,7 @@ class SelfSensing:
     """One joint's strain from its amplifier's voltage and current, sample by sample."""
 
     def __init__(self, stack, period, calibration=Calibration(), full_scale=math.inf,
-                 tolerance=TOLERANCE, probe=None):
+                 tolerance=TOLERANCE, probe=None, bandwidth=0.0):
         """
         ``stack``: the joint (PouchStack); ``period``: the sample period, s.
 
@@ -143,7 +143,8 @@ class SelfSensing:
         ``full_scale`` (A) is where the current monitor saturates; ``tolerance``
         the largest standard error of a strain that is a measurement;
         ``probe`` (hasel_ros.sensing.probe.Probe, None: none) the sinusoid
-        the plant adds to the joint's voltage.
+        the plant adds to the joint's voltage; ``bandwidth`` (Hz, 0: none)
+        the current monitor's, which the lock-in divides out.
         """
         if not (math.isfinite(tolerance) and tolerance > 0.0):
             raise ValueError(f'sensing tolerance must be finite and > 0, got {tolerance!r}')
@@ -152,7 +153,8 @@ class SelfSensing:
         self.estimator = ChargeEstimator(circuit, period)
         self.tolerance = float(tolerance)
         self.probe = probe
-        self.lock_in = None if probe is None else LockIn(probe.frequency, probe.window, period)
+        self.lock_in = (None if probe is None
+                        else LockIn(probe.frequency, probe.window, period, bandwidth))
         """The probe's LockIn (None without a probe)."""
         self.latest = None
         """The SensedStrain of the last sample (None before the first)."""

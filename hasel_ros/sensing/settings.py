@@ -40,6 +40,9 @@ SENSING_SETTINGS = {
     'sensing_probe_window': Setting(0.04, 's', "self-sensing probe: the lock-in's analysis "
                                     'window, a whole number of probe periods', low=0.0,
                                     low_open=True, high=10.0),
+    'current_bandwidth': Setting(0.0, 'Hz', "the current monitor's -3 dB bandwidth, first "
+                                 'order (0 = unlimited): simulated, and the lock-in corrects '
+                                 "the probe's current for it", low=0.0, high=1e6),
     'current_noise': Setting(0.0, 'A', "standard deviation of the simulated current monitor's "
                              'noise', low=0.0, high=1.0),
     'current_offset': Setting(0.0, 'A', 'offset of the simulated current monitor',
