@@ -20,7 +20,9 @@ import numpy as np
 import pytest
 
 from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.hardware import protocol
 from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.hardware.emulated_device import Device
 from hasel_ros.hardware.sensor import CurrentMonitor
 from hasel_ros.model.actuator import Actuator, PouchStack
 from hasel_ros.plant_loop import PlantLoop, SimulatedTime
@@ -120,6 +122,25 @@ def test_the_lock_in_on_the_model_at_rest_gives_the_rest_capacitance():
     estimate = sensing.lock_in_latest
     assert estimate.capacitance == pytest.approx(sensing.map.rest, rel=1e-3)
     assert estimate.resistance == pytest.approx(RESISTANCE, rel=1e-3)
+
+
+def test_the_emulator_carries_the_probe_and_its_monitor():
+    actuator = Actuator.from_mapping(dict(load_parameters(preset_path('fig3_viscous')),
+                                          series_resistance=RESISTANCE))
+    device = Device(actuator, protocol.Identity(1, 8000.0, 1e6, 1000.0, 10.0, 'unit'),
+                    monitor=CurrentMonitor(bandwidth=200.0))
+    device.handle(protocol.encode_arm(), 0.0)
+    lock_in = LockIn(PROBE.frequency, PROBE.window, PERIOD, bandwidth=200.0)
+    held = 0.0
+    for _ in range(1000):
+        sample = protocol.parse_line(device.tick())
+        lock_in.add(held, sample.current)           # the voltage held over the interval
+        held = sample.voltage                       # the output from this sample on
+        device.handle(protocol.encode_voltage(float(PROBE.voltage(device.time))), device.time)
+    estimate = lock_in.estimate(0.0)
+    rest = SelfSensing(PouchStack(actuator), PERIOD).map.rest
+    assert estimate.capacitance == pytest.approx(rest, rel=2e-3)
+    assert estimate.resistance == pytest.approx(RESISTANCE, rel=2e-3)
 
 
 # the probe through the guards -----------------------------------------------------------
