@@ -330,16 +330,19 @@ def cost():
         currents.append(backend.read(t).current)
         backend.apply(voltage)
     stepping = (time.perf_counter() - start) / len(times)
-    best = math.inf
-    for _ in range(3):
-        sensing = SelfSensing(stack, PERIOD)
-        start = time.perf_counter()
-        for voltage, current in zip(voltages.tolist(), currents):
-            sensing.update(voltage, current)
-        best = min(best, (time.perf_counter() - start) / len(times))
-    print(f'cost per sample in the plant: self-sensing {best * 1e6:.2f} us against the '
-          f"simulated actuator's step {stepping * 1e6:.2f} us ({best / stepping:.2f}x); the "
-          "observer's cost with self_sensing against without: bench/bench_observer.py")
+    for probe in (None, PROBES['fig3_viscous']):
+        probes = np.zeros(len(times)) if probe is None else probe.voltage(times)
+        best = math.inf
+        for _ in range(3):
+            sensing = SelfSensing(stack, PERIOD, probe=probe)
+            start = time.perf_counter()
+            for voltage, current, own in zip(voltages.tolist(), currents, probes.tolist()):
+                sensing.update(voltage + own, current, own)
+            best = min(best, (time.perf_counter() - start) / len(times))
+        print(f'cost per sample in the plant ({_named(probe)}): self-sensing {best * 1e6:.2f} us '
+              f"against the simulated actuator's step {stepping * 1e6:.2f} us "
+              f'({best / stepping:.2f}x)')
+    print("the observer's cost with self_sensing against without: bench/bench_observer.py")
 
 
 def main():

@@ -20,7 +20,8 @@ inverse with a calibration; charge_estimator: the charge and the pouch's
 voltage from the monitored voltage and current, with the current monitor's
 offset and the drift of long holds handled; self_sensing: the strain and
 its standard error (SelfSensing), and the plant's joints' (JointSensing);
-contact: a change of the equilibrium at the same voltage, from the
+probe: the probing sinusoid and the lock-in that measures the capacitance
+from its current at any voltage; contact: a change of the equilibrium at the same voltage, from the
 capacitance alone; calibration: the map's gain and offset from a
 recording; settings: the parameters (doc/self_sensing.md).
 """
