@@ -246,6 +246,8 @@ def test_the_plant_refuses_a_bad_probe_with_its_reason():
                                ('sensing_probe_window', 0.01, 'fewer than 2')):
         with pytest.raises(ParameterError, match=words):
             check_values(dict(values, **{name: value}))
+    with pytest.raises(ParameterError, match='needs self-sensing'):
+        check_values(dict(values, series_resistance=0.0))
 
 
 def test_a_saturated_monitor_gives_no_capacitance_and_empties_the_lock_in():

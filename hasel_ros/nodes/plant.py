@@ -517,6 +517,9 @@ def check_values(values, device=None):
                                     own['sensing_probe_frequency'],
                                     own['sensing_probe_window'], values['max_voltage'],
                                     1.0 / values['sample_rate'])
+            if not problem and own['sensing_probe_amplitude'] and not stack.pouch.charging:
+                problem = ('sensing_probe_amplitude needs self-sensing, which needs '
+                           'series_resistance or current_limit > 0')
             if problem:
                 raise ParameterError(f'{problem} (doc/self_sensing.md)')
         except ParameterError as error:
