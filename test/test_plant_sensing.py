@@ -161,3 +161,20 @@ def test_the_plants_controller_on_capacitance_feedback_steps_and_stops_without_i
         loop.control.offer(Setpoints({0: 0.03}))
         applied.append(loop.step(index).applied[0])
     assert applied[-1] == 0.0                    # no measurement: a stale loop stops
+
+
+def test_the_plant_refuses_a_bad_probe_and_keeps_its_values(harness):
+    plant = make_plant(harness, **preset('fig3_viscous'), sensing_probe_amplitude=500.0,
+                       sensing_probe_frequency=25.0, sensing_probe_window=0.08)
+    for name, value, words in (('sensing_probe_amplitude', 1500.0, 'out of range'),
+                               ('sensing_probe_frequency', 300.0, 'a quarter of the sample'),
+                               ('sensing_probe_window', 0.05, 'fewer than 2'),
+                               ('max_voltage', 4000.0, 'a tenth of max_voltage')):
+        [result] = plant.set_parameters([Parameter(name, value=value)])
+        assert not result.successful and words in result.reason
+    assert plant.get_parameter('sensing_probe_amplitude').value == 500.0
+    assert plant.get_parameter('max_voltage').value == 10000.0
+    [result] = plant.set_parameters([Parameter('sensing_probe_amplitude', value=800.0)])
+    assert result.successful
+    harness.spin_until(lambda: plant.loop.sensing is not None, 10.0)
+    assert plant.loop.sensing.sensings[0].probe.amplitude == 800.0
