@@ -261,6 +261,9 @@ class SelfSensing:
                             "a step of the drive: its transient's tail")
         if not result.valid:
             return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan, result.reason)
+        if math.isnan(result.capacitance_error):
+            return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan,
+                            "the monitor's noise is not measured yet (at a held rest)")
         return Estimate(result.capacitance * estimate.pouch_voltage, estimate.pouch_voltage,
                         result.capacitance, result.capacitance_error)
 
