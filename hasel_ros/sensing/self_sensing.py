@@ -26,7 +26,7 @@ sample takes the charge's strain while the drive is above the rest voltage
 (there the probe's own small motion, times the drive, adds a current at the
 probe's frequency), else whichever of the two has the smaller standard error;
 the estimator then integrates the current less the probe's (the model's
-at the latest capacitance) under the voltage less the probe.  A sample
+at the measured capacitance) under the voltage less the probe.  A sample
 whose strain is not known to ``tolerance`` is not a measurement.
 """
 
@@ -61,8 +61,11 @@ MIN_QUIET = 0.1
 STEP_SHARE = 0.1
 """The drive steps where its second difference exceeds this share of the probe's amplitude."""
 
+MODEL_SMOOTHING = 0.25
+"""The model's capacitance follows the measured one over this share of the analysis window."""
+
 TRANSIENT_RC = 1.5
-"""After a step of the drive the lock-in waits this many R C (at the latest capacitance)."""
+"""After a step of the drive the lock-in waits this many R C (at the model's capacitance)."""
 
 REST_FALLS = 2.0
 """
@@ -168,7 +171,7 @@ class SelfSensing:
         self.latest = self.lock_in_latest = None
         self._voltage = self._probe_voltage = math.nan   # V, held since the last sample
         self._model_pouch = [0.0, 0.0]  # V on the model's pouches: the drive's, the probe's
-        self._capacitance = self.map.rest   # F, the latest measured one
+        self._capacitance = self.map.rest   # F, the model's: the measured ones, smoothed
         self._drives = deque(maxlen=3)  # V, the last drives (the voltage less the probe)
         self._quiet = 0                 # samples since the drive last stepped, or was lost
         if self.lock_in is not None:
@@ -206,18 +209,26 @@ class SelfSensing:
                                             else (by_charge, by_lock_in)) if sensed.valid]
         if candidates:
             self.latest = min(candidates, key=lambda sensed: sensed.error)
-            self._capacitance = self.latest.estimate.capacitance
+            self._follow(self.latest.estimate.capacitance, interval)
         else:
             self.latest = SensedStrain(math.nan, math.nan, estimate,
                                        f'{by_charge.reason}; lock-in: {by_lock_in.reason}')
         return self.latest
 
+    def _follow(self, capacitance, interval):
+        """Move the model's capacitance towards a measured one (F), MODEL_SMOOTHING's pace."""
+        elapsed = self.estimator.period if interval is None else interval
+        share = min(1.0, elapsed / (MODEL_SMOOTHING * self.probe.window))
+        self._capacitance += share * (capacitance - self._capacitance)
+
     def _model_currents(self, interval):
         """
         Return the model's currents, A, of the drive and of the probe at this sample.
 
-        The circuit (series R, the leak) with the latest measured capacitance,
-        under the voltages held over the ``interval`` (s) that ends here.
+        The circuit (series R, the leak) with the model's capacitance (the
+        measured ones, smoothed over MODEL_SMOOTHING of the analysis window:
+        each one's noise would pass into the model's current), under the
+        voltages held over the ``interval`` (s) that ends here.
         """
         if not math.isfinite(self._voltage):
             return 0.0, 0.0
