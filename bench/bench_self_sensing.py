@@ -15,7 +15,7 @@
 """
 Benchmark of capacitive self-sensing (issues 25, 35): accuracy, drift, contacts, closed loop, cost.
 
-    python bench/bench_self_sensing.py [--seeds 3] [--quick]
+    python bench/bench_self_sensing.py [--seeds 3] [--quick] [--parts accuracy,cost,...]
 
 The rig: the Fig. 3 actuators behind a series resistance of 20 MOhm (an
 amplifier's output and its cable), their current monitor with a noise of
@@ -345,23 +345,34 @@ def cost():
     print("the observer's cost with self_sensing against without: bench/bench_observer.py")
 
 
+PARTS = ('accuracy', 'probe_cost', 'drift', 'contacts', 'closed_loop', 'cost')
+"""The parts of the benchmark, in the order they run."""
+
+
 def main():
-    """Run every part; --quick: one seed, 30 unchanged contact cycles, a 1-minute hold."""
+    """Run the parts; --quick: one seed, 30 unchanged contact cycles, a 1-minute hold."""
     global NOISE
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seeds', type=int, default=3)
     parser.add_argument('--quick', action='store_true')
     parser.add_argument('--noise', type=float, default=NOISE,
                         help="the monitor's noise, share of its full scale (default 0.01)")
+    parser.add_argument('--parts', default=','.join(PARTS),
+                        help=f'the parts to run, comma-separated (default: all: {",".join(PARTS)})')
     args = parser.parse_args()
+    parts = args.parts.split(',')
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        parser.error(f'unknown parts {", ".join(unknown)}; choose from {", ".join(PARTS)}')
     NOISE = args.noise
     seeds = 1 if args.quick else args.seeds
-    accuracy(seeds)
-    probe_cost()
-    drift(1.0 if args.quick else 10.0)
-    contacts(seeds, 30 if args.quick else 100)
-    closed_loop(seeds)
-    cost()
+    runs = {'accuracy': lambda: accuracy(seeds), 'probe_cost': probe_cost,
+            'drift': lambda: drift(1.0 if args.quick else 10.0),
+            'contacts': lambda: contacts(seeds, 30 if args.quick else 100),
+            'closed_loop': lambda: closed_loop(seeds), 'cost': cost}
+    for part in PARTS:
+        if part in parts:
+            runs[part]()
 
 
 if __name__ == '__main__':
