@@ -358,7 +358,8 @@ def main():
     parser.add_argument('--noise', type=float, default=NOISE,
                         help="the monitor's noise, share of its full scale (default 0.01)")
     parser.add_argument('--parts', default=','.join(PARTS),
-                        help=f'the parts to run, comma-separated (default: all: {",".join(PARTS)})')
+                        help='the parts to run, comma-separated (default: all of '
+                        f'{",".join(PARTS)})')
     args = parser.parse_args()
     parts = args.parts.split(',')
     unknown = sorted(set(parts) - set(PARTS))
