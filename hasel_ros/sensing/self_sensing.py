@@ -205,8 +205,8 @@ class SelfSensing:
         residual = current - drive_current if in_range else math.nan
         by_lock_in = self.sense(self._lock_in(residual, estimate))
         driven = abs(self._voltage - self._probe_voltage) >= self.estimator.circuit.rest_voltage
-        candidates = [sensed for sensed in ((by_charge,) if driven and by_charge.valid
-                                            else (by_charge, by_lock_in)) if sensed.valid]
+        candidates = [sensed for sensed in ((by_charge,) if driven else (by_charge, by_lock_in))
+                      if sensed.valid]
         if candidates:
             self.latest = min(candidates, key=lambda sensed: sensed.error)
             self._follow(self.latest.estimate.capacitance, interval)
