@@ -100,6 +100,9 @@ class PlantSample:
     sensed: tuple = None
     """Each joint's hasel_ros.sensing.self_sensing.SensedStrain (None: not self-sensed)."""
 
+    probes: np.ndarray = None
+    """The self-sensing probe's voltage in each applied one, V (None: no probe)."""
+
 
 class CommandSlot:
     """The latest command, handed from any thread to the sampler: none is lost, none read twice."""
@@ -340,7 +343,7 @@ class PlantLoop:
                     return None
                 self.backend.apply_all(applied)
                 if self.sensing is not None and fresh:
-                    self.sensing.drive(readings.voltage, applied)
+                    self.sensing.drive(readings.voltage, applied, self.guards.probes)
             except (BackendError, SimulationError) as error:
                 self.raise_fault(f'{"backend" if self.hardware else "simulation"} failed: '
                                  f'{error}')
@@ -349,7 +352,8 @@ class PlantLoop:
             stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
             if stamp_ns is None:
                 return None
-            return PlantSample(stamp_ns, readings, np.array(applied), sensed)
+            probes = None if _probes(self.sensing, 0.0) is None else np.array(self.guards.probes)
+            return PlantSample(stamp_ns, readings, np.array(applied), sensed, probes)
 
     def _take_command(self):
         command = self._commands.take()
@@ -372,9 +376,9 @@ class PlantLoop:
             self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
 
     def _guarded_voltages(self, sample_time):
-        """Return the guards' voltages at ``sample_time``; None if the watchdog faulted."""
+        """Return the guards' voltages (probes in) at ``sample_time``; None on a watchdog fault."""
         trips = self.guards.watchdog_trips
-        voltages = self.guards.update(sample_time)
+        voltages = self.guards.update(sample_time, _probes(self.sensing, sample_time))
         if self.guards.watchdog_trips > trips:
             message = (f'no {"voltage command" if self.control is None else "strain goal"} '
                        f'for over {self.guards.limits.command_timeout:g} s '
@@ -425,6 +429,19 @@ def _schedule(period_ns, simulated):
     return RealTimeSchedule(period_ns, time.monotonic_ns())
 
 
+def _probes(sensing, sample_time):
+    """
+    Return each joint's self-sensing probe at ``sample_time`` (V), or None without one.
+
+    ``sensing``: a JointSensing or None.  A probe goes through its joint's
+    guard (hasel_ros.safety.VoltageGuard.update): within max_voltage and the
+    slew limit, 0 V while held.
+    """
+    if sensing is None or not sensing.probing:
+        return None
+    return sensing.probe_voltages(sample_time)
+
+
 def _due_index(loop):
     """Return the index of the sample due now (on simulated time: the next one)."""
     if loop.follows_clock:
@@ -450,7 +467,8 @@ def take_feedback(loop, sample_time, readings, fresh=True):
         if fresh:
             for passed in loop.backend.unread():     # the samples between two reads
                 loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
-                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards])
+                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards],
+                                   loop.guards.probes)
             loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
         sensed = tuple(loop.sensing.latest)
     if loop.control is not None:
@@ -476,7 +494,7 @@ def offer_control(control, guards, sample_time, readings, sensing=None):
         strokes = sensing.strains(strokes / control.rest_lengths) * control.rest_lengths
         velocities = np.where(sensing.feedback, math.nan, velocities)
     outputs = control.step(sample_time, strokes, velocities,
-                           [guard.output for guard in guards],
+                           [guard.output - guard.probe for guard in guards],
                            [bool(guard.holds) for guard in guards])
     for guard, output, since in zip(guards, outputs, control.command_times()):
         if output is STOP:
