@@ -28,7 +28,10 @@ simulated time in batches that the host starts.
 
 A fault (a backend that raises, the watchdog on hardware, an emergency stop
 on hardware) holds 0 V at once, disarms the device and sets ``fault``; the
-host then deactivates, and only ``activate()`` clears it.
+host then deactivates, and only ``activate()`` clears it.  Configured but
+not active (also after a fault), each sample only reads the backend, which
+holds 0 V, disarmed: the samples go on, with 0 V applied, as ros2_control
+reads a hardware component's states while it is inactive.
 """
 
 from collections import deque
@@ -67,6 +70,10 @@ class SimulatedTime:
 
     command_wait: float
     """Real seconds a batch waits for a command in answer to the previous batch's clock, s."""
+
+    command_stall: float = None
+    """Real seconds a batch waits for a command before the watchdog may trip, s (default:
+    command_wait): a commander that lags in real time is not silent in simulated time."""
 
 
 @dataclass(frozen=True)
@@ -192,6 +199,8 @@ class PlantLoop:
         """Commands refused whole: decode() refused them, or control_mode is strain."""
         self.refused_reason = ''
         """Why the last of them was refused."""
+        self.read_failure = ''
+        """Why the reads at 0 V (configured, not active) fail now ('' while they succeed)."""
         self._commands = CommandSlot()
         self._stamp_origin_ns = int(stamp_origin_ns)
         self.device_clock = DeviceClock()
@@ -200,9 +209,10 @@ class PlantLoop:
         self.sensing = None
         """hasel_ros.sensing.self_sensing.JointSensing of the self-sensed joints, else None."""
         start_ns = time.monotonic_ns()
+        stall = simulated and (simulated.command_stall or simulated.command_wait)
         self.schedule = (SimulatedSchedule(self.period_ns, start_ns, simulated.budget * 1e9,
                                            simulated.catch_up * 1e9,
-                                           simulated.command_wait * 1e9)
+                                           simulated.command_wait * 1e9, stall * 1e9)
                          if self.simulated else RealTimeSchedule(self.period_ns, start_ns))
         self.lock = threading.RLock()
 
@@ -231,8 +241,11 @@ class PlantLoop:
         """Arm the backend, clear a fault and accept commands; BackendError if it cannot."""
         if self.hardware and EMERGENCY_STOP in self.guards.holds:
             raise BackendError('the emergency stop is latched')
-        self.backend.activate()
-        with self.lock:
+        with self.lock:                 # the Sampler reads the inactive backend meanwhile
+            try:
+                self.backend.activate()
+            except Exception as error:
+                raise BackendError(_disarmed_after(self.backend, error)) from error
             self.fault, self.fault_pending = '', False
             self._commands.clear()      # a command or goal from before arming is stale
             for part in filter(None, (self.control, self.sensing)):  # goals, charge from before
@@ -253,6 +266,8 @@ class PlantLoop:
                     self.backend.deactivate()
                 except BackendError as error:
                     self.log.error(f'disarming failed: {error}')
+            if self.hardware and self.sensing is not None:
+                self.sensing.reset()    # a disarm may drop samples: their charge is unknown
 
     def cleanup(self):
         """Close the backend at 0 V (a failure is logged)."""
@@ -309,14 +324,18 @@ class PlantLoop:
         """
         Take sample ``index``: the latest command, read, guard, apply; return its PlantSample.
 
-        None when nothing is to be published: inactive, a fault, or a device
-        with a clock that has no new sample.
+        Configured but not active, or after a fault, the sample is only read
+        (read_at_zero).  None when nothing is to be published: no backend, a
+        read that failed, or a device with a clock that has no new sample.
         """
         with self.lock:
             sample_time = index * self.period_ns * 1e-9
-            self._take_command()
-            if self.fault or not self.active:
+            if self.active:
+                self._take_command()    # inactive: a command waits, stale at activate()
+            if self.backend is None:
                 return None
+            if self.fault or not self.active:
+                return self.read_at_zero(index)
             try:
                 readings = self.backend.read_all(sample_time)
                 fresh = self.device_clock.fresh(float(readings.time[0]))
@@ -337,6 +356,38 @@ class PlantLoop:
                 return None
             return PlantSample(stamp_ns, readings, np.array(applied), sensed)
 
+    def read_at_zero(self, index):
+        """
+        Read sample ``index`` of the backend, which holds 0 V (inactive, or a fault).
+
+        Nothing is written to the backend.  Return the PlantSample, with 0 V
+        applied, or None; a failing read is logged once (a warning) until a
+        read succeeds again.
+        """
+        with self.lock:
+            sample_time = index * self.period_ns * 1e-9
+            zeros = np.zeros(len(self.joints))
+            try:
+                readings = self.backend.read_all(sample_time)
+                fresh = self.device_clock.fresh(float(readings.time[0]))
+                sensed = sense(self, sample_time, readings, fresh, zeros)
+            except (BackendError, SimulationError) as error:
+                if not self.read_failure:
+                    self.log.warning(f'reading at 0 V failed: {error}; no samples until a '
+                                     'read succeeds')
+                self.read_failure = str(error)
+                return None
+            if self.read_failure:
+                self.log.info(f'reading at 0 V again (it failed: {self.read_failure})')
+                self.read_failure = ''
+            if self.sensing is not None and fresh:
+                self.sensing.drive(readings.voltage, zeros)
+            self.time, self.readings = sample_time, readings
+            stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
+            if stamp_ns is None:
+                return None
+            return PlantSample(stamp_ns, readings, zeros, sensed)
+
     def _take_command(self):
         command = self._commands.take()
         if command is None:
@@ -348,14 +399,21 @@ class PlantLoop:
             voltages = self._decode(command)
             command = (self.guards.command_some if isinstance(voltages, dict)
                        else self.guards.command)
+            clamped = [guard.counters.clamped for guard in self.guards]
             refusals = command(voltages, self.time)
         except ValueError as error:     # not one voltage per joint, or strain mode
             self.refused_messages += 1
             self.refused_reason = str(error)
             self.log.warning(f'refused voltage command: {error}', throttle=True)
             return
+        clamps = [(joint, guard.counters.last_clamp) for joint, guard, count
+                  in zip(self.joints, self.guards, clamped) if guard.counters.clamped > count]
         if refusals:
             self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
+        elif clamps:
+            joint, clamp = clamps[0]
+            which = f' of {joint}' if len(self.joints) > 1 else ''
+            self.log.warning(f'clamped voltage command{which}: {clamp}', throttle=True)
 
     def _guarded_voltages(self, sample_time):
         """Return the guards' voltages at ``sample_time``; None if the watchdog faulted."""
@@ -370,6 +428,13 @@ class PlantLoop:
                 return None
             self.log.warning(message)
         return voltages
+
+    def samples_before_watchdog(self):
+        """Return how many more samples run before the watchdog trips (a large number: never)."""
+        deadline = self.guards.watchdog_deadline
+        if not (self.active and math.isfinite(deadline)):
+            return sys.maxsize
+        return math.floor(deadline * 1e9 / self.period_ns) - self.schedule.index
 
     def stamp_ns(self, index):
         """Return the stamp of sample ``index``, ns."""
@@ -417,17 +482,28 @@ def take_feedback(loop, sample_time, readings, fresh=True):
     for its current belongs to the device's sample interval, under the
     voltage the device reported at the sample before.
     """
-    sensed = None
-    if loop.sensing is not None:
-        if fresh:
-            for passed in loop.backend.unread():     # the samples between two reads
-                loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
-                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards])
-            loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
-        sensed = tuple(loop.sensing.latest)
+    sensed = sense(loop, sample_time, readings, fresh)
     if loop.control is not None:
         offer_control(loop.control, loop.guards, sample_time, readings, loop.sensing)
     return sensed
+
+
+def sense(loop, sample_time, readings, fresh=True, outputs=None):
+    """
+    Give a PlantLoop's sensing the sample ``readings`` (see take_feedback); its SensedStrains.
+
+    ``outputs``: the voltages held meanwhile, V (default: the guards' outputs).
+    """
+    if loop.sensing is None:
+        return None
+    if fresh:
+        if outputs is None:
+            outputs = [guard.output for guard in loop.guards]
+        for passed in loop.backend.unread():     # the samples between two reads
+            loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
+            loop.sensing.drive(passed.voltage, outputs)
+        loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
+    return tuple(loop.sensing.latest)
 
 
 def _sample_clock(readings, sample_time):
@@ -523,14 +599,21 @@ class Sampler:
         ``time_scale``: simulated s per real s (0: as fast as possible); at
         most ``most`` samples.  While ``commanded()`` (a node publishes
         commands), a batch starts only once a command came after the
-        previous batch, or the SimulatedTime's command_wait after it.
+        previous batch, or the SimulatedTime's command_wait after it; and
+        it runs up to the watchdog's trip only after its command_stall.
         """
         loop = self.loop
         with loop.lock:
-            if not loop.active or (
-                    not loop.schedule.ready(time.monotonic_ns(), loop.command_waiting)
-                    and commanded()):
+            if loop.backend is None:
                 return 0
+            now_ns = time.monotonic_ns()
+            if not loop.command_waiting and commanded():
+                if not loop.schedule.ready(now_ns, False):
+                    return 0
+                if not loop.schedule.stalled(now_ns):
+                    most = min(most, loop.samples_before_watchdog())
+                    if most < 1:
+                        return 0
             count = 0
             for index in loop.schedule.batch(time.monotonic_ns, time_scale, most):
                 sample = loop.step(index)
@@ -539,6 +622,16 @@ class Sampler:
                 count += 1
             self.window.count(count)
             return count
+
+
+def _disarmed_after(backend, error):
+    """Disarm ``backend`` at 0 V after its activation failed with ``error``; return the cause."""
+    cause = str(error) if isinstance(error, BackendError) else f'{type(error).__name__}: {error}'
+    try:
+        backend.deactivate()
+    except Exception as disarming:  # noqa: BLE001 (reported in the cause)
+        cause += f'; disarming failed too: {disarming}'
+    return cause
 
 
 def _cleanup_quietly(backend, log):

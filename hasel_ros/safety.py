@@ -101,6 +101,8 @@ class GuardCounters:
     clamped: int = 0
     watchdog_trips: int = 0
     last_refusal: str = ''
+    last_clamp: str = ''
+    """The last clamped command: requested V, the V accepted and the limit."""
 
 
 class VoltageGuard:
@@ -139,6 +141,15 @@ class VoltageGuard:
         """The latched holds (reasons), sorted; empty when commands may pass."""
         return tuple(sorted(self._holds))
 
+    @property
+    def watchdog_deadline(self):
+        """The time (s) after which the watchdog trips; inf if it cannot (no command, a hold)."""
+        timeout = self.limits.command_timeout
+        if (timeout is None or self._last_command_time is None or self._watchdog_tripped
+                or self._holds or self._shut_down):
+            return math.inf
+        return self._last_command_time + timeout
+
     def set_limits(self, limits):
         """Change the limits; the present target is clamped to the new maximum."""
         self.limits = limits
@@ -153,14 +164,16 @@ class VoltageGuard:
         """
         if self._shut_down or self._holds:
             reason = 'shut down' if self._shut_down else ', '.join(self.holds)
-            return self._refuse(f'{reason}: the output stays at 0 V')
-        if isinstance(voltage, bool) or not isinstance(voltage, (int, float)) or not (
-                math.isfinite(voltage)):
-            return self._refuse(f'non-finite or non-numeric command {voltage!r}')
+            return self.refuse(f'{reason}: the output stays at 0 V')
+        if not is_finite_number(voltage):
+            return self.refuse(f'non-finite or non-numeric command {voltage!r}')
         limit = self.limits.max_voltage
         if abs(voltage) > limit:
             self.counters.clamped += 1
-            voltage = math.copysign(limit, voltage)
+            clamped = math.copysign(limit, voltage)
+            self.counters.last_clamp = (f'{voltage:g} V clamped to {clamped:g} V (max_voltage '
+                                        f'{limit:g} V)')
+            voltage = clamped
         self.counters.accepted += 1
         self._stop = False
         self._target = float(voltage)
@@ -174,7 +187,8 @@ class VoltageGuard:
         self._stop = accepted
         return accepted
 
-    def _refuse(self, reason):
+    def refuse(self, reason):
+        """Count a refused command and keep ``reason``; return False."""
         self.counters.refused += 1
         self.counters.last_refusal = reason
         return False
@@ -225,6 +239,12 @@ class VoltageGuard:
     def reset_counters(self):
         """Zero the counters (the target and the output stay)."""
         self.counters = GuardCounters()
+
+
+def is_finite_number(value):
+    """Whether ``value`` is a finite int or float (not a bool)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value))
 
 
 class GuardBank:
@@ -288,9 +308,11 @@ class GuardBank:
         voltages = list(voltages)
         if len(voltages) != len(self.guards):
             raise ValueError(f'{len(voltages)} values for {len(self.guards)} joints')
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                   for v in voltages):
-            voltages = [math.nan] * len(voltages)
+        bad = [voltage for voltage in voltages if not is_finite_number(voltage)]
+        if bad:
+            reason = (f'non-finite or non-numeric command {bad[0]!r}' if len(voltages) == 1
+                      else f'non-finite or non-numeric command {bad[0]!r} in {voltages!r}')
+            return [reason for guard in self.guards if not guard.refuse(reason)]
         return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
                 if not guard.command(voltage, now)]
 
@@ -302,6 +324,11 @@ class GuardBank:
     def update(self, now):
         """Return each guard's voltage to apply from ``now`` (s) on, V."""
         return [guard.update(now) for guard in self.guards]
+
+    @property
+    def watchdog_deadline(self):
+        """The time (s) after which the first guard's watchdog trips; inf if none can."""
+        return min(guard.watchdog_deadline for guard in self.guards)
 
     @property
     def watchdog_trips(self):

@@ -299,3 +299,62 @@ def test_a_third_party_backend_is_found_and_used(harness, tmp_path, monkeypatch)
     harness.spin_until(lambda: states and states[-1].effort[0] == 2000.0, 10.0)
     assert states[-1].position[0] == pytest.approx(1e-11 * 2000.0 ** 2)
     assert sys.modules['example_backend'].SpringBackend is not None
+
+
+def stamps_ns(states):
+    """Return the stamps of ``states`` (JointState), ns."""
+    return [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in states]
+
+
+def rate_of(states):
+    """Return the rate of ``states`` on their stamps, Hz."""
+    stamps = stamps_ns(states)
+    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+
+
+def test_inactive_it_publishes_the_device_at_its_rate_at_0_volts_also_after_a_trip(emulator,
+                                                                                   harness):
+    device = emulator()
+    plant = serial_plant(harness, device.link, command_timeout=0.2)
+    states = harness.record(JointState, 'joint_states')
+    assert plant.trigger_configure() == SUCCESS
+    harness.spin_until(lambda: len(states) > 500, 15.0)     # configured, inactive
+    assert {m.effort[0] for m in states} == {0.0} and not armed(device)
+    assert 500.0 < rate_of(states[-400:]) < 1100.0     # of 1 kHz: a pty on a busy machine
+    assert set(voltages(device)) <= {0.0}
+    assert plant.trigger_activate() == SUCCESS
+    commander = Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10),
+                          3000.0)
+    harness.spin_until(lambda: states[-1].effort[0] == pytest.approx(3000.0), 10.0)
+    commander.volts = None                          # silence: the watchdog trips
+    harness.spin_until(lambda: not plant.active, 10.0)
+    harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 10.0)
+    tripped = len(voltages(device))
+    since = len(states)
+    harness.spin_until(lambda: len(states) > since + 500, 15.0)
+    after = states[-400:]
+    assert 500.0 < rate_of(after) < 1100.0
+    assert {m.effort[0] for m in after} == {0.0}
+    assert stamps_ns(states) == sorted(stamps_ns(states))
+    assert len(voltages(device)) == tripped and not armed(device)   # nothing written since
+
+
+def test_activate_after_the_device_died_is_one_error_naming_the_cause(emulator, harness):
+    from rcl_interfaces.msg import Log
+    device = emulator()
+    plant = serial_plant(harness, device.link)
+    logs = harness.record(Log, '/rosout')
+    states = harness.record(JointState, 'joint_states')
+    assert plant.trigger_configure() == SUCCESS
+    harness.spin_until(lambda: len(states) > 100, 15.0)
+    device.process.kill()
+    device.process.wait(timeout=10)
+    harness.spin_for(0.5)
+    before = len(logs)
+    assert plant.trigger_activate() != SUCCESS
+    harness.spin_for(0.5)
+    errors = [log.msg for log in logs[before:] if log.name == 'plant' and log.level == Log.ERROR]
+    assert len(errors) == 1, errors
+    assert errors[0].startswith('activate failed, holding 0 V: serial error or disconnect')
+    assert str(device.link) in errors[0] and 'Errno' in errors[0]
+    assert not plant.active and plant.loop.backend is not None      # inactive, configured

@@ -139,10 +139,15 @@ def test_the_capacitance_through_the_pty_is_the_simulated_backends_estimate(emul
         harness.spin_until(reached, 15.0)
     hold(AMPLITUDE, 0.7)
     hold(0.0, 0.5)
+    last = stamp_ns(states[-1])
     assert plant.trigger_deactivate() == SUCCESS
     harness.spin_for(0.2)                           # the last samples in flight
 
-    # One electrical state per joint state, the same stamps (the device's clock).
+    # One electrical state per joint state, the same stamps (the device's clock),
+    # while it was active (configured, inactive, it publishes joint states only).
+    first = stamp_ns(electrical[0])
+    states = [m for m in states if first <= stamp_ns(m) <= last]
+    electrical = [m for m in electrical if stamp_ns(m) <= last]
     assert [stamp_ns(m) for m in electrical] == [stamp_ns(m) for m in states]
     assert electrical[0].name == ['hasel']
     stack = PouchStack.from_mapping(parameters)

@@ -16,6 +16,7 @@
 
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -232,7 +233,7 @@ def test_on_hardware_the_emergency_stop_and_the_watchdog_are_faults():
     loop.offer([1000.0])
     samples = run(loop, 10, 80)
     assert loop.fault.startswith('no voltage command') and not backend.armed
-    assert samples[-1] is None and backend.applied[-1] == [0.0]
+    assert samples[-1].applied.tolist() == [0.0] and backend.applied[-1] == [0.0]
 
 
 @pytest.mark.parametrize('failing', ['read', 'apply'])
@@ -241,10 +242,18 @@ def test_a_backend_that_raises_at_every_step_faults_at_0_volts(failing):
     loop, log = active_loop(backend, hardware=True)
     loop.offer([3000.0])
     backend.fail.add(failing)
-    assert [loop.step(index) for index in range(5)] == [None] * 5
+    written = len(backend.applied)
+    samples = [loop.step(index) for index in range(5)]
     assert loop.fault == f'backend failed: {failing} failed'
     assert FAULT in loop.guards.holds and not backend.armed
     assert [level for level, _ in log.lines].count('error') == 1
+    # After the fault the backend is only read, at 0 V: nothing more is written but the disarm.
+    assert backend.applied[written:] == [[0.0]]
+    if failing == 'read':
+        assert samples == [None] * 5
+        assert [level for level, _ in log.lines].count('warning') == 1     # once, not per read
+    else:
+        assert samples[0] is None and [s.applied.tolist() for s in samples[1:]] == [[0.0]] * 4
     assert loop.last_sample() is None
 
 
@@ -255,10 +264,33 @@ def test_configure_and_activate_failures_leave_it_inactive():
     with pytest.raises(BackendError, match='above the device'):
         loop.configure(Amplifier(max_voltage=5000.0), 6000.0)
     assert loop.backend is None
-    loop.configure(Amplifier(fail={'activate'}), 6000.0)
-    with pytest.raises(BackendError):
+    backend = Amplifier(fail={'activate'})
+    loop.configure(backend, 6000.0)
+    with pytest.raises(BackendError, match='activate failed'):
         loop.activate()
-    assert not loop.active and loop.step(0) is None
+    assert not loop.active and loop.step(0).applied.tolist() == [0.0]
+    assert backend.applied == [[0.0]]           # disarmed after the failure, then only read
+
+
+def test_inactive_it_reads_at_0_volts_and_a_failing_read_is_logged_once():
+    log = Log()
+    loop = PlantLoop(('hasel',), LIMITS, PERIOD_NS, log, simulated=SIMULATED)
+    backend = Amplifier()
+    loop.configure(backend, 6000.0)
+    loop.offer([3000.0])
+    samples = run(loop, 0, 5, every=1, command=[3000.0])
+    assert [s.applied.tolist() for s in samples] == [[0.0]] * 5
+    assert [s.stamp_ns for s in samples] == [loop.stamp_ns(k) for k in range(5)]
+    assert backend.applied == [] and loop.guards[0].counters.refused == 0   # commands wait
+    backend.fail.add('read')
+    assert run(loop, 5, 5) == [None] * 5
+    assert [line for line in log.lines if line[0] == 'warning'] == [
+        ('warning', 'reading at 0 V failed: read failed; no samples until a read succeeds')]
+    backend.fail.clear()
+    assert loop.step(10).applied.tolist() == [0.0]
+    assert log.lines[-1] == ('info', 'reading at 0 V again (it failed: read failed)')
+    loop.activate()
+    assert loop.step(11).applied.tolist() == [0.0]       # the command from before is stale
 
 
 def test_the_last_sample_is_0_volts_and_later_commands_are_refused(viscous):
@@ -271,8 +303,17 @@ def test_the_last_sample_is_0_volts_and_later_commands_are_refused(viscous):
     assert last.applied.tolist() == [0.0, 0.0]
     assert last.stamp_ns == loop.stamp_ns(20)
     loop.offer([6000.0, 6000.0])
-    assert loop.step(21) is None
+    assert loop.step(21).applied.tolist() == [0.0, 0.0]     # only read, at 0 V
     assert np.all(last.readings.stroke > 0.0)       # it had contracted
+
+
+def test_deactivated_every_simulated_joint_falls_at_0_volts(viscous):
+    loop, _ = active_loop(SimulatedBackend([viscous, viscous]), joints=('a', 'b'))
+    run(loop, 0, 400, every=10, command=[6000.0, 6000.0])
+    loop.deactivate()
+    held = [loop.step(index).readings.stroke for index in range(400, 5000)]
+    contracted = held[0]
+    assert np.all(contracted > 1e-5) and np.all(held[-1] < 0.5 * contracted), held[-1]
 
 
 def test_real_time_sampling_thread_publishes_until_stopped():
@@ -409,3 +450,37 @@ def test_a_late_read_of_the_simulated_actuator_passes_over_its_monitors_samples(
     errors = [abs(across[k] / every[k] - 1.0) for k in after]
     assert max(errors) > 0.01       # without the clock the gaps during the zipping show
 
+
+
+def test_a_clamped_command_is_a_warning_with_the_value_asked_and_the_limit():
+    loop, log = active_loop()
+    loop.offer([1e300])
+    assert loop.step(0).applied.tolist() == [LIMITS.max_voltage]
+    limit = f'{LIMITS.max_voltage:g}'
+    assert log.lines == [('warning', f'clamped voltage command: 1e+300 V clamped to {limit} V '
+                                     f'(max_voltage {limit} V)')]
+    loop.offer([math.inf])
+    assert loop.step(1).applied.tolist() == [LIMITS.max_voltage]    # the last good one stays
+    assert log.lines[-1] == ('warning', 'refused voltage command: non-finite or non-numeric '
+                                        'command inf')
+
+
+def test_on_simulated_time_the_watchdog_waits_for_a_late_command_before_it_trips():
+    loop = PlantLoop(('hasel',), LIMITS, PERIOD_NS, Log(),
+                     simulated=SimulatedTime(budget=1.0, catch_up=1.0, command_wait=0.0,
+                                             command_stall=0.2))
+    loop.configure(Amplifier(), 6000.0)
+    loop.activate()
+    sampler = Sampler(loop)
+
+    def batch():
+        """Run one batch of at most 30 samples (the watchdog: 50) while a node commands."""
+        return sampler.run_batch(0.0, 30, lambda sample: None, commanded=lambda: True)
+    loop.offer([1000.0])
+    assert [batch(), batch(), batch()] == [30, 20, 0]  # up to the watchdog's trip, then wait
+    loop.offer([2000.0])                               # late, but it came
+    assert [batch(), batch(), batch()] == [30, 20, 0]
+    assert loop.guards.watchdog_trips == 0 and loop.guards[0].output == 2000.0
+    time.sleep(0.25)                                   # no command for command_stall
+    assert batch() == 30 and loop.guards.watchdog_trips == 1
+    assert loop.guards[0].output == 0.0

@@ -390,18 +390,52 @@ def test_autostart_activates_once_spun_not_in_the_constructor(harness):
     assert plant.active and states
 
 
-def test_without_autostart_it_waits_unconfigured_and_publishes_only_while_active(harness):
+def test_without_autostart_it_waits_unconfigured_and_publishes_once_configured(harness):
     plant = make_plant(harness, autostart=False)
     states = harness.record(JointState, 'joint_states')
+    command = harness.node.create_publisher(Float64, 'voltage_command', 10)
+    Commander(harness, command, 6000.0)
     harness.spin_for(0.5)
     assert not plant.active and states == []
     assert plant.trigger_configure() == TransitionCallbackReturn.SUCCESS
-    harness.spin_for(0.2)
-    assert states == []
+    harness.spin_until(lambda: len(states) > 100, 5.0)     # inactive: read at 0 V
+    assert not plant.active and {m.effort[0] for m in states} == {0.0}
     assert plant.trigger_activate() == TransitionCallbackReturn.SUCCESS
-    harness.spin_until(lambda: len(states) > 20, 5.0)
+    wait_for_effort(harness, states, 6000.0)
+    harness.spin_until(lambda: states[-1].position[0] > 1e-5, 10.0)
     assert plant.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
-    harness.spin_for(0.2)               # the samples in flight arrive
-    stopped = len(states)
-    harness.spin_for(0.3)
-    assert len(states) == stopped and not plant.active
+    since = len(states)
+    harness.spin_until(lambda: len(states) > since + 100 and states[-1].effort[0] == 0.0, 5.0)
+    assert not plant.active and states[-1].position[0] < max(m.position[0] for m in states)
+    stamps = [stamp.sec * 10**9 + stamp.nanosec for stamp in (m.header.stamp for m in states)]
+    assert stamps == sorted(stamps)
+
+
+def plant_log(logs, level=None):
+    """Return the texts of the plant's ``logs`` (rcl_interfaces/Log), of ``level`` if given."""
+    return [log.msg for log in logs if log.name == 'plant' and level in (None, log.level)]
+
+
+def test_the_log_says_the_limit_the_clamp_the_value_and_what_is_wrong(harness):
+    from rcl_interfaces.msg import Log
+    logs = harness.record(Log, '/rosout')
+    make_plant(harness)
+    commander = Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10),
+                          1e300)
+    clamp = 'clamped voltage command: 1e+300 V clamped to 10000 V (max_voltage 10000 V)'
+    harness.spin_until(lambda: clamp in plant_log(logs, Log.WARN), 10.0)
+    configured = [text for text in plant_log(logs, Log.INFO) if text.startswith('configured')]
+    assert len(configured) == 1 and configured[0].endswith(
+        'up to 10000 V (max_voltage; the device has no limit of its own); inactive: read at '
+        '0 V, disarmed')
+    harness.spin_for(2.5)                           # 50 clamped commands a second
+    assert 2 <= plant_log(logs, Log.WARN).count(clamp) <= 5          # at most 1 Hz
+    commander.volts = math.inf
+    refused = 'refused voltage command: non-finite or non-numeric command inf'
+    harness.spin_until(lambda: refused in plant_log(logs, Log.WARN), 10.0)
+    commander.volts = None
+    goals = harness.node.create_publisher(JointState, 'joint_commands', 10)
+    goals.publish(JointState(name=['hasel', 'other'], effort=[1000.0]))
+    wrong = ('refused goal: 2 names but 1 effort (control_mode voltage takes one effort per '
+             'name)')
+    harness.spin_until(lambda: wrong in plant_log(logs, Log.WARN), 10.0)

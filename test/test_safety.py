@@ -43,11 +43,20 @@ def test_non_finite_commands_never_reach_the_output():
     assert voltage_guard.counters.refused == 6 and voltage_guard.counters.accepted == 1
 
 
+@pytest.mark.parametrize('bad', [math.inf, -math.inf, math.nan])
+def test_a_non_finite_command_is_refused_as_what_it_is(bad):
+    bank = GuardBank(GuardLimits(max_voltage=5000.0, command_timeout=1.0), 1)
+    assert bank.command([bad], 0.0) == [f'non-finite or non-numeric command {bad!r}']
+    assert bank.update(0.0) == [0.0] and bank[0].counters.refused == 1
+
+
 def test_large_commands_are_clamped_with_their_sign():
     voltage_guard = guard(max_voltage=8000.0)
     voltage_guard.command(-12000.0, now=0.0)
     assert voltage_guard.update(0.0) == -8000.0
     assert voltage_guard.counters.clamped == 1
+    assert voltage_guard.counters.last_clamp == ('-12000 V clamped to -8000 V (max_voltage '
+                                                 '8000 V)')
     voltage_guard.set_limits(GuardLimits(5000.0, 0.5))
     assert voltage_guard.update(0.1) == -5000.0
 
@@ -183,7 +192,8 @@ def test_a_guard_bank_holds_and_refuses_a_set_together():
     bank = GuardBank(GuardLimits(max_voltage=5000.0, command_timeout=1.0), 3)
     assert bank.command([100.0, 200.0, 9000.0], 0.0) == []
     assert bank.update(0.0) == [100.0, 200.0, 5000.0]
-    assert bank.command([1.0, math.nan, 3.0], 0.1)       # all or none
+    assert bank.command([1.0, math.inf, 3.0], 0.1) == [     # all or none, saying which
+        'non-finite or non-numeric command inf in [1.0, inf, 3.0]'] * 3
     assert bank.update(0.1) == [100.0, 200.0, 5000.0]
     with pytest.raises(ValueError, match='2 values for 3 joints'):
         bank.command([1.0, 2.0], 0.2)

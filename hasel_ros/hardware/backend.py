@@ -309,6 +309,10 @@ class SimulatedBackend(Backend):
         """Hold ``voltage`` (V) on the first actuator until the next one."""
         self._voltages[0] = voltage
 
+    def deactivate(self):
+        """Hold 0 V on every actuator."""
+        self._voltages[:] = 0.0
+
     def apply_all(self, voltages):
         """Hold voltages[i] (V) on actuator i until the next ones."""
         self._voltages[:] = voltages

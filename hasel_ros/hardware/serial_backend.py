@@ -45,6 +45,7 @@ import collections
 import itertools
 import math
 import select
+import termios
 from time import monotonic
 
 import serial
@@ -245,8 +246,10 @@ class LineSession:
         """Run a port operation; a serial error closes the port and raises BackendError."""
         try:
             return action(*args)
-        except (serial.SerialException, OSError) as error:
+        except (serial.SerialException, OSError, termios.error) as error:
             self.close()
+            if isinstance(error, termios.error):    # (errno, text), as OSError prints it
+                error = OSError(*error.args)
             raise BackendError(f'serial error or disconnect on {self._settings.device}: {error}')
 
     def send(self, data, word):

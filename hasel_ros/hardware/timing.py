@@ -84,22 +84,25 @@ class SimulatedSchedule:
     time scale are taken, or a count is reached.  The sampler publishes its
     clock at the end of each batch and, while a node commands it, starts the
     next one when a command came in answer to that clock or after a wait, so
-    that a command computed on that clock applies from the sample it is for.
+    that a command computed on that clock applies from the sample it is for;
+    a batch that would let the watchdog trip waits longer (``stalled``).
     """
 
-    def __init__(self, period_ns, start_ns, budget_ns, catch_up_ns, wait_ns):
+    def __init__(self, period_ns, start_ns, budget_ns, catch_up_ns, wait_ns, stall_ns=None):
         """
         Schedule simulated sample k at real ``start_ns + k * period_ns / scale`` (ns).
 
         A batch lasts about ``budget_ns`` of real time at most; on a time scale
         it catches up at most ``catch_up_ns`` of real time's worth of samples
-        that fell behind.  ``wait_ns``: the longest wait for a command.
+        that fell behind.  ``wait_ns``: the longest wait for a command;
+        ``stall_ns`` (default ``wait_ns``): for one that the watchdog waits for.
         """
         self.period_ns = int(period_ns)
         self.start_ns = int(start_ns)
         self.budget_ns = int(budget_ns)
         self.catch_up_ns = int(catch_up_ns)
         self.wait_ns = int(wait_ns)
+        self.stall_ns = self.wait_ns if stall_ns is None else int(stall_ns)
         self.index = -1
         """The last sample simulated (-1 before the first)."""
         self.ended_ns = None
@@ -108,6 +111,10 @@ class SimulatedSchedule:
     def ready(self, now_ns, commanded):
         """Return whether the next batch may start: ``commanded`` since its end, or waited."""
         return commanded or self.ended_ns is None or now_ns - self.ended_ns >= self.wait_ns
+
+    def stalled(self, now_ns):
+        """Return whether the commands stopped: none for ``stall_ns`` since the last batch."""
+        return self.ended_ns is None or now_ns - self.ended_ns >= self.stall_ns
 
     def batch(self, clock, scale, most):
         """

@@ -30,12 +30,16 @@ current A, stamped like the sample) where the backend monitors them, REP 107
 A managed (lifecycle) node, as ROS drivers are: configure opens and
 identifies the backend (``backend``: simulated, serial or a plug-in of the
 ``hasel_ros.backends`` entry points), activate arms it, deactivate and
-cleanup return it to 0 V; joint_states, amplifier_monitor and /clock flow
-only while it is active.  With ``autostart`` (default: true for the
-simulated backend, false for hardware) the node configures and activates
-itself once the executor spins it, as nav2's lifecycle manager would, and a
-failure ends the process with status 1; otherwise it waits, unconfigured at
-0 V, for the transitions.
+cleanup return it to 0 V.  joint_states, amplifier_monitor,
+electrical_states and /clock flow while it is configured: inactive (also
+after a fault) the backend is only read, at 0 V and disarmed, at the same
+rate, as ros2_control reads a hardware component's states while it is
+inactive.  A failed configure or activate is one ERROR line with the
+cause.  With ``autostart`` (default: true for the simulated backend, false
+for hardware) the node configures and activates itself once the executor
+spins it, as nav2's lifecycle manager would, and a failure ends the
+process with status 1; otherwise it waits, unconfigured at 0 V, for the
+transitions.
 
 The path of a voltage to the amplifier is hasel_ros.plant_loop's PlantLoop,
 without ROS; this node hosts it: parameters, topics, services, lifecycle
@@ -148,6 +152,9 @@ CATCH_UP = 0.01
 COMMAND_WAIT = 5e-3
 """Real seconds that a batch waits for a command in answer to the previous batch's /clock."""
 
+COMMAND_STALL = 1.0
+"""Real seconds that a batch waits for a late command before it lets the watchdog trip."""
+
 AUTOSTART_DELAY = 1e-3
 """s after start-up that autostart configures and activates (once the executor spins)."""
 
@@ -206,7 +213,7 @@ class PlantNode(LifecycleNode):
         self.several = bool(values['joints'])
         self.joints = values['joints'] or (values['joint_name'],)
         _check_combination(values, self.hardware, self.get_parameter('use_sim_time').value)
-        simulated = (SimulatedTime(BATCH_BUDGET, CATCH_UP, COMMAND_WAIT)
+        simulated = (SimulatedTime(BATCH_BUDGET, CATCH_UP, COMMAND_WAIT, COMMAND_STALL)
                      if values['simulated_time'] else None)
         self.loop = PlantLoop(
             self.joints, plant_limits(values), int(round(1e9 / values['sample_rate'])),
@@ -215,7 +222,7 @@ class PlantNode(LifecycleNode):
             decode=functools.partial(decode_voltages, self.several))
         self.sampler = Sampler(self.loop, values['sampler_priority'])
         self._samples = SampleTopics(self, self._names())
-        self._clock_publisher = (self.create_lifecycle_publisher(ClockMessage, '/clock', 10)
+        self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
                                  if simulated else None)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         self.claim = JointClaim(self, 'joint_states', self.joints, lambda: self._samples.published)
@@ -275,22 +282,25 @@ class PlantNode(LifecycleNode):
         except Exception as error:  # rclpy would turn it into a silent ERROR
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
             return TransitionCallbackReturn.FAILURE
-        self.get_logger().info(f'configured {device.name}: up to {device.max_voltage:g} V')
+        own = (f"the device's own limit {device.max_voltage:g} V"
+               if math.isfinite(device.max_voltage) else 'the device has no limit of its own')
+        self.get_logger().info(f'configured {device.name}: up to {values["max_voltage"]:g} V '
+                               f'(max_voltage; {own}); inactive: read at 0 V, disarmed')
+        if not self.loop.simulated:
+            self.sampler.start(self._samples.publish)
         return super().on_configure(state)
 
     def on_activate(self, state):
         """Arm the backend and start sampling; hardware is not armed during an emergency stop."""
         try:
-            with self.loop.lock:
+            with self.loop.lock:        # no sample between the new parts and the activation
                 self.loop.control = joint_control(self.values)
                 self.loop.sensing = joint_sensing(self.values)
-            self.loop.activate()
+                self.loop.activate()
         except (BackendError, ParameterError) as error:
-            self.get_logger().error(f'activate refused, holding 0 V: {error}')
+            self.get_logger().error(f'activate failed, holding 0 V: {error}')
             return TransitionCallbackReturn.FAILURE
-        result = super().on_activate(state)     # the lifecycle publishers
-        if not self.loop.simulated:
-            self.sampler.start(self._samples.publish)
+        result = super().on_activate(state)
         values = self.values
         self.get_logger().info(
             f'active: {"simulated" if self.loop.simulated else "real"} time at '
@@ -299,13 +309,14 @@ class PlantNode(LifecycleNode):
         return result
 
     def on_deactivate(self, state):
-        """Stop sampling, 0 V and disarm."""
-        self._disarm()
-        self.get_logger().info('inactive: 0 V, disarmed')
+        """0 V and disarm; the samples go on, read at 0 V."""
+        self.loop.deactivate()
+        self.get_logger().info('inactive: 0 V, disarmed; the samples go on, read at 0 V')
         return super().on_deactivate(state)
 
     def on_cleanup(self, state):
-        """0 V and close the device."""
+        """Stop sampling, 0 V and close the device."""
+        self.sampler.stop()
         self.loop.cleanup()
         return super().on_cleanup(state)
 

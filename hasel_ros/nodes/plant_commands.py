@@ -161,9 +161,14 @@ class CommandTopics:
     def _indices(self, names):
         """Return the joint indices of ``names``; ValueError for unknown or repeated ones."""
         joints = self._plant.joints
-        if not names or len(names) > len(joints) or len(set(names)) != len(names):
-            raise ValueError(f'{len(names)} joint names (distinct, 1 to {len(joints)} of '
-                             f'{", ".join(joints)})')
+        if not names:
+            raise ValueError(f'no joint names (this plant has {", ".join(joints)})')
+        if len(names) > len(joints):
+            raise ValueError(f'{len(names)} joint names for a plant of '
+                             f'{_count(len(joints), "joint")} ({", ".join(joints)})')
+        repeated = [name for name in names if names.count(name) > 1]
+        if repeated:
+            raise ValueError(f'joint {repeated[0]!r} named {names.count(repeated[0])} times')
         unknown = [name for name in names if name not in joints]
         if unknown:
             raise ValueError(f'unknown joint {unknown[0]!r} (this plant has '
@@ -196,18 +201,27 @@ class CommandTopics:
         return control.offer, Trajectory(start + times, strains)
 
     def _joint_commands(self, message):
-        indices = self._indices(list(message.name))
+        names = list(message.name)
         control = self._plant.loop.control
         field = 'effort' if control is None else 'position'
         values = list(getattr(message, field))
-        if len(values) != len(indices):
-            raise ValueError(f'{len(values)} {field} values for {len(indices)} joints '
+        if len(values) != len(names):
+            raise ValueError(f'{_count(len(names), "name")} but {_count(len(values), field)} '
                              f'(control_mode {"voltage" if control is None else "strain"} '
-                             f'takes {field})')
+                             f'takes one {field} per name)')
+        indices = self._indices(names)
         if control is None:
-            if not all(math.isfinite(value) for value in values):
-                raise ValueError('a non-finite effort (voltage)')
+            bad = [(name, value) for name, value in zip(names, values)
+                   if not math.isfinite(value)]
+            if bad:
+                raise ValueError(f'a non-finite effort (voltage) {bad[0][1]!r} for joint '
+                                 f'{bad[0][0]!r}')
             return self._plant.loop.offer, dict(zip(indices, values))
         return control.offer, Setpoints({
             index: control.check_setpoint(index, value / control.rest_lengths[index])
             for index, value in zip(indices, values)})
+
+
+def _count(number, noun):
+    """Return e.g. '1 position', '2 names': ``number`` and ``noun``, plural unless 1."""
+    return f'{number} {noun}{"" if number == 1 else "s"}'

@@ -16,7 +16,9 @@
 The plant's sample topics: joint_states, amplifier_monitor and electrical_states.
 
 SampleTopics publishes each PlantSample of the plant's loop
-(hasel_ros.plant_loop) on the lifecycle publishers of a plant node:
+(hasel_ros.plant_loop) while the plant is configured, active or not (as
+ros2_control reads a hardware component's states while it is inactive), on
+plain publishers of a plant node:
 ``joint_states`` (sensor_msgs/JointState: stroke m, velocity m/s, effort =
 the monitored voltage, else the applied one, V), ``amplifier_monitor``
 (sensor_msgs/BatteryState of the first joint, where the backend monitors
@@ -41,18 +43,16 @@ SAMPLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class SampleTopics:
-    """The lifecycle publishers of a plant's samples, and the count published."""
+    """The publishers of a plant's samples, and the count published."""
 
     def __init__(self, node, names):
-        """Create the publishers on ``node`` (a LifecycleNode) for the joints ``names``."""
+        """Create the publishers on ``node`` for the joints ``names``."""
         self.frame = JointStateFrame(names)
         self.published = 0
         """joint_states messages published."""
-        self.joint_states = node.create_lifecycle_publisher(JointState, 'joint_states',
-                                                            SAMPLE_QOS)
-        self._monitor = node.create_lifecycle_publisher(BatteryState, 'amplifier_monitor', 100)
-        self._electrical = node.create_lifecycle_publisher(JointState, 'electrical_states',
-                                                           SAMPLE_QOS)
+        self.joint_states = node.create_publisher(JointState, 'joint_states', SAMPLE_QOS)
+        self._monitor = node.create_publisher(BatteryState, 'amplifier_monitor', 100)
+        self._electrical = node.create_publisher(JointState, 'electrical_states', SAMPLE_QOS)
 
     def rename(self, names):
         """Name the joints of the next samples ``names``."""
