@@ -183,7 +183,8 @@ class PlantLoop:
         self.hardware = hardware
         self.simulated = simulated is not None
         self.log = log
-        self._decode = decode or (lambda command: command)
+        self.decode = decode or (lambda command: command)
+        """Turns a command given to offer() into one voltage per joint (V); ValueError."""
         self.backend = None
         self.device = None
         self.fault = ''
@@ -325,7 +326,7 @@ class PlantLoop:
         Take sample ``index``: the latest command, read, guard, apply; return its PlantSample.
 
         Configured but not active, or after a fault, the sample is only read
-        (read_at_zero).  None when nothing is to be published: no backend, a
+        (read_at_zero()).  None when nothing is to be published: no backend, a
         read that failed, or a device with a clock that has no new sample.
         """
         with self.lock:
@@ -335,7 +336,7 @@ class PlantLoop:
             if self.backend is None:
                 return None
             if self.fault or not self.active:
-                return self.read_at_zero(index)
+                return read_at_zero(self, index)
             try:
                 readings = self.backend.read_all(sample_time)
                 fresh = self.device_clock.fresh(float(readings.time[0]))
@@ -356,64 +357,10 @@ class PlantLoop:
                 return None
             return PlantSample(stamp_ns, readings, np.array(applied), sensed)
 
-    def read_at_zero(self, index):
-        """
-        Read sample ``index`` of the backend, which holds 0 V (inactive, or a fault).
-
-        Nothing is written to the backend.  Return the PlantSample, with 0 V
-        applied, or None; a failing read is logged once (a warning) until a
-        read succeeds again.
-        """
-        with self.lock:
-            sample_time = index * self.period_ns * 1e-9
-            zeros = np.zeros(len(self.joints))
-            try:
-                readings = self.backend.read_all(sample_time)
-                fresh = self.device_clock.fresh(float(readings.time[0]))
-                sensed = sense(self, sample_time, readings, fresh, zeros)
-            except (BackendError, SimulationError) as error:
-                if not self.read_failure:
-                    self.log.warning(f'reading at 0 V failed: {error}; no samples until a '
-                                     'read succeeds')
-                self.read_failure = str(error)
-                return None
-            if self.read_failure:
-                self.log.info(f'reading at 0 V again (it failed: {self.read_failure})')
-                self.read_failure = ''
-            if self.sensing is not None and fresh:
-                self.sensing.drive(readings.voltage, zeros)
-            self.time, self.readings = sample_time, readings
-            stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
-            if stamp_ns is None:
-                return None
-            return PlantSample(stamp_ns, readings, zeros, sensed)
-
     def _take_command(self):
         command = self._commands.take()
-        if command is None:
-            return
-        try:
-            if self.control is not None:
-                raise ValueError('control_mode is strain (send strain setpoints, trajectories '
-                                 'or joint commands)')
-            voltages = self._decode(command)
-            command = (self.guards.command_some if isinstance(voltages, dict)
-                       else self.guards.command)
-            clamped = [guard.counters.clamped for guard in self.guards]
-            refusals = command(voltages, self.time)
-        except ValueError as error:     # not one voltage per joint, or strain mode
-            self.refused_messages += 1
-            self.refused_reason = str(error)
-            self.log.warning(f'refused voltage command: {error}', throttle=True)
-            return
-        clamps = [(joint, guard.counters.last_clamp) for joint, guard, count
-                  in zip(self.joints, self.guards, clamped) if guard.counters.clamped > count]
-        if refusals:
-            self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
-        elif clamps:
-            joint, clamp = clamps[0]
-            which = f' of {joint}' if len(self.joints) > 1 else ''
-            self.log.warning(f'clamped voltage command{which}: {clamp}', throttle=True)
+        if command is not None:
+            guard_command(self, command)
 
     def _guarded_voltages(self, sample_time):
         """Return the guards' voltages at ``sample_time``; None if the watchdog faulted."""
@@ -428,13 +375,6 @@ class PlantLoop:
                 return None
             self.log.warning(message)
         return voltages
-
-    def samples_before_watchdog(self):
-        """Return how many more samples run before the watchdog trips (a large number: never)."""
-        deadline = self.guards.watchdog_deadline
-        if not (self.active and math.isfinite(deadline)):
-            return sys.maxsize
-        return math.floor(deadline * 1e9 / self.period_ns) - self.schedule.index
 
     def stamp_ns(self, index):
         """Return the stamp of sample ``index``, ns."""
@@ -462,6 +402,77 @@ class PlantLoop:
             stamp_ns = self.device_clock.last_stamp_ns(self.stamp_ns(index),
                                                        float(readings.time[0]))
             return PlantSample(stamp_ns, readings, zeros)
+
+
+def read_at_zero(loop, index):
+    """
+    Read sample ``index`` of a PlantLoop's backend, which holds 0 V (inactive, or a fault).
+
+    Nothing is written to the backend.  Return the PlantSample, with 0 V
+    applied, or None; a failing read is logged once (a warning) until a
+    read succeeds again (``loop.read_failure``).
+    """
+    with loop.lock:
+        sample_time = index * loop.period_ns * 1e-9
+        zeros = np.zeros(len(loop.joints))
+        try:
+            readings = loop.backend.read_all(sample_time)
+            fresh = loop.device_clock.fresh(float(readings.time[0]))
+            sensed = sense(loop, sample_time, readings, fresh, zeros)
+        except (BackendError, SimulationError) as error:
+            if not loop.read_failure:
+                loop.log.warning(f'reading at 0 V failed: {error}; no samples until a read '
+                                 'succeeds')
+            loop.read_failure = str(error)
+            return None
+        if loop.read_failure:
+            loop.log.info(f'reading at 0 V again (it failed: {loop.read_failure})')
+            loop.read_failure = ''
+        if loop.sensing is not None and fresh:
+            loop.sensing.drive(readings.voltage, zeros)
+        loop.time, loop.readings = sample_time, readings
+        stamp_ns = loop.device_clock.stamp_ns(loop.stamp_ns(index), float(readings.time[0]))
+        if stamp_ns is None:
+            return None
+        return PlantSample(stamp_ns, readings, zeros, sensed)
+
+
+def guard_command(loop, command):
+    """
+    Offer a PlantLoop's latest ``command`` (see PlantLoop.decode) to its guards.
+
+    A command refused whole (not one voltage per joint, or control_mode
+    strain) is counted; refusals and clamps are warnings, at most once a second.
+    """
+    try:
+        if loop.control is not None:
+            raise ValueError('control_mode is strain (send strain setpoints, trajectories '
+                             'or joint commands)')
+        voltages = loop.decode(command)
+        offer = loop.guards.command_some if isinstance(voltages, dict) else loop.guards.command
+        clamped = [guard.counters.clamped for guard in loop.guards]
+        refusals = offer(voltages, loop.time)
+    except ValueError as error:     # not one voltage per joint, or strain mode
+        loop.refused_messages += 1
+        loop.refused_reason = str(error)
+        loop.log.warning(f'refused voltage command: {error}', throttle=True)
+        return
+    clamps = [(joint, guard.counters.last_clamp) for joint, guard, count
+              in zip(loop.joints, loop.guards, clamped) if guard.counters.clamped > count]
+    if refusals:
+        loop.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
+    elif clamps:
+        joint, clamp = clamps[0]
+        which = f' of {joint}' if len(loop.joints) > 1 else ''
+        loop.log.warning(f'clamped voltage command{which}: {clamp}', throttle=True)
+
+
+def samples_before_watchdog(loop):
+    """Return how many samples a PlantLoop takes before its watchdog trips (maxsize: never)."""
+    deadline = loop.guards.watchdog_deadline
+    if not (loop.active and math.isfinite(deadline)):
+        return sys.maxsize
+    return math.floor(deadline * 1e9 / loop.period_ns) - loop.schedule.index
 
 
 def _due_index(loop):
@@ -611,7 +622,7 @@ class Sampler:
                 if not loop.schedule.ready(now_ns, False):
                     return 0
                 if not loop.schedule.stalled(now_ns):
-                    most = min(most, loop.samples_before_watchdog())
+                    most = min(most, samples_before_watchdog(loop))
                     if most < 1:
                         return 0
             count = 0
