@@ -28,6 +28,7 @@ from hasel_ros.analysis.cycle import (
     FLAG_E_EQ_DRIFT,
     FLAG_GAP,
     FLAG_GAP_AT_TRANSITION,
+    FLAG_LOST,
     FLAG_NAN,
     FLAG_OUT_OF_ORDER,
     FLAG_RINGING,
@@ -385,6 +386,21 @@ def test_nan_duplicate_and_out_of_order_samples_are_dropped_and_flagged(clean):
         assert cycle.t_fall == pytest.approx(tau * LN10, abs=1e-3)
 
 
+def test_samples_missing_from_short_holes_are_lost_and_flag_their_cycle(clean):
+    actuator, (times, voltages, strain), tau = clean
+    keep = np.ones(times.size, bool)
+    keep[[2700, 2900, 3100]] = False                     # the second cycle loses one, one,
+    keep[3300:3303] = False                              # then three samples
+    strain = strain.copy()
+    strain[3400] = np.nan                                # dropped (NaN), not lost
+    analyzer = run(actuator, times[keep], voltages[keep], strain[keep])
+    first, second = analyzer.cycles
+    assert analyzer.counts['lost'] == 6 and analyzer.counts['gaps'] == 0
+    assert analyzer.counts['nan'] == 1
+    assert FLAG_LOST not in first.flags and FLAG_LOST in second.flags
+    assert second.status == STATUS_OK and second.t_rise == pytest.approx(first.t_rise)
+
+
 def test_a_gap_over_a_crossing_is_no_transition_time(clean):
     actuator, (times, voltages, strain), tau = clean
     rise_sample = int(round((DELAY + tau * LN10) * 1000))
@@ -601,7 +617,7 @@ def test_the_input_stage_names_its_samples_and_marks_a_clock_restart():
     assert restart is sample_input.CLOCK_RESTART and first.time == -0.032 and not first.on
     assert first.flags == {FLAG_TIME_JUMP}
     assert stage.counts == {'accepted': 4, 'nan': 1, 'duplicate': 1, 'out_of_order': 31,
-                            'gaps': 0, 'time_jumps': 1}
+                            'lost': 0, 'gaps': 0, 'time_jumps': 1}
 
 
 

@@ -51,6 +51,9 @@ FLAG_GAP = 'gap'
 """The samples had a gap (longer than the maximum interval) during the cycle."""
 FLAG_GAP_AT_TRANSITION = 'gap_at_transition'
 """An edge or a crossing fell in a gap: that transition time is not claimed."""
+FLAG_LOST = 'lost_samples'
+"""Samples were missing between two that came (an interval of 1.5 to the gap's typical
+ones, less the samples dropped): lost on the way, or never taken."""
 FLAG_NAN = 'nan_samples'
 """Samples with a non-finite time, voltage or stroke were dropped."""
 FLAG_DUPLICATE = 'duplicate_stamps'

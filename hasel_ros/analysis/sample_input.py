@@ -16,7 +16,8 @@
 The input stage of the cycle analysis: raw samples in, checked and smoothed Samples out.
 
 A SampleInput takes (time s, applied voltage V, stroke m), drops what cannot
-be used (NaN, a repeated or earlier stamp) and counts it, marks gaps, decides
+be used (NaN, a repeated or earlier stamp) and counts it, marks gaps and
+counts the samples missing from shorter holes (lost), decides
 whether the voltage is on (with hysteresis), converts stroke to strain and,
 optionally, smooths the strain.  A sample whose stroke alone is NaN is
 dropped too, but where its voltage turns on or off it passes as an edge
@@ -31,10 +32,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hasel_ros.analysis.cycle import FLAG_DUPLICATE, FLAG_NAN, FLAG_OUT_OF_ORDER, FLAG_TIME_JUMP
+from hasel_ros.analysis.cycle import (
+    FLAG_DUPLICATE,
+    FLAG_LOST,
+    FLAG_NAN,
+    FLAG_OUT_OF_ORDER,
+    FLAG_TIME_JUMP,
+)
 
 _FILTER_ORDER = 5
 _TIME_JUMP_SAMPLES = 32      # this many samples in a row stamped earlier: the clock restarted
+
+LOST_INTERVALS = 1.5
+"""An interval of at least this many typical ones (and no gap) lost samples."""
 
 
 class StrainSample(NamedTuple):
@@ -69,9 +79,11 @@ class SampleInput:
 
     ``rest_length`` (m) converts stroke to strain; the voltage is on from
     |V| >= ``on_level`` until |V| < ``off_level`` (V); an interval longer
-    than ``max_gap`` (s; None: 10 x the typical one) is a gap; ``filter_window``
-    (odd number of samples, 0: none) is the centred quintic Savitzky-Golay
-    filter's length, which delays the output by half of it.
+    than ``max_gap`` (s; None: 10 x the typical one) is a gap, a shorter one
+    of at least LOST_INTERVALS typical ones lost the samples it misses (less
+    those dropped); ``filter_window`` (odd number of samples, 0: none) is the
+    centred quintic Savitzky-Golay filter's length, which delays the output
+    by half of it.
     """
 
     def __init__(self, rest_length, on_level, off_level, max_gap=None, filter_window=0):
@@ -81,15 +93,16 @@ class SampleInput:
         self._off_level = off_level
         self._max_gap = max_gap
         self._smoother = _Smoother(filter_window) if filter_window else None
-        self._counts = Counter(accepted=0, nan=0, duplicate=0, out_of_order=0, gaps=0,
+        self._counts = Counter(accepted=0, nan=0, duplicate=0, out_of_order=0, lost=0, gaps=0,
                                time_jumps=0)
         self._intervals = deque(maxlen=64)
         self._restart()
         self._dropped = set()
+        self._dropped_since = 0     # samples dropped since the last one with a strain
 
     @property
     def counts(self):
-        """Samples accepted, and dropped by reason, and gaps and time jumps seen."""
+        """Samples accepted, dropped by reason and lost, and gaps and time jumps seen."""
         return dict(self._counts)
 
     def push(self, time, voltage, stroke):
@@ -112,6 +125,7 @@ class SampleInput:
             gap = self._is_gap(time - self._strain_time)
         self._backward = 0
         self._last_time = self._strain_time = time
+        self._dropped_since = 0
         self._counts['accepted'] += 1
         on = self._is_on(voltage)
         edge = self._on is not None and on != self._on
@@ -165,19 +179,27 @@ class SampleInput:
     def _drop(self, reason, flag):
         self._counts[reason] += 1
         self._dropped.add(flag)
+        self._dropped_since += 1
         return []
 
     def _is_gap(self, interval):
+        """Return whether ``interval`` (s) is a gap; count the samples a shorter one lost."""
+        self._intervals.append(interval)
+        if len(self._intervals) >= 8 and (self._typical_interval is None
+                                          or self._counts['accepted'] % 64 == 0):
+            self._typical_interval = float(np.median(self._intervals))
+        typical = self._typical_interval
         if self._max_gap is not None:
             gap = interval > self._max_gap
         else:
-            self._intervals.append(interval)
-            if len(self._intervals) >= 8 and (self._typical_interval is None
-                                              or self._counts['accepted'] % 64 == 0):
-                self._typical_interval = float(np.median(self._intervals))
-            gap = self._typical_interval is not None and interval > 10.0 * self._typical_interval
+            gap = typical is not None and interval > 10.0 * typical
         if gap:
             self._counts['gaps'] += 1
+        elif typical is not None and interval >= LOST_INTERVALS * typical:
+            lost = round(interval / typical) - 1 - self._dropped_since
+            if lost > 0:
+                self._counts['lost'] += lost
+                self._dropped.add(FLAG_LOST)
         return gap
 
 

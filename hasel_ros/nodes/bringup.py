@@ -29,7 +29,9 @@ after a node or a namespaced node override ``/**``, a joint's section
 overrides the file).  With ``--simulated-time`` the plant owns /clock and
 the command and observer follow it.  With ``--cycles N --summary`` the
 command plays N cycles, and when they are done the process prints the
-observer's cycle table, one per joint, and exits.  rclpy, the nodes and
+observer's cycle table, one per joint, with the samples it took, dropped
+and lost, and exits: with status 1 if a joint measured another number of
+cycles than N (the reason is on standard error).  rclpy, the nodes and
 the model are imported once the options are parsed, so that ``--help``
 answers at once.
 """
@@ -113,14 +115,29 @@ def node_factories(options):
 
 
 def summary_of(observer):
-    """Return the observer's cycle tables, one block per joint."""
+    """Return the observer's cycle tables, one block per joint, each with its sample counts."""
     from hasel_ros.analysis.report import format_model, format_table
     blocks = []
     for joint, analyzer in observer.analyzers.items():
         analyzer.finish()
+        counts = analyzer.counts
+        dropped = counts['nan'] + counts['duplicate'] + counts['out_of_order']
         blocks.append(f'{joint}: measured regime {analyzer.regime}; model: '
-                      f'{format_model(analyzer.actuator)}\n' + format_table(analyzer.cycles))
+                      f'{format_model(analyzer.actuator)}\n' + format_table(analyzer.cycles)
+                      + f'\n  samples: {counts["accepted"]} taken, {dropped} dropped, '
+                      f'{counts["lost"]} lost, {counts["gaps"]} gaps')
     return '\n'.join(blocks)
+
+
+def miscounted(observer, cycles):
+    """Return why a joint of ``observer`` did not measure ``cycles`` cycles ('' if all did)."""
+    wrong = {joint: len(analyzer.cycles) for joint, analyzer in observer.analyzers.items()
+             if len(analyzer.cycles) != cycles}
+    if not wrong:
+        return ''
+    measured = ', '.join(f'{joint}: {count}' for joint, count in wrong.items())
+    return (f'bringup: {cycles} cycles commanded, but measured {measured} (see the status '
+            'and flags of each cycle)')
 
 
 def main(argv=None):
@@ -143,7 +160,12 @@ def main(argv=None):
 
     status = runner.run(factories, args=ros_arguments, until=finished)
     if status == 0:
-        print(summary_of(next(node for node in running if isinstance(node, ObserverNode))))
+        observer = next(node for node in running if isinstance(node, ObserverNode))
+        print(summary_of(observer))
+        wrong = miscounted(observer, options.cycles)
+        if wrong:
+            print(wrong, file=sys.stderr)
+            return 1
     return status
 
 

@@ -330,8 +330,9 @@ class JointObserver:
             + counts['out_of_order']
         if stopped:
             status.summary(diagnostics.ERROR, f'no joint_states for {age:.1f} s')
-        elif dropped or counts['gaps']:
-            status.summary(diagnostics.WARN, f'{dropped} samples dropped, {counts["gaps"]} gaps')
+        elif dropped or counts['lost'] or counts['gaps']:
+            status.summary(diagnostics.WARN, f'{dropped} samples dropped, {counts["lost"]} '
+                                             f'lost, {counts["gaps"]} gaps')
         else:
             status.summary(diagnostics.OK, 'receiving')
 
