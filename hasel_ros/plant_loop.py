@@ -201,7 +201,7 @@ class PlantLoop:
         self.refused_reason = ''
         """Why the last of them was refused."""
         self.read_failure = ''
-        """Why the reads at 0 V (configured, not active) fail now ('' while they succeed)."""
+        """Why the reads at 0 V (inactive) began to fail ('' while they succeed)."""
         self._commands = CommandSlot()
         self._stamp_origin_ns = int(stamp_origin_ns)
         self.device_clock = DeviceClock()
@@ -420,10 +420,10 @@ def read_at_zero(loop, index):
             fresh = loop.device_clock.fresh(float(readings.time[0]))
             sensed = sense(loop, sample_time, readings, fresh, zeros)
         except (BackendError, SimulationError) as error:
-            if not loop.read_failure:
+            if not loop.read_failure:     # the cause, not what follows from it
+                loop.read_failure = str(error)
                 loop.log.warning(f'reading at 0 V failed: {error}; no samples until a read '
                                  'succeeds')
-            loop.read_failure = str(error)
             return None
         if loop.read_failure:
             loop.log.info(f'reading at 0 V again (it failed: {loop.read_failure})')

@@ -345,11 +345,18 @@ def test_activate_after_the_device_died_is_one_error_naming_the_cause(emulator, 
     plant = serial_plant(harness, device.link)
     logs = harness.record(Log, '/rosout')
     states = harness.record(JointState, 'joint_states')
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
     assert plant.trigger_configure() == SUCCESS
     harness.spin_until(lambda: len(states) > 100, 15.0)
     device.process.kill()
     device.process.wait(timeout=10)
-    harness.spin_for(0.5)
+
+    def reading_fails():
+        """Return whether the actuator's diagnostics WARN that reading the device fails."""
+        status, _ = latest_status(arrays, 'actuator')
+        return status is not None and status.level == status.WARN and (
+            'reading fails: serial error or disconnect' in status.message)
+    harness.spin_until(reading_fails, 10.0)
     before = len(logs)
     assert plant.trigger_activate() != SUCCESS
     harness.spin_for(0.5)

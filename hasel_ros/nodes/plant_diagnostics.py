@@ -49,15 +49,19 @@ def actuator_status(plant, status, index):
     loop = plant.loop
     reading = None if loop.readings is None else loop.readings.reading(index)
     guard = loop.guards[index]
+    holding = loop.fault or not loop.active
     if loop.fault:
         status.summary(diagnostics.ERROR, loop.fault)
-    elif not loop.active:
+    elif holding and loop.read_failure and loop.backend is not None:
+        status.summary(diagnostics.WARN, f'inactive: 0 V, disarmed; reading fails: '
+                                         f'{loop.read_failure}')
+    elif holding:
         status.summary(diagnostics.OK, 'inactive: 0 V, disarmed')
     else:
         status.summary(diagnostics.OK, 'hardware' if plant.hardware else 'simulating')
     status.add('backend', plant.values['backend'])
     status.add('device', loop.device.name if loop.device else 'not configured')
-    status.add('applied voltage (V)', guard.output)
+    status.add('applied voltage (V)', 0.0 if holding else guard.output)
     status.add('commanded voltage (V)', guard.target)
     if reading is not None:
         status.add('stroke (m)', reading.stroke)
