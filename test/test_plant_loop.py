@@ -294,7 +294,9 @@ def test_inactive_it_reads_at_0_volts_and_a_failing_read_is_logged_once():
 
 
 def test_the_last_sample_is_0_volts_and_later_commands_are_refused(viscous):
-    loop, _ = active_loop(SimulatedBackend([viscous, viscous]), joints=('a', 'b'))
+    # A budget of 1 s: the 20 samples of the batch, however busy the machine.
+    loop, _ = active_loop(SimulatedBackend([viscous, viscous]), joints=('a', 'b'),
+                          simulated=SimulatedTime(budget=1.0, catch_up=0.01, command_wait=5e-3))
     loop.offer([6000.0, 3000.0])
     published = []
     assert Sampler(loop).run_batch(0.0, 20, published.append, commanded=lambda: False) == 20
