@@ -271,7 +271,7 @@ class PlantNode(LifecycleNode):
     # lifecycle -------------------------------------------------------------
 
     def on_configure(self, state):
-        """Create the backend, open and identify the device, check its limits."""
+        """Create the backend, open and identify the device, check its limits; sample at 0 V."""
         if not self._started:
             self.get_logger().warn('configure refused: the plant is still starting')
             return TransitionCallbackReturn.FAILURE
@@ -291,7 +291,7 @@ class PlantNode(LifecycleNode):
         return super().on_configure(state)
 
     def on_activate(self, state):
-        """Arm the backend and start sampling; hardware is not armed during an emergency stop."""
+        """Arm the backend (it samples since configure); not hardware during an emergency stop."""
         try:
             with self.loop.lock:        # no sample between the new parts and the activation
                 self.loop.control = joint_control(self.values)
