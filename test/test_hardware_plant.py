@@ -306,21 +306,23 @@ def stamps_ns(states):
     return [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in states]
 
 
-def rate_of(states):
-    """Return the rate of ``states`` on their stamps, Hz."""
-    stamps = stamps_ns(states)
-    return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
+def received_rate(harness, states, seconds=2.0):
+    """Return how many ``states`` arrive per second of real time over ``seconds``, Hz."""
+    before = len(states)
+    harness.spin_for(seconds)
+    return (len(states) - before) / seconds
 
 
 def test_inactive_it_publishes_the_device_at_its_rate_at_0_volts_also_after_a_trip(emulator,
                                                                                    harness):
-    device = emulator()
-    plant = serial_plant(harness, device.link, command_timeout=0.2)
+    device = emulator()                 # 1 kHz; the plant at 200 Hz takes a fresh one each time
+    plant = serial_plant(harness, device.link, command_timeout=0.2, sample_rate=200.0)
     states = harness.record(JointState, 'joint_states')
     assert plant.trigger_configure() == SUCCESS
-    harness.spin_until(lambda: len(states) > 500, 15.0)     # configured, inactive
+    harness.spin_until(lambda: len(states) > 100, 15.0)     # configured, inactive
+    # About its rate: a busy machine misses some of the sampler's deadlines.
+    assert 100.0 < received_rate(harness, states) < 250.0
     assert {m.effort[0] for m in states} == {0.0} and not armed(device)
-    assert 500.0 < rate_of(states[-400:]) < 1100.0     # of 1 kHz: a pty on a busy machine
     assert set(voltages(device)) <= {0.0}
     assert plant.trigger_activate() == SUCCESS
     commander = Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10),
@@ -331,10 +333,8 @@ def test_inactive_it_publishes_the_device_at_its_rate_at_0_volts_also_after_a_tr
     harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 10.0)
     tripped = len(voltages(device))
     since = len(states)
-    harness.spin_until(lambda: len(states) > since + 500, 15.0)
-    after = states[-400:]
-    assert 500.0 < rate_of(after) < 1100.0
-    assert {m.effort[0] for m in after} == {0.0}
+    assert 100.0 < received_rate(harness, states) < 250.0
+    assert {m.effort[0] for m in states[since:]} == {0.0}
     assert stamps_ns(states) == sorted(stamps_ns(states))
     assert len(voltages(device)) == tripped and not armed(device)   # nothing written since
 
