@@ -29,7 +29,10 @@ node publishes as that clock advances (the host hands it each time).
 
 A fault (a backend that raises, the watchdog on hardware, an emergency stop
 on hardware) holds 0 V at once, disarms the device and sets ``fault``; the
-host then deactivates, and only ``activate()`` clears it.
+host then deactivates, and only ``activate()`` clears it.  Configured but
+not active (also after a fault), each sample only reads the backend, which
+holds 0 V, disarmed: the samples go on, with 0 V applied, as ros2_control
+reads a hardware component's states while it is inactive.
 """
 
 from collections import deque
@@ -74,6 +77,10 @@ class SimulatedTime:
 
     command_wait: float
     """Real seconds a batch waits for a command in answer to the previous batch's clock, s."""
+
+    command_stall: float = None
+    """Real seconds a batch waits for a command before the watchdog may trip, s (default:
+    command_wait): a commander that lags in real time is not silent in simulated time."""
 
 
 @dataclass(frozen=True)
@@ -197,7 +204,8 @@ class PlantLoop:
         self.simulated = simulated is not None
         self.follows_clock = isinstance(simulated, OutsideClock)
         self.log = log
-        self._decode = decode or (lambda command: command)
+        self.decode = decode or (lambda command: command)
+        """Turns a command given to offer() into one voltage per joint (V); ValueError."""
         self.backend = None
         self.device = None
         self.fault = ''
@@ -213,6 +221,8 @@ class PlantLoop:
         """Commands refused whole: decode() refused them, or control_mode is strain."""
         self.refused_reason = ''
         """Why the last of them was refused."""
+        self.read_failure = ''
+        """Why the reads at 0 V (inactive) began to fail ('' while they succeed)."""
         self._commands = CommandSlot()
         self._stamp_origin_ns = int(stamp_origin_ns)
         self.device_clock = DeviceClock()
@@ -248,8 +258,11 @@ class PlantLoop:
         """Arm the backend, clear a fault and accept commands; BackendError if it cannot."""
         if self.hardware and EMERGENCY_STOP in self.guards.holds:
             raise BackendError('the emergency stop is latched')
-        self.backend.activate()
-        with self.lock:
+        with self.lock:                 # the Sampler reads the inactive backend meanwhile
+            try:
+                self.backend.activate()
+            except Exception as error:
+                raise BackendError(_disarmed_after(self.backend, error)) from error
             self.fault, self.fault_pending = '', False
             self._commands.clear()      # a command or goal from before arming is stale
             for part in filter(None, (self.control, self.sensing)):  # goals, charge from before
@@ -270,6 +283,8 @@ class PlantLoop:
                     self.backend.deactivate()
                 except BackendError as error:
                     self.log.error(f'disarming failed: {error}')
+            if self.hardware and self.sensing is not None:
+                self.sensing.reset()    # a disarm may drop samples: their charge is unknown
 
     def cleanup(self):
         """Close the backend at 0 V (a failure is logged)."""
@@ -326,14 +341,18 @@ class PlantLoop:
         """
         Take sample ``index``: the latest command, read, guard, apply; return its PlantSample.
 
-        None when nothing is to be published: inactive, a fault, or a device
-        with a clock that has no new sample.
+        Configured but not active, or after a fault, the sample is only read
+        (read_at_zero()).  None when nothing is to be published: no backend, a
+        read that failed, or a device with a clock that has no new sample.
         """
         with self.lock:
             sample_time = index * self.period_ns * 1e-9
-            self._take_command()
-            if self.fault or not self.active:
+            if self.active:
+                self._take_command()    # inactive: a command waits, stale at activate()
+            if self.backend is None:
                 return None
+            if self.fault or not self.active:
+                return read_at_zero(self, index)
             try:
                 readings = self.backend.read_all(sample_time)
                 fresh = self.device_clock.fresh(float(readings.time[0]))
@@ -357,23 +376,8 @@ class PlantLoop:
 
     def _take_command(self):
         command = self._commands.take()
-        if command is None:
-            return
-        try:
-            if self.control is not None:
-                raise ValueError('control_mode is strain (send strain setpoints, trajectories '
-                                 'or joint commands)')
-            voltages = self._decode(command)
-            command = (self.guards.command_some if isinstance(voltages, dict)
-                       else self.guards.command)
-            refusals = command(voltages, self.time)
-        except ValueError as error:     # not one voltage per joint, or strain mode
-            self.refused_messages += 1
-            self.refused_reason = str(error)
-            self.log.warning(f'refused voltage command: {error}', throttle=True)
-            return
-        if refusals:
-            self.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
+        if command is not None:
+            guard_command(self, command)
 
     def _guarded_voltages(self, sample_time):
         """Return the guards' voltages (probes in) at ``sample_time``; None on a watchdog fault."""
@@ -424,8 +428,10 @@ def _schedule(period_ns, simulated):
     if isinstance(simulated, OutsideClock):
         return ClockSchedule(period_ns, simulated.most * 1e9)
     if simulated is not None:
+        stall = simulated.command_stall or simulated.command_wait
         return SimulatedSchedule(period_ns, time.monotonic_ns(), simulated.budget * 1e9,
-                                 simulated.catch_up * 1e9, simulated.command_wait * 1e9)
+                                 simulated.catch_up * 1e9, simulated.command_wait * 1e9,
+                                 stall * 1e9)
     return RealTimeSchedule(period_ns, time.monotonic_ns())
 
 
@@ -440,6 +446,77 @@ def _probes(sensing, sample_time):
     if sensing is None or not sensing.probing:
         return None
     return sensing.probe_voltages(sample_time)
+
+
+def read_at_zero(loop, index):
+    """
+    Read sample ``index`` of a PlantLoop's backend, which holds 0 V (inactive, or a fault).
+
+    Nothing is written to the backend.  Return the PlantSample, with 0 V
+    applied, or None; a failing read is logged once (a warning) until a
+    read succeeds again (``loop.read_failure``).
+    """
+    with loop.lock:
+        sample_time = index * loop.period_ns * 1e-9
+        zeros = np.zeros(len(loop.joints))
+        try:
+            readings = loop.backend.read_all(sample_time)
+            fresh = loop.device_clock.fresh(float(readings.time[0]))
+            sensed = sense(loop, sample_time, readings, fresh, zeros)
+        except (BackendError, SimulationError) as error:
+            if not loop.read_failure:     # the cause, not what follows from it
+                loop.read_failure = str(error)
+                loop.log.warning(f'reading at 0 V failed: {error}; no samples until a read '
+                                 'succeeds')
+            return None
+        if loop.read_failure:
+            loop.log.info(f'reading at 0 V again (it failed: {loop.read_failure})')
+            loop.read_failure = ''
+        if loop.sensing is not None and fresh:
+            loop.sensing.drive(readings.voltage, zeros)
+        loop.time, loop.readings = sample_time, readings
+        stamp_ns = loop.device_clock.stamp_ns(loop.stamp_ns(index), float(readings.time[0]))
+        if stamp_ns is None:
+            return None
+        return PlantSample(stamp_ns, readings, zeros, sensed)
+
+
+def guard_command(loop, command):
+    """
+    Offer a PlantLoop's latest ``command`` (see PlantLoop.decode) to its guards.
+
+    A command refused whole (not one voltage per joint, or control_mode
+    strain) is counted; refusals and clamps are warnings, at most once a second.
+    """
+    try:
+        if loop.control is not None:
+            raise ValueError('control_mode is strain (send strain setpoints, trajectories '
+                             'or joint commands)')
+        voltages = loop.decode(command)
+        offer = loop.guards.command_some if isinstance(voltages, dict) else loop.guards.command
+        clamped = [guard.counters.clamped for guard in loop.guards]
+        refusals = offer(voltages, loop.time)
+    except ValueError as error:     # not one voltage per joint, or strain mode
+        loop.refused_messages += 1
+        loop.refused_reason = str(error)
+        loop.log.warning(f'refused voltage command: {error}', throttle=True)
+        return
+    clamps = [(joint, guard.counters.last_clamp) for joint, guard, count
+              in zip(loop.joints, loop.guards, clamped) if guard.counters.clamped > count]
+    if refusals:
+        loop.log.warning(f'refused voltage command: {refusals[0]}', throttle=True)
+    elif clamps:
+        joint, clamp = clamps[0]
+        which = f' of {joint}' if len(loop.joints) > 1 else ''
+        loop.log.warning(f'clamped voltage command{which}: {clamp}', throttle=True)
+
+
+def samples_before_watchdog(loop):
+    """Return how many samples a PlantLoop takes before its watchdog trips (maxsize: never)."""
+    deadline = loop.guards.watchdog_deadline
+    if not (loop.active and math.isfinite(deadline)):
+        return sys.maxsize
+    return math.floor(deadline * 1e9 / loop.period_ns) - loop.schedule.index
 
 
 def _due_index(loop):
@@ -462,18 +539,29 @@ def take_feedback(loop, sample_time, readings, fresh=True):
     for its current belongs to the device's sample interval, under the
     voltage the device reported at the sample before.
     """
-    sensed = None
-    if loop.sensing is not None:
-        if fresh:
-            for passed in loop.backend.unread():     # the samples between two reads
-                loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
-                loop.sensing.drive(passed.voltage, [guard.output for guard in loop.guards],
-                                   loop.guards.probes)
-            loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
-        sensed = tuple(loop.sensing.latest)
+    sensed = sense(loop, sample_time, readings, fresh)
     if loop.control is not None:
         offer_control(loop.control, loop.guards, sample_time, readings, loop.sensing)
     return sensed
+
+
+def sense(loop, sample_time, readings, fresh=True, outputs=None):
+    """
+    Give a PlantLoop's sensing the sample ``readings`` (see take_feedback); its SensedStrains.
+
+    ``outputs``: the voltages held meanwhile, V (default: the guards' outputs).
+    """
+    if loop.sensing is None:
+        return None
+    if fresh:
+        probes = None
+        if outputs is None:
+            outputs, probes = [guard.output for guard in loop.guards], loop.guards.probes
+        for passed in loop.backend.unread():     # the samples between two reads
+            loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
+            loop.sensing.drive(passed.voltage, outputs, probes)
+        loop.sensing.measure(readings.current, _sample_clock(readings, sample_time))
+    return tuple(loop.sensing.latest)
 
 
 def _sample_clock(readings, sample_time):
@@ -569,14 +657,21 @@ class Sampler:
         ``time_scale``: simulated s per real s (0: as fast as possible); at
         most ``most`` samples.  While ``commanded()`` (a node publishes
         commands), a batch starts only once a command came after the
-        previous batch, or the SimulatedTime's command_wait after it.
+        previous batch, or the SimulatedTime's command_wait after it; and
+        it runs up to the watchdog's trip only after its command_stall.
         """
         loop = self.loop
         with loop.lock:
-            if not loop.active or (
-                    not loop.schedule.ready(time.monotonic_ns(), loop.command_waiting)
-                    and commanded()):
+            if loop.backend is None:
                 return 0
+            now_ns = time.monotonic_ns()
+            if not loop.command_waiting and commanded():
+                if not loop.schedule.ready(now_ns, False):
+                    return 0
+                if not loop.schedule.stalled(now_ns):
+                    most = min(most, samples_before_watchdog(loop))
+                    if most < 1:
+                        return 0
             count = 0
             for index in loop.schedule.batch(time.monotonic_ns, time_scale, most):
                 sample = loop.step(index)
@@ -593,15 +688,15 @@ class Sampler:
         """
         Take the samples due at the outside clock's new time ``clock_ns``, ``publish``-ing each.
 
-        Return how many ran; inactive, none, and the clock's time is kept for
-        the activation.  A clock that went back is a WARN.
+        Return how many ran: none before configure; inactive, each sample is
+        only read at 0 V (see PlantLoop.step).  A clock that went back is a WARN.
         """
         loop = self.loop
         with loop.lock:
             if loop.schedule.hear(clock_ns):
                 loop.log.warning(f'/clock went back to {clock_ns * 1e-9:.6f} s: the stamps '
                                  'of the samples follow it, the actuator goes on', throttle=True)
-            if not loop.active:
+            if loop.backend is None:
                 return 0
             indices, missed = loop.schedule.take()
             for index in indices:
@@ -610,6 +705,16 @@ class Sampler:
                     publish(sample)
             self.window.count(len(indices), missed)
             return len(indices)
+
+
+def _disarmed_after(backend, error):
+    """Disarm ``backend`` at 0 V after its activation failed with ``error``; return the cause."""
+    cause = str(error) if isinstance(error, BackendError) else f'{type(error).__name__}: {error}'
+    try:
+        backend.deactivate()
+    except Exception as disarming:  # noqa: BLE001 (reported in the cause)
+        cause += f'; disarming failed too: {disarming}'
+    return cause
 
 
 def _cleanup_quietly(backend, log):

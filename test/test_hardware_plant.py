@@ -299,3 +299,69 @@ def test_a_third_party_backend_is_found_and_used(harness, tmp_path, monkeypatch)
     harness.spin_until(lambda: states and states[-1].effort[0] == 2000.0, 10.0)
     assert states[-1].position[0] == pytest.approx(1e-11 * 2000.0 ** 2)
     assert sys.modules['example_backend'].SpringBackend is not None
+
+
+def stamps_ns(states):
+    """Return the stamps of ``states`` (JointState), ns."""
+    return [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in states]
+
+
+def received_rate(harness, states, seconds=2.0):
+    """Return how many ``states`` arrive per second of real time over ``seconds``, Hz."""
+    before = len(states)
+    harness.spin_for(seconds)
+    return (len(states) - before) / seconds
+
+
+def test_inactive_it_publishes_the_device_at_its_rate_at_0_volts_also_after_a_trip(emulator,
+                                                                                   harness):
+    device = emulator()                 # 1 kHz; the plant at 200 Hz takes a fresh one each time
+    plant = serial_plant(harness, device.link, command_timeout=0.2, sample_rate=200.0)
+    states = harness.record(JointState, 'joint_states')
+    assert plant.trigger_configure() == SUCCESS
+    harness.spin_until(lambda: len(states) > 100, 15.0)     # configured, inactive
+    # About its rate: a busy machine misses some of the sampler's deadlines.
+    assert 100.0 < received_rate(harness, states) < 250.0
+    assert {m.effort[0] for m in states} == {0.0} and not armed(device)
+    assert set(voltages(device)) <= {0.0}
+    assert plant.trigger_activate() == SUCCESS
+    commander = Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10),
+                          3000.0)
+    harness.spin_until(lambda: states[-1].effort[0] == pytest.approx(3000.0), 10.0)
+    commander.volts = None                          # silence: the watchdog trips
+    harness.spin_until(lambda: not plant.active, 10.0)
+    harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 10.0)
+    tripped = len(voltages(device))
+    since = len(states)
+    assert 100.0 < received_rate(harness, states) < 250.0
+    assert {m.effort[0] for m in states[since:]} == {0.0}
+    assert stamps_ns(states) == sorted(stamps_ns(states))
+    assert len(voltages(device)) == tripped and not armed(device)   # nothing written since
+
+
+def test_activate_after_the_device_died_is_one_error_naming_the_cause(emulator, harness):
+    from rcl_interfaces.msg import Log
+    device = emulator()
+    plant = serial_plant(harness, device.link)
+    logs = harness.record(Log, '/rosout')
+    states = harness.record(JointState, 'joint_states')
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    assert plant.trigger_configure() == SUCCESS
+    harness.spin_until(lambda: len(states) > 100, 15.0)
+    device.process.kill()
+    device.process.wait(timeout=10)
+
+    def reading_fails():
+        """Return whether the actuator's diagnostics WARN that reading the device fails."""
+        status, _ = latest_status(arrays, 'actuator')
+        return status is not None and status.level == status.WARN and (
+            'reading fails: serial error or disconnect' in status.message)
+    harness.spin_until(reading_fails, 10.0)
+    before = len(logs)
+    assert plant.trigger_activate() != SUCCESS
+    harness.spin_for(0.5)
+    errors = [log.msg for log in logs[before:] if log.name == 'plant' and log.level == Log.ERROR]
+    assert len(errors) == 1, errors
+    assert errors[0].startswith('activate failed, holding 0 V: serial error or disconnect')
+    assert str(device.link) in errors[0] and 'Errno' in errors[0]
+    assert not plant.active and plant.loop.backend is not None      # inactive, configured
