@@ -189,15 +189,16 @@ def test_on_an_outside_clock_samples_are_its_times_and_the_watchdog_counts_its_t
     assert loop.guards.watchdog_trips == 1
 
 
-def test_on_an_outside_clock_an_activation_starts_at_its_latest_time():
+def test_on_an_outside_clock_an_inactive_loop_reads_at_0_volts_and_activation_goes_on():
     loop = PlantLoop(('hasel',), LIMITS, PERIOD_NS, Log(), simulated=OutsideClock(most=1.0))
     loop.configure(Amplifier(), max_voltage=LIMITS.max_voltage)
     sampler, samples = Sampler(loop), []
-    for k in range(5):                              # inactive: the clock's time only
-        assert sampler.follow(k * PERIOD_NS, samples.append) == 0
+    for k in range(5):                              # inactive: read at 0 V on the clock
+        assert sampler.follow(k * PERIOD_NS, samples.append) == 1
+    assert [sample.applied[0] for sample in samples] == [0.0] * 5
     loop.activate()
     sampler.follow(5 * PERIOD_NS, samples.append)
-    assert [sample.stamp_ns for sample in samples] == [5 * PERIOD_NS]
+    assert [sample.stamp_ns for sample in samples] == [k * PERIOD_NS for k in range(6)]
     assert loop.time == pytest.approx(5e-3) and sampler.window.missed_total == 0
 
 

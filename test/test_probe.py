@@ -209,7 +209,9 @@ def test_the_plants_probe_is_within_max_voltage_and_zero_under_an_emergency_stop
         assert sample.applied[0] == 0.0 and loop.guards.probes == [0.0]
     loop.emergency_stop(False)
     loop.deactivate()
-    assert loop.step(300) is None and loop.guards[0].update(0.3, 100.0) == 0.0
+    inactive = loop.step(300)                       # read at 0 V, no probe
+    assert inactive.applied[0] == 0.0 and inactive.probes is None
+    assert loop.guards[0].update(0.3, 100.0) == 0.0
 
 
 # bad input ------------------------------------------------------------------------------
