@@ -405,3 +405,18 @@ def test_without_autostart_it_waits_unconfigured_and_publishes_only_while_active
     stopped = len(states)
     harness.spin_for(0.3)
     assert len(states) == stopped and not plant.active
+
+
+def test_the_plant_takes_its_own_joint_states_back_only_while_it_probes(harness):
+    """The joint claim subscribes while it settles and probes, not for every sample after."""
+    plant = make_plant(harness)
+    states, _ = connect(harness)
+    harness.spin_until(lambda: len(states) > 100, 10.0)
+    assert not plant.claim.listening
+    subscribers = {info.node_name for info in
+                   harness.node.get_subscriptions_info_by_topic('/joint_states')}
+    assert 'plant' not in subscribers
+    intruder = harness.node.create_publisher(JointState, 'joint_states', 10)
+    harness.spin_until(lambda: plant.claim.listening, 5.0)    # a new publisher: probed
+    harness.spin_until(lambda: not plant.claim.listening, 5.0)
+    harness.node.destroy_publisher(intruder)

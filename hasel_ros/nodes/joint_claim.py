@@ -39,6 +39,10 @@ For a plant with the joints J on the (resolved) topic T in ROS domain D:
    that another process holds when the plant renames a joint (``watch``).
    A publisher discovered while the plant settled is not probed: two plants
    on two machines that settle at the same time, each silent, both start.
+
+The plant subscribes to T only while it settles and while it probes: between
+probes it takes none of its own samples back, so the claim costs nothing per
+sample.
 """
 
 import fcntl
@@ -116,18 +120,13 @@ class JointClaim:
         self._locked_elsewhere = ''     # a joint that another plant of this machine locks
         self._taken = set()             # of the joints, those heard from another node
         self._published = published
-        self._listening = False
         self._heard = 0
         self._probe = None              # (start s, own count at start, gids probed)
         self._known = set()
         self._intruders = set()
-        self.conflict = ''
+        self._subscription = None       # only while listening: the node's own samples
+        self.conflict = ''                # are not taken back between probes
         """Why another node seems to publish this joint ('' when none does)."""
-        # One subscription for the node's life (an EventsExecutor must not see
-        # subscriptions come and go); serialized, and read only while probing.
-        node.create_subscription(JointState, self._topic, self._on_message,
-                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT),
-                                 raw=True)
 
     def watch(self, joints):
         """Watch for the names ``joints`` from now on (the joint was renamed)."""
@@ -139,16 +138,28 @@ class JointClaim:
         """Give up the joints' locks (when the node goes)."""
         self._locks.take(())
 
+    @property
+    def listening(self):
+        """Whether the claim subscribes to the topic now (while settling or probing)."""
+        return self._subscription is not None
+
     def _listen(self):
         self._heard = 0
-        self._listening = True
+        if self._subscription is None:
+            self._subscription = self._node.create_subscription(
+                JointState, self._topic, self._on_message,
+                QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+
+    def _stop_listening(self):
+        if self._subscription is not None:
+            self._node.destroy_subscription(self._subscription)
+            self._subscription = None
 
     def _on_message(self, serialized):
-        if self._listening:
-            taken = self._joints.intersection(deserialize_message(serialized, JointState).name)
-            if taken:
-                self._heard += 1
-                self._taken |= taken
+        taken = self._joints.intersection(deserialize_message(serialized, JointState).name)
+        if taken:
+            self._heard += 1
+            self._taken |= taken
 
     def _publishers(self):
         return {bytes(info.endpoint_gid): f'{info.node_namespace.rstrip("/")}/{info.node_name}'
@@ -173,7 +184,7 @@ class JointClaim:
         emergency_stop.settle(
             self._node, lambda: settled() and self._node.count_publishers(self._topic) <= 1,
             done=lambda: self._heard)
-        self._listening = False
+        self._stop_listening()
         publishers = self._publishers()
         self._known = set(publishers)
         if not self._heard:
@@ -194,7 +205,7 @@ class JointClaim:
                 self._probe = (time.monotonic(), self._published(), new)
         elif time.monotonic() - self._probe[0] >= PROBE_TIME:
             start, own, probed = self._probe
-            self._listening = False
+            self._stop_listening()
             self._probe = None
             self._known |= probed
             if self._heard - (self._published() - own) > TOLERANCE:
