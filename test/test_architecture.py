@@ -15,10 +15,11 @@
 """
 The layers of doc/architecture.md, read off the source with ast.
 
-Low to high: settings and parallel; model; analysis; control; hardware and safety;
-config and the plant's loop; cli and nodes; testing.  A module imports only
-from its own layer or lower ones, the package's imports have no circle, no
-class is over 250 lines, no function over 60, and only cli imports dask.
+Low to high: settings and parallel; model; analysis; control; hardware, safety and
+the loop's transport; config and the plant's loop (in a thread or a process of its
+own); cli and nodes; testing.  A module imports only from its own layer or lower
+ones, the package's imports have no circle, no class is over 250 lines, no function
+over 60, and only cli imports dask.
 """
 
 import ast
@@ -33,8 +34,8 @@ LAYERS = {
     'model': 1,
     'analysis': 2, 'sensing': 2,
     'control': 3,
-    'hardware': 4, 'safety': 4,
-    'config': 5, 'plant_loop': 5,
+    'hardware': 4, 'safety': 4, 'loop_transport': 4,
+    'config': 5, 'plant_loop': 5, 'loop_process': 5,
     'cli': 6, 'nodes': 6,
     'testing': 7,
 }
