@@ -46,7 +46,9 @@ more than MISSED_SHARE of them.
 ``--in-loop`` runs both homes, one after the other, in each run, and in the
 plant's home a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
 (RMS error against the plant's own reference through the points, and the
-sine's phase lag).  ``--runs N`` repeats everything and ends with a count,
+sine's phase lag), and ends with how many runs of the in-loop inertial 3 %
+step met its goals beside issue 34's (>= 29 of 30 quiet, >= 27 of 30 with
+``--busy 2``, without real-time priority).  ``--runs N`` repeats everything and ends with a count,
 per step, of the runs that met its goals; ``--steps 0:3 1:3`` runs only
 those steps (% strain); ``--sampler-priority P`` gives the plant's sampling thread alone
 SCHED_FIFO P (its parameter sampler_priority); ``--busy K`` runs K CPU-bound
@@ -517,7 +519,9 @@ def main():
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             for _ in range(options.busy)]
     try:
-        tally(run_all(options), options.runs)
+        steps = run_all(options)
+        tally(steps, options.runs)
+        in_loop_goal(steps, options)
     finally:
         for process in busy:
             process.kill()
@@ -564,6 +568,24 @@ def tally(steps, runs):
     for label in dict.fromkeys(label for label, _ in steps):
         outcomes = [met for name, met in steps if name == label]
         print(f'  {label:55s} {sum(outcomes):3d} of {len(outcomes)}')
+
+
+IN_LOOP_STEP = 'plant   fig3_inertial 0->3 %'
+"""The label of the in-loop inertial 3 % step (issue 34's goal)."""
+
+
+def in_loop_goal(steps, options):
+    """Print the in-loop inertial 3 % step's runs that met its goals, beside issue 34's goal."""
+    outcomes = [met for name, met in steps if name == IN_LOOP_STEP]
+    if not outcomes:
+        return
+    goal, where = ((27, 'beside two CPU-bound processes') if options.busy >= 2
+                   else (29, 'quiet'))
+    priority = (f'sampler at SCHED_FIFO {options.sampler_priority}' if options.sampler_priority
+                else 'without real-time priority')
+    print(f'in-loop inertial 3 % step, {priority}, {options.busy} CPU-bound processes '
+          f'beside: {sum(outcomes)} of {len(outcomes)} met the goals (goal {where}: '
+          f'>= {goal} of 30)')
 
 
 if __name__ == '__main__':

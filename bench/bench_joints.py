@@ -33,7 +33,9 @@ holds when the rate is within 1 % of 1 kHz, the missed deadlines are no
 worse than the sleep loop's (within 1 per 10,000), no watchdog tripped and
 every joint's rise time was measured.  ``--realtime PRIORITY`` runs both the
 process and the sleep loop at that SCHED_FIFO priority (doc/realtime.md).
-Goal (issue 10): N >= 50.
+Goal (issue 10): N >= 50.  Then, per count, issue 34's goals: every joint
+>= 95 % of its samples (each joint_states message names all N), missed
+deadlines <= 2x the sleep loop's.
 
 Needs the environment of tools/env.sh (source it first).
 """
@@ -163,7 +165,7 @@ def main():
           f'{arguments.publish_rate:g} Hz')
     print(f'{"joints":>7s} {"states/s":>9s} {"missed/10k":>11s} {"trips":>6s} '
           f'{"command gap":>12s} {"rise times (first, last joint)":>31s} {"CPU":>6s}  holds')
-    largest = 0
+    largest, goals = 0, []
     for count in arguments.counts:
         result = run(node, count, arguments.seconds, arguments.publish_rate, prefix)
         rises = ', '.join(str(n) for n in result['rises'].values())
@@ -175,9 +177,14 @@ def main():
         print(f'{count:7d} {result["rate"]:9.1f} {result["missed"]:11.2f} '
               f'{result["trips"]:6d} {result["gap"] * 1e3:10.1f}ms {rises:>31s} '
               f'{100 * result["share"]:5.1f}%  {"yes" if holds else "no"}')
+        goals.append(f'{count} joints: every joint {result["rate"] / 10:.1f} % of its samples '
+                     f'(goal >= 95), missed deadlines '
+                     f'{result["missed"] / max(floor_missed, 1e-9):.1f}x the sleep loop\'s '
+                     '(goal <= 2)')
         if result['errors']:
             print(result['errors'][-2000:])
     print(f'largest count that holds: {largest} (goal >= 50)')
+    print('\n'.join(goals))
     node.destroy_node()
     rclpy.try_shutdown()
     lock.close()

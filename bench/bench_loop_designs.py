@@ -15,7 +15,7 @@
 """
 Where the plant's 1 kHz sample loop keeps its deadlines while the host's interpreter is busy.
 
-    python bench/bench_loop_designs.py [--joints 50] [--seconds 10] [--load 0]
+    python bench/bench_loop_designs.py [--joints 50] [--seconds 10] [--load 0] [--stops 20]
 
 Three designs of the loop of N simulated fig3_inertial joints at 1 kHz, each
 beside a host thread that never stops running Python (an executor that
@@ -36,13 +36,18 @@ priority):
 
 Beside a bare 1 kHz sleep loop in a process of its own, run in the same
 session.  Prints, per design, the samples taken per second, the missed
-deadlines per 10,000 and the longest gap between two samples.
+deadlines per 10,000 and the longest gap between two samples, then each
+beside the goals of issue 34 (every joint >= 95 % of its samples, missed
+deadlines <= 2x the sleep loop's); then the start-up to the first sample of
+the thread and of the process, and the time from latching the emergency stop
+in the host to the host holding the loop process's first sample at 0 V.
 
 Needs the environment of tools/env.sh (source it first).
 """
 
 import argparse
 import ctypes
+import functools
 import multiprocessing
 import os
 from pathlib import Path
@@ -142,15 +147,16 @@ def run_process(count, seconds):
     ring = SampleRing.create(count)
     context = multiprocessing.get_context('spawn')
     result = context.Queue()
-    child = context.Process(target=_loop_process, args=(count, seconds + 0.5, ring.name, result))
+    child = context.Process(target=_loop_process, args=(count, seconds, ring.name, result))
     child.start()
     stamps = []
 
     def drain():
         stamps.extend(sample.stamp_ns for sample in ring.read_new())
 
-    busy_host(seconds + 1.5, drain)
-    samples, missed = result.get(timeout=30)
+    while result.empty():               # busy from the child's start to its end
+        busy_host(0.05, drain)
+    samples, missed = result.get()
     child.join()
     ring.close()
     ring.unlink()
@@ -195,8 +201,21 @@ def _compiled_loop():
 
 
 def run_compiled(count, seconds):
-    """Run a numba loop without the GIL (no guards) in a thread of the busy host."""
+    """
+    Run a numba loop without the GIL (no guards) in a thread of the busy host.
+
+    With the ahead-of-time kernels (the install tree), whose entry points
+    numba cannot call, in a process on the source tree, where numba
+    compiles them.
+    """
     from hasel_ros.model import ensemble, integrator
+    if integrator.AHEAD_OF_TIME:
+        environment = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [str(REPO), os.environ.get('PYTHONPATH', '')]))
+        out = subprocess.run([sys.executable, __file__, '--compiled-only', '--joints', str(count),
+                              '--seconds', str(seconds)], env=environment, capture_output=True,
+                             text=True, check=True).stdout.split()
+        return int(out[0]), int(out[1]), float(out[2])
     run = _compiled_loop()
     actuators = _actuators(count)
     simulator = ensemble.BatchSimulator(actuators)
@@ -226,6 +245,54 @@ def run_sleep_loop(seconds):
     return samples, missed, 1.0 + worst_lag * 1e3
 
 
+def startup_and_stop(count, stops):
+    """
+    Return (thread s, process s, e-stop latencies s): start-up to the first sample, each design.
+
+    The latencies, through the loop process, ``stops`` times, (s, s): from
+    latching the emergency stop in the host to the deadline of the first
+    sample at 0 V, and to the host holding that sample.
+    """
+    from hasel_ros.hardware.backend import SimulatedBackend
+    from hasel_ros.loop_process import LoopProcess, LoopSpec
+    from hasel_ros.plant_loop import Sampler
+    from hasel_ros.safety import GuardLimits
+    start = time.monotonic()
+    first = threading.Event()
+    sampler = Sampler(_loop(count))
+    sampler.start(lambda sample: first.set())
+    first.wait()
+    thread = time.monotonic() - start
+    sampler.stop()
+    start = time.monotonic()
+    loop = LoopProcess(LoopSpec(tuple(f'j{i}' for i in range(count)),
+                                GuardLimits(6000.0, 2.0, 0.0), 6000.0, PERIOD_NS,
+                                functools.partial(SimulatedBackend, _actuators(count))))
+    try:
+        loop.request('configure', 6000.0)
+        loop.request('activate')
+        while not loop.take_samples():
+            time.sleep(1e-4)
+        process = time.monotonic() - start
+        latencies = []
+        for _ in range(stops):
+            loop.emergency_stop(False)
+            while not any(sample.applied[0] for sample in loop.take_samples()):
+                loop.offer([3000.0] * count)
+                time.sleep(1e-3)
+            latched = time.monotonic_ns()
+            loop.emergency_stop(True)
+            stopped = []
+            while not stopped:
+                time.sleep(1e-4)            # the host polls, leaving the cores to the loop
+                stopped = [sample for sample in loop.take_samples() if sample.applied[0] == 0.0]
+            latencies.append(((stopped[0].stamp_ns - latched) * 1e-9,
+                              (time.monotonic_ns() - latched) * 1e-9))
+    finally:
+        loop.close()
+    return thread, process, latencies
+
+
 def main():
     """Measure each design and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
@@ -233,18 +300,39 @@ def main():
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--load', type=int, default=0, metavar='N',
                         help='CPU-bound processes running beside (default 0)')
+    parser.add_argument('--stops', type=int, default=20,
+                        help='emergency stops timed through the loop process (default 20)')
+    parser.add_argument('--compiled-only', action='store_true', help=argparse.SUPPRESS)
     arguments = parser.parse_args()
+    if arguments.compiled_only:
+        print(*run_compiled(arguments.joints, arguments.seconds))
+        return 0
     load = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             for _ in range(arguments.load)]
     try:
         print(f'{os.cpu_count()} cores, {arguments.load} CPU-bound processes beside, '
               f'{arguments.joints} joints at 1 kHz for {arguments.seconds:g} s, host busy')
         print(f'{"design":>10s} {"samples/s":>10s} {"missed/10k":>11s} {"longest gap":>12s}')
+        results = {}
         for name, run in (('sleep', lambda n, s: run_sleep_loop(s)), ('thread', run_thread),
                           ('process', run_process), ('compiled', run_compiled)):
-            samples, missed, gap = run(arguments.joints, arguments.seconds)
+            samples, missed, gap = results[name] = run(arguments.joints, arguments.seconds)
             print(f'{name:>10s} {samples / arguments.seconds:10.1f} '
                   f'{1e4 * missed / max(samples + missed, 1):11.2f} {gap:10.2f}ms', flush=True)
+        due = arguments.seconds * 1e9 / PERIOD_NS
+        floor = results['sleep'][1]
+        for name in ('thread', 'process', 'compiled'):
+            samples, missed, _ = results[name]
+            print(f'{name}: every joint {100 * samples / due:.1f} % of its samples (goal >= 95), '
+                  f"missed deadlines {missed / max(floor, 1):.1f}x the sleep loop's (goal <= 2)")
+        thread, process, latencies = startup_and_stop(arguments.joints, arguments.stops)
+        print(f'start-up to the first sample: thread {thread * 1e3:.0f} ms, process '
+              f'{process * 1e3:.0f} ms ({process / thread:.0f}x)')
+        output, host = np.array(latencies).T * 1e3
+        print(f'emergency stop, {len(output)} stops, latched in the host -> the first 0 V '
+              f"sample's deadline: median {np.median(output):.2f} ms, worst {output.max():.2f} "
+              f'ms (goal: one sample, {PERIOD_NS * 1e-6:g} ms, plus the transport); -> that '
+              f'sample in the host: median {np.median(host):.2f} ms, worst {host.max():.2f} ms')
     finally:
         for process in load:
             process.kill()
