@@ -29,8 +29,10 @@ and talks to it through shared memory, without locks on the sample path:
 The backend, the guards and their limits live in the child: the host sends
 them once (LoopSpec) and may change only the runtime limits (set_limits()),
 within the read-only ones the child checks itself.  Safety across the split:
-the host gone (its pipe closes, or the child's parent changes) brings every
-output to 0 V at the next sample, closes the backend and ends the child; a
+the host gone (its pipe closes, or the child's parent changes) or a SIGTERM
+to the child brings every output to 0 V at the next sample, closes the
+backend and ends the child (Ctrl-C, which reaches the whole process group,
+is left to the host, which stops the child in order); a
 host that stalls sends no commands, and the guards' watchdog holds 0 V after
 command_timeout; the child gone is ``failure`` on the host.  The host creates
 and removes the shared memory; if it is killed, multiprocessing's resource
@@ -41,6 +43,7 @@ from dataclasses import dataclass
 import multiprocessing
 from multiprocessing import shared_memory
 import os
+import signal
 import sys
 import threading
 import time
@@ -195,6 +198,8 @@ class _LoopChild:
                               hardware=spec.hardware, stamp_origin_ns=origin)
         self.sampler = Sampler(self.loop)
         self.host_lost = threading.Event()
+        self.terminated = threading.Event()
+        """SIGTERM came: the loop ends at 0 V."""
         self._stopped = False           # the emergency stop as last read
 
     def host_gone(self):
@@ -261,7 +266,7 @@ class _LoopChild:
         """Answer the host's requests until it stops the loop or goes."""
         connection.send(('started', None))
         try:
-            while not self.host_gone():
+            while not (self.host_gone() or self.terminated.is_set()):
                 if not connection.poll(0.05):
                     continue
                 request, *arguments = connection.recv()
@@ -287,16 +292,22 @@ class _LoopChild:
                             last.applied)
         loop.deactivate()
         loop.cleanup()
-        if self.host_lost.is_set():
-            self.log.info('host gone: stopped at 0 V')
+        if self.host_lost.is_set() or self.terminated.is_set():
+            self.log.info(f'{"host gone" if self.host_lost.is_set() else "SIGTERM"}: '
+                          'stopped at 0 V')
 
 
 def _child(spec, ring_name, box_name, connection, host_pid):
-    """Run the loop in the child until the host stops it or goes."""
+    """Run the loop in the child until the host stops it, goes, or SIGTERM ends it."""
+    # Ctrl-C reaches the terminal's whole process group: the host stops the
+    # loop in order.  SIGTERM to the child alone ends it at 0 V, as the host's
+    # death does.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     child = _LoopChild(spec, ring_name, box_name, host_pid)
+    signal.signal(signal.SIGTERM, lambda number, frame: child.terminated.set())
     child.serve(connection)
     child.stop()
-    if not child.host_lost.is_set():
+    if not (child.host_lost.is_set() or child.terminated.is_set()):
         connection.send(('ok', child.status()))
     child.ring.close()
     child.box.close()
@@ -319,9 +330,11 @@ class LoopProcess:
         self.process.start()
         child_end.close()
         self._closed = False
-        if not self._connection.poll(START_TIMEOUT):
-            self.close()
-            raise RuntimeError(f'the plant loop process did not start in {START_TIMEOUT:g} s')
+        deadline = time.monotonic() + START_TIMEOUT
+        while not self._connection.poll(0.05):
+            if not self.process.is_alive() or time.monotonic() > deadline:
+                self.close()
+                raise RuntimeError('the plant loop process did not start (see its log)')
         self._connection.recv()
 
     @property

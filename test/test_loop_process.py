@@ -186,3 +186,18 @@ def test_a_killed_host_brings_the_outputs_to_0_v_and_leaves_no_process_or_segmen
     while time.monotonic() < end and (_segment(ring).exists() or _segment(box).exists()):
         time.sleep(0.05)
     assert not _segment(ring).exists() and not _segment(box).exists()
+
+
+def test_sigterm_to_the_loop_process_ends_it_at_0_v_and_ctrl_c_is_left_to_the_host(loop):
+    loop.request('configure', 6000.0)
+    loop.request('activate')
+    _commanded(loop)
+    os.kill(loop.process.pid, signal.SIGINT)       # the terminal's Ctrl-C: ignored
+    _commanded(loop, seconds=0.2)
+    assert loop.failure == '' and loop.request('status')['outputs'] == [3000.0, 3000.0]
+    os.kill(loop.process.pid, signal.SIGTERM)
+    loop.process.join(5.0)
+    assert loop.process.exitcode == 0
+    samples = _samples_until(loop, lambda s: s and s[-1].applied.tolist() == [0.0, 0.0], 1.0)
+    assert samples[-1].applied.tolist() == [0.0, 0.0]
+    assert 'plant loop process ended (exit code 0)' in loop.failure
