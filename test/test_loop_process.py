@@ -15,6 +15,7 @@
 """The plant's loop in a process of its own: samples, commands and safety across the split."""
 
 import functools
+import json
 import os
 from pathlib import Path
 import signal
@@ -33,12 +34,12 @@ TIMEOUT = 0.2
 """command_timeout of the loops here, s."""
 
 HOST = r"""
-import functools, sys, time
+import functools, json, sys, time
 from hasel_ros.hardware.backend import SimulatedBackend
 from hasel_ros.loop_process import LoopProcess, LoopSpec
 from hasel_ros.model.actuator import Actuator
 from hasel_ros.safety import GuardLimits
-actuator = Actuator(**eval(sys.argv[1]))
+actuator = Actuator(**json.loads(sys.argv[1]))
 spec = LoopSpec(('a', 'b'), GuardLimits(6000.0, 0.2, 0.0), 6000.0, 1_000_000,
                 functools.partial(SimulatedBackend, [actuator, actuator]))
 loop = LoopProcess(spec)
@@ -168,8 +169,8 @@ def test_a_loop_process_that_dies_is_a_failure_and_leaves_no_segment(loop):
 def test_a_killed_host_brings_the_outputs_to_0_v_and_leaves_no_process_or_segment(
         inertial):
     fields = {name: getattr(inertial, name) for name in inertial.__dataclass_fields__}
-    host = subprocess.Popen([sys.executable, '-c', HOST, repr(fields)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    host = subprocess.Popen([sys.executable, '-c', HOST, json.dumps(fields)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     child, ring, box = host.stdout.readline().split()
     time.sleep(0.3)
     killed = time.monotonic()
