@@ -484,3 +484,18 @@ def test_the_log_says_the_limit_the_clamp_the_value_and_what_is_wrong(harness):
     wrong = ('refused goal: 2 names but 1 effort (control_mode voltage takes one effort per '
              'name)')
     harness.spin_until(lambda: wrong in plant_log(logs, Log.WARN), 10.0)
+
+
+def test_the_plant_takes_its_own_joint_states_back_only_while_it_probes(harness):
+    """The joint claim subscribes while it settles and probes, not for every sample after."""
+    plant = make_plant(harness)
+    states, _ = connect(harness)
+    harness.spin_until(lambda: len(states) > 100, 10.0)
+    assert not plant.claim.listening
+    subscribers = {info.node_name for info in
+                   harness.node.get_subscriptions_info_by_topic('/joint_states')}
+    assert 'plant' not in subscribers
+    intruder = harness.node.create_publisher(JointState, 'joint_states', 10)
+    harness.spin_until(lambda: plant.claim.listening, 5.0)    # a new publisher: probed
+    harness.spin_until(lambda: not plant.claim.listening, 5.0)
+    harness.node.destroy_publisher(intruder)
