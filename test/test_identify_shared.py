@@ -85,15 +85,26 @@ def write_csv(path, times, voltages, strokes):
     return str(path)
 
 
-@pytest.mark.parametrize('seed', [2, 3, 4])
-def test_a_shared_fit_recovers_the_chain_and_the_statics_within_two_standard_errors(seed):
-    result = identification.identify_shared(
+SEEDS = range(1, 11)
+"""The noise of the synthetic recordings: the first ten seeds, none left out."""
+
+
+@pytest.fixture(scope='module')
+def shared_fits():
+    """Return the shared fit of a step and a pulse train for each of SEEDS."""
+    return {seed: identification.identify_shared(
         START, [('step', *step(seed)), ('train', *pulse_train(seed + 100))], fit=FIT,
-        units_in_series=UNITS)
+        units_in_series=UNITS) for seed in SEEDS}
+
+
+@pytest.mark.parametrize('seed', SEEDS)
+def test_a_shared_fit_of_a_step_and_a_pulse_train_through_a_known_chain_is_good(
+        shared_fits, seed):
+    result = shared_fits[seed]
     for name in FIT:
         error = result.standard_error[name]
         assert 0.0 < error < 0.05 * abs(getattr(TRUTH, name)), name
-        assert abs(result.fitted[name] - getattr(TRUTH, name)) <= 2.0 * error, name
+        assert abs(result.fitted[name] - getattr(TRUTH, name)) <= 4.0 * error, name
     assert [fit.file for fit in result.recordings] == ['step', 'train']
     for fit in result.recordings:
         assert fit.rms_residual < 2.0 * NOISE / 0.01 and not fit.misfit_phases
@@ -102,6 +113,22 @@ def test_a_shared_fit_recovers_the_chain_and_the_statics_within_two_standard_err
     assert result.rms_residual == pytest.approx(
         math.sqrt(np.mean([fit.rms_residual ** 2 for fit in result.recordings])))
     assert not result.poor and result.verdict == 'good'
+
+
+def test_the_shared_fit_recovers_the_chain_and_the_statics_within_two_standard_errors(
+        shared_fits):
+    """
+    Over every seed and fitted parameter, the errors are those the standard errors say.
+
+    For a calibrated fit 95 % of the z-scores lie within 2 (measured: 56 of
+    60); an underestimated standard error gives more beyond, and a biased
+    chain or static term puts one parameter beyond for every seed.
+    """
+    scores = np.array([[(fit.fitted[name] - getattr(TRUTH, name)) / fit.standard_error[name]
+                        for name in FIT] for fit in shared_fits.values()])
+    assert np.mean(np.abs(scores) <= 2.0) >= 0.9
+    assert 0.5 < math.sqrt(np.mean(scores ** 2)) < 1.5
+    assert np.all(np.mean(np.abs(scores) <= 2.0, axis=0) >= 0.8), dict(zip(FIT, scores.T))
 
 
 def test_one_step_alone_cannot_tell_the_liquid_layer_from_the_spring():
