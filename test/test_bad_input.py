@@ -31,7 +31,7 @@ import pytest
 
 from hasel_ros.cli import analyze, predict, simulate
 from hasel_ros.model import prediction
-from hasel_ros.model.actuator import ACTUATOR_SETTINGS
+from hasel_ros.model.actuator import ACTUATOR_SETTINGS, MEASUREMENT_CHAIN
 from hasel_ros.model.simulator import simulate as simulate_model
 from hasel_ros.nodes import diagnostics
 from hasel_ros.nodes.observer import ObserverNode
@@ -99,7 +99,10 @@ def test_simulate_exits_0_or_2_within_the_budget(capsys, small_budget, arguments
     event(f'exit {status}')
     if status == 0:
         rows = out.splitlines()
-        assert rows[0] in ('time,voltage,stroke,strain', 'time,voltage,stroke,strain,current')
+        sensed = 'time,voltage,stroke,strain' + (',actuator_stroke' if any(
+            name in MEASUREMENT_CHAIN and float(value) != 0.0
+            for name, value in (setting.split('=') for setting in actuator[1::2])) else '')
+        assert rows[0] in (sensed, sensed + ',current')
         assert 2 <= len(rows) - 1 <= BUDGET
         assert np.all(np.isfinite(np.loadtxt(rows[1:], delimiter=',', ndmin=2)))
         assert not summary or 't_R (ms)' in err
