@@ -16,6 +16,7 @@
 
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import time
@@ -146,6 +147,38 @@ class Harness:
             if time.monotonic() > deadline:
                 pytest.fail(f'timed out after {timeout} s: {condition.__doc__ or condition}')
             self.executor.spin_once(timeout_sec=0.01)
+
+
+class LoggedLines:
+    """
+    The lines that the in-process nodes' loggers write to standard error (pytest's capfd).
+
+    Not /rosout: rcl keeps one rosout publisher per logger name, and a node
+    destroyed while a newer one of the same name lives unregisters it, so
+    that the newer node's lines never reach the topic (rcl's own warning in
+    logging_rosout.c, ros2/rcl#984); a test file creates one plant after another.
+    """
+
+    LINE = re.compile(r'^\[(?P<level>[A-Z]+)\] \[[0-9.]+\] \[(?P<name>[^\]]+)\]: (?P<text>.*)$')
+
+    def __init__(self, capfd):
+        """Read from ``capfd``."""
+        self._capfd, self._lines = capfd, []
+
+    def texts(self, name, level=None):
+        """Return node ``name``'s lines so far, of ``level`` ('INFO', 'WARN', ...) if given."""
+        for line in self._capfd.readouterr().err.splitlines():
+            match = self.LINE.match(line)
+            if match:
+                self._lines.append((match['name'], match['level'], match['text']))
+        return [text for node, kind, text in self._lines
+                if node == name and level in (None, kind)]
+
+
+@pytest.fixture
+def logged(capfd):
+    """Return the LoggedLines of the test's in-process nodes."""
+    return LoggedLines(capfd)
 
 
 @pytest.fixture

@@ -339,11 +339,10 @@ def test_inactive_it_publishes_the_device_at_its_rate_at_0_volts_also_after_a_tr
     assert len(voltages(device)) == tripped and not armed(device)   # nothing written since
 
 
-def test_activate_after_the_device_died_is_one_error_naming_the_cause(emulator, harness):
-    from rcl_interfaces.msg import Log
+def test_activate_after_the_device_died_is_one_error_naming_the_cause(emulator, harness,
+                                                                   logged):
     device = emulator()
     plant = serial_plant(harness, device.link)
-    logs = harness.record(Log, '/rosout')
     states = harness.record(JointState, 'joint_states')
     arrays = harness.record(DiagnosticArray, '/diagnostics')
     assert plant.trigger_configure() == SUCCESS
@@ -357,10 +356,10 @@ def test_activate_after_the_device_died_is_one_error_naming_the_cause(emulator, 
         return status is not None and status.level == status.WARN and (
             'reading fails: serial error or disconnect' in status.message)
     harness.spin_until(reading_fails, 10.0)
-    before = len(logs)
+    before = len(logged.texts('plant', 'ERROR'))
     assert plant.trigger_activate() != SUCCESS
     harness.spin_for(0.5)
-    errors = [log.msg for log in logs[before:] if log.name == 'plant' and log.level == Log.ERROR]
+    errors = logged.texts('plant', 'ERROR')[before:]
     assert len(errors) == 1, errors
     assert errors[0].startswith('activate failed, holding 0 V: serial error or disconnect')
     assert str(device.link) in errors[0] and 'Errno' in errors[0]

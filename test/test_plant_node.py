@@ -16,7 +16,6 @@
 
 import functools
 import math
-import re
 import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -457,53 +456,27 @@ def test_without_autostart_it_waits_unconfigured_and_publishes_once_configured(h
     assert stamps == sorted(stamps)
 
 
-class PlantLog:
-    """
-    The plant's log lines as rclpy writes them to standard error (pytest's ``capfd``).
-
-    Not /rosout: rcl keeps one rosout publisher per logger name, and a node
-    named ``plant`` destroyed while the next one lives unregisters it, so
-    that the newer node's lines never reach the topic (rcl's own warning in
-    logging_rosout.c, ros2/rcl#984); a suite creates one plant after another.
-    """
-
-    LINE = re.compile(r'^\[(?P<level>[A-Z]+)\] \[[0-9.]+\] \[plant\]: (?P<text>.*)$')
-
-    def __init__(self, capfd):
-        """Read from ``capfd``."""
-        self._capfd, self._lines = capfd, []
-
-    def texts(self, level=None):
-        """Return the plant's lines so far, of ``level`` ('INFO', 'WARN', ...) if given."""
-        for line in self._capfd.readouterr().err.splitlines():
-            match = self.LINE.match(line)
-            if match:
-                self._lines.append((match['level'], match['text']))
-        return [text for kind, text in self._lines if level in (None, kind)]
-
-
-def test_the_log_says_the_limit_the_clamp_the_value_and_what_is_wrong(harness, capfd):
-    log = PlantLog(capfd)
+def test_the_log_says_the_limit_the_clamp_the_value_and_what_is_wrong(harness, logged):
     make_plant(harness)
     commander = Commander(harness, harness.node.create_publisher(Float64, 'voltage_command', 10),
                           1e300)
     clamp = 'clamped voltage command: 1e+300 V clamped to 10000 V (max_voltage 10000 V)'
-    harness.spin_until(lambda: clamp in log.texts('WARN'), 10.0)
-    configured = [text for text in log.texts('INFO') if text.startswith('configured')]
+    harness.spin_until(lambda: clamp in logged.texts('plant', 'WARN'), 10.0)
+    configured = [text for text in logged.texts('plant', 'INFO') if text.startswith('configured')]
     assert len(configured) == 1 and configured[0].endswith(
         'up to 10000 V (max_voltage; the device has no limit of its own); inactive: read at '
         '0 V, disarmed')
     harness.spin_for(2.5)                           # 50 clamped commands a second
-    assert 2 <= log.texts('WARN').count(clamp) <= 5             # at most 1 Hz
+    assert 2 <= logged.texts('plant', 'WARN').count(clamp) <= 5             # at most 1 Hz
     commander.volts = math.inf
     refused = 'refused voltage command: non-finite or non-numeric command inf'
-    harness.spin_until(lambda: refused in log.texts('WARN'), 10.0)
+    harness.spin_until(lambda: refused in logged.texts('plant', 'WARN'), 10.0)
     commander.volts = None
     goals = harness.node.create_publisher(JointState, 'joint_commands', 10)
     goals.publish(JointState(name=['hasel', 'other'], effort=[1000.0]))
     wrong = ('refused goal: 2 names but 1 effort (control_mode voltage takes one effort per '
              'name)')
-    harness.spin_until(lambda: wrong in log.texts('WARN'), 10.0)
+    harness.spin_until(lambda: wrong in logged.texts('plant', 'WARN'), 10.0)
 
 
 def test_the_plant_takes_its_own_joint_states_back_only_while_it_probes(harness):
