@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pytest
+from test_plant_loop import Log
 
 from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.hardware import protocol
@@ -178,19 +179,6 @@ def probed_loop(max_voltage=10000.0):
     loop.sensing = JointSensing([SelfSensing(PouchStack(actuator), PERIOD, probe=PROBE)],
                                 [False])
     return loop
-
-
-class Log:
-    """A PlantLoop log that keeps its lines."""
-
-    def __init__(self):
-        self.lines = []
-
-    def info(self, message, throttle=False):
-        """Keep a line."""
-        self.lines.append(message)
-
-    warning = error = info
 
 
 def test_the_plants_probe_is_within_max_voltage_and_zero_under_an_emergency_stop():
