@@ -371,7 +371,7 @@ class PlantLoop:
             stamp_ns = self.device_clock.stamp_ns(self.stamp_ns(index), float(readings.time[0]))
             if stamp_ns is None:
                 return None
-            probes = None if _probes(self.sensing, 0.0) is None else np.array(self.guards.probes)
+            probes = np.array(self.guards.probes) if _probing(self.sensing) else None
             return PlantSample(stamp_ns, readings, np.array(applied), sensed, probes)
 
     def _take_command(self):
@@ -443,9 +443,12 @@ def _probes(sensing, sample_time):
     guard (hasel_ros.safety.VoltageGuard.update): within max_voltage and the
     slew limit, 0 V while held.
     """
-    if sensing is None or not sensing.probing:
-        return None
-    return sensing.probe_voltages(sample_time)
+    return sensing.probe_voltages(sample_time) if _probing(sensing) else None
+
+
+def _probing(sensing):
+    """Return whether a JointSensing (or None) probes any joint."""
+    return sensing is not None and sensing.probing
 
 
 def read_at_zero(loop, index):
