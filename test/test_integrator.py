@@ -34,10 +34,20 @@ from hasel_ros.model.simulator import ActuatorSimulator, simulate
 REPO = Path(__file__).resolve().parent.parent
 
 
-@pytest.mark.parametrize('k_s', [0.0, 800.0])
+def _params(k_g, k_v, restoring=(0.0, 0.0, 0.0)):
+    """A parameter array with k_g, k_v (1/s^2, 1/s) and the restoring force's c_1..c_3."""
+    params = np.zeros(integrator.PARAM_SIZE)
+    params[integrator.PARAM_GRAVITY] = k_g
+    params[integrator.PARAM_VISCOUS] = k_v
+    params[integrator.PARAM_RESTORING:integrator.PARAM_CONDUCTANCE] = restoring
+    return params
+
+
+@pytest.mark.parametrize('restoring', [(0.0, 0.0, 0.0), (800.0, 0.0, 0.0), (800.0, -3e3, 5e4)])
 @pytest.mark.parametrize('alpha', [0.25, 0.6, 1.2, 1.55])
-def test_analytic_jacobian_and_shape_match_finite_differences(alpha, k_s):
+def test_analytic_jacobian_and_shape_match_finite_differences(alpha, restoring):
     k_e, k_g, k_v, rate = 300.0, 245.0, 50.0, -2.0
+    params = _params(k_g, k_v, restoring)
     step = 1e-6
     x1, x2, x3, z1, z2, s, s1 = integrator.shape(alpha)
     assert (x1, x2, z1) == pytest.approx(geometry.derivatives(alpha), rel=1e-12)
@@ -45,14 +55,15 @@ def test_analytic_jacobian_and_shape_match_finite_differences(alpha, k_s):
     above, below = integrator.shape(alpha + step), integrator.shape(alpha - step)
     assert (x3, z2, s1) == pytest.approx(
         [(above[i] - below[i]) / (2 * step) for i in (1, 3, 5)], rel=1e-6)
-    accel, f_alpha, f_rate = integrator.jacobian(alpha, rate, k_e, k_g, k_v, k_s)
+    accel, f_alpha, f_rate = integrator.jacobian(alpha, rate, k_e, params)
     coefficients = dynamics.Coefficients(k_g, k_e, k_v)
-    restoring = k_s * float(geometry.stroke(alpha)) / geometry.derivatives(alpha)[0]
-    assert accel == pytest.approx(dynamics.acceleration(alpha, rate, coefficients) - restoring,
-                                  rel=1e-12)
+    stroke = float(geometry.stroke(alpha))
+    spring = sum(c * stroke ** n for n, c in enumerate(restoring, 1))
+    assert accel == pytest.approx(dynamics.acceleration(alpha, rate, coefficients)
+                                  - spring / geometry.derivatives(alpha)[0], rel=1e-12)
 
     def acceleration(a, r):
-        return integrator.acceleration(a, r, k_e, k_g, k_v, k_s)
+        return integrator.acceleration(a, r, k_e, params)
 
     assert f_alpha == pytest.approx((acceleration(alpha + step, rate)
                                      - acceleration(alpha - step, rate)) / (2 * step), rel=1e-5)
@@ -64,8 +75,8 @@ def test_rodas4_converges_with_fourth_order():
     def end(steps):
         alpha, rate = 1.05, 0.0
         for _ in range(steps):
-            alpha, rate, *_ = integrator.rodas4_step(alpha, rate, 0.1 / steps, 300.0, 245.0, 0.5,
-                                                   0.0)
+            alpha, rate, *_ = integrator.rodas4_step(alpha, rate, 0.1 / steps, 300.0,
+                                                   _params(245.0, 0.5))
         return alpha
 
     exact = end(20000)

@@ -26,43 +26,13 @@ import math
 
 import numpy as np
 
-from hasel_ros.model import dynamics, geometry, sensor_chain
+from hasel_ros.model import dynamics, geometry, sensor_chain, terms
 from hasel_ros.settings import Setting
 
-ACTUATOR_SETTINGS = {
-    'width': Setting(math.nan, 'm', 'shell width w', low=1e-3, high=1.0),
-    'length': Setting(math.nan, 'm', 'shell length L', low=1e-3, high=1.0),
-    'film_thickness': Setting(math.nan, 'm', 'shell film thickness h', low=1e-6, high=1e-3),
-    'relative_permittivity': Setting(math.nan, '-', 'film relative permittivity eps_r',
-                                     low=1.0, high=100.0),
-    'viscosity': Setting(math.nan, 'Pa s', 'dynamic viscosity mu of the liquid dielectric',
-                         low=1e-5, high=1e3),
-    'load_mass': Setting(math.nan, 'kg', 'suspended load mass M', low=1e-3, high=100.0),
-    'eta': Setting(2.85, '-', 'fitting factor eta of the viscous dissipation (eq. 8)',
-                   low=1e-3, high=1e3),
-    'gravity': Setting(9.81, 'm/s^2', 'gravitational acceleration g', low=0.1, high=100.0),
-    'amplitude': Setting(6000.0, 'V', 'drive voltage amplitude Phi', low=1.0, high=5e4),
-    'series_resistance': Setting(0.0, 'Ohm', "resistance R between the amplifier and the "
-                                 "actuator, the amplifier's output resistance included "
-                                 '(0 = an ideal voltage source)', low=0.0, high=1e12),
-    'current_limit': Setting(0.0, 'A', "the amplifier's current limit (0 = none)", low=0.0,
-                             high=1.0),
-    'stiffness': Setting(0.0, 'N/m', 'linear restoring force on the stroke, rest at zero '
-                         'stroke: shell, frame, tendon or bias spring (0 = none)', low=0.0,
-                         high=1e6),
-    'leakage_resistance': Setting(0.0, 'Ohm', "the actuator's leakage resistance across its "
-                                  'terminals (0 = none)', low=0.0, high=1e16),
-    'liquid_layer': Setting(0.0, 'm', 'thickness of the liquid dielectric left between the '
-                            'zipped films, in series with them (0 = none)', low=0.0, high=1e-3),
-    'sensor_window': Setting(0.0, 's', 'length of the moving average over which the stroke '
-                             'sensor reports the stroke (0 = none)', low=0.0, high=10.0),
-    'sensor_time_constant': Setting(0.0, 's', "time constant of the stroke sensor's "
-                                    'first-order lag (0 = none)', low=0.0, high=10.0),
-    'sensor_delay': Setting(0.0, 's', "the stroke sensor's delay (0 = none)", low=0.0,
-                            high=10.0),
-    'stroke_offset': Setting(0.0, 'm', 'constant the stroke sensor adds to the stack stroke '
-                             '(0 = none)', low=-1.0, high=1.0),
-}
+TERMS = terms.frozen_terms()
+"""The model's terms (hasel_ros.model.terms), the Actuator's fields; closed to registering now."""
+
+ACTUATOR_SETTINGS = {name: term.setting for name, term in TERMS.items()}
 """
 The actuator parameters as Settings: unit, meaning, allowed closed range.
 
@@ -71,19 +41,19 @@ From series_resistance on, the model's terms (doc/model.md), each off at 0:
 EXTENSIONS, the liquid layer and the MEASUREMENT_CHAIN.
 """
 
-EXTENSIONS = ('series_resistance', 'current_limit', 'stiffness', 'leakage_resistance')
+EXTENSIONS = terms.names(*terms.EXTENSION_KINDS)
 """
 The model's extensions of the dynamics, off at 0 (doc/model.md): the joint's
 values, which PouchStack.model_pouch shares out among its pouches.
 """
 
-MEASUREMENT_CHAIN = ('sensor_window', 'sensor_time_constant', 'sensor_delay', 'stroke_offset')
+MEASUREMENT_CHAIN = terms.names('measurement')
 """
 What the stroke sensor does to the stack's stroke, off at 0 (hasel_ros.model.sensor_chain,
 doc/model.md): they change what it reports, never the actuator's state.
 """
 
-ELECTRICAL = ('series_resistance', 'current_limit', 'leakage_resistance')
+ELECTRICAL = terms.names('electrical')
 """The extensions of the amplifier's circuit: with any of them the pouch's charge is a state."""
 
 LIQUID_PERMITTIVITY = 2.7
@@ -117,28 +87,27 @@ def check_parameter(name, value):
         raise ParameterError(str(error)) from None
 
 
-@dataclass(frozen=True)
-class Actuator:
-    """A Peano-HASEL actuator under a hanging load; SI units, validated on creation."""
+def _term_fields(cls):
+    """Give ``cls`` a float field per term of TERMS, in order; the term's default if it has one."""
+    for name, setting in ACTUATOR_SETTINGS.items():
+        cls.__annotations__[name] = float
+        if not math.isnan(setting.default):
+            setattr(cls, name, setting.default)
+    return cls
 
-    width: float
-    length: float
-    film_thickness: float
-    relative_permittivity: float
-    viscosity: float
-    load_mass: float
-    eta: float = ACTUATOR_SETTINGS['eta'].default
-    gravity: float = ACTUATOR_SETTINGS['gravity'].default
-    amplitude: float = ACTUATOR_SETTINGS['amplitude'].default
-    series_resistance: float = 0.0
-    current_limit: float = 0.0
-    stiffness: float = 0.0
-    leakage_resistance: float = 0.0
-    liquid_layer: float = 0.0
-    sensor_window: float = 0.0
-    sensor_time_constant: float = 0.0
-    sensor_delay: float = 0.0
-    stroke_offset: float = 0.0
+
+@dataclass(frozen=True)
+@_term_fields
+class Actuator:
+    """
+    A Peano-HASEL actuator under a hanging load; SI units, validated on creation.
+
+    Its fields are the terms of hasel_ros.model.terms (ACTUATOR_SETTINGS), in
+    their order: width, length, film_thickness, relative_permittivity,
+    viscosity and load_mass without a default, then the rest, each at its own.
+    """
+
+    __annotations__ = {}
 
     def __post_init__(self):
         """Validate every field (ParameterError on the first bad one)."""
@@ -218,7 +187,8 @@ class Actuator:
     def describe_extensions(self):
         """Return the dynamics' terms that are on, in words ('the paper's model': none)."""
         on = [f'{name} {getattr(self, name):g} {ACTUATOR_SETTINGS[name].unit}'
-              for name in (*EXTENSIONS, 'liquid_layer') if getattr(self, name)]
+              for name in terms.names(*terms.EXTENSION_KINDS, 'dielectric')
+              if getattr(self, name)]
         return 'the model with ' + ', '.join(on) if on else "the paper's model"
 
     @property
@@ -235,8 +205,19 @@ class Actuator:
 
     @property
     def elastic_ratio(self):
-        """Stiffness against the load, kappa = stiffness L / (M g), dimensionless."""
-        return self.stiffness * self.length / (self.load_mass * self.gravity)
+        """
+        The mechanical terms' force against the load: (kappa_1, ..., kappa_n), dimensionless.
+
+        kappa_n = a_n L^n / (M g), a_n the coefficient of x^n of the restoring
+        force (hasel_ros.model.terms: force_power n; stiffness: n = 1), so that
+        the force is M g sum kappa_n (x / L)^n.  What hasel_ros.model.geometry
+        takes as ``kappa``.
+        """
+        ratios = [0.0] * terms.RESTORING_POWERS
+        for name, power in terms.force_terms():
+            ratios[power - 1] += getattr(self, name) * self.length ** power / (
+                self.load_mass * self.gravity)
+        return tuple(ratios)
 
     @property
     def zipped_capacitance(self):
@@ -287,6 +268,11 @@ class Actuator:
             gravity=self.gravity / self.length,
             electrostatic=self.gravity / self.length * self.phi(voltage) / 4.0,
             viscous=24.0 * self.eta * self.viscosity * self.width / self.load_mass)
+
+
+def stack_scaled(value, power, units):
+    """Return the model pouch's value of a joint's ``value``: stack power ``power``, ``units``."""
+    return value * units ** power if power >= 0 else value / units ** -power
 
 
 UNITS_IN_SERIES = Setting(1, '', 'identical pouches stacked under one load', low=1, high=100)
@@ -358,17 +344,17 @@ class PouchStack:
         carries the load and the whole restoring force, stiffness x the stack's
         stroke = (units x stiffness) x its own, and takes 1/units of the
         amplifier's current, through units x series_resistance, with
-        current_limit / units and units x leakage_resistance.  For one pouch,
-        the pouch itself.
+        current_limit / units and units x leakage_resistance: each term times
+        units ** its stack_power (hasel_ros.model.terms).  For one pouch, the
+        pouch itself.
         """
         units = self.units_in_series
         pouch = self.pouch
         if units == 1 or not any(getattr(pouch, name) for name in EXTENSIONS):
             return pouch
-        return pouch.with_values(series_resistance=units * pouch.series_resistance,
-                                 current_limit=pouch.current_limit / units,
-                                 stiffness=units * pouch.stiffness,
-                                 leakage_resistance=units * pouch.leakage_resistance)
+        return pouch.with_values(**{name: stack_scaled(getattr(pouch, name), term.stack_power,
+                                                       units)
+                                    for name, term in TERMS.items() if term.stack_power})
 
     def reported_stroke(self, times, pouch_strokes):
         """

@@ -126,13 +126,20 @@ def elastic_phi(alpha, kappa):
     """
     Return the phi whose equilibrium is at ``alpha`` (rad), stiffness ratio ``kappa``.
 
-    phi = 4 (x' / z') (1 + kappa x / L) with x' / z' = (1 - cos alpha) / cos alpha:
-    the load and the linear restoring force (kappa = stiffness L / (M g)) against
-    the electrostatic force.  kappa = 0 gives the paper's closed form.
+    phi = 4 (x' / z') (1 + sum_n kappa_n (x / L)^n) with x' / z' = (1 - cos alpha) / cos alpha:
+    the load and the restoring force against the electrostatic force.  ``kappa``:
+    one ratio (kappa_1 = stiffness L / (M g)) or a sequence (kappa_1, kappa_2,
+    ...) of the mechanical terms' powers (Actuator.elastic_ratio).  kappa = 0
+    gives the paper's closed form.
     """
     alpha = np.asarray(alpha, dtype=float)
     closed = 4.0 * (1.0 - np.cos(alpha)) / np.cos(alpha)
-    return closed * (1.0 + kappa * stroke(alpha)) if kappa else closed
+    if not np.any(kappa):
+        return closed
+    x = stroke(alpha)
+    restoring = sum(ratio * x ** power for power, ratio in enumerate(np.atleast_1d(kappa), 1)
+                    if ratio)
+    return closed * (1.0 + restoring)
 
 
 def equilibrium_alpha(phi, kappa=0.0):
@@ -145,7 +152,7 @@ def equilibrium_alpha(phi, kappa=0.0):
     there) the shell stays at ALPHA_UNZIPPED.
     """
     phi = np.asarray(phi, dtype=float)
-    if kappa:
+    if np.any(kappa):
         low = np.full(phi.shape, ALPHA_UNZIPPED)
         high = np.full(phi.shape, ALPHA_ZIPPED * (1.0 - 1e-15))
         for _ in range(64):
@@ -209,6 +216,6 @@ def phi_for_strain(target_strain, kappa=0.0):
     if target == 0.0:
         return 0.0
     alpha = alpha_at_strain(target)
-    if kappa:
+    if np.any(kappa):
         return float(elastic_phi(alpha, kappa))
     return 4.0 * (1.0 - math.cos(alpha)) / math.cos(alpha)
