@@ -27,8 +27,6 @@ import math
 import numbers
 import re
 
-import numpy as np
-
 NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 """A name in a ``names`` setting: one ROS name token, usable in topic and parameter names."""
 
@@ -85,6 +83,9 @@ class Setting:
 
     def check(self, name, value):
         """Return ``value`` converted to the setting's type; ValueError naming ``name`` if bad."""
+        # numpy here, not at import: the tools' --help reads Settings without it
+        import numpy as np
+
         def refuse():
             return ValueError(f'{name} must be {self.allowed}, got {value!r} '
                               f'({name}: {self.description})')

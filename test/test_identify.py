@@ -250,6 +250,6 @@ def test_a_fitted_model_that_does_not_zip_says_why_it_has_no_times(make_fig3):
     times = np.arange(3000) / 1000.0
     voltages = np.where((times >= 0.05) & (times < 2.0), heavy.amplitude, 0.0)
     analyzed = cycle_analysis.analyze(heavy, times, voltages, np.zeros(times.size))
-    values, basis = identification._model_times(heavy, analyzed, heavy.amplitude)
+    values, basis = identification.model_times(heavy, analyzed, heavy.amplitude)
     assert values['t_rise'] is None and values['t_fall'] is None
     assert basis['t_rise'].startswith('none: the fitted model does not zip at 6000 V')

@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def _params(k_g, k_v, restoring=(0.0, 0.0, 0.0)):
-    """A parameter array with k_g, k_v (1/s^2, 1/s) and the restoring force's c_1..c_3."""
+    """Return a parameter array with k_g, k_v (1/s^2, 1/s) and the restoring c_1..c_3."""
     params = np.zeros(integrator.PARAM_SIZE)
     params[integrator.PARAM_GRAVITY] = k_g
     params[integrator.PARAM_VISCOUS] = k_v

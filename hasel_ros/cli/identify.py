@@ -43,16 +43,18 @@ import math
 import sys
 
 from hasel_ros.cli import arguments, identify_campaign
+from hasel_ros.model import terms
 
 EXIT_POOR_FIT = 1
 """Exit status of a poor fit under --strict (or when --plot cannot plot)."""
 
-UNITS = {'viscosity': 'Pa s', 'relative_permittivity': '', 'load_mass': 'kg', 'eta': '',
-         'stiffness': 'N/m', 'series_resistance': 'Ohm', 'current_limit': 'A',
-         'leakage_resistance': 'Ohm', 'liquid_layer': 'm', 'sensor_window': 's',
-         'sensor_time_constant': 's', 'sensor_delay': 's', 'stroke_offset': 'm',
+UNITS = {**{name: term.setting.unit.replace('-', '')
+            for name, term in terms.TERMS.items() if term.fit is not None},
          'units_in_series': ''}
-"""The unit of each parameter that --fit takes (identification.FITTABLE), in its order."""
+"""
+The unit of each parameter that --fit takes (identification.FITTABLE), in its
+order: the fitted terms' (hasel_ros.model.terms), '' for a pure number.
+"""
 
 
 def json_object(result):

@@ -117,10 +117,9 @@ def axis_value(actuator, name, units_in_series=1):
         return actuator.phi()
     if name == 'tau_ratio':
         return actuator.tau_ratio
-    value = getattr(actuator, name)
-    shared = {'series_resistance': 1.0 / units_in_series, 'stiffness': 1.0 / units_in_series,
-              'leakage_resistance': 1.0 / units_in_series, 'current_limit': units_in_series}
-    return value * shared.get(name, 1.0)
+    from hasel_ros.model.actuator import TERMS
+    # the joint's value: the model pouch's over the stack's share (PouchStack.model_pouch)
+    return getattr(actuator, name) * units_in_series ** -TERMS[name].stack_power
 
 
 def sweep(actuator, x_name, x_values, y_name, y_values, units_in_series=1, executor=None,

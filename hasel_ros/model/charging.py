@@ -18,7 +18,8 @@ The model's extensions at one voltage: whether the actuator can move, and its st
 check_can_move() refuses an operating point at which the extensions hold
 the actuator still (the leakage through the series resistance or the current
 limit keeps the pouch's voltage below the zipping threshold) or nearly so (a
-stiffness that leaves less than MIN_MOTION of the load-only stroke).
+stiffness, or another mechanical term, that leaves less than MIN_MOTION of
+the load-only stroke).
 transition_times() gives the rise and fall times of a charging pouch
 (series resistance or current limit) by simulating its step response with
 the compiled integrator in chunks, bounded in simulated time by TIME_LIMIT
@@ -31,7 +32,8 @@ import math
 
 import numpy as np
 
-from hasel_ros.model import geometry, integrator, transitions
+from hasel_ros.model import geometry, integrator, terms, transitions
+from hasel_ros.model.actuator import ACTUATOR_SETTINGS
 from hasel_ros.model.simulator import FIRST_STEP, SimulationError
 
 MIN_MOTION = 0.01
@@ -84,7 +86,10 @@ def check_can_move(actuator, voltage=None):
     free = float(geometry.equilibrium_strain(actuator.phi(settled)))
     elastic = actuator.equilibrium_strain(voltage)
     if elastic < MIN_MOTION * free:
-        raise CannotMove(f'at {voltage:g} V the stiffness {actuator.stiffness:g} N/m holds the '
+        springs = ' and '.join(f'the {name} {getattr(actuator, name):g} '
+                               f'{ACTUATOR_SETTINGS[name].unit}'
+                               for name, _ in terms.force_terms() if getattr(actuator, name))
+        raise CannotMove(f'at {voltage:g} V {springs} holds the '
                          f'strain at {elastic:.3g}, {elastic / free * 1e2:.2g} % of the '
                          f'{free:.3g} the load alone allows: the actuator cannot move')
 

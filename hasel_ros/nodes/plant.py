@@ -104,6 +104,7 @@ from hasel_ros.config.node_settings import (
 from hasel_ros.control.joint_control import JointControl
 from hasel_ros.hardware import plugins
 from hasel_ros.hardware.backend import BackendError
+from hasel_ros.model import terms
 from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.model.charging import CannotMove, check_can_move
 from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
@@ -130,11 +131,12 @@ MONITOR_NAMES = frozenset({'current_noise', 'current_offset', 'current_full_scal
                            'current_bandwidth', 'seed'})
 """Parameters of the simulated current monitors (each joint's own)."""
 
-SENSING_CHANGES = frozenset({*PLANT_SENSING_NAMES, 'series_resistance', 'current_limit',
-                             'leakage_resistance', 'units_in_series', 'width', 'length',
-                             'film_thickness', 'relative_permittivity'}) - {'current_noise',
-                                                                           'current_offset'}
-"""Parameters whose change rebuilds self-sensing (the charge is unknown until the next rest)."""
+SENSING_CHANGES = frozenset({*PLANT_SENSING_NAMES, *terms.sensing_names(),
+                             'units_in_series'}) - {'current_noise', 'current_offset'}
+"""
+Parameters whose change rebuilds self-sensing (the charge is unknown until the next
+rest): the sensing settings and the model terms marked so (hasel_ros.model.terms).
+"""
 
 RESETTING = {'width', 'length', 'units_in_series'}
 """Parameters whose change moves the stroke's zero: the actuator is reset."""
