@@ -13,15 +13,16 @@
 # limitations under the License.
 
 """
-Compile the integrator's kernels ahead of time, into the hasel_ros that Python imports.
+Compile the model's kernels ahead of time, into the hasel_ros that Python imports.
 
     python tools/build_kernels.py
 
 tools/setup.sh runs it on the install tree right after colcon build (with
 tools/env.sh's environment), so that the first run of an executable on a
-fresh clone is as quick as every later one: hasel_ros.model.integrator then loads
-the extension module compiled_module_name() (hasel_ros/_kernels_<digest>,
-named after the integrator's source) and imports neither numba nor scipy.
+fresh clone is as quick as every later one: hasel_ros.model.compiled then loads
+the extension module compiled_module_name() (hasel_ros/model/_kernels_<digest>,
+named after the kernels' sources, compiled.KERNEL_SOURCES) and imports neither
+numba nor scipy.
 It builds only when that module is missing, in 10-20 s, and removes the
 builds of other sources.  Without a C compiler or Python's headers it fills
 numba's cache in the package's __pycache__ instead (integrator.warm_up), so

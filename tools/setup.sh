@@ -2,9 +2,10 @@
 # Set up a checkout: .venv with the pinned dependencies, then colcon build of
 # this package into ./install and its compiled kernels (tools/build_kernels.py).
 # Safe to run again; it reinstalls only when requirements.txt or
-# constraints.txt changed, and recompiles only when the integrator did.  Run
-# it (tools/setup.sh), do not source it: it stops at the first error.  Then
-# ". tools/env.sh" puts the built package in the calling shell's environment.
+# constraints.txt changed, and recompiles only when the kernels' sources did.
+# Run it (tools/setup.sh), do not source it: it stops at the first error.
+# Then ". tools/env.sh" puts the built package in the calling shell's
+# environment.
 set -eo pipefail
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$repo"
@@ -53,7 +54,7 @@ if ! .venv/bin/colcon --log-base log build --base-paths . --build-base build \
   echo "setup: colcon build failed" >&2
   exit 1
 fi
-# The integrator's kernels, compiled ahead of time into the install tree (only
+# The model's kernels, compiled ahead of time into the install tree (only
 # when its source changed), so that the first run of an executable is no slower
 # than the next.
 # shellcheck disable=SC1091
