@@ -134,42 +134,67 @@ def _phases(times, measured, model):
 
 
 @dataclass(frozen=True)
-class RecordingFit:
-    """One recording of a shared fit: its residuals and times under the shared parameters."""
-
-    file: str
-    """The recording's name (its path, as given)."""
+class Judgement:
+    """A fitted model on a recording: residuals, verdict and times (SI units, shares)."""
 
     rms_residual: float
-    """RMS of model - measured stroke, share of this recording's stroke range."""
+    """RMS of model - measured stroke, share of the recording's stroke range."""
 
     phase_rms: dict
-    """Phase -> RMS residual there, share of the range (None: no sample)."""
+    """Phase (PHASES) -> RMS residual there, share of the range (None: no sample)."""
 
     noise: float
-    """Estimated sensor noise, share of the range."""
+    """Estimated sensor noise (standard deviation), share of the range."""
 
     misfit_phases: tuple
-    """Phases of this recording whose systematic residual exceeds MISFIT_THRESHOLD."""
+    """Phases whose systematic residual exceeds MISFIT_THRESHOLD (empty: a good fit)."""
 
     measured: dict
-    """t_rise, t_fall (s), e_eq of the recording (None: not measured)."""
+    """t_rise, t_fall (s), e_eq of the recording: means over its cycles (None: not measured)."""
 
     model: dict
-    """The same of the fitted model (see model_basis)."""
+    """
+    The same of the fitted model: under the recorded voltage where the
+    analysis measures it there, else its step response from rest to the
+    recording's plateau voltage (None: the fitted model has none; see model_basis).
+    """
 
     model_basis: dict
-    """Key of ``model`` -> where its value comes from, in words."""
+    """Key of ``model`` -> where its value comes from, or why there is none, in words."""
 
-    fitted_stroke: np.ndarray
+    @property
+    def poor(self):
+        """Whether some phase misfits (the model cannot follow the recording)."""
+        return bool(self.misfit_phases)
+
+    @property
+    def verdict(self):
+        """'good', or 'poor: the model cannot follow the <phases>' (doc/identify.md)."""
+        if not self.poor:
+            return 'good'
+        return 'poor: the model cannot follow the ' + ', '.join(self.misfit_phases)
+
+    def judgement_dict(self):
+        """Return these fields as ``identify --json`` has them (doc/identify.md)."""
+        return {'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
+                'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
+                'measured': dict(self.measured), 'model': dict(self.model),
+                'model_basis': dict(self.model_basis)}
+
+
+@dataclass(frozen=True)
+class RecordingFit(Judgement):
+    """One recording of a shared fit: its Judgement under the shared parameters."""
+
+    file: str = ''
+    """The recording's name (its path, as given)."""
+
+    fitted_stroke: np.ndarray = None
     """The fitted model's stroke (as the sensor reports it), m."""
 
     def as_dict(self):
         """Return this recording's entry of ``recordings`` in ``identify --json``."""
-        return {'file': self.file, 'rms_residual': self.rms_residual,
-                'phase_rms': dict(self.phase_rms), 'noise': self.noise,
-                'misfit_phases': list(self.misfit_phases), 'measured': dict(self.measured),
-                'model': dict(self.model), 'model_basis': dict(self.model_basis)}
+        return {'file': self.file, **self.judgement_dict()}
 
 
 def judge(problem, recording, fitted_actuator, fitted_stroke, rest_length):

@@ -49,6 +49,7 @@ from scipy.optimize import least_squares
 from hasel_ros.analysis import cycle_analysis
 from hasel_ros.analysis.fit_judgement import (  # noqa: F401 (identification's surface)
     judge,
+    Judgement,
     MISFIT_THRESHOLD,
     model_times,
     PHASES,
@@ -87,8 +88,13 @@ far below the standard errors, yet no iterations spent on a flat cost.
 
 
 @dataclass(frozen=True)
-class Identification:
-    """The result of identify(); SI units, shares of the measured stroke range."""
+class Identification(Judgement):
+    """
+    The result of identify(); SI units, shares of the measured stroke range.
+
+    Its Judgement (rms_residual ... model_basis) is the first recording's, its
+    rms_residual and misfit_phases of a shared fit those of all recordings.
+    """
 
     actuator: object
     """The fitted hasel_ros.model.actuator.Actuator (one pouch)."""
@@ -105,31 +111,6 @@ class Identification:
     correlation: dict
     """(name, name) -> correlation of the two fitted values (log space), each pair once."""
 
-    rms_residual: float
-    """RMS of model - measured stroke, share of the measured stroke range."""
-
-    phase_rms: dict
-    """Phase (PHASES) -> RMS residual there, share of the range (None: no sample)."""
-
-    noise: float
-    """Estimated sensor noise (standard deviation), share of the range."""
-
-    misfit_phases: tuple
-    """Phases whose systematic residual exceeds MISFIT_THRESHOLD (empty: a good fit)."""
-
-    measured: dict
-    """t_rise, t_fall (s), e_eq of the recording: means over its cycles (None: not measured)."""
-
-    model: dict
-    """
-    The same of the fitted model: under the recorded voltage where the
-    analysis measures it there, else its step response from rest to the
-    recording's plateau voltage (None: the fitted model has none; see model_basis).
-    """
-
-    model_basis: dict
-    """Key of ``model`` -> where its value comes from, or why there is none, in words."""
-
     initial_stroke: np.ndarray
     """The model's stroke before the fit, m (the stack)."""
 
@@ -144,18 +125,6 @@ class Identification:
 
     recordings: tuple = ()
     """Of a shared fit (identify_shared): one RecordingFit per recording; else empty."""
-
-    @property
-    def poor(self):
-        """Whether some phase misfits (the model cannot follow the recording)."""
-        return bool(self.misfit_phases)
-
-    @property
-    def verdict(self):
-        """'good', or 'poor: the model cannot follow the <phases>' (doc/identify.md)."""
-        if not self.poor:
-            return 'good'
-        return 'poor: the model cannot follow the ' + ', '.join(self.misfit_phases)
 
     @property
     def unidentifiable(self):
@@ -176,11 +145,8 @@ class Identification:
                   'unidentifiable': [list(pair) for pair in self.unidentifiable],
                   'separated_by': {f'{a} {b}': separating_recording((a, b))
                                    for a, b in self.unidentifiable},
-                  'rms_residual': self.rms_residual, 'phase_rms': dict(self.phase_rms),
-                  'noise': self.noise, 'misfit_phases': list(self.misfit_phases),
-                  'poor': self.poor, 'verdict': self.verdict, 'converged': self.converged,
-                  'measured': dict(self.measured),
-                  'model': dict(self.model), 'model_basis': dict(self.model_basis)}
+                  **self.judgement_dict(), 'poor': self.poor, 'verdict': self.verdict,
+                  'converged': self.converged}
         if self.recordings:
             result['recordings'] = [fit.as_dict() for fit in self.recordings]
         return result
