@@ -131,8 +131,14 @@ def _geometry(alpha):
 
 
 @jit
-def _restoring(stroke, params):
-    """Return (R, dR/dX) of the restoring force per unit of M L at the stroke X = x / L."""
+def _restoring(terms, params):
+    """
+    Return (R, dR/dX) of the restoring force per unit of M L at _geometry()'s ``terms``.
+
+    R = k_g + c_1 X + c_2 X^2 + c_3 X^3 at the stroke X = x / L = l (1 -
+    sin(alpha)/alpha) + l0 - 1: the load and the mechanical terms.
+    """
+    stroke = terms[7] * terms[8] + _REST_LENGTH - 1.0
     c1 = params[PARAM_RESTORING]
     c2 = params[PARAM_RESTORING + 1]
     c3 = params[PARAM_RESTORING + 2]
@@ -151,8 +157,8 @@ def generalized_force(terms, rate, k_e, params):
     inertia of the shape change and the viscous dissipation (eq. 8).
     ``terms``: _geometry() at alpha.
     """
-    x1, x2, _, z1, _, s, _, arc, q, _, _ = terms
-    restoring = _restoring(arc * q + _REST_LENGTH - 1.0, params)[0]
+    x1, x2, _, z1, _, s, _, _, _, _, _ = terms
+    restoring = _restoring(terms, params)[0]
     return (k_e * z1 - restoring * x1 - x1 * x2 * rate * rate
             - params[PARAM_VISCOUS] * s * z1 * z1 * rate)
 
@@ -160,9 +166,9 @@ def generalized_force(terms, rate, k_e, params):
 @jit
 def generalized_force_slopes(terms, rate, k_e, params):
     """Return (dF/d alpha 1/(s^2 rad), dF/d alpha' 1/s) of generalized_force at constant k_e."""
-    x1, x2, x3, z1, z2, s, s1, arc, q, _, _ = terms
+    x1, x2, x3, z1, z2, s, s1, _, _, _, _ = terms
     k_v = params[PARAM_VISCOUS]
-    restoring, slope = _restoring(arc * q + _REST_LENGTH - 1.0, params)
+    restoring, slope = _restoring(terms, params)
     force_alpha = (k_e * z2 - restoring * x2 - slope * x1 * x1 - (x2 * x2 + x1 * x3) * rate * rate
                    - k_v * (s1 * z1 * z1 + 2.0 * s * z1 * z2) * rate)
     return force_alpha, -2.0 * x1 * x2 * rate - k_v * s * z1 * z1
