@@ -112,7 +112,7 @@ def busy_host(seconds, drain=None):
 
 def run_thread(count, seconds):
     """Run today's design: the Sampler in a thread of the busy host."""
-    from hasel_ros.plant_loop import Sampler
+    from hasel_ros.sampler import Sampler
     loop = _loop(count)
     sampler = Sampler(loop)
     stamps = []
@@ -125,7 +125,7 @@ def run_thread(count, seconds):
 def _loop_process(count, seconds, ring_name, result):
     """Run the Sampler for run_process(), writing each sample into the ring."""
     from hasel_ros.loop_transport import SampleRing
-    from hasel_ros.plant_loop import Sampler
+    from hasel_ros.sampler import Sampler
     ring = SampleRing.attach(ring_name)
     loop = _loop(count)
     sampler = Sampler(loop)
@@ -255,8 +255,8 @@ def startup_and_stop(count, stops):
     """
     from hasel_ros.hardware.backend import SimulatedBackend
     from hasel_ros.loop_process import LoopProcess, LoopSpec
-    from hasel_ros.plant_loop import Sampler
     from hasel_ros.safety import GuardLimits
+    from hasel_ros.sampler import Sampler
     start = time.monotonic()
     first = threading.Event()
     sampler = Sampler(_loop(count))

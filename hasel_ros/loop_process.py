@@ -51,7 +51,8 @@ import time
 import numpy as np
 
 from hasel_ros.loop_transport import SampleRing
-from hasel_ros.plant_loop import PlantLoop, Sampler
+from hasel_ros.plant_loop import PlantLoop
+from hasel_ros.sampler import Sampler
 
 HOST_LOST = 'host lost'
 """The hold of a loop whose host is gone."""

@@ -23,9 +23,7 @@ watchdog, the holds (emergency stop, not active, fault) and the fault path,
 and runs read -> guard -> write once per sample (``step``).  The plant node
 (hasel_ros.nodes.plant) only hosts it: parameters, topics, services,
 lifecycle transitions and diagnostics.  Every method takes the loop's lock.
-A Sampler takes the samples: in real time in a thread of its own, on
-simulated time in batches that the host starts, or on a clock that another
-node publishes as that clock advances (the host hands it each time).
+A Sampler (hasel_ros.sampler) takes the samples.
 
 A fault (a backend that raises, the watchdog on hardware, an emergency stop
 on hardware) holds 0 V at once, disarms the device and sets ``fault``; the
@@ -38,7 +36,6 @@ reads a hardware component's states while it is inactive.
 from collections import deque
 from dataclasses import dataclass
 import math
-import os
 import sys
 import threading
 import time
@@ -47,22 +44,14 @@ import numpy as np
 
 from hasel_ros.control.joint_control import STOP
 from hasel_ros.hardware.backend import BackendError
-from hasel_ros.hardware.timing import (
-    ClockSchedule,
-    RealTimeSchedule,
-    scheduling,
-    SimulatedSchedule,
-    TimingWindow,
-)
+from hasel_ros.hardware.device_clock import DeviceClock
+from hasel_ros.hardware.timing import ClockSchedule, RealTimeSchedule, SimulatedSchedule
 from hasel_ros.model.simulator import SimulationError
 from hasel_ros.safety import EMERGENCY_STOP, GuardBank
 
 INACTIVE = 'not active'
 FAULT = 'fault'
 """Holds of the plant's guards besides the emergency stop."""
-
-GIL_SWITCH_INTERVAL = 1e-4
-"""s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
 
 
 @dataclass(frozen=True)
@@ -137,43 +126,6 @@ class CommandSlot:
     def waiting(self):
         """Whether a command waits to be taken."""
         return bool(self._slot)
-
-
-class DeviceClock:
-    """Stamps on a device's own clock: ROS time plus one offset, set at the first sample."""
-
-    def __init__(self):
-        """No offset yet."""
-        self._offset_ns = None      # stamp - device time
-        self._device_time = None    # of the last sample stamped, s
-
-    def stamp_ns(self, stamp_ns, device_time):
-        """
-        Return the stamp of a sample at ``device_time`` (s), due at ``stamp_ns``.
-
-        ``stamp_ns`` itself for a device without a clock (NaN); None for a
-        repeat of the last sample.
-        """
-        if not math.isfinite(device_time):
-            return stamp_ns
-        if device_time == self._device_time:
-            return None
-        device_ns = round(device_time * 1e9)
-        if self._offset_ns is None:
-            self._offset_ns = stamp_ns - device_ns
-        self._device_time = device_time
-        return self._offset_ns + device_ns
-
-    def fresh(self, device_time):
-        """Whether a sample at ``device_time`` (s; NaN: no clock) is not the last one stamped."""
-        return device_time != self._device_time
-
-    def last_stamp_ns(self, stamp_ns, device_time):
-        """Return the stamp of a last sample: after every one before it, on the device's time."""
-        if self._offset_ns is None or not math.isfinite(device_time):
-            return stamp_ns
-        return self._offset_ns + max(round(device_time * 1e9),
-                                     round(self._device_time * 1e9) + 1)
 
 
 class PlantLoop:
@@ -592,122 +544,6 @@ def offer_control(control, guards, sample_time, readings, sensing=None):
             guard.stop(since)
         elif output is not None:
             guard.command(output, since)
-
-
-class Sampler:
-    """
-    Takes a PlantLoop's samples: on the steady clock in a thread of its own, or in batches.
-
-    ``window`` (hasel_ros.hardware.timing.TimingWindow) counts them for diagnostics;
-    ``scheduling`` names the sampling thread's policy.
-    """
-
-    def __init__(self, loop, priority=0):
-        """Sample ``loop``; the real-time thread at SCHED_FIFO ``priority`` (0: time-shared)."""
-        self.loop = loop
-        self.priority = int(priority)
-        self.window = TimingWindow(time.monotonic_ns())
-        self.scheduling = scheduling()      # of the thread that samples
-        self._stopping = threading.Event()
-        self._thread = None
-
-    # real time ------------------------------------------------------------------
-
-    def start(self, publish):
-        """Sample at every deadline of the steady clock, calling ``publish(PlantSample)``."""
-        # The sampler must get the GIL within a small part of a period, even
-        # while another thread is busy (a flood of commands).
-        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
-        self._stopping.clear()
-        self._thread = threading.Thread(target=self._sample_in_real_time, args=(publish,),
-                                        name='plant sampler', daemon=True)
-        self._thread.start()
-
-    def stop(self):
-        """Stop the sampling thread (if any) after its current sample."""
-        self._stopping.set()
-        if self._thread is not None and self._thread.is_alive() and (
-                self._thread is not threading.current_thread()):
-            self._thread.join()
-
-    def _sample_in_real_time(self, publish):
-        if self.priority:
-            try:
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
-            except (PermissionError, OSError) as error:
-                self.loop.log.warning(
-                    f'sampler_priority {self.priority} refused ({error.strerror}): the sampler '
-                    'runs time-shared (doc/realtime.md: rtprio in /etc/security/limits.conf)')
-        self.scheduling = scheduling()
-        loop = self.loop
-        while not self._stopping.is_set():
-            wait = loop.schedule.wait_ns(time.monotonic_ns())
-            if wait > 0 and self._stopping.wait(wait * 1e-9):
-                break
-            with loop.lock:
-                due = loop.schedule.take(time.monotonic_ns())
-                self.window.count(1, due.missed, due.lag_ns)
-                sample = loop.step(due.index)
-                if sample is not None:
-                    publish(sample)
-
-    # simulated time: batches that the host's timer starts ----------------------------
-
-    def run_batch(self, time_scale, most, publish, commanded):
-        """
-        Simulate the next batch of samples, ``publish``-ing each; return how many ran.
-
-        ``time_scale``: simulated s per real s (0: as fast as possible); at
-        most ``most`` samples.  While ``commanded()`` (a node publishes
-        commands), a batch starts only once a command came after the
-        previous batch, or the SimulatedTime's command_wait after it; and
-        it runs up to the watchdog's trip only after its command_stall.
-        """
-        loop = self.loop
-        with loop.lock:
-            if loop.backend is None:
-                return 0
-            now_ns = time.monotonic_ns()
-            if not loop.command_waiting and commanded():
-                if not loop.schedule.ready(now_ns, False):
-                    return 0
-                if not loop.schedule.stalled(now_ns):
-                    most = min(most, samples_before_watchdog(loop))
-                    if most < 1:
-                        return 0
-            count = 0
-            for index in loop.schedule.batch(time.monotonic_ns, time_scale, most):
-                sample = loop.step(index)
-                if sample is not None:
-                    publish(sample)
-                count += 1
-            self.window.count(count)
-            return count
-
-
-    # a clock that another node publishes: the host hands its times --------------------
-
-    def follow(self, clock_ns, publish):
-        """
-        Take the samples due at the outside clock's new time ``clock_ns``, ``publish``-ing each.
-
-        Return how many ran: none before configure; inactive, each sample is
-        only read at 0 V (see PlantLoop.step).  A clock that went back is a WARN.
-        """
-        loop = self.loop
-        with loop.lock:
-            if loop.schedule.hear(clock_ns):
-                loop.log.warning(f'/clock went back to {clock_ns * 1e-9:.6f} s: the stamps '
-                                 'of the samples follow it, the actuator goes on', throttle=True)
-            if loop.backend is None:
-                return 0
-            indices, missed = loop.schedule.take()
-            for index in indices:
-                sample = loop.step(index)
-                if sample is not None:
-                    publish(sample)
-            self.window.count(len(indices), missed)
-            return len(indices)
 
 
 def _disarmed_after(backend, error):

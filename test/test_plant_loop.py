@@ -40,10 +40,10 @@ from hasel_ros.plant_loop import (
     INACTIVE,
     OutsideClock,
     PlantLoop,
-    Sampler,
     SimulatedTime,
 )
 from hasel_ros.safety import EMERGENCY_STOP, GuardLimits
+from hasel_ros.sampler import Sampler
 from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing
 
 PERIOD_NS = 1_000_000

@@ -111,8 +111,9 @@ from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
 from hasel_ros.nodes.plant_samples import SampleTopics, time_message
-from hasel_ros.plant_loop import OutsideClock, PlantLoop, Sampler, SimulatedTime
+from hasel_ros.plant_loop import OutsideClock, PlantLoop, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
+from hasel_ros.sampler import Sampler
 from hasel_ros.sensing.probe import Probe, probe_problem
 from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
