@@ -53,8 +53,8 @@ setup(
             'record = hasel_ros.nodes.record:main',
         ],
         'hasel_ros.backends': [
-            'simulated = hasel_ros.hardware.plugins:create_simulated',
-            'serial = hasel_ros.hardware.serial_backend:create',
+            'simulated = hasel_ros.hardware.backend:SimulatedBackend',
+            'serial = hasel_ros.hardware.serial_backend:SerialBackend',
         ],
         'pytest11': [
             'hasel_ros = hasel_ros.testing.plugin',

@@ -15,13 +15,20 @@
 """A minimal third-party backend plug-in, the example of doc/backends.md."""
 
 from hasel_ros.hardware.backend import Backend, DeviceInfo, Reading
+from hasel_ros.settings import Setting
 
 
 class SpringBackend(Backend):
     """A stroke proportional to the voltage squared: x = gain V^2, at once."""
 
+    parameters = {
+        'gain': Setting(1e-11, 'm/V^2', 'stroke per volt squared', low=0.0, low_open=True),
+        'max_voltage': Setting(10000.0, 'V', "the fake device's limit", low=0.0,
+                               low_open=True, high=50000.0),
+    }
+
     def __init__(self, gain, max_voltage):
-        """``gain`` in m/V^2; ``max_voltage`` in V."""
+        """``gain`` in m/V^2, ``max_voltage`` in V: the plant's spring.gain, spring.max_voltage."""
         self.gain = gain
         self.max_voltage = max_voltage
         self._voltage = 0.0
@@ -38,9 +45,3 @@ class SpringBackend(Backend):
     def apply(self, voltage):
         """Hold ``voltage`` (V)."""
         self._voltage = voltage
-
-
-def create(parameters):
-    """Return a SpringBackend for the plant's parameter values (SI units): the entry point."""
-    return SpringBackend(parameters.get('spring_gain', 1e-11),
-                         parameters.get('max_voltage', 10000.0))

@@ -19,6 +19,8 @@ import sys
 
 import pytest
 
+from hasel_ros.config.node_settings import backend_section, PLANT
+from hasel_ros.config.plant_settings import PlantSettings
 from hasel_ros.hardware import plugins
 from hasel_ros.hardware.backend import SimulatedBackend
 from hasel_ros.hardware.plugins import PluginError
@@ -43,22 +45,37 @@ def installed(tmp_path, monkeypatch):
     return install
 
 
-def test_the_built_ins_are_registered(viscous):
+def plant_settings(backend_class, **values):
+    """Return the PlantSettings of the plant's defaults and ``values`` with ``backend_class``."""
+    section = backend_section(values.get('backend', 'simulated'), backend_class)
+    defaults = {name: setting.default for name, setting in {**PLANT, **section}.items()}
+    return PlantSettings.of({**defaults, **values}, backend_class)
+
+
+def test_the_built_ins_are_registered_as_classes_that_declare_what_they_are(viscous):
     assert {'simulated', 'serial'} <= set(plugins.available())
-    parameters = dict(viscous.as_dict(), units_in_series=2, noise_stddev=0.0,
-                      device='/dev/ttyACM7')
-    simulated = plugins.load('simulated')(parameters)
+    assert plugins.load('simulated') is SimulatedBackend
+    assert plugins.load('serial') is SerialBackend
+    assert not SimulatedBackend.hardware and SerialBackend.hardware
+    simulated = plant_settings(SimulatedBackend, **viscous.as_dict(),
+                               units_in_series=2).create_backend()
     assert isinstance(simulated, SimulatedBackend) and simulated.units_in_series == 2
-    serial = plugins.load('serial')(parameters)
+    serial = plant_settings(SerialBackend, backend='serial', device='/dev/ttyACM7',
+                            **{'serial.reply_timeout': 0.5}).create_backend()
     assert isinstance(serial, SerialBackend) and serial.device == '/dev/ttyACM7'
+    assert serial.reply_timeout == 0.5 and serial.baudrate == 115200
     with pytest.raises(ValueError, match='needs the device parameter'):
-        plugins.load('serial')(viscous.as_dict())
+        plant_settings(SerialBackend, backend='serial').create_backend()
 
 
-def test_a_third_party_plugin_is_found_and_creates_a_backend(installed):
-    installed({'spring': 'example_backend:create'})
+def test_a_third_party_plugin_is_found_and_creates_a_backend_of_its_parameters(installed):
+    installed({'spring': 'example_backend:SpringBackend'})
     assert 'spring' in plugins.available()
-    backend = plugins.load('spring')({'spring_gain': 2e-11, 'max_voltage': 5000.0})
+    spring = plugins.load('spring')
+    assert set(spring.parameters) == {'gain', 'max_voltage'} and spring.hardware
+    backend = plant_settings(spring, backend='spring', **{'spring.gain': 2e-11,
+                                                          'spring.max_voltage': 5000.0}
+                             ).create_backend()
     assert backend.configure().max_voltage == 5000.0
     backend.activate()
     backend.apply(3000.0)
@@ -67,8 +84,14 @@ def test_a_third_party_plugin_is_found_and_creates_a_backend(installed):
     assert backend.read(0.0).stroke == 0.0
 
 
+def test_an_entry_point_that_is_no_backend_class_is_refused(installed):
+    installed({'spring': 'example_backend:SpringBackend', 'reading': 'example_backend:Reading'})
+    with pytest.raises(PluginError, match="'reading' .*is not a subclass of .*Backend"):
+        plugins.load('reading')
+
+
 def test_an_unknown_name_lists_the_known_ones(installed):
-    installed({'spring': 'example_backend:create'})
+    installed({'spring': 'example_backend:SpringBackend'})
     with pytest.raises(PluginError, match=r"unknown backend 'sprung'.*serial, simulated, "
                                           r'spring'):
         plugins.load('sprung')
@@ -85,7 +108,7 @@ def test_a_plugin_that_fails_to_load_is_named(installed, target, message):
 
 
 def test_a_name_registered_twice_is_refused(installed, tmp_path):
-    installed({'spring': 'example_backend:create'})
-    installed({'spring': 'example_backend:SpringBackend'}, name='other-backends')
+    installed({'spring': 'example_backend:SpringBackend'})
+    installed({'spring': 'example_backend:Backend'}, name='other-backends')
     with pytest.raises(PluginError, match='registered more than once'):
         plugins.load('spring')

@@ -286,7 +286,7 @@ def test_a_third_party_backend_is_found_and_used(harness, tmp_path, monkeypatch)
     (info / 'METADATA').write_text('Metadata-Version: 2.1\nName: hasel-example-backends\n'
                                    'Version: 1.0\n')
     (info / 'entry_points.txt').write_text('[hasel_ros.backends]\n'
-                                           'spring = example_backend:create\n')
+                                           'spring = example_backend:SpringBackend\n')
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.syspath_prepend(str(__import__('pathlib').Path(__file__).parent))
     assert 'spring' in {point.name for point in metadata.entry_points(

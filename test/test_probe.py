@@ -225,8 +225,11 @@ def test_a_probe_too_large_too_fast_or_too_slow_is_refused(amplitude, frequency,
 
 def test_the_plant_refuses_a_bad_probe_with_its_reason():
     from hasel_ros.config.node_settings import PLANT
+    from hasel_ros.config.plant_settings import PlantSettings
     from hasel_ros.model.actuator import ParameterError
-    from hasel_ros.nodes.plant import check_values
+
+    def check_values(values):
+        return PlantSettings.of(values, SimulatedBackend)
     values = {name: setting.default for name, setting in PLANT.items()}
     values.update(load_parameters(preset_path('fig3_viscous')), series_resistance=RESISTANCE,
                   sample_rate=1000.0, sensing_probe_amplitude=600.0)

@@ -30,7 +30,7 @@ from hasel_ros.analysis import identification
 from hasel_ros.cli import analyze, identify, predict, simulate, sweep
 from hasel_ros.config.node_settings import FIG3_VISCOUS
 from hasel_ros.config.paramfile import WILDCARD
-from hasel_ros.hardware.plugins import create_simulated
+from hasel_ros.hardware.backend import SimulatedBackend
 from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.model.simulator import simulate as simulate_pouch
 
@@ -61,7 +61,8 @@ def parameter_file(path, values):
 
 def record(path, times, voltages):
     """Drive the stack through the simulated plant's backend; 0.5 % noise; write a CSV."""
-    backend = create_simulated(STACK)
+    stack = PouchStack.from_mapping(STACK)
+    backend = SimulatedBackend(stack.pouch, stack.units_in_series)
     backend.configure()
     backend.activate()
     strokes = []
@@ -98,7 +99,7 @@ def test_the_stack_is_built_by_one_rule_and_checked():
         with pytest.raises(ParameterError, match='units_in_series'):
             PouchStack.from_mapping({**STACK, 'units_in_series': bad})
     with pytest.raises(ValueError, match='units_in_series'):
-        create_simulated({**STACK, 'units_in_series': 101})
+        SimulatedBackend(stack.pouch, 101)
 
 
 def test_identify_then_simulate_from_its_file_reproduces_the_recording(tmp_path, recording,

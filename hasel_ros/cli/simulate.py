@@ -334,13 +334,17 @@ def monitored_current(stack, trajectory, parameters):
     Return the amplifier's current, A, at each sample of ``trajectory`` as its monitor reads it.
 
     The stack's pouches are in parallel: units_in_series times the model
-    pouch's current, through the CurrentMonitor of the parameters
-    (hasel_ros.hardware.plugins.simulated_monitors: the plant's).
+    pouch's current, through the CurrentMonitor of the parameters, seeded
+    as the plant's first joint's (hasel_ros.hardware.backend.simulated_monitors).
     """
     import numpy as np
 
-    from hasel_ros.hardware.plugins import simulated_monitors
-    (monitor,) = simulated_monitors(parameters)
+    from hasel_ros.hardware.sensor import CurrentMonitor
+    monitor = CurrentMonitor(parameters.get('current_noise', 0.0),
+                             parameters.get('current_offset', 0.0),
+                             parameters.get('current_full_scale', 0.0) or np.inf,
+                             (parameters.get('seed', 0), 0),
+                             parameters.get('current_bandwidth', 0.0))
     current = stack.units_in_series * trajectory.current
     if monitor.ideal:
         return current

@@ -33,6 +33,8 @@ from dataclasses import replace
 import difflib
 
 from hasel_ros.control import strain_control, waveforms
+from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.hardware.serial_backend import SerialBackend
 from hasel_ros.model import geometry
 from hasel_ros.model.actuator import (
     ACTUATOR_SETTINGS,
@@ -120,8 +122,8 @@ PLANT = {
     'backend': Setting('simulated', '', 'the actuator: simulated, serial (a device on '
                        'doc/protocol.md) or a plug-in of the hasel_ros.backends entry points',
                        nonempty=True, read_only=True),
-    'device': Setting('', '', 'the serial port of the serial backend, e.g. /dev/ttyACM0',
-                      read_only=True),
+    'device': Setting('', '', "a hardware backend's device: the serial backend's serial "
+                      'port, e.g. /dev/ttyACM0', read_only=True),
     'autostart': Setting(True, '', 'configure and activate once started, as a lifecycle manager '
                          'would (default: true for the simulated backend, false for hardware)',
                          read_only=True),
@@ -191,6 +193,25 @@ OBSERVER = {
 }
 """The observer's parameters."""
 
+BUILT_IN_BACKENDS = {'simulated': SimulatedBackend, 'serial': SerialBackend}
+"""The backends that come with hasel_ros (setup.py's hasel_ros.backends entry points)."""
+
+
+def backend_section(name, backend):
+    """
+    Return the plant's parameters of the backend class ``backend`` registered as ``name``.
+
+    {``<name>.<parameter>``: its Setting}, as the backend declares them
+    (Backend.parameters).  They reach the backend when the plant makes it,
+    at configure: a change while configured applies at the next one.
+    """
+    return {f'{name}.{own}': setting for own, setting in backend.parameters.items()}
+
+
+BACKEND_NAMES = frozenset(name for backend, cls in BUILT_IN_BACKENDS.items()
+                          for name in backend_section(backend, cls))
+"""The built-in backends' parameters, ``serial.baudrate`` etc.: known wherever they are given."""
+
 PER_JOINT = {
     'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series',
               *PLANT_CONTROL_NAMES, *PLANT_SENSING_NAMES),
@@ -224,6 +245,7 @@ ROS_PREFIX = 'qos_overrides.'
 """rclpy's QoS override parameters start with this."""
 
 KNOWN_NAMES = (frozenset(PLANT) | frozenset(COMMAND) | frozenset(OBSERVER) | ROS_NAMES
+               | BACKEND_NAMES
                | {old for aliases in DEPRECATED.values() for old in aliases})
 """Every name that a node or rclpy declares, besides ROS_PREFIX ones, and the DEPRECATED ones."""
 

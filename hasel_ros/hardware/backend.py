@@ -109,18 +109,42 @@ class Backend(abc.ABC):
     """
     An actuator that the plant node drives.
 
-    What a backend can do besides the steps above, it says in two flags
-    rather than by its type: ``can_reset`` (``reset()`` puts the actuator
-    back at rest: a simulation can, real hardware cannot) and
+    What a backend is and can do besides the steps above, it declares in
+    class attributes rather than by its type or name: ``hardware`` (it
+    drives a real amplifier), ``can_reset`` (``reset()`` puts the actuator
+    back at rest: a simulation can, real hardware cannot),
     ``live_parameters`` (it takes changed actuator parameters while it runs,
-    through ``set_actuator``, ``set_units_in_series`` and ``sensors``).
+    through ``set_actuator``, ``set_units_in_series`` and ``sensors``) and
+    ``parameters``, its own tunables, which the plant declares as
+    ``<backend>.<name>`` and hands to ``from_settings``.
     """
+
+    hardware = True
+    """Whether it drives a real amplifier: the plant's watchdog, an emergency stop and a change
+    of the voltage limits are faults that disarm it, it runs in real time only and drives one
+    actuator, and the plant does not start it by itself (autostart's default)."""
 
     can_reset = False
     """Whether reset() puts the actuator back at rest."""
 
     live_parameters = False
     """Whether set_actuator(), set_units_in_series() and sensors take changes at run time."""
+
+    parameters = {}
+    """Its own parameters, {name: hasel_ros.settings.Setting} (unit, range, meaning)."""
+
+    @classmethod
+    def from_settings(cls, plant, parameters):
+        """
+        Return the backend for the plant's settings and its own ``parameters``.
+
+        ``plant`` is the plant's hasel_ros.config.plant_settings.PlantSettings
+        (``device``, each joint's ``stack``, ``sample_period``, ...);
+        ``parameters`` ({name: value}, SI units) holds a value for each of
+        ``parameters``, checked against its Setting.  Default:
+        ``cls(**parameters)``.
+        """
+        return cls(**parameters)
 
     def configure(self):
         """Open the device and identify it; return its DeviceInfo."""
@@ -194,8 +218,24 @@ class SimulatedBackend(Backend):
     the samples between (unread(), up to MAX_PASSED, at their model time).
     """
 
+    hardware = False
     can_reset = True
     live_parameters = True
+
+    @classmethod
+    def from_settings(cls, plant, parameters):
+        """
+        Return the simulated actuators of the plant's settings (``parameters``: none).
+
+        One actuator per joint, each with its own stack, stroke sensor
+        (noise seeded seed + its index) and current monitor (seeded by
+        (seed, its index)); the monitors sample at the plant's sample period.
+        """
+        stacks = [joint.stack for joint in plant.joints]
+        return cls([stack.pouch for stack in stacks],
+                   [stack.units_in_series for stack in stacks],
+                   simulated_sensors(plant), simulated_monitors(plant),
+                   sample_period=plant.sample_period)
 
     def __init__(self, actuators, units_in_series=1, sensors=None, monitors=None,
                  sample_period=None):
@@ -346,3 +386,23 @@ class SimulatedBackend(Backend):
 
 def _check_units(units):
     return UNITS_IN_SERIES.check('units_in_series', units)
+
+
+def simulated_sensors(plant):
+    """Return each joint's StrokeSensor of the plant's settings, seeded seed, seed + 1, ..."""
+    sensor = plant.stroke_sensor
+    return [StrokeSensor(sensor.noise_stddev, sensor.quantization, sensor.seed + index)
+            for index in range(len(plant.joints))]
+
+
+def simulated_monitors(plant):
+    """
+    Return each joint's CurrentMonitor of the plant's settings.
+
+    Noise, offset, full scale (inf: none) and bandwidth (0: none) are the
+    joint's own; the noise is seeded by (seed, the joint's index), apart
+    from the stroke sensors'.
+    """
+    return [CurrentMonitor(joint.monitor.noise, joint.monitor.offset, joint.monitor.full_scale,
+                           (plant.stroke_sensor.seed, index), joint.monitor.bandwidth)
+            for index, joint in enumerate(plant.joints)]

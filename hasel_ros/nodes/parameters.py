@@ -216,25 +216,36 @@ def _renamed(node, given, specs):
 class NodeParameters:
     """Declares a node's parameters and keeps their validated values."""
 
-    def __init__(self, node, specs, on_change=None, validate=None, per_joint=(), defaults=None):
+    def __init__(self, node, specs, on_change=None, validate=None, per_joint=(), defaults=None,
+                 build=None, sections=None):
         """
         Declare ``specs`` on ``node``, and ``<joint>.<name>`` for each name in ``per_joint``.
 
-        ``defaults(given)`` may return defaults that depend on the values
-        given ({name: value}, e.g. the plant's autostart on its backend);
-        ``validate(values)`` may raise ParameterError to refuse a combination;
-        ``on_change(names)`` is called after accepted changes, with the new
-        values already in ``self.values``.  An unknown name or a bad value
-        given to the node raises ParameterError, so the node does not start.
+        ``sections(given)`` may return more Specs that depend on the values
+        given ({name: value}, e.g. the plant's backend's own parameters);
+        ``defaults(given)`` may return defaults that depend on them (e.g. the
+        plant's autostart on its backend); ``validate(values)`` may raise
+        ParameterError to refuse a combination; ``build(values)`` returns
+        the node's typed settings of the values, or raises ParameterError to
+        refuse them: ``self.settings``, built once per accepted change (None
+        without ``build``); ``on_change(names)`` is called after accepted
+        changes, with the new values in ``self.values`` and their settings in
+        ``self.settings``.  An unknown name or a bad value given to the node
+        raises ParameterError, so the node does not start.
         """
         self._node = node
-        self._specs = {spec.name: spec for spec in specs}
         self._validate = validate
+        self._build = build
+        self._candidate = None          # (values, settings) that _check built
         self.values = {}
+        self.settings = None
         # rclpy keeps what applies to this node from the parameter files (after
         # /** and node-name matching), -p and the constructor, and declares none of it.
         overrides = {name: parameter.value for name, parameter in
                      parameter_overrides(node).items()}
+        if sections is not None:
+            specs = [*specs, *sections(overrides)]
+        self._specs = {spec.name: spec for spec in specs}
         where = f'{node.get_fully_qualified_name()}: '
         foreign = _foreign_names(node, overrides, self._specs, per_joint)
         given = _renamed(node, {name: value for name, value in overrides.items()
@@ -243,6 +254,20 @@ class NodeParameters:
         for spec in specs:
             self.values[spec.name] = spec.check(
                 given.get(spec.name, own_defaults.get(spec.name, spec.default)))
+        specs = [*specs, *self._joint_specs(given, per_joint, where)]
+        if validate is not None:
+            validate(dict(self.values))
+        if build is not None:
+            self.settings = build(dict(self.values))
+        for spec in specs:
+            spec.declare(node, self.values[spec.name])
+        self._on_change = on_change
+        node.add_pre_set_parameters_callback(self._convert)
+        node.add_on_set_parameters_callback(self._check)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _joint_specs(self, given, per_joint, where):
+        """Add and return the Specs ``<joint>.<name>`` of each joint, valued from ``given``."""
         joints = self.values.get('joints', ())
         strays = [name for name in given
                   if joints and (split := split_joint_parameter(name)) and split[0] not in joints]
@@ -250,7 +275,7 @@ class NodeParameters:
             raise ParameterError(where + '; '.join(
                 f'{name}: no joint {name.split(".")[0]!r} among joints {list(joints)}'
                 for name in strays))
-        specs = list(specs)
+        specs = []
         for joint in joints:
             for name in per_joint:
                 spec = Spec(f'{joint}.{name}',
@@ -258,14 +283,7 @@ class NodeParameters:
                 self._specs[spec.name] = spec
                 specs.append(spec)
                 self.values[spec.name] = spec.check(given.get(spec.name, spec.default))
-        if validate is not None:
-            validate(dict(self.values))
-        for spec in specs:
-            spec.declare(node, self.values[spec.name])
-        self._on_change = on_change
-        node.add_pre_set_parameters_callback(self._convert)
-        node.add_on_set_parameters_callback(self._check)
-        node.add_post_set_parameters_callback(self._apply)
+        return specs
 
     def _convert(self, parameters):
         return [self._specs[parameter.name].convert(parameter)
@@ -281,6 +299,8 @@ class NodeParameters:
                     candidate[parameter.name] = spec.check(parameter.value)
             if self._validate is not None:
                 self._validate(candidate)
+            if self._build is not None:
+                self._candidate = (candidate, self._build(dict(candidate)))
         except ParameterError as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
@@ -292,5 +312,9 @@ class NodeParameters:
             if spec is not None:
                 self.values[parameter.name] = spec.check(parameter.value)
                 changed.append(parameter.name)
+        if changed and self._build is not None:
+            candidate, self._candidate = self._candidate or (None, None), None
+            self.settings = (candidate[1] if candidate[0] == self.values
+                             else self._build(dict(self.values)))
         if changed and self._on_change is not None:
             self._on_change(changed)

@@ -95,28 +95,25 @@ from rosgraph_msgs.msg import Clock as ClockMessage
 from std_srvs.srv import Trigger
 
 from hasel_ros.config.node_settings import (
+    backend_section,
     PER_JOINT,
     PLANT,
     PLANT_CONTROL_NAMES,
     PLANT_SENSING_NAMES,
     split_joint_parameter,
 )
-from hasel_ros.control.joint_control import JointControl
+from hasel_ros.config.plant_settings import joint_control, joint_sensing, PlantSettings
 from hasel_ros.hardware import plugins
-from hasel_ros.hardware.backend import BackendError
-from hasel_ros.model.actuator import ParameterError, PouchStack
-from hasel_ros.model.charging import CannotMove, check_can_move
+from hasel_ros.hardware.backend import BackendError, simulated_monitors, simulated_sensors
+from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
 from hasel_ros.nodes.plant_samples import SampleTopics, time_message
 from hasel_ros.plant_loop import OutsideClock, PlantLoop, SimulatedTime
-from hasel_ros.safety import EMERGENCY_STOP, node_limits
+from hasel_ros.safety import EMERGENCY_STOP
 from hasel_ros.sampler import Sampler
-from hasel_ros.sensing.probe import Probe, probe_problem
-from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
-from hasel_ros.settings import per_joint_values
 
 SPECS = specs_from(PLANT)
 """The plant's parameters (hasel_ros.config.node_settings.PLANT)."""
@@ -220,13 +217,15 @@ class PlantNode(LifecycleNode):
         """Declare parameters, check the joint's claim, create topics, service and timers."""
         super().__init__('plant', **kwargs)
         self._started = False           # no transition while it settles (see on_configure)
+        self.backend_class = None       # the Backend class of ``backend`` (see _backend_section)
         self._params = NodeParameters(
             self, SPECS, self._on_parameters_changed, validate=self._validate,
-            per_joint=PER_JOINT['plant'],
-            defaults=lambda given: {'autostart': given.get('backend', 'simulated')
-                                    == 'simulated'})
+            per_joint=PER_JOINT['plant'], sections=self._backend_section,
+            defaults=lambda given: {'autostart': not self.backend_class.hardware},
+            build=lambda values: PlantSettings.of(values, self.backend_class))
         values = self._params.values
-        self.hardware = values['backend'] != 'simulated'
+        settings = self.settings
+        self.hardware = self.backend_class.hardware
         self.several = bool(values['joints'])
         self.joints = values['joints'] or (values['joint_name'],)
         use_sim_time = self.get_parameter('use_sim_time').value
@@ -234,7 +233,7 @@ class PlantNode(LifecycleNode):
         simulated = (SimulatedTime(BATCH_BUDGET, CATCH_UP, COMMAND_WAIT, COMMAND_STALL)
                      if values['simulated_time'] else None)
         self.loop = PlantLoop(
-            self.joints, plant_limits(values), int(round(1e9 / values['sample_rate'])),
+            self.joints, settings.limits, int(round(1e9 / values['sample_rate'])),
             NodeLog(self.get_logger()), hardware=self.hardware,
             simulated=simulated or (OUTSIDE_CLOCK if use_sim_time else None),
             stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
@@ -249,12 +248,8 @@ class PlantNode(LifecycleNode):
         if taken:
             raise ParameterError(f'{taken}: one plant per actuator; give this one another '
                                  'joint_name or namespace')
-        clocks = _other_clocks(self) if simulated else []
-        if clocks:
-            self.claim.release()
-            raise ParameterError(f'simulated_time: the plant would publish a second /clock '
-                                 f'(published by {", ".join(clocks)}); to follow that clock, '
-                                 'give use_sim_time: true without simulated_time')
+        if simulated:
+            _refuse_a_second_clock(self)
         if self.loop.follows_clock:
             self.create_subscription(ClockMessage, '/clock', self._on_clock, CLOCK_QOS)
         self.commands = CommandTopics(self)
@@ -284,6 +279,15 @@ class PlantNode(LifecycleNode):
         """The parameters' validated values."""
         return self._params.values
 
+    @property
+    def settings(self):
+        """The typed settings of the values (PlantSettings), built once per accepted change."""
+        return self._params.settings
+
+    def _backend_section(self, given):
+        self.backend_class, specs = backend_of(given)
+        return specs
+
     def _autostart(self):
         """Configure and activate once (autostart); StartupError, exit 1, if either fails."""
         self._autostart_timer.cancel()
@@ -302,10 +306,9 @@ class PlantNode(LifecycleNode):
         if not self._started:
             self.get_logger().warn('configure refused: the plant is still starting')
             return TransitionCallbackReturn.FAILURE
-        values = self.values
+        values, settings = self.values, self.settings
         try:
-            backend = plugins.load(values['backend'])(dict(values))
-            device = self.loop.configure(backend, values['max_voltage'])
+            device = self.loop.configure(settings.create_backend(), settings.max_voltage)
         except Exception as error:  # rclpy would turn it into a silent ERROR
             self.get_logger().error(f'configure failed: {type(error).__name__}: {error}')
             return TransitionCallbackReturn.FAILURE
@@ -321,8 +324,8 @@ class PlantNode(LifecycleNode):
         """Arm the backend (it samples since configure); not hardware during an emergency stop."""
         try:
             with self.loop.lock:        # no sample between the new parts and the activation
-                self.loop.control = joint_control(self.values)
-                self.loop.sensing = joint_sensing(self.values)
+                self.loop.control = joint_control(self.settings)
+                self.loop.sensing = joint_sensing(self.settings)
                 self.loop.activate()
         except (BackendError, ParameterError) as error:
             self.get_logger().error(f'activate failed, holding 0 V: {error}')
@@ -371,21 +374,15 @@ class PlantNode(LifecycleNode):
 
     def _validate(self, values):
         loop = getattr(self, 'loop', None)     # None while the parameters are declared
-        check_values(values, loop.device if loop is not None else None)
         if loop is not None:
-            changed = [name for name in values if _own_name(name) in CONTROL_CHANGES
-                       and values[name] != self.values.get(name)]
-            output = max(abs(guard.output) for guard in loop.guards)
-            if changed and output > 0.0:
-                raise ParameterError(f'{changed[0]} changes only at 0 V; the output is '
-                                     f'{output:g} V')
+            check_change(loop, self.values, values)
 
     def _on_parameters_changed(self, names):
         names = set(names)
-        values = self.values
+        settings = self.settings
         reset = []
         with self.loop.lock:
-            self.loop.guards.set_limits(plant_limits(values))
+            self.loop.guards.set_limits(settings.limits)
             if 'joint_name' in names:
                 self._samples.rename(self._names())
                 self.claim.watch(self._names())
@@ -395,11 +392,11 @@ class PlantNode(LifecycleNode):
                                       'activate to re-arm')
             backend = self.loop.backend
             if backend is not None and backend.live_parameters:
-                reset = change_actuators(backend, values, names, self.joints)
+                reset = change_actuators(backend, settings, names, self.joints)
             if self.loop.active and any(_own_name(name) in CONTROL_CHANGES for name in names):
-                self.loop.control = joint_control(values)
+                self.loop.control = joint_control(settings)
             if self.loop.active and any(_own_name(name) in SENSING_CHANGES for name in names):
-                self.loop.sensing = joint_sensing(values)
+                self.loop.sensing = joint_sensing(settings)
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (f' (reset: {", ".join(reset)})' if reset else ''))
 
@@ -462,60 +459,35 @@ class PlantNode(LifecycleNode):
         super().destroy_node()
 
 
-def joint_control(values):
+def backend_of(given):
     """
-    Return the JointControl of the plant's parameter ``values`` (control_mode strain), else None.
+    Return (the Backend class, the Specs of its own parameters) of the plant's values ``given``.
 
-    Its model is the actuators' parameters as they are now: a later change
-    of them reaches the simulated actuator (a disturbance), and the
-    controllers when they are built again (activation, or a change of
-    CONTROL_CHANGES).
+    ParameterError if no backend has the name of ``backend`` (plugins.load).
     """
-    if values['control_mode'] != 'strain':
-        return None
-    per_joint = per_joint_values(values)
-    settings = [dict({name: own[name] for name in PLANT_CONTROL_NAMES},
-                     max_voltage=values['max_voltage']) for own in per_joint]
+    name = given.get('backend', PLANT['backend'].default)
     try:
-        return JointControl([PouchStack.from_mapping(own) for own in per_joint], settings,
-                            values['command_timeout'], 1.0 / values['sample_rate'])
-    except ValueError as error:
-        raise ParameterError(str(error)) from None
+        backend = plugins.load(name)
+    except plugins.PluginError as error:
+        raise ParameterError(f'backend: {error}') from None
+    return backend, specs_from(backend_section(name, backend))
 
 
-def joint_sensing(values):
+def check_change(loop, old, new):
     """
-    Return the JointSensing of the plant's parameter ``values``, or None if no joint charges.
+    Raise ParameterError unless a PlantLoop ``loop`` can take the parameter values ``new``.
 
-    A joint is self-sensed if its model charges (series_resistance or
-    current_limit): its current is measurable.  ParameterError for
-    ``feedback: capacitance`` on a joint that is not.
+    ``old`` are the values now.  max_voltage must stay within the device's
+    limit; CONTROL_CHANGES change only at 0 V.
     """
-    sensings, feedback = [], []
-    for own in per_joint_values(values):
-        stack = PouchStack.from_mapping(own)
-        wanted = own['feedback'] == 'capacitance'
-        if not stack.pouch.charging:
-            if wanted:
-                raise ParameterError(f'joint {own["joint_name"]!r}: feedback: capacitance '
-                                     'needs self-sensing, which needs series_resistance or '
-                                     'current_limit > 0 (doc/self_sensing.md)')
-            sensings.append(None)
-        else:
-            sensings.append(SelfSensing(stack, 1.0 / values['sample_rate'], calibration_of(own),
-                                        own['current_full_scale'] or math.inf,
-                                        own['sensing_tolerance'], joint_probe(own),
-                                        own['current_bandwidth']))
-        feedback.append(wanted)
-    return JointSensing(sensings, feedback) if any(sensings) else None
-
-
-def joint_probe(own):
-    """Return the Probe of a joint's parameter values ``own``, or None (amplitude 0)."""
-    if not own['sensing_probe_amplitude']:
-        return None
-    return Probe(own['sensing_probe_amplitude'], own['sensing_probe_frequency'],
-                 own['sensing_probe_window'])
+    if loop.device is not None and new['max_voltage'] > loop.device.max_voltage:
+        raise ParameterError(f'max_voltage {new["max_voltage"]:g} V is above the '
+                             f"device's limit of {loop.device.max_voltage:g} V")
+    changed = [name for name in new
+               if _own_name(name) in CONTROL_CHANGES and new[name] != old.get(name)]
+    output = max(abs(guard.output) for guard in loop.guards)
+    if changed and output > 0.0:
+        raise ParameterError(f'{changed[0]} changes only at 0 V; the output is {output:g} V')
 
 
 def reset(loop):
@@ -530,62 +502,20 @@ def reset(loop):
                       f't = {loop.time:.6f} s')
 
 
-def plant_limits(values):
-    """Return the GuardLimits of the plant's parameter ``values``; ParameterError if unsafe."""
-    try:
-        return node_limits(values, values['sample_rate'], 'sample periods')
-    except ValueError as error:
-        raise ParameterError(str(error))
-
-
-def check_values(values, device=None):
+def change_actuators(backend, settings, names, joints):
     """
-    Raise ParameterError unless every joint's actuator, its probe and the limits are good.
+    Give a ``backend`` with live_parameters the changed parameters ``names``.
 
-    An actuator that the model's extensions hold still at max_voltage is
-    refused, and a probe above a tenth of max_voltage, above a quarter of
-    the sample rate or with fewer than 2 periods per analysis window.
-    """
-    for own in per_joint_values(values):
-        try:
-            stack = PouchStack.from_mapping(own)
-            try:
-                check_can_move(stack.model_pouch, values['max_voltage'])
-            except CannotMove as error:
-                raise ParameterError(f'{error} (at max_voltage)') from None
-            problem = probe_problem(own['sensing_probe_amplitude'],
-                                    own['sensing_probe_frequency'],
-                                    own['sensing_probe_window'], values['max_voltage'],
-                                    1.0 / values['sample_rate'])
-            if not problem and own['sensing_probe_amplitude'] and not stack.pouch.charging:
-                problem = ('sensing_probe_amplitude needs self-sensing, which needs '
-                           'series_resistance or current_limit > 0')
-            if problem:
-                raise ParameterError(f'{problem} (doc/self_sensing.md)')
-        except ParameterError as error:
-            raise ParameterError(f'joint {own["joint_name"]!r}: {error}'
-                                 if values['joints'] else str(error))
-    plant_limits(values)
-    if device is not None and values['max_voltage'] > device.max_voltage:
-        raise ParameterError(f'max_voltage {values["max_voltage"]:g} V is above the '
-                             f"device's limit of {device.max_voltage:g} V")
-
-
-def change_actuators(backend, values, names, joints):
-    """
-    Give a ``backend`` with live_parameters the changed ``names`` of ``values``.
-
-    Return the joints whose actuator was reset (a change that moves the
-    stroke's zero: RESETTING).
+    ``settings`` (PlantSettings) are the new ones.  Return the joints whose
+    actuator was reset (a change that moves the stroke's zero: RESETTING).
     """
     if names & SENSOR_NAMES:
-        backend.sensors = plugins.simulated_sensors(values, len(joints))
+        backend.sensors = simulated_sensors(settings)
     if {_own_name(name) for name in names} & MONITOR_NAMES:
-        backend.monitors = plugins.simulated_monitors(values)
-    per_joint = per_joint_values(values)
+        backend.monitors = simulated_monitors(settings)
     reset = []
-    for index, own in changed_per_joint(names, joints, bool(values['joints'])).items():
-        stack = PouchStack.from_mapping(per_joint[index])
+    for index, own in changed_per_joint(names, joints, bool(settings.values['joints'])).items():
+        stack = settings.joints[index].stack
         if own & RESETTING:
             backend.set_units_in_series(index, stack.units_in_series)
             reset.append(joints[index])
@@ -616,6 +546,16 @@ def _check_combination(values, hardware, use_sim_time):
         if hardware and wanted:
             raise ParameterError(f'{name} needs the simulated backend, not '
                                  f'{values["backend"]!r}: a real actuator runs in real time')
+
+
+def _refuse_a_second_clock(node):
+    """Raise ParameterError (the joints' claim released) if another node publishes /clock."""
+    clocks = _other_clocks(node)
+    if clocks:
+        node.claim.release()
+        raise ParameterError(f'simulated_time: the plant would publish a second /clock '
+                             f'(published by {", ".join(clocks)}); to follow that clock, '
+                             'give use_sim_time: true without simulated_time')
 
 
 def _other_clocks(node):
