@@ -276,7 +276,9 @@ def split_joint_parameter(name):
 
 def _unknown(name):
     joint, dot, own = name.rpartition('.')
-    if dot and NAME.fullmatch(joint):
+    if dot and any(known.startswith(joint + '.') for known in BACKEND_NAMES):
+        close = difflib.get_close_matches(name, sorted(BACKEND_NAMES), n=1)
+    elif dot and NAME.fullmatch(joint):
         close = [f'{joint}.{match}' for match in
                  difflib.get_close_matches(own, sorted(PER_JOINT_NAMES), n=1)]
     else:
