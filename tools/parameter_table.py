@@ -27,7 +27,15 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from hasel_ros.config.node_settings import ACTUATOR, COMMAND, OBSERVER, PER_JOINT, PLANT  # noqa: E402
+from hasel_ros.config.node_settings import (  # noqa: E402
+    ACTUATOR,
+    backend_section,
+    BUILT_IN_BACKENDS,
+    COMMAND,
+    OBSERVER,
+    PER_JOINT,
+    PLANT,
+)
 
 NODES = {'plant': PLANT, 'command': COMMAND, 'observer': OBSERVER}
 """Each node's parameter table, by node name."""
@@ -66,6 +74,14 @@ def tables():
         lines += ['', f'`{node}`, besides the actuator parameters:', '',
                   '| parameter | default | unit | allowed | meaning |', '|---|---|---|---|---|']
         lines += [_row(name, setting) for name, setting in table.items() if name not in ACTUATOR]
+    for backend, cls in BUILT_IN_BACKENDS.items():
+        section = backend_section(backend, cls)
+        if section:
+            lines += ['', f"`plant` with `backend: {backend}`, the backend's own "
+                      '([backends.md](backends.md)):', '',
+                      '| parameter | default | unit | allowed | meaning |',
+                      '|---|---|---|---|---|']
+            lines += [_row(name, setting) for name, setting in section.items()]
     lines += ['', 'With `joints`, each joint has its own `<joint>.<name>` of these '
               '([multi.md](multi.md)):', '']
     lines += [f'- {node}: ' + ', '.join(f'`{name}`' for name in PER_JOINT[node])

@@ -125,7 +125,7 @@ PLANT = {
     'device': Setting('', '', "a hardware backend's device: the serial backend's serial "
                       'port, e.g. /dev/ttyACM0', read_only=True),
     'autostart': Setting(True, '', 'configure and activate once started, as a lifecycle manager '
-                         'would (default: true for the simulated backend, false for hardware)',
+                         'would (default: false for a hardware backend, true for others)',
                          read_only=True),
     'sampler_priority': Setting(0, '', 'SCHED_FIFO priority of the sampling thread alone, 1-99 '
                                 '(0 = time-shared; refused without the permission, with a '
