@@ -37,7 +37,7 @@ from hasel_ros.model.ensemble import simulate_batch
 from hasel_ros.model.simulator import simulate
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
-from hasel_ros.nodes.observer import make_analyzers, ObserverNode
+from hasel_ros.nodes.observer import observed_joints, ObserverNode
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.settings import per_joint_values
 
@@ -165,7 +165,7 @@ def test_each_joint_gets_its_own_values_and_a_bad_one_is_named():
     assert per_joint_values({'width': 0.12}) == [{'width': 0.12}]     # no joints: its own
     observer = {name: setting.default for name, setting in OBSERVER.items()}
     with pytest.raises(ParameterError, match="^joint 'b': width must be"):
-        make_analyzers({**observer, 'joints': ('a', 'b'), 'b.width': 1e-6})
+        observed_joints({**observer, 'joints': ('a', 'b'), 'b.width': 1e-6})
 
 
 def test_the_command_node_names_the_joint_whose_value_it_refuses(harness):

@@ -225,3 +225,23 @@ def test_the_input_stopping_and_resuming_is_logged_once_each(harness):
     texts = [log.msg for log in logs if log.name == 'observer']
     assert sum('stopped' in text for text in texts) == 1
     assert sum('resumed' in text for text in texts) == 1
+
+
+def test_the_observer_parses_a_change_once_and_keeps_its_settings_when_refused(harness,
+                                                                            monkeypatch):
+    from hasel_ros.model import actuator
+    observer = make_observer(harness)
+    settings = observer._params.settings
+    assert observer.analyzer.actuator is settings[0].stack.model_pouch
+    parsed = []
+    from_mapping = actuator.PouchStack.from_mapping.__func__
+    monkeypatch.setattr(actuator.PouchStack, 'from_mapping', classmethod(
+        lambda cls, values: parsed.append(values) or from_mapping(cls, values)))
+    [result] = observer.set_parameters([Parameter('filter_window', value=5.0)])
+    assert not result.successful and 'filter window' in result.reason
+    assert observer._params.settings is settings
+    assert observer.analyzer.actuator is settings[0].stack.model_pouch
+    assert observer.set_parameters([Parameter('load_mass', value=0.7)])[0].successful
+    assert len(parsed) == 2, 'each change is parsed once, refused or not'
+    assert observer._params.settings[0].stack.pouch.load_mass == 0.7
+    assert observer.analyzer.actuator is observer._params.settings[0].stack.model_pouch

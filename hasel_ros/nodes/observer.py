@@ -40,10 +40,12 @@ latest strain of every joint, NaN before the first, in the order of
 
 from array import array
 from collections import deque
+from dataclasses import dataclass
 from functools import lru_cache
 import math
 import threading
 import time
+from types import MappingProxyType
 
 import numpy as np
 from rclpy.node import Node
@@ -67,6 +69,7 @@ from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.nodes import diagnostics, runner
 from hasel_ros.nodes.observer_sensing import create_publishers, SensedJoint
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
+from hasel_ros.sensing.self_sensing import calibration_of
 from hasel_ros.settings import per_joint_values
 
 MAX_OTHER_JOINTS = 20
@@ -81,33 +84,58 @@ IDENTIFY_SAMPLES = 120_000
 REGIME_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def make_analyzer(values):
-    """Return the CycleAnalyzer of one joint's ``values``; ParameterError if they are bad."""
-    try:
-        stack = PouchStack.from_mapping(values)
-        settings = AnalysisSettings(
-            voltage_threshold=values['voltage_threshold'] or None,
-            filter_samples=filter_window_samples(values['filter_window'],
-                                                 1.0 / values['expected_rate']),
-            statistics_window=values['statistics_cycles'])
-        return CycleAnalyzer(stack.model_pouch, settings, rest_length=stack.rest_length)
-    except (AnalysisError, ParameterError) as error:
-        raise ParameterError(_joint(values, values) + str(error))
+@dataclass(frozen=True)
+class ObservedJoint:
+    """One joint's settings as the observer's parts take them, built once per accepted change."""
+
+    stack: PouchStack
+    """The joint's actuator (hasel_ros.model.actuator)."""
+
+    analysis: AnalysisSettings
+    """Its cycle analysis' settings."""
+
+    calibration: object
+    """hasel_ros.sensing.self_sensing.Calibration of its capacitance (self_sensing)."""
+
+    values: MappingProxyType
+    """The joint's parameter values (read-only): its flags, timeouts and identify_output."""
+
+    @property
+    def name(self):
+        """The joint's name in joint_states."""
+        return self.values['joint_name']
 
 
-def make_analyzers(values):
-    """Return a CycleAnalyzer per joint of the node's ``values``; ParameterError if one is bad."""
+def observed_joints(values):
+    """Return each joint's ObservedJoint of the node's ``values``; ParameterError if one is bad."""
     if not values['stroke_sensor'] and not values['self_sensing']:
         raise ParameterError('stroke_sensor: false needs self_sensing: true (the strain is '
                              "then the capacitance's)")
-    analyzers = []
+    joints = []
     for own in per_joint_values(values):
-        analyzers.append(make_analyzer(own))
-        if values['self_sensing'] and not PouchStack.from_mapping(own).pouch.charging:
+        try:
+            stack = PouchStack.from_mapping(own)
+            joint = ObservedJoint(stack, AnalysisSettings(
+                voltage_threshold=own['voltage_threshold'] or None,
+                filter_samples=filter_window_samples(own['filter_window'],
+                                                     1.0 / own['expected_rate']),
+                statistics_window=own['statistics_cycles']), calibration_of(own),
+                MappingProxyType(dict(own)))
+            make_analyzer(joint)
+        except (AnalysisError, ParameterError) as error:
+            raise ParameterError(_joint(values, own) + str(error)) from None
+        if values['self_sensing'] and not stack.pouch.charging:
             raise ParameterError(f'{_joint(values, own)}self_sensing needs series_resistance '
                                  'or current_limit > 0: the current into an ideal source '
                                  'is not measurable (doc/self_sensing.md)')
-    return analyzers
+        joints.append(joint)
+    return tuple(joints)
+
+
+def make_analyzer(joint):
+    """Return a new CycleAnalyzer of an ObservedJoint (AnalysisError if it cannot analyse)."""
+    return CycleAnalyzer(joint.stack.model_pouch, joint.analysis,
+                         rest_length=joint.stack.rest_length)
 
 
 def _joint(values, own):
@@ -117,8 +145,9 @@ def _joint(values, own):
 class JointObserver:
     """One joint's analysis, its topics, log lines and diagnostics parts."""
 
-    def __init__(self, node, values):
-        """Analyse with the joint's ``values``; create its publishers on ``node``."""
+    def __init__(self, node, joint):
+        """Analyse with the joint's settings ``joint`` (ObservedJoint); publish on ``node``."""
+        values = joint.values
         self._logger = node.get_logger()
         self.regime = None
         self.last_input = None          # time.monotonic() of the latest sample
@@ -136,20 +165,20 @@ class JointObserver:
                                     else None)
         self.sensing = None
         """SensedJoint with self_sensing, else None."""
-        self.restart(values)
+        self.restart(joint)
 
     @property
     def name(self):
         """The joint's name in joint_states."""
         return self.values['joint_name']
 
-    def restart(self, values):
-        """Analyse from now on with ``values`` (the joint's, checked): a new CycleAnalyzer."""
-        self.values = values
-        self.analyzer = make_analyzer(values)
-        if values['self_sensing']:
-            own = self.analyzer if not values['stroke_sensor'] else make_analyzer(values)
-            self.sensing = SensedJoint(values, own, self._sensing_publishers, self._logger)
+    def restart(self, joint):
+        """Analyse from now on with the joint's settings ``joint``: a new CycleAnalyzer."""
+        self.values = joint.values
+        self.analyzer = make_analyzer(joint)
+        if joint.values['self_sensing']:
+            own = self.analyzer if not joint.values['stroke_sensor'] else make_analyzer(joint)
+            self.sensing = SensedJoint(joint, own, self._sensing_publishers, self._logger)
         # The model's regime for the diagnostics, now: its first prediction imports
         # scipy (0.4 s), which in a callback would stall the nodes of the executor.
         _prediction(self.analyzer.actuator, None)
@@ -352,13 +381,14 @@ class Identification:
         self._lock = threading.Lock()
         self._state = ('not run', None)                 # (state, result or message)
 
-    def start(self, cycles, values):
+    def start(self, cycles, joint):
         """
         Fit the last ``statistics_cycles`` of ``cycles`` in a worker thread.
 
-        ``values`` are the observer's parameters, a copy the worker keeps.
+        ``joint`` is the observed joint's ObservedJoint, which the worker keeps.
         Return (started, the message for the caller).
         """
+        values = joint.values
         with self._lock:
             if self._state[0] == 'running':
                 return False, 'an identification is already running'
@@ -371,15 +401,15 @@ class Identification:
         samples = samples[first:]
         with self._lock:
             self._state = ('running', f'{len(cycles)} cycles, {len(samples)} samples')
-        threading.Thread(target=self._identify, args=(samples, values),
+        threading.Thread(target=self._identify, args=(samples, joint),
                          name='observer.identify', daemon=True).start()
         return True, (f'identification started on {len(cycles)} cycles ({len(samples)} '
                       'samples); the result follows in the diagnostics (identification)')
 
-    def _identify(self, samples, values):
+    def _identify(self, samples, joint):
         """Fit and record the result (the worker thread); write identify_output if good."""
+        stack, values = joint.stack, joint.values
         try:
-            stack = PouchStack.from_mapping(values)
             result = identification.identify(
                 stack.pouch, samples[:, 0], samples[:, 1], samples[:, 2],
                 units_in_series=stack.units_in_series, rest_length=stack.measured_rest_length)
@@ -438,10 +468,10 @@ class ObserverNode(Node):
         """Declare parameters, build the analyzers, create topics, services and timer."""
         super().__init__('observer', **kwargs)
         self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=make_analyzers, per_joint=PER_JOINT['observer'])
+                                      build=observed_joints, per_joint=PER_JOINT['observer'])
         values = self._params.values
         self._several = bool(values['joints'])
-        self._joints = [JointObserver(self, own) for own in per_joint_values(values)]
+        self._joints = [JointObserver(self, joint) for joint in self._params.settings]
         self._strains_publisher = (self.create_publisher(Float64MultiArray, 'strains', 100)
                                    if self._several else None)
         self._index = JointIndex(self._names())
@@ -481,8 +511,8 @@ class ObserverNode(Node):
         return [joint.name for joint in self._joints]
 
     def _on_parameters_changed(self, names):
-        for joint, own in zip(self._joints, per_joint_values(self._params.values)):
-            joint.restart(own)
+        for joint, settings in zip(self._joints, self._params.settings):
+            joint.restart(settings)
         self._index = JointIndex(self._names())     # joint_name may have changed
         self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
                                + '): analysis restarted')
@@ -523,7 +553,7 @@ class ObserverNode(Node):
             response.message = 'identify fits measured strokes: stroke_sensor is false'
             return response
         response.success, response.message = self._identification.start(
-            self.analyzer.cycles, dict(self._params.values))
+            self.analyzer.cycles, self._params.settings[0])
         return response
 
 

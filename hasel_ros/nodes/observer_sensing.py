@@ -33,11 +33,11 @@ import math
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import Bool, Float64
 
-from hasel_ros.model.actuator import ParameterError, PouchStack
+from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes import diagnostics
 from hasel_ros.sensing.capacitance_map import CapacitanceMap
 from hasel_ros.sensing.contact import ContactDetector
-from hasel_ros.sensing.self_sensing import calibration_of, sensing_circuit
+from hasel_ros.sensing.self_sensing import sensing_circuit
 
 PAIRING = 4096
 """Samples of one topic kept while waiting for the other's of the same stamp."""
@@ -54,18 +54,17 @@ def create_publishers(node, prefix):
 class SensedJoint:
     """One joint's strain from its capacitance: pairing, analysis, topics, contacts."""
 
-    def __init__(self, values, analyzer, publishers, logger):
+    def __init__(self, joint, analyzer, publishers, logger):
         """
-        Estimate joint ``values``'s strain; analyse it with ``analyzer`` (a new CycleAnalyzer).
+        Estimate the strain of ``joint`` (its settings: stack, calibration, values).
 
-        ``publishers``: (strain_estimate, contact) of the joint; ``logger``:
-        the node's.  ParameterError if the joint's model has no charging
-        (nothing to sense).
+        ``analyzer`` (a new CycleAnalyzer) analyses it; ``publishers``:
+        (strain_estimate, contact) of the joint; ``logger``: the node's.
+        ParameterError if the joint's model has no charging (nothing to sense).
         """
-        stack = PouchStack.from_mapping(values)
+        stack, values = joint.stack, joint.values
         try:
-            self.map = CapacitanceMap(stack.pouch, stack.units_in_series,
-                                      calibration_of(values))
+            self.map = CapacitanceMap(stack.pouch, stack.units_in_series, joint.calibration)
             circuit = sensing_circuit(stack, self.map)
         except ValueError as error:
             raise ParameterError(f'self_sensing: {error}') from None
