@@ -27,23 +27,27 @@ current A, stamped like the sample) where the backend monitors them, REP 107
 ``/diagnostics`` at 1 Hz and, on simulated time, ``/clock``.  ``~/reset``
 (std_srvs/Trigger) puts a simulated actuator back at rest.
 
-A managed (lifecycle) node, as ROS drivers are: configure opens and
+A managed (lifecycle) node, as ROS drivers are: configure makes, opens and
 identifies the backend (``backend``: simulated, serial or a plug-in of the
-``hasel_ros.backends`` entry points), activate arms it, deactivate and
-cleanup return it to 0 V.  joint_states, amplifier_monitor,
+``hasel_ros.backends`` entry points; its class says whether it is hardware,
+and declares its own parameters, the node's ``<backend>.<name>``), activate
+arms it, deactivate and cleanup return it to 0 V.  joint_states, amplifier_monitor,
 electrical_states and /clock flow while it is configured: inactive (also
 after a fault) the backend is only read, at 0 V and disarmed, at the same
 rate, as ros2_control reads a hardware component's states while it is
 inactive.  A failed configure or activate is one ERROR line with the
-cause.  With ``autostart`` (default: true for the simulated backend, false
-for hardware) the node configures and activates itself once the executor
+cause.  With ``autostart`` (default: false for a hardware backend, true for
+others) the node configures and activates itself once the executor
 spins it, as nav2's lifecycle manager would, and a failure ends the
 process with status 1; otherwise it waits, unconfigured at 0 V, for the
 transitions.
 
 The path of a voltage to the amplifier is hasel_ros.plant_loop's PlantLoop,
 without ROS; this node hosts it: parameters, topics, services, lifecycle
-transitions and diagnostics (hasel_ros.nodes.plant_diagnostics).
+transitions and diagnostics (hasel_ros.nodes.plant_diagnostics).  The
+parameters are checked as a whole into typed settings once per start and
+per accepted change (hasel_ros.config.plant_settings.PlantSettings), which
+the node hands to the loop, the backend, the guards and the sensing.
 
 ``/emergency_stop`` (std_msgs/Bool, reliable, transient local) ``true``
 holds 0 V from the next sample on and refuses commands until ``false``; on
