@@ -19,7 +19,7 @@ import sys
 
 import pytest
 
-from hasel_ros.config.node_settings import backend_section, PLANT
+from hasel_ros.config.node_settings import backend_section, BUILT_IN_PARAMETERS, PLANT
 from hasel_ros.config.plant_settings import PlantSettings
 from hasel_ros.hardware import plugins
 from hasel_ros.hardware.backend import SimulatedBackend
@@ -47,7 +47,7 @@ def installed(tmp_path, monkeypatch):
 
 def plant_settings(backend_class, **values):
     """Return the PlantSettings of the plant's defaults and ``values`` with ``backend_class``."""
-    section = backend_section(values.get('backend', 'simulated'), backend_class)
+    section = backend_section(values.get('backend', 'simulated'), backend_class.parameters)
     defaults = {name: setting.default for name, setting in {**PLANT, **section}.items()}
     return PlantSettings.of({**defaults, **values}, backend_class)
 
@@ -57,6 +57,8 @@ def test_the_built_ins_are_registered_as_classes_that_declare_what_they_are(visc
     assert plugins.load('simulated') is SimulatedBackend
     assert plugins.load('serial') is SerialBackend
     assert not SimulatedBackend.hardware and SerialBackend.hardware
+    assert BUILT_IN_PARAMETERS == {'simulated': SimulatedBackend.parameters,
+                                   'serial': SerialBackend.parameters}
     simulated = plant_settings(SimulatedBackend, **viscous.as_dict(),
                                units_in_series=2).create_backend()
     assert isinstance(simulated, SimulatedBackend) and simulated.units_in_series == 2

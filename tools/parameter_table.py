@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from hasel_ros.config.node_settings import (  # noqa: E402
     ACTUATOR,
     backend_section,
-    BUILT_IN_BACKENDS,
+    BUILT_IN_PARAMETERS,
     COMMAND,
     OBSERVER,
     PER_JOINT,
@@ -74,8 +74,8 @@ def tables():
         lines += ['', f'`{node}`, besides the actuator parameters:', '',
                   '| parameter | default | unit | allowed | meaning |', '|---|---|---|---|---|']
         lines += [_row(name, setting) for name, setting in table.items() if name not in ACTUATOR]
-    for backend, cls in BUILT_IN_BACKENDS.items():
-        section = backend_section(backend, cls)
+    for backend, parameters in BUILT_IN_PARAMETERS.items():
+        section = backend_section(backend, parameters)
         if section:
             lines += ['', f"`plant` with `backend: {backend}`, the backend's own "
                       '([backends.md](backends.md)):', '',

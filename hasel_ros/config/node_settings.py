@@ -33,8 +33,7 @@ from dataclasses import replace
 import difflib
 
 from hasel_ros.control import strain_control, waveforms
-from hasel_ros.hardware.backend import SimulatedBackend
-from hasel_ros.hardware.serial_backend import SerialBackend
+from hasel_ros.hardware.serial_settings import SERIAL_SETTINGS
 from hasel_ros.model import geometry
 from hasel_ros.model.actuator import (
     ACTUATOR_SETTINGS,
@@ -193,24 +192,28 @@ OBSERVER = {
 }
 """The observer's parameters."""
 
-BUILT_IN_BACKENDS = {'simulated': SimulatedBackend, 'serial': SerialBackend}
-"""The backends that come with hasel_ros (setup.py's hasel_ros.backends entry points)."""
+BUILT_IN_PARAMETERS = {'simulated': {}, 'serial': SERIAL_SETTINGS}
+"""The own parameters of the backends that come with hasel_ros, by name (their classes'
+``parameters``: SimulatedBackend has none, SerialBackend's are SERIAL_SETTINGS)."""
 
 
-def backend_section(name, backend):
+def backend_section(name, parameters):
     """
-    Return the plant's parameters of the backend class ``backend`` registered as ``name``.
+    Return the plant's parameters of a backend registered as ``name``.
 
-    {``<name>.<parameter>``: its Setting}, as the backend declares them
-    (Backend.parameters).  They reach the backend when the plant makes it,
-    at configure: a change while configured applies at the next one.
+    ``parameters`` ({name: Setting}) are the backend's own, as its class
+    declares them (Backend.parameters); the plant's are
+    {``<name>.<parameter>``: its Setting}.  They reach the backend when the
+    plant makes it, at configure: a change while configured applies at the
+    next one.
     """
-    return {f'{name}.{own}': setting for own, setting in backend.parameters.items()}
+    return {f'{name}.{own}': setting for own, setting in parameters.items()}
 
 
-BACKEND_NAMES = frozenset(name for backend, cls in BUILT_IN_BACKENDS.items()
-                          for name in backend_section(backend, cls))
+BACKEND_NAMES = frozenset(name for backend, parameters in BUILT_IN_PARAMETERS.items()
+                          for name in backend_section(backend, parameters))
 """The built-in backends' parameters, ``serial.baudrate`` etc.: known wherever they are given."""
+
 
 PER_JOINT = {
     'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series',

@@ -52,7 +52,7 @@ import serial
 
 from hasel_ros.hardware import protocol
 from hasel_ros.hardware.backend import Backend, BackendError, DeviceInfo, Reading, Readings
-from hasel_ros.settings import Setting
+from hasel_ros.hardware.serial_settings import SERIAL_SETTINGS
 
 READ_BOUND = 0.002
 """Longest that ``read()`` spends draining pending lines, s."""
@@ -380,23 +380,7 @@ class LineSession:
 class SerialBackend(Backend):
     """An actuator on a device that speaks the hasel_ros line protocol over a serial port."""
 
-    parameters = {
-        'baudrate': Setting(protocol.BAUDRATE, 'baud', "the serial port's rate (a pty ignores "
-                            'it)', low=50, high=4_000_000),
-        'reply_timeout': Setting(0.25, 's', 'longest wait for the reply to a command',
-                                 low=0.0, high=10.0, low_open=True),
-        'sample_timeout': Setting(0.25, 's', 'longest silence between two samples before it '
-                                  'is a sensor dropout', low=0.0, high=10.0, low_open=True),
-        'max_counter_gap': Setting(2, '', 'samples that may be lost in a row (sample '
-                                   'counter)', low=0, high=1_000_000),
-        'monitor_tolerance': Setting(0.0, 'V', 'how far the monitored voltage may depart '
-                                     'from the expected output (0: 5 % of the device '
-                                     'maximum)', low=0.0, high=1e5),
-        'monitor_time': Setting(0.1, 's', 'how long, of device time, the monitored voltage '
-                                'may depart before it is a fault', low=0.0, high=10.0),
-        'resync_timeout': Setting(2.0, 's', 'longest search for the stream after a fault',
-                                  low=0.0, high=60.0, low_open=True),
-    }
+    parameters = SERIAL_SETTINGS
     """The tunables, the plant's ``serial.<name>`` (doc/hardware.md)."""
 
     @classmethod

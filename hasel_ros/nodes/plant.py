@@ -474,7 +474,7 @@ def backend_of(given):
         backend = plugins.load(name)
     except plugins.PluginError as error:
         raise ParameterError(f'backend: {error}') from None
-    return backend, specs_from(backend_section(name, backend))
+    return backend, specs_from(backend_section(name, backend.parameters))
 
 
 def check_change(loop, old, new):
