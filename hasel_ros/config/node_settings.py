@@ -33,6 +33,7 @@ from dataclasses import replace
 import difflib
 
 from hasel_ros.control import strain_control, waveforms
+from hasel_ros.hardware.serial_settings import SERIAL_SETTINGS
 from hasel_ros.model import geometry
 from hasel_ros.model.actuator import (
     ACTUATOR_SETTINGS,
@@ -120,10 +121,10 @@ PLANT = {
     'backend': Setting('simulated', '', 'the actuator: simulated, serial (a device on '
                        'doc/protocol.md) or a plug-in of the hasel_ros.backends entry points',
                        nonempty=True, read_only=True),
-    'device': Setting('', '', 'the serial port of the serial backend, e.g. /dev/ttyACM0',
-                      read_only=True),
+    'device': Setting('', '', "a hardware backend's device: the serial backend's serial "
+                      'port, e.g. /dev/ttyACM0', read_only=True),
     'autostart': Setting(True, '', 'configure and activate once started, as a lifecycle manager '
-                         'would (default: true for the simulated backend, false for hardware)',
+                         'would (default: false for a hardware backend, true for others)',
                          read_only=True),
     'sampler_priority': Setting(0, '', 'SCHED_FIFO priority of the sampling thread alone, 1-99 '
                                 '(0 = time-shared; refused without the permission, with a '
@@ -191,6 +192,29 @@ OBSERVER = {
 }
 """The observer's parameters."""
 
+BUILT_IN_PARAMETERS = {'simulated': {}, 'serial': SERIAL_SETTINGS}
+"""The own parameters of the backends that come with hasel_ros, by name (their classes'
+``parameters``: SimulatedBackend has none, SerialBackend's are SERIAL_SETTINGS)."""
+
+
+def backend_section(name, parameters):
+    """
+    Return the plant's parameters of a backend registered as ``name``.
+
+    ``parameters`` ({name: Setting}) are the backend's own, as its class
+    declares them (Backend.parameters); the plant's are
+    {``<name>.<parameter>``: its Setting}.  They reach the backend when the
+    plant makes it, at configure: a change while configured applies at the
+    next one.
+    """
+    return {f'{name}.{own}': setting for own, setting in parameters.items()}
+
+
+BACKEND_NAMES = frozenset(name for backend, parameters in BUILT_IN_PARAMETERS.items()
+                          for name in backend_section(backend, parameters))
+"""The built-in backends' parameters, ``serial.baudrate`` etc.: known wherever they are given."""
+
+
 PER_JOINT = {
     'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series',
               *PLANT_CONTROL_NAMES, *PLANT_SENSING_NAMES),
@@ -224,6 +248,7 @@ ROS_PREFIX = 'qos_overrides.'
 """rclpy's QoS override parameters start with this."""
 
 KNOWN_NAMES = (frozenset(PLANT) | frozenset(COMMAND) | frozenset(OBSERVER) | ROS_NAMES
+               | BACKEND_NAMES
                | {old for aliases in DEPRECATED.values() for old in aliases})
 """Every name that a node or rclpy declares, besides ROS_PREFIX ones, and the DEPRECATED ones."""
 
@@ -254,7 +279,9 @@ def split_joint_parameter(name):
 
 def _unknown(name):
     joint, dot, own = name.rpartition('.')
-    if dot and NAME.fullmatch(joint):
+    if dot and any(known.startswith(joint + '.') for known in BACKEND_NAMES):
+        close = difflib.get_close_matches(name, sorted(BACKEND_NAMES), n=1)
+    elif dot and NAME.fullmatch(joint):
         close = [f'{joint}.{match}' for match in
                  difflib.get_close_matches(own, sorted(PER_JOINT_NAMES), n=1)]
     else:

@@ -52,6 +52,7 @@ import serial
 
 from hasel_ros.hardware import protocol
 from hasel_ros.hardware.backend import Backend, BackendError, DeviceInfo, Reading, Readings
+from hasel_ros.hardware.serial_settings import SERIAL_SETTINGS
 
 READ_BOUND = 0.002
 """Longest that ``read()`` spends draining pending lines, s."""
@@ -379,6 +380,18 @@ class LineSession:
 class SerialBackend(Backend):
     """An actuator on a device that speaks the hasel_ros line protocol over a serial port."""
 
+    parameters = SERIAL_SETTINGS
+    """The tunables, the plant's ``serial.<name>`` (doc/hardware.md)."""
+
+    @classmethod
+    def from_settings(cls, plant, parameters):
+        """Return a SerialBackend on the plant's ``device`` with the ``parameters`` given (all)."""
+        if not plant.device:
+            raise ValueError('the serial backend needs the device parameter: the serial port '
+                             '(e.g. /dev/ttyACM0)')
+        return cls(plant.device, **dict(parameters,
+                                        monitor_tolerance=parameters['monitor_tolerance'] or None))
+
     def __init__(self, device, baudrate=protocol.BAUDRATE, reply_timeout=0.25,
                  sample_timeout=0.25, max_counter_gap=2, monitor_tolerance=None,
                  monitor_time=0.1, resync_timeout=2.0):
@@ -536,12 +549,3 @@ def _reading(sample):
     """Return the Reading of a protocol.DeviceSample (velocity NaN: not differenced here)."""
     return Reading(stroke=sample.stroke, velocity=math.nan, voltage=sample.voltage,
                    current=sample.current, time=sample.time)
-
-
-def create(parameters):
-    """Return a SerialBackend on ``parameters['device']`` (the entry point ``serial``)."""
-    device = parameters.get('device', '')
-    if not device:
-        raise ValueError('the serial backend needs the device parameter: the serial port '
-                         '(e.g. /dev/ttyACM0)')
-    return SerialBackend(device)
