@@ -71,6 +71,7 @@ from hasel_ros.model.actuator import PouchStack  # noqa: E402
 from hasel_ros.model.prediction import predict  # noqa: E402
 from hasel_ros.plant_loop import PlantLoop, SimulatedTime  # noqa: E402
 from hasel_ros.safety import GuardLimits, VoltageGuard  # noqa: E402
+from hasel_ros.sensing.capacitance_map import Calibration  # noqa: E402
 from hasel_ros.sensing.contact import ContactDetector  # noqa: E402
 from hasel_ros.sensing.probe import Probe  # noqa: E402
 from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing  # noqa: E402
@@ -100,41 +101,57 @@ REST = 1.5
 """s at 0 V before the signal: the monitor's offset is measured there."""
 
 
-def rig(preset, seed, probe=None):
-    """Return (stack, backend, SelfSensing) of ``preset`` behind the rig's R and monitor."""
+def rig(preset, seed, probe=None, electrode=None):
+    """
+    Return (stack, backend, SelfSensing) of ``preset`` behind the rig's R and monitor.
+
+    ``electrode``: a SensingElectrode (None: the drive pair senses); its
+    monitor carries the probe's current alone, so its full scale is the
+    probe's amplitude over the strip's resistance.
+    """
     values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
     stack = PouchStack.from_mapping(values)
-    full_scale = stack.pouch.amplitude / RESISTANCE
+    full_scale = (stack.pouch.amplitude / RESISTANCE if electrode is None
+                  else probe.amplitude / electrode.resistance_of(stack.pouch))
     monitor = CurrentMonitor(NOISE * full_scale, OFFSET * full_scale, seed=seed)
-    backend = SimulatedBackend(stack.pouch, monitors=monitor)
-    return stack, backend, SelfSensing(stack, PERIOD, probe=probe)
+    backend = SimulatedBackend(stack.pouch, monitors=monitor, electrodes=[electrode])
+    calibration = Calibration() if electrode is None else electrode.calibration()
+    return stack, backend, SelfSensing(stack, PERIOD, calibration, probe=probe,
+                                       electrode=electrode)
 
 
-def signal(preset, kind, seconds=None, cycles=4):
-    """Return (times s, voltages V) of a square wave at the preset's frequency or a 1 Hz sine."""
+def signal(preset, kind, seconds=None, cycles=4, rest=REST):
+    """
+    Return (times s, voltages V) of a square wave at the preset's frequency or a 1 Hz sine.
+
+    Both after ``rest`` s at 0 V.
+    """
     values = load_parameters(preset_path(preset))
     amplitude = values['amplitude']
     if kind == 'square':
-        seconds = REST + cycles / values['frequency']
+        seconds = rest + cycles / values['frequency']
         times = np.arange(round(seconds / PERIOD)) * PERIOD
         return times, waveforms.square(times, amplitude, values['frequency'], 0.5, True,
-                                       start_delay=REST)
+                                       start_delay=rest)
     if kind == 'sine':
-        times = np.arange(round((REST + (seconds or 10.0)) / PERIOD)) * PERIOD
+        times = np.arange(round((rest + (seconds or 10.0)) / PERIOD)) * PERIOD
         return times, waveforms.sine(times, amplitude / 2, 1.0, amplitude / 2,
-                                     start_delay=REST)
-    times = np.arange(round((REST + seconds) / PERIOD)) * PERIOD
-    return times, np.where(times >= REST, amplitude, 0.0)
+                                     start_delay=rest)
+    times = np.arange(round((rest + seconds) / PERIOD)) * PERIOD
+    return times, np.where(times >= rest, amplitude, 0.0)
 
 
-def sense(preset, kind, seed, seconds=None, cycles=4, load_at=None, probe=None):
+def sense(preset, kind, seed, seconds=None, cycles=4, load_at=None, probe=None,
+          electrode=None, rest=REST):
     """
     Run the rig; return (stack, times, voltages, true strain, sensed strain, capacitances).
 
-    The voltages go through a VoltageGuard, which adds the ``probe`` (a Probe, or None).
+    The voltages go through a VoltageGuard, which adds the ``probe`` (a Probe,
+    or None); with a separate sensing pair (``electrode``) the probe is its
+    strip's voltage, the rest the drive's.  The signal starts after ``rest`` s at 0 V.
     """
-    stack, backend, sensing = rig(preset, seed, probe)
-    times, voltages = signal(preset, kind, seconds, cycles)
+    stack, backend, sensing = rig(preset, seed, probe, electrode)
+    times, voltages = signal(preset, kind, seconds, cycles, rest)
     guard = VoltageGuard(GuardLimits(MAX_VOLTAGE))
     true, sensed, capacitance = (np.full(len(times), np.nan) for _ in range(3))
     for k, (t, voltage) in enumerate(zip(times.tolist(), voltages.tolist())):
@@ -149,7 +166,11 @@ def sense(preset, kind, seed, seconds=None, cycles=4, load_at=None, probe=None):
         guard.command(voltage, t)
         applied = guard.update(t, probe.voltage(t) if probe is not None else 0.0)
         sensing.drive(applied, guard.probe)
-        backend.apply(applied)
+        if electrode is None:
+            backend.apply(applied)
+        else:
+            backend.apply(applied - guard.probe)
+            backend.apply_sensing([guard.probe])
     return stack, times, voltages, true, sensed, capacitance
 
 

@@ -360,7 +360,7 @@ class PlantLoop:
                 applied = self._guarded_voltages(sample_time)
                 if applied is None:
                     return None
-                self.backend.apply_all(applied)
+                apply_outputs(self, applied)
                 if self.sensing is not None and fresh:
                     self.sensing.drive(readings.voltage, applied, self.guards.probes)
             except (BackendError, SimulationError) as error:
@@ -412,7 +412,7 @@ class PlantLoop:
                 return None
             zeros = np.zeros(len(self.joints))
             try:
-                self.backend.apply_all(zeros)
+                apply_outputs(self, zeros)
                 index = self.schedule.index + 1
                 readings = self.backend.read_all(index * self.period_ns * 1e-9)
             except (BackendError, SimulationError) as error:
@@ -433,6 +433,21 @@ def _schedule(period_ns, simulated):
                                  simulated.catch_up * 1e9, simulated.command_wait * 1e9,
                                  stall * 1e9)
     return RealTimeSchedule(period_ns, time.monotonic_ns())
+
+
+def apply_outputs(loop, applied):
+    """
+    Apply the guards' outputs ``applied`` (V) to a PlantLoop's backend.
+
+    A joint with a separate sensing electrode pair (doc/self_sensing.md)
+    drives its output less the probe, and its strip holds the probe.
+    """
+    if loop.sensing is None or not loop.sensing.separate:
+        loop.backend.apply_all(applied)
+        return
+    drives, strips = loop.sensing.outputs(applied, loop.guards.probes)
+    loop.backend.apply_all(drives)
+    loop.backend.apply_sensing(strips)
 
 
 def _probes(sensing, sample_time):

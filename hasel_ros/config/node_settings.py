@@ -70,8 +70,9 @@ CONTROL_NAMES = tuple(name for name in strain_control.CONTROL_SETTINGS if name !
 PLANT_CONTROL_NAMES = tuple(name for name in CONTROL_NAMES if name != 'output_delay')
 """The plant's controller settings: in its loop the output acts from the sample on."""
 
-CALIBRATION_NAMES = ('capacitance_gain', 'capacitance_offset')
-"""The map from the model's capacitance to the rig's (doc/self_sensing.md)."""
+CALIBRATION_NAMES = ('capacitance_gain', 'capacitance_offset', 'sensing_electrode',
+                     'sensing_electrode_share')
+"""The map from the model's capacitance to the monitored electrodes' (doc/self_sensing.md)."""
 
 PLANT_SENSING_NAMES = tuple(SENSING_SETTINGS)
 """The plant's self-sensing settings: the monitor, the calibration, the tolerance, feedback."""

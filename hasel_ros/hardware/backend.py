@@ -44,6 +44,7 @@ from hasel_ros.model import integrator
 from hasel_ros.model.actuator import PouchStack, UNITS_IN_SERIES
 from hasel_ros.model.ensemble import BatchSimulator
 from hasel_ros.model.sensor_chain import ChainTerms, SensorChain
+from hasel_ros.sensing.electrode import SensingPair
 
 
 class BackendError(RuntimeError):
@@ -149,6 +150,10 @@ class Backend(abc.ABC):
         """Bring the actuator back to rest at 0 V; BackendError unless ``can_reset``."""
         raise BackendError(f'{type(self).__name__} cannot put the actuator back at rest')
 
+    def apply_sensing(self, voltages):
+        """Hold voltages[i] (V) on actuator i's sensing electrode pair; BackendError: none here."""
+        raise BackendError(f'{type(self).__name__} has no sensing electrode pair output')
+
     def read_all(self, time):
         """Return the Readings of every actuator at ``time`` (here: one)."""
         return Readings.gather([self.read(time)])
@@ -188,6 +193,10 @@ class SimulatedBackend(Backend):
     own voltage acts, through its own CurrentMonitor (noise, offset,
     saturation); with an ideal source it is not (NaN).  The monitored
     voltage is NaN: the plant's applied voltage is the amplifier's output.
+    An actuator with a separate sensing electrode pair (``electrodes``,
+    hasel_ros.sensing.electrode) moves as its drive pair does, with the
+    strip's probe force, and its monitor reports the strip's current
+    (apply_sensing() holds the strip's voltage).
 
     With a ``sample_period`` the monitored actuator samples on that clock,
     as a device's monitor does: a read later than one period passes over
@@ -198,13 +207,15 @@ class SimulatedBackend(Backend):
     live_parameters = True
 
     def __init__(self, actuators, units_in_series=1, sensors=None, monitors=None,
-                 sample_period=None):
+                 sample_period=None, electrodes=None):
         """
         ``actuators``: one hasel_ros.model.actuator.Actuator, or a sequence of them.
 
         ``units_in_series``, ``sensors`` (StrokeSensor) and ``monitors``
         (CurrentMonitor): one for all, or one per actuator.  ``sample_period``
         (s): the monitor's clock; None samples at the reads only.
+        ``electrodes``: one SensingElectrode (or None: the drive pair senses)
+        per actuator, None for none.
         """
         self._actuators = [actuators] if not isinstance(actuators, (list, tuple)) \
             else list(actuators)
@@ -222,6 +233,10 @@ class SimulatedBackend(Backend):
         self.monitors = [monitor or CurrentMonitor() for monitor in monitors]
         self._nan = np.full(count, math.nan)       # no device clock
         self._nan.flags.writeable = False
+        self._electrodes = list(electrodes) if electrodes is not None else [None] * count
+        if len(self._electrodes) != count:
+            raise ValueError(f'electrodes must be {count}, got {len(self._electrodes)}')
+        self._pairs = [self._pair(index) for index in range(count)]
         self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
         self._chains = [SensorChain(ChainTerms.of(actuator)) for actuator in self._actuators]
         self._voltages = np.zeros(count)
@@ -258,13 +273,31 @@ class SimulatedBackend(Backend):
 
     def _model_pouch(self, index):
         """Return the pouch that the model simulates for actuator ``index`` (a model_pouch)."""
-        return PouchStack(self._actuators[index], int(self.units_in_series[index])).model_pouch
+        model = PouchStack(self._actuators[index], int(self.units_in_series[index])).model_pouch
+        electrode = self._electrodes[index]
+        return model if electrode is None else electrode.drive_model(model)
+
+    def _pair(self, index):
+        """Return actuator ``index``'s SensingPair (None: its drive pair senses)."""
+        electrode = self._electrodes[index]
+        return None if electrode is None else SensingPair(
+            electrode, PouchStack(self._actuators[index], int(self.units_in_series[index])))
+
+    def _model_voltages(self):
+        """Return the voltages, V, on the model's pouches: a sensing strip's scaled in."""
+        voltages = self._voltages.copy()
+        for index, pair in enumerate(self._pairs):
+            if pair is not None:
+                voltages[index] = self._electrodes[index].model_voltage(
+                    float(self._voltages[index]), pair.voltage)
+        return voltages
 
     def set_actuator(self, actuator, reset, index=0):
         """Change actuator ``index``'s parameters; ``reset`` puts it back at rest."""
         self._actuators[index] = actuator
         self.simulator.set_actuator(index, self._model_pouch(index), reset=reset,
-                                    voltage=float(self._voltages[index]))
+                                    voltage=float(self._model_voltages()[index]))
+        self._replace_pair(index, reset)
         terms = ChainTerms.of(actuator)
         if reset or terms != self._chains[index].terms:
             self._chains[index] = SensorChain(terms)
@@ -273,7 +306,15 @@ class SimulatedBackend(Backend):
         """Stack ``units`` pouches (a whole number >= 1) for actuator ``index``."""
         self.units_in_series[index] = _check_units(units)
         self.simulator.set_actuator(index, self._model_pouch(index), reset=False,
-                                    voltage=float(self._voltages[index]))
+                                    voltage=float(self._model_voltages()[index]))
+        self._replace_pair(index, False)
+
+    def _replace_pair(self, index, reset):
+        """Rebuild actuator ``index``'s SensingPair for its parameters (its charge kept)."""
+        old, self._pairs[index] = self._pairs[index], self._pair(index)
+        if old is not None and not reset:
+            new = self._pairs[index]
+            new.charge, new.voltage, new.time = old.charge, old.voltage, old.time
 
     def read(self, time):
         """Advance the model under the held voltage to ``time`` and sample the first actuator."""
@@ -283,7 +324,7 @@ class SimulatedBackend(Backend):
         """Advance the model under the held voltages to ``time`` and sample every actuator."""
         self._passed = tuple(self._pass_over(time))
         elapsed = time - self._origin - self.simulator.time
-        state = (self.simulator.advance(elapsed, self._voltages) if elapsed > 0.0
+        state = (self.simulator.advance(elapsed, self._model_voltages()) if elapsed > 0.0
                  else self.simulator.state())
         return self._sample(state, self._nan)
 
@@ -298,7 +339,7 @@ class SimulatedBackend(Backend):
             return
         elapsed = time - self._origin - self.simulator.time
         for _ in range(min(round(elapsed / period) - 1, MAX_PASSED)):
-            state = self.simulator.advance(period, self._voltages)
+            state = self.simulator.advance(period, self._model_voltages())
             yield self._sample(state, np.full(len(self._actuators), self._origin + state.time))
 
     def _sample(self, state, times):
@@ -312,6 +353,11 @@ class SimulatedBackend(Backend):
         for index in self._measured:
             strokes[index] = self._sensors[index].measure(float(strokes[index]))
         current = self.units_in_series * self.simulator.electrical()[1]
+        for index, pair in enumerate(self._pairs):
+            if pair is not None:
+                current[index] = pair.step(self._origin + state.time,
+                                           float(state.stroke[index])
+                                           / self._actuators[index].rest_length)
         for index, monitor in enumerate(self.monitors):
             if not monitor.ideal and math.isfinite(current[index]):
                 current[index] = monitor.measure(float(current[index]), state.time)
@@ -323,8 +369,22 @@ class SimulatedBackend(Backend):
         self._voltages[0] = voltage
 
     def deactivate(self):
-        """Hold 0 V on every actuator."""
+        """Hold 0 V on every actuator and sensing pair."""
         self._voltages[:] = 0.0
+        self.apply_sensing(np.zeros(len(self._pairs)))
+
+    @property
+    def sensing_voltages(self):
+        """Each actuator's sensing pair's held voltage, V (0 without one), a list."""
+        return [0.0 if pair is None else pair.voltage for pair in self._pairs]
+
+    def apply_sensing(self, voltages):
+        """Hold voltages[i] (V) on actuator i's sensing pair (BackendError: it has none)."""
+        for index, (pair, voltage) in enumerate(zip(self._pairs, voltages)):
+            if pair is not None:
+                pair.apply(voltage)
+            elif voltage:
+                raise BackendError(f'actuator {index} has no sensing electrode pair')
 
     def apply_all(self, voltages):
         """Hold voltages[i] (V) on actuator i until the next ones."""
@@ -338,10 +398,15 @@ class SimulatedBackend(Backend):
             self._voltages[:] = 0.0
             for chain in self._chains:
                 chain.reset()
+            for pair in self._pairs:
+                if pair is not None:
+                    pair.reset()
         else:
             self.simulator.reset(index)
             self._voltages[index] = 0.0
             self._chains[index].reset()
+            if self._pairs[index] is not None:
+                self._pairs[index].reset()
 
 
 def _check_units(units):

@@ -28,6 +28,7 @@ import math
 from hasel_ros.hardware.backend import SimulatedBackend
 from hasel_ros.hardware.sensor import CurrentMonitor, StrokeSensor
 from hasel_ros.model.actuator import PouchStack
+from hasel_ros.sensing.electrode import electrode_of
 from hasel_ros.settings import per_joint_values
 
 GROUP = 'hasel_ros.backends'
@@ -70,7 +71,8 @@ def create_simulated(parameters):
     Return the simulated actuator (SimulatedBackend) for the plant's ``parameters``.
 
     With ``joints``, one actuator per joint, each with its own parameters
-    (hasel_ros.settings.per_joint_values) and its own sensor noise (seed + its index).
+    (hasel_ros.settings.per_joint_values) and its own sensor noise (seed + its index),
+    and its separate sensing electrode pair if it has one (sensing_electrode).
     The current monitors sample at ``sample_rate``, the plant's rate.
     """
     per_joint = per_joint_values(parameters)
@@ -80,7 +82,8 @@ def create_simulated(parameters):
                             [stack.units_in_series for stack in stacks],
                             simulated_sensors(parameters, len(per_joint)),
                             simulated_monitors(parameters),
-                            sample_period=None if rate is None else 1.0 / rate)
+                            sample_period=None if rate is None else 1.0 / rate,
+                            electrodes=[electrode_of(values) for values in per_joint])
 
 
 def simulated_monitors(parameters):

@@ -113,6 +113,7 @@ from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
 from hasel_ros.nodes.plant_samples import SampleTopics, time_message
 from hasel_ros.plant_loop import OutsideClock, PlantLoop, Sampler, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP, node_limits
+from hasel_ros.sensing.electrode import electrode_of, SensingElectrode
 from hasel_ros.sensing.probe import Probe, probe_problem
 from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
@@ -504,7 +505,7 @@ def joint_sensing(values):
             sensings.append(SelfSensing(stack, 1.0 / values['sample_rate'], calibration_of(own),
                                         own['current_full_scale'] or math.inf,
                                         own['sensing_tolerance'], joint_probe(own),
-                                        own['current_bandwidth']))
+                                        own['current_bandwidth'], electrode_of(own)))
         feedback.append(wanted)
     return JointSensing(sensings, feedback) if any(sensings) else None
 
@@ -527,6 +528,23 @@ def reset(loop):
         backend.reset()
         return True, (f'{"actuators" if len(loop.joints) > 1 else "actuator"} at rest at '
                       f't = {loop.time:.6f} s')
+
+
+def electrode_problem(own, backend):
+    """Return why a joint's separate sensing electrode pair is refused ('' if it is good)."""
+    if backend != 'simulated':
+        return ('sensing_electrode: separate needs the simulated backend (a device has no '
+                'sensing pair output)')
+    if not own['sensing_probe_amplitude']:
+        return ('sensing_electrode: separate needs sensing_probe_amplitude > 0: nothing else '
+                'drives it')
+    try:
+        SensingElectrode(own['sensing_electrode_share'],
+                         own['sensing_electrode_resistance']).resistance_of(
+                             PouchStack.from_mapping(own).pouch)
+    except ValueError as error:
+        return str(error)
+    return ''
 
 
 def plant_limits(values):
@@ -559,6 +577,8 @@ def check_values(values, device=None):
             if not problem and own['sensing_probe_amplitude'] and not stack.pouch.charging:
                 problem = ('sensing_probe_amplitude needs self-sensing, which needs '
                            'series_resistance or current_limit > 0')
+            if not problem and own['sensing_electrode'] == 'separate':
+                problem = electrode_problem(own, values['backend'])
             if problem:
                 raise ParameterError(f'{problem} (doc/self_sensing.md)')
         except ParameterError as error:

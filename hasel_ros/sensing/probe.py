@@ -48,6 +48,19 @@ MAX_FREQUENCY_SHARE = 0.25
 FIT_LIMIT = 4.0
 """Standard errors by which a window's residual may exceed the monitor's noise (a transient)."""
 
+EVALUATED_AT = 0.5
+"""
+Where in the window the phasor is taken: a share of its half after the centre.
+
+The fit's sinusoid has a phasor that changes linearly over the window (the
+capacitance moving), so the phasor at any time of it is known: at the
+centre (0) the estimate lags by half the window, at the last sample (1) it
+does not lag but its standard error is twice the centre's.
+"""
+
+RESISTANCE_LIMIT = 4.0
+"""Standard errors by which a window's R may depart from the known series resistance."""
+
 NEWTON_STEPS = 8
 """Newton iterations of the inversion with a leak (it converges in 3 to 4)."""
 
@@ -171,6 +184,34 @@ def circuit_of(admittance, frequency, period, leakage=math.inf):
     return resistance, capacitance
 
 
+def capacitance_at(admittance, frequency, period, resistance, leakage=math.inf):
+    """
+    Return C (F) of a sampled admittance W (S, complex) behind a known ``resistance`` (Ohm).
+
+    The least-squares C: without a leak (z - 1) / W + R = s z, s = R / a, in
+    closed form; with one (``leakage``, Ohm) Gauss-Newton on log C from that.
+    NaN if no capacitance has it.
+    """
+    theta = 2.0 * math.pi * frequency * period
+    z = complex(math.cos(theta), math.sin(theta))
+    if admittance == 0.0 or not math.isfinite(abs(admittance)):
+        return math.nan
+    s = ((z - 1.0) / admittance + resistance) * z.conjugate()
+    if not s.real > resistance:
+        return math.nan
+    capacitance = period / (resistance * math.log(s.real / resistance))
+    if math.isinf(leakage):
+        return capacitance
+    for _ in range(NEWTON_STEPS):
+        model = sampled_admittance(resistance, capacitance, leakage, frequency, period)
+        slope = (sampled_admittance(resistance, capacitance * (1 + 1e-6), leakage, frequency,
+                                    period) - model) / 1e-6
+        miss = admittance - model
+        step = (slope.conjugate() * miss).real / abs(slope) ** 2
+        capacitance *= math.exp(min(max(step, -0.5), 0.5))
+    return capacitance
+
+
 class LockIn:
     """The applied voltage's and the monitored current's phasors at the probe frequency."""
 
@@ -196,14 +237,17 @@ class LockIn:
         phase = 2.0 * math.pi * frequency * period * index
         trend = (index - 0.5 * (self.samples - 1)) / self.samples
         design = np.column_stack([np.ones(self.samples), trend, trend ** 2,
-                                  np.cos(phase), np.sin(phase)])
+                                  np.cos(phase), np.sin(phase),
+                                  trend * np.cos(phase), trend * np.sin(phase)])
         solution = np.linalg.pinv(design)
         self._fit = solution            # the fit's coefficients of a window x: solution @ x
         self._gram = design.T @ design  # x's fitted part's square: b . gram . b
-        self.weights = solution[3] - 1j * solution[4]
+        at = 0.5 * EVALUATED_AT * (self.samples - 1) / self.samples
+        real, imaginary = solution[3] + at * solution[5], -(solution[4] + at * solution[6])
+        self.weights = real + 1j * imaginary
         """Complex weights: the phasor of a window x is weights . x (oldest sample first)."""
-        self.noise_covariance = np.array([[solution[3] @ solution[3], -solution[3] @ solution[4]],
-                                          [-solution[3] @ solution[4], solution[4] @ solution[4]]])
+        self.noise_covariance = np.array([[real @ real, real @ imaginary],
+                                          [real @ imaginary, imaginary @ imaginary]])
         """Covariance of the phasor's real and imaginary parts per A^2 of white noise."""
         self.monitor_response = 1.0
         """The monitor's response at the probe frequency (complex; 1: unlimited bandwidth)."""
@@ -257,11 +301,17 @@ class LockIn:
         freedom = self.samples - len(coefficients)
         return (residual / (freedom * noise * noise) - 1.0) / math.sqrt(2.0 / freedom)
 
-    def estimate(self, noise, leakage=math.inf):
+    def estimate(self, noise, leakage=math.inf, resistance=None):
         """
         Return the CircuitEstimate of the window, the monitor's ``noise`` (A, std) given.
 
-        ``leakage``: the known leak across the pouches, Ohm (inf: none).
+        ``leakage``: the known leak across the pouches, Ohm (inf: none);
+        ``resistance``: the circuit's series resistance, Ohm (None: unknown).
+        The window gives R and C both; with a known resistance that its R
+        does not contradict (by more than RESISTANCE_LIMIT standard errors),
+        the capacitance is the one at the known R, with the smaller standard
+        error (where the pouch is flat R is poorly determined, and C
+        insensitive to it).
         """
         if not self.full:
             return CircuitEstimate(math.nan, math.nan, math.nan,
@@ -276,16 +326,37 @@ class LockIn:
                                    f"the window's current departs from a sinusoid and a slow "
                                    f'trend by {misfit:.3g} of its noise (a transient)')
         admittance = current / voltage
-        resistance, capacitance = circuit_of(admittance, self.frequency, self.period, leakage)
-        if not capacitance > 0.0:
+        free = circuit_of(admittance, self.frequency, self.period, leakage)
+        errors = self._errors(lambda w: circuit_of(w, self.frequency, self.period, leakage),
+                              free, current, voltage, noise)
+        if resistance is not None:
+            known = capacitance_at(admittance, self.frequency, self.period, resistance, leakage)
+            contradicted = abs(free[0] - resistance) > RESISTANCE_LIMIT * errors[0]
+            if known > 0.0 and not contradicted:    # NaN errors: unknown, not contradicted
+                error = self._errors(
+                    lambda w: (capacitance_at(w, self.frequency, self.period, resistance,
+                                              leakage),), (known,), current, voltage, noise)
+                return CircuitEstimate(known, free[0], error[0])
+        if not free[1] > 0.0:
             return CircuitEstimate(math.nan, math.nan, math.nan,
                                    f'the admittance {admittance:.4g} S is no series R-C')
-        error = math.nan
-        if math.isfinite(noise):        # linearized: C's gradient in the current phasor
-            step = 1e-6 * abs(current)
-            gradient = np.array([(circuit_of((current + shift) / voltage, self.frequency,
-                                             self.period, leakage)[1] - capacitance) / step
-                                 for shift in (step, 1j * step)])
-            error = noise * math.sqrt(max(float(gradient @ self.noise_covariance @ gradient),
-                                          0.0)) / abs(self.monitor_response)
-        return CircuitEstimate(capacitance, resistance, error)
+        return CircuitEstimate(free[1], free[0], errors[1])
+
+    def _errors(self, inversion, values, current, voltage, noise):
+        """
+        Return the standard errors of ``inversion``'s ``values`` from the monitor's ``noise``.
+
+        ``inversion`` maps an admittance to the values (a tuple); linearized:
+        each value's gradient in the current phasor.  NaNs where unknown.
+        """
+        if not (math.isfinite(noise) and all(math.isfinite(value) for value in values)):
+            return tuple(math.nan for _ in values)
+        step = 1e-6 * abs(current)
+        shifted = [inversion((current + shift) / voltage) for shift in (step, 1j * step)]
+        result = []
+        for index, value in enumerate(values):
+            gradient = np.array([(shift[index] - value) / step for shift in shifted])
+            result.append(noise * math.sqrt(max(float(gradient @ self.noise_covariance
+                                                      @ gradient), 0.0))
+                          / abs(self.monitor_response))
+        return tuple(result)

@@ -27,11 +27,14 @@ sample takes the charge's strain while the drive is above the rest voltage
 probe's frequency), else whichever of the two has the smaller standard error;
 the estimator then integrates the current less the probe's (the model's
 at the measured capacitance) under the voltage less the probe.  A sample
-whose strain is not known to ``tolerance`` is not a measurement.
+whose strain is not known to ``tolerance`` is not a measurement.  With a
+separate sensing electrode pair (hasel_ros.sensing.electrode) the probe is
+that strip's only voltage and the lock-in its only estimate, the map the
+strip's share of the pouch's.
 """
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -40,6 +43,7 @@ from hasel_ros.model import geometry, prediction
 from hasel_ros.model.charging import CannotMove, time_scale
 from hasel_ros.sensing.capacitance_map import Calibration, CapacitanceMap
 from hasel_ros.sensing.charge_estimator import ChargeEstimator, Estimate, SensingCircuit
+from hasel_ros.sensing.electrode import electrode_of
 from hasel_ros.sensing.probe import LockIn
 from hasel_ros.sensing.settings import SENSING_SETTINGS
 
@@ -100,8 +104,17 @@ class SensedStrain:
 
 
 def calibration_of(values):
-    """Return the Calibration of a joint's parameter ``values`` (capacitance_gain, _offset)."""
-    return Calibration(values.get('capacitance_gain', 1.0), values.get('capacitance_offset', 0.0))
+    """
+    Return the Calibration of the monitored capacitance of a joint's parameter ``values``.
+
+    capacitance_gain and capacitance_offset; with a separate sensing
+    electrode pair (sensing_electrode, sensing_electrode_share) the gain
+    times the strip's share: the map is then the strip's.
+    """
+    calibration = Calibration(values.get('capacitance_gain', 1.0),
+                              values.get('capacitance_offset', 0.0))
+    electrode = electrode_of(values)
+    return calibration if electrode is None else electrode.calibration(calibration)
 
 
 def sensing_circuit(stack, capacitance_map, full_scale=math.inf):
@@ -138,21 +151,36 @@ class SelfSensing:
     """One joint's strain from its amplifier's voltage and current, sample by sample."""
 
     def __init__(self, stack, period, calibration=Calibration(), full_scale=math.inf,
-                 tolerance=TOLERANCE, probe=None, bandwidth=0.0):
+                 tolerance=TOLERANCE, probe=None, bandwidth=0.0, electrode=None):
         """
         ``stack``: the joint (PouchStack); ``period``: the sample period, s.
 
-        ``calibration`` maps the model's capacitance to the rig's;
+        ``calibration`` maps the model's capacitance to the rig's monitored
+        one (a strip's: SensingElectrode.calibration(); calibration_of());
         ``full_scale`` (A) is where the current monitor saturates; ``tolerance``
         the largest standard error of a strain that is a measurement;
         ``probe`` (hasel_ros.sensing.probe.Probe, None: none) the sinusoid
         the plant adds to the joint's voltage; ``bandwidth`` (Hz, 0: none)
-        the current monitor's, which the lock-in divides out.
+        the current monitor's, which the lock-in divides out; ``electrode``
+        (hasel_ros.sensing.electrode.SensingElectrode, None: the drive pair)
+        a separate sensing pair, which the probe alone drives (ValueError
+        without a probe).
         """
         if not (math.isfinite(tolerance) and tolerance > 0.0):
             raise ValueError(f'sensing tolerance must be finite and > 0, got {tolerance!r}')
+        if electrode is not None and probe is None:
+            raise ValueError('a separate sensing electrode pair needs a probe '
+                             '(sensing_probe_amplitude > 0): nothing else drives it')
+        self.electrode = electrode
+        """The separate sensing pair (SensingElectrode; None: the drive pair senses)."""
         self.map = CapacitanceMap(stack.pouch, stack.units_in_series, calibration)
         circuit = sensing_circuit(stack, self.map, full_scale)
+        if electrode is not None:       # the strip's own resistance, its share of the leak;
+            resistance = electrode.resistance_of(stack.pouch)   # its current settles at rest
+            circuit = replace(
+                circuit, series_resistance=resistance,
+                leakage_resistance=circuit.leakage_resistance / electrode.share,
+                settle_time=max(SETTLE_RC * resistance * self.map.zipped, circuit.rest_time))
         self.estimator = ChargeEstimator(circuit, period)
         self.tolerance = float(tolerance)
         self.probe = probe
@@ -178,13 +206,21 @@ class SelfSensing:
             self.lock_in.reset()
 
     def drive(self, voltage, probe=0.0):
-        """Note the voltage, V, held from the sample just measured on (``probe`` V of it)."""
-        self._voltage, self._probe_voltage = float(voltage), float(probe)
-        drive = self._voltage - self._probe_voltage
+        """
+        Note the voltage, V, held from the sample just measured on (``probe`` V of it).
+
+        The estimator takes the drive (the voltage less the probe): the
+        monitor's offset and noise are measured at its rests.  A separate
+        sensing pair holds the probe alone.
+        """
+        drive = float(voltage) - float(probe)
         self.estimator.drive(drive)
+        if self.electrode is not None:
+            voltage = probe
+        self._voltage, self._probe_voltage = float(voltage), float(probe)
         if self.probe is not None:
             drives = self._drives
-            drives.append(drive)
+            drives.append(self._voltage - self._probe_voltage)
             if len(drives) == 3 and abs(drives[2] - 2.0 * drives[1] + drives[0]) > (
                     STEP_SHARE * self.probe.amplitude):
                 self._quiet = 0
@@ -205,14 +241,17 @@ class SelfSensing:
         residual = current - drive_current if in_range else math.nan
         by_lock_in = self.sense(self._lock_in(residual, estimate))
         driven = abs(self._voltage - self._probe_voltage) >= self.estimator.circuit.rest_voltage
-        candidates = [sensed for sensed in ((by_charge,) if driven else (by_charge, by_lock_in))
-                      if sensed.valid]
+        own = ((by_lock_in,) if self.electrode is not None       # a strip holds no drive
+               else (by_charge,) if driven else (by_charge, by_lock_in))
+        candidates = [sensed for sensed in own if sensed.valid]
         if candidates:
             self.latest = min(candidates, key=lambda sensed: sensed.error)
             self._follow(self.latest.estimate.capacitance, interval)
         else:
             self.latest = SensedStrain(math.nan, math.nan, estimate,
                                        f'{by_charge.reason}; lock-in: {by_lock_in.reason}')
+            if self.estimator.resting:  # the pouch rests: the model's capacitance is known
+                self._capacitance = self.map.rest
         return self.latest
 
     def _follow(self, capacitance, interval):
@@ -256,6 +295,8 @@ class SelfSensing:
         constants.
         """
         lock_in, circuit = self.lock_in, self.estimator.circuit
+        if self.electrode is not None:  # the strip's voltage and charge are the probe's
+            estimate = estimate._replace(charge=math.nan, pouch_voltage=math.nan)
         self._quiet += 1
         if not (math.isfinite(residual) and math.isfinite(self._voltage)):
             lock_in.reset()
@@ -264,7 +305,8 @@ class SelfSensing:
             self.lock_in_latest = None
             return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan, reason)
         lock_in.add(self._probe_voltage, residual)
-        result = lock_in.estimate(self.estimator.noise, circuit.leakage_resistance)
+        result = lock_in.estimate(self.estimator.noise, circuit.leakage_resistance,
+                                  circuit.series_resistance)
         self.lock_in_latest = result
         transient = TRANSIENT_RC * circuit.series_resistance * self._capacitance
         if self._quiet * self.estimator.period < transient:
@@ -275,8 +317,9 @@ class SelfSensing:
         if math.isnan(result.capacitance_error):
             return Estimate(math.nan, estimate.pouch_voltage, math.nan, math.nan,
                             "the monitor's noise is not measured yet (at a held rest)")
-        return Estimate(result.capacitance * estimate.pouch_voltage, estimate.pouch_voltage,
-                        result.capacitance, result.capacitance_error)
+        return estimate._replace(charge=result.capacitance * estimate.pouch_voltage,
+                                 capacitance=result.capacitance,
+                                 capacitance_error=result.capacitance_error, reason='')
 
     def update(self, voltage, current, probe=0.0):
         """measure(``current``), then drive(``voltage``, ``probe``): one recorded sample."""
@@ -359,6 +402,29 @@ class JointSensing:
         """Whether any joint has a probe."""
         return any(sensing is not None and sensing.probe is not None
                    for sensing in self.sensings)
+
+    @property
+    def separate(self):
+        """Whether any joint senses through a separate electrode pair."""
+        return any(sensing is not None and sensing.electrode is not None
+                   for sensing in self.sensings)
+
+    def outputs(self, applied, probes):
+        """
+        Return (the drive pairs' voltages, the sensing pairs' or None), V, of the guards' outputs.
+
+        ``applied``: each guard's output, V, its ``probes`` (V) in it.  A joint
+        with a separate sensing pair drives the output less the probe and
+        holds the probe on its strip; the others drive the whole output and
+        have no strip (0 V).  None for the strips if no joint has one.
+        """
+        if not self.separate:
+            return applied, None
+        drives, strips = list(applied), [0.0] * len(self.sensings)
+        for index, (sensing, probe) in enumerate(zip(self.sensings, probes)):
+            if sensing is not None and sensing.electrode is not None:
+                drives[index], strips[index] = applied[index] - probe, probe
+        return drives, strips
 
     def strains(self, measured):
         """Return ``measured`` strains with the sensed ones (NaN if invalid) where fed back."""

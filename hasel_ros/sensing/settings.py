@@ -40,6 +40,18 @@ SENSING_SETTINGS = {
     'sensing_probe_window': Setting(0.04, 's', "self-sensing probe: the lock-in's analysis "
                                     'window, a whole number of probe periods', low=0.0,
                                     low_open=True, high=10.0),
+    'sensing_electrode': Setting('drive', '', 'the electrodes that the probe drives and the '
+                                 "monitor measures: drive (the pouch's own) or separate (a "
+                                 'strip of sensing_electrode_share of their width, driven by the '
+                                 'probe alone; simulated backend)', choices=('drive', 'separate'),
+                                 read_only=True),
+    'sensing_electrode_share': Setting(0.2, '', "the separate sensing strip's share of the "
+                                       "electrodes' width (the drive pair keeps the rest)",
+                                       low=0.01, high=0.5, read_only=True),
+    'sensing_electrode_resistance': Setting(0.0, 'Ohm', "the separate sensing strip's series "
+                                            'resistance (0 = series_resistance / '
+                                            "sensing_electrode_share: the drive pair's R C)",
+                                            low=0.0, high=1e12, read_only=True),
     'current_bandwidth': Setting(0.0, 'Hz', "the current monitor's -3 dB bandwidth, first "
                                  'order (0 = unlimited): simulated, and the lock-in corrects '
                                  "the probe's current for it", low=0.0, high=1e6),
