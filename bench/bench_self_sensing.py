@@ -73,6 +73,7 @@ from hasel_ros.plant_loop import PlantLoop, SimulatedTime  # noqa: E402
 from hasel_ros.safety import GuardLimits, VoltageGuard  # noqa: E402
 from hasel_ros.sensing.capacitance_map import Calibration  # noqa: E402
 from hasel_ros.sensing.contact import ContactDetector  # noqa: E402
+from hasel_ros.sensing.electrode import SensingElectrode  # noqa: E402
 from hasel_ros.sensing.probe import Probe  # noqa: E402
 from hasel_ros.sensing.self_sensing import JointSensing, SelfSensing  # noqa: E402
 
@@ -89,6 +90,21 @@ PROBES = {'fig3_viscous': Probe(1000.0, 25.0, 0.08), 'fig3_inertial': Probe(300.
 Each preset's probe (doc/self_sensing.md): the viscous pouch does not ring, so a
 low frequency where the capacitance's current stands out of R's, at a tenth of
 max_voltage; the inertial one rings at 18 Hz, so 100 Hz, and a smaller amplitude.
+"""
+
+STRIPS = {'fig3_viscous': (SensingElectrode(0.2), Probe(1000.0, 25.0, 0.08)),
+          'fig3_inertial': (SensingElectrode(0.2), Probe(1000.0, 25.0, 0.08))}
+"""
+Each preset's separate sensing strip (a fifth of the electrodes' width, its
+resistance R / 0.2, the drive pair's R C) and the probe on it: its force is a
+fifth of the same probe's on the drive pair, so a tenth of max_voltage at
+the frequency where the zipped strip's capacitance stands out of its R.
+"""
+
+SEPARATE_REST = 3.0
+"""
+s at 0 V before the signal with a strip: its monitor's offset and noise are measured
+once the pouch rests (2 fall times, 1.3 s viscous), for 1 s.
 """
 
 MAX_VOLTAGE = 10000.0
@@ -233,6 +249,49 @@ def times_report(preset, seed, stack, times, voltages, true, sensed, probe=None)
               + ' % against the stroke' + (f' ({missing} cycles without)' if missing else ''))
 
 
+def electrode(seeds):
+    """Print the separate sensing strip's strain, its cycles' times, and what it costs."""
+    print('a separate sensing strip (F-HASEL): strain from its capacitance against the model '
+          "(goals as above), the drive's e_eq with the strip against without")
+    for preset in PRESETS:
+        strip, probe = STRIPS[preset]
+        rows = []
+        for seed in range(seeds):
+            stack, times, voltages, true, sensed, _ = sense(
+                preset, 'square', seed, probe=probe, electrode=strip, rest=SEPARATE_REST)
+            after = times >= SEPARATE_REST
+            valid = np.isfinite(sensed) & after
+            e_eq = stack.pouch.equilibrium_strain()
+            rows.append((np.sqrt(np.mean((sensed[valid] - true[valid]) ** 2)) / e_eq,
+                         valid.sum() / after.sum()))
+            times_report(preset, seed, stack, times, voltages, true, sensed, probe)
+        print(f'  {preset:14s} square strip {strip.share:g}, {_named(probe)}: RMS '
+              f'{", ".join(f"{r * 1e2:.2f}" for r, _ in rows)} % of e_eq over '
+              f'{", ".join(f"{v * 1e2:.1f}" for _, v in rows)} % of the samples')
+        held = [held_strain(preset, pair, own) for pair, own in ((None, None), (strip, None),
+                                                                  (strip, probe))]
+        without, driven, probed = (h.mean() for h in held)
+        print(f'    e_eq of a 10 s hold: {without * 1e2:.4f} % without a strip, '
+              f'{driven * 1e2:.4f} % with it ({(driven / without - 1.0) * 1e2:+.2f} %: the drive '
+              f"pair's share of the force); the probe on the strip "
+              f'{(probed / driven - 1.0) * 1e2:+.3f} %, ripple {held[2].std() / driven * 1e2:.3f} '
+              '% of e_eq')
+
+
+def held_strain(preset, strip=None, probe=None, seconds=10.0):
+    """Return the model's strain, the last 2 s of a hold at the amplitude (a probe on a strip)."""
+    values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
+    stack = PouchStack.from_mapping(values)
+    backend = SimulatedBackend(stack.pouch, electrodes=[strip])
+    backend.apply(stack.pouch.amplitude)
+    strains = []
+    for k in range(round(seconds / PERIOD)):
+        strains.append(backend.read(k * PERIOD).stroke / stack.rest_length)
+        if probe is not None:
+            backend.apply_sensing([float(probe.voltage(k * PERIOD))])
+    return np.array(strains[-round(2.0 / PERIOD):])
+
+
 def drift(minutes=10.0):
     """Print the drift of the sensed strain over a hold at the amplitude."""
     print(f'drift of a {minutes:g}-minute hold (goal < 2 % of e_eq)')
@@ -280,10 +339,12 @@ def closed_loop(seeds):
           '(goal, each step: <= 5 % overshoot, 2 % settling <= 2 t_R); the largest departure '
           'from 3 % after 1 s of each step (the polarity reversals)')
     for preset in PRESETS:
-        for feedback, probe in (('capacitance', None), ('capacitance', PROBES[preset]),
-                                ('stroke', None)):
+        strip, on_strip = STRIPS[preset]
+        for feedback, probe, pair in (('capacitance', None, None),
+                                      ('capacitance', PROBES[preset], None),
+                                      ('capacitance', on_strip, strip), ('stroke', None, None)):
             for seed in range(seeds if feedback == 'capacitance' else 1):
-                strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback, probe)
+                strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback, probe, pair)
                 parts = []
                 for start in (0.0, 4.0):
                     step = strains[round(start / PERIOD):round((start + 2.0) / PERIOD)]
@@ -296,21 +357,25 @@ def closed_loop(seeds):
                                  f'2 % after {settled * 1e3:.0f} ms, then within '
                                  f'{after * 1e2:.1f} %')
                 rest = strains[round(3.0 / PERIOD):round(4.0 / PERIOD)]
-                print(f'  {preset} on {feedback} ({_named(probe)}), seed {seed}, t_R '
+                print(f'  {preset} on {feedback} ({_named(probe)}'
+                      f'{", on a strip" if pair else ""}), seed {seed}, t_R '
                       f'{t_rise * 1e3:.0f} ms: first step {parts[0]}; at 0 %: strain '
                       f'{rest.max() * 1e2:.3f} % at most in its second second; step after the '
                       f'rest {parts[1]}')
 
 
-def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=None):
+def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=None,
+                        strip=None):
     """
     Return (the model's strain from the first step on, t_R) of the plant's loop on ``feedback``.
 
     The setpoint is ``setpoint`` for 2 s, 0 for 2 s, ``setpoint`` for 2 s,
-    after REST s at rest; the ``probe`` (Probe or None) goes through the guard.
+    after REST s at rest (SEPARATE_REST with a ``strip``); the ``probe``
+    (Probe or None) goes through the guard, onto the strip if there is one.
     """
     values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
-    stack, backend, sensing = rig(preset, seed, probe)
+    stack, backend, sensing = rig(preset, seed, probe, strip)
+    rest = REST if strip is None else SEPARATE_REST
     limits = GuardLimits(max_voltage=MAX_VOLTAGE, command_timeout=0.5, slew_rate=0.0)
     loop = PlantLoop(('j',), limits, round(PERIOD * 1e9), _Quiet(),
                      simulated=SimulatedTime(1.0, 1.0, 1.0))
@@ -322,8 +387,8 @@ def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=No
     loop.activate()
     t_rise = predict(stack.model_pouch).t_rise
     strains = []
-    for index in range(round((REST + 6.0) / PERIOD)):
-        since = index * PERIOD - REST
+    for index in range(round((rest + 6.0) / PERIOD)):
+        since = index * PERIOD - rest
         if since >= 0.0 and index % 50 == 0:
             loop.control.offer(Setpoints({0: 0.0 if 2.0 <= since < 4.0 else setpoint}))
         sample = loop.step(index)
@@ -366,7 +431,7 @@ def cost():
     print("the observer's cost with self_sensing against without: bench/bench_observer.py")
 
 
-PARTS = ('accuracy', 'probe_cost', 'drift', 'contacts', 'closed_loop', 'cost')
+PARTS = ('accuracy', 'probe_cost', 'electrode', 'drift', 'contacts', 'closed_loop', 'cost')
 """The parts of the benchmark, in the order they run."""
 
 
@@ -389,6 +454,7 @@ def main():
     NOISE = args.noise
     seeds = 1 if args.quick else args.seeds
     runs = {'accuracy': lambda: accuracy(seeds), 'probe_cost': probe_cost,
+            'electrode': lambda: electrode(seeds),
             'drift': lambda: drift(1.0 if args.quick else 10.0),
             'contacts': lambda: contacts(seeds, 30 if args.quick else 100),
             'closed_loop': lambda: closed_loop(seeds), 'cost': cost}

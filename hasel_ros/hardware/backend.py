@@ -289,7 +289,7 @@ class SimulatedBackend(Backend):
         for index, pair in enumerate(self._pairs):
             if pair is not None:
                 voltages[index] = self._electrodes[index].model_voltage(
-                    float(self._voltages[index]), pair.voltage)
+                    float(self._voltages[index]), pair.pouch_voltage)
         return voltages
 
     def set_actuator(self, actuator, reset, index=0):
@@ -315,6 +315,7 @@ class SimulatedBackend(Backend):
         if old is not None and not reset:
             new = self._pairs[index]
             new.charge, new.voltage, new.time = old.charge, old.voltage, old.time
+            new.pouch_voltage = old.pouch_voltage
 
     def read(self, time):
         """Advance the model under the held voltage to ``time`` and sample the first actuator."""

@@ -21,7 +21,9 @@ voltage from the monitored voltage and current, with the current monitor's
 offset and the drift of long holds handled; self_sensing: the strain and
 its standard error (SelfSensing), and the plant's joints' (JointSensing);
 probe: the probing sinusoid and the lock-in that measures the capacitance
-from its current at any voltage; contact: a change of the equilibrium at the same voltage, from the
+from its current at any voltage; electrode: a separate sensing electrode
+pair (a strip of the pouch's electrodes that the probe alone drives);
+contact: a change of the equilibrium at the same voltage, from the
 capacitance alone; calibration: the map's gain and offset from a
 recording; settings: the parameters (doc/self_sensing.md).
 """

@@ -97,15 +97,16 @@ class SensingElectrode:
             leakage_resistance=actuator.leakage_resistance * remaining,
             current_limit=actuator.current_limit / self.drive_scale)
 
-    def model_voltage(self, drive, probe):
+    def model_voltage(self, drive, strip):
         """
-        Return the voltage, V, on the full-width model for ``drive`` and ``probe`` (V).
+        Return the voltage, V, on the full-width model for ``drive`` and the ``strip``'s (V).
 
         The force goes as the width times the voltage squared, so the drive
-        pair's and the strip's add as (1 - share) V^2 + share p^2: the
-        probe's own small force on the pouch, through the drive's circuit.
+        pair's and the strip's add as (1 - share) V^2 + share v^2, v the
+        voltage across the strip: the probe's own small force on the pouch,
+        its mean square through the drive's circuit.
         """
-        square = (1.0 - self.share) * drive * drive + self.share * probe * probe
+        square = (1.0 - self.share) * drive * drive + self.share * strip * strip
         return math.copysign(math.sqrt(square), drive)
 
 
@@ -139,6 +140,8 @@ class SensingPair:
     def reset(self):
         """Discharge the strip, at rest, at 0 V."""
         self.charge = 0.0               # C
+        self.pouch_voltage = 0.0
+        """V across the strip at the last step."""
         self.voltage = 0.0              # V, held since the last step
         self.current = 0.0              # A, at the last step
         self.time = None                # s, of the last step
@@ -156,6 +159,6 @@ class SensingPair:
                                                                          + self.resistance)
             decay = math.exp(-interval / (capacitance * self.resistance * share))
             pouch = decay * self.charge / capacitance + (1.0 - decay) * share * self.voltage
-            self.charge = capacitance * pouch
+            self.charge, self.pouch_voltage = capacitance * pouch, pouch
             self.current = (self.voltage - pouch) / self.resistance
         return self.current
