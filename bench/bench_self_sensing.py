@@ -252,25 +252,26 @@ def times_report(preset, seed, stack, times, voltages, true, sensed, probe=None)
 def electrode(seeds):
     """Print the separate sensing strip's strain, its cycles' times, and what it costs."""
     print('a separate sensing strip (F-HASEL): strain from its capacitance against the model '
-          "(goals as above), the drive's e_eq with the strip against without")
+          "(goals as above; RMS over the e_eq with the strip), the drive's e_eq with the strip "
+          'against without')
     for preset in PRESETS:
         strip, probe = STRIPS[preset]
+        held = [held_strain(preset, pair, own) for pair, own in ((None, None), (strip, None),
+                                                                  (strip, probe))]
+        without, driven, probed = (h.mean() for h in held)
         rows = []
         for seed in range(seeds):
             stack, times, voltages, true, sensed, _ = sense(
                 preset, 'square', seed, probe=probe, electrode=strip, rest=SEPARATE_REST)
             after = times >= SEPARATE_REST
             valid = np.isfinite(sensed) & after
-            e_eq = stack.pouch.equilibrium_strain()
+            e_eq = driven                   # the drive pair's, with the strip
             rows.append((np.sqrt(np.mean((sensed[valid] - true[valid]) ** 2)) / e_eq,
                          valid.sum() / after.sum()))
             times_report(preset, seed, stack, times, voltages, true, sensed, probe)
         print(f'  {preset:14s} square strip {strip.share:g}, {_named(probe)}: RMS '
               f'{", ".join(f"{r * 1e2:.2f}" for r, _ in rows)} % of e_eq over '
               f'{", ".join(f"{v * 1e2:.1f}" for _, v in rows)} % of the samples')
-        held = [held_strain(preset, pair, own) for pair, own in ((None, None), (strip, None),
-                                                                  (strip, probe))]
-        without, driven, probed = (h.mean() for h in held)
         print(f'    e_eq of a 10 s hold: {without * 1e2:.4f} % without a strip, '
               f'{driven * 1e2:.4f} % with it ({(driven / without - 1.0) * 1e2:+.2f} %: the drive '
               f"pair's share of the force); the probe on the strip "

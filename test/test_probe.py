@@ -109,6 +109,45 @@ def test_the_lock_in_noise_is_its_standard_error():
     assert abs(values.mean() - capacitance) < 5 * spread / math.sqrt(len(values)) + 1e-3 * error
 
 
+def test_the_lock_in_follows_a_moving_capacitance_a_quarter_window_behind():
+    times = np.arange(400) * PERIOD
+    capacitances = 0.4e-9 + 2e-9 * times         # 0.16 nF over the window, a 40 % ramp
+    voltages = PROBE.voltage(times)
+    pouch, currents = 0.0, []
+    for voltage, capacitance in zip(voltages, capacitances):     # the charge carried over
+        pouch = voltage + (pouch - voltage) * math.exp(-PERIOD / (RESISTANCE * capacitance))
+        currents.append((voltage - pouch) / RESISTANCE)
+    lock_in = LockIn(PROBE.frequency, PROBE.window, PERIOD)
+    for voltage, current in zip(voltages, currents):
+        lock_in.add(voltage, current)
+    estimate = lock_in.estimate(0.0, math.inf, RESISTANCE).capacitance
+    window = lock_in.samples * PERIOD
+    quarter = np.interp(times[-1] - 0.25 * window, times, capacitances)
+    centre = np.interp(times[-1] - 0.5 * window, times, capacitances)
+    assert estimate == pytest.approx(quarter, rel=0.01)
+    assert abs(estimate - centre) > 3 * abs(estimate - quarter)
+    assert lock_in.misfit(1e-8) < 4.0           # the moving phasor fits: no transient
+
+
+def test_the_lock_in_takes_the_known_resistance_unless_the_window_contradicts_it():
+    noise = 3e-7
+    times = np.arange(2000) * PERIOD
+    voltages = PROBE.voltage(times)
+    currents = sampled_circuit(voltages, RESISTANCE, 35e-12, noise=noise, seed=3)
+    lock_in = LockIn(PROBE.frequency, PROBE.window, PERIOD)
+    for voltage, current in zip(voltages, currents):
+        lock_in.add(voltage, current)
+    free, known = lock_in.estimate(noise), lock_in.estimate(noise, math.inf, RESISTANCE)
+    assert known.capacitance_error < 0.5 * free.capacitance_error     # a flat pouch
+    assert known.capacitance == pytest.approx(35e-12, abs=3 * known.capacitance_error)
+    zipped = sampled_circuit(voltages, RESISTANCE, 1.2e-9, noise=1e-9, seed=3)
+    for voltage, current in zip(voltages, zipped):
+        lock_in.add(voltage, current)
+    wrong = lock_in.estimate(1e-9, math.inf, 0.5 * RESISTANCE)     # the cable is not the R
+    assert wrong.capacitance == pytest.approx(1.2e-9, rel=1e-3)
+    assert wrong.resistance == pytest.approx(RESISTANCE, rel=1e-3)
+
+
 def test_the_lock_in_on_the_model_at_rest_gives_the_rest_capacitance():
     actuator = Actuator.from_mapping(dict(load_parameters(preset_path('fig3_viscous')),
                                           series_resistance=RESISTANCE))
