@@ -92,7 +92,8 @@ def sensing_status(plant, status, index):
         status.summary(diagnostics.OK, f'C {sensed.estimate.capacitance * 1e9:.4g} nF, strain '
                        f'{sensed.strain:.4g}' + (' (frozen hold)' if estimator.frozen else ''))
     else:
-        lost = math.isnan(sensed.estimate.charge) and estimator.counts['rests'] > 0
+        lost = (sensing.electrode is None and math.isnan(sensed.estimate.charge)
+                and estimator.counts['rests'] > 0)
         disagree = 'disagree' in sensed.reason
         status.summary(diagnostics.WARN if lost or disagree else diagnostics.OK,
                        f'no strain: {sensed.reason}')
@@ -103,6 +104,9 @@ def sensing_status(plant, status, index):
                            ('pouch voltage (V)', sensed.estimate.pouch_voltage)):
             status.add(key, value)
     status.add('feedback', 'capacitance' if feedback else 'stroke')
+    if sensing.electrode is not None:
+        status.add('sensing electrode', f'a separate strip of {sensing.electrode.share:g} of '
+                   'the width')
     if sensing.probe is not None:
         lock_in = sensing.lock_in_latest
         status.add('probe', f'{sensing.probe.amplitude:g} V at {sensing.probe.frequency:g} Hz')

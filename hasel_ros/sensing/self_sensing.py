@@ -247,6 +247,8 @@ class SelfSensing:
         if candidates:
             self.latest = min(candidates, key=lambda sensed: sensed.error)
             self._follow(self.latest.estimate.capacitance, interval)
+        elif self.electrode is not None:
+            self.latest = by_lock_in
         else:
             self.latest = SensedStrain(math.nan, math.nan, estimate,
                                        f'{by_charge.reason}; lock-in: {by_lock_in.reason}')
