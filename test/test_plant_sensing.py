@@ -28,6 +28,7 @@ from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.model.actuator import PouchStack
 from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.sensing.capacitance_map import CapacitanceMap
+from hasel_ros.sensing.self_sensing import calibration_of
 from hasel_ros.testing.probe import latest_status
 
 RESISTANCE = 2e7
@@ -72,7 +73,7 @@ def sensed_run(harness, **overrides):
 def strains(states, electrical, parameters):
     """Return (stroke strain, sensed strain) at the stamps both topics have."""
     stack = PouchStack.from_mapping(parameters)
-    capacitance_map = CapacitanceMap(stack.pouch)
+    capacitance_map = CapacitanceMap(stack.pouch, calibration=calibration_of(parameters))
     by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in electrical}
     stroke, sensed = [], []
     for state in states:
@@ -96,6 +97,27 @@ def test_electrical_states_give_the_capacitance_that_maps_to_the_stroke(harness)
     peak = max(m.velocity[0] for m in electrical)           # the step's charging current
     assert 0.3 * 6000.0 / RESISTANCE < peak < 6000.0 / RESISTANCE
     assert last.effort[0] == pytest.approx(6000.0, rel=0.01)       # the pouch's voltage
+
+
+def test_a_separate_strip_senses_the_strain_and_the_drive_stays_the_drive(harness):
+    parameters = preset('fig3_viscous', sensing_electrode='separate',
+                        sensing_probe_amplitude=1000.0, sensing_probe_frequency=25.0,
+                        sensing_probe_window=0.08, current_noise=1e-7,
+                        simulated_time=True, time_scale=1.0)    # no sample missed
+    _, states, electrical = sensed_run(harness, **parameters)
+    stroke, sensed = strains(states, electrical, parameters)
+    assert len(sensed) > 500
+    on = stroke > 0.5 * stroke.max()
+    assert on.sum() > 100
+    # the strip's capacitance (a fifth of the pouch's) maps to the stroke's strain of a
+    # quarter window before (the lock-in's lag: 20 samples) while the pouch zips
+    lag = 20
+    late, early = sensed[lag:][on[lag:]], stroke[:-lag][on[lag:]]
+    assert np.sqrt(np.mean((late - early) ** 2)) < 0.05 * stroke.max()  # the goal: 5 %
+    assert np.sqrt(np.mean((sensed[on] - stroke[on]) ** 2)) < 0.1 * stroke.max()
+    assert math.isnan(electrical[-1].effort[0])             # the strip's voltage: not monitored
+    assert states[-1].effort[0] == 6000.0                   # the drive, without the probe
+    assert max(abs(m.velocity[0]) for m in electrical) < 1.5 * 1000.0 / (RESISTANCE / 0.2)
 
 
 def test_an_ideal_source_publishes_no_electrical_states(harness):

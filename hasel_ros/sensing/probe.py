@@ -58,6 +58,14 @@ centre (0) the estimate lags by half the window, at the last sample (1) it
 does not lag but its standard error is twice the centre's.
 """
 
+MODEL_SHARE = 1e-3
+"""
+The fit's own accuracy, a share of the current's amplitude: a window's residual
+is compared with the monitor's noise or this, whichever is larger (a moving
+capacitance is a phasor linear in time to about 1e-5 of it in a window of the
+Fig. 3 fall; a monitor without noise would otherwise call that a transient).
+"""
+
 RESISTANCE_LIMIT = 4.0
 """Standard errors by which a window's R may depart from the known series resistance."""
 
@@ -320,7 +328,7 @@ class LockIn:
         voltage, current = self.phasors()
         if not abs(voltage) > 0.0:
             return CircuitEstimate(math.nan, math.nan, math.nan, 'no probe in the window')
-        misfit = self.misfit(noise)
+        misfit = self.misfit(max(noise, MODEL_SHARE * abs(current)))
         if misfit > FIT_LIMIT:
             return CircuitEstimate(math.nan, math.nan, math.nan,
                                    f"the window's current departs from a sinusoid and a slow "
