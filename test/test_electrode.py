@@ -78,6 +78,13 @@ def test_the_drive_pair_moves_as_the_whole_pouch_under_its_share_of_the_force():
     strain = settled_strain(with_strip, 6000.0)
     assert strain == pytest.approx(settled_strain(narrower, 6000.0 * math.sqrt(0.8)), rel=1e-6)
     assert strain < 0.95 * settled_strain(SimulatedBackend(pouch), 6000.0)   # the cost
+    # behind R, with a leak per area: the drive pair's leak is R_l / 0.8, its pouch settles
+    # at V R_l' / (R + R_l'), and moves as the whole ideal pouch under sqrt(0.8) of that
+    leaky = viscous(leakage_resistance=2e8)
+    drive_leak = 2e8 / 0.8
+    settled = 6000.0 * drive_leak / (RESISTANCE + drive_leak)
+    assert settled_strain(SimulatedBackend(leaky, electrodes=[STRIP]), 6000.0) == pytest.approx(
+        settled_strain(SimulatedBackend(pouch), math.sqrt(0.8) * settled), rel=1e-3)
 
 
 def test_the_strip_draws_the_sampled_circuits_current():

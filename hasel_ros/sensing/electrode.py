@@ -22,10 +22,11 @@ sensing output that carries only the probe; the rest is the drive pair.
 The zipping front runs across the whole width, so the strip zips as the
 pouch does and its capacitance is ``share`` times the pouch's, C(alpha)
 from the model's geometry (doc/self_sensing.md).  The electrostatic force
-and the conductances (1 / R, 1 / R_l) are per unit of electrode width, so
-the drive pair is the model's full-width pouch with every voltage scaled by
-sqrt(1 - share) and R, R_l by (1 - share) (drive_model()); its current is
-sqrt(1 - share) times that model's.  SensingPair steps the strip's own
+and the leak's conductance are per unit of electrode width (the drive
+pair's leak is R_l / (1 - share)), the series resistance the amplifier's,
+so the drive pair is the model's full-width pouch with every voltage scaled
+by sqrt(1 - share), R by (1 - share) and R_l as it is (drive_model()); its
+current is sqrt(1 - share) times that model's.  SensingPair steps the strip's own
 circuit, behind a resistance of its own (by default the joint's series
 resistance over the share, which keeps the drive pair's R C), at the
 model's strain: the current its monitor reports.
@@ -86,15 +87,14 @@ class SensingElectrode:
         """
         Return the full-width Actuator whose motion is that of ``actuator``'s drive pair.
 
-        The drive pair of width (1 - share) w under V moves as the whole width
-        w under sqrt(1 - share) V, behind (1 - share) R and (1 - share) R_l,
-        with a current limit over sqrt(1 - share) (the model's current is
-        the drive pair's over sqrt(1 - share)).
+        The drive pair of width (1 - share) w under V, behind R, with its
+        leak R_l / (1 - share), moves as the whole width w under
+        sqrt(1 - share) V behind (1 - share) R with the leak R_l, with a
+        current limit over sqrt(1 - share) (the model's current is the drive
+        pair's over sqrt(1 - share)).
         """
-        remaining = 1.0 - self.share
         return actuator.with_values(
-            series_resistance=actuator.series_resistance * remaining,
-            leakage_resistance=actuator.leakage_resistance * remaining,
+            series_resistance=actuator.series_resistance * (1.0 - self.share),
             current_limit=actuator.current_limit / self.drive_scale)
 
     def model_voltage(self, drive, strip):
