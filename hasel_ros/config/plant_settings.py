@@ -41,6 +41,7 @@ from hasel_ros.control.joint_control import JointControl
 from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.model.charging import CannotMove, check_can_move
 from hasel_ros.safety import node_limits
+from hasel_ros.sensing.electrode import electrode_of, SensingElectrode
 from hasel_ros.sensing.probe import Probe, probe_problem
 from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
@@ -105,6 +106,9 @@ class JointSettings:
     probe: Probe
     """Its self-sensing probe, or None (amplitude 0)."""
 
+    electrode: SensingElectrode
+    """Its separate sensing electrode pair, or None (it senses on the drive pair)."""
+
 
 @dataclass(frozen=True)
 class PlantSettings:
@@ -141,7 +145,7 @@ class PlantSettings:
     def of(cls, values, backend):
         """Return the settings of the plant's parameter ``values`` with ``backend`` (a class)."""
         name = values['backend']
-        joints = tuple(_joint_settings(own, values) for own in per_joint_values(values))
+        joints = tuple(_joint_settings(own, values, backend) for own in per_joint_values(values))
         return cls(
             values=MappingProxyType(dict(values)), joints=joints, limits=plant_limits(values),
             sample_period=1.0 / values['sample_rate'], control_mode=values['control_mode'],
@@ -166,7 +170,7 @@ class PlantSettings:
         return self.backend.from_settings(self, dict(self.backend_parameters))
 
 
-def _joint_settings(own, values):
+def _joint_settings(own, values, backend):
     """Return the JointSettings of a joint's values ``own``; ParameterError naming it if bad."""
     try:
         stack = PouchStack.from_mapping(own)
@@ -180,6 +184,8 @@ def _joint_settings(own, values):
         if not problem and own['sensing_probe_amplitude'] and not stack.pouch.charging:
             problem = ('sensing_probe_amplitude needs self-sensing, which needs '
                        'series_resistance or current_limit > 0')
+        if not problem and own['sensing_electrode'] == 'separate':
+            problem = electrode_problem(own, stack, backend)
         if problem:
             raise ParameterError(f'{problem} (doc/self_sensing.md)')
     except ParameterError as error:
@@ -193,7 +199,8 @@ def _joint_settings(own, values):
         monitor=MonitorSettings(own['current_noise'], own['current_offset'],
                                 own['current_full_scale'] or math.inf,
                                 own['current_bandwidth']),
-        sensing_tolerance=own['sensing_tolerance'], probe=joint_probe(own))
+        sensing_tolerance=own['sensing_tolerance'], probe=joint_probe(own),
+        electrode=electrode_of(own))
 
 
 def joint_probe(own):
@@ -202,6 +209,22 @@ def joint_probe(own):
         return None
     return Probe(own['sensing_probe_amplitude'], own['sensing_probe_frequency'],
                  own['sensing_probe_window'])
+
+
+def electrode_problem(own, stack, backend):
+    """Return why a joint's separate sensing electrode pair is refused ('' if it is good)."""
+    if not backend.drives_sensing_pair:
+        return ('sensing_electrode: separate needs a backend that drives a sensing pair '
+                f'({backend.__name__} does not)')
+    if not own['sensing_probe_amplitude']:
+        return ('sensing_electrode: separate needs sensing_probe_amplitude > 0: nothing else '
+                'drives it')
+    try:
+        SensingElectrode(own['sensing_electrode_share'],
+                         own['sensing_electrode_resistance']).resistance_of(stack.pouch)
+    except ValueError as error:
+        return str(error)
+    return ''
 
 
 def plant_limits(values):
@@ -250,7 +273,7 @@ def joint_sensing(settings):
         else:
             sensings.append(SelfSensing(joint.stack, settings.sample_period, joint.calibration,
                                         joint.monitor.full_scale, joint.sensing_tolerance,
-                                        joint.probe, joint.monitor.bandwidth))
+                                        joint.probe, joint.monitor.bandwidth, joint.electrode))
     if not any(sensings):
         return None
     return JointSensing(sensings, [joint.feedback for joint in settings.joints])
