@@ -85,7 +85,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from hasel_ros.config.node_settings import PLANT
 from hasel_ros.config.paramfile import load_parameters, preset_path
-from hasel_ros.control.strain_control import strain_alpha, StrainController
+from hasel_ros.control.model_inversion import strain_alpha
+from hasel_ros.control.strain_control import StrainController
 from hasel_ros.control.trajectory import StrainTrajectory
 from hasel_ros.model import geometry
 from hasel_ros.model.actuator import Actuator, PouchStack

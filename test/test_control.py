@@ -30,13 +30,9 @@ import pytest
 
 from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.control import strain_control
-from hasel_ros.control.strain_control import (
-    autotune,
-    closed_loop_poles,
-    CONTROL_SETTINGS,
-    linearization,
-    StrainController,
-)
+from hasel_ros.control.feedback import autotune, closed_loop_poles
+from hasel_ros.control.model_inversion import linearization
+from hasel_ros.control.strain_control import CONTROL_SETTINGS, StrainController
 from hasel_ros.model import geometry, prediction
 from hasel_ros.model.simulator import ActuatorSimulator
 
@@ -566,6 +562,44 @@ def test_the_feedforward_at_rest_is_the_inverse_of_the_closed_form_equilibrium(i
         voltage = controller.update(10.0 * k + 5.0, None, strain)
         assert controller.status.move_duration < 5.0
         assert inertial.phi(voltage) == pytest.approx(phi, rel=1e-9)
+
+
+@pytest.mark.parametrize('terms', [{'stiffness': 1500.0},
+                                   {'stiffness': 600.0, 'series_resistance': 1e6,
+                                    'leakage_resistance': 2e7}],
+                         ids=['stiffness', 'stiffness-leakage'])
+def test_the_feedforward_at_rest_is_the_models_equilibrium_with_every_static_term(
+        inertial, terms):
+    actuator = inertial.with_values(**terms)
+    controller = StrainController(actuator, stale_feedback='feedforward', max_voltage=2e4,
+                                  polarity_reversal_interval=0.0)
+    for k, strain in enumerate((0.01, 0.03, 0.05)):
+        for t in (10.0 * k, 10.0 * k + 5.0):     # the move, then at rest (no charging lead)
+            controller.update(t, None, strain)
+        voltage = controller.update(10.0 * k + 6.0, None, strain)
+        assert voltage == pytest.approx(actuator.voltage_for_strain(strain), rel=1e-6)
+        assert actuator.equilibrium_strain(voltage) == pytest.approx(strain, rel=1e-6)
+        # the terms need more voltage than the paper's model for the same strain
+        assert voltage > 1.03 * inertial.voltage_for_strain(strain)
+
+
+@pytest.mark.parametrize('name', ['inertial', 'viscous'])
+def test_with_stiffness_the_feedforward_alone_settles_at_the_setpoint(request, name):
+    actuator = request.getfixturevalue(name)
+    stiff = actuator.with_values(stiffness=1500.0)     # kappa = k L / (M g) = 10.2
+    setpoint = 0.03
+    open_loop = {'proportional_gain': 0.0, 'integral_gain': 0.0, 'derivative_gain': 0.0}
+    times, strains, voltages, _, _ = closed_loop(stiff, stiff, setpoint, 4.0,
+                                                 polarity_reversal_interval=0.0, **open_loop)
+    assert steady_error(times, strains, setpoint) < TOLERANCE
+    assert voltages[-1] == pytest.approx(stiff.voltage_for_strain(setpoint), rel=1e-6)
+    # with the gains, the closed loop meets the goals and its integral has nothing to learn
+    times, strains, _, statuses, _ = closed_loop(stiff, stiff, setpoint, 4.0, **GAINS[name])
+    overshoot, settling = overshoot_and_settling(times, strains, setpoint)
+    assert overshoot <= 0.05
+    assert settling <= goal_time(stiff, name)
+    assert steady_error(times, strains, setpoint) < TOLERANCE
+    assert statuses[-1].gain_correction == pytest.approx(1.0, abs=5e-3)
 
 
 def test_time_going_back_starts_over(viscous):

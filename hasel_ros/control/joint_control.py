@@ -19,10 +19,9 @@ As ros2_control's controller manager runs read -> update -> write next to
 the hardware, the plant's loop (hasel_ros.plant_loop), in ``control_mode:
 strain``, gives JointControl each sample just read and offers the voltages
 it returns to the joints' guards, which apply them from that sample on.
-The controller is hasel_ros.control.strain_control's, the one the command
-node runs over topics; here its measurement is the sample itself, never
-late, and its output acts from that sample on (``output_delay`` half a
-sample period: the zero-order hold's).
+The controller is hasel_ros.control.strain_control's; its measurement is
+the sample itself, never late, and its output acts from that sample on
+(``output_delay`` half a sample period: the zero-order hold's).
 
 Goals come from any thread through ``offer``: Setpoints (a strain per
 joint) and Trajectory (timed strains per joint, hasel_ros.control.trajectory).
@@ -39,7 +38,8 @@ import math
 
 import numpy as np
 
-from hasel_ros.control.strain_control import strain_alpha, StrainController
+from hasel_ros.control.model_inversion import strain_alpha
+from hasel_ros.control.strain_control import StrainController
 from hasel_ros.control.trajectory import reachable_strain, scipy_interpolate, StrainTrajectory
 
 GOAL_QUEUE = 256

@@ -13,88 +13,69 @@
 # limitations under the License.
 
 """
-Closed-loop strain control of a Peano-HASEL actuator, stepped by the command node.
+Closed-loop strain control of one Peano-HASEL actuator: model feedforward plus PID.
 
 ``StrainController.update(t, strain, setpoint, strain_rate, measured_at)``
-returns the voltage, V, to hold until the next update.  The command is built
-on the dimensionless voltage phi, which goes with Phi^2 as the electrostatic
-force does (doc/control_tuning.md has the derivation and how to tune it):
+returns the voltage, V, to hold until the next update; the plant's loop
+(hasel_ros.control.joint_control) runs one per joint on every sample.  The
+command is built on the dimensionless voltage phi, which goes with Phi^2 as
+the electrostatic force does (doc/control_tuning.md has the derivation and
+how to tune it):
 
     phi_command = g phi_ref(t) + S (kp (e_ref(t_m) - e) + kd (de_ref/dt(t_m) - de/dt))
 
-- A new setpoint starts a *move*: a quintic (rest-to-rest, or from the
-  reference's present motion) of the shell half-angle alpha from where the
-  reference is to the setpoint's equilibrium.  ``phi_ref(t)`` is the voltage
-  that the model needs to follow it exactly: the equation of motion solved
-  for phi (model inversion; the model is differentially flat in alpha), with
-  the actuator's parameters.  The move lasts ``minimum_move_time``
-  or longer (a step of less than ASTRAY of the setpoint, as a sine's
-  samples are, that share of it): the shortest duration over which phi_ref
-  stays within
-  [LOW_HEADROOM phi_lo, HIGH_HEADROOM phi(max_voltage)] (phi_lo the smaller of
-  the two end points' phi), so the feedback keeps room on both sides and the
-  actuator, which can only pull, is never asked to push.  At the end the
-  reference rests at the setpoint, where phi_ref is the inverse of the
-  closed-form equilibrium.  A zero setpoint gives 0 V at once.  A move from
-  rest (the actuator at rest or astray) waits at its start, where phi_ref
-  holds the actuator still, until a measurement's applied voltage (the
-  plant's joint_states effort) shows the actuator applying it: planning the
-  move, or a starved process, may delay the first voltage by tens of ms, and
-  a reference that ran ahead of an actuator at rest makes the feedback kick
-  it (an overshoot of 28-247 % over topics before).
+- A new setpoint starts a *move* of the reference (model_inversion.Move,
+  fastest_move): a quintic of the shell half-angle alpha to the setpoint's
+  equilibrium, at least ``minimum_move_time`` long (a step of less than
+  ASTRAY of the setpoint: that share of it), as short as keeps phi_ref
+  within the headroom, so the feedback keeps room on both sides and the
+  actuator, which can only pull, is never asked to push.  ``phi_ref(t)``
+  is the model's inversion (model_inversion.model_phi): the voltage the
+  model needs to follow the move, whose static part is the model's own
+  equilibrium (Actuator.holding_phi: load, stiffness, leakage).  A zero
+  setpoint gives 0 V at once.  A move from rest waits at its start, where
+  phi_ref holds the actuator still, until a measurement's applied voltage
+  shows the actuator applying APPLIED_SHARE of it, so a late first output
+  does not leave the reference ahead of the actuator.
 - ``e`` and ``de/dt`` are the measured strain and strain rate, taken at
-  ``t_m`` (``measured_at``: the sample's stamp); their deviation from the
-  reference *at t_m* is carried forward to when the output acts (``t`` plus
-  ``output_delay``) by the model linearized about the setpoint, driven by the
-  outputs since (DeviationPredictor), so a delayed, jittery measurement
-  neither turns the planned motion into an error nor the feedback into an
-  oscillation.  phi_ref is taken at ``t + output_delay`` too.
-  ``S = d phi / d e_eq`` at the reference makes ``kp``
-  (``proportional_gain``) a dimensionless loop gain; ``kd``
-  (``derivative_gain``, s) is velocity feedback, the damping the inertial
-  actuator's oil does not give.  Both act on phi, which is limited to
-  [0, phi(max_voltage)]: the derivative action can brake only down to 0 V.
-  The feedback adds or takes away at most FEEDBACK_AUTHORITY g phi_eq (phi_eq
-  the setpoint's): a starved loop whose outputs act late, which the
-  prediction cannot know, makes the feedback kick far harder than the model
-  ever needs (zipping the inertial actuator fully); the integral stands still
-  while it is limited.
-- ``g`` is the integral action: a factor on the feedforward, 1 at the start,
-  with ``dg/dt = ki S clip(e_ref - e, +-limit r) / phi_eq(r)`` (``ki`` =
-  ``integral_gain``, 1/s; ``limit`` = ``integral_error_limit``).  Every error
-  in the static parameters (load, film thickness, permittivity, width) is a
-  factor on phi, so the factor learnt at one setpoint serves the others.
-  Anti-windup: it does not integrate while the output is limited (0 V,
-  max_voltage) in the error's direction, and never raises ``g phi_ref``
-  beyond phi(max_voltage).
-- The output is ``sqrt`` of the limited phi_command in volts, never above
-  ``max_voltage``; its sign alternates every ``polarity_reversal_interval``
-  with the magnitude unchanged, so Phi^2 and the force run through a
-  reversal without a transient.
-- An actuator behind a series resistance R (or a current limit) charges:
-  its pouch's voltage lags the amplifier's by R C, which the model's phi
-  does not know (it overshot a 3 % step of the Fig. 3 viscous actuator
-  behind 20 MOhm by 18.5 %).  ChargingLead adds R dQ_ff/dt to the output,
-  Q_ff = C(alpha_ref) V_ff the charge of the feedforward alone at the
-  reference: the current that brings the pouch to V_ff as the reference
-  moves, from the smooth reference only, never from the measurement's noise.
-- Without a measurement taken within the last ``feedback_timeout`` the output
-  falls back to 0 V, or to the feedforward alone (``stale_feedback``), and
-  ``status`` says so.  A measurement older than ``feedback_delay_limit`` is
-  too late for the feedback to act on: the output is the feedforward alone
-  (mode 'late'), the integral holds, until a newer one comes.
-
-``autotune(actuator)`` derives the gains from the model's linearization about
-the equilibria of the operating range; config/fig3_*.yaml carry its gains.
+  ``t_m`` (``measured_at``); their deviation from the reference at t_m is
+  carried forward to when the output acts (``t`` plus ``output_delay``) by
+  feedback.DeviationPredictor; phi_ref is taken then too.  ``S = d phi /
+  d e_eq`` at the reference makes ``kp`` (``proportional_gain``) a
+  dimensionless loop gain; ``kd`` (``derivative_gain``, s) is velocity
+  feedback.  phi is limited to [0, phi(max_voltage)]; the feedback adds or
+  takes away at most FEEDBACK_AUTHORITY g phi_eq (phi_eq the setpoint's).
+- ``g`` is the integral action, a factor on the feedforward, 1 at the start:
+  ``dg/dt = ki S clip(e_ref - e, +-limit r) / phi_eq(r)`` (``ki`` =
+  ``integral_gain``, 1/s; ``limit`` = ``integral_error_limit``): an error in
+  a static parameter (load, film thickness, permittivity, width) is a factor
+  on phi, so the factor learnt at one setpoint serves the others.  It stands
+  still while the output is limited in the error's direction, and never
+  raises ``g phi_ref`` beyond phi(max_voltage).
+- The output is ``sqrt`` of the limited phi in volts, at most
+  ``max_voltage``, its sign reversed every ``polarity_reversal_interval``;
+  behind a series resistance or a current limit model_inversion.ChargingLead
+  adds R dQ_ff/dt.
+- Without a measurement within ``feedback_timeout`` the output is 0 V, or the
+  feedforward alone (``stale_feedback``); a measurement older than
+  ``feedback_delay_limit`` gives the feedforward alone (mode 'late') with
+  the integral held.  ``status`` says which.
 """
 
 from collections import deque
 from dataclasses import dataclass, replace
-import functools
 import math
 
-import numpy as np
-
+from hasel_ros.control.feedback import linalg, Measurements, predictor
+from hasel_ros.control.model_inversion import (
+    ChargingLead,
+    fastest_move,
+    model_phi,
+    Move,
+    sensitivity,
+    shape_table,
+    strain_alpha,
+)
 from hasel_ros.model import geometry
 from hasel_ros.settings import check_settings, Setting
 
@@ -128,18 +109,6 @@ CONTROL_SETTINGS = {
 }
 """Every setting of a StrainController: default, unit, meaning and allowed range."""
 
-LOW_HEADROOM = 0.3
-"""A move's phi_ref stays above this fraction of the smaller end point's phi."""
-
-HIGH_HEADROOM = 0.8
-"""A move's phi_ref stays below this fraction of phi(max_voltage)."""
-
-MOVE_CHECK_POINTS = 24
-"""Points of a move at which its phi_ref is checked against the headroom."""
-
-MAX_STRAIN_RATE = 1e3
-"""1/s: a measured strain rate beyond this (or non-finite) is ignored."""
-
 ASTRAY = 0.2
 """A new move starts from the measurement, not the reference, when they differ by this."""
 
@@ -148,9 +117,6 @@ APPLIED_SHARE = 0.5
 
 FEEDBACK_AUTHORITY = 0.5
 """The feedback's share of the setpoint's phi, g phi_eq, that it may add or take away."""
-
-PREDICTION_STEP = 2.5e-4
-"""s, the step of the prediction of the deviation over the measurement's delay."""
 
 
 def check_setpoint(setpoint):
@@ -162,185 +128,6 @@ def check_setpoint(setpoint):
         raise ValueError(f'setpoint must be a strain in [0, {geometry.MAX_STRAIN:.4f}), '
                          f'got {setpoint!r}')
     return setpoint
-
-
-@functools.lru_cache(maxsize=1)
-def _shape_table():
-    """Return alpha (rad) and x', x'', z', s(alpha) on a fine grid over [alpha0, pi/2]."""
-    alpha = np.linspace(geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, 2001)
-    x1, x2, z1 = np.array([geometry.derivatives(a) for a in alpha]).T
-    return alpha, x1, x2, z1, geometry.dissipation_shape(alpha)
-
-
-def strain_alpha(strain):
-    """Return the half-angle alpha, rad, at which the shell has ``strain`` (clipped to range)."""
-    strain = min(max(float(strain), 0.0), geometry.MAX_STRAIN * (1.0 - 1e-12))
-    if strain == 0.0:
-        return geometry.ALPHA_UNZIPPED
-    return float(geometry.equilibrium_alpha(geometry.phi_for_strain(strain)))
-
-
-def equilibrium_phi(alpha):
-    """Return the phi whose closed-form equilibrium is at ``alpha`` (rad)."""
-    return 4.0 * (1.0 - np.cos(alpha)) / np.cos(alpha)
-
-
-def sensitivity(alpha):
-    """Return d phi / d e_eq, the static loop gain's inverse, at the equilibrium ``alpha``."""
-    x1, _, _ = geometry.derivatives(alpha)
-    return 4.0 * math.sin(alpha) / math.cos(alpha) ** 2 * geometry.REST_LENGTH / x1
-
-
-def model_phi(actuator, alpha, alpha_rate, alpha_acceleration):
-    """
-    Return the phi under which the model moves with (alpha rad, rad/s, rad/s^2).
-
-    The equation of motion (doc/model.md) solved for the electrostatic term,
-    whose static part 4 x' / z' is the closed-form equilibrium's phi; numpy
-    arrays or floats (alpha within [alpha0, pi/2]; huge near pi/2).
-    """
-    table_alpha, *shapes = _shape_table()
-    x1, x2, z1, s = (np.interp(alpha, table_alpha, shape) for shape in shapes)
-    z1 = np.maximum(z1, 1e-9)           # 0 fully zipped, where no voltage holds the shell
-    k_g = actuator.gravity / actuator.length
-    k_v = 24.0 * actuator.eta * actuator.viscosity * actuator.width / actuator.load_mass
-    return equilibrium_phi(alpha) + 4.0 / k_g * (
-        x1 * x1 * alpha_acceleration + x1 * x2 * alpha_rate * alpha_rate
-        + k_v * s * z1 * z1 * alpha_rate) / z1
-
-
-def linearization(actuator, strain):
-    """
-    Return (f, zeta) of the model linearized about the equilibrium at ``strain``.
-
-    f (Hz) is the undamped natural frequency of small motions about it, zeta
-    the damping ratio that the liquid's viscosity gives them.
-    """
-    alpha = strain_alpha(strain)
-    stiffness = 4.0 * math.sin(alpha) / math.cos(alpha) ** 2
-    static = model_phi(actuator, alpha, 0.0, 0.0)
-    inertia = model_phi(actuator, alpha, 0.0, 1.0) - static
-    damping = 0.5 * (model_phi(actuator, alpha, 1.0, 0.0) - model_phi(actuator, alpha, -1.0, 0.0))
-    omega = math.sqrt(stiffness / inertia)
-    return omega / (2.0 * math.pi), float(damping / (2.0 * omega * inertia))
-
-
-class DeviationPredictor:
-    """
-    The linearized model of the deviation d = e - e_ref about an equilibrium, stepped exactly.
-
-    d'' = -w^2 d - 2 zeta w d' + (w^2 / S) u, with u = phi / g - phi_ref (the
-    command beyond the feedforward, in the model's terms: g is the learnt
-    factor on phi), held over steps of PREDICTION_STEP s.
-    """
-
-    def __init__(self, actuator, strain):
-        """Linearize ``actuator``'s model about the equilibrium at ``strain``."""
-        frequency, zeta = linearization(actuator, strain)
-        omega = 2.0 * math.pi * frequency
-        system = np.array([[0.0, 1.0, 0.0], [-omega * omega, -2.0 * zeta * omega,
-                                             omega * omega / sensitivity(strain_alpha(strain))],
-                           [0.0, 0.0, 0.0]])
-        step = _linalg().expm(system * PREDICTION_STEP)
-        self._step = [[float(v) for v in row] for row in step[:2]]
-
-    def predict(self, deviation, rate, inputs, start, end):
-        """
-        Return (d, d') at ``end`` from (d, d' 1/s) at ``start`` (s).
-
-        ``inputs`` is a sequence of (time s, u) in time order, each u held
-        from its time until the next one's.
-        """
-        (a, b, c), (d, e, f) = self._step
-        steps = int(round((end - start) / PREDICTION_STEP))
-        held, index = 0.0, 0
-        for k in range(steps):
-            now = start + k * PREDICTION_STEP
-            while index < len(inputs) and inputs[index][0] <= now + 1e-9:
-                held = inputs[index][1]
-                index += 1
-            deviation, rate = (a * deviation + b * rate + c * held,
-                               d * deviation + e * rate + f * held)
-        return deviation, rate
-
-
-@dataclass(frozen=True)
-class Move:
-    """
-    The reference's move: alpha(t) a quintic over [start, start + duration] (s), then at rest.
-
-    ``coefficients`` are those of alpha (rad) in u = (t - start) / duration.
-    """
-
-    start: float
-    duration: float
-    coefficients: tuple
-
-    @classmethod
-    def plan(cls, start, alpha, alpha_rate, alpha_acceleration, target, duration):
-        """Return the move from (rad, rad/s, rad/s^2) at ``start`` to rest at ``target``."""
-        d = target - alpha
-        p = alpha_rate * duration
-        q = alpha_acceleration * duration * duration
-        return cls(start, duration, (alpha, p, 0.5 * q, 10 * d - 6 * p - 1.5 * q,
-                                     -15 * d + 8 * p + 1.5 * q, 6 * d - 3 * p - 0.5 * q))
-
-    @classmethod
-    def rest(cls, start, alpha):
-        """Return the reference at rest at ``alpha`` (rad) from ``start`` on."""
-        return cls(start, 0.0, (alpha, 0.0, 0.0, 0.0, 0.0, 0.0))
-
-    @property
-    def target(self):
-        """The half-angle at the end, rad."""
-        return sum(self.coefficients)
-
-    def at(self, t):
-        """Return (alpha rad, rad/s, rad/s^2) at ``t`` (s; floats or a numpy array)."""
-        if self.duration == 0.0:
-            return self.coefficients[0] + 0.0 * t, 0.0 * t, 0.0 * t
-        u = np.clip((t - self.start) / self.duration, 0.0, 1.0)
-        c0, c1, c2, c3, c4, c5 = self.coefficients
-        alpha = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
-        rate = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
-        acceleration = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
-        inside = (u > 0.0) & (u < 1.0) if np.ndim(u) else 0.0 < u < 1.0
-        return (alpha, np.where(inside, rate / self.duration, 0.0),
-                np.where(inside, acceleration / self.duration ** 2, 0.0))
-
-
-def fastest_move(actuator, start, alpha, alpha_rate, alpha_acceleration, target, phi_max,
-                 shortest=0.0):
-    """
-    Return the shortest Move to ``target`` that the model follows within the headroom.
-
-    From (alpha rad, rad/s, rad/s^2) at ``start`` (s) to rest at ``target``
-    (rad), at least ``shortest`` s long; phi_ref stays within
-    [LOW_HEADROOM phi_lo, HIGH_HEADROOM phi_max] inside the move.
-    """
-    low = LOW_HEADROOM * min(equilibrium_phi(alpha), equilibrium_phi(target))
-    high = max(HIGH_HEADROOM * phi_max, equilibrium_phi(alpha), equilibrium_phi(target))
-    u = (np.arange(MOVE_CHECK_POINTS) + 0.5) / MOVE_CHECK_POINTS
-
-    def fits(duration):
-        move = Move.plan(start, alpha, alpha_rate, alpha_acceleration, target, duration)
-        angles, rates, accelerations = move.at(start + u * duration)
-        if np.any(angles < geometry.ALPHA_UNZIPPED) or np.any(angles > geometry.ALPHA_ZIPPED):
-            return False
-        phi = model_phi(actuator, angles, rates, accelerations)
-        return bool(np.all(phi >= low) and np.all(phi <= high))
-
-    fast, slow = max(shortest, 1e-3), max(shortest, 1e-3)
-    if not fits(fast):
-        while not fits(slow) and slow < 1e3:
-            fast, slow = slow, 2.0 * slow
-        if slow >= 1e3 and (alpha_rate or alpha_acceleration):
-            # No move from this motion stays within range and headroom: from rest.
-            return fastest_move(actuator, start, alpha, 0.0, 0.0, target, phi_max, shortest)
-        for _ in range(8):
-            middle = math.sqrt(fast * slow)
-            fast, slow = (fast, middle) if fits(middle) else (middle, slow)
-    return Move.plan(start, alpha, alpha_rate, alpha_acceleration, target, slow)
 
 
 @dataclass(frozen=True)
@@ -406,102 +193,6 @@ def status_message(mode, age, saturated, settings):
     return since + (': feedforward only' if mode == 'feedforward' else ': 0 V')
 
 
-class Measurements:
-    """
-    The strain measurements that the feedback acts on: the latest, and the one before.
-
-    ``latest`` is (time s, strain, strain rate 1/s or None), None before the
-    first; ``applied`` the |voltage|, V, that the actuator applied at it
-    (None if unknown).
-    """
-
-    def __init__(self):
-        """Start with no measurement."""
-        self.latest = None
-        self.applied = None
-        self._previous = None           # the measurement before, for a rate by difference
-
-    def take(self, t, strain, strain_rate, measured_at, applied_voltage):
-        """
-        Keep a finite measurement taken at ``measured_at`` (s, default ``t``; at most ``t``).
-
-        None, a non-finite or |strain| > 1 one, or one not newer than the
-        latest is ignored; a strain rate beyond +-MAX_STRAIN_RATE is unknown.
-        """
-        if strain is None or not abs(strain) <= 1.0:
-            return          # none, non-finite, or no strain of a shell
-        taken = t if measured_at is None else min(float(measured_at), t)
-        if not math.isfinite(taken) or (self.latest and taken <= self.latest[0]):
-            return
-        if strain_rate is not None and not abs(strain_rate) <= MAX_STRAIN_RATE:
-            strain_rate = None
-        self._previous, self.latest = self.latest, (
-            taken, float(strain), None if strain_rate is None else float(strain_rate))
-        self.applied = (abs(float(applied_voltage)) if applied_voltage is not None
-                        and math.isfinite(applied_voltage) else None)
-
-    def rate(self):
-        """Return the latest strain rate, 1/s: given, or by difference (0 with one sample)."""
-        taken, strain, rate = self.latest
-        if rate is not None:
-            return rate
-        if self._previous is None:
-            return 0.0
-        return (strain - self._previous[1]) / (taken - self._previous[0])
-
-
-@functools.lru_cache(maxsize=64)
-def _predictor(actuator, strain):
-    return DeviationPredictor(actuator, strain)
-
-
-@functools.lru_cache(maxsize=1)
-def _linalg():
-    """
-    Return scipy.linalg, imported on first use.
-
-    Its 0.2 s of import are not for the plant, which only reads CONTROL_SETTINGS.
-    """
-    import scipy.linalg
-    return scipy.linalg
-
-
-class ChargingLead:
-    """R dQ_ff/dt: the voltage beyond the pouch's that drives the feedforward's charge via R."""
-
-    def __init__(self, actuator, max_voltage):
-        """``actuator``: the model pouch (a stack's pouch sees N R and carries C); V."""
-        from hasel_ros.model import charging, integrator  # compiled: only when it charges
-
-        self._actuator, self._max_voltage = actuator, max_voltage
-        self._phi_max = actuator.phi(max_voltage)
-        self._resistance = actuator.source_resistance
-        self._pouch_capacitance = integrator.pouch_capacitance
-        self._params = charging.capacitance_parameters(actuator)
-        self.reset()
-
-    def reset(self):
-        """Forget the last feedforward's charge: the next apply() adds nothing."""
-        self._charge = None             # C, of the feedforward at the last update
-
-    def apply(self, voltage, polarity, phi, alpha, dt):
-        """
-        Return ``voltage`` (V) plus R dQ_ff/dt, within +-max_voltage.
-
-        ``phi`` is the feedforward's (g phi_ref) at the reference ``alpha``
-        (rad), ``polarity`` the output's sign, ``dt`` (s) the time since the
-        last update.
-        """
-        feedforward = polarity * min(self._actuator.voltage_for_phi(
-            min(max(phi, 0.0), self._phi_max)), self._max_voltage)
-        charge = self._pouch_capacitance(alpha, self._params) * feedforward
-        previous, self._charge = self._charge, charge
-        if previous is None or not dt > 0.0 or voltage == 0.0:
-            return voltage
-        voltage += self._resistance * (charge - previous) / dt
-        return min(max(voltage, -self._max_voltage), self._max_voltage)
-
-
 def _finite_time(t):
     """Return ``t`` (s) as a float; ValueError unless finite."""
     t = float(t)
@@ -533,10 +224,10 @@ class StrainController:
         self._settings = check_settings(CONTROL_SETTINGS, settings)
         self._actuator = actuator
         self._phi_max = actuator.phi(self._settings['max_voltage'])
-        self._lead = (ChargingLead(actuator, self._settings['max_voltage']) if actuator.charging
-                      else None)
-        _shape_table()      # now, not in the update that plans the first move (a few ms)
-        _linalg()           # likewise, for the first move's DeviationPredictor
+        self._charging_lead = (ChargingLead(actuator, self._settings['max_voltage'])
+                               if actuator.charging else None)
+        shape_table()       # now, not in the update that plans the first move (a few ms)
+        linalg()            # likewise, for the first move's DeviationPredictor
         self.reset()
 
     @property
@@ -559,13 +250,13 @@ class StrainController:
         self._origin = None
         self._last_time = None
         self._measurements = Measurements()
-        self._gain = 1.0
+        self._factor = 1.0             # g, the integral action's factor on the feedforward
         self._target = None
         self._move = None
         self._predictor = None
         self._inputs = deque()          # (time s, phi - phi_ref) of each output
-        if self._lead is not None:
-            self._lead.reset()
+        if self._charging_lead is not None:
+            self._charging_lead.reset()
         self._waiting = None            # [planned at s, first |voltage| V] of a move from rest
         self._status = ControlStatus(
             time=None, mode='zero', feedback_age=None, reference=0.0, move_duration=0.0,
@@ -610,25 +301,26 @@ class StrainController:
             self._hold_or_start(t)
         alpha, _, _ = self._move.at(t)
         reference = float(geometry.strain(alpha))
-        lead = self._settings['output_delay']
-        phi_ref = self._feedforward(t + lead)
-        mode, error, command = self._command(t + lead, phi_ref, alpha, dt, fresh, timely)
+        acts_at = t + self._settings['output_delay']
+        phi_ref = self._feedforward(acts_at)
+        mode, error, command = self._command(acts_at, phi_ref, alpha, dt, fresh, timely)
         if not math.isfinite(command):
             command = 0.0
         saturated = command > self._phi_max
         applied = min(max(command, 0.0), self._phi_max)
-        self._remember(t + lead, applied / self._gain - phi_ref if self._gain > 0.0 else 0.0)
+        self._remember(acts_at,
+                       applied / self._factor - phi_ref if self._factor > 0.0 else 0.0)
         magnitude = min(self._actuator.voltage_for_phi(applied), self._settings['max_voltage'])
         if self._waiting is not None and self._waiting[1] is None:
             self._waiting[1] = magnitude
         polarity = polarity_at(t - self._origin, self._settings['polarity_reversal_interval'])
         voltage = polarity * magnitude if magnitude > 0.0 else 0.0
-        if self._lead is not None:
-            voltage = self._lead.apply(voltage, polarity, self._gain * phi_ref,
-                                       self._move.at(t + lead)[0], dt)
+        if self._charging_lead is not None:
+            voltage = self._charging_lead.apply(voltage, polarity, self._factor * phi_ref,
+                                                self._move.at(acts_at)[0], dt)
         self._status = ControlStatus(
             time=t, mode=mode, feedback_age=age, reference=reference,
-            move_duration=self._move.duration, error=error, gain_correction=self._gain,
+            move_duration=self._move.duration, error=error, gain_correction=self._factor,
             saturated=saturated, polarity=polarity, voltage=voltage,
             message=status_message(mode, age, saturated, self._settings))
         return voltage
@@ -644,7 +336,7 @@ class StrainController:
         """Follow a hasel_ros.control.trajectory.StrainTrajectory from where it starts."""
         self._target = float(geometry.strain(trajectory.target))
         self._move, self._waiting = trajectory, None
-        self._predictor = _predictor(self._actuator, self._target)
+        self._predictor = predictor(self._actuator, self._target)
         self._status = replace(self._status, mode='closed_loop')
 
     def _command(self, t, phi_ref, alpha, dt, fresh, timely):
@@ -660,9 +352,9 @@ class StrainController:
         if timely:
             return ('closed_loop', *self._closed_loop(t, phi_ref, alpha, dt))
         if fresh:
-            return 'late', None, self._gain * phi_ref
+            return 'late', None, self._factor * phi_ref
         if self._settings['stale_feedback'] == 'feedforward':
-            return 'feedforward', None, self._gain * phi_ref
+            return 'feedforward', None, self._factor * phi_ref
         return 'zero', None, 0.0
 
     def _hold_or_start(self, t):
@@ -710,7 +402,7 @@ class StrainController:
         if setpoint == 0.0:
             self._move = Move.rest(t, geometry.ALPHA_UNZIPPED)
             return
-        self._predictor = _predictor(self._actuator, setpoint)
+        self._predictor = predictor(self._actuator, setpoint)
         # minimum_move_time is the shortest move of a step of ASTRAY of the
         # setpoint or more, smaller steps (a sine's samples) in proportion
         step = abs(setpoint - float(geometry.strain(state[0]))) / (ASTRAY * setpoint)
@@ -746,13 +438,13 @@ class StrainController:
             self._measurements.rate() - x1 * float(rate_then) / geometry.REST_LENGTH,
             self._inputs, taken, t)
         error, rate_error = -deviation, -rate
-        gain = sensitivity(float(alpha))
-        feedback = gain * (self._settings['proportional_gain'] * error
-                           + self._settings['derivative_gain'] * rate_error)
-        phi_eq = equilibrium_phi(self._move.target)
-        bound = FEEDBACK_AUTHORITY * self._gain * phi_eq
+        loop_gain = sensitivity(self._actuator, float(alpha))     # S = d phi / d e_eq
+        feedback = loop_gain * (self._settings['proportional_gain'] * error
+                                + self._settings['derivative_gain'] * rate_error)
+        phi_eq = float(self._actuator.holding_phi(self._move.target))
+        bound = FEEDBACK_AUTHORITY * self._factor * phi_eq
         clipped = min(max(feedback, -bound), bound)
-        command = self._gain * phi_ref + clipped
+        command = self._factor * phi_ref + clipped
         if not math.isfinite(command):
             return error, command
         limited = ((command >= self._phi_max and error > 0.0)
@@ -760,52 +452,10 @@ class StrainController:
         if dt > 0.0 and not limited:
             limit = self._settings['integral_error_limit'] * self._target
             fed = min(max(error, -limit), limit)
-            increment = self._settings['integral_gain'] * gain * fed / phi_eq * dt
+            increment = self._settings['integral_gain'] * loop_gain * fed / phi_eq * dt
             if increment > 0.0:
                 ceiling = self._phi_max / max(phi_ref, phi_eq)
-                self._gain = max(self._gain, min(self._gain + increment, ceiling))
+                self._factor = max(self._factor, min(self._factor + increment, ceiling))
             else:
-                self._gain = max(self._gain + increment, 0.0)
-        return error, self._gain * phi_ref + clipped
-
-
-AUTOTUNE_STRAINS = (0.01, 0.05)
-"""The operating range, strain, that autotune() designs for by default."""
-
-
-def _design_point(actuator, strains):
-    """Return (w rad/s, zeta) of the linearized actuator at the middle of ``strains``."""
-    frequency, zeta = linearization(actuator, 0.5 * (strains[0] + strains[-1]))
-    return 2.0 * math.pi * frequency, zeta
-
-
-def autotune(actuator, strains=AUTOTUNE_STRAINS, bandwidth=1.0):
-    """
-    Return the gains (CONTROL_SETTINGS names) that the model suggests for ``actuator``.
-
-    The deviation from the reference obeys, linearized about the equilibrium
-    at the middle of ``strains``, d'' + 2 zeta w d' + w^2 d = (w^2 / S) u; with
-    u = S (kp e + kd e' + ki integral of e), the closed loop has the
-    characteristic polynomial s^3 + (2 zeta w + w^2 kd) s^2 + w^2 (1 + kp) s
-    + w^2 ki.  The gains put its three roots at -p, p = ``bandwidth`` w,
-    as far as the gains can (none is negative: an overdamped actuator keeps
-    its own damping, kd = 0).
-    """
-    omega, zeta = _design_point(actuator, strains)
-    pole = bandwidth * omega
-    return {'proportional_gain': max(3.0 * pole * pole / (omega * omega) - 1.0, 0.0),
-            'derivative_gain': max(3.0 * pole - 2.0 * zeta * omega, 0.0) / (omega * omega),
-            'integral_gain': pole ** 3 / (omega * omega)}
-
-
-def closed_loop_poles(actuator, proportional_gain, integral_gain, derivative_gain,
-                      strains=AUTOTUNE_STRAINS):
-    """
-    Return the roots, 1/s, of the closed loop that autotune() designs with these gains.
-
-    The characteristic polynomial of autotune()'s docstring, linearized about
-    the middle of ``strains``: a check of gains set by hand (doc/control_tuning.md).
-    """
-    omega, zeta = _design_point(actuator, strains)
-    return np.roots([1.0, 2.0 * zeta * omega + omega * omega * derivative_gain,
-                     omega * omega * (1.0 + proportional_gain), omega * omega * integral_gain])
+                self._factor = max(self._factor + increment, 0.0)
+        return error, self._factor * phi_ref + clipped

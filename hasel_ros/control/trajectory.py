@@ -120,6 +120,10 @@ class StrainTrajectory:
 
 
 def reachable_strain(actuator, max_voltage):
-    """Return the largest strain that ``actuator`` holds at ``max_voltage`` (V), its e_eq there."""
-    strain = float(geometry.equilibrium_strain(actuator.phi(max_voltage)))
+    """
+    Return the largest strain that ``actuator`` holds at ``max_voltage`` (V), its e_eq there.
+
+    The model's equilibrium with every static term (Actuator.equilibrium_strain).
+    """
+    strain = float(actuator.equilibrium_strain(max_voltage))
     return strain if math.isfinite(strain) else 0.0

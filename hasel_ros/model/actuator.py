@@ -266,6 +266,21 @@ class Actuator:
         return geometry.equilibrium_strain(self.phi(self.settled_voltage(voltage)),
                                            self.elastic_ratio)
 
+    def holding_phi(self, alpha):
+        """
+        Return the phi of the amplifier's voltage (phi()) holding the shell at rest at ``alpha``.
+
+        ``alpha`` in rad, a float or a numpy array.  Every static term: the
+        load and the stiffness (geometry.elastic_phi), and the leakage, which
+        divides the settled voltage against the source resistance
+        (settled_voltage); the inverse of equilibrium_strain in phi.
+        """
+        phi = geometry.elastic_phi(alpha, self.elastic_ratio)
+        if self.charging and self.leakage_resistance > 0.0:
+            phi = phi * ((self.leakage_resistance + self.source_resistance)
+                         / self.leakage_resistance) ** 2
+        return phi
+
     def voltage_for_strain(self, strain):
         """
         Return the amplifier's voltage magnitude, V, whose equilibrium is ``strain``.
