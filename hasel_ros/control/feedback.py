@@ -18,11 +18,13 @@ The strain controller's feedback: its measurements, the deviation's prediction, 
 ``Measurements`` keeps the latest strain measurement and the one before (a
 rate by difference); ``DeviationPredictor`` carries the deviation from the
 reference, measured at the sample's stamp, forward to when the output acts,
-by the model linearized about the setpoint and driven by the outputs since;
+by the model linearized about the setpoint and driven by the outputs since
+(``OutputHistory``);
 ``autotune`` derives the gains from that linearization, and
 ``closed_loop_poles`` checks gains set by hand (doc/control_tuning.md).
 """
 
+from collections import deque
 import functools
 import math
 
@@ -121,6 +123,21 @@ class Measurements:
         if self._previous is None:
             return 0.0
         return (strain - self._previous[1]) / (taken - self._previous[0])
+
+
+class OutputHistory:
+    """The outputs beyond the feedforward, (time s, u), over the last ``horizon`` s."""
+
+    def __init__(self, horizon):
+        """Keep the outputs that a prediction over up to ``horizon`` (s) needs."""
+        self.horizon = horizon
+        self.inputs = deque()
+
+    def add(self, t, beyond):
+        """Keep u = ``beyond`` from ``t`` (s) on; forget what ended ``horizon`` s before."""
+        self.inputs.append((t, beyond))
+        while len(self.inputs) > 1 and self.inputs[1][0] <= t - self.horizon:
+            self.inputs.popleft()
 
 
 @functools.lru_cache(maxsize=64)

@@ -62,11 +62,10 @@ how to tune it):
   the integral held.  ``status`` says which.
 """
 
-from collections import deque
 from dataclasses import dataclass, replace
 import math
 
-from hasel_ros.control.feedback import linalg, Measurements, predictor
+from hasel_ros.control.feedback import linalg, Measurements, OutputHistory, predictor
 from hasel_ros.control.model_inversion import (
     ChargingLead,
     fastest_move,
@@ -254,7 +253,7 @@ class StrainController:
         self._target = None
         self._move = None
         self._predictor = None
-        self._inputs = deque()          # (time s, phi - phi_ref) of each output
+        self._outputs = OutputHistory(self._settings['feedback_timeout'])
         if self._charging_lead is not None:
             self._charging_lead.reset()
         self._waiting = None            # [planned at s, first |voltage| V] of a move from rest
@@ -308,16 +307,9 @@ class StrainController:
             command = 0.0
         saturated = command > self._phi_max
         applied = min(max(command, 0.0), self._phi_max)
-        self._remember(acts_at,
-                       applied / self._factor - phi_ref if self._factor > 0.0 else 0.0)
-        magnitude = min(self._actuator.voltage_for_phi(applied), self._settings['max_voltage'])
-        if self._waiting is not None and self._waiting[1] is None:
-            self._waiting[1] = magnitude
-        polarity = polarity_at(t - self._origin, self._settings['polarity_reversal_interval'])
-        voltage = polarity * magnitude if magnitude > 0.0 else 0.0
-        if self._charging_lead is not None:
-            voltage = self._charging_lead.apply(voltage, polarity, self._factor * phi_ref,
-                                                self._move.at(acts_at)[0], dt)
+        self._outputs.add(acts_at,
+                          applied / self._factor - phi_ref if self._factor > 0.0 else 0.0)
+        polarity, voltage = self._output(t, acts_at, applied, phi_ref, dt)
         self._status = ControlStatus(
             time=t, mode=mode, feedback_age=age, reference=reference,
             move_duration=self._move.duration, error=error, gain_correction=self._factor,
@@ -357,6 +349,18 @@ class StrainController:
             return 'feedforward', None, self._factor * phi_ref
         return 'zero', None, 0.0
 
+    def _output(self, t, acts_at, phi, phi_ref, dt):
+        """Return (polarity, voltage V) of the limited ``phi`` (the charging lead's added)."""
+        magnitude = min(self._actuator.voltage_for_phi(phi), self._settings['max_voltage'])
+        if self._waiting is not None and self._waiting[1] is None:
+            self._waiting[1] = magnitude
+        polarity = polarity_at(t - self._origin, self._settings['polarity_reversal_interval'])
+        voltage = polarity * magnitude if magnitude > 0.0 else 0.0
+        if self._charging_lead is not None:
+            voltage = self._charging_lead.apply(voltage, polarity, self._factor * phi_ref,
+                                                self._move.at(acts_at)[0], dt)
+        return polarity, voltage
+
     def _hold_or_start(self, t):
         """
         Hold a move from rest at its start until the actuator applies its first voltage.
@@ -377,13 +381,6 @@ class StrainController:
         else:
             # at rest until the output acts: phi_ref is the move's first, the rest voltage
             self._move = replace(self._move, start=t + self._settings['output_delay'])
-
-    def _remember(self, t, beyond):
-        """Keep the output beyond the feedforward for predictions over the feedback_timeout."""
-        self._inputs.append((t, beyond))
-        horizon = t - self._settings['feedback_timeout']
-        while len(self._inputs) > 1 and self._inputs[1][0] <= horizon:
-            self._inputs.popleft()
 
     def _start_move(self, t, setpoint, restart=False):
         """Plan the reference's move from where it is (or from the measurement) to ``setpoint``."""
@@ -436,7 +433,7 @@ class StrainController:
         deviation, rate = self._predictor.predict(
             strain - float(geometry.strain(then)),
             self._measurements.rate() - x1 * float(rate_then) / geometry.REST_LENGTH,
-            self._inputs, taken, t)
+            self._outputs.inputs, taken, t)
         error, rate_error = -deviation, -rate
         loop_gain = sensitivity(self._actuator, float(alpha))     # S = d phi / d e_eq
         feedback = loop_gain * (self._settings['proportional_gain'] * error
