@@ -21,30 +21,32 @@ Closed-loop control over topics in real time, in two homes, and sine tracking in
         [--realtime 50 | --priorities PLANT COMMAND OBSERVER LISTENER]
     python bench/bench_control.py --tracking [--plot doc/control_tracking.png]
 
-Over topics, on real time, the controller runs in one of two homes: the
-command node (mode closed_loop, the preset's gains; plant, command and
-observer as three processes), or the plant's own loop (control_mode
-strain, the same gains; plant and observer as two processes).  In both the
-bench publishes the strain setpoint every SETPOINT_PERIOD.  For each of
+Over topics, on real time, the controller runs in the plant's loop
+(control_mode strain, the preset's gains), and the setpoints come from one
+of two places: the command node (mode closed_loop, which sends them on
+joint_commands; plant, command and observer as three processes, the
+command node's strain_setpoint input remapped to COMMAND_INPUT so that only
+the command node reaches the plant), or the bench itself on the plant's
+strain_setpoint (plant and observer as two processes).  In both the bench
+publishes the strain setpoint every SETPOINT_PERIOD.  For each of
 STEPS (1, 3 and 5 % strain from rest, 1 to 3 %) it prints the overshoot and
 the 2 % settling time (from rest: from the first sample with a voltage;
 from 1 %: from the setpoint's publication; on the plant's stamps), then,
 with the setpoint held, the same after the plant's load_mass goes up by
 20 % (from the stamp of the plant's parameter event: when it took the new
-load), the settling after it goes back (still with the setpoint held, so
-that the next step starts from a loop adapted to the preset's load), and
-the command node's measured feedback delay (its diagnostics: from the
-joint_states stamp to the voltage's publication).  Each step's line also
+load), and the settling after it goes back (still with the setpoint held, so
+that the next step starts from a loop adapted to the preset's load).  Each step's line also
 gives, over its first 2 goals, the longest time between two samples
 received (a deadline the plant missed, or a sample the listener lost) and
 the longest time the applied voltage did not change (no new command
-reached the plant), and, over the diagnostics periods around it, the
-deadlines that the plant missed and the largest feedback delay.  A line
+reached the plant), over the diagnostics periods around it the
+deadlines that the plant missed, and from rest the time from the
+setpoint's publication to the first voltage applied.  A line
 says what share of the plant's samples the listener got when it missed
 more than MISSED_SHARE of them.
 
-``--in-loop`` runs both homes, one after the other, in each run, and in the
-plant's home a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
+``--in-loop`` runs both sources of setpoints, one after the other, in each run, and
+from the bench a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
 (RMS error against the plant's own reference through the points, and the
 sine's phase lag), and ends with how many runs of the in-loop inertial 3 %
 step met its goals beside issue 34's (>= 29 of 30 quiet, >= 27 of 30 with
@@ -102,7 +104,9 @@ STEPS = ((0.0, 0.01), (0.0, 0.03), (0.0, 0.05), (0.01, 0.03))
 SETPOINT_PERIOD = 0.05
 """s between two publications of the setpoint (a setpoint stream is a command stream)."""
 HOMES = ('command', 'plant')
-"""Where the controller runs: the command node over topics, or the plant's loop (strain mode)."""
+"""Where the setpoints come from: the command node (closed_loop), or the bench (plant topic)."""
+COMMAND_INPUT = 'bench_setpoint'
+"""The topic that the command node's strain_setpoint input is remapped to."""
 BAND = 0.02
 SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
 MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
@@ -156,21 +160,24 @@ class Rig:
         """
         Start the processes on a domain of their own; await samples.
 
-        ``home`` 'command': the command node runs the controller (mode
-        closed_loop); 'plant': the plant does (control_mode strain), and no
-        command node runs.  ``overrides`` (-p name:=value ...) go to the
-        controller's node; ``prefixes``: node name -> the command that runs
-        it (chrt), if any; ``sampler_priority`` the plant's parameter.
+        The plant runs the controller (control_mode strain).  ``home``
+        'command': a command node (mode closed_loop) takes the bench's
+        setpoints on COMMAND_INPUT and sends them to the plant; 'plant': the
+        bench publishes them on the plant's strain_setpoint, and no command
+        node runs.  ``overrides`` (-p name:=value ...) go to the plant;
+        ``prefixes``: node name -> the command that runs it (chrt), if any;
+        ``sampler_priority`` the plant's parameter.
         """
         _domain, self._domain_lock = claim_isolated_domain()
         binary = os.path.join(os.environ['HASEL_ROS_BIN'], '{}')
         params = str(preset_path(preset))
         prefixes = prefixes or {}
-        plant = ['-p', f'sampler_priority:={sampler_priority}']
-        nodes = ((('plant', plant), ('observer', []),
-                  ('command', ['-p', 'mode:=closed_loop', *overrides])) if home == 'command' else
-                 (('plant', [*plant, '-p', 'control_mode:=strain', *overrides]),
-                  ('observer', [])))
+        plant = ['-p', f'sampler_priority:={sampler_priority}', '-p', 'control_mode:=strain',
+                 *overrides]
+        nodes = [('plant', plant), ('observer', [])]
+        if home == 'command':
+            nodes.append(('command', ['-p', 'mode:=closed_loop',
+                                      '-r', f'strain_setpoint:={COMMAND_INPUT}']))
         self.processes = [subprocess.Popen(
             [*prefixes.get(name, ()), binary.format(name), '--ros-args', '--params-file', params,
              *extra],
@@ -182,13 +189,14 @@ class Rig:
         # this executor 15 %: the former, at SCHED_FIFO below the nodes, lost samples.
         self.executor = EventsExecutor()
         self.executor.add_node(self.node)
-        self.samples, self.delays, self.missed = [], [], []
+        self.samples, self.missed = [], []
         self.node.create_subscription(JointState, 'joint_states', self._on_sample, 1000)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.changes = []               # (stamp s, name) of the plant's parameter events
         self.node.create_subscription(ParameterEvent, '/parameter_events',
                                       self._on_parameter_event, qos_profile_parameter_events)
-        self.setpoint = self.node.create_publisher(Float64, 'strain_setpoint', 10)
+        self.setpoint = self.node.create_publisher(
+            Float64, COMMAND_INPUT if home == 'command' else 'strain_setpoint', 10)
         self.target = None
         """The strain setpoint published every SETPOINT_PERIOD (None: none)."""
         self.node.create_timer(SETPOINT_PERIOD, self._publish_setpoint)
@@ -205,28 +213,21 @@ class Rig:
         stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
         for status in message.status:
             values = {pair.key: pair.value for pair in status.values}
-            if 'feedback delay mean (s)' in values:         # a closed-loop command node
-                self.delays.append((stamp, float(values['feedback delay mean (s)']),
-                                    float(values['feedback delay max (s)'])))
-            elif status.name == 'plant: timing':
+            if status.name == 'plant: timing':
                 self.missed.append((stamp, int(values['missed deadlines'])))
 
-    def timing_around(self, start, seconds):
+    def missed_around(self, start, seconds):
         """
-        Return (missed deadlines, largest feedback delay s) around [start, start + seconds].
+        Return the deadlines the plant missed around [start, start + seconds] (s).
 
         Over the diagnostics periods (1 s) that hold that span: the plant's
         count from its last timing status before the span to its first one
-        after it, and the command node's statuses up to its first one after it
-        (all since the span's start, if that one has not come yet).
+        after it.
         """
         end = start + seconds
         before = [total for stamp, total in self.missed if stamp <= start]
         after = [total for stamp, total in self.missed if stamp >= end]
-        closing = min((stamp for stamp, _, _ in self.delays if stamp >= end), default=math.inf)
-        delays = [largest for stamp, _, largest in self.delays if start < stamp <= closing]
-        missed = after[0] - before[-1] if before and after else math.nan
-        return missed, max(delays, default=math.nan)
+        return after[0] - before[-1] if before and after else math.nan
 
     def spin_until(self, condition, timeout=30.0):
         """Spin until ``condition()``; RuntimeError after ``timeout`` s."""
@@ -299,7 +300,7 @@ def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS,
     rig = Rig(preset, overrides, prefixes, home, sampler_priority)
     results = []
     try:
-        if error and home == 'plant':
+        if error:
             # The plant's controller took its model from the parameters it started
             # with; the simulated actuator goes back to the preset's.
             rig.set_plant_parameter(name, getattr(actuator, name))
@@ -310,10 +311,6 @@ def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS,
             results.append((f'{label} {start * 100:g}->{setpoint * 100:g} %', met))
     finally:
         rig.close()
-    if rig.delays:
-        _, means, maxima = np.array(rig.delays).T
-        print(f'{label:14s} feedback delay (joint_states stamp to publication): mean '
-              f'{means.mean() * 1e3:.2f} ms, largest {maxima.max() * 1e3:.2f} ms')
     return results
 
 
@@ -347,14 +344,15 @@ def one_step(rig, label, actuator, goal, start, setpoint, disturb):
     # From rest: from the first voltage; from a held setpoint: from its publication.
     began = samples[applied[0], 0] if start == 0.0 else published
     before = samples[samples[:, 0] < disturbed]
-    missed, delay = rig.timing_around(began, 2.0 * goal)
+    missed = rig.missed_around(began, 2.0 * goal)
     step = settling(before[:, 0], before[:, 1], setpoint, began)
     gap = largest_gap(before[:, 0], began, 2.0 * goal)
     hold = longest_hold(before, began, 2.0 * goal)
     line = (f'{name} | step: overshoot {step[0] * 100:6.1f} % settling '
             f'{step[1] * 1e3:7.1f} ms (largest gap {gap * 1e3:.0f} ms, voltage unchanged up to '
-            f'{hold * 1e3:.0f} ms; around it: {missed:g} missed deadlines, feedback delay up to '
-            f'{delay * 1e3:.1f} ms)')
+            f'{hold * 1e3:.0f} ms; around it: {missed:g} missed deadlines'
+            + (f'; first voltage {(began - published) * 1e3:.1f} ms after the setpoint)'
+               if start == 0.0 else ')'))
     if disturb:
         loaded = samples[samples[:, 0] < restored]
         load = settling(loaded[:, 0], loaded[:, 1], setpoint, disturbed)
@@ -499,10 +497,11 @@ def main():
                             help="SCHED_FIFO priorities of each node and of the bench's "
                             'listener (0: normal scheduling)')
     parser.add_argument('--in-loop', action='store_true',
-                        help="the controller in the plant's loop (control_mode strain) beside "
-                        'the command node, each run, and trajectories through the plant')
+                        help="setpoints from the bench on the plant's topic beside those "
+                        'through the command node, each run, and trajectories through the plant')
     parser.add_argument('--homes', nargs='+', choices=HOMES,
-                        help='where the controller runs (default: command; both with --in-loop)')
+                        help='where the setpoints come from (default: command; both with '
+                        '--in-loop)')
     parser.add_argument('--steps', nargs='+', type=step_argument, default=STEPS,
                         metavar='FROM:TO', help='steps in %% strain, e.g. 0:3 1:3 (default: '
                         '0:1 0:3 0:5 1:3)')

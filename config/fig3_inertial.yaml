@@ -20,12 +20,12 @@
     start_delay: 0.5               # s
     max_voltage: 10000.0           # V
     command_timeout: 0.5           # s
-    # closed loop (mode: closed_loop): kd of control.autotune(bandwidth=1.1), kp and ki raised
-    # for the load disturbance at 1 % (doc/control_results.md); it needs publish_rate >= 500 Hz
-    publish_rate: 1000.0           # Hz
+    publish_rate: 1000.0           # Hz: voltage_command (open loop)
+    # strain control in the plant's loop (control_mode: strain; the command node's
+    # mode: closed_loop sends it the setpoints): kd of control.feedback.autotune(bandwidth=1.1),
+    # kp and ki raised for the load disturbance at 1 % (doc/control_results.md)
     proportional_gain: 4.0
     integral_gain: 160.0        # 1/s
     derivative_gain: 0.0334     # s
-    output_delay: 0.0015           # s: the plant applies a command from its next sample
     minimum_move_time: 0.04        # s: shortest move: tolerates late commands (doc/control_results.md)
-    feedback_delay_limit: 0.01     # s: an older measurement is too late to act on (doc/control_tuning.md)
+    feedback_delay_limit: 0.01     # s: an older measurement is too late to act on

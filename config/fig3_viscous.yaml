@@ -20,11 +20,11 @@
     start_delay: 0.5               # s
     max_voltage: 10000.0           # V
     command_timeout: 0.5           # s
-    # closed loop (mode: closed_loop): gains of control.autotune(), doc/control_tuning.md;
-    # it needs publish_rate >= 500 Hz
-    publish_rate: 1000.0           # Hz
+    publish_rate: 1000.0           # Hz: voltage_command (open loop)
+    # strain control in the plant's loop (control_mode: strain; the command node's
+    # mode: closed_loop sends it the setpoints): gains of control.feedback.autotune(),
+    # doc/control_tuning.md
     proportional_gain: 2.0
     integral_gain: 97.8         # 1/s
     derivative_gain: 0.0       # s
-    output_delay: 0.0015           # s: the plant applies a command from its next sample
     minimum_move_time: 0.3         # s: shortest move: tolerates a model 20 % less viscous

@@ -15,7 +15,7 @@
 """The command node in-process: limits, finite signals, enable, parameters, stale feedback."""
 
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
 from rclpy.exceptions import InvalidParameterValueException
@@ -26,11 +26,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import SetBool
 
+from hasel_ros.config.node_settings import COMMAND, PLANT
+from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.control import waveforms
-from hasel_ros.model.actuator import ParameterError
+from hasel_ros.model import geometry
+from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.nodes.command import CommandNode
 from hasel_ros.nodes.emergency_stop import QOS as EMERGENCY_STOP_QOS
+from hasel_ros.nodes.plant import PlantNode
 from hasel_ros.testing.probe import latest_status
+
+INERTIAL = load_parameters(preset_path('fig3_inertial'))
+INERTIAL_PLANT = {name: value for name, value in INERTIAL.items() if name in PLANT}
+INERTIAL_COMMAND = {name: value for name, value in INERTIAL.items() if name in COMMAND}
+INERTIAL_REST_LENGTH = PouchStack.from_mapping(INERTIAL).rest_length
 
 
 def make_command(harness, **overrides):
@@ -157,36 +166,97 @@ def test_unreadable_sequence_file_is_refused_but_a_good_one_plays(harness, tmp_p
     assert set(recorder.values) == {0.0, 1000.0}
 
 
-def test_closed_loop_without_feedback_falls_back_to_zero(harness):
-    make_command(harness, mode='closed_loop', strain_setpoint=0.03, feedback_timeout=0.1)
-    recorder = Recorder(harness)
+def make_strain_plant(harness, **overrides):
+    """Return an inertial Fig. 3 plant, control_mode strain, on simulated time at real pace."""
+    values = {**INERTIAL_PLANT, 'control_mode': 'strain', 'simulated_time': True,
+              'time_scale': 1.0, **overrides}
+    return harness.add(PlantNode(context=harness.context, parameter_overrides=[
+        Parameter(name, value=value) for name, value in values.items()]))
+
+
+def plant_strains(states):
+    """Return the strain of each recorded joint_states sample of the one joint."""
+    return np.array([state.position[0] / INERTIAL_REST_LENGTH for state in states])
+
+
+def test_closed_loop_steps_the_plants_controller(harness):
+    # The setpoint reaches the command node as its parameter, which the plant
+    # does not have: only the command node's joint_commands can move the plant.
+    plant = make_strain_plant(harness)
+    states = harness.record(JointState, 'joint_states')
+    goals = harness.record(JointState, 'joint_commands')
     arrays = harness.record(DiagnosticArray, '/diagnostics')
-    harness.spin_until(lambda: len(recorder.values) > 50, 10.0)
-    assert set(recorder.values) == {0.0}
-
-    def stale():
-        """Return whether the diagnostics warn about stale feedback."""
-        status, values = latest_status(arrays, 'signal')
-        return status is not None and status.level == status.WARN
-    harness.spin_until(stale, 5.0)
-    assert latest_status(arrays, 'signal')[1]['controller'] == 'zero'
-
-
-def test_closed_loop_gives_the_controller_the_applied_voltage(harness):
-    # joint_states effort is the voltage the plant applied at the sample: a
-    # move from rest waits for it (hasel_ros.control.strain_control), so the node passes it on.
-    command = make_command(harness, use_sim_time=True, mode='closed_loop',
+    voltages = Recorder(harness)
+    command = make_command(harness, **INERTIAL_COMMAND, mode='closed_loop',
                            strain_setpoint=0.03)
-    calls = []
-    [joint] = command._joints
-    update = joint.controller.update
-    joint.controller.update = lambda *args: calls.append(args) or update(*args)
-    for effort, expected in (([1960.0], 1960.0), ([], None)):
-        sample = JointState(name=[joint.name], position=[0.0], velocity=[0.0], effort=effort)
-        sample.header.stamp.sec = 0
-        command._on_joint_states(sample)
-        command._on_tick()
-        assert calls[-1][2:] == (0.03, 0.0, 0.0, expected)
+    harness.spin_until(lambda: len(states) > 1000, 20.0)
+    assert plant_strains(states[-200:]) == pytest.approx(0.03, rel=0.02)
+    assert goals[-1].name == ['hasel']
+    assert goals[-1].position[0] == pytest.approx(0.03 * INERTIAL_REST_LENGTH)
+    assert plant.loop.control.goals[0].setpoint == pytest.approx(0.03)
+    assert command.set_parameters([Parameter('strain_setpoint', value=0.02)])[0].successful
+    sent = len(states)
+    harness.spin_until(lambda: len(states) > sent + 800, 20.0)
+    assert plant_strains(states[-200:]) == pytest.approx(0.02, rel=0.02)
+
+    def told():
+        """Return whether the command's diagnostics name the plant's controller, OK."""
+        status, values = latest_status(arrays, 'signal')
+        return (status is not None and status.level == status.OK
+                and values.get("plant's control_mode") == 'strain')
+    harness.spin_until(told, 5.0)
+    assert not voltages.values                  # the plant's controller makes the voltage
+
+
+def test_closed_loop_says_once_when_the_plant_has_no_controller(harness, logged):
+    plant = make_strain_plant(harness, control_mode='voltage')
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    make_command(harness, **INERTIAL_COMMAND, mode='closed_loop', strain_setpoint=0.03)
+
+    def level_of(level, mode):
+        def reported():
+            """Return whether the command's diagnostics report the plant's control_mode."""
+            status, values = latest_status(arrays, 'signal')
+            return (status is not None and status.level == level
+                    and values.get("plant's control_mode") == mode)
+        return reported
+    harness.spin_until(level_of(DiagnosticStatus.ERROR, 'voltage'), 10.0)
+    assert 'control_mode voltage' in latest_status(arrays, 'signal')[0].message
+    harness.spin_for(2.5)                       # more looks at the plant: no more lines
+    errors = [text for text in logged.texts('command', 'ERROR') if 'control_mode' in text]
+    assert len(errors) == 1 and '/plant runs control_mode voltage' in errors[0]
+    assert plant.set_parameters([Parameter('control_mode', value='strain')])[0].successful
+    harness.spin_until(level_of(DiagnosticStatus.OK, 'strain'), 10.0)
+    assert any('strain controller of /plant' in text for text in logged.texts('command', 'INFO'))
+
+
+def test_closed_loop_without_a_plant_warns(harness):
+    arrays = harness.record(DiagnosticArray, '/diagnostics')
+    make_command(harness, mode='closed_loop', strain_setpoint=0.03)
+
+    def warned():
+        """Return whether the command's diagnostics warn that no plant listens."""
+        status, _ = latest_status(arrays, 'signal')
+        return (status is not None and status.level == status.WARN
+                and 'no plant subscribes to joint_commands' in status.message)
+    harness.spin_until(warned, 10.0)
+
+
+def test_closed_loop_sends_zero_while_disabled(harness):
+    goals = harness.record(JointState, 'joint_commands')
+    command = make_command(harness, mode='closed_loop', strain_setpoint=0.03)
+    harness.spin_until(lambda: len(goals) > 5, 10.0)
+    assert goals[-1].position[0] > 0.0
+    client = harness.node.create_client(SetBool, 'command/enable')
+    assert call(harness, client, False).success
+    assert goals[-1].position[0] == 0.0             # at once, not at the next tick
+    sent = len(goals)
+    harness.spin_until(lambda: len(goals) > sent + 5, 10.0)
+    assert {goal.position[0] for goal in goals[sent:]} == {0.0}
+    refused = Float64(data=0.9 * geometry.MAX_STRAIN)   # beyond the equilibrium at 10 kV
+    harness.node.create_publisher(Float64, 'strain_setpoint', 10).publish(refused)
+    harness.spin_for(0.2)
+    assert command._joints[0].setpoint == 0.03
 
 
 def call(harness, client, data):

@@ -185,14 +185,14 @@ def test_the_command_node_drives_each_joint_with_its_own_signal(harness):
     make(harness, CommandNode, publish_rate=200.0, **{
         'thumb.waveform': 'constant', 'thumb.amplitude': 2000.0,
         'index.waveform': 'square', 'index.frequency': 1.0,
-        'middle.mode': 'closed_loop', 'middle.feedback_timeout': 5.0})
+        'middle.mode': 'closed_loop'})
     setpoint = harness.node.create_publisher(Float64, 'middle/strain_setpoint', 10)
     harness.spin_until(lambda: len(commands) > 20 and setpoint.get_subscription_count(), 10.0)
     values = np.array([m.data for m in commands])
     assert values.shape[1] == 3
     assert set(values[:, 0]) == {2000.0}
     assert set(values[5:, 1]) == {6000.0}                   # first half of a 1 Hz square
-    assert set(values[:, 2]) == {0.0}                       # no feedback yet: 0 V
+    assert set(values[:, 2]) == {0.0}           # closed loop: the plant's controller's voltage
 
 
 def test_the_observer_reports_each_joint_under_its_name(harness, viscous):

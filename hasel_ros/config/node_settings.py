@@ -64,20 +64,18 @@ defaults; the model's extensions off (0), as in the paper's model.
 SIGNAL_NAMES = tuple(name for name in waveforms.SIGNAL_SETTINGS if name != 'amplitude')
 """The command's waveform settings (its amplitude is the actuator's)."""
 
-CONTROL_NAMES = tuple(name for name in strain_control.CONTROL_SETTINGS if name != 'max_voltage')
-"""The command's controller settings (its max_voltage is the node's own)."""
-
-PLANT_CONTROL_NAMES = tuple(name for name in CONTROL_NAMES if name != 'output_delay')
-"""The plant's controller settings: in its loop the output acts from the sample on."""
+PLANT_CONTROL_NAMES = tuple(name for name in strain_control.CONTROL_SETTINGS
+                            if name not in ('max_voltage', 'output_delay'))
+"""
+The plant's controller settings: its max_voltage is the plant's own, and in
+its loop the output acts from the sample on.
+"""
 
 CALIBRATION_NAMES = ('capacitance_gain', 'capacitance_offset')
 """The map from the model's capacitance to the rig's (doc/self_sensing.md)."""
 
 PLANT_SENSING_NAMES = tuple(SENSING_SETTINGS)
 """The plant's self-sensing settings: the monitor, the calibration, the tolerance, feedback."""
-
-COMMAND_SENSING_NAMES = ('feedback', *CALIBRATION_NAMES)
-"""The command node's: its closed loop's feedback and the calibration of the capacitance."""
 
 JOINT_NAME = Setting('hasel', '', 'name of the actuator in joint_states', nonempty=True)
 VOLTAGE_LIMIT = Setting(VOLTAGE_CEILING, 'V', 'hard limit on |V|, fixed at start-up; '
@@ -141,16 +139,17 @@ PLANT = {
 COMMAND = {
     **ACTUATOR,
     **{name: waveforms.SIGNAL_SETTINGS[name] for name in SIGNAL_NAMES},
-    **{name: strain_control.CONTROL_SETTINGS[name] for name in CONTROL_NAMES},
     'joint_name': JOINT_NAME,
     'joints': JOINTS,
     'units_in_series': UNITS_IN_SERIES,
-    'mode': Setting('open_loop', '', 'open_loop plays the waveform, closed_loop tracks a '
-                    'strain setpoint', choices=('open_loop', 'closed_loop')),
-    'strain_setpoint': Setting(0.0, '', 'strain to track until one arrives on '
+    'mode': Setting('open_loop', '', "open_loop plays the waveform; closed_loop sends the "
+                    "strain setpoint to the plant's strain controller (joint_commands, the "
+                    'plant in control_mode strain)', choices=('open_loop', 'closed_loop')),
+    'strain_setpoint': Setting(0.0, '', 'strain to send until one arrives on '
                                'strain_setpoint', low=0.0, high=geometry.MAX_STRAIN * 0.999),
-    'publish_rate': Setting(100.0, 'Hz', 'publish rate of voltage_command', low=20.0,
-                            high=10000.0, read_only=True),
+    'publish_rate': Setting(100.0, 'Hz', 'publish rate of voltage_command (with every joint '
+                            'in closed loop: joint_commands every 50 ms, and at once on a new '
+                            'setpoint)', low=20.0, high=10000.0, read_only=True),
     'voltage_limit': VOLTAGE_LIMIT,
     'max_voltage': MAX_VOLTAGE,
     'command_timeout': _command_timeout(
@@ -158,7 +157,6 @@ COMMAND = {
         'periods, at most 2 s; a longer gap between two commands is reported'),
     'slew_rate': Setting(0.0, 'V/s', 'largest |dV/dt| published (0 = unlimited)',
                          low=0.0, high=1e9),
-    **{name: SENSING_SETTINGS[name] for name in COMMAND_SENSING_NAMES},
 }
 """The command's parameters."""
 
@@ -194,8 +192,8 @@ OBSERVER = {
 PER_JOINT = {
     'plant': (*(name for name in ACTUATOR_SETTINGS if name != 'amplitude'), 'units_in_series',
               *PLANT_CONTROL_NAMES, *PLANT_SENSING_NAMES),
-    'command': (*ACTUATOR_SETTINGS, *SIGNAL_NAMES, *CONTROL_NAMES, 'units_in_series', 'mode',
-                'strain_setpoint', *COMMAND_SENSING_NAMES),
+    'command': (*ACTUATOR_SETTINGS, *SIGNAL_NAMES, 'units_in_series', 'mode',
+                'strain_setpoint'),
     'observer': (*ACTUATOR_SETTINGS, 'units_in_series', 'rest_length', 'voltage_threshold',
                  *CALIBRATION_NAMES),
 }
@@ -207,8 +205,7 @@ NODE_NAMES = ('plant', 'command', 'observer')
 """The hasel_ros nodes' names (bringup runs the three, in namespaces)."""
 
 DEPRECATED = {'plant': {'rate': 'sample_rate', 'setpoint_transition_time': 'minimum_move_time'},
-              'command': {'rate': 'publish_rate',
-                          'setpoint_transition_time': 'minimum_move_time'},
+              'command': {'rate': 'publish_rate'},
               'observer': {'rate': 'expected_rate'}}
 """
 Old parameter names that still work at start-up, per node: {old name: new name}.

@@ -27,14 +27,17 @@ order of ``joints``) instead.
   constant), from the first tick after the node's start, an ``~/enable``, or
   a change of its parameters (on sim time: once /clock runs); when a finite
   signal ends it publishes 0 V and says so.
-- ``mode: closed_loop`` tracks a strain setpoint (``strain_setpoint`` topic,
-  std_msgs/Float64, or the parameter of that name) on the plant's
-  ``joint_states`` (strain = stroke / l0 of one pouch, its rate from the
-  velocity, and the sample's stamp, from which the controller predicts over
-  the delay and the diagnostics report it) with hasel_ros.control.strain_control.StrainController;
-  with ``feedback: capacitance`` on the plant's ``electrical_states`` instead (the
-  strain of the capacitance, hasel_ros.sensing.capacitance_map, its rate by
-  difference; a sample without a capacitance is no measurement).
+- ``mode: closed_loop`` sends a strain setpoint (``strain_setpoint`` topic,
+  std_msgs/Float64, or the parameter of that name) to the plant's strain
+  controller, which runs in the plant's loop (control_mode strain,
+  doc/control.md): ``joint_commands`` (sensor_msgs/JointState, per
+  closed-loop joint its name and the setpoint as a stroke in ``position``,
+  m: the strain times the stack's rest length), at ``publish_rate`` and at
+  once on a new setpoint; 0 while disabled or stopped, which the plant's
+  controller holds at 0 V.  hasel_ros.nodes.plant_controller asks the
+  subscribing plants for their control_mode and says (log, diagnostics)
+  when none runs the controller.  Joints in closed loop publish no voltage;
+  with open-loop joints beside them their entry of voltage_commands is 0 V.
 
 Every value passes a VoltageGuard (hasel_ros.safety) before it is published:
 never above ``max_voltage`` (itself at most the read-only ``voltage_limit``),
@@ -48,27 +51,21 @@ once, whatever the slew limit; 0 V on every exit path.
 
 from array import array
 from dataclasses import replace
-import math
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool
 
-from hasel_ros.analysis.recording import joint_entry, JointIndex
-from hasel_ros.config.node_settings import (
-    COMMAND,
-    CONTROL_NAMES,
-    PER_JOINT,
-    SIGNAL_NAMES,
-)
+from hasel_ros.config.node_settings import COMMAND, PER_JOINT, SIGNAL_NAMES
 from hasel_ros.control import strain_control, waveforms
+from hasel_ros.control.trajectory import reachable_strain
 from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.nodes import diagnostics, emergency_stop, runner
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
+from hasel_ros.nodes.plant_commands import GOAL_QOS
+from hasel_ros.nodes.plant_controller import PlantController
 from hasel_ros.safety import EMERGENCY_STOP, GuardBank, node_limits, VoltageGuard
-from hasel_ros.sensing.capacitance_map import CapacitanceMap
-from hasel_ros.sensing.self_sensing import calibration_of
 from hasel_ros.settings import per_joint_values
 
 DISABLED = 'disabled'
@@ -76,12 +73,16 @@ FINISHED = 'signal finished'
 SIGNAL_FAULT = 'signal fault'
 """Holds of the command node's guards besides the emergency stop."""
 
+GOAL_PERIOD = 0.05
+"""s between two publications of the same setpoints on joint_commands (a new one: at once),
+at most a quarter of command_timeout."""
+
 SPECS = specs_from(COMMAND)
 """The command's parameters (hasel_ros.config.node_settings.COMMAND)."""
 
 
 class JointCommand:
-    """One joint's signal or controller, its guard, setpoint and latest measurement."""
+    """One joint's signal or strain setpoint, and its guard."""
 
     def __init__(self, values):
         """Build from the joint's parameter values; ParameterError (naming the joint) if bad."""
@@ -99,33 +100,29 @@ class JointCommand:
             self.signal.value(0.0)  # imports what the waveform needs now, not at the first tick
             # Joints with the same signal share one evaluation per tick (next_value).
             self.signal_key = tuple(sorted(self.signal.settings.items()))
-            self.stack = PouchStack.from_mapping(values)
-            self.controller = strain_control.StrainController(
-                self.stack.model_pouch, max_voltage=values['max_voltage'],
-                **{name: values[name] for name in CONTROL_NAMES})
-            self.capacitance_map = (
-                CapacitanceMap(self.stack.pouch, self.stack.units_in_series,
-                               calibration_of(values))
-                if values['feedback'] == 'capacitance' else None)
+            stack = PouchStack.from_mapping(values)
+            self.rest_length = stack.rest_length
+            """m: the plant's strain is the stroke over it."""
+            self.reachable = reachable_strain(stack.model_pouch, values['max_voltage'])
+            """The largest strain the joint holds at max_voltage: setpoints beyond are refused."""
+            self.setpoint = self.check_setpoint(values['strain_setpoint'])
         except ValueError as error:
             joint = f'joint {self.name!r}: ' if values['joints'] else ''
             raise ParameterError(joint + str(error))
         self.guard = VoltageGuard(self.limits)
-        self.setpoint = values['strain_setpoint']
-        self.measurement = None         # (stamp s, strain, strain rate 1/s, applied V)
-        self.feedback_delays = []
 
     @property
     def closed_loop(self):
         """Whether this joint tracks a strain setpoint."""
         return self.values['mode'] == 'closed_loop'
 
-    @property
-    def feedback_topic(self):
-        """The topic its closed loop measures: joint_states or electrical_states (None: open)."""
-        if not self.closed_loop:
-            return None
-        return 'joint_states' if self.capacitance_map is None else 'electrical_states'
+    def check_setpoint(self, strain):
+        """Return ``strain`` as a float; ValueError unless within [0, the reachable strain]."""
+        strain = strain_control.check_setpoint(strain)
+        if strain > self.reachable:
+            raise ValueError(f'strain setpoint {strain:g} is beyond {self.reachable:.4g}, the '
+                             f'equilibrium at max_voltage {self.values["max_voltage"]:g} V')
+        return strain
 
     @property
     def finished(self):
@@ -140,30 +137,13 @@ class JointCommand:
             self.setpoint = previous.setpoint
 
     def restart(self):
-        """Start the signal or the move again."""
+        """Start the signal again."""
         self.guard.release(FINISHED)
         self.guard.release(SIGNAL_FAULT)
-        self.controller.reset()
 
-    def take_measurement(self, message, index):
-        """Keep (stamp s, strain, strain rate 1/s, applied V) of joint_states entry ``index``."""
-        stamp, position, velocity, applied = joint_entry(message, index, missing=None)
-        if position is not None:
-            rest_length = self.stack.rest_length     # the model's: the strain of each pouch
-            rate = None if velocity is None else velocity / rest_length
-            self.measurement = (stamp, position / rest_length, rate, applied)
-
-    def take_capacitance(self, message, index):
-        """
-        Keep the measurement of electrical_states entry ``index``: the strain of its capacitance.
-
-        Its rate by difference; its pouch voltage stands for the applied one.
-        A sample without a capacitance is no measurement (a stale one stops).
-        """
-        stamp, capacitance, _, pouch = joint_entry(message, index, missing=None)
-        if capacitance is not None and math.isfinite(capacitance):
-            self.measurement = (stamp, float(self.capacitance_map.strain(capacitance)), None,
-                                pouch)
+    def goal_stroke(self):
+        """Return the stroke setpoint, m, for joint_commands: 0 while the guard holds."""
+        return 0.0 if self.guard.holds else self.setpoint * self.rest_length
 
     def next_value(self, now, elapsed, logger, signal_values):
         """
@@ -172,27 +152,18 @@ class JointCommand:
         ``signal_values`` maps signal_key to this tick's signal value, for the
         joints with the same signal to share.
         """
+        if self.closed_loop:
+            return 0.0                  # the plant's controller makes the voltage
         if not self.guard.holds:
-            if self.closed_loop:
-                measurement, self.measurement = self.measurement, None
-                taken, strain, rate, applied = measurement or (None, None, None, None)
-                voltage = self.controller.update(now, strain, self.setpoint, rate, taken,
-                                                 applied)
-                if taken is not None:
-                    self.feedback_delays.append(now - taken)
-                if voltage == 0.0 and self.controller.status.stale:
-                    self.guard.stop(now)            # the fallback is a stop: not slewed
-                    voltage = None
-            else:
-                end = self.signal.end_time
-                voltage = signal_values.get(self.signal_key)
-                if voltage is None:
-                    voltage = signal_values[self.signal_key] = self.signal.value(elapsed)
-                if end is not None and elapsed >= end:
-                    voltage = None
-                    self.guard.hold(FINISHED)
-                    logger.info(f'{self._label}{self.values["waveform"]} signal finished after '
-                                f'{self.values["cycles"]} cycles: holding 0 V')
+            end = self.signal.end_time
+            voltage = signal_values.get(self.signal_key)
+            if voltage is None:
+                voltage = signal_values[self.signal_key] = self.signal.value(elapsed)
+            if end is not None and elapsed >= end:
+                voltage = None
+                self.guard.hold(FINISHED)
+                logger.info(f'{self._label}{self.values["waveform"]} signal finished after '
+                            f'{self.values["cycles"]} cycles: holding 0 V')
             if voltage is not None and not self.guard.command(voltage, now):
                 self.guard.hold(SIGNAL_FAULT)
                 logger.error(f'{self._label}signal gave {voltage!r}: holding 0 V until the '
@@ -203,8 +174,11 @@ class JointCommand:
     def _label(self):
         return f'{self.name}: ' if self.values['joints'] else ''
 
-    def status(self, elapsed):
-        """Return (level, message, key-values) of this joint's signal or controller."""
+    def status(self, elapsed, plant):
+        """Return (level, message, key-values) of this joint's signal or setpoint.
+
+        ``plant``: the PlantController of the plant that takes the setpoints.
+        """
         values = self.values
         counters = self.guard.counters
         state = {'mode': values['mode'], 'last value (V)': self.guard.output,
@@ -218,19 +192,9 @@ class JointCommand:
             if self.finished:
                 message = f'{values["waveform"]} finished: holding 0 V'
         else:
-            status = self.controller.status
-            delays = self.feedback_delays or [float('nan')]
-            state.update({'setpoint': self.setpoint, 'controller': status.mode,
-                          'error': 'n/a' if status.error is None else status.error,
-                          'gain correction': status.gain_correction,
-                          'saturated': status.saturated, 'polarity': status.polarity,
-                          'move duration (s)': status.move_duration,
-                          'feedback delay mean (s)': sum(delays) / len(delays),
-                          'feedback delay max (s)': max(delays)})
-            self.feedback_delays = []
-            message = status.message
-            if status.stale:
-                level = diagnostics.WARN
+            level, message = plant.describe()
+            state.update({'setpoint': self.setpoint, 'stroke setpoint (m)': self.goal_stroke(),
+                          "plant's control_mode": plant.state})
         if counters.clamped or counters.refused:
             level, message = diagnostics.WARN, f'limits hit: {message}'
         self.guard.reset_counters()
@@ -238,16 +202,17 @@ class JointCommand:
 
 
 class CommandNode(Node):
-    """Voltage waveforms and closed-loop strain control for one actuator or several."""
+    """Voltage waveforms, and strain setpoints for the plant's controller, for joints."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, build signals and controllers, create topics and timers."""
+        """Declare parameters, build signals and setpoints, create topics and timers."""
         super().__init__('command', **kwargs)
+        self._validated = None          # (values, joints) of the last accepted parameters
         self._params = NodeParameters(self, SPECS, self._on_parameters_changed,
-                                      validate=self._build, per_joint=PER_JOINT['command'])
+                                      validate=self._validate, per_joint=PER_JOINT['command'])
         values = self._params.values
         self._several = bool(values['joints'])
-        self._joints = self._build(values)
+        self._joints = self._built(values)
         self._voltage_guards = GuardBank.of(joint.guard for joint in self._joints)
         self._refused_enables = 0
         self._origin = None             # the signals start at the next tick
@@ -263,8 +228,9 @@ class CommandNode(Node):
             self._diagnostics.add('signal', lambda status, index=index:
                                   self._signal_status(status, index),
                                   joint=joint.name if self._several else None)
-        self._feedback_subscriptions = {}   # topic -> subscription
-        self._follow_mode()
+        self._plant = PlantController(self, 'joint_commands')
+        self._goal_publisher = None     # joint_commands, while a joint is in closed loop
+        self._last_goals = None         # (time s, stroke setpoints m) of the last publication
         for index, joint in enumerate(self._joints):
             topic = f'{joint.name}/strain_setpoint' if self._several else 'strain_setpoint'
             self.create_subscription(Float64, topic, lambda message, index=index:
@@ -272,7 +238,8 @@ class CommandNode(Node):
         self.create_service(SetBool, '~/enable', self._on_enable)
         stop = emergency_stop.Listener(self, self._on_emergency_stop)
         emergency_stop.settle(self, stop.settled)    # a latched stop arrives before any tick
-        self.create_timer(1.0 / values['publish_rate'], self._on_tick)
+        self._tick_timer = None
+        self._follow_mode()
         self.get_logger().info(
             f'{self._describe()}, {values["publish_rate"]:g} Hz, max '
             f'{values["max_voltage"]:g} V (limit {values["voltage_limit"]:g} V), slew '
@@ -307,13 +274,18 @@ class CommandNode(Node):
 
     # parameters ------------------------------------------------------------------
 
-    @staticmethod
-    def _build(values):
-        """Return a JointCommand per joint for ``values``; ParameterError if one is bad."""
-        return [JointCommand(own) for own in per_joint_values(values)]
+    def _validate(self, values):
+        """Build a JointCommand per joint for ``values``; ParameterError if one is bad."""
+        self._validated = (dict(values), [JointCommand(own) for own in per_joint_values(values)])
+
+    def _built(self, values):
+        """Return the JointCommands that _validate built for ``values`` (or build them)."""
+        if self._validated is None or self._validated[0] != values:
+            self._validate(values)
+        return self._validated[1]
 
     def _on_parameters_changed(self, names):
-        joints = self._build(self._params.values)
+        joints = self._built(self._params.values)
         for joint, previous in zip(joints, self._joints):
             joint.adopt(previous)
         self._joints = joints
@@ -322,18 +294,29 @@ class CommandNode(Node):
         self.get_logger().info('parameters changed (' + ', '.join(sorted(names))
                                + '): signal restarted')
 
+    def _goal_period(self):
+        """Return the period, s, of the same setpoints on joint_commands."""
+        return min(GOAL_PERIOD, 0.25 * self._params.values['command_timeout'])
+
     def _follow_mode(self):
-        """Subscribe to the plant's feedback topics only in closed loop (they come at 1 kHz)."""
-        self._feedback_index = JointIndex(joint.name for joint in self._joints)
-        for topic, callback in (('joint_states', self._on_joint_states),
-                                ('electrical_states', self._on_electrical_states)):
-            wanted = any(joint.feedback_topic == topic for joint in self._joints)
-            subscription = self._feedback_subscriptions.get(topic)
-            if wanted and subscription is None:
-                self._feedback_subscriptions[topic] = self.create_subscription(
-                    JointState, topic, callback, 10)
-            elif not wanted and subscription is not None:
-                self.destroy_subscription(self._feedback_subscriptions.pop(topic))
+        """
+        Tick at publish_rate with an open-loop joint, else at the goal period.
+
+        Publish joint_commands, and ask the plant for its controller, only in closed loop.
+        """
+        closed = any(joint.closed_loop for joint in self._joints)
+        period = (self._goal_period() if all(joint.closed_loop for joint in self._joints)
+                  else 1.0 / self._params.values['publish_rate'])
+        if self._tick_timer is None or self._tick_timer.timer_period_ns != round(period * 1e9):
+            if self._tick_timer is not None:
+                self.destroy_timer(self._tick_timer)
+            self._tick_timer = self.create_timer(period, self._on_tick)
+        self._plant.active = closed
+        if closed and self._goal_publisher is None:
+            self._goal_publisher = self.create_publisher(JointState, 'joint_commands', GOAL_QOS)
+        elif not closed and self._goal_publisher is not None:
+            self.destroy_publisher(self._goal_publisher)
+            self._goal_publisher = None
 
     def _restart(self):
         """Start the signals again at the next tick (on sim time: once /clock runs)."""
@@ -373,29 +356,21 @@ class CommandNode(Node):
             self.get_logger().warn('emergency stop released: still disabled until ~/enable true')
 
     def _stop_output(self, reason):
-        """Latch the hold ``reason`` and publish 0 V now, not at the next tick."""
+        """Latch the hold ``reason`` and publish 0 V (and zero setpoints) now, not at a tick."""
         self._voltage_guards.hold(reason)
         now = self._now()
         self._publish([joint.guard.update(now) for joint in self._joints])
 
-    def _on_joint_states(self, message):
-        """Give each closed-loop joint on stroke feedback its entry of a joint_states sample."""
-        for joint, index in zip(self._joints, self._feedback_index.indices(message)):
-            if index is not None and joint.feedback_topic == 'joint_states':
-                joint.take_measurement(message, index)
-
-    def _on_electrical_states(self, message):
-        """Give each closed-loop joint on capacitance feedback its entry of electrical_states."""
-        for joint, index in zip(self._joints, self._feedback_index.indices(message)):
-            if index is not None and joint.feedback_topic == 'electrical_states':
-                joint.take_capacitance(message, index)
-
     def _on_setpoint(self, index, message):
+        joint = self._joints[index]
         try:
-            self._joints[index].setpoint = strain_control.check_setpoint(message.data)
+            joint.setpoint = joint.check_setpoint(message.data)
         except ValueError as error:
             self.get_logger().warn(f'refused strain setpoint: {error}',
                                    throttle_duration_sec=1.0)
+            return
+        if joint.closed_loop:
+            self._publish_goals()       # at once: the plant's move starts on its arrival
 
     # output ----------------------------------------------------------------------
 
@@ -411,12 +386,36 @@ class CommandNode(Node):
                        for joint in self._joints])
 
     def _publish(self, voltages):
+        """Publish the voltages if a joint is in open loop, the goals if one is in closed loop."""
         now = self._now()
         if self._last_publish is not None:
             self._longest_gap = max(self._longest_gap, now - self._last_publish)
         self._last_publish = now
-        self._publisher.publish(Float64MultiArray(data=array('d', voltages)) if self._several
-                                else Float64(data=voltages[0]))
+        if not all(joint.closed_loop for joint in self._joints):
+            self._publisher.publish(Float64MultiArray(data=array('d', voltages))
+                                    if self._several else Float64(data=voltages[0]))
+        self._publish_goals(now)
+
+    def _publish_goals(self, now=None):
+        """
+        Publish joint_commands: each closed-loop joint's stroke setpoint (0 while held).
+
+        New setpoints at once; the same ones again at the next tick from 0.9
+        goal periods after their last publication on; every time without ``now``.
+        """
+        if self._goal_publisher is None:
+            return
+        closed = [joint for joint in self._joints if joint.closed_loop]
+        strokes = [joint.goal_stroke() for joint in closed]
+        period = self._goal_period()
+        if (now is not None and self._last_goals is not None and strokes == self._last_goals[1]
+                and 0.0 <= now - self._last_goals[0] < 0.9 * period):
+            return
+        stamp = self.get_clock().now()
+        self._last_goals = (stamp.nanoseconds * 1e-9, strokes)
+        message = JointState(name=[joint.name for joint in closed], position=array('d', strokes))
+        message.header.stamp = stamp.to_msg()
+        self._goal_publisher.publish(message)
 
     # diagnostics and exit ------------------------------------------------------------
 
@@ -430,7 +429,7 @@ class CommandNode(Node):
         if waiting and not self._clock_warned:
             self._clock_warned = True
             self.get_logger().warn('waiting for /clock (use_sim_time): publishing nothing')
-        level, message, state = self._joints[index].status(elapsed)
+        level, message, state = self._joints[index].status(elapsed, self._plant)
         if not self.enabled:
             message = 'disabled: 0 V'
         if waiting:
@@ -451,10 +450,12 @@ class CommandNode(Node):
             self._longest_gap = 0.0
 
     def stop(self):
-        """Publish 0 V as the last command and make sure it was delivered."""
+        """Publish 0 V (and zero setpoints) as the last command and make sure it was delivered."""
         self._voltage_guards.shutdown()
         self._publish([0.0] * len(self._joints))
-        runner.deliver_last_message(self._publisher)
+        for publisher in (self._publisher, self._goal_publisher):
+            if publisher is not None:
+                runner.deliver_last_message(publisher)
         self.get_logger().info('stopped at 0 V')
 
 
