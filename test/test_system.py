@@ -114,21 +114,17 @@ def test_online_observer_agrees_with_offline_analysis(install_tree, processes, h
     assert [m.data for m in falls[:2]] == [c.t_fall for c in offline.cycles[:2]]
 
 
-# The inertial actuator's closed loop runs in the plant's own loop (the next
-# test): over topics, on a loaded machine, the command node's home missed
-# the 0.5 % band within 68 s (doc/control_results.md).
-@pytest.mark.parametrize('preset, setpoint, gains, seconds', [
-    ('fig3_viscous', 0.03, (2.0, 97.8), 6.0)])
-def test_closed_loop_tracks_a_strain_setpoint(install_tree, processes, harness, preset,
-                                              setpoint, gains, seconds):
-    # On simulated time at 1x: a stalled machine stops plant, observer and
-    # command together instead of starving the loop of feedback.
+@pytest.mark.parametrize('preset, setpoint, seconds', [
+    ('fig3_viscous', 0.03, 6.0), ('fig3_inertial', 0.03, 2.0)])
+def test_the_command_nodes_closed_loop_steps_the_plants_controller(
+        install_tree, processes, harness, preset, setpoint, seconds):
+    # The command node sends its setpoint parameter to the plant's loop; on
+    # simulated time at 1x a stalled machine stops the nodes together.
     strain = harness.record(Float64, f'{NAMESPACE}/strain', depth=10000)
     processes.append(bringup(
         install_tree, '--preset', preset, '--simulated-time', '--ros-args',
         '-p', 'mode:=closed_loop', '-p', f'strain_setpoint:={setpoint}',
-        '-p', f'proportional_gain:={gains[0]}', '-p', f'integral_gain:={gains[1]}',
-        '-p', 'publish_rate:=1000.0'))
+        '-p', 'control_mode:=strain'))
     harness.spin_until(lambda: len(strain) > 100, 20.0)
     harness.spin_until(lambda: len(strain) > 100 + 1000 * seconds, 20.0 + 4 * seconds)
 

@@ -18,13 +18,14 @@ Closed-loop step responses over topics: plant, observer and command (bringup).
     python tools/step_responses.py
 
 For each Fig. 3 actuator and strain setpoints of 1 %, 3 % and 5 %, runs
-bringup on real time with the command node in closed loop (the preset's
-gains, doc/control_results.md), publishes the setpoint
-on ``strain_setpoint`` once it hears the nodes, and measures, on the
-observer's ``strain`` topic: the rise time (from the first non-zero voltage
-command to the first strain >= 0.9 setpoint), the overshoot (peak / setpoint
-- 1) and the steady-state error (largest |strain - setpoint| over the last
-second).  Needs the environment of tools/env.sh (source it first).
+bringup on real time with the plant's controller (control_mode strain, the
+preset's gains, doc/control_results.md) and the command node in closed
+loop, which sends it the setpoint that this tool publishes on
+``strain_setpoint`` once it hears the nodes, and measures, on the
+observer's ``strain`` topic: the rise time (from the first sample with a
+non-zero applied voltage, joint_states effort, to the first strain >= 0.9
+setpoint), the overshoot (peak / setpoint - 1) and the steady-state error
+(largest |strain - setpoint| over the last second).  Needs the environment of tools/env.sh (source it first).
 """
 
 import subprocess
@@ -33,6 +34,7 @@ import time
 
 import numpy as np
 import rclpy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 BIN = 'install/hasel_ros/lib/hasel_ros/bringup'
@@ -46,12 +48,12 @@ def step_response(node, preset, setpoint):
     strain, commands = [], []
     node.create_subscription(Float64, 'strain',
                              lambda m: strain.append((time.monotonic(), m.data)), 1000)
-    node.create_subscription(Float64, 'voltage_command',
-                             lambda m: commands.append((time.monotonic(), m.data)), 100)
+    node.create_subscription(JointState, 'joint_states',
+                             lambda m: commands.append((time.monotonic(), m.effort[0])), 1000)
     setpoints = node.create_publisher(Float64, 'strain_setpoint', 10)
     process = subprocess.Popen(
         [BIN, '--preset', preset, '--ros-args', '-p', 'mode:=closed_loop',
-         '-p', 'strain_setpoint:=0.0'],
+         '-p', 'control_mode:=strain', '-p', 'strain_setpoint:=0.0'],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         # Step only once this node hears the strain and the commands.

@@ -30,8 +30,8 @@ SUMMARIES = {
     'plant': 'Peano-HASEL actuators on ROS 2, simulated or on a real amplifier: applies\n'
              'voltage_command through the safety layer, publishes joint_states (stroke m,\n'
              'velocity m/s, applied voltage V) and /diagnostics.',
-    'command': 'voltage commands for actuators, open loop (a waveform) or closed loop (a\n'
-               "strain setpoint, on the plant's joint_states): publishes voltage_command.",
+    'command': 'commands for actuators: a voltage waveform on voltage_command (open loop),\n'
+               "or strain setpoints for the plant's controller on joint_commands (closed loop).",
     'observer': 'strain, regime, rise and fall times of an actuator, cycle by cycle, from\n'
                 "joint_states, beside the model's prediction.",
 }
