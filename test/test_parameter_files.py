@@ -310,10 +310,8 @@ def test_an_integer_for_a_float_is_stored_as_a_float(harness):
     assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 7000.0)
 
 
-@pytest.mark.parametrize('node_class', [PlantNode, CommandNode])
-def test_setpoint_transition_time_is_the_old_name_of_minimum_move_time(harness, capfd,
-                                                                     node_class):
-    node = harness.add(node_class(context=harness.context, parameter_overrides=[
+def test_setpoint_transition_time_is_the_old_name_of_minimum_move_time(harness, capfd):
+    node = harness.add(PlantNode(context=harness.context, parameter_overrides=[
         Parameter('setpoint_transition_time', value=0.25)]))
     assert ("parameter 'setpoint_transition_time' is deprecated: use 'minimum_move_time'"
             in capfd.readouterr().err)

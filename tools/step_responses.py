@@ -25,7 +25,8 @@ loop, which sends it the setpoint that this tool publishes on
 observer's ``strain`` topic: the rise time (from the first sample with a
 non-zero applied voltage, joint_states effort, to the first strain >= 0.9
 setpoint), the overshoot (peak / setpoint - 1) and the steady-state error
-(largest |strain - setpoint| over the last second).  Needs the environment of tools/env.sh (source it first).
+(largest |strain - setpoint| over the last second).  Needs the
+environment of tools/env.sh (source it first).
 """
 
 import subprocess

@@ -201,6 +201,44 @@ class JointCommand:
         return level, message, state
 
 
+class GoalStream:
+    """The closed-loop joints' stroke setpoints on joint_commands, for the plant's controller."""
+
+    def __init__(self, node):
+        """Publish on ``node`` while follow(True)."""
+        self._node = node
+        self.publisher = None
+        self._last = None               # (time s, stroke setpoints m) of the last publication
+
+    def follow(self, closed):
+        """Create the publisher if ``closed`` (a joint is in closed loop), else destroy it."""
+        if closed and self.publisher is None:
+            self.publisher = self._node.create_publisher(JointState, 'joint_commands', GOAL_QOS)
+        elif not closed and self.publisher is not None:
+            self._node.destroy_publisher(self.publisher)
+            self.publisher = None
+
+    def publish(self, joints, now=None, period=None):
+        """
+        Publish each closed-loop joint's stroke setpoint (0 while its guard holds).
+
+        New setpoints at once; the same ones again from 0.9 ``period`` (s)
+        after their last publication on; every time without ``now`` (s).
+        """
+        if self.publisher is None:
+            return
+        closed = [joint for joint in joints if joint.closed_loop]
+        strokes = [joint.goal_stroke() for joint in closed]
+        if (now is not None and self._last is not None and strokes == self._last[1]
+                and 0.0 <= now - self._last[0] < 0.9 * period):
+            return
+        stamp = self._node.get_clock().now()
+        self._last = (stamp.nanoseconds * 1e-9, strokes)
+        message = JointState(name=[joint.name for joint in closed], position=array('d', strokes))
+        message.header.stamp = stamp.to_msg()
+        self.publisher.publish(message)
+
+
 class CommandNode(Node):
     """Voltage waveforms, and strain setpoints for the plant's controller, for joints."""
 
@@ -229,8 +267,7 @@ class CommandNode(Node):
                                   self._signal_status(status, index),
                                   joint=joint.name if self._several else None)
         self._plant = PlantController(self, 'joint_commands')
-        self._goal_publisher = None     # joint_commands, while a joint is in closed loop
-        self._last_goals = None         # (time s, stroke setpoints m) of the last publication
+        self._goals = GoalStream(self)
         for index, joint in enumerate(self._joints):
             topic = f'{joint.name}/strain_setpoint' if self._several else 'strain_setpoint'
             self.create_subscription(Float64, topic, lambda message, index=index:
@@ -312,11 +349,7 @@ class CommandNode(Node):
                 self.destroy_timer(self._tick_timer)
             self._tick_timer = self.create_timer(period, self._on_tick)
         self._plant.active = closed
-        if closed and self._goal_publisher is None:
-            self._goal_publisher = self.create_publisher(JointState, 'joint_commands', GOAL_QOS)
-        elif not closed and self._goal_publisher is not None:
-            self.destroy_publisher(self._goal_publisher)
-            self._goal_publisher = None
+        self._goals.follow(closed)
 
     def _restart(self):
         """Start the signals again at the next tick (on sim time: once /clock runs)."""
@@ -370,7 +403,7 @@ class CommandNode(Node):
                                    throttle_duration_sec=1.0)
             return
         if joint.closed_loop:
-            self._publish_goals()       # at once: the plant's move starts on its arrival
+            self._goals.publish(self._joints)   # at once: the plant's move starts on arrival
 
     # output ----------------------------------------------------------------------
 
@@ -394,28 +427,7 @@ class CommandNode(Node):
         if not all(joint.closed_loop for joint in self._joints):
             self._publisher.publish(Float64MultiArray(data=array('d', voltages))
                                     if self._several else Float64(data=voltages[0]))
-        self._publish_goals(now)
-
-    def _publish_goals(self, now=None):
-        """
-        Publish joint_commands: each closed-loop joint's stroke setpoint (0 while held).
-
-        New setpoints at once; the same ones again at the next tick from 0.9
-        goal periods after their last publication on; every time without ``now``.
-        """
-        if self._goal_publisher is None:
-            return
-        closed = [joint for joint in self._joints if joint.closed_loop]
-        strokes = [joint.goal_stroke() for joint in closed]
-        period = self._goal_period()
-        if (now is not None and self._last_goals is not None and strokes == self._last_goals[1]
-                and 0.0 <= now - self._last_goals[0] < 0.9 * period):
-            return
-        stamp = self.get_clock().now()
-        self._last_goals = (stamp.nanoseconds * 1e-9, strokes)
-        message = JointState(name=[joint.name for joint in closed], position=array('d', strokes))
-        message.header.stamp = stamp.to_msg()
-        self._goal_publisher.publish(message)
+        self._goals.publish(self._joints, now, self._goal_period())
 
     # diagnostics and exit ------------------------------------------------------------
 
@@ -453,7 +465,7 @@ class CommandNode(Node):
         """Publish 0 V (and zero setpoints) as the last command and make sure it was delivered."""
         self._voltage_guards.shutdown()
         self._publish([0.0] * len(self._joints))
-        for publisher in (self._publisher, self._goal_publisher):
+        for publisher in (self._publisher, self._goals.publisher):
             if publisher is not None:
                 runner.deliver_last_message(publisher)
         self.get_logger().info('stopped at 0 V')
