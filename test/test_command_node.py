@@ -257,6 +257,9 @@ def test_closed_loop_sends_zero_while_disabled(harness):
     harness.node.create_publisher(Float64, 'strain_setpoint', 10).publish(refused)
     harness.spin_for(0.2)
     assert command._joints[0].setpoint == 0.03
+    result = command.set_parameters([Parameter('strain_setpoint', value=refused.data)])[0]
+    assert not result.successful and 'beyond' in result.reason
+    assert command.get_parameter('strain_setpoint').value == 0.03
 
 
 def call(harness, client, data):

@@ -105,7 +105,8 @@ class JointCommand:
             """m: the plant's strain is the stroke over it."""
             self.reachable = reachable_strain(stack.model_pouch, values['max_voltage'])
             """The largest strain the joint holds at max_voltage: setpoints beyond are refused."""
-            self.setpoint = self.check_setpoint(values['strain_setpoint'])
+            self.setpoint = (self.check_setpoint(values['strain_setpoint'])
+                             if values['mode'] == 'closed_loop' else values['strain_setpoint'])
         except ValueError as error:
             joint = f'joint {self.name!r}: ' if values['joints'] else ''
             raise ParameterError(joint + str(error))
