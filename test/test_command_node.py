@@ -369,3 +369,15 @@ def test_waiting_for_the_clock_is_a_warning(harness):
             'waiting for /clock' in status.message)
     harness.spin_until(warned, 10.0)
     assert recorder.values == []
+
+
+def test_a_parameter_change_builds_the_joints_once(harness, monkeypatch):
+    command = make_command(harness, joints=['a', 'b'])
+    built = []
+    original = PouchStack.from_mapping
+    monkeypatch.setattr(PouchStack, 'from_mapping',
+                        classmethod(lambda cls, values: built.append(values['joint_name'])
+                                    or original(values)))
+    assert command.set_parameters([Parameter('a.amplitude', value=5000.0)])[0].successful
+    assert built == ['a', 'b']                  # validated once, and that build taken
+    assert command._joints[0].values['amplitude'] == 5000.0
