@@ -332,6 +332,7 @@ def test_inactive_it_publishes_the_device_at_its_rate_at_0_volts_also_after_a_tr
     harness.spin_until(lambda: not plant.active, 10.0)
     harness.spin_until(lambda: voltages(device)[-1] == 0.0 and not armed(device), 10.0)
     tripped = len(voltages(device))
+    harness.spin_for(0.2)                           # the samples before the trip, in flight
     since = len(states)
     assert 100.0 < received_rate(harness, states) < 250.0
     assert {m.effort[0] for m in states[since:]} == {0.0}
