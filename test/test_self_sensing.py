@@ -259,3 +259,41 @@ def test_a_five_percent_change_at_the_same_voltage_is_a_contact_within_three_hol
     index, event = events[0]
     assert 100 <= index <= 103 and event.contact and event.change == pytest.approx(-0.05,
                                                                                   abs=0.03)
+
+
+def frozen_hold(freeze_time, seed):
+    """Return (s from the step to the freeze, the capacitance at the end) of a noisy 1 s hold."""
+    capacitor = Capacitor(1.4e-9, noise=3e-6, offset=1.5e-6, seed=seed)
+    estimator = ChargeEstimator(circuit(freeze_time=freeze_time), PERIOD)
+    rest = 2000
+    estimates, frozen_at = [], math.nan
+    for index, voltage in enumerate([0.0] * rest + [6000.0] * 1000):
+        estimates.append(estimator.measure(capacitor.sample(estimator_drive(estimator))))
+        estimator.drive(voltage)
+        if estimator.frozen and math.isnan(frozen_at):
+            frozen_at = (index - rest) * PERIOD
+    return frozen_at, estimates[-1].capacitance
+
+
+def test_an_early_quiet_test_freezes_the_hold_sooner_and_its_charge_walks_less():
+    # R C = 28 ms: settle_time 0.3 s (circuit()) is 11 R C, freeze_time 0.12 s 4 R C
+    early = [frozen_hold(0.12, seed) for seed in range(24)]
+    late = [frozen_hold(math.nan, seed) for seed in range(24)]
+    assert all(0.12 + 0.1 - 2 * PERIOD <= at < 0.3 for at, _ in early)   # quiet_time's test
+    assert all(at >= 0.3 + 0.1 - 2 * PERIOD for at, _ in late)
+    spread = [np.std([c for _, c in runs]) / 1.4e-9 for runs in (early, late)]
+    assert spread[0] < 0.85 * spread[1]
+    mean = np.mean([c for _, c in early]) / 1.4e-9 - 1.0
+    assert abs(mean) < 3.0 * spread[0] / math.sqrt(24)            # and it is not biased
+
+
+def test_the_plants_circuit_tests_a_hold_for_quiet_after_four_r_c(viscous):
+    from hasel_ros.sensing.self_sensing import FREEZE_RC, sensing_circuit
+    stack = PouchStack.from_mapping(dict(load_parameters(preset_path('fig3_inertial')),
+                                         series_resistance=RESISTANCE))
+    sensing = SelfSensing(stack, PERIOD)
+    circuit_ = sensing_circuit(stack, sensing.map)
+    assert circuit_.quiet_after == pytest.approx(FREEZE_RC * RESISTANCE * sensing.map.zipped)
+    assert circuit_.quiet_after < circuit_.settle_time
+    with pytest.raises(ValueError, match='freeze_time'):
+        circuit(freeze_time=-1.0)

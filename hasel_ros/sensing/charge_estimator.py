@@ -110,8 +110,23 @@ class SensingCircuit:
     quiet_time: float = 0.1
     """s of quiet current after which a hold's charge is frozen."""
 
+    freeze_time: float = math.nan
+    """
+    s a hold lasts before its current is tested for quiet (NaN: settle_time).
+
+    The charge integrated until the freeze carries the monitor's noise,
+    sigma sqrt(n) dt: the sooner the test, the smaller the hold's walk.  The
+    test itself (the mean over quiet_time within WINDOW_GATE standard
+    errors) holds the freeze back while the current still flows.
+    """
+
     rest_time: float = 0.5
     """s below rest_voltage after which the pouch counts as at rest (a few fall times)."""
+
+    @property
+    def quiet_after(self):
+        """Return the s a hold lasts before its current is tested for quiet."""
+        return self.settle_time if math.isnan(self.freeze_time) else self.freeze_time
 
     def settled_voltage(self, voltage):
         """Return the pouch voltage, V, settled under ``voltage`` V (the leak divides it)."""
@@ -134,6 +149,9 @@ class SensingCircuit:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
+        if not (math.isnan(self.freeze_time) or 0.0 <= self.freeze_time < math.inf):
+            raise ValueError(f'freeze_time must be NaN or finite and >= 0, got '
+                             f'{self.freeze_time!r}')
 
 
 class Estimate(NamedTuple):
@@ -337,7 +355,7 @@ class ChargeEstimator:
         if math.isnan(self.charge):
             return
         charge -= self._baseline * self._interval
-        held = (self._hold_time >= self.circuit.settle_time and math.isfinite(self.noise)
+        held = (self._hold_time >= self.circuit.quiet_after and math.isfinite(self.noise)
                 and abs(self._hold_voltage) >= self.circuit.rest_voltage)
         if not held:
             self._add(charge, 1)

@@ -56,6 +56,14 @@ REST_MARGIN = 0.9
 SETTLE_RC = 10.0
 """The electrical transient of a step lasts this many R C (at the zipped capacitance)."""
 
+FREEZE_RC = 4.0
+"""
+A hold's current is tested for quiet after this many R C (at the zipped capacitance).
+
+The charge's walk until the freeze is what e_eq carries, and t_R's 0.9 e_eq
+with it; the quiet test, not this time, waits for the current to end.
+"""
+
 QUIET_RISE = 0.5
 """A hold's charge is frozen after this many rise times of quiet current (at least MIN_QUIET)."""
 
@@ -144,6 +152,7 @@ def sensing_circuit(stack, capacitance_map, full_scale=math.inf):
         current_limit=pouch.current_limit or math.inf, rest_voltage=rest_voltage,
         rest_capacitance=capacitance_map.rest, full_scale=full_scale,
         settle_time=SETTLE_RC * resistance * capacitance_map.zipped,
+        freeze_time=FREEZE_RC * resistance * capacitance_map.zipped,
         quiet_time=max(MIN_QUIET, QUIET_RISE * rise), rest_time=REST_FALLS * fall)
 
 
