@@ -189,7 +189,8 @@ class SelfSensing:
             circuit = replace(
                 circuit, series_resistance=resistance,
                 leakage_resistance=circuit.leakage_resistance / electrode.share,
-                settle_time=max(SETTLE_RC * resistance * self.map.zipped, circuit.rest_time))
+                settle_time=max(SETTLE_RC * resistance * self.map.zipped, circuit.rest_time),
+                freeze_time=FREEZE_RC * resistance * self.map.zipped)
         self.estimator = ChargeEstimator(circuit, period)
         self.tolerance = float(tolerance)
         self.probe = probe
