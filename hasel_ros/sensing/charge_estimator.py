@@ -36,7 +36,7 @@ What integration alone cannot do, and how the estimator handles it:
   map's rest capacitance, so Q is set to C_rest V_pouch: each such anchor
   ends the walk of the integrated noise;
 - long holds: once a voltage above the zipping threshold is held for
-  ``settle_time`` and the current's mean over ``quiet_time`` is within
+  ``freeze_time`` and the current's mean over ``quiet_time`` is within
   WINDOW_GATE standard errors of 0, the charge is frozen: the noise of a
   10-minute hold does not walk it away.  A block of QUIET_BLOCK whose mean
   departs by more than GATE standard errors (a grasp, a changed load)
