@@ -43,14 +43,17 @@ deadlines that the plant missed and the largest feedback delay.  A line
 says what share of the plant's samples the listener got when it missed
 more than MISSED_SHARE of them.
 
-``--in-loop`` runs both homes, one after the other, in each run, and in the
-plant's home a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
-(RMS error against the plant's own reference through the points, and the
+``--in-loop`` runs the three homes (HOMES: the command node; the plant's
+loop in a thread of its process, loop_process false; the plant's loop in a
+process of its own, loop_process true), one after the other, in each run,
+and in the plant's first home a 5-point JointTrajectory over 1 s and a 1 Hz
+sine trajectory (RMS error against the plant's own reference through the points, and the
 sine's phase lag), and ends with how many runs of the in-loop inertial 3 %
-step met its goals beside issue 34's (>= 29 of 30 quiet, >= 27 of 30 with
-``--busy 2``, without real-time priority).  ``--runs N`` repeats everything and ends with a count,
-per step, of the runs that met its goals; ``--steps 0:3 1:3`` runs only
-those steps (% strain); ``--sampler-priority P`` gives the plant's sampling thread alone
+step met its goals, per design of the plant's loop, beside issue 34's (>= 29 of
+30 quiet, >= 27 of 30 with ``--busy 2``, without real-time priority).
+``--runs N`` repeats everything and ends with a count, per step, of the
+runs that met its goals; ``--steps 0:3 1:3`` runs only those steps (%
+strain); ``--sampler-priority P`` gives the plant's sampling thread alone
 SCHED_FIFO P (its parameter sampler_priority); ``--busy K`` runs K CPU-bound
 processes beside the rig.  ``--realtime PRIORITY`` runs the nodes at that
 SCHED_FIFO priority (doc/realtime.md) and the bench's own listener one
@@ -100,8 +103,10 @@ STEPS = ((0.0, 0.01), (0.0, 0.03), (0.0, 0.05), (0.01, 0.03))
 """(from, to) strain of each step; from 0: from rest."""
 SETPOINT_PERIOD = 0.05
 """s between two publications of the setpoint (a setpoint stream is a command stream)."""
-HOMES = ('command', 'plant')
-"""Where the controller runs: the command node over topics, or the plant's loop (strain mode)."""
+HOMES = ('command', 'plant', 'process')
+"""Where the controller runs: the command node over topics, or the plant's loop (strain mode),
+in a thread of the plant's process ('plant') or in a process of its own ('process',
+loop_process: true)."""
 BAND = 0.02
 SETTLING_FACTOR = {'fig3_inertial': 5.0, 'fig3_viscous': 2.0}
 MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
@@ -168,7 +173,8 @@ class Rig:
         plant = ['-p', f'sampler_priority:={sampler_priority}']
         nodes = ((('plant', plant), ('observer', []),
                   ('command', ['-p', 'mode:=closed_loop', *overrides])) if home == 'command' else
-                 (('plant', [*plant, '-p', 'control_mode:=strain', *overrides]),
+                 (('plant', [*plant, '-p', 'control_mode:=strain', '-p',
+                             f'loop_process:={str(home == "process").lower()}', *overrides]),
                   ('observer', [])))
         self.processes = [subprocess.Popen(
             [*prefixes.get(name, ()), binary.format(name), '--ros-args', '--params-file', params,
@@ -298,7 +304,7 @@ def over_topics(preset, error=None, prefixes=None, home='command', steps=STEPS,
     rig = Rig(preset, overrides, prefixes, home, sampler_priority)
     results = []
     try:
-        if error and home == 'plant':
+        if error and home != 'command':
             # The plant's controller took its model from the parameters it started
             # with; the simulated actuator goes back to the preset's.
             rig.set_plant_parameter(name, getattr(actuator, name))
@@ -570,22 +576,25 @@ def tally(steps, runs):
         print(f'  {label:55s} {sum(outcomes):3d} of {len(outcomes)}')
 
 
-IN_LOOP_STEP = 'plant   fig3_inertial 0->3 %'
-"""The label of the in-loop inertial 3 % step (issue 34's goal)."""
+IN_LOOP_STEPS = {'plant': 'plant   fig3_inertial 0->3 %',
+                 'process': 'process fig3_inertial 0->3 %'}
+"""The labels of the in-loop inertial 3 % step (issue 34's goal), per home."""
 
 
 def in_loop_goal(steps, options):
     """Print the in-loop inertial 3 % step's runs that met its goals, beside issue 34's goal."""
-    outcomes = [met for name, met in steps if name == IN_LOOP_STEP]
-    if not outcomes:
-        return
     goal, where = ((27, 'beside two CPU-bound processes') if options.busy >= 2
                    else (29, 'quiet'))
     priority = (f'sampler at SCHED_FIFO {options.sampler_priority}' if options.sampler_priority
                 else 'without real-time priority')
-    print(f'in-loop inertial 3 % step, {priority}, {options.busy} CPU-bound processes '
-          f'beside: {sum(outcomes)} of {len(outcomes)} met the goals (goal {where}: '
-          f'>= {goal} of 30)')
+    for home, label in IN_LOOP_STEPS.items():
+        outcomes = [met for name, met in steps if name == label]
+        if outcomes:
+            design = ('the loop in a process of its own' if home == 'process'
+                      else "the sampling thread in the node's process")
+            print(f'in-loop inertial 3 % step, {design}, {priority}, {options.busy} CPU-bound '
+                  f'processes beside: {sum(outcomes)} of {len(outcomes)} met the goals '
+                  f'(goal {where}: >= {goal} of 30)')
 
 
 if __name__ == '__main__':

@@ -16,6 +16,7 @@
 How many simulated actuators one process keeps at 1 kHz in real time.
 
     python bench/bench_joints.py [--counts 10 25 50 75 100] [--seconds 20] [--realtime 50]
+        [--designs thread process]
 
 For each count N, runs the installed ``bringup --preset fig3_inertial
 --actuators j0 ... j(N-1)``: one plant, one command and one observer for N
@@ -33,9 +34,12 @@ holds when the rate is within 1 % of 1 kHz, the missed deadlines are no
 worse than the sleep loop's (within 1 per 10,000), no watchdog tripped and
 every joint's rise time was measured.  ``--realtime PRIORITY`` runs both the
 process and the sleep loop at that SCHED_FIFO priority (doc/realtime.md).
-Goal (issue 10): N >= 50.  Then, per count, issue 34's goals: every joint
->= 95 % of its samples (each joint_states message names all N), missed
-deadlines <= 2x the sleep loop's.
+Each count runs in both designs of the plant's loop (``--designs``): ``thread``,
+the sampling thread in the node's process (loop_process: false), and
+``process``, the loop in a process of its own (loop_process: true).
+Goal (issue 10): N >= 50.  Then, per count and design, issue 34's goals:
+every joint >= 95 % of its samples (each joint_states message names all
+N), missed deadlines <= 2x the sleep loop's.
 
 Needs the environment of tools/env.sh (source it first).
 """
@@ -104,13 +108,14 @@ class Listener:
             self.node.destroy_subscription(subscription)
 
 
-def run(node, count, seconds, publish_rate, prefix):
+def run(node, count, seconds, publish_rate, prefix, design='thread'):
     """Run N joints for ``seconds`` (the process after ``prefix``); return the measured figures."""
     joints = [f'j{i}' for i in range(count)]
     listener = Listener(node, joints)
     process = subprocess.Popen([*prefix, str(BRINGUP), '--preset', 'fig3_inertial',
                                 '--actuators', *joints, '--ros-args', '-p',
-                                f'publish_rate:={publish_rate}'],
+                                f'publish_rate:={publish_rate}', '-p',
+                                f'loop_process:={str(design == "process").lower()}'],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + START_TIME
@@ -148,6 +153,10 @@ def main():
     parser.add_argument('--seconds', type=float, default=20.0)
     parser.add_argument('--publish-rate', type=float, default=100.0, metavar='HZ',
                         help="the command node's rate (default: 100)")
+    parser.add_argument('--designs', nargs='+', choices=('thread', 'process'),
+                        default=['thread', 'process'],
+                        help="the plant's loop in a thread of the node's process, or in a "
+                        'process of its own (default: both)')
     parser.add_argument('--realtime', type=int, default=0, metavar='PRIORITY',
                         help='run the process and the sleep loop at SCHED_FIFO PRIORITY '
                         '(doc/realtime.md); default 0: normal scheduling')
@@ -163,27 +172,28 @@ def main():
     print(f'{os.cpu_count()} cores, {scheduling}; sleep loop at 1 kHz, {arguments.seconds:g} s: '
           f'{floor_missed:.2f} missed deadlines per 10,000; commands at '
           f'{arguments.publish_rate:g} Hz')
-    print(f'{"joints":>7s} {"states/s":>9s} {"missed/10k":>11s} {"trips":>6s} '
+    print(f'{"joints":>7s} {"design":>8s} {"states/s":>9s} {"missed/10k":>11s} {"trips":>6s} '
           f'{"command gap":>12s} {"rise times (first, last joint)":>31s} {"CPU":>6s}  holds')
-    largest, goals = 0, []
-    for count in arguments.counts:
-        result = run(node, count, arguments.seconds, arguments.publish_rate, prefix)
+    largest, goals = {design: 0 for design in arguments.designs}, []
+    for count, design in ((c, d) for c in arguments.counts for d in arguments.designs):
+        result = run(node, count, arguments.seconds, arguments.publish_rate, prefix, design)
         rises = ', '.join(str(n) for n in result['rises'].values())
         holds = (abs(result['rate'] - 1000.0) <= 10.0 and result['trips'] == 0
                  and result['missed'] <= floor_missed + 1.0
                  and all(result['rises'].values()))
         if holds:
-            largest = count
-        print(f'{count:7d} {result["rate"]:9.1f} {result["missed"]:11.2f} '
+            largest[design] = count
+        print(f'{count:7d} {design:>8s} {result["rate"]:9.1f} {result["missed"]:11.2f} '
               f'{result["trips"]:6d} {result["gap"] * 1e3:10.1f}ms {rises:>31s} '
               f'{100 * result["share"]:5.1f}%  {"yes" if holds else "no"}')
-        goals.append(f'{count} joints: every joint {result["rate"] / 10:.1f} % of its samples '
-                     f'(goal >= 95), missed deadlines '
+        goals.append(f'{count} joints, {design}: every joint {result["rate"] / 10:.1f} % of '
+                     'its samples (goal >= 95), missed deadlines '
                      f'{result["missed"] / max(floor_missed, 1e-9):.1f}x the sleep loop\'s '
                      '(goal <= 2)')
         if result['errors']:
             print(result['errors'][-2000:])
-    print(f'largest count that holds: {largest} (goal >= 50)')
+    print('largest count that holds: ' + ', '.join(f'{count} ({design})' for design, count
+                                                    in largest.items()) + ' (goal >= 50)')
     print('\n'.join(goals))
     node.destroy_node()
     rclpy.try_shutdown()

@@ -24,7 +24,13 @@ and talks to it through shared memory, without locks on the sample path:
 - commands: a CommandBox, the latest voltages per joint and the emergency
   stop, which the loop reads after each sample, so that either applies from
   the next sample on;
-- the rest (activate, deactivate, limits, status, stop) over a pipe.
+- the rest over a pipe (LoopProcess.request): configure, activate,
+  deactivate, set_limits, parts (the JointControl and JointSensing to
+  run), goal (a strain goal for the JointControl), offer (a command that is
+  not one voltage per joint: a joint command, or one to refuse), raise_fault,
+  take_fault, call (a function of the PlantLoop, picklable, run under its
+  lock), window (close the timing window of a diagnostics period), status
+  and stop.
 
 The backend, the guards and their limits live in the child: the host sends
 them once (LoopSpec) and may change only the runtime limits (set_limits()),
@@ -93,6 +99,9 @@ class LoopSpec:
 
     monotonic_ns: int = 0
     """The monotonic clock when ``stamp_origin_ns`` was taken, ns."""
+
+    priority: int = 0
+    """SCHED_FIFO priority of the child's sampling thread (0: time-shared)."""
 
 
 class CommandBox:
@@ -197,7 +206,7 @@ class _LoopChild:
         origin = spec.stamp_origin_ns + time.monotonic_ns() - spec.monotonic_ns
         self.loop = PlantLoop(spec.joints, spec.limits, spec.period_ns, self.log,
                               hardware=spec.hardware, stamp_origin_ns=origin)
-        self.sampler = Sampler(self.loop)
+        self.sampler = Sampler(self.loop, spec.priority)
         self.host_lost = threading.Event()
         self.terminated = threading.Event()
         """SIGTERM came: the loop ends at 0 V."""
@@ -211,8 +220,7 @@ class _LoopChild:
 
     def publish(self, sample):
         """Write ``sample`` into the ring, then take the host's inputs for the next sample."""
-        self.ring.write(sample.stamp_ns, sample.readings.stroke, sample.readings.velocity,
-                        sample.applied)
+        _write(self.ring, sample)
         self.take_inputs()
 
     def take_inputs(self):
@@ -229,14 +237,46 @@ class _LoopChild:
             loop.offer(voltages)
 
     def status(self):
-        """Return what the host reports of the loop, a dict."""
+        """Return what the host reports of the loop, a dict (the guards and control copied)."""
         loop, window = self.loop, self.sampler.window
         with loop.lock:
             return {'active': loop.active, 'fault': loop.fault, 'holds': loop.guards.holds,
                     'outputs': [guard.output for guard in loop.guards],
                     'watchdog_trips': loop.guards.watchdog_trips,
                     'samples': window.samples_total, 'missed': window.missed_total,
-                    'time': loop.time, 'device': loop.device}
+                    'time': loop.time, 'device': loop.device, 'guards': loop.guards,
+                    'control': loop.control, 'readings': loop.readings,
+                    'read_failure': loop.read_failure,
+                    'refused_messages': loop.refused_messages,
+                    'refused_reason': loop.refused_reason, 'origin_ns': loop.stamp_ns(0),
+                    'scheduling': self.sampler.scheduling}
+
+    def run_part(self, request, *arguments):
+        """Run a request on the loop's parts, commands or faults; return its answer."""
+        loop = self.loop
+        if request == 'parts':
+            with loop.lock:
+                loop.control, loop.sensing = arguments
+            return None
+        if request == 'goal':
+            if loop.control is None:
+                raise ValueError('a strain goal needs control_mode strain')
+            return loop.control.offer(arguments[0])
+        if request == 'offer':
+            return loop.offer(arguments[0])
+        if request == 'raise_fault':
+            return loop.raise_fault(arguments[0])
+        if request == 'take_fault':
+            return loop.take_fault()
+        if request == 'call':
+            function, *rest = arguments
+            with loop.lock:
+                return function(loop, *rest)
+        if request == 'window':
+            return self.sampler.window.close(*arguments)
+        if request == 'status':
+            return self.status()
+        raise ValueError(f'unknown request {request!r}')
 
     def run(self, request, *arguments):
         """Run one of the host's requests; return its answer."""
@@ -259,9 +299,7 @@ class _LoopChild:
                                  f'voltage_limit {self.spec.voltage_limit:g} V')
             loop.guards.set_limits(limits)
             return None
-        if request == 'status':
-            return self.status()
-        raise ValueError(f'unknown request {request!r}')
+        return self.run_part(request, *arguments)
 
     def serve(self, connection):
         """Answer the host's requests until it stops the loop or goes."""
@@ -289,13 +327,19 @@ class _LoopChild:
         self.sampler.stop()
         last = loop.last_sample()
         if last is not None:
-            self.ring.write(last.stamp_ns, last.readings.stroke, last.readings.velocity,
-                            last.applied)
+            _write(self.ring, last)
         loop.deactivate()
         loop.cleanup()
         if self.host_lost.is_set() or self.terminated.is_set():
             self.log.info(f'{"host gone" if self.host_lost.is_set() else "SIGTERM"}: '
                           'stopped at 0 V')
+
+
+def _write(ring, sample):
+    """Write a PlantSample into ``ring``."""
+    readings = sample.readings
+    ring.write(sample.stamp_ns, readings.stroke, readings.velocity, sample.applied,
+               readings.voltage, readings.current)
 
 
 def _child(spec, ring_name, box_name, connection, host_pid):
@@ -331,6 +375,8 @@ class LoopProcess:
         self.process.start()
         child_end.close()
         self._closed = False
+        self.final_samples = []
+        """The samples the ring held unread when close() removed it (the last at 0 V)."""
         deadline = time.monotonic() + START_TIMEOUT
         while not self._connection.poll(0.05):
             if not self.process.is_alive() or time.monotonic() > deadline:
@@ -346,7 +392,7 @@ class LoopProcess:
         return f'the plant loop process ended (exit code {self.process.exitcode})'
 
     def request(self, name, *arguments):
-        """Run ``name`` (configure, activate, deactivate, set_limits, status) in the child."""
+        """Run the request ``name`` (see the module docstring) in the child; return its answer."""
         with self._lock:
             if self.failure:
                 raise RuntimeError(self.failure)
@@ -394,6 +440,7 @@ class LoopProcess:
                 self.process.join()
             self._connection.close()
             self._closed = True
+        self.final_samples = self.ring.read_new()
         for segment in (self.ring, self.box):
             segment.close()
             segment.unlink()

@@ -17,7 +17,8 @@ Samples from a plant's loop to another process, through shared memory, without l
 
 A SampleRing is a multiprocessing.shared_memory segment of RING_SAMPLES
 records, each a sample's stamp (ns) and every joint's stroke (m), velocity
-(m/s) and applied voltage (V).  One process writes (the loop), one reads
+(m/s), applied voltage (V), monitored voltage (V) and monitored current (A)
+(NaN where the backend does not monitor them).  One process writes (the loop), one reads
 (the host); the writer never waits, and a reader that falls a whole ring
 behind loses the oldest samples and counts them (``lost``).  A record is
 copied, then checked against the write count: one the writer overwrote
@@ -33,6 +34,9 @@ RING_SAMPLES = 4096
 """Records in a ring: 4 s of samples at 1 kHz."""
 
 _HEADER = 2     # int64: samples written, joints
+
+FIELDS = 5
+"""Values per joint in a record: stroke, velocity, applied, voltage, current."""
 
 
 class RingSample(NamedTuple):
@@ -50,6 +54,12 @@ class RingSample(NamedTuple):
     applied: np.ndarray
     """The voltage applied from this sample on, V."""
 
+    voltage: np.ndarray
+    """The monitored voltage, V (NaN: not monitored)."""
+
+    current: np.ndarray
+    """The monitored current, A (NaN: not monitored)."""
+
 
 class SampleRing:
     """A ring of samples in shared memory: create() in one process, attach() in another."""
@@ -61,7 +71,7 @@ class SampleRing:
         self._header = np.ndarray(_HEADER, np.int64, memory.buf)
         joints = int(self._header[1])
         self.joints = joints
-        self._width = 1 + 3 * joints
+        self._width = 1 + FIELDS * joints
         self._records = np.ndarray((RING_SAMPLES, self._width), np.float64, memory.buf,
                                    offset=_HEADER * 8)
         self._stamps = self._records[:, 0].view(np.int64)
@@ -72,7 +82,7 @@ class SampleRing:
     @classmethod
     def create(cls, joints):
         """Create a ring for ``joints`` joints, empty."""
-        size = 8 * (_HEADER + RING_SAMPLES * (1 + 3 * joints))
+        size = 8 * (_HEADER + RING_SAMPLES * (1 + FIELDS * joints))
         memory = shared_memory.SharedMemory(create=True, size=size)
         header = np.ndarray(_HEADER, np.int64, memory.buf)
         header[:] = 0, joints
@@ -94,15 +104,14 @@ class SampleRing:
         """Samples written since the ring was created."""
         return int(self._header[0])
 
-    def write(self, stamp_ns, stroke, velocity, applied):
+    def write(self, stamp_ns, stroke, velocity, applied, voltage=np.nan, current=np.nan):
         """Append one sample (the writer's side; it never waits)."""
         count = int(self._header[0])
         row = count % RING_SAMPLES
         joints = self.joints
         record = self._records[row]
-        record[1:1 + joints] = stroke
-        record[1 + joints:1 + 2 * joints] = velocity
-        record[1 + 2 * joints:] = applied
+        for field, values in enumerate((stroke, velocity, applied, voltage, current)):
+            record[1 + field * joints:1 + (field + 1) * joints] = values
         self._stamps[row] = stamp_ns
         self._header[0] = count + 1
 
@@ -120,8 +129,9 @@ class SampleRing:
             records = records[overwritten:]
         self._read = written
         joints = self.joints
-        return [RingSample(int(record[:1].view(np.int64)[0]), record[1:1 + joints],
-                           record[1 + joints:1 + 2 * joints], record[1 + 2 * joints:])
+        return [RingSample(int(record[:1].view(np.int64)[0]),
+                           *(record[1 + field * joints:1 + (field + 1) * joints]
+                             for field in range(FIELDS)))
                 for record in records]
 
     def close(self):

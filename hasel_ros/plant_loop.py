@@ -195,13 +195,12 @@ class PlantLoop:
         """
         try:
             device = backend.configure()
+            if max_voltage > device.max_voltage:
+                raise BackendError(f"max_voltage {max_voltage:g} V is above the device's "
+                                   f'limit of {device.max_voltage:g} V ({device.name})')
         except Exception:
             _cleanup_quietly(backend, self.log)
             raise
-        if max_voltage > device.max_voltage:
-            _cleanup_quietly(backend, self.log)
-            raise BackendError(f"max_voltage {max_voltage:g} V is above the device's limit "
-                               f'of {device.max_voltage:g} V ({device.name})')
         with self.lock:
             self.backend, self.device = backend, device
         return device
@@ -245,8 +244,6 @@ class PlantLoop:
         if backend is not None:
             _cleanup_quietly(backend, self.log)
 
-    # inputs ----------------------------------------------------------------------
-
     def offer(self, command):
         """Hand the latest command (see decode) to the next sample; from any thread."""
         self._commands.put(command)
@@ -266,6 +263,14 @@ class PlantLoop:
                                      'released')
             else:
                 self.guards.release(EMERGENCY_STOP)
+
+    def set_limits(self, limits):
+        """Give the guards new runtime ``limits`` (GuardLimits); the caller holds the lock."""
+        self.guards.set_limits(limits)
+
+    def call(self, function, *arguments):
+        """Return ``function(self, *arguments)``; the function takes the lock it needs."""
+        return function(self, *arguments)
 
     def raise_fault(self, cause):
         """Hold 0 V and disarm now; the host deactivates (take_fault())."""

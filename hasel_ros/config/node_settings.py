@@ -130,6 +130,9 @@ PLANT = {
                                 '(0 = time-shared; refused without the permission, with a '
                                 'WARN), as ros2_control thread_priority does', low=0, high=99,
                                 read_only=True),
+    'loop_process': Setting(False, '', 'run the sample loop (backend, guards, controller) in a '
+                            'process of its own, which no executor can hold up (doc/realtime.md); '
+                            'real time only, without self-sensing', read_only=True),
     'control_mode': Setting('voltage', '', 'voltage: apply voltage commands; strain: run the '
                             'strain controller on each sample, towards strain setpoints, '
                             'trajectories and joint commands (changed only at 0 V)',

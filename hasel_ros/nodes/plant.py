@@ -104,17 +104,18 @@ from hasel_ros.config.node_settings import (
     PLANT,
     PLANT_CONTROL_NAMES,
     PLANT_SENSING_NAMES,
-    split_joint_parameter,
 )
 from hasel_ros.config.plant_settings import joint_control, joint_sensing, PlantSettings
 from hasel_ros.hardware import plugins
-from hasel_ros.hardware.backend import BackendError, simulated_monitors, simulated_sensors
+from hasel_ros.hardware.backend import BackendError
+from hasel_ros.loop_changes import change_actuators, own_name, reset
 from hasel_ros.model import terms
 from hasel_ros.model.actuator import ParameterError
 from hasel_ros.nodes import emergency_stop, plant_diagnostics, runner
 from hasel_ros.nodes.joint_claim import JointClaim
 from hasel_ros.nodes.parameters import NodeParameters, specs_from
 from hasel_ros.nodes.plant_commands import CommandTopics, decode_voltages
+from hasel_ros.nodes.plant_host import ChildLoop, DRAIN_PERIOD
 from hasel_ros.nodes.plant_samples import SampleTopics, time_message
 from hasel_ros.plant_loop import OutsideClock, PlantLoop, SimulatedTime
 from hasel_ros.safety import EMERGENCY_STOP
@@ -123,25 +124,12 @@ from hasel_ros.sampler import Sampler
 SPECS = specs_from(PLANT)
 """The plant's parameters (hasel_ros.config.node_settings.PLANT)."""
 
-ACTUATOR_NAMES = frozenset(PER_JOINT['plant'])
-"""Parameters of one simulated actuator (each joint's own, with joints)."""
-
-SENSOR_NAMES = frozenset({'noise_stddev', 'quantization', 'seed'})
-"""Parameters of the simulated stroke sensors (one per joint, seeds seed, seed + 1, ...)."""
-
-MONITOR_NAMES = frozenset({'current_noise', 'current_offset', 'current_full_scale',
-                           'current_bandwidth', 'seed'})
-"""Parameters of the simulated current monitors (each joint's own)."""
-
 SENSING_CHANGES = frozenset({*PLANT_SENSING_NAMES, *terms.sensing_names(),
                              'units_in_series'}) - {'current_noise', 'current_offset'}
 """
 Parameters whose change rebuilds self-sensing (the charge is unknown until the next
 rest): the sensing settings and the model terms marked so (hasel_ros.model.terms).
 """
-
-RESETTING = {'width', 'length', 'units_in_series'}
-"""Parameters whose change moves the stroke's zero: the actuator is reset."""
 
 LIMITS = {'voltage_limit', 'max_voltage', 'command_timeout', 'slew_rate'}
 """Parameters whose change disarms a hardware backend."""
@@ -230,7 +218,6 @@ class PlantNode(LifecycleNode):
             defaults=lambda given: {'autostart': not self.backend_class.hardware},
             build=lambda values: PlantSettings.of(values, self.backend_class))
         values = self._params.values
-        settings = self.settings
         self.hardware = self.backend_class.hardware
         self.several = bool(values['joints'])
         self.joints = values['joints'] or (values['joint_name'],)
@@ -238,13 +225,7 @@ class PlantNode(LifecycleNode):
         _check_combination(values, self.hardware, use_sim_time)
         simulated = (SimulatedTime(BATCH_BUDGET, CATCH_UP, COMMAND_WAIT, COMMAND_STALL)
                      if values['simulated_time'] else None)
-        self.loop = PlantLoop(
-            self.joints, settings.limits, int(round(1e9 / values['sample_rate'])),
-            NodeLog(self.get_logger()), hardware=self.hardware,
-            simulated=simulated or (OUTSIDE_CLOCK if use_sim_time else None),
-            stamp_origin_ns=0 if simulated else self.get_clock().now().nanoseconds,
-            decode=functools.partial(decode_voltages, self.several))
-        self.sampler = Sampler(self.loop, values['sampler_priority'])
+        self.loop, self.sampler = _create_loop(self, simulated, use_sim_time)
         self._samples = SampleTopics(self, self._names())
         self._clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
                                  if simulated else None)
@@ -264,6 +245,8 @@ class PlantNode(LifecycleNode):
         if simulated:
             self.create_timer(SIMULATED_TICK, self._on_simulated_tick, clock=steady)
         self.create_timer(FAULT_CHECK_PERIOD, self._on_fault_check, clock=steady)
+        if values['loop_process']:
+            self.create_timer(DRAIN_PERIOD, self.sampler.drain, clock=steady)
         self._diagnostics = plant_diagnostics.create(self)
         self._started = True
         if values['autostart']:
@@ -388,7 +371,7 @@ class PlantNode(LifecycleNode):
         settings = self.settings
         reset = []
         with self.loop.lock:
-            self.loop.guards.set_limits(settings.limits)
+            self.loop.set_limits(settings.limits)
             if 'joint_name' in names:
                 self._samples.rename(self._names())
                 self.claim.watch(self._names())
@@ -396,12 +379,10 @@ class PlantNode(LifecycleNode):
                 self.loop.raise_fault(f'voltage limits changed '
                                       f'({", ".join(sorted(names & LIMITS))}): disarmed; '
                                       'activate to re-arm')
-            backend = self.loop.backend
-            if backend is not None and backend.live_parameters:
-                reset = change_actuators(backend, settings, names, self.joints)
-            if self.loop.active and any(_own_name(name) in CONTROL_CHANGES for name in names):
+            reset = self.loop.call(change_actuators, settings, names, self.joints)
+            if self.loop.active and any(own_name(name) in CONTROL_CHANGES for name in names):
                 self.loop.control = joint_control(settings)
-            if self.loop.active and any(_own_name(name) in SENSING_CHANGES for name in names):
+            if self.loop.active and any(own_name(name) in SENSING_CHANGES for name in names):
                 self.loop.sensing = joint_sensing(settings)
         self.get_logger().info('parameters changed: ' + ', '.join(sorted(names))
                                + (f' (reset: {", ".join(reset)})' if reset else ''))
@@ -421,7 +402,7 @@ class PlantNode(LifecycleNode):
                                    + (' once activated' if self.hardware else ''))
 
     def _on_reset(self, _request, response):
-        response.success, response.message = reset(self.loop)
+        response.success, response.message = self.loop.call(reset)
         return response
 
     def _on_fault_check(self):
@@ -490,59 +471,36 @@ def check_change(loop, old, new):
         raise ParameterError(f'max_voltage {new["max_voltage"]:g} V is above the '
                              f"device's limit of {loop.device.max_voltage:g} V")
     changed = [name for name in new
-               if _own_name(name) in CONTROL_CHANGES and new[name] != old.get(name)]
+               if own_name(name) in CONTROL_CHANGES and new[name] != old.get(name)]
     output = max(abs(guard.output) for guard in loop.guards)
     if changed and output > 0.0:
         raise ParameterError(f'{changed[0]} changes only at 0 V; the output is {output:g} V')
 
 
-def reset(loop):
-    """Put the actuators of ``loop`` (a PlantLoop) back at rest; return (success, message)."""
-    with loop.lock:
-        backend = loop.backend
-        if backend is None or not backend.can_reset:
-            return False, ('only a simulated actuator can be reset' if backend
-                           else 'not configured')
-        backend.reset()
-        return True, (f'{"actuators" if len(loop.joints) > 1 else "actuator"} at rest at '
-                      f't = {loop.time:.6f} s')
-
-
-def change_actuators(backend, settings, names, joints):
-    """
-    Give a ``backend`` with live_parameters the changed parameters ``names``.
-
-    ``settings`` (PlantSettings) are the new ones.  Return the joints whose
-    actuator was reset (a change that moves the stroke's zero: RESETTING).
-    """
-    if names & SENSOR_NAMES:
-        backend.sensors = simulated_sensors(settings)
-    if {_own_name(name) for name in names} & MONITOR_NAMES:
-        backend.monitors = simulated_monitors(settings)
-    reset = []
-    for index, own in changed_per_joint(names, joints, bool(settings.values['joints'])).items():
-        stack = settings.joints[index].stack
-        if own & RESETTING:
-            backend.set_units_in_series(index, stack.units_in_series)
-            reset.append(joints[index])
-        backend.set_actuator(stack.pouch, reset=bool(own & RESETTING), index=index)
-    return reset
-
-
-def changed_per_joint(names, joints, several):
-    """Return {joint index: the actuator parameters of that joint among ``names``}."""
-    changed = {}
-    for name in names:
-        joint, own = split_joint_parameter(name) or (None, name)
-        if several and joint in joints:
-            changed.setdefault(joints.index(joint), set()).add(own)
-        elif not several and own in ACTUATOR_NAMES:
-            changed.setdefault(0, set()).add(own)
-    return changed
+def _create_loop(node, simulated, use_sim_time):
+    """Return the plant ``node``'s loop and sampler: in this process, or in a child (ChildLoop)."""
+    values, settings = node.values, node.settings
+    period_ns = int(round(1e9 / values['sample_rate']))
+    log, decode = NodeLog(node.get_logger()), functools.partial(decode_voltages, node.several)
+    if values['loop_process']:
+        loop = ChildLoop(node.joints, settings.limits, values['voltage_limit'], period_ns, log,
+                         hardware=node.hardware,
+                         stamp_origin_ns=node.get_clock().now().nanoseconds, decode=decode,
+                         priority=values['sampler_priority'])
+        return loop, loop.sampler
+    loop = PlantLoop(node.joints, settings.limits, period_ns, log, hardware=node.hardware,
+                     simulated=simulated or (OUTSIDE_CLOCK if use_sim_time else None),
+                     stamp_origin_ns=0 if simulated else node.get_clock().now().nanoseconds,
+                     decode=decode)
+    return loop, Sampler(loop, values['sampler_priority'])
 
 
 def _check_combination(values, hardware, use_sim_time):
     """Raise ParameterError for settings that do not go together."""
+    if values['loop_process'] and (values['simulated_time'] or use_sim_time):
+        raise ParameterError(f'loop_process: true samples on the steady clock; with '
+                             f'{"simulated_time" if values["simulated_time"] else "use_sim_time"}'
+                             ' give loop_process: false (the loop then runs in this process)')
     if values['joints'] and hardware:
         raise ParameterError(f'joints needs the simulated backend, not {values["backend"]!r}: '
                              'a hardware backend drives one amplifier channel; run one plant '
@@ -570,12 +528,6 @@ def _other_clocks(node):
                   for info in node.get_publishers_info_by_topic('/clock')
                   if (info.node_name, info.node_namespace)
                   != (node.get_name(), node.get_namespace()))
-
-
-def _own_name(name):
-    """Return the parameter ``name`` without its joint (``<joint>.<name>``)."""
-    joint_parameter = split_joint_parameter(name)
-    return joint_parameter[1] if joint_parameter else name
 
 
 def main(args=None):

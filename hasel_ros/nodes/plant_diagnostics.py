@@ -52,7 +52,7 @@ def actuator_status(plant, status, index):
     holding = loop.fault or not loop.active
     if loop.fault:
         status.summary(diagnostics.ERROR, loop.fault)
-    elif holding and loop.read_failure and loop.backend is not None:
+    elif holding and loop.read_failure and loop.device is not None:
         status.summary(diagnostics.WARN, f'inactive: 0 V, disarmed; reading fails: '
                                          f'{loop.read_failure}')
     elif holding:
