@@ -103,6 +103,9 @@ class LoopSpec:
     priority: int = 0
     """SCHED_FIFO priority of the child's sampling thread (0: time-shared)."""
 
+    slice_ns: int = 0
+    """Time-shared, the slice its sampling thread asks for (hasel_ros.sampler.Sampler), ns."""
+
 
 class CommandBox:
     """The host's latest voltages per joint and emergency stop, in shared memory (a seqlock)."""
@@ -206,7 +209,7 @@ class _LoopChild:
         origin = spec.stamp_origin_ns + time.monotonic_ns() - spec.monotonic_ns
         self.loop = PlantLoop(spec.joints, spec.limits, spec.period_ns, self.log,
                               hardware=spec.hardware, stamp_origin_ns=origin)
-        self.sampler = Sampler(self.loop, spec.priority)
+        self.sampler = Sampler(self.loop, spec.priority, spec.slice_ns)
         self.host_lost = threading.Event()
         self.terminated = threading.Event()
         """SIGTERM came: the loop ends at 0 V."""

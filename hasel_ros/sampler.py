@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 
+from hasel_ros.hardware import fair_slice
 from hasel_ros.hardware.timing import scheduling, TimingWindow
 from hasel_ros.plant_loop import samples_before_watchdog
 
@@ -38,13 +39,19 @@ class Sampler:
     Takes a PlantLoop's samples: on the steady clock in a thread of its own, or in batches.
 
     ``window`` (hasel_ros.hardware.timing.TimingWindow) counts them for diagnostics;
-    ``scheduling`` names the sampling thread's policy.
+    ``scheduling`` names the sampling thread's policy (and its own slice, if it has one).
     """
 
-    def __init__(self, loop, priority=0):
-        """Sample ``loop``; the real-time thread at SCHED_FIFO ``priority`` (0: time-shared)."""
+    def __init__(self, loop, priority=0, slice_ns=0):
+        """
+        Sample ``loop``; the real-time thread at SCHED_FIFO ``priority`` (0: time-shared).
+
+        Time-shared, the thread asks the fair scheduler for a slice of
+        ``slice_ns`` (hasel_ros.hardware.fair_slice; 0: the kernel's default).
+        """
         self.loop = loop
         self.priority = int(priority)
+        self.slice_ns = int(slice_ns)
         self.window = TimingWindow(time.monotonic_ns())
         self.scheduling = scheduling()      # of the thread that samples
         self._stopping = threading.Event()
@@ -78,6 +85,9 @@ class Sampler:
                     f'sampler_priority {self.priority} refused ({error.strerror}): the sampler '
                     'runs time-shared (doc/realtime.md: rtprio in /etc/security/limits.conf)')
         self.scheduling = scheduling()
+        if self.scheduling == 'SCHED_OTHER' and self.slice_ns and fair_slice.request(
+                self.slice_ns):
+            self.scheduling += f', slice {fair_slice.current() * 1e-6:g} ms'
         loop = self.loop
         while not self._stopping.is_set():
             wait = loop.schedule.wait_ns(time.monotonic_ns())

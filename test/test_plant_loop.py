@@ -388,6 +388,24 @@ def test_sampler_priority_is_the_sampling_threads_alone():
         'SCHED_OTHER')
 
 
+def test_a_time_shared_sampler_asks_for_its_own_slice_and_this_thread_keeps_its_own():
+    from hasel_ros.hardware import fair_slice
+    before = fair_slice.current()
+    loop, _log = active_loop(simulated=None)
+    published = []
+    sampler = Sampler(loop, slice_ns=200_000)
+    sampler.start(published.append)
+    threading.Event().wait(0.05)
+    sampler.stop()
+    assert published and fair_slice.current() == before
+    # A kernel without custom slices (before 6.12) leaves the policy alone.
+    assert sampler.scheduling in ('SCHED_OTHER', 'SCHED_OTHER, slice 0.2 ms')
+    if fair_slice.request(300_000):     # this kernel takes them: so did the sampler's thread
+        assert sampler.scheduling == 'SCHED_OTHER, slice 0.2 ms'
+        assert fair_slice.current() == 300_000
+        assert fair_slice.request(before)
+
+
 class Recorded(Backend):
     """A device on its own clock, replayed: ``arrivals[i]`` new samples come before read i."""
 

@@ -112,7 +112,7 @@ def test_timing_reports_how_the_sampler_is_scheduled(harness):
         return latest_status(diagnostics, 'timing')[1]
     harness.spin_until(timing, 5.0)
     # the sampling thread's policy (doc/realtime.md); pytest runs time-shared
-    assert timing()['mode'] == 'real time' and timing()['scheduling'] == 'SCHED_OTHER'
+    assert timing()['mode'] == 'real time' and timing()['scheduling'].startswith('SCHED_OTHER')
 
 
 def test_refuses_non_finite_commands_and_clamps_large_ones(harness):

@@ -130,6 +130,11 @@ PLANT = {
                                 '(0 = time-shared; refused without the permission, with a '
                                 'WARN), as ros2_control thread_priority does', low=0, high=99,
                                 read_only=True),
+    'sampler_slice': Setting(1e-4, 's', "time slice the time-shared sampling thread asks of "
+                             "Linux's fair scheduler (EEVDF, 6.12 and later; 1e-4 to 0.1 s), "
+                             'so that its wake-ups preempt, without real-time priority or a '
+                             "privilege (0 = the kernel's default)", low=0.0, high=0.1,
+                             read_only=True),
     'loop_process': Setting(False, '', 'run the sample loop (backend, guards, controller) in a '
                             'process of its own, which no executor can hold up (doc/realtime.md); '
                             'real time only, without self-sensing', read_only=True),

@@ -482,17 +482,18 @@ def _create_loop(node, simulated, use_sim_time):
     values, settings = node.values, node.settings
     period_ns = int(round(1e9 / values['sample_rate']))
     log, decode = NodeLog(node.get_logger()), functools.partial(decode_voltages, node.several)
+    slice_ns = int(round(values['sampler_slice'] * 1e9))
     if values['loop_process']:
         loop = ChildLoop(node.joints, settings.limits, values['voltage_limit'], period_ns, log,
                          hardware=node.hardware,
                          stamp_origin_ns=node.get_clock().now().nanoseconds, decode=decode,
-                         priority=values['sampler_priority'])
+                         priority=values['sampler_priority'], slice_ns=slice_ns)
         return loop, loop.sampler
     loop = PlantLoop(node.joints, settings.limits, period_ns, log, hardware=node.hardware,
                      simulated=simulated or (OUTSIDE_CLOCK if use_sim_time else None),
                      stamp_origin_ns=0 if simulated else node.get_clock().now().nanoseconds,
                      decode=decode)
-    return loop, Sampler(loop, values['sampler_priority'])
+    return loop, Sampler(loop, values['sampler_priority'], slice_ns)
 
 
 def _check_combination(values, hardware, use_sim_time):

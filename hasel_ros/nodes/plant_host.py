@@ -61,12 +61,13 @@ class ChildLoop:
     """The backend lives in the child."""
 
     def __init__(self, joints, limits, voltage_limit, period_ns, log, hardware=False,
-                 stamp_origin_ns=0, decode=None, priority=0):
+                 stamp_origin_ns=0, decode=None, priority=0, slice_ns=0):
         """
         Prepare a loop like PlantLoop(...); its process starts at configure().
 
         ``voltage_limit`` (V) is the read-only ceiling of the limits' max_voltage,
-        which the child checks; ``priority``: SCHED_FIFO of its sampling thread.
+        which the child checks; ``priority``: SCHED_FIFO of its sampling thread,
+        ``slice_ns`` its time slice time-shared (hasel_ros.sampler.Sampler).
         """
         self.joints = tuple(joints)
         self.period_ns = int(period_ns)
@@ -80,7 +81,7 @@ class ChildLoop:
         self.time = 0.0
         """Time of the latest sample drained, s since the loop started."""
         self._limits, self._voltage_limit = limits, float(voltage_limit)
-        self._priority = int(priority)
+        self._priority, self._slice_ns = int(priority), int(slice_ns)
         self._origin = (int(stamp_origin_ns), time.monotonic_ns())
         self._stopped = False           # the emergency stop as latched last
         self._control = None            # the JointControl sent to the child (checks goals)
@@ -95,7 +96,7 @@ class ChildLoop:
                         # the child builds its own copy of the unopened backend
                         functools.partial(copy.copy, backend), hardware=self.hardware,
                         stamp_origin_ns=self._origin[0], monotonic_ns=self._origin[1],
-                        priority=self._priority)
+                        priority=self._priority, slice_ns=self._slice_ns)
         process = LoopProcess(spec)
         process.emergency_stop(self._stopped)
         try:
