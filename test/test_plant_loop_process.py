@@ -27,6 +27,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
 from test_hardware_plant import armed, emulator, serial_plant, voltages  # noqa: F401
 from test_plant_control import Republisher, REST_LENGTH, VISCOUS
 from test_plant_node import (
@@ -118,6 +119,20 @@ def test_strain_goals_are_tracked_by_the_childs_controller(harness):
     assert np.array([s.position[0] for s in states[-200:]]) / REST_LENGTH == pytest.approx(
         0.03, rel=0.02)
     assert plant.loop.control.status(0, plant.loop.time)['setpoint'] == 0.03
+
+
+def test_a_parameter_change_and_a_reset_reach_the_childs_backend(harness, logged):
+    plant = make_plant(harness)
+    states = harness.record(JointState, 'joint_states')
+    harness.spin_until(lambda: plant.active and states, 10.0)
+    assert plant.set_parameters([Parameter('width', value=0.03)])[0].successful
+    changed = [text for text in logged.texts('plant', 'INFO') if 'parameters changed' in text]
+    assert changed == ['parameters changed: width (reset: hasel)']
+    client = harness.node.create_client(Trigger, '/plant/reset')
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(Trigger.Request())
+    harness.spin_until(future.done, 5.0)
+    assert future.result().success and 'at rest at t = ' in future.result().message
 
 
 def test_several_joints_are_one_joint_state_per_sample(harness):

@@ -151,6 +151,10 @@ class PlantSettings:
             backend_parameters=MappingProxyType(
                 {own: values[f'{name}.{own}'] for own in backend.parameters}))
 
+    def __reduce__(self):
+        """Pickle as the values and the backend class (a MappingProxyType does not pickle)."""
+        return (PlantSettings.of, (dict(self.values), self.backend))
+
     @property
     def command_timeout(self):
         """The watchdog's timeout, s."""
