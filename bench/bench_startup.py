@@ -17,14 +17,17 @@ Start-up of the installed plant: from process start to its first joint_states me
 
     python bench/bench_startup.py [--runs 3]
 
-Three cases, ``--runs`` times each, median and range: a bare rclpy node
+Four cases, ``--runs`` times each, median and range: a bare rclpy node
 that publishes a JointState at once (the baseline: Python, rclpy and DDS
 discovery, nothing of hasel_ros), the plant with a warm compiled-code cache
 (numba's, in the install tree's __pycache__, filled by one run first), and
 the plant with a cold one (NUMBA_CACHE_DIR set to a new empty directory per
 run, so the integrator compiles; with the ahead-of-time build of
 tools/build_kernels.py, which tools/setup.sh makes, neither case loads numba
-and the two agree).  Goals (issue 10): <= 1.5 s warm, <= 5 s cold.  Runs on
+and the two agree), and the plant with its loop in a process of its own
+(``loop_process: true``, warm cache: it spawns an interpreter that imports
+the loop).  Goals (issue 10): <= 1.5 s warm, <= 5 s cold; (issue 34) the
+loop process <= 1.5x the warm plant.  Runs on
 a ROS domain of its own.
 
 Needs the environment of tools/env.sh (source it first) and a built install.
@@ -97,7 +100,7 @@ def main():
     warm_environment = {k: v for k, v in os.environ.items() if k != 'NUMBA_CACHE_DIR'}
     first_message(node, [str(PLANT)], warm_environment)     # fills the cache
     results = {'bare rclpy publisher (baseline)': [], 'plant, warm cache': [],
-               'plant, cold cache': []}
+               'plant, cold cache': [], 'plant, loop process, warm cache': []}
     for _ in range(args.runs):
         results['bare rclpy publisher (baseline)'].append(
             first_message(node, [sys.executable, '-c', BARE], warm_environment))
@@ -106,6 +109,8 @@ def main():
         with tempfile.TemporaryDirectory() as empty:
             results['plant, cold cache'].append(first_message(
                 node, [str(PLANT)], dict(warm_environment, NUMBA_CACHE_DIR=empty)))
+        results['plant, loop process, warm cache'].append(first_message(
+            node, [str(PLANT), '--ros-args', '-p', 'loop_process:=true'], warm_environment))
     baseline = statistics.median(results['bare rclpy publisher (baseline)'])
     print(f'process start to the first joint_states message, {args.runs} runs each')
     print(f'  {"":34s} {"median (s)":>10s} {"range (s)":>13s} {"/ baseline":>10s}')
@@ -113,7 +118,10 @@ def main():
         median = statistics.median(times)
         print(f'  {label:34s} {median:10.3f} {min(times):6.3f}-{max(times):6.3f} '
               f'{median / baseline:10.2f}')
-    print('goals: warm <= 1.5 s, cold <= 5 s')
+    ratio = (statistics.median(results['plant, loop process, warm cache'])
+             / statistics.median(results['plant, warm cache']))
+    print(f'goals: warm <= 1.5 s, cold <= 5 s; the loop process {ratio:.2f}x the warm plant '
+          '(goal <= 1.5)')
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

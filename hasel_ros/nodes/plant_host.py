@@ -83,6 +83,7 @@ class ChildLoop:
         self._limits, self._voltage_limit = limits, float(voltage_limit)
         self._priority, self._slice_ns = int(priority), int(slice_ns)
         self._origin = (int(stamp_origin_ns), time.monotonic_ns())
+        self._origin_ns = self._origin[0]   # the child's stamp of sample 0, once it runs
         self._stopped = False           # the emergency stop as latched last
         self._control = None            # the JointControl sent to the child (checks goals)
         self._status, self._status_ns = None, 0
@@ -102,6 +103,7 @@ class ChildLoop:
         try:
             self.device = process.request('configure', max_voltage)
             process.request('parts', self._control, None)
+            self._origin_ns = process.request('status')['origin_ns']
         except BaseException:
             process.close()
             raise
@@ -265,7 +267,7 @@ class ChildLoop:
 
     def stamp_ns(self, index):
         """Return the stamp of sample ``index``, ns (the child's origin once it runs)."""
-        return self._field('origin_ns', self._origin[0]) + index * self.period_ns
+        return self._origin_ns + index * self.period_ns
 
     def _alive(self):
         return self.process is not None and not self.failure and not self.process.failure
