@@ -67,7 +67,9 @@ V, one per joint in that order, as ros2_control's forward command controller)
 replaces voltage_command; each joint has its own guard and watchdog.
 
 Real time (default): a sampling thread on the steady clock at ``sample_rate``,
-outside the executor so that callbacks do not delay it (hasel_ros.hardware.timing).
+outside the executor so that callbacks do not delay it (hasel_ros.hardware.timing);
+with ``loop_process: true`` the loop runs in a process of its own, out of the
+executor's interpreter (hasel_ros.nodes.plant_host, doc/realtime.md).
 Simulated time (``simulated_time: true``, simulated backend only): the plant
 owns the clock, starting at 0 s, and runs ``time_scale`` times faster than
 real time (0 = as fast as it can), in batches sized by real time; while a
