@@ -45,14 +45,18 @@ setpoint's publication to the first voltage applied.  A line
 says what share of the plant's samples the listener got when it missed
 more than MISSED_SHARE of them.
 
-``--in-loop`` runs both sources of setpoints, one after the other, in each run, and
-from the bench a 5-point JointTrajectory over 1 s and a 1 Hz sine trajectory
-(RMS error against the plant's own reference through the points, and the
+``--in-loop`` runs the three homes (HOMES: the setpoints through the command
+node; from the bench on the plant's topic, the plant's loop in a thread of
+its process, loop_process false; the same with the loop in a process of its
+own, loop_process true), one after the other, in each run, and in the
+plant's first home a 5-point JointTrajectory over 1 s and a 1 Hz sine
+trajectory (RMS error against the plant's own reference through the points, and the
 sine's phase lag), and ends with how many runs of the in-loop inertial 3 %
-step met its goals beside issue 34's (>= 29 of 30 quiet, >= 27 of 30 with
-``--busy 2``, without real-time priority).  ``--runs N`` repeats everything and ends with a count,
-per step, of the runs that met its goals; ``--steps 0:3 1:3`` runs only
-those steps (% strain); ``--sampler-priority P`` gives the plant's sampling thread alone
+step met its goals, per design of the plant's loop, beside issue 34's (>= 29 of
+30 quiet, >= 27 of 30 with ``--busy 2``, without real-time priority).
+``--runs N`` repeats everything and ends with a count, per step, of the
+runs that met its goals; ``--steps 0:3 1:3`` runs only those steps (%
+strain); ``--sampler-priority P`` gives the plant's sampling thread alone
 SCHED_FIFO P (its parameter sampler_priority); ``--busy K`` runs K CPU-bound
 processes beside the rig.  ``--realtime PRIORITY`` runs the nodes at that
 SCHED_FIFO priority (doc/realtime.md) and the bench's own listener one
@@ -103,8 +107,10 @@ STEPS = ((0.0, 0.01), (0.0, 0.03), (0.0, 0.05), (0.01, 0.03))
 """(from, to) strain of each step; from 0: from rest."""
 SETPOINT_PERIOD = 0.05
 """s between two publications of the setpoint (a setpoint stream is a command stream)."""
-HOMES = ('command', 'plant')
-"""Where the setpoints come from: the command node (closed_loop), or the bench (plant topic)."""
+HOMES = ('command', 'plant', 'process')
+"""Where the setpoints come from and where the loop runs: the command node (closed_loop) to the
+plant's loop in a thread of its process; the bench on the plant's topic, to that loop ('plant')
+or to the loop in a process of its own ('process', loop_process: true)."""
 COMMAND_INPUT = 'bench_setpoint'
 """The topic that the command node's strain_setpoint input is remapped to."""
 BAND = 0.02
@@ -173,7 +179,7 @@ class Rig:
         params = str(preset_path(preset))
         prefixes = prefixes or {}
         plant = ['-p', f'sampler_priority:={sampler_priority}', '-p', 'control_mode:=strain',
-                 *overrides]
+                 '-p', f'loop_process:={str(home == "process").lower()}', *overrides]
         nodes = [('plant', plant), ('observer', [])]
         if home == 'command':
             nodes.append(('command', ['-p', 'mode:=closed_loop',
@@ -570,22 +576,25 @@ def tally(steps, runs):
         print(f'  {label:55s} {sum(outcomes):3d} of {len(outcomes)}')
 
 
-IN_LOOP_STEP = 'plant   fig3_inertial 0->3 %'
-"""The label of the in-loop inertial 3 % step (issue 34's goal)."""
+IN_LOOP_STEPS = {'plant': 'plant   fig3_inertial 0->3 %',
+                 'process': 'process fig3_inertial 0->3 %'}
+"""The labels of the in-loop inertial 3 % step (issue 34's goal), per home."""
 
 
 def in_loop_goal(steps, options):
     """Print the in-loop inertial 3 % step's runs that met its goals, beside issue 34's goal."""
-    outcomes = [met for name, met in steps if name == IN_LOOP_STEP]
-    if not outcomes:
-        return
     goal, where = ((27, 'beside two CPU-bound processes') if options.busy >= 2
                    else (29, 'quiet'))
     priority = (f'sampler at SCHED_FIFO {options.sampler_priority}' if options.sampler_priority
                 else 'without real-time priority')
-    print(f'in-loop inertial 3 % step, {priority}, {options.busy} CPU-bound processes '
-          f'beside: {sum(outcomes)} of {len(outcomes)} met the goals (goal {where}: '
-          f'>= {goal} of 30)')
+    for home, label in IN_LOOP_STEPS.items():
+        outcomes = [met for name, met in steps if name == label]
+        if outcomes:
+            design = ('the loop in a process of its own' if home == 'process'
+                      else "the sampling thread in the node's process")
+            print(f'in-loop inertial 3 % step, {design}, {priority}, {options.busy} CPU-bound '
+                  f'processes beside: {sum(outcomes)} of {len(outcomes)} met the goals '
+                  f'(goal {where}: >= {goal} of 30)')
 
 
 if __name__ == '__main__':
