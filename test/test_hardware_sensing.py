@@ -112,7 +112,9 @@ def simulated(parameters, voltages, start):
 def test_the_capacitance_through_the_pty_is_the_simulated_backends_estimate(emulator,
                                                                              harness):
     parameters = preset('fig3_inertial')
-    device = emulator('--set', f'series_resistance={RESISTANCE:g}',
+    # The device's watchdog is not under test here (test_hardware_plant's are): a
+    # pause of this process's threads in a full suite must not trip it.
+    device = emulator('--watchdog', '1.0', '--set', f'series_resistance={RESISTANCE:g}',
                       '--set', f'current_noise={NOISE:g}', '--set', f'current_offset={OFFSET:g}',
                       '--set', f'seed={SEED}', preset='fig3_inertial')
     plant = serial_plant(harness, device.link, **parameters)
