@@ -54,8 +54,16 @@ def hold(harness, publisher, volts, seconds):
     harness.node.destroy_timer(timer)
 
 
+def hold_for_samples(harness, publisher, volts, states, count):
+    """Publish ``volts`` at 50 Hz until ``count`` more ``states`` have come (10 s at most)."""
+    start = len(states)
+    timer = harness.node.create_timer(0.02, lambda: publisher.publish(Float64(data=volts)))
+    harness.spin_until(lambda: len(states) >= start + count, 10.0)
+    harness.node.destroy_timer(timer)
+
+
 def sensed_run(harness, **overrides):
-    """Run a plant at 0 V until it senses (1.6 s at least), then 6 kV for 0.8 s."""
+    """Run a plant at 0 V until it senses (1.6 s at least), then 6 kV for 800 samples."""
     plant = make_plant(harness, **overrides)
     states = harness.record(JointState, 'joint_states')
     electrical = harness.record(JointState, 'electrical_states')
@@ -66,7 +74,8 @@ def sensed_run(harness, **overrides):
     timer = harness.node.create_timer(0.02, lambda: command.publish(Float64(data=0.0)))
     harness.spin_until(lambda: any(math.isfinite(m.position[0]) for m in electrical[-50:]), 10.0)
     harness.node.destroy_timer(timer)
-    hold(harness, command, 6000.0, 0.8)
+    # Samples, not wall time: on a loaded machine simulated time runs behind the clock.
+    hold_for_samples(harness, command, 6000.0, states, 800)
     return plant, states, electrical
 
 
