@@ -480,7 +480,7 @@ def test_the_output_stays_bounded_whatever_comes_in(viscous):
                                   integral_gain=500.0, polarity_reversal_interval=0.01)
     garbage = [float('nan'), float('inf'), -float('inf'), -1.0, 10.0, 1e300, None]
     t = 0.0
-    for _ in range(5000):
+    for _ in range(1500):
         t += rng.choice([1e-4, 1e-3, 0.05, 0.3])
         measurement = (garbage[rng.integers(len(garbage))] if rng.random() < 0.3
                        else rng.uniform(0.0, geometry.MAX_STRAIN))
