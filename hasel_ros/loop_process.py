@@ -46,7 +46,6 @@ tracker, which the child shares, removes it once the child ends.
 """
 
 from dataclasses import dataclass
-import importlib
 import multiprocessing
 from multiprocessing import shared_memory
 import os
@@ -259,10 +258,6 @@ class _LoopChild:
         """Run a request on the loop's parts, commands or faults; return its answer."""
         loop = self.loop
         if request == 'parts':
-            if arguments[0] is not None:
-                # The strain controller imports scipy.linalg at its first move (0.2-0.5 s
-                # holding the GIL): here, in this thread, not in the sampler's.
-                importlib.import_module('scipy.linalg')
             with loop.lock:
                 loop.control, loop.sensing = arguments
             return None

@@ -25,8 +25,12 @@ import time
 
 import pytest
 
+from hasel_ros.config.node_settings import PLANT_CONTROL_NAMES
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.control.joint_control import JointControl
 from hasel_ros.hardware.backend import SimulatedBackend
 from hasel_ros.loop_process import LoopProcess, LoopSpec
+from hasel_ros.model.actuator import PouchStack
 from hasel_ros.safety import GuardLimits
 
 PERIOD_NS = 1_000_000
@@ -202,3 +206,21 @@ def test_sigterm_to_the_loop_process_ends_it_at_0_v_and_ctrl_c_is_left_to_the_ho
     samples = _samples_until(loop, lambda s: s and s[-1].applied.tolist() == [0.0, 0.0], 1.0)
     assert samples[-1].applied.tolist() == [0.0, 0.0]
     assert 'plant loop process ended (exit code 0)' in loop.failure
+
+
+def _first_move_caches(loop):
+    """Return what the loop's process holds of a move's first sample: (shape tables, modules)."""
+    from hasel_ros.control.model_inversion import shape_table
+    modules = [name for name in ('scipy.linalg', 'scipy.interpolate') if name in sys.modules]
+    return shape_table.cache_info().currsize, modules
+
+
+def test_a_controller_handed_to_the_loop_process_is_ready_for_its_first_move_there(loop):
+    """Unpickled in the child, a JointControl fills what its first move would (tens of ms)."""
+    values = load_parameters(preset_path('fig3_inertial'))
+    settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
+                    max_voltage=6000.0)
+    stack = PouchStack.from_mapping(values)
+    assert loop.request('call', _first_move_caches)[0] == 0
+    loop.request('parts', JointControl([stack] * 2, [settings] * 2, TIMEOUT, 1e-3), None)
+    assert loop.request('call', _first_move_caches) == (1, ['scipy.linalg', 'scipy.interpolate'])

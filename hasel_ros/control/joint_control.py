@@ -38,7 +38,8 @@ import math
 
 import numpy as np
 
-from hasel_ros.control.model_inversion import strain_alpha
+from hasel_ros.control.feedback import linalg
+from hasel_ros.control.model_inversion import shape_table, strain_alpha
 from hasel_ros.control.strain_control import StrainController
 from hasel_ros.control.trajectory import reachable_strain, scipy_interpolate, StrainTrajectory
 
@@ -82,6 +83,22 @@ class JointGoal:
     """Why the last goal was dropped ('' if none was)."""
 
 
+def prepare_first_move():
+    """
+    Fill the process's caches that the first sample of a move or trajectory would fill.
+
+    The model's shape table (model_inversion.shape_table, 7-30 ms of
+    Python), scipy.linalg (the first move's DeviationPredictor) and
+    scipy.interpolate (the first trajectory), each 0.2-0.5 s to import: a
+    JointControl fills them when it is built and when it is unpickled in
+    another process (hasel_ros.loop_process's child), so that the sampling
+    thread does not.
+    """
+    shape_table()
+    linalg()
+    scipy_interpolate()
+
+
 class JointControl:
     """The joints' strain controllers, stepped on the plant's samples (module docstring)."""
 
@@ -109,9 +126,14 @@ class JointControl:
                           for stack, own in zip(stacks, settings)]
         """Largest strain each joint holds at its max_voltage: goals beyond are refused."""
         self.command_timeout = float(command_timeout)
-        scipy_interpolate()             # now, not in the sample that takes the first trajectory
+        prepare_first_move()
         self.goals = [JointGoal() for _ in self.controllers]
         self._queue = deque(maxlen=GOAL_QUEUE)
+
+    def __setstate__(self, state):
+        """Take a pickled JointControl's ``state``; prepare this process for its first move."""
+        self.__dict__.update(state)
+        prepare_first_move()
 
     def __len__(self):
         """Return the number of joints."""
