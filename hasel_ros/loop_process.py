@@ -16,8 +16,9 @@
 A plant's loop in a process of its own, where no executor of the host can hold it up.
 
 LoopProcess starts hasel_ros.plant_loop's PlantLoop and real-time Sampler in a
-child process (multiprocessing's spawn: the host's threads are not copied)
-and talks to it through shared memory, without locks on the sample path:
+child process (multiprocessing's spawn: the host's threads are not copied;
+it imports LoopSpec.modules before it reports started) and talks to it
+through shared memory, without locks on the sample path:
 
 - samples: a hasel_ros.loop_transport.SampleRing that the loop writes and
   the host drains (take_samples());
@@ -46,6 +47,7 @@ tracker, which the child shares, removes it once the child ends.
 """
 
 from dataclasses import dataclass
+import importlib
 import multiprocessing
 from multiprocessing import shared_memory
 import os
@@ -105,6 +107,10 @@ class LoopSpec:
 
     slice_ns: int = 0
     """Time-shared, the slice its sampling thread asks for (hasel_ros.sampler.Sampler), ns."""
+
+    modules: tuple = ()
+    """Modules the child imports before it reports started: those of the functions and values
+    the host will send (imported at the first request instead, they would delay it)."""
 
 
 class CommandBox:
@@ -351,6 +357,8 @@ def _child(spec, ring_name, box_name, connection, host_pid):
     # loop in order.  SIGTERM to the child alone ends it at 0 V, as the host's
     # death does.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for module in spec.modules:
+        importlib.import_module(module)
     child = _LoopChild(spec, ring_name, box_name, host_pid)
     signal.signal(signal.SIGTERM, lambda number, frame: child.terminated.set())
     child.serve(connection)

@@ -224,3 +224,18 @@ def test_a_controller_handed_to_the_loop_process_is_ready_for_its_first_move_the
     assert loop.request('call', _first_move_caches)[0] == 0
     loop.request('parts', JointControl([stack] * 2, [settings] * 2, TIMEOUT, 1e-3), None)
     assert loop.request('call', _first_move_caches) == (1, ['scipy.linalg', 'scipy.interpolate'])
+
+
+def _imported(loop, name):
+    """Return whether the module ``name`` is imported in the loop's process."""
+    return name in sys.modules
+
+
+def test_the_loop_process_imports_the_spec_modules_before_it_starts(inertial, loop):
+    """Modules the host's requests need are imported at the start, not in the first request."""
+    assert not loop.request('call', _imported, 'hasel_ros.loop_changes')
+    ready = LoopProcess(_spec(inertial, modules=('hasel_ros.loop_changes',)))
+    try:
+        assert ready.request('call', _imported, 'hasel_ros.loop_changes')
+    finally:
+        ready.close()

@@ -19,8 +19,8 @@ ChildLoop has the part of hasel_ros.plant_loop.PlantLoop's surface that the
 plant node uses (configure, activate, deactivate, cleanup, offer,
 emergency_stop, raise_fault, take_fault, set_limits, last_sample, control,
 guards, device, active, fault, readings, time, stamp_ns), and runs the loop
-in a hasel_ros.loop_process.LoopProcess started at configure and ended at
-cleanup: voltages and the emergency stop go through shared memory, strain
+in a hasel_ros.loop_process.LoopProcess started at configure (importing
+CHILD_MODULES there) and ended at cleanup: voltages and the emergency stop go through shared memory, strain
 goals, parts and changes over the pipe.  ChildSampler stands in for the
 Sampler: the node's timer drains the loop's samples (``drain``) and
 publishes each; the diagnostics read the child's status (at most
@@ -50,6 +50,11 @@ STATUS_AGE = 0.02
 
 DRAIN_PERIOD = 0.005
 """s between two drains of the child's samples (each then published)."""
+
+CHILD_MODULES = ('hasel_ros.loop_changes', 'hasel_ros.config.plant_settings')
+"""What the child imports at its start for the node's requests: the live changes and reset
+(hasel_ros.loop_changes) with the PlantSettings they take.  Imported by the first live change
+instead, they made it 135 ms late at load 2-4 (1-5 ms once imported)."""
 
 
 class ChildLoop:
@@ -97,7 +102,8 @@ class ChildLoop:
                         # the child builds its own copy of the unopened backend
                         functools.partial(copy.copy, backend), hardware=self.hardware,
                         stamp_origin_ns=self._origin[0], monotonic_ns=self._origin[1],
-                        priority=self._priority, slice_ns=self._slice_ns)
+                        priority=self._priority, slice_ns=self._slice_ns,
+                        modules=CHILD_MODULES)
         process = LoopProcess(spec)
         process.emergency_stop(self._stopped)
         try:
