@@ -20,11 +20,11 @@ plant node uses (configure, activate, deactivate, cleanup, offer,
 emergency_stop, raise_fault, take_fault, set_limits, last_sample, control,
 guards, device, active, fault, readings, time, stamp_ns), and runs the loop
 in a hasel_ros.loop_process.LoopProcess started at configure (importing
-CHILD_MODULES there) and ended at cleanup: voltages and the emergency stop go through shared memory, strain
-goals, parts and changes over the pipe.  ChildSampler stands in for the
-Sampler: the node's timer drains the loop's samples (``drain``) and
-publishes each; the diagnostics read the child's status (at most
-STATUS_AGE old) and close its timing window there.
+CHILD_MODULES there) and ended at cleanup: voltages and the emergency stop
+go through shared memory, strain goals, parts and changes over the pipe.
+ChildSampler stands in for the Sampler: the node's timer drains the
+loop's samples (``drain``) and publishes each; the diagnostics read the
+child's status (at most STATUS_AGE old) and close its timing window there.
 
 The child gone while configured is a fault on the node's side (``take_fault``
 logs it as an ERROR once): no more samples, activate refused, and cleanup
