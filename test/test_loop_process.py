@@ -141,7 +141,10 @@ def test_a_host_that_stops_commanding_gets_0_v_within_command_timeout(loop):
     loop.offer([3000.0, 3000.0])
     samples = _samples_until(loop, lambda s: s and s[-1].stamp_ns > last + 2 * TIMEOUT * 1e9,
                              5.0)
-    after = [s for s in samples if s.stamp_ns > last + (TIMEOUT * 1e9 + 2 * PERIOD_NS)]
+    # The first sample after the offer takes it (later than ``last`` if the child
+    # was descheduled meanwhile); the watchdog counts from that sample.
+    taken = next(s.stamp_ns for s in samples if s.stamp_ns > last)
+    after = [s for s in samples if s.stamp_ns > taken + (TIMEOUT * 1e9 + 2 * PERIOD_NS)]
     assert after and all(s.applied.tolist() == [0.0, 0.0] for s in after)
     assert loop.request('status')['watchdog_trips'] >= 1
 
