@@ -267,25 +267,24 @@ class SimulatedBackend(Backend):
         self._actuators = [actuators] if not isinstance(actuators, (list, tuple)) \
             else list(actuators)
         count = len(self._actuators)
-        units = units_in_series if isinstance(units_in_series, (list, tuple)) \
-            else [units_in_series] * count
+        units = _each(units_in_series, count)
         for value in units:
             _check_units(value)
         if len(units) != count:
             raise ValueError(f'units_in_series must be one number or {count}, got {len(units)}')
         self.units_in_series = np.array(units, dtype=float)
-        sensors = sensors if isinstance(sensors, (list, tuple)) else [sensors] * count
-        self.sensors = [sensor or StrokeSensor() for sensor in sensors]
-        monitors = monitors if isinstance(monitors, (list, tuple)) else [monitors] * count
-        self.monitors = [monitor or CurrentMonitor() for monitor in monitors]
+        self.sensors = [sensor or StrokeSensor() for sensor in _each(sensors, count)]
+        self.monitors = [monitor or CurrentMonitor() for monitor in _each(monitors, count)]
         self._nan = np.full(count, math.nan)       # no device clock
         self._nan.flags.writeable = False
         self._electrodes = list(electrodes) if electrodes is not None else [None] * count
         if len(self._electrodes) != count:
             raise ValueError(f'electrodes must be {count}, got {len(self._electrodes)}')
         self._pairs = [self._pair(index) for index in range(count)]
+        self._paired = _indices(self._pairs, lambda pair: pair is not None)
         self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
         self._chains = [SensorChain(ChainTerms.of(actuator)) for actuator in self._actuators]
+        self._chained = _indices(self._chains, _changes_stroke)
         self._voltages = np.zeros(count)
         self._origin = 0.0
         self.sample_period = sample_period
@@ -299,18 +298,22 @@ class SimulatedBackend(Backend):
     @sensors.setter
     def sensors(self, sensors):
         self._sensors = list(sensors)
-        self._measured = [index for index, sensor in enumerate(self._sensors)
-                          if not sensor.ideal]
+        self._measured = _indices(self._sensors, lambda sensor: not sensor.ideal)
 
     @property
-    def actuator(self):
-        """The first (or only) simulated pouch's parameters."""
-        return self._actuators[0]
+    def monitors(self):
+        """Each actuator's CurrentMonitor, a list."""
+        return self._monitors
 
-    @property
-    def actuators(self):
-        """Every simulated pouch's parameters, a tuple."""
-        return tuple(self._actuators)
+    @monitors.setter
+    def monitors(self, monitors):
+        self._monitors = list(monitors)
+        self._monitored = _indices(self._monitors, lambda monitor: not monitor.ideal)
+
+    actuator = property(lambda self: self._actuators[0],
+                        doc="The first (or only) simulated pouch's parameters.")
+    actuators = property(lambda self: tuple(self._actuators),
+                         doc="Every simulated pouch's parameters, a tuple.")
 
     def configure(self):
         """Compile (or load) the model's integrator now, not at the first sample; identify it."""
@@ -333,10 +336,9 @@ class SimulatedBackend(Backend):
     def _model_voltages(self):
         """Return the voltages, V, on the model's pouches: a sensing strip's scaled in."""
         voltages = self._voltages.copy()
-        for index, pair in enumerate(self._pairs):
-            if pair is not None:
-                voltages[index] = self._electrodes[index].model_voltage(
-                    float(self._voltages[index]), pair.pouch_voltage)
+        for index in self._paired:
+            voltages[index] = self._electrodes[index].model_voltage(
+                float(self._voltages[index]), self._pairs[index].pouch_voltage)
         return voltages
 
     def set_actuator(self, actuator, reset, index=0):
@@ -348,6 +350,7 @@ class SimulatedBackend(Backend):
         terms = ChainTerms.of(actuator)
         if reset or terms != self._chains[index].terms:
             self._chains[index] = SensorChain(terms)
+            self._chained = _indices(self._chains, _changes_stroke)
 
     def set_units_in_series(self, index, units):
         """Stack ``units`` pouches (a whole number >= 1) for actuator ``index``."""
@@ -360,9 +363,7 @@ class SimulatedBackend(Backend):
         """Rebuild actuator ``index``'s SensingPair for its parameters (its charge kept)."""
         old, self._pairs[index] = self._pairs[index], self._pair(index)
         if old is not None and not reset:
-            new = self._pairs[index]
-            new.charge, new.voltage, new.time = old.charge, old.voltage, old.time
-            new.pouch_voltage = old.pouch_voltage
+            _carry_charge(old, self._pairs[index])
 
     def read(self, time):
         """Advance the model under the held voltage to ``time`` and sample the first actuator."""
@@ -383,32 +384,31 @@ class SimulatedBackend(Backend):
     def _pass_over(self, time):
         """Yield the samples, one period apart, that a read at ``time`` (s) passes over."""
         period = self.sample_period
-        if period is None or not np.isfinite(self.simulator.electrical()[1]).any():
+        if period is None:
             return
-        elapsed = time - self._origin - self.simulator.time
-        for _ in range(min(round(elapsed / period) - 1, MAX_PASSED)):
+        passed = min(round((time - self._origin - self.simulator.time) / period) - 1, MAX_PASSED)
+        if passed < 1 or not np.isfinite(self.simulator.electrical()[1]).any():
+            return
+        for _ in range(passed):
             state = self.simulator.advance(period, self._model_voltages())
             yield self._sample(state, np.full(len(self._actuators), self._origin + state.time))
 
     def _sample(self, state, times):
         """Return the Readings of the model's ``state``, through the sensors and the monitors."""
         strokes = self.units_in_series * state.stroke
-        now = np.broadcast_to(state.time, strokes.shape)
-        for index, chain in enumerate(self._chains):
-            if not chain.terms.off:
-                strokes[index] = chain.report(self._origin + float(now[index]),
-                                              float(strokes[index]))
+        now = self._origin + state.time
+        for index in self._chained:
+            strokes[index] = self._chains[index].report(now, float(strokes[index]))
         for index in self._measured:
             strokes[index] = self._sensors[index].measure(float(strokes[index]))
         current = self.units_in_series * self.simulator.electrical()[1]
-        for index, pair in enumerate(self._pairs):
-            if pair is not None:
-                current[index] = pair.step(self._origin + state.time,
-                                           float(state.stroke[index])
-                                           / self._actuators[index].rest_length)
-        for index, monitor in enumerate(self.monitors):
-            if not monitor.ideal and math.isfinite(current[index]):
-                current[index] = monitor.measure(float(current[index]), state.time)
+        for index in self._paired:
+            current[index] = self._pairs[index].step(
+                now, float(state.stroke[index]) / self._actuators[index].rest_length)
+        for index in self._monitored:
+            if math.isfinite(current[index]):
+                current[index] = self._monitors[index].measure(float(current[index]),
+                                                               state.time)
         return Readings(stroke=strokes, velocity=self.units_in_series * state.velocity,
                         voltage=self._nan, current=current, time=times)
 
@@ -455,6 +455,27 @@ class SimulatedBackend(Backend):
             self._chains[index].reset()
             if self._pairs[index] is not None:
                 self._pairs[index].reset()
+
+
+def _each(value, count):
+    """Return ``value`` if it is a list or tuple (one per actuator), else ``count`` of it."""
+    return value if isinstance(value, (list, tuple)) else [value] * count
+
+
+def _carry_charge(old, new):
+    """Give the SensingPair ``new`` the charge, voltages and time of ``old``."""
+    new.charge, new.voltage, new.time = old.charge, old.voltage, old.time
+    new.pouch_voltage = old.pouch_voltage
+
+
+def _indices(items, selected):
+    """Return the indices of the ``items`` that ``selected(item)`` is true of."""
+    return [index for index, item in enumerate(items) if selected(item)]
+
+
+def _changes_stroke(chain):
+    """Whether a SensorChain reports a stroke other than the actuator's."""
+    return not chain.terms.off
 
 
 def _check_units(units):
