@@ -245,7 +245,7 @@ class _LoopChild:
         loop, window = self.loop, self.sampler.window
         with loop.lock:
             return {'active': loop.active, 'fault': loop.fault, 'holds': loop.guards.holds,
-                    'outputs': [guard.output for guard in loop.guards],
+                    'outputs': loop.guards.outputs,
                     'watchdog_trips': loop.guards.watchdog_trips,
                     'samples': window.samples_total, 'missed': window.missed_total,
                     'time': loop.time, 'device': loop.device, 'guards': loop.guards,

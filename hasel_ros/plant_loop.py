@@ -338,9 +338,8 @@ class PlantLoop:
 
     def _guarded_voltages(self, sample_time):
         """Return the guards' voltages (probes in) at ``sample_time``; None on a watchdog fault."""
-        trips = self.guards.watchdog_trips
         voltages = self.guards.update(sample_time, _probes(self.sensing, sample_time))
-        if self.guards.watchdog_trips > trips:
+        if self.guards.tripped:
             message = (f'no {"voltage command" if self.control is None else "strain goal"} '
                        f'for over {self.guards.limits.command_timeout:g} s '
                        f'at t = {sample_time:.3f} s: watchdog holds 0 V')
@@ -531,7 +530,7 @@ def sense(loop, sample_time, readings, fresh=True, outputs=None):
     if fresh:
         probes = None
         if outputs is None:
-            outputs, probes = [guard.output for guard in loop.guards], loop.guards.probes
+            outputs, probes = loop.guards.outputs, loop.guards.probes
         for passed in loop.backend.unread():     # the samples between two reads
             loop.sensing.measure(passed.current, _sample_clock(passed, sample_time))
             loop.sensing.drive(passed.voltage, outputs, probes)
@@ -547,7 +546,7 @@ def _sample_clock(readings, sample_time):
 
 def offer_control(control, guards, sample_time, readings, sensing=None):
     """
-    Offer a JointControl's outputs on the sample ``readings`` to the joints' ``guards``.
+    Offer a JointControl's outputs on the sample ``readings`` to ``guards``, a GuardBank.
 
     A joint whose feedback is the capacitance (``sensing``, a JointSensing)
     is measured by its sensed strain, its rate by difference.
@@ -557,8 +556,9 @@ def offer_control(control, guards, sample_time, readings, sensing=None):
         strokes = sensing.strains(strokes / control.rest_lengths) * control.rest_lengths
         velocities = np.where(sensing.feedback, math.nan, velocities)
     outputs = control.step(sample_time, strokes, velocities,
-                           [guard.output - guard.probe for guard in guards],
-                           [bool(guard.holds) for guard in guards])
+                           [output - probe for output, probe in zip(guards.outputs,
+                                                                    guards.probes)],
+                           guards.held)
     for guard, output, since in zip(guards, outputs, control.command_times()):
         if output is STOP:
             guard.stop(since)

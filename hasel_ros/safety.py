@@ -31,11 +31,18 @@ A stop is never slowed by the slew limit: the watchdog, a hold and shutdown
 give 0 V at the very next update.  After a stop the target stays 0 V until a
 new command arrives, and the slew limit ramps the output up from 0 V.
 
+A GuardBank guards several joints with the same limits: its JointGuards
+keep their state in the bank's GuardStates, which updates every joint at
+once (a sample of 50 joints passing their targets in a few list operations,
+any other in one numpy pass), as separate VoltageGuards would.
+
 Times are seconds on one monotonic clock chosen by the caller.
 """
 
 from dataclasses import dataclass
 import math
+
+import numpy as np
 
 VOLTAGE_CEILING = 10000.0
 """Hard ceiling on every voltage limit, V: the paper's actuators need at most 10 kV."""
@@ -268,18 +275,164 @@ def is_finite_number(value):
             and math.isfinite(value))
 
 
+class _Column:
+    """A VoltageGuard attribute that a JointGuard keeps in its bank's GuardStates list."""
+
+    def __set_name__(self, owner, name):
+        self.column = name.lstrip('_')
+
+    def __get__(self, guard, owner=None):
+        if guard is None:
+            return self
+        return getattr(guard.bank.state, self.column)[guard.index]
+
+    def __set__(self, guard, value):
+        getattr(guard.bank.state, self.column)[guard.index] = value
+
+
+class JointGuard(VoltageGuard):
+    """
+    One joint's VoltageGuard in a GuardBank: its state is the bank's GuardStates at ``index``.
+
+    It takes commands, holds and stops as a VoltageGuard does; its limits
+    are the bank's (set_limits sets every joint's).
+    """
+
+    _target = _Column()
+    _output = _Column()
+    _probe = _Column()
+    _last_command_time = _Column()
+    _output_time = _Column()
+    _watchdog_tripped = _Column()
+    _stop = _Column()
+    _stop_now = _Column()
+    _shut_down = _Column()
+    _holds = _Column()
+    counters = _Column()
+
+    def __init__(self, bank, index):
+        """Joint ``index`` of the GuardBank ``bank``, whose GuardStates hold its state."""
+        self.bank, self.index = bank, index
+
+    limits = property(lambda self: self.bank.limits, doc="The bank's GuardLimits.")
+
+    def set_limits(self, limits):
+        """Give the bank (every joint) ``limits``."""
+        self.bank.set_limits(limits)
+
+
+class GuardStates:
+    """
+    The state of a GuardBank's guards, a list per attribute, and their update in one pass.
+
+    The lists are what a JointGuard reads and writes (each VoltageGuard
+    attribute of its joint at its index); update() takes the common sample
+    (every guard passing its target) in a few list operations and any other
+    in one numpy pass over every guard.
+    """
+
+    def __init__(self, count):
+        """``count`` guards at 0 V with no command received."""
+        self.target, self.output, self.probe = [0.0] * count, [0.0] * count, [0.0] * count
+        self.last_command_time = [None] * count         # s; None: no command yet
+        self.output_time = [None] * count               # s; None: no output yet
+        self.watchdog_tripped, self.stop, self.stop_now, self.shut_down = (
+            [False] * count for _ in range(4))
+        self.holds = [set() for _ in range(count)]
+        self.counters = [GuardCounters() for _ in range(count)]
+        self.tripped = 0
+        """Guards whose watchdog the last update() tripped."""
+
+    def update(self, limits, now, probes=None):
+        """Return every guard's output from ``now`` (s) on, V (a list), as VoltageGuard.update."""
+        self.tripped = 0
+        timeout, count = limits.command_timeout, len(self.target)
+        if timeout is not None and (all(self.watchdog_tripped)
+                                    or self.last_command_time.count(None) == count):
+            # Every guard holds 0 V until a new command: tripped, or none yet.
+            passing = [0.0] * count
+            self.target[:] = passing
+        elif (probes is None and not any(self.holds) and not any(self.watchdog_tripped)
+              and not any(self.stop) and not any(self.stop_now) and not any(self.shut_down)
+              and (limits.slew_rate == 0.0 or self.output == self.target)
+              and (timeout is None or (None not in self.last_command_time
+                                       and now - min(self.last_command_time) <= timeout))):
+            # Every guard passes its target (within max_voltage: command() and
+            # set_limits() clamp it): no hold, stop, probe, ramp or trip.
+            passing = self.target
+        else:
+            return self._update_all(limits, now, probes)
+        self.output[:] = passing
+        self.probe[:] = [0.0] * count
+        self.output_time[:] = [now] * count
+        return list(passing)
+
+    def _update_all(self, limits, now, probes):
+        """update() for any state: one numpy pass over every guard."""
+        count = len(self.target)
+        last = np.array([math.nan if t is None else t for t in self.last_command_time])
+        commanded = ~np.isnan(last)
+        tripped = np.array(self.watchdog_tripped)
+        timeout = limits.command_timeout
+        if timeout is not None:
+            with np.errstate(invalid='ignore'):
+                trips = commanded & ~tripped & (now - last > timeout)
+            for index in np.flatnonzero(trips):
+                self.counters[index].watchdog_trips += 1
+            self.tripped = int(trips.sum())
+            tripped |= trips
+        zero = np.array(self.shut_down) | np.array([bool(h) for h in self.holds]) | tripped
+        if timeout is not None:
+            zero |= ~commanded
+        live = ~zero
+        probe = np.zeros(count)
+        if probes is not None:
+            probes = np.asarray(probes, dtype=float)
+            probing = live & np.isfinite(probes) & (probes != 0.0)
+            probe[probing] = probes[probing]
+        stop_now = np.array(self.stop_now)
+        target = np.where(zero | (live & np.array(self.stop)), 0.0, self.target)
+        goal = target + probe
+        if limits.slew_rate > 0.0:
+            # The first output has no elapsed time to slew over: it stays at 0 V.
+            output = np.array(self.output)
+            elapsed = np.array([0.0 if t is None else max(now - t, 0.0)
+                                for t in self.output_time])
+            step = limits.slew_rate * elapsed
+            slewed = np.maximum(output - step, np.minimum(output + step, goal))
+            goal = np.where(stop_now, goal, slewed)     # a stop: 0 V at once
+        limit = limits.max_voltage
+        output = np.where(live, np.maximum(-limit, np.minimum(limit, goal)), 0.0)
+        self.target[:], self.output[:], self.probe[:] = (target.tolist(), output.tolist(),
+                                                         probe.tolist())
+        self.watchdog_tripped[:] = tripped.tolist()
+        self.stop_now[:] = (stop_now & zero).tolist()
+        self.output_time[:] = [now] * count
+        return output.tolist()
+
+
 class GuardBank:
-    """One VoltageGuard per joint with the same limits, held, released and shut down together."""
+    """
+    One VoltageGuard per joint with the same limits, held, released and shut down together.
+
+    A bank of ``count`` guards keeps their state in one GuardStates and
+    updates them together (its guards are JointGuards); a bank of existing
+    VoltageGuards (``of``) updates each in turn.
+    """
 
     def __init__(self, limits, count):
         """``count`` guards with ``limits`` (GuardLimits), each at 0 V."""
-        self.guards = [VoltageGuard(limits) for _ in range(count)]
+        self._limits = limits
+        self.state = GuardStates(count)
+        """The guards' state (None for a bank of existing VoltageGuards)."""
+        self.guards = [JointGuard(self, index) for index in range(count)]
 
     @classmethod
     def of(cls, guards):
         """Return the bank of existing VoltageGuards (a node's joints keep their own)."""
         bank = cls.__new__(cls)
         bank.guards = list(guards)
+        bank.state = None
         return bank
 
     def __len__(self):
@@ -297,7 +450,7 @@ class GuardBank:
     @property
     def limits(self):
         """The limits every guard enforces."""
-        return self.guards[0].limits
+        return self.guards[0].limits if self.state is None else self._limits
 
     @property
     def holds(self):
@@ -305,9 +458,14 @@ class GuardBank:
         return tuple(sorted({hold for guard in self.guards for hold in guard.holds}))
 
     def set_limits(self, limits):
-        """Give every guard ``limits``."""
-        for guard in self.guards:
-            guard.set_limits(limits)
+        """Give every guard ``limits``; each target is clamped to the new maximum."""
+        if self.state is None:
+            for guard in self.guards:
+                guard.set_limits(limits)
+            return
+        self._limits = limits
+        top = limits.max_voltage
+        self.state.target[:] = [max(-top, min(top, target)) for target in self.state.target]
 
     def hold(self, reason):
         """Latch the hold ``reason`` on every guard."""
@@ -334,8 +492,18 @@ class GuardBank:
             reason = (f'non-finite or non-numeric command {bad[0]!r}' if len(voltages) == 1
                       else f'non-finite or non-numeric command {bad[0]!r} in {voltages!r}')
             return [reason for guard in self.guards if not guard.refuse(reason)]
-        return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
-                if not guard.command(voltage, now)]
+        state, top = self.state, self.limits.max_voltage
+        if state is None or any(state.holds) or any(state.shut_down) or not all(
+                -top <= voltage <= top for voltage in voltages):
+            return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
+                    if not guard.command(voltage, now)]
+        for counters in state.counters:           # each accepted as VoltageGuard.command
+            counters.accepted += 1
+        count = len(voltages)
+        state.stop[:] = state.stop_now[:] = state.watchdog_tripped[:] = [False] * count
+        state.target[:] = [float(voltage) for voltage in voltages]
+        state.last_command_time[:] = [now] * count
+        return []
 
     def command_some(self, voltages, now):
         """Offer {joint index: voltage V} at ``now`` (s); return the refusals' reasons."""
@@ -344,14 +512,37 @@ class GuardBank:
 
     def update(self, now, probes=None):
         """Return each guard's voltage to apply from ``now`` (s) on, V (``probes``: V each)."""
-        if probes is None:
-            return [guard.update(now) for guard in self.guards]
-        return [guard.update(now, probe) for guard, probe in zip(self.guards, probes)]
+        if self.state is None:
+            if probes is None:
+                return [guard.update(now) for guard in self.guards]
+            return [guard.update(now, probe) for guard, probe in zip(self.guards, probes)]
+        return self.state.update(self._limits, now, probes)
+
+    @property
+    def tripped(self):
+        """Guards whose watchdog the last update() tripped (a bank of its own guards only)."""
+        return self.state.tripped
+
+    @property
+    def outputs(self):
+        """Each guard's last output, V."""
+        if self.state is None:
+            return [guard.output for guard in self.guards]
+        return list(self.state.output)
 
     @property
     def probes(self):
         """Each guard's probe voltage in its last output, V."""
-        return [guard.probe for guard in self.guards]
+        if self.state is None:
+            return [guard.probe for guard in self.guards]
+        return list(self.state.probe)
+
+    @property
+    def held(self):
+        """Whether each guard holds 0 V for a latched hold."""
+        if self.state is None:
+            return [bool(guard.holds) for guard in self.guards]
+        return [bool(holds) for holds in self.state.holds]
 
     @property
     def watchdog_deadline(self):

@@ -16,6 +16,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from hasel_ros.hardware.backend import SimulatedBackend
@@ -207,3 +208,61 @@ def test_a_guard_bank_holds_and_refuses_a_set_together():
     assert bank.update(0.4) == [1.0, 0.0, 3.0]
     bank.shutdown()
     assert bank.update(0.5) == [0.0, 0.0, 0.0]
+
+
+def guard_states(guards):
+    """Return what each guard shows: output, target, probe, trip, holds and counters."""
+    return [(g.output, g.target, g.probe, g.watchdog_tripped, g.holds, g.watchdog_deadline,
+             g.counters) for g in guards]
+
+
+@pytest.mark.parametrize('slew_rate', [0.0, 2e5])
+@pytest.mark.parametrize('command_timeout', [0.05, None])
+def test_a_guard_bank_updates_its_joints_as_separate_guards_would(slew_rate, command_timeout):
+    """The bank's one pass over its joints gives what each VoltageGuard gives, step by step."""
+    limits = GuardLimits(max_voltage=5000.0, command_timeout=command_timeout,
+                         slew_rate=slew_rate)
+    count, random = 4, np.random.default_rng(7)
+    bank, separate = GuardBank(limits, count), [VoltageGuard(limits) for _ in range(count)]
+    now = 0.0
+    for _ in range(3000):
+        now += float(random.choice([1e-3, 1e-3, 1e-3, 0.03, 0.1]))
+        action, joint = random.integers(16), int(random.integers(count))  # > 10: none
+        voltages = (random.uniform(-7000.0, 7000.0, count).round(1)).tolist()
+        if action < 4:
+            assert bank.command(voltages, now) == [
+                g.counters.last_refusal for g, v in zip(separate, voltages)
+                if not g.command(v, now)]
+        elif action == 4:
+            assert bank[joint].command(voltages[0], now) == separate[joint].command(
+                voltages[0], now)
+        elif action == 5:
+            assert bank[joint].stop(now) == separate[joint].stop(now)
+        elif action in (6, 7):
+            reason = ('a', 'b')[action - 6]
+            target = [bank[joint]] if random.integers(2) else bank
+            for g in target:
+                g.hold(reason)
+            for g in (separate if target is bank else [separate[joint]]):
+                g.hold(reason)
+        elif action == 8:
+            reason = ('a', 'b')[int(random.integers(2))]
+            bank.release(reason)
+            for g in separate:
+                g.release(reason)
+        elif action == 9:
+            limits = GuardLimits(float(random.choice([2000.0, 5000.0])), command_timeout,
+                                 slew_rate)
+            bank.set_limits(limits)
+            for g in separate:
+                g.set_limits(limits)
+        probes = (random.choice([0.0, 500.0, math.nan], count).tolist() if action == 10
+                  else None)
+        trips = sum(g.counters.watchdog_trips for g in separate)
+        expected = [g.update(now, p) for g, p in zip(separate, probes or [0.0] * count)]
+        assert bank.update(now, probes) == expected
+        assert bank.tripped == sum(g.counters.watchdog_trips for g in separate) - trips
+        assert guard_states(bank) == guard_states(separate)
+        assert bank.holds == GuardBank.of(separate).holds
+    bank.shutdown()
+    assert bank.update(now + 1.0) == [0.0] * count and not bank[0].command(1.0, now + 1.0)
