@@ -14,6 +14,7 @@
 
 """Reading recordings: CSV files and rosbag2 bags (MCAP, sqlite3, bare files)."""
 
+from array import array
 import math
 import os
 from types import SimpleNamespace
@@ -339,5 +340,10 @@ def test_joint_entry_and_index_read_each_joint_of_a_message():
     assert index.indices(message) == [1, None, 0]
     assert recording.joint_entry(message, 1, missing=None) == (3.0, 0.2, None, 6.0)
     assert recording.joint_entry(message, 0) == (3.0, 0.1, 1.0, 5.0)
+    assert recording.joint_arrays(message, missing=None) == (3.0, [0.1, 0.2], [1.0, None],
+                                                             [5.0, 6.0])
+    message.position = array('d', [0.1, 0.2, 0.3])  # longer than the names: cut to them
+    assert recording.joint_arrays(message)[1] == [0.1, 0.2]
+    message.position = [0.1, 0.2]
     message.name = ['c', 'b']                       # other names: looked up again
     assert index.indices(message) == [1, 0, None]

@@ -304,6 +304,8 @@ def eta_mu_for_damping(actuator, damping):
 
 def with_flags(cycle, *flags):
     """Return ``cycle`` with the FLAG_* ``flags`` added (kept sorted, each once)."""
+    if set(flags) <= set(cycle.flags):
+        return cycle                    # nothing new (a flag a sample repeats)
     return replace(cycle, flags=tuple(sorted(set(cycle.flags) | set(flags))))
 
 

@@ -176,7 +176,7 @@ def joint_sample(message, joint_name):
 
     None if the message has no such joint; NaN for a value whose array is
     too short.  Works for rclpy and rosbags messages alike; the offline
-    reader takes samples this way, and the nodes with joint_entry, so all
+    reader takes samples this way, and the observer with joint_arrays, so all
     read the interface contract the same way.
     """
     names = list(message.name)
@@ -184,6 +184,26 @@ def joint_sample(message, joint_name):
         return None
     time, stroke, _, voltage = joint_entry(message, names.index(joint_name))
     return time, voltage, stroke
+
+
+def joint_arrays(message, missing=math.nan):
+    """
+    Return (stamp s, positions, velocities, efforts) of a JointState message, read once.
+
+    Each is a list of floats with one value per name; ``missing`` stands for
+    the values that an array too short lacks.  A node that takes every joint
+    of a message reads it this way, not entry by entry (joint_entry).
+    """
+    count = len(message.name)
+    return (stamp_seconds(message.header.stamp),
+            *(_column(values, count, missing)
+              for values in (message.position, message.velocity, message.effort)))
+
+
+def _column(values, count, missing):
+    """Return the first ``count`` of ``values`` as floats, ``missing`` for those it lacks."""
+    column = list(map(float, values[:count]))
+    return column + [missing] * (count - len(column))
 
 
 def joint_entry(message, index, missing=math.nan):

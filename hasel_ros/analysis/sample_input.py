@@ -69,6 +69,8 @@ class StrainSample(NamedTuple):
     """FLAG_* of the samples dropped since the accepted sample before."""
 
 
+_NO_FLAGS = frozenset()
+
 CLOCK_RESTART = None
 """In push()'s output: the clock went back; close the cycle before the Samples after it."""
 
@@ -131,8 +133,7 @@ class SampleInput:
         edge = self._on is not None and on != self._on
         self._on = on
         sample = StrainSample(time, voltage, stroke / self._rest_length, on, gap,
-                              frozenset(self._dropped))
-        self._dropped.clear()
+                              self._take_flags())
         if self._smoother is None:
             return [sample]
         ready = self._smoother.flush() if edge or gap else []
@@ -147,9 +148,16 @@ class SampleInput:
         if on == self._on:
             return []
         self._on, self._last_time = on, time
-        edge = StrainSample(time, voltage, math.nan, on, False, frozenset(self._dropped))
-        self._dropped.clear()
+        edge = StrainSample(time, voltage, math.nan, on, False, self._take_flags())
         return self.flush() + [edge]
+
+    def _take_flags(self):
+        """Return the flags of the samples dropped since the last one passed on; forget them."""
+        if not self._dropped:
+            return _NO_FLAGS
+        flags = frozenset(self._dropped)
+        self._dropped.clear()
+        return flags
 
     def _is_on(self, voltage):
         """Whether ``voltage`` (V) is on: the on-level turns it on, the off-level off."""

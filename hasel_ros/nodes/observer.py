@@ -61,7 +61,7 @@ from hasel_ros.analysis.cycle_analysis import (
     CycleAnalyzer,
     filter_window_samples,
 )
-from hasel_ros.analysis.recording import joint_entry, JointIndex
+from hasel_ros.analysis.recording import joint_arrays, JointIndex
 from hasel_ros.config import paramfile
 from hasel_ros.config.node_settings import OBSERVER, PER_JOINT
 from hasel_ros.model import charging, prediction
@@ -526,14 +526,14 @@ class ObserverNode(Node):
 
     def _on_joint_states(self, message):
         indices = self._index.indices(message)
+        stamp, strokes, _, voltages = joint_arrays(message)
         strains = []
         for joint, index in zip(self._joints, indices):
             if index is None:
                 joint.missed(message.name)
                 strains.append(math.nan)
                 continue
-            stamp, stroke, _, voltage = joint_entry(message, index)
-            sample = (stamp, voltage, stroke)
+            sample = (stamp, voltages[index], strokes[index])
             if self._identification is not None:
                 self._identification.samples.append(sample)
             strains.append(joint.feed(sample))
@@ -541,10 +541,10 @@ class ObserverNode(Node):
             self._strains_publisher.publish(Float64MultiArray(data=array('d', strains)))
 
     def _on_electrical_states(self, message):
+        stamp, capacitances, _, _ = joint_arrays(message)
         for joint, index in zip(self._joints, self._index.indices(message)):
             if index is not None:
-                stamp, capacitance, _, _ = joint_entry(message, index)
-                joint.feed_capacitance(stamp, capacitance)
+                joint.feed_capacitance(stamp, capacitances[index])
 
     def _on_identify(self, _request, response):
         """Start the fit of the last statistics_cycles cycles in a worker thread."""
