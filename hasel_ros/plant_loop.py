@@ -559,11 +559,11 @@ def offer_control(control, guards, sample_time, readings, sensing=None):
                            [output - probe for output, probe in zip(guards.outputs,
                                                                     guards.probes)],
                            guards.held)
-    for guard, output, since in zip(guards, outputs, control.command_times()):
+    times = control.command_times()
+    guards.command_each([None if output is STOP else output for output in outputs], times)
+    for guard, output, since in zip(guards, outputs, times):
         if output is STOP:
             guard.stop(since)
-        elif output is not None:
-            guard.command(output, since)
 
 
 def _disarmed_after(backend, error):

@@ -492,18 +492,41 @@ class GuardBank:
             reason = (f'non-finite or non-numeric command {bad[0]!r}' if len(voltages) == 1
                       else f'non-finite or non-numeric command {bad[0]!r} in {voltages!r}')
             return [reason for guard in self.guards if not guard.refuse(reason)]
-        state, top = self.state, self.limits.max_voltage
-        if state is None or any(state.holds) or any(state.shut_down) or not all(
-                -top <= voltage <= top for voltage in voltages):
+        if not self._accepts_all(voltages):
             return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
                     if not guard.command(voltage, now)]
+        state, count = self.state, len(voltages)
         for counters in state.counters:           # each accepted as VoltageGuard.command
             counters.accepted += 1
-        count = len(voltages)
         state.stop[:] = state.stop_now[:] = state.watchdog_tripped[:] = [False] * count
         state.target[:] = [float(voltage) for voltage in voltages]
         state.last_command_time[:] = [now] * count
         return []
+
+    def command_each(self, voltages, times):
+        """
+        Offer joint i voltages[i] (V; None: nothing) received at times[i] (s); return refusals.
+
+        Each is taken as its VoltageGuard's command() takes it.
+        """
+        offered = [(index, voltage, now) for index, (voltage, now)
+                   in enumerate(zip(voltages, times)) if voltage is not None]
+        if not self._accepts_all([voltage for _, voltage, _ in offered]):
+            return [self.guards[index].counters.last_refusal for index, voltage, now in offered
+                    if not self.guards[index].command(voltage, now)]
+        state = self.state
+        for index, voltage, now in offered:     # accepted as VoltageGuard.command
+            state.counters[index].accepted += 1
+            state.stop[index] = state.stop_now[index] = state.watchdog_tripped[index] = False
+            state.target[index] = float(voltage)
+            state.last_command_time[index] = now
+        return []
+
+    def _accepts_all(self, voltages):
+        """Whether every guard of its own state takes ``voltages`` (V) as they are, unclamped."""
+        state, top = self.state, self.limits.max_voltage
+        return state is not None and not any(state.holds) and not any(state.shut_down) and all(
+            is_finite_number(voltage) and -top <= voltage <= top for voltage in voltages)
 
     def command_some(self, voltages, now):
         """Offer {joint index: voltage V} at ``now`` (s); return the refusals' reasons."""

@@ -227,7 +227,7 @@ def test_a_guard_bank_updates_its_joints_as_separate_guards_would(slew_rate, com
     now = 0.0
     for _ in range(3000):
         now += float(random.choice([1e-3, 1e-3, 1e-3, 0.03, 0.1]))
-        action, joint = random.integers(16), int(random.integers(count))  # > 10: none
+        action, joint = random.integers(16), int(random.integers(count))  # > 11: none
         voltages = (random.uniform(-7000.0, 7000.0, count).round(1)).tolist()
         if action < 4:
             assert bank.command(voltages, now) == [
@@ -238,6 +238,12 @@ def test_a_guard_bank_updates_its_joints_as_separate_guards_would(slew_rate, com
                 voltages[0], now)
         elif action == 5:
             assert bank[joint].stop(now) == separate[joint].stop(now)
+        elif action == 11:          # the plant's controller: some joints, each its own time
+            offered = [v if random.integers(3) else None for v in voltages]
+            times = [now - float(random.choice([0.0, 0.002])) for _ in range(count)]
+            assert bank.command_each(offered, times) == [
+                g.counters.last_refusal for g, v, t in zip(separate, offered, times)
+                if v is not None and not g.command(v, t)]
         elif action in (6, 7):
             reason = ('a', 'b')[action - 6]
             target = [bank[joint]] if random.integers(2) else bank
