@@ -432,7 +432,7 @@ class GuardBank:
         """Return the bank of existing VoltageGuards (a node's joints keep their own)."""
         bank = cls.__new__(cls)
         bank.guards = list(guards)
-        bank.state = None
+        bank.state, bank._tripped = None, 0
         return bank
 
     def __len__(self):
@@ -535,16 +535,19 @@ class GuardBank:
 
     def update(self, now, probes=None):
         """Return each guard's voltage to apply from ``now`` (s) on, V (``probes``: V each)."""
-        if self.state is None:
-            if probes is None:
-                return [guard.update(now) for guard in self.guards]
-            return [guard.update(now, probe) for guard, probe in zip(self.guards, probes)]
-        return self.state.update(self._limits, now, probes)
+        if self.state is not None:
+            return self.state.update(self._limits, now, probes)
+        tripped = [guard.watchdog_tripped for guard in self.guards]
+        outputs = [guard.update(now, probe) for guard, probe
+                   in zip(self.guards, [0.0] * len(self.guards) if probes is None else probes)]
+        self._tripped = sum(guard.watchdog_tripped and not before
+                            for guard, before in zip(self.guards, tripped))
+        return outputs
 
     @property
     def tripped(self):
-        """Guards whose watchdog the last update() tripped (a bank of its own guards only)."""
-        return self.state.tripped
+        """Guards whose watchdog the last update() tripped."""
+        return self.state.tripped if self.state is not None else self._tripped
 
     @property
     def outputs(self):

@@ -272,3 +272,12 @@ def test_a_guard_bank_updates_its_joints_as_separate_guards_would(slew_rate, com
         assert bank.holds == GuardBank.of(separate).holds
     bank.shutdown()
     assert bank.update(now + 1.0) == [0.0] * count and not bank[0].command(1.0, now + 1.0)
+
+
+def test_a_bank_of_separate_guards_counts_the_trips_of_its_update():
+    limits = GuardLimits(max_voltage=5000.0, command_timeout=0.5)
+    bank = GuardBank.of([VoltageGuard(limits) for _ in range(3)])
+    assert bank.command([1.0, 2.0, 3.0], 0.0) == []
+    assert bank[2].command(3.0, 0.4)
+    assert bank.update(0.6, [0.0, 0.0, 10.0]) == [0.0, 0.0, 13.0] and bank.tripped == 2
+    assert bank.update(0.7) == [0.0, 0.0, 3.0] and bank.tripped == 0
