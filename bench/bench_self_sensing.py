@@ -15,7 +15,8 @@
 """
 Benchmark of capacitive self-sensing (issues 25, 35): accuracy, drift, contacts, closed loop, cost.
 
-    python bench/bench_self_sensing.py [--seeds 3] [--quick] [--parts accuracy,cost,...]
+    python bench/bench_self_sensing.py [--seeds 3] [--first-seed 0] [--quick]
+        [--parts accuracy,cost,...] [--model-errors] [--estimator model|charge]
 
 The rig: the Fig. 3 actuators behind a series resistance of 20 MOhm (an
 amplifier's output and its cable), their current monitor with a noise of
@@ -64,6 +65,7 @@ from hasel_ros.analysis.cycle_analysis import AnalysisSettings, analyze  # noqa:
 from hasel_ros.config.node_settings import PLANT_CONTROL_NAMES  # noqa: E402
 from hasel_ros.config.paramfile import load_parameters, preset_path  # noqa: E402
 from hasel_ros.control import waveforms  # noqa: E402
+from hasel_ros.control.feedback import lagged_gains  # noqa: E402
 from hasel_ros.control.joint_control import JointControl, Setpoints  # noqa: E402
 from hasel_ros.hardware.backend import SimulatedBackend  # noqa: E402
 from hasel_ros.hardware.sensor import CurrentMonitor  # noqa: E402
@@ -117,23 +119,48 @@ REST = 1.5
 """s at 0 V before the signal: the monitor's offset is measured there."""
 
 
+MODEL_ERRORS = [(name, factor) for name in ('viscosity', 'load_mass', 'relative_permittivity')
+                for factor in (0.8, 1.2)]
+"""--model-errors: the plant's parameter and its factor against the model that senses."""
+
+MODEL_ERROR = None
+"""The plant's (parameter, factor) against the model of self-sensing and control (None: none)."""
+
+OBSERVER = True
+"""Whether self-sensing takes the drive pair's strain from its model observer (--estimator)."""
+
+
+def model(preset):
+    """Return the parameters of ``preset`` behind the rig's R: the model that senses."""
+    return dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
+
+
+def plant(preset):
+    """Return the PouchStack of the plant: the model, MODEL_ERROR's parameter off by its factor."""
+    values = model(preset)
+    if MODEL_ERROR is not None:
+        name, factor = MODEL_ERROR
+        values[name] *= factor
+    return PouchStack.from_mapping(values)
+
+
 def rig(preset, seed, probe=None, electrode=None):
     """
-    Return (stack, backend, SelfSensing) of ``preset`` behind the rig's R and monitor.
+    Return (the plant's stack, backend, SelfSensing) of ``preset`` behind the rig's R and monitor.
 
     ``electrode``: a SensingElectrode (None: the drive pair senses); its
     monitor carries the probe's current alone, so its full scale is the
-    probe's amplitude over the strip's resistance.
+    probe's amplitude over the strip's resistance.  Self-sensing has the
+    model's stack, the backend the plant's (off by MODEL_ERROR).
     """
-    values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
-    stack = PouchStack.from_mapping(values)
+    stack, actual = PouchStack.from_mapping(model(preset)), plant(preset)
     full_scale = (stack.pouch.amplitude / RESISTANCE if electrode is None
                   else probe.amplitude / electrode.resistance_of(stack.pouch))
     monitor = CurrentMonitor(NOISE * full_scale, OFFSET * full_scale, seed=seed)
-    backend = SimulatedBackend(stack.pouch, monitors=monitor, electrodes=[electrode])
+    backend = SimulatedBackend(actual.pouch, monitors=monitor, electrodes=[electrode])
     calibration = Calibration() if electrode is None else electrode.calibration()
-    return stack, backend, SelfSensing(stack, PERIOD, calibration, probe=probe,
-                                       electrode=electrode)
+    return actual, backend, SelfSensing(stack, PERIOD, calibration, probe=probe,
+                                        electrode=electrode, observer=OBSERVER)
 
 
 def signal(preset, kind, seconds=None, cycles=4, rest=REST):
@@ -198,7 +225,7 @@ def accuracy(seeds):
         for kind in ('square', 'sine'):
             for probe in (None, PROBES[preset]):
                 rows = []
-                for seed in range(seeds):
+                for seed in seeds:
                     stack, times, voltages, true, sensed, _ = sense(preset, kind, seed,
                                                                     probe=probe)
                     e_eq = stack.pouch.equilibrium_strain()
@@ -260,7 +287,7 @@ def electrode(seeds):
                                                                   (strip, probe))]
         without, driven, probed = (h.mean() for h in held)
         rows = []
-        for seed in range(seeds):
+        for seed in seeds:
             stack, times, voltages, true, sensed, _ = sense(
                 preset, 'square', seed, probe=probe, electrode=strip, rest=SEPARATE_REST)
             after = times >= SEPARATE_REST
@@ -281,8 +308,7 @@ def electrode(seeds):
 
 def held_strain(preset, strip=None, probe=None, seconds=10.0):
     """Return the model's strain, the last 2 s of a hold at the amplitude (a probe on a strip)."""
-    values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
-    stack = PouchStack.from_mapping(values)
+    stack = plant(preset)
     backend = SimulatedBackend(stack.pouch, electrodes=[strip])
     backend.apply(stack.pouch.amplitude)
     strains = []
@@ -312,7 +338,7 @@ def contacts(seeds, cycles):
     print('contacts (goal: none in 100 unchanged cycles; a 20 % load flagged within 3 cycles)')
     for preset in PRESETS:
         frequency = load_parameters(preset_path(preset))['frequency']
-        for seed in range(seeds):
+        for seed in seeds:
             alarms = len(detect(preset, seed, cycles, None))
             load_at = REST + 25.25 / frequency     # after the baseline's MIN_BASELINE holds
             events = detect(preset, seed, 32, load_at)
@@ -344,7 +370,7 @@ def closed_loop(seeds):
         for feedback, probe, pair in (('capacitance', None, None),
                                       ('capacitance', PROBES[preset], None),
                                       ('capacitance', on_strip, strip), ('stroke', None, None)):
-            for seed in range(seeds if feedback == 'capacitance' else 1):
+            for seed in (seeds if feedback == 'capacitance' else seeds[:1]):
                 strains, t_rise = step_on_capacitance(preset, seed, 0.03, feedback, probe, pair)
                 parts = []
                 for start in (0.0, 4.0):
@@ -374,8 +400,9 @@ def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=No
     after REST s at rest (SEPARATE_REST with a ``strip``); the ``probe``
     (Probe or None) goes through the guard, onto the strip if there is one.
     """
-    values = dict(load_parameters(preset_path(preset)), series_resistance=RESISTANCE)
-    stack, backend, sensing = rig(preset, seed, probe, strip)
+    values = model(preset)
+    stack = PouchStack.from_mapping(values)
+    backend, sensing = rig(preset, seed, probe, strip)[1:]
     rest = REST if strip is None else SEPARATE_REST
     limits = GuardLimits(max_voltage=MAX_VOLTAGE, command_timeout=0.5, slew_rate=0.0)
     loop = PlantLoop(('j',), limits, round(PERIOD * 1e9), _Quiet(),
@@ -383,10 +410,12 @@ def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=No
     loop.configure(backend, limits.max_voltage)
     settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
                     max_voltage=limits.max_voltage)
+    t_rise = predict(stack.model_pouch).t_rise
+    if strip is not None:               # the lock-in's lag sets the loop's bandwidth
+        settings.update(lagged_gains(t_rise, sensing.lock_in.lag))
     loop.control = JointControl([stack], [settings], 0.5, PERIOD)
     loop.sensing = JointSensing([sensing], [feedback == 'capacitance'])
     loop.activate()
-    t_rise = predict(stack.model_pouch).t_rise
     strains = []
     for index in range(round((rest + 6.0) / PERIOD)):
         since = index * PERIOD - rest
@@ -421,7 +450,7 @@ def cost():
         probes = np.zeros(len(times)) if probe is None else probe.voltage(times)
         best = math.inf
         for _ in range(3):
-            sensing = SelfSensing(stack, PERIOD, probe=probe)
+            sensing = SelfSensing(stack, PERIOD, probe=probe, observer=OBSERVER)
             start = time.perf_counter()
             for voltage, current, own in zip(voltages.tolist(), currents, probes.tolist()):
                 sensing.update(voltage + own, current, own)
@@ -438,30 +467,40 @@ PARTS = ('accuracy', 'probe_cost', 'electrode', 'drift', 'contacts', 'closed_loo
 
 def main():
     """Run the parts; --quick: one seed, 30 unchanged contact cycles, a 1-minute hold."""
-    global NOISE
+    global NOISE, MODEL_ERROR, OBSERVER
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seeds', type=int, default=3)
+    parser.add_argument('--first-seed', type=int, default=0)
     parser.add_argument('--quick', action='store_true')
     parser.add_argument('--noise', type=float, default=NOISE,
                         help="the monitor's noise, share of its full scale (default 0.01)")
     parser.add_argument('--parts', default=','.join(PARTS),
                         help='the parts to run, comma-separated (default: all of '
                         f'{",".join(PARTS)})')
+    parser.add_argument('--model-errors', action='store_true',
+                        help='run the parts once per plant parameter off from the model by '
+                        '+-20 %% (viscosity, load_mass, relative_permittivity)')
+    parser.add_argument('--estimator', choices=('model', 'charge'), default='model',
+                        help="the drive pair's strain: the model observer (default) or the "
+                        "charge estimator's")
     args = parser.parse_args()
     parts = args.parts.split(',')
     unknown = sorted(set(parts) - set(PARTS))
     if unknown:
         parser.error(f'unknown parts {", ".join(unknown)}; choose from {", ".join(PARTS)}')
-    NOISE = args.noise
-    seeds = 1 if args.quick else args.seeds
+    NOISE, OBSERVER = args.noise, args.estimator == 'model'
+    seeds = range(args.first_seed, args.first_seed + (1 if args.quick else args.seeds))
     runs = {'accuracy': lambda: accuracy(seeds), 'probe_cost': probe_cost,
             'electrode': lambda: electrode(seeds),
             'drift': lambda: drift(1.0 if args.quick else 10.0),
             'contacts': lambda: contacts(seeds, 30 if args.quick else 100),
             'closed_loop': lambda: closed_loop(seeds), 'cost': cost}
-    for part in PARTS:
-        if part in parts:
-            runs[part]()
+    for MODEL_ERROR in (MODEL_ERRORS if args.model_errors else [None]):
+        if MODEL_ERROR is not None:
+            print(f"--- the plant's {MODEL_ERROR[0]} x {MODEL_ERROR[1]:g} against the model")
+        for part in PARTS:
+            if part in parts:
+                runs[part]()
 
 
 if __name__ == '__main__':

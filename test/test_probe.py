@@ -152,7 +152,7 @@ def test_the_lock_in_on_the_model_at_rest_gives_the_rest_capacitance():
     actuator = Actuator.from_mapping(dict(load_parameters(preset_path('fig3_viscous')),
                                           series_resistance=RESISTANCE))
     backend = SimulatedBackend(actuator)
-    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=PROBE)
+    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=PROBE, observer=False)
     for k in range(1000):
         current = backend.read(k * PERIOD).current
         sensing.measure(current)
@@ -287,7 +287,8 @@ def test_a_saturated_monitor_gives_no_capacitance_and_empties_the_lock_in():
                                           series_resistance=RESISTANCE))
     full_scale = 1e-4
     backend = SimulatedBackend(actuator, monitors=CurrentMonitor(1e-8, 0.0, full_scale))
-    sensing = SelfSensing(PouchStack(actuator), PERIOD, full_scale=full_scale, probe=PROBE)
+    sensing = SelfSensing(PouchStack(actuator), PERIOD, full_scale=full_scale, probe=PROBE,
+                          observer=False)
     results, lock_ins = [], []
     for k in range(3000):
         t = k * PERIOD
@@ -310,13 +311,13 @@ def test_a_saturated_monitor_gives_no_capacitance_and_empties_the_lock_in():
 
 
 def sensed_fall(probe, seed=2):
-    """Return (times, voltages, true strain, sensed strain, e_eq) of a viscous cycle on the rig."""
+    """Return (times, voltages, true strain, the charge's strain, e_eq) of a viscous cycle."""
     actuator = Actuator.from_mapping(dict(load_parameters(preset_path('fig3_viscous')),
                                           series_resistance=RESISTANCE))
     peak = actuator.amplitude / RESISTANCE
     backend = SimulatedBackend(actuator, monitors=CurrentMonitor(0.01 * peak, 0.005 * peak,
                                                                  seed=seed))
-    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=probe)
+    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=probe, observer=False)
     guard = VoltageGuard(GuardLimits(10000.0))
     times = np.arange(round(6.0 / PERIOD)) * PERIOD
     voltages = np.where((times >= 1.5) & (times < 3.5), actuator.amplitude, 0.0)

@@ -199,13 +199,17 @@ def test_an_ideal_source_cannot_be_self_sensed(viscous):
 # self-sensing on the model -------------------------------------------------------------
 
 
-def sensed_square(actuator, calibration=Calibration(), cycles=4, seed=3):
-    """Return (true strain, sensed strain) of a square wave with a noisy, offset monitor."""
+def sensed_square(actuator, calibration=Calibration(), cycles=4, seed=3, observer=False):
+    """
+    Return (true strain, sensed strain) of a square wave with a noisy, offset monitor.
+
+    ``observer``: the strain of the model observer (else the charge's).
+    """
     rig = actuator.with_values(series_resistance=RESISTANCE)
     peak = actuator.amplitude / RESISTANCE
     backend = SimulatedBackend(rig, monitors=CurrentMonitor(0.01 * peak, 0.005 * peak,
                                                             seed=seed))
-    sensing = SelfSensing(PouchStack(rig), PERIOD, calibration)
+    sensing = SelfSensing(PouchStack(rig), PERIOD, calibration, observer=observer)
     times = np.arange(int((1.5 + cycles / 0.25) / PERIOD)) * PERIOD
     on = (times > 1.5) & (((times - 1.5) % 4.0) < 2.0)
     sign = np.where(((times - 1.5) // 4.0) % 2 == 1, -1.0, 1.0)

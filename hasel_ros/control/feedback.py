@@ -182,6 +182,30 @@ def autotune(actuator, strains=AUTOTUNE_STRAINS, bandwidth=1.0):
             'integral_gain': pole ** 3 / (omega * omega)}
 
 
+LAG_PHASE = 0.1
+"""rad of phase that lagged_gains() lets the measurement's lag take at the loop's poles."""
+
+
+def lagged_gains(rise_time, lag):
+    """
+    Return the gains (CONTROL_SETTINGS names) of a loop whose measurement lags by ``lag`` s.
+
+    The actuator behind its resistance as a first-order lag of the model's
+    ``rise_time`` (s, 10 to 90 %: tau = t_R / ln 9) on the deviation, which
+    the feedforward's S normalizes to a unit gain: with u = kp e + ki
+    integral of e, the closed loop's characteristic polynomial is tau s^2 +
+    (1 + kp) s + ki.  Its two roots go to -p, p = LAG_PHASE / lag, where the
+    lag costs LAG_PHASE of phase: kp = 2 p tau - 1 (at least 0), ki = p^2 tau.
+    """
+    if not (math.isfinite(lag) and lag > 0.0):
+        raise ValueError(f'the measurement lag must be finite and > 0, got {lag!r} s')
+    if not (math.isfinite(rise_time) and rise_time > 0.0):
+        raise ValueError(f'the rise time must be finite and > 0, got {rise_time!r} s')
+    tau, pole = rise_time / math.log(9.0), LAG_PHASE / lag
+    return {'proportional_gain': max(2.0 * pole * tau - 1.0, 0.0), 'derivative_gain': 0.0,
+            'integral_gain': pole * pole * tau}
+
+
 def closed_loop_poles(actuator, proportional_gain, integral_gain, derivative_gain,
                       strains=AUTOTUNE_STRAINS):
     """

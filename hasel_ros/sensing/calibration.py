@@ -110,7 +110,7 @@ def fit_calibration(stack, times, voltages, currents, strokes, full_scale=math.i
     period = float(np.median(np.diff(times))) if times.size > 1 else math.nan
     if not (math.isfinite(period) and period > 0.0):
         raise ValueError(f'the sample period (the median interval) is {period!r} s, not > 0')
-    sensing = SelfSensing(stack, period, full_scale=full_scale)
+    sensing = SelfSensing(stack, period, full_scale=full_scale, observer=False)
     samples, capacitance, error = _settled_holds(sensing, voltages, currents)
     block = sensing.estimator.block_samples
     strain = np.array([_mean(strokes[max(k - block + 1, 0):k + 1]) for k in samples])

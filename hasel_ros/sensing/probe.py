@@ -283,6 +283,11 @@ class LockIn:
         self.filled = min(self.filled + 1, self.samples)
 
     @property
+    def lag(self):
+        """S by which the estimate lags the window's last sample: the phasor's time in it."""
+        return (1.0 - EVALUATED_AT) * 0.5 * (self.samples - 1) * self.period
+
+    @property
     def full(self):
         """Whether the window holds a whole analysis window of samples."""
         return self.filled == self.samples

@@ -44,6 +44,7 @@ from hasel_ros.model.charging import CannotMove, time_scale
 from hasel_ros.sensing.capacitance_map import Calibration, CapacitanceMap
 from hasel_ros.sensing.charge_estimator import ChargeEstimator, Estimate, SensingCircuit
 from hasel_ros.sensing.electrode import electrode_of
+from hasel_ros.sensing.model_observer import ModelObserver
 from hasel_ros.sensing.probe import LockIn
 from hasel_ros.sensing.settings import SENSING_SETTINGS
 
@@ -140,13 +141,7 @@ def sensing_circuit(stack, capacitance_map, full_scale=math.inf):
     rest_voltage = REST_MARGIN * model.voltage_for_phi(geometry.PHI_ZIPPING_THRESHOLD)
     if math.isfinite(leakage):
         rest_voltage *= (leakage + resistance) / leakage
-    try:
-        times = prediction.predict(model)
-        rise, fall = times.t_rise, times.t_fall
-    except (prediction.OutsideModelRange, CannotMove):
-        rise = fall = math.nan
-    if not (math.isfinite(rise) and math.isfinite(fall)):
-        rise = fall = time_scale(model)
+    rise, fall = rise_and_fall(model)
     return SensingCircuit(
         series_resistance=resistance, leakage_resistance=leakage,
         current_limit=pouch.current_limit or math.inf, rest_voltage=rest_voltage,
@@ -156,11 +151,23 @@ def sensing_circuit(stack, capacitance_map, full_scale=math.inf):
         quiet_time=max(MIN_QUIET, QUIET_RISE * rise), rest_time=REST_FALLS * fall)
 
 
+def rise_and_fall(model):
+    """Return the model's (t_R, t_F), s: the prediction's, else the model's time scale for both."""
+    try:
+        times = prediction.predict(model)
+        rise, fall = times.t_rise, times.t_fall
+    except (prediction.OutsideModelRange, CannotMove):
+        rise = fall = math.nan
+    if not (math.isfinite(rise) and math.isfinite(fall)):
+        rise = fall = time_scale(model)
+    return rise, fall
+
+
 class SelfSensing:
     """One joint's strain from its amplifier's voltage and current, sample by sample."""
 
     def __init__(self, stack, period, calibration=Calibration(), full_scale=math.inf,
-                 tolerance=TOLERANCE, probe=None, bandwidth=0.0, electrode=None):
+                 tolerance=TOLERANCE, probe=None, bandwidth=0.0, electrode=None, observer=True):
         """
         ``stack``: the joint (PouchStack); ``period``: the sample period, s.
 
@@ -173,7 +180,9 @@ class SelfSensing:
         the current monitor's, which the lock-in divides out; ``electrode``
         (hasel_ros.sensing.electrode.SensingElectrode, None: the drive pair)
         a separate sensing pair, which the probe alone drives (ValueError
-        without a probe).
+        without a probe).  ``observer``: the drive pair's strain from the
+        ModelObserver (the estimator then measures the monitor's offset and
+        noise at rests); False: from the estimator's charge (and the lock-in).
         """
         if not (math.isfinite(tolerance) and tolerance > 0.0):
             raise ValueError(f'sensing tolerance must be finite and > 0, got {tolerance!r}')
@@ -192,11 +201,15 @@ class SelfSensing:
                 settle_time=max(SETTLE_RC * resistance * self.map.zipped, circuit.rest_time),
                 freeze_time=FREEZE_RC * resistance * self.map.zipped)
         self.estimator = ChargeEstimator(circuit, period)
+        self.observer = (ModelObserver(stack, period, rise_and_fall(stack.model_pouch)[0],
+                                       calibration.gain)
+                         if observer and electrode is None else None)
+        """The drive pair's ModelObserver (None: a strip, or the charge's strain)."""
         self.tolerance = float(tolerance)
         self.probe = probe
-        self.lock_in = (None if probe is None
+        self.lock_in = (None if probe is None or self.observer is not None
                         else LockIn(probe.frequency, probe.window, period, bandwidth))
-        """The probe's LockIn (None without a probe)."""
+        """The probe's LockIn (None without a probe, or with the observer)."""
         self.latest = None
         """The SensedStrain of the last sample (None before the first)."""
         self.lock_in_latest = None
@@ -206,6 +219,8 @@ class SelfSensing:
     def reset(self):
         """Forget the charge (no strain until the next rest) and the lock-in's window."""
         self.estimator.reset()
+        if self.observer is not None:
+            self.observer.reset()
         self.latest = self.lock_in_latest = None
         self._voltage = self._probe_voltage = math.nan   # V, held since the last sample
         self._model_pouch = [0.0, 0.0]  # V on the model's pouches: the drive's, the probe's
@@ -225,6 +240,8 @@ class SelfSensing:
         """
         drive = float(voltage) - float(probe)
         self.estimator.drive(drive)
+        if self.observer is not None:
+            self.observer.drive(float(voltage))
         if self.electrode is not None:
             voltage = probe
         self._voltage, self._probe_voltage = float(voltage), float(probe)
@@ -240,6 +257,9 @@ class SelfSensing:
 
         ``interval``: s since the last sample (default: the period).
         """
+        if self.observer is not None:
+            self.latest = self._observe(current, interval)
+            return self.latest
         if self.probe is None:
             self.latest = self.sense(self.estimator.measure(current, interval))
             return self.latest
@@ -265,6 +285,34 @@ class SelfSensing:
             if self.estimator.resting:  # the pouch rests: the model's capacitance is known
                 self._capacitance = self.map.rest
         return self.latest
+
+    def _observe(self, current, interval):
+        """
+        Return the observer's SensedStrain of one sample's monitored ``current`` (A).
+
+        The estimator takes the current (less the probe's, the model's) for
+        the monitor's offset and noise at rests; the observer the whole
+        current and voltage.  No strain before the noise is measured, nor at
+        a sample whose current is lost (the observer predicts over it).
+        """
+        estimator = self.estimator
+        probe_current = 0.0 if self.probe is None else self._model_currents(interval)[1]
+        in_range = abs(current) < estimator.circuit.full_scale     # False for NaN too
+        by_charge = estimator.measure(current - probe_current if in_range else current,
+                                      interval)
+        estimate = self.observer.measure(current if in_range else math.nan, estimator.offset,
+                                         estimator.noise, interval)
+        strain, error = self.observer.strain
+        slope = float(self.map.slope(strain))
+        estimate = estimate._replace(capacitance=float(self.map.capacitance(strain)),
+                                     capacitance_error=error * slope)
+        if self.probe is not None:
+            self._follow(estimate.capacitance, interval)
+        if not in_range or math.isnan(estimator.noise):
+            reason = (by_charge.reason or estimator.unknown_reason
+                      or "the monitor's noise is not measured yet (at a held rest)")
+            return SensedStrain(math.nan, math.nan, estimate._replace(reason=reason), reason)
+        return self.sense(estimate)
 
     def _follow(self, capacitance, interval):
         """Move the model's capacitance towards a measured one (F), MODEL_SMOOTHING's pace."""
