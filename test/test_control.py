@@ -30,7 +30,7 @@ import pytest
 
 from hasel_ros.config.paramfile import load_parameters, preset_path
 from hasel_ros.control import strain_control
-from hasel_ros.control.feedback import autotune, closed_loop_poles
+from hasel_ros.control.feedback import autotune, closed_loop_poles, LAG_PHASE, lagged_gains
 from hasel_ros.control.model_inversion import linearization
 from hasel_ros.control.strain_control import CONTROL_SETTINGS, StrainController
 from hasel_ros.model import geometry, prediction
@@ -382,6 +382,23 @@ def test_the_move_is_as_long_as_the_model_needs_or_as_asked(inertial, viscous):
                                                  **INERTIAL_GAINS)
     assert strains.max() < 1.05 * 0.05
     assert abs(voltages[0]) < inertial.voltage_for_phi(geometry.PHI_ZIPPING_THRESHOLD) * 1.1
+
+
+def test_lagged_gains_put_the_first_order_loops_double_root_where_the_lag_allows():
+    rise, lag = 0.53, 0.02
+    gains = lagged_gains(rise, lag)
+    tau = rise / math.log(9.0)
+    roots = np.roots([tau, 1.0 + gains['proportional_gain'], gains['integral_gain']])
+    assert roots == pytest.approx([-LAG_PHASE / lag] * 2, rel=1e-6)
+    # a longer lag, a slower loop: its gains fall, kp no lower than 0
+    slower = lagged_gains(rise, 4 * lag)
+    assert slower['integral_gain'] < gains['integral_gain']
+    assert slower['proportional_gain'] == 0.0 and slower['derivative_gain'] == 0.0
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match='lag'):
+            lagged_gains(rise, bad)
+    with pytest.raises(ValueError, match='rise time'):
+        lagged_gains(0.0, lag)
 
 
 def test_autotune_follows_the_linearized_model(inertial, viscous):

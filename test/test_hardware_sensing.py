@@ -175,23 +175,23 @@ def test_the_capacitance_through_the_pty_is_the_simulated_backends_estimate(emul
     # The emulator's current is the simulated backend's, noise and all (9 digits).
     assert current == pytest.approx(simulated_current[ticks], rel=1e-8, abs=1e-14)
 
-    # No capacitance, NaN, until the offset is measured at the held rest; with the
-    # voltage held, one; after the fall NaN again, until the pouch is at rest.
+    # No capacitance, NaN, until the offset is measured at the held rest; from then
+    # on one, with the voltage held and through the fall (the model observer's).
     settle = SETTLE_RC * RESISTANCE * capacitance_map.zipped      # then MIN_REST s of offset
     assert (ticks[np.argmax(valid)] - ticks[0]) / RATE >= settle + MIN_REST - 5.0 / RATE
     assert np.all(capacitance[valid] > 0.0)
     on = held == AMPLITUDE
     assert valid[on].all()
-    after = valid[np.nonzero(on)[0][-1] + 1:]
-    assert not after.all() and after[-1]
+    assert valid[np.nonzero(on)[0][-1] + 1:].all()
 
-    # The sensed strain follows the stroke sensor's (the model's stroke): within 3 %
-    # of the largest strain with the voltage on, everywhere within twice the largest
+    # The sensed strain follows the stroke sensor's (the model's stroke): within 5 %
+    # of the largest strain with the voltage on (the first rise after start-up, the
+    # observer's factors at their prior), everywhere within twice the largest
     # standard error that a sensed strain may have.
     largest = stroke[held > 0.0].max()
-    assert np.abs(sensed - stroke)[valid & (held > 0.0)].max() < 0.03 * largest
+    assert np.abs(sensed - stroke)[valid & (held > 0.0)].max() < 0.05 * largest
     assert np.abs(sensed - stroke)[valid].max() < 2.0 * TOLERANCE
-    assert sensed[on][-1] == pytest.approx(stack.pouch.equilibrium_strain(AMPLITUDE), rel=0.02)
+    assert sensed[on][-1] == pytest.approx(stack.pouch.equilibrium_strain(AMPLITUDE), rel=0.05)
 
     # And it is the simulated backend's estimate, sample for sample.
     expected = np.array([s.estimate.capacitance if s.valid else math.nan

@@ -146,4 +146,4 @@ def test_a_reset_puts_the_state_at_rest_and_keeps_the_learnt_factors():
     assert observer.strain[0] > 0.0 and observer.estimate().charge > 0.0
     observer.reset()
     assert observer.strain == (0.0, 0.0) and observer.estimate().charge == 0.0
-    assert np.array_equal(observer.factors, learnt) and learnt[1] > 1.05
+    assert observer.factors == pytest.approx(learnt, rel=1e-9) and learnt[1] > 1.05

@@ -40,18 +40,19 @@ RESISTANCE = 2e7
 PERIOD = 1e-3
 
 
-def sensed_rig(probe=None):
+def sensed_rig(probe=None, observer=True):
     """
     Sense 4 cycles of the viscous Fig. 3 actuator behind 20 MOhm, its monitor at 1 % noise.
 
-    The voltages go through a VoltageGuard, which adds the ``probe`` (Probe or None).
+    The voltages go through a VoltageGuard, which adds the ``probe`` (Probe or None);
+    ``observer``: the plant's model observer (else the charge and the lock-in).
     """
     values = {**load_parameters(preset_path('fig3_viscous')), 'series_resistance': RESISTANCE}
     actuator = Actuator.from_mapping(values)
     peak = actuator.amplitude / RESISTANCE
     backend = SimulatedBackend(actuator, monitors=CurrentMonitor(0.01 * peak, 0.005 * peak,
                                                                  seed=2))
-    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=probe)
+    sensing = SelfSensing(PouchStack(actuator), PERIOD, probe=probe, observer=observer)
     guard = VoltageGuard(GuardLimits(10000.0))
     times = np.arange(round((1.5 + 4 / 0.25) / PERIOD)) * PERIOD
     voltages = waveforms.square(times, actuator.amplitude, 0.25, start_delay=1.5, cycles=4)
@@ -71,7 +72,7 @@ def sensed_rig(probe=None):
 
 @pytest.fixture(scope='module')
 def rig():
-    """Return the viscous rig without a probe: today's charge alone."""
+    """Return the viscous rig without a probe, sensed by the model observer (the plant's)."""
     return sensed_rig()
 
 
@@ -158,7 +159,8 @@ def test_without_a_stroke_sensor_the_capacitance_is_the_strain(harness, rig):
 
 
 def test_with_the_probe_the_fall_times_come_from_the_capacitance_too(harness, rig):
-    probed = sensed_rig(Probe(1000.0, 25.0, 0.08))      # bench/bench_self_sensing.py's
+    # the charge and the lock-in: bench/bench_self_sensing.py's probe
+    probed = sensed_rig(Probe(1000.0, 25.0, 0.08), observer=False)
     values, actuator, times, voltages, strokes, capacitances = probed
     observer = make_observer(harness, values, stroke_sensor=False)
     falls = harness.record(Float64, 'fall_time')
@@ -170,8 +172,9 @@ def test_with_the_probe_the_fall_times_come_from_the_capacitance_too(harness, ri
                                                         rel=0.1)
     assert [m.data for m in rises[:3]] == pytest.approx([c.t_rise for c in reference[:3]],
                                                         rel=0.1)
-    blind = rig[5]                  # without the probe the fall has no capacitance
+    blind = sensed_rig(observer=False)[5]   # the charge alone: the fall has no capacitance
     assert np.isfinite(capacitances).mean() > 0.85 > 0.7 > np.isfinite(blind).mean()
+    assert np.isfinite(rig[5][round(1.5 / PERIOD):]).all()    # the observer's has
 
 
 def test_self_sensing_an_ideal_source_is_refused(harness, rig):

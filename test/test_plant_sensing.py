@@ -162,7 +162,8 @@ def test_the_plants_controller_on_capacitance_feedback_steps_and_stops_without_i
     settings = dict({name: values[name] for name in PLANT_CONTROL_NAMES if name in values},
                     max_voltage=limits.max_voltage)
     loop.control = JointControl([stack], [settings], 0.5, 1e-3)
-    loop.sensing = JointSensing([SelfSensing(stack, 1e-3)], [True])
+    full_scale = 6000.0 / RESISTANCE                # the step's peak current
+    loop.sensing = JointSensing([SelfSensing(stack, 1e-3, full_scale=full_scale)], [True])
     loop.activate()
     strains, sensed = [], []
     for index in range(2500):                   # 1.5 s at rest, then 1 s towards 3 %
@@ -177,7 +178,8 @@ def test_the_plants_controller_on_capacitance_feedback_steps_and_stops_without_i
     # the measurement's standard error (at most the tolerance, 0.002: 7 % of 3 %).
     assert abs(np.nanmean(sensed[2400:2450]) - 0.03) <= 0.02 * 0.03
     assert abs(step[-1] - 0.03) <= 2 * 0.002
-    backend.monitors = [CurrentMonitor(full_scale=1e-9)]        # the monitor saturates
+    # the monitor saturates: an offset beyond its full scale
+    backend.monitors = [CurrentMonitor(offset=2.0 * full_scale, full_scale=full_scale)]
     applied = []
     for index in range(2500, 2800):
         loop.control.offer(Setpoints({0: 0.03}))

@@ -20,9 +20,10 @@ Draw doc/self_sensing.md's figure: stroke-based against capacitance-based strain
 Runs bench/bench_self_sensing.py's rig (a Fig. 3 actuator behind 20 MOhm,
 its current monitor at 1 % noise and 0.5 % offset of its full scale, 1 kHz)
 over two cycles of the viscous preset's square wave and 4 s of a 1 Hz sine
-(0 to 6 kV) on the inertial one, and draws the model's strain beside the
-capacitance's (hasel_ros.sensing.self_sensing.SelfSensing); gaps are the
-samples without a capacitance (0 V, before the first rest).  Needs
+(0 to 6 kV) on the inertial one, and draws the model's strain beside
+self-sensing's (hasel_ros.sensing.self_sensing.SelfSensing: the model
+observer's); gaps are the samples without a strain (before the monitor's
+offset and noise are measured at the first rest).  Needs
 matplotlib and the environment of tools/env.sh; no ROS.
 """
 
@@ -59,7 +60,7 @@ def main():
         axis.plot(times[shown], 1e2 * true[shown], color='0.6', linewidth=3.0,
                   label='model (stroke sensor)')
         axis.plot(times[shown], 1e2 * sensed[shown], color='tab:blue', linewidth=0.8,
-                  label='from the capacitance')
+                  label='self-sensed (model observer)')
         twin = axis.twinx()
         twin.plot(times[shown], 1e-3 * voltages[shown], color='tab:orange', linewidth=0.8)
         twin.set_ylabel('voltage (kV)', color='tab:orange')

@@ -90,7 +90,8 @@ def sensing_status(plant, status, index):
         status.summary(diagnostics.OK, 'no sample yet')
     elif sensed.valid:
         status.summary(diagnostics.OK, f'C {sensed.estimate.capacitance * 1e9:.4g} nF, strain '
-                       f'{sensed.strain:.4g}' + (' (frozen hold)' if estimator.frozen else ''))
+                       f'{sensed.strain:.4g}' + (' (frozen hold)' if estimator.frozen
+                                                 and sensing.observer is None else ''))
     else:
         lost = (sensing.electrode is None and math.isnan(sensed.estimate.charge)
                 and estimator.counts['rests'] > 0)
@@ -114,6 +115,9 @@ def sensing_status(plant, status, index):
         status.add('lock-in series resistance (Ohm)',
                    math.nan if lock_in is None else lock_in.resistance)
         status.add('lock-in', 'no window' if lock_in is None else lock_in.reason or 'measuring')
+    if sensing.observer is not None:    # what the current says the model has wrong
+        for name, factor in zip(('force', 'viscosity', 'capacitance'), sensing.observer.factors):
+            status.add(f'model observer: {name} factor', float(factor))
     status.add('current offset (A)', estimator.offset)
     status.add('current noise (A)', estimator.noise)
     status.add('frozen hold', estimator.frozen)

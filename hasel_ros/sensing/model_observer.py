@@ -29,14 +29,12 @@ the voltage the amplifier holds, and corrects it by the monitored current
   capacitance gain one on C); without them the model's own equilibrium
   would pull the estimate back to the model's e_eq at every hold, where
   the current (0 at any strain) cannot tell;
-- the prediction: 2n + 1 sigma points, the mean and SPREAD standard
-  deviations either side of it along each column of the covariance's
-  root, each advanced over the sample by the model's own integrator
-  (hasel_ros.model.integrator.advance_each, stops and all) under the held
-  voltage, each with its factors.  The centre carries the mean, as an
-  extended Kalman filter's would, the others the covariance and the gain:
-  a linearization over +-1 standard deviation, which the zipping's strong
-  nonlinearity does not bias as a weighted mean of wider points would;
+- the prediction: 2n + 1 sigma points of the unscented transform (the
+  mean, and sqrt(n + SPREAD) standard deviations either side of it along
+  each column of the covariance's root), each advanced over the sample by
+  the model's own integrator (hasel_ros.model.integrator.advance_each,
+  stops and all) under the held voltage, each with its factors; their
+  weighted mean and spread are the prediction's;
 - the process noise: white noise on alpha'' of RATE_NOISE x the span of
   alpha per rise time, per rise time; on Q of CHARGE_NOISE of the zipped
   charge per rise time; each factor's log walks its FACTOR_ERRORS over
@@ -76,10 +74,10 @@ from hasel_ros.model.kernels import (
 )
 from hasel_ros.sensing.charge_estimator import Estimate
 
-RATE_NOISE = 0.3
+RATE_NOISE = 0.01
 """Spread of alpha' per rise time, share of alpha's span per rise time (the mechanics' error)."""
 
-CHARGE_NOISE = 0.01
+CHARGE_NOISE = 0.001
 """Spread of Q per rise time, share of the zipped charge (the circuit's error)."""
 
 FACTORS = ((PARAM_ELECTROSTATIC,), (PARAM_VISCOUS,),
@@ -95,8 +93,11 @@ viscosity known to ~20 %, the capacitance to ~5 % (the map is calibrated).
 FACTOR_MEMORY = 3000.0
 """Rise times over which a factor walks its FACTOR_ERRORS."""
 
+GATE = 6.0
+"""Standard deviations of the predicted current beyond which a sample corrects nothing."""
+
 SPREAD = 1.0
-"""Standard deviations from the mean to the sigma points."""
+"""kappa of the unscented transform: the centre's weight is kappa / (n + kappa)."""
 
 RTOL = 1e-5
 """Relative tolerance of the sigma points' integration."""
@@ -137,7 +138,12 @@ class ModelObserver:
         self._noise_rate[:_FACTORS] = (np.array([0.0, RATE_NOISE * span / rise_time,
                                                  CHARGE_NOISE]) ** 2 / rise_time)
         count = 2 * _SIZE + 1
-        self._weight = 0.5 / SPREAD ** 2
+        self._weights = np.full(count, 0.5 / (_SIZE + SPREAD))
+        self._weights[0] = SPREAD / (_SIZE + SPREAD)
+        self.rejected = 0
+        """Samples whose current departed from the prediction by more than GATE."""
+        self.departure = math.nan
+        """The last sample's |innovation| in standard deviations of its prediction."""
         self._states = np.array([integrator.rest_state(self._first_step) for _ in range(count)])
         self._sigma_params = np.tile(params, (count, 1))
         self.reset()
@@ -166,25 +172,36 @@ class ModelObserver:
 
         ``current``: the monitored current, A (NaN: none, then no correction);
         ``offset`` and ``noise``: the monitor's offset and standard deviation, A
-        (NaN noise: not measured yet, no correction).  Return the Estimate.
+        (NaN noise: not measured yet, no correction).  A current more than
+        GATE standard deviations of its prediction away (a broken monitor, a
+        short) corrects nothing and counts in ``rejected``; ``departure`` is
+        this sample's distance in them (NaN: no correction).  Return the Estimate.
         """
         interval = self.period if interval is None else float(interval)
         points = self._sigma_points()
         currents = self._advance(points, interval)
-        mean, spread = points[0], points[1:] - points[0]
-        covariance = self._weight * spread.T @ spread + np.diag(self._noise_rate * interval)
+        mean = self._weights @ points
+        spread = points - mean
+        covariance = (spread.T * self._weights) @ spread + np.diag(self._noise_rate * interval)
+        self.departure = math.nan
         if math.isfinite(current) and math.isfinite(noise):
-            predicted, deviation = currents[0], currents[1:] - currents[0]
-            variance = self._weight * deviation @ deviation + noise * noise
-            gain = self._weight * spread.T @ deviation / variance
-            mean = mean + gain * (current - offset - predicted)
-            covariance = covariance - np.outer(gain, gain) * variance
+            predicted = self._weights @ currents
+            deviation = currents - predicted
+            variance = self._weights @ (deviation * deviation) + noise * noise
+            innovation = current - offset - predicted
+            self.departure = abs(innovation) / math.sqrt(variance)
+            if self.departure <= GATE:
+                gain = (spread.T * self._weights) @ deviation / variance
+                mean = mean + gain * innovation
+                covariance = covariance - np.outer(gain, gain) * variance
+            else:
+                self.rejected += 1
         self.mean, self.covariance = self._bounded(mean, covariance)
         return self.estimate()
 
     def _sigma_points(self):
         """Return the 2n + 1 sigma points of the state's mean and covariance, rows."""
-        root = SPREAD * _root(self.covariance)
+        root = _root((_SIZE + SPREAD) * self.covariance)
         return np.vstack([self.mean, self.mean + root.T, self.mean - root.T])
 
     def _advance(self, points, interval):

@@ -44,7 +44,7 @@ from hasel_ros.model.charging import CannotMove, time_scale
 from hasel_ros.sensing.capacitance_map import Calibration, CapacitanceMap
 from hasel_ros.sensing.charge_estimator import ChargeEstimator, Estimate, SensingCircuit
 from hasel_ros.sensing.electrode import electrode_of
-from hasel_ros.sensing.model_observer import ModelObserver
+from hasel_ros.sensing.model_observer import GATE, ModelObserver
 from hasel_ros.sensing.probe import LockIn
 from hasel_ros.sensing.settings import SENSING_SETTINGS
 
@@ -217,10 +217,9 @@ class SelfSensing:
         self.reset()
 
     def reset(self):
-        """Forget the charge (no strain until the next rest) and the lock-in's window."""
+        """Forget the charge and state (no strain until the next rest) and the lock-in's window."""
         self.estimator.reset()
-        if self.observer is not None:
-            self.observer.reset()
+        self._waiting = True            # the observer's state is known again at a rest
         self.latest = self.lock_in_latest = None
         self._voltage = self._probe_voltage = math.nan   # V, held since the last sample
         self._model_pouch = [0.0, 0.0]  # V on the model's pouches: the drive's, the probe's
@@ -293,7 +292,9 @@ class SelfSensing:
         The estimator takes the current (less the probe's, the model's) for
         the monitor's offset and noise at rests; the observer the whole
         current and voltage.  No strain before the noise is measured, nor at
-        a sample whose current is lost (the observer predicts over it).
+        a sample whose current is lost (the observer predicts over it); after
+        a reset none until the pouch rests, where the observer's state is
+        put at rest (its factors kept).
         """
         estimator = self.estimator
         probe_current = 0.0 if self.probe is None else self._model_currents(interval)[1]
@@ -308,11 +309,18 @@ class SelfSensing:
                                      capacitance_error=error * slope)
         if self.probe is not None:
             self._follow(estimate.capacitance, interval)
-        if not in_range or math.isnan(estimator.noise):
+        if self._waiting and estimator.resting:     # at rest: the state is the rest's
+            self.observer.reset()
+            self._waiting = False
+        if not in_range or self._waiting or math.isnan(estimator.noise):
             reason = (by_charge.reason or estimator.unknown_reason
                       or "the monitor's noise is not measured yet (at a held rest)")
-            return SensedStrain(math.nan, math.nan, estimate._replace(reason=reason), reason)
-        return self.sense(estimate)
+        elif self.observer.departure > GATE:
+            reason = (f"the current departs from the model observer's by "
+                      f'{self.observer.departure:.3g} standard deviations')
+        else:
+            return self.sense(estimate)
+        return SensedStrain(math.nan, math.nan, estimate._replace(reason=reason), reason)
 
     def _follow(self, capacitance, interval):
         """Move the model's capacitance towards a measured one (F), MODEL_SMOOTHING's pace."""
