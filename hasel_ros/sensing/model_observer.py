@@ -166,7 +166,7 @@ class ModelObserver:
         """Note the voltage, V, the amplifier holds from the sample just measured on."""
         self._voltage = float(voltage)
 
-    def measure(self, current, offset, noise, interval=None):
+    def measure(self, current, offset, noise, interval=None, quiet=False):
         """
         Predict over the ``interval`` (s, default: the period) to this sample; correct it.
 
@@ -175,14 +175,19 @@ class ModelObserver:
         (NaN noise: not measured yet, no correction).  A current more than
         GATE standard deviations of its prediction away (a broken monitor, a
         short) corrects nothing and counts in ``rejected``; ``departure`` is
-        this sample's distance in them (NaN: no correction).  Return the Estimate.
+        this sample's distance in them (NaN: no correction).  ``quiet``: a
+        quiet hold (the charge estimator's frozen one), where nothing moves:
+        no process noise, so the state does not walk along what the current
+        cannot see.  Return the Estimate.
         """
         interval = self.period if interval is None else float(interval)
         points = self._sigma_points()
         currents = self._advance(points, interval)
         mean = self._weights @ points
         spread = points - mean
-        covariance = (spread.T * self._weights) @ spread + np.diag(self._noise_rate * interval)
+        covariance = (spread.T * self._weights) @ spread
+        if not quiet:
+            covariance += np.diag(self._noise_rate * interval)
         self.departure = math.nan
         if math.isfinite(current) and math.isfinite(noise):
             predicted = self._weights @ currents

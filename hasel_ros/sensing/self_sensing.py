@@ -302,7 +302,7 @@ class SelfSensing:
         by_charge = estimator.measure(current - probe_current if in_range else current,
                                       interval)
         estimate = self.observer.measure(current if in_range else math.nan, estimator.offset,
-                                         estimator.noise, interval)
+                                         estimator.noise, interval, estimator.frozen)
         strain, error = self.observer.strain
         slope = float(self.map.slope(strain))
         estimate = estimate._replace(capacitance=float(self.map.capacitance(strain)),
