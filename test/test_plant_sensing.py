@@ -129,17 +129,24 @@ def test_an_ideal_source_publishes_no_electrical_states(harness):
     assert electrical == []
 
 
-def test_a_saturated_current_monitor_gives_no_capacitance_and_a_warning(harness):
+def test_a_saturated_current_monitor_gives_no_capacitance_while_it_saturates(harness):
     parameters = preset('fig3_inertial', current_full_scale=1e-4)   # the step takes 3e-4 A
     _, states, electrical = sensed_run(harness, **parameters)
-    after = [m for m in electrical if m.velocity[0] >= 1e-4]
-    assert after, 'the monitor never saturated'
-    first = electrical.index(after[0])
-    assert all(math.isnan(m.position[0]) for m in electrical[first:])
+    saturated = [m for m in electrical if m.velocity[0] >= 1e-4]
+    assert saturated, 'the monitor never saturated'
+    assert all(math.isnan(m.position[0]) for m in saturated)
+    # the model observer predicts over the saturated samples: once the current is
+    # within the full scale again, a capacitance (within 0.1 s: the first rise's
+    # samples whose standard error exceeds the tolerance), at the zipped pouch's
+    last = electrical.index(saturated[-1])
+    assert all(math.isfinite(m.position[0]) for m in electrical[last + 100:])
+    stack = PouchStack.from_mapping(parameters)
+    capacitance_map = CapacitanceMap(stack.pouch)
+    assert capacitance_map.strain(electrical[-1].position[0]) == pytest.approx(
+        stack.pouch.equilibrium_strain(), rel=0.05)
     diagnostics = harness.record(DiagnosticArray, '/diagnostics')
     harness.spin_until(lambda: latest_status(diagnostics, 'self-sensing')[0] is not None, 5.0)
-    status, values = latest_status(diagnostics, 'self-sensing')
-    assert status.level == b'\x01' and 'saturated' in status.message
+    _, values = latest_status(diagnostics, 'self-sensing')
     assert int(values['saturated']) >= 1
 
 

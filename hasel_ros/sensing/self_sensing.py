@@ -312,7 +312,9 @@ class SelfSensing:
         if self._waiting and estimator.resting:     # at rest: the state is the rest's
             self.observer.reset()
             self._waiting = False
-        if not in_range or self._waiting or math.isnan(estimator.noise):
+        if not in_range:
+            reason = f'{by_charge.reason.split(":")[0]}: the model observer predicts over it'
+        elif self._waiting or math.isnan(estimator.noise):
             reason = (by_charge.reason or estimator.unknown_reason
                       or "the monitor's noise is not measured yet (at a held rest)")
         elif self.observer.departure > GATE:
