@@ -22,6 +22,7 @@ files in config/ (see hasel_ros.config.paramfile).
 """
 
 from dataclasses import dataclass, fields, MISSING, replace
+import functools
 import math
 
 import numpy as np
@@ -203,7 +204,7 @@ class Actuator:
             return self.series_resistance
         return REGULATION_BAND / self.current_limit
 
-    @property
+    @functools.cached_property
     def elastic_ratio(self):
         """
         The mechanical terms' force against the load: (kappa_1, ..., kappa_n), dimensionless.
@@ -211,7 +212,8 @@ class Actuator:
         kappa_n = a_n L^n / (M g), a_n the coefficient of x^n of the restoring
         force (hasel_ros.model.terms: force_power n; stiffness: n = 1), so that
         the force is M g sum kappa_n (x / L)^n.  What hasel_ros.model.geometry
-        takes as ``kappa``.
+        takes as ``kappa``; computed once per actuator (the controller's holding_phi
+        needs it every sample).
         """
         ratios = [0.0] * terms.RESTORING_POWERS
         for name, power in terms.force_terms():

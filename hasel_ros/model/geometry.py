@@ -22,7 +22,8 @@ fraction of the shell length ``L`` (multiply by ``L`` for metres); the
 generalized coordinate ``alpha`` is in radians and is confined to
 ``[ALPHA_UNZIPPED, ALPHA_ZIPPED]``.
 
-Functions take floats or numpy arrays.
+Functions take floats or numpy arrays; a Python float is computed with ``math``
+(the controller's per-sample work), an array with numpy.
 """
 
 import math
@@ -61,9 +62,15 @@ PHI_ZIPPING_THRESHOLD = 4.0 * (1.0 - math.cos(ALPHA_UNZIPPED)) / math.cos(ALPHA_
 """Dimensionless voltage below which the electrodes do not zip (0.11958)."""
 
 
+def _library(alpha):
+    """Return math for a Python float (no numpy overhead on one number), else numpy."""
+    return math if type(alpha) is float else np
+
+
 def arc_length(alpha):
     """Unzipped arc length l(alpha) per film, in units of L."""
-    return alpha / np.sqrt(math.pi * (2.0 * alpha - np.sin(2.0 * alpha)))
+    library = _library(alpha)
+    return alpha / library.sqrt(math.pi * (2.0 * alpha - library.sin(2.0 * alpha)))
 
 
 def zipped_length(alpha):
@@ -73,7 +80,7 @@ def zipped_length(alpha):
 
 def actuator_length(alpha):
     """Length lambda(alpha) of the actuator along the load, in units of L."""
-    return zipped_length(alpha) + arc_length(alpha) * np.sin(alpha) / alpha
+    return zipped_length(alpha) + arc_length(alpha) * _library(alpha).sin(alpha) / alpha
 
 
 def stroke(alpha):
@@ -132,13 +139,15 @@ def elastic_phi(alpha, kappa):
     ...) of the mechanical terms' powers (Actuator.elastic_ratio).  kappa = 0
     gives the paper's closed form.
     """
-    alpha = np.asarray(alpha, dtype=float)
-    closed = 4.0 * (1.0 - np.cos(alpha)) / np.cos(alpha)
-    if not np.any(kappa):
+    if type(alpha) is not float:
+        alpha = np.asarray(alpha, dtype=float)
+    library = _library(alpha)
+    closed = 4.0 * (1.0 - library.cos(alpha)) / library.cos(alpha)
+    ratios = kappa if type(kappa) is tuple else tuple(np.atleast_1d(kappa).tolist())
+    if not any(ratios):
         return closed
     x = stroke(alpha)
-    restoring = sum(ratio * x ** power for power, ratio in enumerate(np.atleast_1d(kappa), 1)
-                    if ratio)
+    restoring = sum(ratio * x ** power for power, ratio in enumerate(ratios, 1) if ratio)
     return closed * (1.0 + restoring)
 
 
