@@ -24,6 +24,7 @@ by the model linearized about the setpoint and driven by the outputs since
 ``closed_loop_poles`` checks gains set by hand (doc/control_tuning.md).
 """
 
+from bisect import bisect_right
 from collections import deque
 import functools
 import math
@@ -70,7 +71,9 @@ class DeviationPredictor:
         """
         (a, b, c), (d, e, f) = self._step
         steps = int(round((end - start) / PREDICTION_STEP))
-        held, index = 0.0, 0
+        # the inputs before the first step: the last of them is held at its start
+        index = bisect_right(inputs, start + 1e-9, key=_input_time) if steps else 0
+        held = inputs[index - 1][1] if index else 0.0
         for k in range(steps):
             now = start + k * PREDICTION_STEP
             while index < len(inputs) and inputs[index][0] <= now + 1e-9:
@@ -79,6 +82,11 @@ class DeviationPredictor:
             deviation, rate = (a * deviation + b * rate + c * held,
                                d * deviation + e * rate + f * held)
         return deviation, rate
+
+
+def _input_time(item):
+    """Return the time, s, of an input (time s, u)."""
+    return item[0]
 
 
 class Measurements:

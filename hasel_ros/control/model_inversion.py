@@ -28,6 +28,7 @@ the model reaches the feedforward; the rate constants k_g, k_v are
 needs to charge the pouch as the feedforward moves.
 """
 
+from bisect import bisect_right
 from dataclasses import dataclass
 import functools
 import math
@@ -57,6 +58,23 @@ def shape_table():
     return alpha, x1, x2, z1, geometry.dissipation_shape(alpha)
 
 
+@functools.lru_cache(maxsize=1)
+def shape_lists():
+    """Return shape_table() as Python lists, for the per-sample interpolation of one alpha."""
+    return tuple(column.tolist() for column in shape_table())
+
+
+def _interpolate(x, xs, ys):
+    """Return np.interp(x, xs, ys) of one float ``x`` on increasing lists, without numpy."""
+    if not x < xs[-1]:
+        return ys[-1] if x >= xs[-1] else x     # beyond the end, or NaN
+    if x <= xs[0]:
+        return ys[0]
+    j = bisect_right(xs, x) - 1
+    slope = (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j])
+    return slope * (x - xs[j]) + ys[j]
+
+
 def strain_alpha(strain):
     """Return the half-angle alpha, rad, at which the shell has ``strain`` (clipped to range)."""
     strain = min(max(float(strain), 0.0), geometry.MAX_STRAIN * (1.0 - 1e-12))
@@ -79,6 +97,32 @@ def sensitivity(actuator, alpha):
     return holding_slope(actuator, alpha) * geometry.REST_LENGTH / x1
 
 
+class Statics:
+    """
+    An actuator's holding_phi and sensitivity at one alpha each, kept until it changes.
+
+    The controller asks for both every sample, at the reference (which holds
+    still between moves) and at the move's target: each is computed once per alpha.
+    """
+
+    def __init__(self, actuator):
+        """Keep nothing yet for ``actuator``."""
+        self._actuator = actuator
+        self._holding = self._sensitivity = (None, None)       # (alpha rad, value)
+
+    def holding_phi(self, alpha):
+        """Return float(actuator.holding_phi(alpha)) at ``alpha`` (rad)."""
+        if alpha != self._holding[0]:
+            self._holding = (alpha, float(self._actuator.holding_phi(alpha)))
+        return self._holding[1]
+
+    def sensitivity(self, alpha):
+        """Return d phi / d e_eq (model_inversion.sensitivity) at ``alpha`` (rad)."""
+        if alpha != self._sensitivity[0]:
+            self._sensitivity = (alpha, sensitivity(self._actuator, alpha))
+        return self._sensitivity[1]
+
+
 def model_phi(actuator, alpha, alpha_rate, alpha_acceleration):
     """
     Return the phi under which the model moves with (alpha rad, rad/s, rad/s^2).
@@ -88,9 +132,14 @@ def model_phi(actuator, alpha, alpha_rate, alpha_acceleration):
     / (k_g Z'); numpy arrays or floats (alpha within [alpha0, pi/2]; huge
     near pi/2).
     """
-    table_alpha, *shapes = shape_table()
-    x1, x2, z1, s = (np.interp(alpha, table_alpha, shape) for shape in shapes)
-    z1 = np.maximum(z1, 1e-9)           # 0 fully zipped, where no voltage holds the shell
+    if type(alpha) is float:
+        table_alpha, *shapes = shape_lists()
+        x1, x2, z1, s = (_interpolate(alpha, table_alpha, shape) for shape in shapes)
+        z1 = max(z1, 1e-9)
+    else:
+        table_alpha, *shapes = shape_table()
+        x1, x2, z1, s = (np.interp(alpha, table_alpha, shape) for shape in shapes)
+        z1 = np.maximum(z1, 1e-9)       # 0 fully zipped, where no voltage holds the shell
     rates = actuator.coefficients(0.0)
     return actuator.holding_phi(alpha) + 4.0 / rates.gravity * (
         x1 * x1 * alpha_acceleration + x1 * x2 * alpha_rate * alpha_rate
@@ -145,15 +194,25 @@ class Move:
         return sum(self.coefficients)
 
     def at(self, t):
-        """Return (alpha rad, rad/s, rad/s^2) at ``t`` (s; floats or a numpy array)."""
+        """
+        Return (alpha rad, rad/s, rad/s^2) at ``t`` (s; floats or a numpy array).
+
+        A float ``t`` gives Python floats, computed without numpy (once per sample).
+        """
         if self.duration == 0.0:
             return self.coefficients[0] + 0.0 * t, 0.0 * t, 0.0 * t
-        u = np.clip((t - self.start) / self.duration, 0.0, 1.0)
+        array = isinstance(t, np.ndarray)
+        u = (t - self.start) / self.duration
+        u = np.clip(u, 0.0, 1.0) if array else float(min(max(u, 0.0), 1.0))
         c0, c1, c2, c3, c4, c5 = self.coefficients
         alpha = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
         rate = c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))
         acceleration = 2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))
-        inside = (u > 0.0) & (u < 1.0) if np.ndim(u) else 0.0 < u < 1.0
+        if not array:
+            inside = 0.0 < u < 1.0
+            return (float(alpha), rate / self.duration if inside else 0.0,
+                    acceleration / self.duration ** 2 if inside else 0.0)
+        inside = (u > 0.0) & (u < 1.0)
         return (alpha, np.where(inside, rate / self.duration, 0.0),
                 np.where(inside, acceleration / self.duration ** 2, 0.0))
 
