@@ -93,6 +93,12 @@ def strain(alpha):
     return stroke(alpha) / REST_LENGTH
 
 
+def _float_strain(alpha):
+    """strain(alpha) of one Python float: its operations in its order, inlined with math."""
+    length = alpha / math.sqrt(math.pi * (2.0 * alpha - math.sin(2.0 * alpha)))
+    return (REST_LENGTH - ((1.0 - length) + length * math.sin(alpha) / alpha)) / REST_LENGTH
+
+
 MAX_STRAIN = float(strain(ALPHA_ZIPPED))
 """Strain of the fully zipped actuator (0.1737)."""
 
@@ -188,7 +194,7 @@ def alpha_at_strain(target_strain):
     Takes a float or a numpy array of strains in [0, MAX_STRAIN] (else
     ValueError); 0 and MAX_STRAIN map to the ends exactly.  Bisection, not
     scipy (whose import takes 0.15-0.5 s), to the last bit: strain(alpha)
-    increases monotonically.
+    increases monotonically; a float's inner loop is _float_strain (about 1 us a step).
     """
     target = np.asarray(target_strain, dtype=float)
     if not np.all((target >= 0.0) & (target <= MAX_STRAIN)):
@@ -196,7 +202,7 @@ def alpha_at_strain(target_strain):
             f'strain {target_strain!r} is outside the reachable range [0, {MAX_STRAIN:.4f}]')
     if target.ndim == 0 and 0.0 < target < MAX_STRAIN:     # a float: 3x faster unvectorised
         value = float(target)
-        return _bisect(lambda a: float(strain(a)) - value, ALPHA_UNZIPPED, ALPHA_ZIPPED)
+        return _bisect(lambda a: _float_strain(a) - value, ALPHA_UNZIPPED, ALPHA_ZIPPED)
     low = np.full(target.shape, ALPHA_UNZIPPED)
     high = np.full(target.shape, ALPHA_ZIPPED)
     while True:
