@@ -33,7 +33,16 @@ Prints (ratios are against baselines measured in the same run):
 - the sweep's 40 x 40 grid against a plain loop of solve_ivp calls
   (prediction.normalized_transition_times, timed on every 10th point);
 - the first call (compile) with a cold and a warm cache, in fresh processes;
-- the prediction table's time per query and worst error (issue 2).
+- the prediction table's time per query and worst error (issue 2);
+- the strain controller's cost (StrainController.update, the plant's in-loop
+  work per sample, issue 34): a recorded sequence of updates of the inertial
+  Fig. 3 actuator (steps and a sine on the simulator) replayed in fresh
+  processes on this tree and on the controller of a baseline commit
+  (``--controller-baseline``, default CONTROLLER_BASELINE, from git), us per
+  update at a steady hold, during a move, at a step's new setpoint (which
+  plans the move) and at a sine's (each sample a new setpoint, a short move),
+  and the largest difference of their voltages.  ``--controller``
+  runs this part alone.
 
 Goals (issue 10): >= 200x real time at 1 kHz, >= 50x at 10 kHz, t_R and t_F
 within 0.1 %, RMS < 0.1 % of e_eq l0, ringing in phase for 10 periods,
@@ -41,6 +50,7 @@ batch >= 100x the single steppers, sweep >= 20x the loop and within 1 %.
 """
 
 import argparse
+import json
 import math
 import os
 from pathlib import Path
@@ -66,6 +76,9 @@ from hasel_ros.model.prediction import normalized_transition_times, shipped_tabl
 from hasel_ros.model.simulator import ActuatorSimulator, simulate  # noqa: E402
 
 OILS = (('0.96 Pa s', 0.96), ('4.6 mPa s', 4.6e-3), ('9.5 Pa s', 9.5))
+
+CONTROLLER_BASELINE = 'c3eb2ea'
+"""The commit whose controller the controller's cost is measured against (numpy on scalars)."""
 
 
 def fig3(viscosity):
@@ -255,12 +268,117 @@ def bench_table(points_per_axis):
           f'{worst[1][1]:.3g} over a {points_per_axis}x{points_per_axis} grid (goal < 1 %)')
 
 
+def controller_setpoint(t):
+    """Return the strain setpoint of the recorded sequence at ``t`` (s): steps, then a sine."""
+    if t < 1.2:
+        return (0.03, 0.01, 0.05)[int(t / 0.4)]
+    return 0.03 + 0.01 * math.sin(2.0 * math.pi * 2.0 * (t - 1.2))
+
+
+def record_updates(actuator, settings, duration=2.0, rate=1000.0):
+    """Return the update arguments (t, strain, setpoint, rate, measured_at) of a closed loop."""
+    from hasel_ros.control.strain_control import StrainController
+    controller = StrainController(actuator, **settings)
+    simulator = ActuatorSimulator(actuator)
+    state, updates = simulator.state(), []
+    for k in range(int(duration * rate)):
+        t = k / rate
+        setpoint = round(controller_setpoint(t), 6)     # a setpoint stream's values
+        updates.append((t, state.strain, setpoint, state.velocity / actuator.rest_length, t))
+        state = simulator.advance(1.0 / rate, controller.update(*updates[-1]))
+    return updates
+
+
+_REPLAY = """
+import json, sys, time
+from hasel_ros.control.strain_control import StrainController
+from hasel_ros.model.actuator import Actuator
+case = json.load(open(sys.argv[1]))
+actuator = Actuator(**case['actuator'])
+costs, voltages, kinds = [], [], []
+for repeat in range(case['repeats']):
+    controller = StrainController(actuator, **case['settings'])
+    previous, changed_at, kinds, voltages, times = None, 0.0, [], [], []
+    for update in case['updates']:
+        start = time.perf_counter()
+        voltages.append(controller.update(*update))
+        times.append(time.perf_counter() - start)
+        if update[2] != previous:
+            step = previous is None or abs(update[2] - previous) > 0.005
+            kinds.append('new step' if step else 'sine sample')
+            previous, changed_at = update[2], update[0]
+        elif update[0] < changed_at + controller.status.move_duration:
+            kinds.append('move')
+        else:
+            kinds.append('hold')
+    costs.append(times)
+print(json.dumps({'costs': costs, 'voltages': voltages, 'kinds': kinds}))
+"""
+
+
+def replay_updates(tree, case_path):
+    """Replay the recorded updates with the controller of ``tree``; return its costs, voltages."""
+    # single-threaded BLAS, as in the nodes (executables.single_threaded_blas)
+    environment = dict(os.environ, PYTHONPATH=str(tree), OPENBLAS_NUM_THREADS='1',
+                       OMP_NUM_THREADS='1')
+    out = subprocess.run([sys.executable, '-c', _REPLAY, case_path], env=environment,
+                         capture_output=True, text=True, check=True, cwd=tree).stdout
+    return json.loads(out)
+
+
+def baseline_tree(commit, directory):
+    """Write ``commit``'s hasel_ros/ into ``directory`` (git archive); return the directory."""
+    archive = subprocess.run(['git', '-C', str(REPO), 'archive', commit, 'hasel_ros'],
+                             capture_output=True, check=True).stdout
+    subprocess.run(['tar', '-x', '-C', directory], input=archive, check=True)
+    return Path(directory)
+
+
+def bench_controller(baseline, repeats):
+    """Print the controller's us per update, baseline commit and this tree; their difference."""
+    values = load_parameters(preset_path('fig3_inertial'))
+    actuator = Actuator.from_mapping(values)
+    settings = {name: values[name] for name in ('proportional_gain', 'integral_gain',
+                                                'derivative_gain', 'minimum_move_time',
+                                                'feedback_delay_limit')}
+    settings['output_delay'] = 0.5e-3       # the simulator applies each voltage for one sample
+    case = {'actuator': actuator.as_dict(), 'settings': settings, 'repeats': repeats,
+            'updates': record_updates(actuator, settings)}
+    with tempfile.TemporaryDirectory() as directory:
+        case_path = os.path.join(directory, 'case.json')
+        with open(case_path, 'w') as file:
+            json.dump(case, file)
+        before = replay_updates(baseline_tree(baseline, directory), case_path)
+        after = replay_updates(REPO, case_path)
+    kinds = np.array(after['kinds'])
+    difference = np.max(np.abs(np.subtract(before['voltages'], after['voltages'])))
+    print(f'strain controller, inertial Fig. 3, {len(kinds)} updates replayed x {repeats} '
+          f'(median us per update; load {os.getloadavg()[0]:.1f}):')
+    print(f'  {"update":14s} {"count":>5s} {baseline:>10s} {"this tree":>10s} {"ratio":>6s}')
+    for kind in ('hold', 'move', 'new step', 'sine sample'):
+        chosen = kinds == kind
+        then, now = (np.median(np.array(result['costs'])[:, chosen]) * 1e6
+                     for result in (before, after))
+        print(f'  {kind:14s} {np.count_nonzero(chosen):5d} {then:10.1f} {now:10.1f} '
+              f'{then / now:5.1f}x')
+    print(f'  largest voltage difference {difference:.3g} V (same inputs; goal: '
+          'floating-point noise)')
+
+
 def main():
     """Run the benchmarks."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--quick', action='store_true',
                         help='shorter histories, a smaller batch and grid')
+    parser.add_argument('--controller', action='store_true',
+                        help="only the strain controller's cost against the baseline commit")
+    parser.add_argument('--controller-baseline', default=CONTROLLER_BASELINE, metavar='COMMIT',
+                        help='the commit whose controller is the baseline (default '
+                        f'{CONTROLLER_BASELINE})')
     args = parser.parse_args()
+    if args.controller:
+        bench_controller(args.controller_baseline, 3)
+        return 0
     bench_first_call()
     integrator.warm_up(batch=True)
     bench_speed(4.0 if args.quick else 20.0, 1.0 if args.quick else 2.0)
@@ -268,6 +386,7 @@ def main():
     bench_batch(100 if args.quick else 1000)
     bench_sweep(20 if args.quick else 40, 10)
     bench_table(6 if args.quick else 14)
+    bench_controller(args.controller_baseline, 1 if args.quick else 3)
     return 0
 
 
