@@ -77,7 +77,17 @@ def _interpolate(x, xs, ys):
 
 def strain_alpha(strain):
     """Return the half-angle alpha, rad, at which the shell has ``strain`` (clipped to range)."""
-    strain = min(max(float(strain), 0.0), geometry.MAX_STRAIN * (1.0 - 1e-12))
+    return _clipped_strain_alpha(min(max(float(strain), 0.0), geometry.MAX_STRAIN * (1.0 - 1e-12)))
+
+
+@functools.lru_cache(maxsize=256)
+def _clipped_strain_alpha(strain):
+    """
+    Return strain_alpha of a ``strain`` in range, kept for the next call.
+
+    A new setpoint asks for it three times (the move, its predictor's
+    linearization and sensitivity), each a bisection of about 60 us.
+    """
     if strain == 0.0:
         return geometry.ALPHA_UNZIPPED
     return float(geometry.alpha_at_strain(strain))
@@ -97,18 +107,19 @@ def sensitivity(actuator, alpha):
     return holding_slope(actuator, alpha) * geometry.REST_LENGTH / x1
 
 
-class Statics:
+class ModelValues:
     """
-    An actuator's holding_phi and sensitivity at one alpha each, kept until it changes.
+    An actuator's holding_phi, sensitivity and model_phi, each kept for its last arguments.
 
-    The controller asks for both every sample, at the reference (which holds
-    still between moves) and at the move's target: each is computed once per alpha.
+    The controller asks for all three every sample, at the reference (which
+    holds still between moves) and at the move's target: each is computed
+    once per point.
     """
 
     def __init__(self, actuator):
         """Keep nothing yet for ``actuator``."""
         self._actuator = actuator
-        self._holding = self._sensitivity = (None, None)       # (alpha rad, value)
+        self._holding = self._sensitivity = self._phi = (None, None)    # (arguments, value)
 
     def holding_phi(self, alpha):
         """Return float(actuator.holding_phi(alpha)) at ``alpha`` (rad)."""
@@ -121,6 +132,13 @@ class Statics:
         if alpha != self._sensitivity[0]:
             self._sensitivity = (alpha, sensitivity(self._actuator, alpha))
         return self._sensitivity[1]
+
+    def model_phi(self, alpha, alpha_rate, alpha_acceleration):
+        """Return float(model_phi(actuator, ...)) of one motion (rad, rad/s, rad/s^2)."""
+        motion = (alpha, alpha_rate, alpha_acceleration)
+        if motion != self._phi[0]:
+            self._phi = (motion, float(model_phi(self._actuator, *motion)))
+        return self._phi[1]
 
 
 def model_phi(actuator, alpha, alpha_rate, alpha_acceleration):

@@ -69,10 +69,9 @@ from hasel_ros.control.feedback import linalg, Measurements, OutputHistory, pred
 from hasel_ros.control.model_inversion import (
     ChargingLead,
     fastest_move,
-    model_phi,
+    ModelValues,
     Move,
     shape_table,
-    Statics,
     strain_alpha,
 )
 from hasel_ros.model import geometry
@@ -221,7 +220,7 @@ class StrainController:
     def __init__(self, actuator, **settings):
         """Validate ``settings`` (CONTROL_SETTINGS names); ValueError if bad."""
         self._settings = check_settings(CONTROL_SETTINGS, settings)
-        self._actuator, self._statics = actuator, Statics(actuator)
+        self._actuator, self._model = actuator, ModelValues(actuator)
         self._phi_max = actuator.phi(self._settings['max_voltage'])
         self._charging_lead = (ChargingLead(actuator, self._settings['max_voltage'])
                                if actuator.charging else None)
@@ -423,7 +422,7 @@ class StrainController:
         if self._target == 0.0:
             return 0.0
         alpha, rate, acceleration = self._move.at(t)
-        return float(model_phi(self._actuator, alpha, rate, acceleration))
+        return self._model.model_phi(alpha, rate, acceleration)
 
     def _closed_loop(self, t, phi_ref, alpha, dt):
         """Advance the integral action over ``dt``; return (strain error, unlimited phi)."""
@@ -435,10 +434,10 @@ class StrainController:
             self._measurements.rate() - x1 * float(rate_then) / geometry.REST_LENGTH,
             self._outputs.inputs, taken, t)
         error, rate_error = -deviation, -rate
-        loop_gain = self._statics.sensitivity(float(alpha))     # S = d phi / d e_eq
+        loop_gain = self._model.sensitivity(float(alpha))     # S = d phi / d e_eq
         feedback = loop_gain * (self._settings['proportional_gain'] * error
                                 + self._settings['derivative_gain'] * rate_error)
-        phi_eq = self._statics.holding_phi(self._move.target)
+        phi_eq = self._model.holding_phi(self._move.target)
         bound = FEEDBACK_AUTHORITY * self._factor * phi_eq
         clipped = min(max(feedback, -bound), bound)
         command = self._factor * phi_ref + clipped
