@@ -252,10 +252,11 @@ def fastest_move(actuator, start, alpha, alpha_rate, alpha_acceleration, target,
     def fits(duration):
         move = Move.plan(start, alpha, alpha_rate, alpha_acceleration, target, duration)
         angles, rates, accelerations = move.at(start + u * duration)
-        if np.any(angles < geometry.ALPHA_UNZIPPED) or np.any(angles > geometry.ALPHA_ZIPPED):
+        # min and max, not any and all of a comparison: a third of the numpy calls
+        if angles.min() < geometry.ALPHA_UNZIPPED or angles.max() > geometry.ALPHA_ZIPPED:
             return False
         phi = model_phi(actuator, angles, rates, accelerations)
-        return bool(np.all(phi >= low) and np.all(phi <= high))
+        return bool(phi.min() >= low and phi.max() <= high)
 
     fast, slow = max(shortest, 1e-3), max(shortest, 1e-3)
     if not fits(fast):
