@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from hasel_ros.control.feedback import linalg
-from hasel_ros.control.model_inversion import shape_table, strain_alpha
+from hasel_ros.control.model_inversion import shape_lists, strain_alpha
 from hasel_ros.control.strain_control import StrainController
 from hasel_ros.control.trajectory import reachable_strain, scipy_interpolate, StrainTrajectory
 
@@ -87,14 +87,15 @@ def prepare_first_move():
     """
     Fill the process's caches that the first sample of a move or trajectory would fill.
 
-    The model's shape table (model_inversion.shape_table, 7-30 ms of
-    Python), scipy.linalg (the first move's DeviationPredictor) and
-    scipy.interpolate (the first trajectory), each 0.2-0.5 s to import: a
+    The model's shape table and its lists for one alpha
+    (model_inversion.shape_lists, 7-30 ms of Python), scipy.linalg (the
+    first move's DeviationPredictor) and scipy.interpolate (the first
+    trajectory), each 0.2-0.5 s to import: a
     JointControl fills them when it is built and when it is unpickled in
     another process (hasel_ros.loop_process's child), so that the sampling
     thread does not.
     """
-    shape_table()
+    shape_lists()
     linalg()
     scipy_interpolate()
 

@@ -71,7 +71,7 @@ from hasel_ros.control.model_inversion import (
     fastest_move,
     ModelValues,
     Move,
-    shape_table,
+    shape_lists,
     strain_alpha,
 )
 from hasel_ros.model import geometry
@@ -224,7 +224,7 @@ class StrainController:
         self._phi_max = actuator.phi(self._settings['max_voltage'])
         self._charging_lead = (ChargingLead(actuator, self._settings['max_voltage'])
                                if actuator.charging else None)
-        shape_table()       # now, not in the update that plans the first move (a few ms)
+        shape_lists()       # now, not in the update that plans the first move (a few ms)
         linalg()            # likewise, for the first move's DeviationPredictor
         self.reset()
 
