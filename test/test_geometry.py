@@ -106,3 +106,19 @@ def test_alpha_at_strain_inverts_the_strain():
     for outside in (-1e-9, geometry.MAX_STRAIN * (1 + 1e-12), math.nan):
         with pytest.raises(ValueError, match='outside the reachable range'):
             geometry.alpha_at_strain(outside)
+
+
+def test_a_float_gives_what_an_array_gives():
+    """The math path of one Python float computes what numpy computes on an array."""
+    alphas = np.linspace(geometry.ALPHA_UNZIPPED, geometry.ALPHA_ZIPPED, 101)[1:-1]
+    kappa = (0.5, 2.0)
+    for function in (geometry.arc_length, geometry.actuator_length, geometry.strain,
+                     lambda a: geometry.elastic_phi(a, kappa),
+                     lambda a: geometry.elastic_phi(a, 0.0)):
+        values = function(alphas)
+        for alpha, value in zip(alphas.tolist(), values):
+            assert type(function(alpha)) is float
+            assert function(alpha) == pytest.approx(float(value), rel=1e-15)
+    strains = geometry.strain(alphas)
+    assert np.array_equal([geometry.alpha_at_strain(float(e)) for e in strains],
+                          geometry.alpha_at_strain(strains))
