@@ -22,7 +22,8 @@ fraction of the shell length ``L`` (multiply by ``L`` for metres); the
 generalized coordinate ``alpha`` is in radians and is confined to
 ``[ALPHA_UNZIPPED, ALPHA_ZIPPED]``.
 
-Functions take floats or numpy arrays.
+Functions take floats or numpy arrays; a Python float is computed with ``math``
+(the controller's per-sample work), an array with numpy.
 """
 
 import math
@@ -61,9 +62,15 @@ PHI_ZIPPING_THRESHOLD = 4.0 * (1.0 - math.cos(ALPHA_UNZIPPED)) / math.cos(ALPHA_
 """Dimensionless voltage below which the electrodes do not zip (0.11958)."""
 
 
+def _library(alpha):
+    """Return math for a Python float (no numpy overhead on one number), else numpy."""
+    return math if type(alpha) is float else np
+
+
 def arc_length(alpha):
     """Unzipped arc length l(alpha) per film, in units of L."""
-    return alpha / np.sqrt(math.pi * (2.0 * alpha - np.sin(2.0 * alpha)))
+    library = _library(alpha)
+    return alpha / library.sqrt(math.pi * (2.0 * alpha - library.sin(2.0 * alpha)))
 
 
 def zipped_length(alpha):
@@ -73,7 +80,7 @@ def zipped_length(alpha):
 
 def actuator_length(alpha):
     """Length lambda(alpha) of the actuator along the load, in units of L."""
-    return zipped_length(alpha) + arc_length(alpha) * np.sin(alpha) / alpha
+    return zipped_length(alpha) + arc_length(alpha) * _library(alpha).sin(alpha) / alpha
 
 
 def stroke(alpha):
@@ -84,6 +91,12 @@ def stroke(alpha):
 def strain(alpha):
     """Actuation strain e = x / l0 (dimensionless)."""
     return stroke(alpha) / REST_LENGTH
+
+
+def _float_strain(alpha):
+    """strain(alpha) of one Python float: its operations in its order, inlined with math."""
+    length = alpha / math.sqrt(math.pi * (2.0 * alpha - math.sin(2.0 * alpha)))
+    return (REST_LENGTH - ((1.0 - length) + length * math.sin(alpha) / alpha)) / REST_LENGTH
 
 
 MAX_STRAIN = float(strain(ALPHA_ZIPPED))
@@ -132,13 +145,15 @@ def elastic_phi(alpha, kappa):
     ...) of the mechanical terms' powers (Actuator.elastic_ratio).  kappa = 0
     gives the paper's closed form.
     """
-    alpha = np.asarray(alpha, dtype=float)
-    closed = 4.0 * (1.0 - np.cos(alpha)) / np.cos(alpha)
-    if not np.any(kappa):
+    if type(alpha) is not float:
+        alpha = np.asarray(alpha, dtype=float)
+    library = _library(alpha)
+    closed = 4.0 * (1.0 - library.cos(alpha)) / library.cos(alpha)
+    ratios = kappa if type(kappa) is tuple else tuple(np.atleast_1d(kappa).tolist())
+    if not any(ratios):
         return closed
     x = stroke(alpha)
-    restoring = sum(ratio * x ** power for power, ratio in enumerate(np.atleast_1d(kappa), 1)
-                    if ratio)
+    restoring = sum(ratio * x ** power for power, ratio in enumerate(ratios, 1) if ratio)
     return closed * (1.0 + restoring)
 
 
@@ -179,7 +194,7 @@ def alpha_at_strain(target_strain):
     Takes a float or a numpy array of strains in [0, MAX_STRAIN] (else
     ValueError); 0 and MAX_STRAIN map to the ends exactly.  Bisection, not
     scipy (whose import takes 0.15-0.5 s), to the last bit: strain(alpha)
-    increases monotonically.
+    increases monotonically; a float's inner loop is _float_strain (about 1 us a step).
     """
     target = np.asarray(target_strain, dtype=float)
     if not np.all((target >= 0.0) & (target <= MAX_STRAIN)):
@@ -187,7 +202,7 @@ def alpha_at_strain(target_strain):
             f'strain {target_strain!r} is outside the reachable range [0, {MAX_STRAIN:.4f}]')
     if target.ndim == 0 and 0.0 < target < MAX_STRAIN:     # a float: 3x faster unvectorised
         value = float(target)
-        return _bisect(lambda a: float(strain(a)) - value, ALPHA_UNZIPPED, ALPHA_ZIPPED)
+        return _bisect(lambda a: _float_strain(a) - value, ALPHA_UNZIPPED, ALPHA_ZIPPED)
     low = np.full(target.shape, ALPHA_UNZIPPED)
     high = np.full(target.shape, ALPHA_ZIPPED)
     while True:
