@@ -187,9 +187,10 @@ def main():
               f'{result["trips"]:6d} {result["gap"] * 1e3:10.1f}ms {rises:>31s} '
               f'{100 * result["share"]:5.1f}%  {"yes" if holds else "no"}')
         goals.append(f'{count} joints, {design}: every joint {result["rate"] / 10:.1f} % of '
-                     'its samples (goal >= 95), missed deadlines '
-                     f'{result["missed"] / max(floor_missed, 1e-9):.1f}x the sleep loop\'s '
-                     '(goal <= 2)')
+                     f'its samples (goal >= 95), missed deadlines {result["missed"]:.0f} per '
+                     f'10,000 against the sleep loop of {floor_missed:.0f}: '
+                     f'{result["missed"] / max(floor_missed, 1.0):.1f}x (goal <= 2; a sleep '
+                     'loop under 1 per 10,000 counts as 1)')
         if result['errors']:
             print(result['errors'][-2000:])
     print('largest count that holds: ' + ', '.join(f'{count} ({design})' for design, count
