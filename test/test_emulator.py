@@ -139,3 +139,30 @@ def test_the_installed_executable_and_its_errors(install_tree):
     bad = subprocess.run([str(executable), '--preset', 'fig3_viscous', '--fault', 'boom@1'],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and 'KIND one of drop' in bad.stderr and not bad.stdout
+
+
+def test_a_host_that_does_not_read_gets_whole_lines_when_it_reads_again():
+    terminal = emulator_cli.Terminal()
+    try:
+        lines = [f'S {k} {k / 1000:.6f} 0.00145712 6000.0 6.45666695e-07 1\n'.encode()
+                 for k in range(5000)]             # far more than the pty's buffer holds
+        for line in lines:
+            terminal.write(line)
+        received = b''
+        with open(terminal.path, 'rb', buffering=0) as host:
+            os.set_blocking(host.fileno(), False)
+            for line in lines[:20]:                # the reader is back: the rest flows again
+                while True:
+                    try:
+                        chunk = host.read(65536)
+                    except BlockingIOError:
+                        chunk = None
+                    if not chunk:
+                        break
+                    received += chunk
+                terminal.write(line)
+    finally:
+        terminal.close()
+    got = received.decode().splitlines(keepends=True)
+    assert len(got) < len(lines)                   # the full buffer dropped lines
+    assert all(line.encode() in lines for line in got)     # but never a part of one

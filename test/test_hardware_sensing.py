@@ -117,7 +117,10 @@ def test_the_capacitance_through_the_pty_is_the_simulated_backends_estimate(emul
     device = emulator('--watchdog', '1.0', '--set', f'series_resistance={RESISTANCE:g}',
                       '--set', f'current_noise={NOISE:g}', '--set', f'current_offset={OFFSET:g}',
                       '--set', f'seed={SEED}', preset='fig3_inertial')
-    plant = serial_plant(harness, device.link, **parameters)
+    # Nor are lost samples (test_serial_backend's are): this process's threads,
+    # paused in a full suite, may leave the pty unread for more than 2 samples.
+    plant = serial_plant(harness, device.link, **parameters,
+                         **{'serial.max_counter_gap': 1000})
     states = harness.record(JointState, 'joint_states')
     electrical = harness.record(JointState, 'electrical_states')
     assert plant.trigger_configure() == SUCCESS and plant.trigger_activate() == SUCCESS

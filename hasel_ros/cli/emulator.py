@@ -102,6 +102,7 @@ class Terminal:
     def open(self):
         """Open a new pty in raw mode; return its path."""
         self.master, self._slave = os.openpty()
+        self._rest = b''          # the part of a line the buffer did not take yet
         tty.setraw(self._slave)
         os.set_blocking(self.master, False)
         self.path = os.ttyname(self._slave)
@@ -126,13 +127,28 @@ class Terminal:
             return b''
 
     def write(self, data):
-        """Send ``data``; a full buffer (nobody reading) drops it, as a UART would."""
+        """
+        Send ``data`` whole or not at all: a full buffer (nobody reading) drops it.
+
+        A line that the buffer takes only in part keeps its rest for the next
+        write, so the host sees whole lines and a gap in the sample counter,
+        never the head of one line joined to another.
+        """
         if self.master is None:
             return
+        if self._rest:
+            self._rest = self._rest[self._put(self._rest):]
+            if self._rest:
+                return
+        sent = self._put(data)
+        self._rest = data[sent:] if sent else b''
+
+    def _put(self, data):
+        """Write what the pty's buffer takes of ``data``; return how many bytes."""
         try:
-            os.write(self.master, data)
+            return os.write(self.master, data)
         except (BlockingIOError, OSError):
-            pass
+            return 0
 
     def remove_link(self):
         """Remove the --link symlink if it still points to this pty."""
