@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 from test_hardware_plant import armed, emulator, serial_plant, voltages  # noqa: F401
+from test_loop_process import _running
 from test_plant_control import Republisher, REST_LENGTH, VISCOUS
 from test_plant_node import (
     Commander,
@@ -250,11 +251,3 @@ def _segments_of(pid):
         return []
     return sorted({line.split('/dev/shm/')[1].split()[0] for line in maps.splitlines()
                    if '/dev/shm/psm_' in line})
-
-
-def _running(pid):
-    try:
-        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except FileNotFoundError:
-        return False
-    return state != 'Z'
