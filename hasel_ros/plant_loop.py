@@ -490,7 +490,10 @@ def samples_before_watchdog(loop):
     deadline = loop.guards.watchdog_deadline
     if not (loop.active and math.isfinite(deadline)):
         return sys.maxsize
-    return math.floor(deadline * 1e9 / loop.period_ns) - loop.schedule.index
+    last = math.floor(deadline * 1e9 / loop.period_ns)
+    if last * loop.period_ns * 1e-9 > deadline:    # its time as PlantLoop.step rounds it
+        last -= 1
+    return last - loop.schedule.index
 
 
 def _due_index(loop):

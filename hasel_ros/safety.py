@@ -220,7 +220,7 @@ class VoltageGuard:
         self._probe = 0.0
         timeout = self.limits.command_timeout
         if timeout is not None and self._last_command_time is not None and (
-                now - self._last_command_time > timeout) and not self._watchdog_tripped:
+                now > self._last_command_time + timeout) and not self._watchdog_tripped:
             self.counters.watchdog_trips += 1
             self._watchdog_tripped = True
         if self._shut_down or self._holds or self._watchdog_tripped or (
@@ -356,7 +356,7 @@ class GuardStates:
               and not any(self.stop) and not any(self.stop_now) and not any(self.shut_down)
               and (limits.slew_rate == 0.0 or self.output == self.target)
               and (timeout is None or (None not in self.last_command_time
-                                       and now - min(self.last_command_time) <= timeout))):
+                                       and now <= min(self.last_command_time) + timeout))):
             # Every guard passes its target (within max_voltage: command() and
             # set_limits() clamp it): no hold, stop, probe, ramp or trip.
             passing = self.target
@@ -376,7 +376,7 @@ class GuardStates:
         timeout = limits.command_timeout
         if timeout is not None:
             with np.errstate(invalid='ignore'):
-                trips = commanded & ~tripped & (now - last > timeout)
+                trips = commanded & ~tripped & (now > last + timeout)
             for index in np.flatnonzero(trips):
                 self.counters[index].watchdog_trips += 1
             self.tripped = int(trips.sum())

@@ -544,3 +544,24 @@ def test_on_simulated_time_the_watchdog_waits_for_a_late_command_before_it_trips
     time.sleep(0.25)                                   # no command for command_stall
     assert batch() == 30 and loop.guards.watchdog_trips == 1
     assert loop.guards[0].output == 0.0
+
+
+def test_on_simulated_time_a_batch_up_to_the_watchdog_stops_one_sample_before_its_trip():
+    # With the 0.5 s of the presets, a deadline at a command's time + 0.5 s rounds past
+    # the sample time for a few commands in a hundred (the sample at the deadline tripped).
+    loop = PlantLoop(('hasel',), GuardLimits(max_voltage=6000.0, command_timeout=0.5),
+                     PERIOD_NS, Log(),
+                     simulated=SimulatedTime(budget=1.0, catch_up=1.0, command_wait=0.0,
+                                             command_stall=60.0))
+    loop.configure(Amplifier(), 6000.0)
+    loop.activate()
+    sampler = Sampler(loop)
+
+    def batch(most, commanded=True):
+        return sampler.run_batch(0.0, most, lambda sample: None, commanded=lambda: commanded)
+    for trips in range(150):
+        batch(523 * (trips + 1) - loop.schedule.index, commanded=False)
+        loop.offer([1000.0])                           # at sample 523 k's time
+        assert batch(1) == 1
+        assert batch(1000) > 0 and loop.guards.watchdog_trips == trips, loop.schedule.index
+        assert batch(1, commanded=False) == 1 and loop.guards.watchdog_trips == trips + 1
