@@ -487,13 +487,19 @@ def guard_command(loop, command):
 
 def samples_before_watchdog(loop):
     """Return how many samples a PlantLoop takes before its watchdog trips (maxsize: never)."""
+    last = last_sample_before_watchdog(loop)
+    return sys.maxsize if last is None else last - loop.schedule.index
+
+
+def last_sample_before_watchdog(loop):
+    """Return the index of a PlantLoop's last sample before its watchdog trips (None: never)."""
     deadline = loop.guards.watchdog_deadline
     if not (loop.active and math.isfinite(deadline)):
-        return sys.maxsize
+        return None
     last = math.floor(deadline * 1e9 / loop.period_ns)
     if last * loop.period_ns * 1e-9 > deadline:    # its time as PlantLoop.step rounds it
         last -= 1
-    return last - loop.schedule.index
+    return last
 
 
 def _due_index(loop):

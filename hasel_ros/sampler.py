@@ -29,6 +29,11 @@ import time
 from hasel_ros.hardware import fair_slice
 from hasel_ros.hardware.timing import scheduling, TimingWindow
 from hasel_ros.plant_loop import samples_before_watchdog
+from hasel_ros.sample_span import can_span, step_span
+
+SPAN_MOST = 250
+"""The most simulated samples in one run of the model (hasel_ros.sample_span); between runs
+a batch looks at its real-time budget."""
 
 GIL_SWITCH_INTERVAL = 1e-4
 """s a thread may hold the GIL while the sampler waits for it (Python's default: 5 ms)."""
@@ -102,7 +107,7 @@ class Sampler:
 
     # simulated time: batches that the host's timer starts ----------------------------
 
-    def run_batch(self, time_scale, most, publish, commanded):
+    def run_batch(self, time_scale, most, publish, commanded, publish_span=None):
         """
         Simulate the next batch of samples, ``publish``-ing each; return how many ran.
 
@@ -111,6 +116,9 @@ class Sampler:
         commands), a batch starts only once a command came after the
         previous batch, or the SimulatedTime's command_wait after it; and
         it runs up to the watchdog's trip only after its command_stall.
+        Samples that nothing changes between are taken in one run of the
+        model (hasel_ros.sample_span), each SampleSpan handed to
+        ``publish_span`` (default: its samples to ``publish``, one by one).
         """
         loop = self.loop
         with loop.lock:
@@ -125,11 +133,20 @@ class Sampler:
                     if most < 1:
                         return 0
             count = 0
-            for index in loop.schedule.batch(time.monotonic_ns, time_scale, most):
-                sample = loop.step(index)
-                if sample is not None:
-                    publish(sample)
-                count += 1
+            longest = SPAN_MOST if can_span(loop) else 1
+            for run in loop.schedule.batch(time.monotonic_ns, time_scale, most, longest):
+                index = run.start
+                while index < run.stop:
+                    span = step_span(loop, index, run.stop - index)
+                    if span is not None:
+                        _publish_span(span, publish, publish_span)
+                        index += len(span)
+                        continue
+                    sample = loop.step(index)
+                    if sample is not None:
+                        publish(sample)
+                    index += 1
+                count += len(run)
             self.window.count(count)
             return count
 
@@ -157,3 +174,12 @@ class Sampler:
                     publish(sample)
             self.window.count(len(indices), missed)
             return len(indices)
+
+
+def _publish_span(span, publish, publish_span):
+    """Hand a SampleSpan to ``publish_span``, or without one its samples to ``publish``."""
+    if publish_span is not None:
+        publish_span(span)
+        return
+    for sample in span.samples():
+        publish(sample)

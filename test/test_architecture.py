@@ -35,7 +35,8 @@ LAYERS = {
     'analysis': 2, 'sensing': 2,
     'control': 3,
     'hardware': 4, 'safety': 4, 'loop_transport': 4,
-    'config': 5, 'plant_loop': 5, 'sampler': 5, 'loop_process': 5, 'loop_changes': 5,
+    'config': 5, 'plant_loop': 5, 'sample_span': 5, 'sampler': 5, 'loop_process': 5,
+    'loop_changes': 5,
     'cli': 6, 'nodes': 6,
     'testing': 7,
 }

@@ -49,6 +49,20 @@ def test_each_sample_reads_back_as_the_message(names, frame_id):
         assert read(frame.serialize(stamp_ns, position, velocity, effort)) == expected
 
 
+@pytest.mark.parametrize('names', NAME_SETS)
+def test_several_samples_read_back_as_their_messages(names):
+    frame = JointStateFrame(names, 'base_link')
+    random = np.random.default_rng(len(names))
+    stamps = [0, 1, 999_999_999, 1_797_557_111_580_715_504, -1_500_000_000]
+    position, velocity, effort = random.normal(size=(3, len(stamps), len(names)))
+    messages = frame.serialize_each(stamps, position, velocity, effort)
+    assert [read(message) for message in messages] == [
+        built(names, stamp, *values, 'base_link')
+        for stamp, *values in zip(stamps, position, velocity, effort)]
+    assert frame.serialize_each([], np.empty((0, len(names))), np.empty((0, len(names))),
+                                np.empty((0, len(names)))) == []
+
+
 def test_a_sample_does_not_keep_values_of_the_one_before():
     frame = JointStateFrame(('a', 'b'))
     first = frame.serialize(5, np.ones(2), np.ones(2), np.ones(2))

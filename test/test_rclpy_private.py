@@ -17,8 +17,15 @@
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
 
-from hasel_ros.nodes.rclpy_private import parameter_overrides, PrivateApiChanged, rcl_error
+from hasel_ros.nodes.rclpy_private import (
+    parameter_overrides,
+    PrivateApiChanged,
+    publish_serialized,
+    rcl_error,
+)
 
 
 def test_parameter_overrides_hold_the_command_line_and_the_constructors(ros_domain, tmp_path):
@@ -51,3 +58,29 @@ def test_a_bad_command_line_raises_rcl_error(tmp_path):
 def test_a_changed_api_is_reported_by_name():
     with pytest.raises(PrivateApiChanged, match='_parameter_overrides'):
         parameter_overrides(object())
+
+
+def test_serialized_messages_are_published_in_order(ros_domain):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    try:
+        node = rclpy.create_node('serialized', context=context)
+        heard = []
+        node.create_subscription(String, 'said', lambda message: heard.append(message.data), 10)
+        publisher = node.create_publisher(String, 'said', 10)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        for _ in range(50):                 # until the subscription is matched
+            if publisher.get_subscription_count():
+                break
+            executor.spin_once(timeout_sec=0.05)
+        publish_serialized(publisher, [serialize_message(String(data=f'{index}'))
+                                       for index in range(5)])
+        for _ in range(50):
+            if len(heard) == 5:
+                break
+            executor.spin_once(timeout_sec=0.05)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert heard == ['0', '1', '2', '3', '4']

@@ -94,16 +94,21 @@ class FakeClock:
         return self.now_ns
 
 
+def indices(runs):
+    """Return the sample indices of a batch's runs, a list."""
+    return [index for run in runs for index in run]
+
+
 def test_simulated_batches_follow_the_time_scale_and_catch_up_gradually():
     schedule = SimulatedSchedule(MS, start_ns=0, budget_ns=5 * MS, catch_up_ns=4 * MS,
                                  wait_ns=MS)
     # 1x: 11 samples are due after 10 ms, but a batch catches up at most 4 ms' worth.
-    assert list(schedule.batch(FakeClock(10 * MS), scale=1.0, most=1000)) == [0, 1, 2, 3]
+    assert indices(schedule.batch(FakeClock(10 * MS), scale=1.0, most=1000)) == [0, 1, 2, 3]
     # 10x: 100 samples are due, 40 taken (4 ms' worth), and at most ``most``.
-    assert len(list(schedule.batch(FakeClock(10 * MS), scale=10.0, most=1000))) == 40
+    assert len(indices(schedule.batch(FakeClock(10 * MS), scale=10.0, most=1000))) == 40
     assert schedule.index == 43
-    assert list(schedule.batch(FakeClock(10 * MS), scale=10.0, most=7)) == list(range(44, 51))
-    assert list(schedule.batch(FakeClock(0), scale=10.0, most=1000)) == []   # nothing due
+    assert indices(schedule.batch(FakeClock(10 * MS), scale=10.0, most=7)) == list(range(44, 51))
+    assert indices(schedule.batch(FakeClock(0), scale=10.0, most=1000)) == []   # nothing due
 
 
 def test_as_fast_as_possible_a_batch_runs_until_its_real_time_budget():
@@ -111,23 +116,33 @@ def test_as_fast_as_possible_a_batch_runs_until_its_real_time_budget():
                                  wait_ns=MS)
     # 0.1 ms of real time per sample: 50 samples use up the 5 ms budget.
     clock = FakeClock(0, step_ns=100_000)
-    assert len(list(schedule.batch(clock, scale=0.0, most=1000))) == 50
+    assert len(indices(schedule.batch(clock, scale=0.0, most=1000))) == 50
     assert schedule.ended_ns == clock.now_ns
-    assert len(list(schedule.batch(FakeClock(0), scale=0.0, most=30))) == 30
+    assert len(indices(schedule.batch(FakeClock(0), scale=0.0, most=30))) == 30
     # A batch over its budget at the first sample still takes that sample.
-    assert list(schedule.batch(FakeClock(0, step_ns=10 * MS), scale=0.0, most=30)) == [80]
+    assert indices(schedule.batch(FakeClock(0, step_ns=10 * MS), scale=0.0, most=30)) == [80]
+
+
+def test_a_batch_comes_in_runs_and_looks_at_its_budget_between_them():
+    schedule = SimulatedSchedule(MS, start_ns=0, budget_ns=5 * MS, catch_up_ns=4 * MS,
+                                 wait_ns=MS)
+    runs = list(schedule.batch(FakeClock(0), scale=0.0, most=250, longest=100))
+    assert runs == [range(0, 100), range(100, 200), range(200, 250)]
+    # 3 ms of real time a run: the budget is used up after the second.
+    runs = list(schedule.batch(FakeClock(0, step_ns=3 * MS), scale=0.0, most=250, longest=100))
+    assert runs == [range(250, 350), range(350, 450)] and schedule.index == 449
 
 
 def test_the_next_batch_waits_for_a_command_or_the_wait():
     schedule = SimulatedSchedule(MS, start_ns=0, budget_ns=5 * MS, catch_up_ns=4 * MS,
                                  wait_ns=MS)
     assert schedule.ready(0, commanded=False)         # nothing simulated yet: start
-    list(schedule.batch(FakeClock(0), scale=0.0, most=10))
+    indices(schedule.batch(FakeClock(0), scale=0.0, most=10))
     ended = schedule.ended_ns
     assert not schedule.ready(ended + MS // 2, commanded=False)
     assert schedule.ready(ended + MS // 2, commanded=True)
     assert schedule.ready(ended + MS, commanded=False)
-    list(schedule.batch(FakeClock(0), scale=10.0, most=10))   # nothing due: no batch end
+    indices(schedule.batch(FakeClock(0), scale=10.0, most=10))   # nothing due: no batch end
     assert schedule.ended_ns == ended
 
 

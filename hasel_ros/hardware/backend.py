@@ -106,6 +106,16 @@ class Readings(NamedTuple):
         return Reading(*(float(field[index]) for field in self))
 
 
+class ReadingsThrough(NamedTuple):
+    """Several samples of every actuator, with no monitor: arrays (samples, actuators)."""
+
+    stroke: np.ndarray
+    """m"""
+
+    velocity: np.ndarray
+    """m/s"""
+
+
 class Backend(abc.ABC):
     """
     An actuator that the plant node drives.
@@ -203,9 +213,36 @@ class Backend(abc.ABC):
         (voltage,) = voltages
         self.apply(voltage)
 
+    def reads_through(self):
+        """Whether read_through() reads now (default: no; the plant reads each sample)."""
+        return False
+
+    def read_through(self, times):
+        """
+        Read every actuator at each of ``times`` (s, increasing) under the held voltages.
+
+        Return ReadingsThrough, as read_all() at each time in turn would give
+        them; only where reads_through() (a simulation without monitors or noise).
+        """
+        raise BackendError(f'{type(self).__name__} reads one sample at a time')
+
 
 MAX_PASSED = 100
 """The most samples one read of the simulated backend passes over (0.1 s at 1 kHz)."""
+
+
+def _devices(attribute, not_ideal, doc):
+    """
+    Return the property of a list of devices (sensors or monitors), one per actuator.
+
+    It keeps the list in ``attribute`` and the indices of the devices that
+    are not ideal (what a read must pass through) in ``not_ideal``.
+    """
+    def set_devices(backend, devices):
+        setattr(backend, attribute, list(devices))
+        setattr(backend, not_ideal, _indices(getattr(backend, attribute),
+                                             lambda device: not device.ideal))
+    return property(lambda backend: getattr(backend, attribute), set_devices, doc=doc)
 
 
 class SimulatedBackend(Backend):
@@ -280,7 +317,8 @@ class SimulatedBackend(Backend):
         self._electrodes = list(electrodes) if electrodes is not None else [None] * count
         if len(self._electrodes) != count:
             raise ValueError(f'electrodes must be {count}, got {len(self._electrodes)}')
-        self._pairs = [self._pair(index) for index in range(count)]
+        self._pairs = [_sensing_pair(self._stack(index), self._electrodes[index])
+                       for index in range(count)]
         self._paired = _indices(self._pairs, lambda pair: pair is not None)
         self.simulator = BatchSimulator([self._model_pouch(index) for index in range(count)])
         self._chains = [SensorChain(ChainTerms.of(actuator)) for actuator in self._actuators]
@@ -290,25 +328,8 @@ class SimulatedBackend(Backend):
         self.sample_period = sample_period
         self._passed = ()
 
-    @property
-    def sensors(self):
-        """Each actuator's StrokeSensor, a list."""
-        return self._sensors
-
-    @sensors.setter
-    def sensors(self, sensors):
-        self._sensors = list(sensors)
-        self._measured = _indices(self._sensors, lambda sensor: not sensor.ideal)
-
-    @property
-    def monitors(self):
-        """Each actuator's CurrentMonitor, a list."""
-        return self._monitors
-
-    @monitors.setter
-    def monitors(self, monitors):
-        self._monitors = list(monitors)
-        self._monitored = _indices(self._monitors, lambda monitor: not monitor.ideal)
+    sensors = _devices('_sensors', '_measured', "Each actuator's StrokeSensor, a list.")
+    monitors = _devices('_monitors', '_monitored', "Each actuator's CurrentMonitor, a list.")
 
     actuator = property(lambda self: self._actuators[0],
                         doc="The first (or only) simulated pouch's parameters.")
@@ -323,15 +344,11 @@ class SimulatedBackend(Backend):
 
     def _model_pouch(self, index):
         """Return the pouch that the model simulates for actuator ``index`` (a model_pouch)."""
-        model = PouchStack(self._actuators[index], int(self.units_in_series[index])).model_pouch
-        electrode = self._electrodes[index]
-        return model if electrode is None else electrode.drive_model(model)
+        return _model_pouch(self._stack(index), self._electrodes[index])
 
-    def _pair(self, index):
-        """Return actuator ``index``'s SensingPair (None: its drive pair senses)."""
-        electrode = self._electrodes[index]
-        return None if electrode is None else SensingPair(
-            electrode, PouchStack(self._actuators[index], int(self.units_in_series[index])))
+    def _stack(self, index):
+        """Return actuator ``index``'s PouchStack."""
+        return PouchStack(self._actuators[index], int(self.units_in_series[index]))
 
     def _model_voltages(self):
         """Return the voltages, V, on the model's pouches: a sensing strip's scaled in."""
@@ -361,7 +378,8 @@ class SimulatedBackend(Backend):
 
     def _replace_pair(self, index, reset):
         """Rebuild actuator ``index``'s SensingPair for its parameters (its charge kept)."""
-        old, self._pairs[index] = self._pairs[index], self._pair(index)
+        old, self._pairs[index] = self._pairs[index], _sensing_pair(self._stack(index),
+                                                                  self._electrodes[index])
         if old is not None and not reset:
             _carry_charge(old, self._pairs[index])
 
@@ -380,6 +398,19 @@ class SimulatedBackend(Backend):
     def unread(self):
         """Return the Readings that the last read passed over, oldest first, at their time."""
         return self._passed
+
+    def reads_through(self):
+        """Whether every stroke is the model's and no current is monitored (an ideal source)."""
+        return not (self._chained or self._measured or self._paired or self._monitored
+                    or np.isfinite(self.simulator.electrical()[1]).any())
+
+    def read_through(self, times):
+        """Advance the model under the held voltages through ``times``: ReadingsThrough."""
+        self._passed = ()
+        strokes, velocities = self.simulator.advance_through(
+            np.asarray(times, dtype=float) - self._origin, self._model_voltages())
+        return ReadingsThrough(stroke=(self.units_in_series[:, None] * strokes).T,
+                               velocity=(self.units_in_series[:, None] * velocities).T)
 
     def _pass_over(self, time):
         """Yield the samples, one period apart, that a read at ``time`` (s) passes over."""
@@ -455,6 +486,17 @@ class SimulatedBackend(Backend):
             self._chains[index].reset()
             if self._pairs[index] is not None:
                 self._pairs[index].reset()
+
+
+def _model_pouch(stack, electrode):
+    """Return the pouch that the model simulates for a PouchStack with ``electrode`` (or None)."""
+    model = stack.model_pouch
+    return model if electrode is None else electrode.drive_model(model)
+
+
+def _sensing_pair(stack, electrode):
+    """Return the SensingPair of a PouchStack with ``electrode`` (None without one)."""
+    return None if electrode is None else SensingPair(electrode, stack)
 
 
 def _each(value, count):

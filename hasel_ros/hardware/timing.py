@@ -117,13 +117,15 @@ class SimulatedSchedule:
         """Return whether the commands stopped: none for ``stall_ns`` since the last batch."""
         return self.ended_ns is None or now_ns - self.ended_ns >= self.stall_ns
 
-    def batch(self, clock, scale, most):
+    def batch(self, clock, scale, most, longest=1):
         """
-        Yield the sample indices to simulate now, each counted in ``index`` as it is yielded.
+        Yield the sample indices to simulate now in runs (ranges), each counted in ``index``.
 
         ``clock()`` is the monotonic clock, ns; ``scale`` 0 is as fast as
-        possible; at most ``most`` samples, and always the first one due.  A
-        batch of samples ends (``ended_ns``) when the generator is exhausted.
+        possible; at most ``most`` samples, and always the first one due;
+        runs of at most ``longest`` samples, the budget looked at between
+        runs.  A batch of samples ends (``ended_ns``) when the generator is
+        exhausted.
         """
         start = clock()
         last = self.index + max(1, int(most))
@@ -135,8 +137,9 @@ class SimulatedSchedule:
         while self.index < last:
             if self.index >= first and clock() - start >= self.budget_ns:
                 break
-            self.index += 1
-            yield self.index
+            run = range(self.index + 1, min(last, self.index + max(1, int(longest))) + 1)
+            self.index = run[-1]
+            yield run
         if self.index >= first:
             self.ended_ns = clock()
 

@@ -66,8 +66,10 @@ def _on_all_cores(kernel, rows, *arguments, shared=()):
     Array arguments are split by rows, but for the positions in ``shared``
     and scalars, passed whole.  Returns the kernels' results, a list.
     """
+    if rows < PARALLEL_MIN:
+        return [kernel(*arguments)]
     cores = min(os.cpu_count() or 1, rows)
-    if cores <= 1 or rows < PARALLEL_MIN:
+    if cores <= 1:
         return [kernel(*arguments)]
     edges = np.linspace(0, rows, cores + 1).astype(int)
 
@@ -185,6 +187,37 @@ class BatchSimulator:
             raise SimulationError(f'integrator failed after t = {self.time:.6g} s')
         self._states = states
         return self.state()
+
+    def advance_through(self, times, voltages):
+        """
+        Hold voltages[i] (V) on actuator i through ``times`` (s, increasing).
+
+        Return (stroke m, velocity m/s), arrays (n_actuators, len(times)): the
+        state at each time, as advance() to each in turn gives it, in one
+        compiled run (the present state at a time not after ``time``); the
+        state ends at the last time.
+        """
+        times = np.asarray(times, dtype=float)
+        present = int(np.count_nonzero(times <= self.time))
+        times = np.concatenate(([self.time], times[present:]))
+        voltages = np.asarray(voltages, dtype=float)
+        if not (np.isfinite(times).all() and (np.diff(times) > 0.0).all()):
+            raise ValueError('times must be finite and increase, s')
+        if voltages.shape != (len(self._actuators),) or not np.isfinite(voltages).all():
+            raise ValueError(f'voltages must be {len(self._actuators)} finite values, V')
+        states = self._states.copy()
+        shape = (len(states), times.size)
+        stroke, velocity, strain = np.empty(shape), np.empty(shape), np.empty(shape)
+        failures = np.empty(len(states), dtype=np.int64)
+        _on_all_cores(integrator.run_histories, len(states), states, self._params, times,
+                      np.repeat(voltages[:, None], times.size, axis=1), stroke, velocity,
+                      strain, failures, shared=(2,))
+        if (failures >= 0).any():
+            raise SimulationError(f'integrator failed after t = {self.time:.6g} s')
+        self._states = states
+        return (np.concatenate((np.repeat(stroke[:, :1], present, axis=1), stroke[:, 1:]), axis=1),
+                np.concatenate((np.repeat(velocity[:, :1], present, axis=1), velocity[:, 1:]),
+                               axis=1))
 
 
 PIECE_ACTUATORS = 64

@@ -54,9 +54,10 @@ class JointStateFrame:
         serialized = serialize_message(template)
         self._buffer = bytearray(serialized)
         self._stamp_at = _only_place(serialized, _STAMP.pack(*_MARK_STAMP), 'header.stamp')
-        self._arrays = [np.frombuffer(self._buffer, dtype='<f8', count=count,
-                                      offset=_only_place(serialized, mark.tobytes(), field))
-                        for mark, field in zip(marks, ('position', 'velocity', 'effort'))]
+        self._array_at = [_only_place(serialized, mark.tobytes(), field)
+                          for mark, field in zip(marks, ('position', 'velocity', 'effort'))]
+        self._arrays = [np.frombuffer(self._buffer, dtype='<f8', count=count, offset=offset)
+                        for offset in self._array_at]
 
     def serialize(self, stamp_ns, position, velocity, effort):
         """Return the message stamped ``stamp_ns`` (ns) with these arrays (m, m/s, V), bytes."""
@@ -65,6 +66,26 @@ class JointStateFrame:
         for array, values in zip(self._arrays, (position, velocity, effort)):
             array[:] = values
         return bytes(self._buffer)
+
+    def serialize_each(self, stamps_ns, position, velocity, effort):
+        """
+        Return the messages of several samples, a list of bytes, as serialize() of each.
+
+        ``stamps_ns`` (ns): one per sample; the arrays (m, m/s, V): one row per sample.
+        """
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        count, size = len(stamps_ns), len(self._buffer)
+        if not count:
+            return []
+        frames = np.tile(np.frombuffer(self._buffer, dtype=np.uint8), count)
+        seconds, nanoseconds = np.divmod(stamps_ns, 1_000_000_000)
+        for dtype, offset, values in (('<i4', self._stamp_at, seconds),
+                                      ('<u4', self._stamp_at + 4, nanoseconds)):
+            np.ndarray(count, dtype, frames, offset, (size,))[:] = values
+        for offset, values in zip(self._array_at, (position, velocity, effort)):
+            np.ndarray((count, len(self.names)), '<f8', frames, offset, (size, 8))[:] = values
+        frames = frames.tobytes()
+        return [frames[start:start + size] for start in range(0, count * size, size)]
 
 
 def _only_place(serialized, pattern, field):

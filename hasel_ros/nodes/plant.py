@@ -418,7 +418,7 @@ class PlantNode(LifecycleNode):
         values = self.values
         most = values['command_timeout'] * BATCH_TIMEOUT_SHARE * values['sample_rate']
         if self.sampler.run_batch(values['time_scale'], most, self._samples.publish,
-                                  self.commands.commanded):
+                                  self.commands.commanded, self._samples.publish_span):
             self._clock_publisher.publish(ClockMessage(
                 clock=time_message(self.loop.stamp_ns(self.loop.schedule.index + 1))))
 

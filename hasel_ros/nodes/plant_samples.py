@@ -37,6 +37,7 @@ from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Header
 
 from hasel_ros.nodes.joint_state_frame import JointStateFrame
+from hasel_ros.nodes.rclpy_private import publish_serialized
 
 SAMPLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 """joint_states' and electrical_states': reliable, 1000 deep."""
@@ -77,6 +78,18 @@ class SampleTopics:
             capacitance, pouch = electrical_state(sample.sensed)
             self._electrical.publish(self.frame.serialize(sample.stamp_ns, capacitance,
                                                           readings.current, pouch))
+
+
+    def publish_span(self, span):
+        """
+        Publish a SampleSpan (hasel_ros.sample_span) on joint_states, one message a sample.
+
+        Its samples have no monitor: the effort is the applied voltage.
+        """
+        efforts = np.broadcast_to(span.applied, span.stroke.shape)
+        publish_serialized(self.joint_states, self.frame.serialize_each(
+            span.stamps_ns, span.stroke, span.velocity, efforts))
+        self.published += len(span)
 
 
 def electrical_state(sensed):

@@ -13,12 +13,14 @@
 # limitations under the License.
 
 """
-The two private rclpy APIs that hasel_ros uses, one function each.
+The three private rclpy APIs that hasel_ros uses, one function each.
 
-rclpy 7.1 (Jazzy) has no public way to either: the parameter values that
-apply to a node before it declares them, and the exception that rclpy.init
-raises for a bad command line.  test/test_rclpy_private.py fails, naming
-the API, the day an rclpy release changes them.
+rclpy 7.1 (Jazzy) has no public way to any: the parameter values that
+apply to a node before it declares them, the exception that rclpy.init
+raises for a bad command line, and publishing serialized messages without
+Publisher.publish's checks of each (half of its 2-3 us a message).
+test/test_rclpy_private.py fails, naming the API, the day an rclpy release
+changes them.
 """
 
 
@@ -50,3 +52,21 @@ def rcl_error():
         raise PrivateApiChanged('rclpy.impl.implementation_singleton.rclpy_implementation'
                                 '.RCLError is gone: bad command lines are no longer told '
                                 'apart') from None
+
+
+def publish_serialized(publisher, messages):
+    """
+    Publish each of ``messages`` (bytes: serialized messages of the publisher's type) in turn.
+
+    One hold of the publisher's handle, and its private ``publish_raw`` for each.
+    """
+    handle = publisher.handle
+    with handle:
+        try:
+            publish = handle.publish_raw
+        except AttributeError:
+            raise PrivateApiChanged('the handle of rclpy.publisher.Publisher has no '
+                                    'publish_raw: serialized samples cannot be published '
+                                    'in one go') from None
+        for message in messages:
+            publish(message)
