@@ -25,9 +25,11 @@ a plain Python sleep loop on the steady clock (the floor this machine
 allows), the same loop busy-waiting instead of sleeping (a full core: what it
 still misses, the machine's stalls take) and a bare rclpy node with a 1 kHz
 steady-clock timer.  Then runs the plant on simulated time as fast as it can
-and prints its speed as a multiple of real time.  Goals (issue 3): < 1 missed
-deadline per 10,000 samples, p99 jitter < 0.5 ms, >= 20x real time on
-simulated time.
+and prints its speed as a multiple of real time, and the plant's loop of the
+same actuator in this process, taking and publishing samples in runs of the
+model (hasel_ros.sample_span) and, the design before it, one by one.  Goals
+(issue 3): < 1 missed deadline per 10,000 samples, p99 jitter < 0.5 ms;
+(issue 34) >= 200x real time on simulated time.
 
 Needs the environment of tools/env.sh (source it first).
 """
@@ -38,10 +40,21 @@ from pathlib import Path
 import subprocess
 import sys
 import time
+from unittest.mock import patch
 
 from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rosgraph_msgs.msg import Clock
+
+from hasel_ros import sampler
+from hasel_ros.config.paramfile import load_parameters, preset_path
+from hasel_ros.hardware.backend import SimulatedBackend
+from hasel_ros.model.actuator import Actuator
+from hasel_ros.nodes import plant
+from hasel_ros.nodes.plant_samples import SampleTopics
+from hasel_ros.plant_loop import PlantLoop, SimulatedTime
+from hasel_ros.safety import GuardLimits
+from hasel_ros.sampler import Sampler
 
 REPO = Path(__file__).resolve().parent.parent
 PLANT = REPO / 'install' / 'hasel_ros' / 'lib' / 'hasel_ros' / 'plant'
@@ -173,6 +186,44 @@ def simulated_speed(node, seconds):
     return (sim1 - sim0) / (wall1 - wall0)
 
 
+def loop_speed(node, spans, seconds=40.0):
+    """
+    Return simulated s per real s of the plant's loop (1 kHz) here, publishing on ``node``.
+
+    The plant's default actuator (the viscous Fig. 3) under a 6 kV square
+    wave of 4 s, a command each batch, in the plant's batches as fast as
+    possible (no waiting for a commander); ``spans``
+    False takes every sample by PlantLoop.step, as the plant did before
+    hasel_ros.sample_span.
+    """
+    loop = PlantLoop(('hasel',), GuardLimits(max_voltage=10000.0, command_timeout=0.5),
+                     1_000_000, Quiet(), simulated=SimulatedTime(
+                         plant.BATCH_BUDGET, plant.CATCH_UP, plant.COMMAND_WAIT,
+                         plant.COMMAND_STALL))
+    loop.configure(SimulatedBackend(Actuator.from_mapping(
+        load_parameters(preset_path('fig3_viscous')))), 10000.0)
+    loop.activate()
+    topics, runner = SampleTopics(node, ('hasel',)), Sampler(loop)
+    taken, target = 0, int(seconds * 1000)
+    with patch.object(sampler, 'step_span', sampler.step_span if spans else
+                      (lambda loop, first, most: None)):
+        start = time.perf_counter()
+        while taken < target:     # a command for each batch, as a commander on /clock
+            loop.offer([6000.0 * ((taken // 2000) % 2)])
+            taken += runner.run_batch(0.0, 250, topics.publish, lambda: False,
+                                      topics.publish_span)
+        return taken / 1000 / (time.perf_counter() - start)
+
+
+class Quiet:
+    """A log that keeps nothing."""
+
+    def info(self, message, throttle=False):
+        """Drop ``message`` (and warnings and errors)."""
+
+    warning = error = info
+
+
 def main():
     """Run the benchmarks and print the numbers."""
     parser = argparse.ArgumentParser(description='Benchmark the plant node.')
@@ -213,7 +264,10 @@ def main():
           f'{plant_missed_share / floor_missed_share:.2f}x; goals: p99 < 0.5 ms, '
           '< 1 missed per 10,000')
     speed = simulated_speed(node, min(args.seconds, 10.0))
-    print(f'simulated time, as fast as possible: {speed:.1f}x real time (goal >= 20x)')
+    print(f'simulated time, as fast as possible: {speed:.1f}x real time (goal >= 200x)')
+    in_runs, one_by_one = (loop_speed(node, spans) for spans in (True, False))
+    print(f'  its loop in this process, 40 s of square wave: in runs of the model '
+          f'{in_runs:.0f}x, one by one {one_by_one:.0f}x ({in_runs / one_by_one:.1f}x)')
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
