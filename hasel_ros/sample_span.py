@@ -20,10 +20,11 @@ Between two samples PlantLoop.step takes the latest command, reads the
 backend, updates the guards and applies their voltages.  Where none of that
 can change anything over the next samples, a SampleSpan takes them at once:
 no command waits, every guard holds its output (no slew ramp, probe or
-latched hold, its watchdog not due), there is no strain control or self-sensing, and the
-backend reads through several times (Backend.reads_through(): a simulation
-without a measurement chain, noise or current monitor).  The samples are
-the ones step() would take, one by one, to the bit.
+latched hold, its watchdog not due), there is no strain control or
+self-sensing, and the backend reads through several times
+(Backend.reads_through(): a simulation without a measurement chain, noise
+or current monitor).  The samples are the ones step() would take, one by
+one, to the bit.
 """
 
 from dataclasses import dataclass

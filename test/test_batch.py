@@ -47,6 +47,24 @@ def test_batch_equals_the_stepper_actuator_by_actuator(count):
     assert stepped.time == 0.0 and np.all(stepped.state().stroke == 0.0)
 
 
+@pytest.mark.parametrize('count', [3, ensemble.PARALLEL_MIN + 6])
+def test_advancing_through_several_times_is_advancing_to_each_in_turn(count):
+    actuators = random_actuators(count, seed=count + 1)
+    voltages = [0.8 * a.amplitude for a in actuators]
+    through, stepped = ensemble.BatchSimulator(actuators), ensemble.BatchSimulator(actuators)
+    times = np.arange(0, 400) * 1e-3             # the first: the present time, read as it is
+    strokes, velocities = through.advance_through(times, voltages)
+    rows = [stepped.state()] + [stepped.advance(t - stepped.time, voltages) for t in times[1:]]
+    assert np.array_equal(strokes, np.array([row.stroke for row in rows]).T)
+    assert np.array_equal(velocities, np.array([row.velocity for row in rows]).T)
+    assert through.time == stepped.time and np.max(strokes) > 0.0
+    with pytest.raises(ValueError, match='increase'):
+        through.advance_through([0.5, 0.5], voltages)
+    with pytest.raises(ValueError, match='finite values'):
+        through.advance_through([0.5], voltages[1:])
+    assert through.time == stepped.time
+
+
 def test_batch_checks_its_input():
     actuators = random_actuators(2)
     stepper = ensemble.BatchSimulator(actuators)
