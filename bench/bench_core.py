@@ -15,7 +15,7 @@
 """
 Benchmark of the physics core: the compiled integrator, the batch model, the sweep, the table.
 
-    python bench/bench_core.py [--quick]
+    python bench/bench_core.py [--quick] [--controller | --guards]
 
 Prints (ratios are against baselines measured in the same run):
 
@@ -42,11 +42,21 @@ Prints (ratios are against baselines measured in the same run):
   update at a steady hold, during a move, at a step's new setpoint (which
   plans the move) and at a sine's (each sample a new setpoint, a short move),
   and the largest difference of their voltages.  ``--controller``
-  runs this part alone.
+  runs this part alone;
+- the voltage guards' cost (hasel_ros.safety: the command node updates a
+  VoltageGuard, the plant a GuardBank of up to 50 joints, at every 1 kHz
+  sample): us per update() of a VoltageGuard and of a GuardBank of 1 and 50
+  joints, every guard passing its target, before any command, under an
+  emergency stop, with a self-sensing probe and ramping under the slew
+  limit; on this tree and on the safety.py of a baseline commit
+  (``--guard-baseline``, default GUARD_BASELINE), imported side by side and
+  timed interleaved.  ``--guards`` runs this part alone.
 
 Goals (issue 10): >= 200x real time at 1 kHz, >= 50x at 10 kHz, t_R and t_F
 within 0.1 %, RMS < 0.1 % of e_eq l0, ringing in phase for 10 periods,
 batch >= 100x the single steppers, sweep >= 20x the loop and within 1 %.
+The guards, every guard passing: a GuardBank <= 1.1x the baseline's, a
+VoltageGuard <= 1.5x.
 """
 
 import argparse
@@ -365,6 +375,76 @@ def bench_controller(baseline, repeats):
           'floating-point noise)')
 
 
+GUARD_BASELINE = 'd46fb48'
+"""The commit whose safety.py the guards' cost is measured against (three forms of the rules)."""
+
+GUARD_CASES = ('passing', 'fresh', 'held', 'probe', 'slewing')
+"""The guards' states timed: every guard passing its target, no command yet, an
+emergency stop, a self-sensing probe on every guard, a ramp under the slew limit."""
+
+
+def baseline_safety(commit, directory):
+    """Import ``commit``'s hasel_ros/safety.py (it imports nothing of hasel_ros) as a module."""
+    import importlib.util
+    path = Path(directory) / f'safety_{commit}.py'
+    path.write_bytes(subprocess.run(['git', '-C', str(REPO), 'show',
+                                     f'{commit}:hasel_ros/safety.py'],
+                                    capture_output=True, check=True).stdout)
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def guard_subject(safety, case, count):
+    """Return a VoltageGuard (``count`` None) or a GuardBank of ``safety`` in ``case`` at t = 0."""
+    limits = safety.GuardLimits(5000.0, 2.0, 1e4 if case == 'slewing' else 0.0)
+    subject = safety.VoltageGuard(limits) if count is None else safety.GuardBank(limits, count)
+
+    def command(voltage):
+        return subject.command(voltage if count is None else [voltage] * count, 0.0)
+
+    if case != 'fresh':
+        command(3000.0)
+        subject.update(0.0)
+    if case == 'slewing':
+        command(-3000.0)        # 6 kV away at 10 kV/s: a ramp through every sample timed
+    if case == 'held':
+        subject.hold(safety.EMERGENCY_STOP)
+    return subject
+
+
+def time_guard(safety, case, count, samples=200):
+    """Return the us per update() of ``samples`` 1 kHz samples from a fresh guard_subject()."""
+    update = guard_subject(safety, case, count).update
+    probe = 100.0 if case == 'probe' else 0.0
+    probes = probe if count is None else ([probe] * count if probe else None)
+    start = time.perf_counter()
+    for k in range(1, samples + 1):
+        update(k * 1e-3, probes)
+    return (time.perf_counter() - start) / samples * 1e6
+
+
+def bench_guards(baseline, repeats):
+    """Print the guards' us per update, baseline commit and this tree, timed interleaved."""
+    from hasel_ros import safety
+    with tempfile.TemporaryDirectory() as directory:
+        before = baseline_safety(baseline, directory)
+    print(f'voltage guards, us per update at 1 kHz (median of {repeats} runs of 200 samples, '
+          f'the two trees interleaved; load {os.getloadavg()[0]:.1f}):')
+    print(f'  {"guards":16s} {"state":8s} {baseline:>9s} {"this tree":>10s} {"ratio":>6s}')
+    goals = {(None, 'passing'): 1.5, (1, 'passing'): 1.1, (50, 'passing'): 1.1}
+    for count in (None, 1, 50):
+        for case in GUARD_CASES:
+            costs = [[time_guard(module, case, count) for module in (before, safety)]
+                     for _ in range(repeats)]
+            then, now = np.median(costs, axis=0)
+            goal = goals.get((count, case))
+            label = 'VoltageGuard' if count is None else f'GuardBank({count})'
+            print(f'  {label:16s} {case:8s} {then:9.2f} {now:10.2f} {now / then:5.2f}x'
+                  + ('' if goal is None else f'  (goal <= {goal:g}x)'))
+
+
 def main():
     """Run the benchmarks."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
@@ -372,12 +452,20 @@ def main():
                         help='shorter histories, a smaller batch and grid')
     parser.add_argument('--controller', action='store_true',
                         help="only the strain controller's cost against the baseline commit")
+    parser.add_argument('--guards', action='store_true',
+                        help="only the voltage guards' cost against the baseline commit")
+    parser.add_argument('--guard-baseline', default=GUARD_BASELINE, metavar='COMMIT',
+                        help=f'the commit whose safety.py is the baseline (default '
+                        f'{GUARD_BASELINE})')
     parser.add_argument('--controller-baseline', default=CONTROLLER_BASELINE, metavar='COMMIT',
                         help='the commit whose controller is the baseline (default '
                         f'{CONTROLLER_BASELINE})')
     args = parser.parse_args()
     if args.controller:
         bench_controller(args.controller_baseline, 3)
+        return 0
+    if args.guards:
+        bench_guards(args.guard_baseline, 201)
         return 0
     bench_first_call()
     integrator.warm_up(batch=True)
@@ -387,6 +475,7 @@ def main():
     bench_sweep(20 if args.quick else 40, 10)
     bench_table(6 if args.quick else 14)
     bench_controller(args.controller_baseline, 1 if args.quick else 3)
+    bench_guards(args.guard_baseline, 21 if args.quick else 201)
     return 0
 
 

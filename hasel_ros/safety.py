@@ -31,18 +31,18 @@ A stop is never slowed by the slew limit: the watchdog, a hold and shutdown
 give 0 V at the very next update.  After a stop the target stays 0 V until a
 new command arrives, and the slew limit ramps the output up from 0 V.
 
-A GuardBank guards several joints with the same limits: its JointGuards
-keep their state in the bank's GuardStates, which updates every joint at
-once (a sample of 50 joints passing their targets in a few list operations,
-any other in one numpy pass), as separate VoltageGuards would.
+The rules are stated once, in GuardStates (a list per attribute of one or
+more guards): ``update_guard()`` for one guard, and ``accept()`` for a command
+taken.  A VoltageGuard is one guard of a GuardStates of its own; a GuardBank
+guards several joints with the same limits, its JointGuards one GuardStates'
+guards, updated together (a sample of every guard passing its target in a
+few list operations, any other by update_guard() on each guard).
 
 Times are seconds on one monotonic clock chosen by the caller.
 """
 
 from dataclasses import dataclass
 import math
-
-import numpy as np
 
 VOLTAGE_CEILING = 10000.0
 """Hard ceiling on every voltage limit, V: the paper's actuators need at most 10 kV."""
@@ -112,62 +112,162 @@ class GuardCounters:
     """The last clamped command: requested V, the V accepted and the limit."""
 
 
+def _watchdog_deadline(last_command_time, timeout):
+    """Return the watchdog's deadline, s: it trips at the first update with now > it."""
+    return last_command_time + timeout
+
+
+class GuardStates:
+    """
+    The state of one or more voltage guards, a list per attribute, and the rules that update it.
+
+    Guard ``index`` is element ``index`` of every list; a VoltageGuard is
+    one index of a GuardStates (its own of one, or its GuardBank's).
+    ``update_guard()`` is the guards' rules (watchdog, holds, probe, stop,
+    slew limit, max_voltage) for one guard; ``update()`` applies them to
+    every guard, taking the common sample (every guard passing its target)
+    in a few list operations.
+    """
+
+    def __init__(self, count):
+        """``count`` guards at 0 V with no command received."""
+        self.target, self.output, self.probe = [0.0] * count, [0.0] * count, [0.0] * count
+        self.last_command_time = [None] * count         # s; None: no command yet
+        self.output_time = [None] * count               # s; None: no output yet
+        self.watchdog_tripped, self.shut_down = [False] * count, [False] * count
+        self.stop_now = [False] * count     # whether the next update is a stop's first
+        self.holds = [set() for _ in range(count)]
+        self.counters = [GuardCounters() for _ in range(count)]
+        self.tripped = 0
+        """Guards whose watchdog the last update() tripped."""
+
+    def accept(self, index, voltage, now):
+        """Take guard ``index``'s ``voltage`` (V, finite, within max_voltage) at ``now`` (s)."""
+        self.counters[index].accepted += 1
+        self.stop_now[index] = self.watchdog_tripped[index] = False
+        self.target[index] = float(voltage)
+        self.last_command_time[index] = now
+
+    def accept_all(self, voltages, now):
+        """accept() one voltage per guard (V, finite, within max_voltage) at ``now`` (s)."""
+        count = len(voltages)
+        for counters in self.counters:
+            counters.accepted += 1
+        self.stop_now[:] = self.watchdog_tripped[:] = [False] * count
+        self.target[:] = [float(voltage) for voltage in voltages]
+        self.last_command_time[:] = [now] * count
+
+    def update_guard(self, index, limits, now, probe=0.0):
+        """
+        Return guard ``index``'s voltage to apply from ``now`` (s) on under ``limits``, V.
+
+        ``probe`` (V, the self-sensing probe's, doc/self_sensing.md) is added
+        to the target before the slew limit and max_voltage while commands
+        pass, a commanded stop included (0 V at once, then the probe within
+        the slew limit); it is 0 V under a hold, the watchdog, after
+        shutdown and before the first command.
+        """
+        timeout, last = limits.command_timeout, self.last_command_time[index]
+        tripped = self.watchdog_tripped[index]
+        if timeout is not None and last is not None and not tripped and (
+                now > _watchdog_deadline(last, timeout)):
+            self.counters[index].watchdog_trips += 1
+            self.watchdog_tripped[index] = tripped = True
+        self.output_time[index], elapsed_from = now, self.output_time[index]
+        if self.shut_down[index] or self.holds[index] or tripped or (
+                timeout is not None and last is None):
+            self.target[index] = self.probe[index] = self.output[index] = 0.0
+            return 0.0
+        probe = float(probe) if probe and math.isfinite(probe) else 0.0
+        self.probe[index] = probe
+        goal = self.target[index] + probe
+        rate = limits.slew_rate
+        if self.stop_now[index]:
+            self.stop_now[index] = False        # a stop: 0 V at once, whatever the slew limit
+        elif rate > 0.0:
+            # The first output has no elapsed time to slew over: it stays at 0 V.
+            output = self.output[index]
+            step = 0.0 if elapsed_from is None else rate * max(now - elapsed_from, 0.0)
+            goal = max(output - step, min(output + step, goal))
+        limit = limits.max_voltage
+        self.output[index] = output = max(-limit, min(limit, goal))
+        return output
+
+    def update(self, limits, now, probes=None):
+        """Return each guard's update_guard() from ``now`` (s) on, V (``probes``: V each)."""
+        timeout, count = limits.command_timeout, len(self.target)
+        if timeout is not None and (all(self.watchdog_tripped)
+                                    or self.last_command_time.count(None) == count):
+            # update_guard() gives every guard 0 V and trips none: tripped, or no command yet.
+            passing = [0.0] * count
+            self.target[:] = passing
+        elif (probes is None and not any(self.holds) and not any(self.watchdog_tripped)
+              and not any(self.stop_now) and not any(self.shut_down)
+              and (limits.slew_rate == 0.0 or self.output == self.target)
+              and (timeout is None or (None not in self.last_command_time and not (
+                  # the earliest deadline (a float sum is monotonic in last_command_time)
+                  now > _watchdog_deadline(min(self.last_command_time), timeout))))):
+            # update_guard() passes every guard's target (within max_voltage:
+            # accept() and set_limits() clamp it): no hold, stop, probe, ramp or trip.
+            passing = self.target
+        else:
+            before = self.watchdog_tripped.count(True)
+            outputs = [self.update_guard(index, limits, now, probe) for index, probe
+                       in enumerate([0.0] * count if probes is None else probes)]
+            self.tripped = self.watchdog_tripped.count(True) - before
+            return outputs
+        self.tripped = 0
+        self.output[:] = passing
+        self.probe[:] = [0.0] * count
+        self.output_time[:] = [now] * count
+        return list(passing)
+
+
 class VoltageGuard:
-    """Turns voltage commands into the voltage an amplifier may apply."""
+    """
+    Turns voltage commands into the voltage an amplifier may apply.
+
+    Its state is one guard of a GuardStates (a GuardStates of its own; a
+    JointGuard's is its GuardBank's), whose update_guard() gives its output.
+    """
 
     def __init__(self, limits):
         """Start at 0 V with no command received."""
         self.limits = limits
-        self.counters = GuardCounters()
-        self._target = 0.0
-        self._output = 0.0
-        self._last_command_time = None
-        self._output_time = None
-        self._watchdog_tripped = False
-        self._holds = set()
-        self._shut_down = False
-        self._stop = False
-        self._stop_now = False          # whether the next update is a stop's first
-        self._probe = 0.0
+        self._states, self._index = GuardStates(1), 0
 
-    @property
-    def target(self):
-        """The last accepted (and clamped) command, V."""
-        return self._target
-
-    @property
-    def output(self):
-        """The voltage most recently returned by ``update()``, V."""
-        return self._output
-
-    @property
-    def probe(self):
-        """The self-sensing probe's voltage in the last ``output``, V (0 while held)."""
-        return self._probe
-
-    @property
-    def watchdog_tripped(self):
-        """Whether the output is held at 0 V because commands stopped arriving."""
-        return self._watchdog_tripped
+    counters = property(lambda self: self._states.counters[self._index],
+                        doc='The GuardCounters.')
+    target = property(lambda self: self._states.target[self._index],
+                      doc='The last accepted (and clamped) command, V.')
+    output = property(lambda self: self._states.output[self._index],
+                      doc='The voltage most recently returned by ``update()``, V.')
+    probe = property(lambda self: self._states.probe[self._index],
+                     doc="The self-sensing probe's voltage in the last ``output``, V (0 if held).")
+    watchdog_tripped = property(
+        lambda self: self._states.watchdog_tripped[self._index],
+        doc='Whether the output is held at 0 V because commands stopped arriving.')
 
     @property
     def holds(self):
         """The latched holds (reasons), sorted; empty when commands may pass."""
-        return tuple(sorted(self._holds))
+        return tuple(sorted(self._states.holds[self._index]))
 
     @property
     def watchdog_deadline(self):
         """The time (s) after which the watchdog trips; inf if it cannot (no command, a hold)."""
-        timeout = self.limits.command_timeout
-        if (timeout is None or self._last_command_time is None or self._watchdog_tripped
-                or self._holds or self._shut_down):
+        states, index, timeout = self._states, self._index, self.limits.command_timeout
+        last = states.last_command_time[index]
+        if (timeout is None or last is None or states.watchdog_tripped[index]
+                or states.holds[index] or states.shut_down[index]):
             return math.inf
-        return self._last_command_time + timeout
+        return _watchdog_deadline(last, timeout)
 
     def set_limits(self, limits):
         """Change the limits; the present target is clamped to the new maximum."""
         self.limits = limits
-        self._target = max(-limits.max_voltage, min(limits.max_voltage, self._target))
+        targets, index = self._states.target, self._index
+        targets[index] = max(-limits.max_voltage, min(limits.max_voltage, targets[index]))
 
     def command(self, voltage, now):
         """
@@ -176,97 +276,62 @@ class VoltageGuard:
         Returns True if accepted (possibly clamped), False if refused; a refused
         command changes nothing, not even the watchdog.
         """
-        if self._shut_down or self._holds:
-            reason = 'shut down' if self._shut_down else ', '.join(self.holds)
+        states, index = self._states, self._index
+        if states.shut_down[index] or states.holds[index]:
+            reason = 'shut down' if states.shut_down[index] else ', '.join(self.holds)
             return self.refuse(f'{reason}: the output stays at 0 V')
         if not is_finite_number(voltage):
             return self.refuse(f'non-finite or non-numeric command {voltage!r}')
         limit = self.limits.max_voltage
         if abs(voltage) > limit:
-            self.counters.clamped += 1
+            counters = states.counters[index]
+            counters.clamped += 1
             clamped = math.copysign(limit, voltage)
-            self.counters.last_clamp = (f'{voltage:g} V clamped to {clamped:g} V (max_voltage '
-                                        f'{limit:g} V)')
+            counters.last_clamp = (f'{voltage:g} V clamped to {clamped:g} V (max_voltage '
+                                   f'{limit:g} V)')
             voltage = clamped
-        self.counters.accepted += 1
-        self._stop = self._stop_now = False
-        self._target = float(voltage)
-        self._last_command_time = now
-        self._watchdog_tripped = False
+        states.accept(index, voltage, now)
         return True
 
     def stop(self, now):
         """Command 0 V at ``now`` (s), reached at the next update whatever the slew limit."""
         accepted = self.command(0.0, now)
-        self._stop = self._stop_now = accepted
+        self._states.stop_now[self._index] = accepted
         return accepted
 
     def refuse(self, reason):
         """Count a refused command and keep ``reason``; return False."""
-        self.counters.refused += 1
-        self.counters.last_refusal = reason
+        counters = self._states.counters[self._index]
+        counters.refused += 1
+        counters.last_refusal = reason
         return False
 
     def update(self, now, probe=0.0):
-        """
-        Return the voltage to apply from ``now`` (s) on, V.
-
-        ``probe`` (V, the self-sensing probe's, doc/self_sensing.md) is added
-        to the target before the slew limit and max_voltage while commands
-        pass, a commanded stop included (0 V at once, then the probe within
-        the slew limit); it is 0 V under a hold, the watchdog, after
-        shutdown and before the first command.
-        """
-        self._probe = 0.0
-        timeout = self.limits.command_timeout
-        if timeout is not None and self._last_command_time is not None and (
-                now > self._last_command_time + timeout) and not self._watchdog_tripped:
-            self.counters.watchdog_trips += 1
-            self._watchdog_tripped = True
-        if self._shut_down or self._holds or self._watchdog_tripped or (
-                timeout is not None and self._last_command_time is None):
-            self._target = 0.0
-            return self._emit(0.0, now)
-        if probe and math.isfinite(probe):
-            self._probe = float(probe)
-        if self._stop:
-            self._target = 0.0
-        goal = self._target + self._probe
-        rate = self.limits.slew_rate
-        if rate > 0.0 and not self._stop_now:
-            # The first output has no elapsed time to slew over: it stays at 0 V.
-            elapsed = 0.0 if self._output_time is None else max(now - self._output_time, 0.0)
-            step = rate * elapsed
-            goal = max(self._output - step, min(self._output + step, goal))
-        self._stop_now = False          # a stop: 0 V at once, whatever the slew limit
-        limit = self.limits.max_voltage
-        return self._emit(max(-limit, min(limit, goal)), now)
-
-    def _emit(self, voltage, now):
-        self._output = voltage
-        self._output_time = now
-        return voltage
+        """Return the voltage to apply from ``now`` (s) on, V: GuardStates.update_guard()."""
+        return self._states.update_guard(self._index, self.limits, now, probe)
 
     def hold(self, reason):
         """Latch a hold named ``reason``: 0 V from the next update, commands refused."""
-        self._holds.add(reason)
-        self._target = 0.0
+        self._states.holds[self._index].add(reason)
+        self._states.target[self._index] = 0.0
 
     def release(self, reason):
         """Release the hold ``reason``; the output stays 0 V until a new command."""
-        self._holds.discard(reason)
-        self._last_command_time = None
-        self._watchdog_tripped = False
+        states, index = self._states, self._index
+        states.holds[index].discard(reason)
+        states.last_command_time[index] = None
+        states.watchdog_tripped[index] = False
 
     def shutdown(self):
         """Drop to 0 V at once and refuse every later command; returns 0.0."""
-        self._shut_down = True
-        self._target = self._output = self._probe = 0.0
+        states, index = self._states, self._index
+        states.shut_down[index] = True
+        states.target[index] = states.output[index] = states.probe[index] = 0.0
         return 0.0
 
     def reset_counters(self):
         """Zero the counters (the target and the output stay)."""
-        self.counters = GuardCounters()
+        self._states.counters[self._index] = GuardCounters()
 
 
 def is_finite_number(value):
@@ -275,140 +340,23 @@ def is_finite_number(value):
             and math.isfinite(value))
 
 
-class _Column:
-    """A VoltageGuard attribute that a JointGuard keeps in its bank's GuardStates list."""
-
-    def __set_name__(self, owner, name):
-        self.column = name.lstrip('_')
-
-    def __get__(self, guard, owner=None):
-        if guard is None:
-            return self
-        return getattr(guard.bank.state, self.column)[guard.index]
-
-    def __set__(self, guard, value):
-        getattr(guard.bank.state, self.column)[guard.index] = value
-
-
 class JointGuard(VoltageGuard):
     """
-    One joint's VoltageGuard in a GuardBank: its state is the bank's GuardStates at ``index``.
+    One joint's VoltageGuard in a GuardBank: guard ``index`` of the bank's GuardStates.
 
     It takes commands, holds and stops as a VoltageGuard does; its limits
     are the bank's (set_limits sets every joint's).
     """
 
-    _target = _Column()
-    _output = _Column()
-    _probe = _Column()
-    _last_command_time = _Column()
-    _output_time = _Column()
-    _watchdog_tripped = _Column()
-    _stop = _Column()
-    _stop_now = _Column()
-    _shut_down = _Column()
-    _holds = _Column()
-    counters = _Column()
-
     def __init__(self, bank, index):
         """Joint ``index`` of the GuardBank ``bank``, whose GuardStates hold its state."""
-        self.bank, self.index = bank, index
+        self.bank, self._states, self._index = bank, bank.state, index
 
     limits = property(lambda self: self.bank.limits, doc="The bank's GuardLimits.")
 
     def set_limits(self, limits):
         """Give the bank (every joint) ``limits``."""
         self.bank.set_limits(limits)
-
-
-class GuardStates:
-    """
-    The state of a GuardBank's guards, a list per attribute, and their update in one pass.
-
-    The lists are what a JointGuard reads and writes (each VoltageGuard
-    attribute of its joint at its index); update() takes the common sample
-    (every guard passing its target) in a few list operations and any other
-    in one numpy pass over every guard.
-    """
-
-    def __init__(self, count):
-        """``count`` guards at 0 V with no command received."""
-        self.target, self.output, self.probe = [0.0] * count, [0.0] * count, [0.0] * count
-        self.last_command_time = [None] * count         # s; None: no command yet
-        self.output_time = [None] * count               # s; None: no output yet
-        self.watchdog_tripped, self.stop, self.stop_now, self.shut_down = (
-            [False] * count for _ in range(4))
-        self.holds = [set() for _ in range(count)]
-        self.counters = [GuardCounters() for _ in range(count)]
-        self.tripped = 0
-        """Guards whose watchdog the last update() tripped."""
-
-    def update(self, limits, now, probes=None):
-        """Return every guard's output from ``now`` (s) on, V (a list), as VoltageGuard.update."""
-        self.tripped = 0
-        timeout, count = limits.command_timeout, len(self.target)
-        if timeout is not None and (all(self.watchdog_tripped)
-                                    or self.last_command_time.count(None) == count):
-            # Every guard holds 0 V until a new command: tripped, or none yet.
-            passing = [0.0] * count
-            self.target[:] = passing
-        elif (probes is None and not any(self.holds) and not any(self.watchdog_tripped)
-              and not any(self.stop) and not any(self.stop_now) and not any(self.shut_down)
-              and (limits.slew_rate == 0.0 or self.output == self.target)
-              and (timeout is None or (None not in self.last_command_time
-                                       and now <= min(self.last_command_time) + timeout))):
-            # Every guard passes its target (within max_voltage: command() and
-            # set_limits() clamp it): no hold, stop, probe, ramp or trip.
-            passing = self.target
-        else:
-            return self._update_all(limits, now, probes)
-        self.output[:] = passing
-        self.probe[:] = [0.0] * count
-        self.output_time[:] = [now] * count
-        return list(passing)
-
-    def _update_all(self, limits, now, probes):
-        """update() for any state: one numpy pass over every guard."""
-        count = len(self.target)
-        last = np.array([math.nan if t is None else t for t in self.last_command_time])
-        commanded = ~np.isnan(last)
-        tripped = np.array(self.watchdog_tripped)
-        timeout = limits.command_timeout
-        if timeout is not None:
-            with np.errstate(invalid='ignore'):
-                trips = commanded & ~tripped & (now > last + timeout)
-            for index in np.flatnonzero(trips):
-                self.counters[index].watchdog_trips += 1
-            self.tripped = int(trips.sum())
-            tripped |= trips
-        zero = np.array(self.shut_down) | np.array([bool(h) for h in self.holds]) | tripped
-        if timeout is not None:
-            zero |= ~commanded
-        live = ~zero
-        probe = np.zeros(count)
-        if probes is not None:
-            probes = np.asarray(probes, dtype=float)
-            probing = live & np.isfinite(probes) & (probes != 0.0)
-            probe[probing] = probes[probing]
-        stop_now = np.array(self.stop_now)
-        target = np.where(zero | (live & np.array(self.stop)), 0.0, self.target)
-        goal = target + probe
-        if limits.slew_rate > 0.0:
-            # The first output has no elapsed time to slew over: it stays at 0 V.
-            output = np.array(self.output)
-            elapsed = np.array([0.0 if t is None else max(now - t, 0.0)
-                                for t in self.output_time])
-            step = limits.slew_rate * elapsed
-            slewed = np.maximum(output - step, np.minimum(output + step, goal))
-            goal = np.where(stop_now, goal, slewed)     # a stop: 0 V at once
-        limit = limits.max_voltage
-        output = np.where(live, np.maximum(-limit, np.minimum(limit, goal)), 0.0)
-        self.target[:], self.output[:], self.probe[:] = (target.tolist(), output.tolist(),
-                                                         probe.tolist())
-        self.watchdog_tripped[:] = tripped.tolist()
-        self.stop_now[:] = (stop_now & zero).tolist()
-        self.output_time[:] = [now] * count
-        return output.tolist()
 
 
 class GuardBank:
@@ -495,12 +443,7 @@ class GuardBank:
         if not self._accepts_all(voltages):
             return [guard.counters.last_refusal for guard, voltage in zip(self.guards, voltages)
                     if not guard.command(voltage, now)]
-        state, count = self.state, len(voltages)
-        for counters in state.counters:           # each accepted as VoltageGuard.command
-            counters.accepted += 1
-        state.stop[:] = state.stop_now[:] = state.watchdog_tripped[:] = [False] * count
-        state.target[:] = [float(voltage) for voltage in voltages]
-        state.last_command_time[:] = [now] * count
+        self.state.accept_all(voltages, now)
         return []
 
     def command_each(self, voltages, times):
@@ -514,12 +457,8 @@ class GuardBank:
         if not self._accepts_all([voltage for _, voltage, _ in offered]):
             return [self.guards[index].counters.last_refusal for index, voltage, now in offered
                     if not self.guards[index].command(voltage, now)]
-        state = self.state
-        for index, voltage, now in offered:     # accepted as VoltageGuard.command
-            state.counters[index].accepted += 1
-            state.stop[index] = state.stop_now[index] = state.watchdog_tripped[index] = False
-            state.target[index] = float(voltage)
-            state.last_command_time[index] = now
+        for index, voltage, now in offered:
+            self.state.accept(index, voltage, now)
         return []
 
     def _accepts_all(self, voltages):

@@ -24,6 +24,7 @@ from hasel_ros.hardware.sensor import StrokeSensor
 from hasel_ros.safety import (
     EMERGENCY_STOP,
     GuardBank,
+    GuardCounters,
     GuardLimits,
     MAX_COMMAND_TIMEOUT,
     VOLTAGE_CEILING,
@@ -210,68 +211,213 @@ def test_a_guard_bank_holds_and_refuses_a_set_together():
     assert bank.update(0.5) == [0.0, 0.0, 0.0]
 
 
+class ReferenceGuard:
+    """The guard's rules (hasel_ros.safety's docstring) written plainly, for one guard."""
+
+    def __init__(self, limits):
+        self.limits, self.counters = limits, GuardCounters()
+        self.target = self.output = self.probe = 0.0
+        self.commanded_at = self.output_at = None
+        self.watchdog_tripped = self.shut = self.stopped = self.stop_first = False
+        self.latched = set()
+
+    holds = property(lambda self: tuple(sorted(self.latched)))
+
+    @property
+    def watchdog_deadline(self):
+        """The time (s) after which the watchdog trips; inf if it cannot."""
+        timeout = self.limits.command_timeout
+        if (timeout is None or self.commanded_at is None or self.watchdog_tripped
+                or self.latched or self.shut):
+            return math.inf
+        return self.commanded_at + timeout
+
+    def set_limits(self, limits):
+        """Change the limits and clamp the target to the new maximum."""
+        self.limits = limits
+        self.target = min(max(self.target, -limits.max_voltage), limits.max_voltage)
+
+    def refuse(self, reason):
+        """Count a refusal for ``reason``; return False."""
+        self.counters.refused += 1
+        self.counters.last_refusal = reason
+        return False
+
+    def command(self, voltage, now):
+        """Refuse under a hold or shutdown and a non-finite value, else clamp and take it."""
+        if self.shut or self.latched:
+            reason = 'shut down' if self.shut else ', '.join(self.holds)
+            return self.refuse(f'{reason}: the output stays at 0 V')
+        if isinstance(voltage, bool) or not isinstance(voltage, (int, float)) or not (
+                math.isfinite(voltage)):
+            return self.refuse(f'non-finite or non-numeric command {voltage!r}')
+        top = self.limits.max_voltage
+        if abs(voltage) > top:
+            clamped = top if voltage > 0 else -top
+            self.counters.clamped += 1
+            self.counters.last_clamp = (f'{voltage:g} V clamped to {clamped:g} V '
+                                        f'(max_voltage {top:g} V)')
+            voltage = clamped
+        self.counters.accepted += 1
+        self.target, self.commanded_at = float(voltage), now
+        self.stopped = self.stop_first = self.watchdog_tripped = False
+        return True
+
+    def stop(self, now):
+        """Command 0 V, reached at the next update whatever the slew limit."""
+        self.stopped = self.stop_first = self.command(0.0, now)
+        return self.stopped
+
+    def hold(self, reason):
+        """Latch ``reason``: 0 V, commands refused."""
+        self.latched.add(reason)
+        self.target = 0.0
+
+    def release(self, reason):
+        """Release ``reason``; 0 V until a new command."""
+        self.latched.discard(reason)
+        self.commanded_at, self.watchdog_tripped = None, False
+
+    def shutdown(self):
+        """0 V for good."""
+        self.shut, self.target, self.output, self.probe = True, 0.0, 0.0, 0.0
+
+    def update(self, now, probe=0.0):
+        """Watchdog, 0 V states, stop, probe, slew limit, max_voltage: the output from now on."""
+        timeout = self.limits.command_timeout
+        if (timeout is not None and self.commanded_at is not None
+                and not self.watchdog_tripped and now > self.commanded_at + timeout):
+            self.counters.watchdog_trips += 1
+            self.watchdog_tripped = True
+        previous_at, self.output_at, self.probe = self.output_at, now, 0.0
+        if (self.shut or self.latched or self.watchdog_tripped
+                or (timeout is not None and self.commanded_at is None)):
+            self.target = self.output = 0.0
+            return 0.0
+        if self.stopped:
+            self.target = 0.0
+        if probe != 0.0 and math.isfinite(probe):
+            self.probe = probe
+        goal = self.target + self.probe
+        if self.stop_first:
+            self.stop_first = False
+        elif self.limits.slew_rate > 0.0:
+            elapsed = 0.0 if previous_at is None else max(now - previous_at, 0.0)
+            step = self.limits.slew_rate * elapsed
+            goal = min(max(goal, self.output - step), self.output + step)
+        self.output = min(max(goal, -self.limits.max_voltage), self.limits.max_voltage)
+        return self.output
+
+
+def test_a_stop_skips_the_slew_limit_for_one_update_only_in_a_bank_as_in_a_guard():
+    """A stop's 0 V ends its exemption from the slew limit, even when every guard passed."""
+    limits = GuardLimits(max_voltage=5000.0, command_timeout=1.0)
+    bank, separate = GuardBank(limits, 2), [VoltageGuard(limits) for _ in range(2)]
+    for guards in (bank, separate):
+        assert GuardBank.of(guards).command([3000.0, 3000.0], 0.0) == []
+        assert [g.update(0.0) for g in guards] == [3000.0, 3000.0]
+        assert guards[0].stop(0.001)
+    assert bank.update(0.001) == [g.update(0.001) for g in separate] == [0.0, 3000.0]
+    ramped = GuardLimits(max_voltage=5000.0, command_timeout=1.0, slew_rate=1000.0)
+    bank.set_limits(ramped)
+    for g in separate:
+        g.set_limits(ramped)
+    outputs = [g.update(0.002, probe) for g, probe in zip(separate, [100.0, 0.0])]
+    assert bank.update(0.002, [100.0, 0.0]) == outputs == [pytest.approx(1.0), 3000.0]
+
+
 def guard_states(guards):
     """Return what each guard shows: output, target, probe, trip, holds and counters."""
     return [(g.output, g.target, g.probe, g.watchdog_tripped, g.holds, g.watchdog_deadline,
              g.counters) for g in guards]
 
 
+def offer_at_random(random, now, bank, separate, reference):
+    """Offer one random command, stop, hold, release or limits to all three forms (or none)."""
+    count, limits = len(bank), bank.limits
+    action, joint = random.integers(16), int(random.integers(count))  # > 10: none
+    voltages = (random.uniform(-5500.0, 5500.0, count).round(1)).tolist()
+    if action < 4:
+        refusals = [g.counters.last_refusal for g, v in zip(reference, voltages)
+                    if not g.command(v, now)]
+        assert bank.command(voltages, now) == refusals
+        assert [g.counters.last_refusal for g, v in zip(separate, voltages)
+                if not g.command(v, now)] == refusals
+    elif action == 4:
+        accepted = reference[joint].command(voltages[0], now)
+        assert bank[joint].command(voltages[0], now) == accepted
+        assert separate[joint].command(voltages[0], now) == accepted
+    elif action == 5:
+        stopped = reference[joint].stop(now)
+        assert bank[joint].stop(now) == separate[joint].stop(now) == stopped
+    elif action == 10:          # the plant's controller: some joints, each its own time
+        offered = [v if random.integers(3) else None for v in voltages]
+        times = [now - float(random.choice([0.0, 0.002])) for _ in range(count)]
+        refusals = [g.counters.last_refusal for g, v, t in zip(reference, offered, times)
+                    if v is not None and not g.command(v, t)]
+        assert bank.command_each(offered, times) == refusals
+        assert [g.counters.last_refusal for g, v, t in zip(separate, offered, times)
+                if v is not None and not g.command(v, t)] == refusals
+    elif action in (6, 7):
+        reason, every = ('a', 'b')[action - 6], bool(random.integers(2))
+        for guards in (bank, separate, reference):
+            for g in (guards if every else [guards[joint]]):
+                g.hold(reason)
+    elif action == 8:
+        reason = ('a', 'b')[int(random.integers(2))]
+        for g in [bank] + separate + reference:
+            g.release(reason)
+    elif action == 9:
+        limits = GuardLimits(float(random.choice([2000.0, 5000.0])), limits.command_timeout,
+                             float(random.choice([limits.slew_rate, 0.0, 2e5])))
+        bank.set_limits(limits)
+        for g in separate + reference:
+            g.set_limits(limits)
+
+
 @pytest.mark.parametrize('slew_rate', [0.0, 2e5])
 @pytest.mark.parametrize('command_timeout', [0.05, None])
-def test_a_guard_bank_updates_its_joints_as_separate_guards_would(slew_rate, command_timeout):
-    """The bank's one pass over its joints gives what each VoltageGuard gives, step by step."""
+def test_guards_and_a_guard_bank_follow_the_plain_rules(slew_rate, command_timeout):
+    """A bank and separate VoltageGuards give what ReferenceGuards give, step by step."""
     limits = GuardLimits(max_voltage=5000.0, command_timeout=command_timeout,
                          slew_rate=slew_rate)
     count, random = 4, np.random.default_rng(7)
     bank, separate = GuardBank(limits, count), [VoltageGuard(limits) for _ in range(count)]
+    reference = [ReferenceGuard(limits) for _ in range(count)]
     now = 0.0
     for _ in range(3000):
         now += float(random.choice([1e-3, 1e-3, 1e-3, 0.03, 0.1]))
-        action, joint = random.integers(16), int(random.integers(count))  # > 11: none
-        voltages = (random.uniform(-7000.0, 7000.0, count).round(1)).tolist()
-        if action < 4:
-            assert bank.command(voltages, now) == [
-                g.counters.last_refusal for g, v in zip(separate, voltages)
-                if not g.command(v, now)]
-        elif action == 4:
-            assert bank[joint].command(voltages[0], now) == separate[joint].command(
-                voltages[0], now)
-        elif action == 5:
-            assert bank[joint].stop(now) == separate[joint].stop(now)
-        elif action == 11:          # the plant's controller: some joints, each its own time
-            offered = [v if random.integers(3) else None for v in voltages]
-            times = [now - float(random.choice([0.0, 0.002])) for _ in range(count)]
-            assert bank.command_each(offered, times) == [
-                g.counters.last_refusal for g, v, t in zip(separate, offered, times)
-                if v is not None and not g.command(v, t)]
-        elif action in (6, 7):
-            reason = ('a', 'b')[action - 6]
-            target = [bank[joint]] if random.integers(2) else bank
-            for g in target:
-                g.hold(reason)
-            for g in (separate if target is bank else [separate[joint]]):
-                g.hold(reason)
-        elif action == 8:
-            reason = ('a', 'b')[int(random.integers(2))]
-            bank.release(reason)
-            for g in separate:
-                g.release(reason)
-        elif action == 9:
-            limits = GuardLimits(float(random.choice([2000.0, 5000.0])), command_timeout,
-                                 slew_rate)
-            bank.set_limits(limits)
-            for g in separate:
-                g.set_limits(limits)
-        probes = (random.choice([0.0, 500.0, math.nan], count).tolist() if action == 10
-                  else None)
-        trips = sum(g.counters.watchdog_trips for g in separate)
-        expected = [g.update(now, p) for g, p in zip(separate, probes or [0.0] * count)]
+        for _ in range(int(random.integers(1, 3))):     # one or two offers per sample
+            offer_at_random(random, now, bank, separate, reference)
+        probes = (random.choice([0.0, 500.0, math.nan], count).tolist()
+                  if random.integers(12) == 0 else None)
+        trips = sum(g.counters.watchdog_trips for g in reference)
+        expected = [g.update(now, p) for g, p in zip(reference, probes or [0.0] * count)]
+        assert [g.update(now, p) for g, p in zip(separate, probes or [0.0] * count)] == expected
         assert bank.update(now, probes) == expected
-        assert bank.tripped == sum(g.counters.watchdog_trips for g in separate) - trips
-        assert guard_states(bank) == guard_states(separate)
+        assert bank.tripped == sum(g.counters.watchdog_trips for g in reference) - trips
+        assert guard_states(bank) == guard_states(separate) == guard_states(reference)
         assert bank.holds == GuardBank.of(separate).holds
     bank.shutdown()
     assert bank.update(now + 1.0) == [0.0] * count and not bank[0].command(1.0, now + 1.0)
+
+
+@pytest.mark.parametrize('probe', [None, 100.0])
+def test_the_watchdog_trips_at_the_first_update_after_its_deadline(probe):
+    """A guard and a bank (every guard passing, or probed) trip at now > last command + timeout."""
+    limits = GuardLimits(max_voltage=5000.0, command_timeout=0.05)
+    for k in range(300):        # now - last > timeout disagrees for 161 of these
+        last = k * 1e-3 + 0.1 * (k % 7)
+        voltage_guard, bank = VoltageGuard(limits), GuardBank(limits, 2)
+        assert voltage_guard.command(1000.0, last) and bank.command([1000.0, 1000.0], last) == []
+        deadline = voltage_guard.watchdog_deadline
+        assert deadline == bank.watchdog_deadline == last + 0.05
+        probes, passing = (None, 1000.0) if probe is None else ([probe] * 2, 1000.0 + probe)
+        assert voltage_guard.update(deadline, probe or 0.0) == passing
+        assert bank.update(deadline, probes) == [passing] * 2 and bank.tripped == 0
+        after = math.nextafter(deadline, math.inf)
+        assert voltage_guard.update(after) == 0.0 and voltage_guard.watchdog_tripped
+        assert bank.update(after, probes) == [0.0, 0.0] and bank.tripped == 2
 
 
 def test_a_bank_of_separate_guards_counts_the_trips_of_its_update():
