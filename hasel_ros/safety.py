@@ -31,12 +31,13 @@ A stop is never slowed by the slew limit: the watchdog, a hold and shutdown
 give 0 V at the very next update.  After a stop the target stays 0 V until a
 new command arrives, and the slew limit ramps the output up from 0 V.
 
-The rules are stated once, in GuardStates (a list per attribute of one or
-more guards): ``update_guard()`` for one guard, and ``accept()`` for a command
-taken.  A VoltageGuard is one guard of a GuardStates of its own; a GuardBank
-guards several joints with the same limits, its JointGuards one GuardStates'
-guards, updated together (a sample of every guard passing its target in a
-few list operations, any other by update_guard() on each guard).
+The rules are stated once, in GuardStates (the state of one or more guards
+with the same limits, a list per attribute): ``accept()`` for a command
+taken, ``update_guard()`` for one guard's output.  A VoltageGuard is one
+guard of a GuardStates of its own; a GuardBank guards several joints, its
+JointGuards the guards of one GuardStates, updated together (a sample of
+every guard passing its target in a few list operations, any other by
+update_guard() on each guard in turn).
 
 Times are seconds on one monotonic clock chosen by the caller.
 """
@@ -113,7 +114,14 @@ class GuardCounters:
 
 
 def _watchdog_deadline(last_command_time, timeout):
-    """Return the watchdog's deadline, s: it trips at the first update with now > it."""
+    """
+    Return the watchdog's deadline, s: it trips at the first update with now > it.
+
+    ``last_command_time`` (s) is None before a command (or since a release),
+    ``timeout`` (s) None for a guard without a watchdog: inf, no trip.
+    """
+    if last_command_time is None or timeout is None:
+        return math.inf
     return last_command_time + timeout
 
 
@@ -122,17 +130,21 @@ class GuardStates:
     The state of one or more voltage guards, a list per attribute, and the rules that update it.
 
     Guard ``index`` is element ``index`` of every list; a VoltageGuard is
-    one index of a GuardStates (its own of one, or its GuardBank's).
-    ``update_guard()`` is the guards' rules (watchdog, holds, probe, stop,
-    slew limit, max_voltage) for one guard; ``update()`` applies them to
-    every guard, taking the common sample (every guard passing its target)
-    in a few list operations.
+    one index of a GuardStates (its own of one, or its GuardBank's).  The
+    rules are stated here once: ``accept()`` takes a command (the watchdog's
+    deadline from ``_watchdog_deadline()``), ``update_guard()`` gives one
+    guard's output (watchdog, holds, probe, stop, slew limit, max_voltage),
+    and ``update()`` applies it to every guard, taking the common sample
+    (every guard passing its target) in a few list operations.
     """
 
-    def __init__(self, count):
-        """``count`` guards at 0 V with no command received."""
+    def __init__(self, limits, count):
+        """``count`` guards with ``limits`` (GuardLimits) at 0 V, with no command received."""
+        self.limits = limits
+        """The GuardLimits every guard enforces."""
         self.target, self.output, self.probe = [0.0] * count, [0.0] * count, [0.0] * count
         self.last_command_time = [None] * count         # s; None: no command yet
+        self.deadline = [math.inf] * count              # s; _watchdog_deadline()
         self.output_time = [None] * count               # s; None: no output yet
         self.watchdog_tripped, self.shut_down = [False] * count, [False] * count
         self.stop_now = [False] * count     # whether the next update is a stop's first
@@ -141,12 +153,24 @@ class GuardStates:
         self.tripped = 0
         """Guards whose watchdog the last update() tripped."""
 
+    def set_limits(self, limits):
+        """Enforce ``limits`` from now on; each target is clamped to the new maximum."""
+        self.limits, top = limits, limits.max_voltage
+        self.target[:] = [max(-top, min(top, target)) for target in self.target]
+        self.deadline[:] = [_watchdog_deadline(last, limits.command_timeout)
+                            for last in self.last_command_time]
+
+    def set_command_time(self, index, now):
+        """Set guard ``index``'s last command time to ``now`` (s; None: none), and its deadline."""
+        self.last_command_time[index] = now
+        self.deadline[index] = _watchdog_deadline(now, self.limits.command_timeout)
+
     def accept(self, index, voltage, now):
         """Take guard ``index``'s ``voltage`` (V, finite, within max_voltage) at ``now`` (s)."""
         self.counters[index].accepted += 1
         self.stop_now[index] = self.watchdog_tripped[index] = False
         self.target[index] = float(voltage)
-        self.last_command_time[index] = now
+        self.set_command_time(index, now)
 
     def accept_all(self, voltages, now):
         """accept() one voltage per guard (V, finite, within max_voltage) at ``now`` (s)."""
@@ -156,10 +180,11 @@ class GuardStates:
         self.stop_now[:] = self.watchdog_tripped[:] = [False] * count
         self.target[:] = [float(voltage) for voltage in voltages]
         self.last_command_time[:] = [now] * count
+        self.deadline[:] = [_watchdog_deadline(now, self.limits.command_timeout)] * count
 
-    def update_guard(self, index, limits, now, probe=0.0):
+    def update_guard(self, index, now, probe=0.0):
         """
-        Return guard ``index``'s voltage to apply from ``now`` (s) on under ``limits``, V.
+        Return guard ``index``'s voltage to apply from ``now`` (s) on, V.
 
         ``probe`` (V, the self-sensing probe's, doc/self_sensing.md) is added
         to the target before the slew limit and max_voltage while commands
@@ -167,17 +192,16 @@ class GuardStates:
         the slew limit); it is 0 V under a hold, the watchdog, after
         shutdown and before the first command.
         """
-        timeout, last = limits.command_timeout, self.last_command_time[index]
-        tripped = self.watchdog_tripped[index]
-        if timeout is not None and last is not None and not tripped and (
-                now > _watchdog_deadline(last, timeout)):
+        limits, tripped = self.limits, self.watchdog_tripped[index]
+        if not tripped and now > self.deadline[index]:
             self.counters[index].watchdog_trips += 1
             self.watchdog_tripped[index] = tripped = True
-        self.output_time[index], elapsed_from = now, self.output_time[index]
-        if self.shut_down[index] or self.holds[index] or tripped or (
-                timeout is not None and last is None):
+        if tripped or self.holds[index] or (self.last_command_time[index] is None and (
+                limits.command_timeout is not None)) or self.shut_down[index]:
+            self.output_time[index] = now
             self.target[index] = self.probe[index] = self.output[index] = 0.0
             return 0.0
+        elapsed_from, self.output_time[index] = self.output_time[index], now
         probe = float(probe) if probe and math.isfinite(probe) else 0.0
         self.probe[index] = probe
         goal = self.target[index] + probe
@@ -193,8 +217,9 @@ class GuardStates:
         self.output[index] = output = max(-limit, min(limit, goal))
         return output
 
-    def update(self, limits, now, probes=None):
+    def update(self, now, probes=None):
         """Return each guard's update_guard() from ``now`` (s) on, V (``probes``: V each)."""
+        self.tripped, limits = 0, self.limits
         timeout, count = limits.command_timeout, len(self.target)
         if timeout is not None and (all(self.watchdog_tripped)
                                     or self.last_command_time.count(None) == count):
@@ -204,23 +229,25 @@ class GuardStates:
         elif (probes is None and not any(self.holds) and not any(self.watchdog_tripped)
               and not any(self.stop_now) and not any(self.shut_down)
               and (limits.slew_rate == 0.0 or self.output == self.target)
-              and (timeout is None or (None not in self.last_command_time and not (
-                  # the earliest deadline (a float sum is monotonic in last_command_time)
-                  now > _watchdog_deadline(min(self.last_command_time), timeout))))):
+              and (timeout is None or None not in self.last_command_time)
+              and not now > min(self.deadline)):
             # update_guard() passes every guard's target (within max_voltage:
             # accept() and set_limits() clamp it): no hold, stop, probe, ramp or trip.
             passing = self.target
         else:
-            before = self.watchdog_tripped.count(True)
-            outputs = [self.update_guard(index, limits, now, probe) for index, probe
-                       in enumerate([0.0] * count if probes is None else probes)]
-            self.tripped = self.watchdog_tripped.count(True) - before
-            return outputs
-        self.tripped = 0
+            return self._update_each(now, [0.0] * count if probes is None else probes)
         self.output[:] = passing
         self.probe[:] = [0.0] * count
         self.output_time[:] = [now] * count
         return list(passing)
+
+    def _update_each(self, now, probes):
+        """Return update_guard() of each guard in turn, V (``probes``: V each)."""
+        before = self.watchdog_tripped.count(True)
+        outputs = [self.update_guard(index, now, probe)
+                   for index, probe in enumerate(probes)]
+        self.tripped = self.watchdog_tripped.count(True) - before
+        return outputs
 
 
 class VoltageGuard:
@@ -232,9 +259,10 @@ class VoltageGuard:
     """
 
     def __init__(self, limits):
-        """Start at 0 V with no command received."""
-        self.limits = limits
-        self._states, self._index = GuardStates(1), 0
+        """Start at 0 V with no command received, enforcing ``limits`` (GuardLimits)."""
+        self._states, self._index = GuardStates(limits, 1), 0
+
+    limits = property(lambda self: self._states.limits, doc='The GuardLimits enforced.')
 
     counters = property(lambda self: self._states.counters[self._index],
                         doc='The GuardCounters.')
@@ -256,18 +284,14 @@ class VoltageGuard:
     @property
     def watchdog_deadline(self):
         """The time (s) after which the watchdog trips; inf if it cannot (no command, a hold)."""
-        states, index, timeout = self._states, self._index, self.limits.command_timeout
-        last = states.last_command_time[index]
-        if (timeout is None or last is None or states.watchdog_tripped[index]
-                or states.holds[index] or states.shut_down[index]):
+        states, index = self._states, self._index
+        if states.watchdog_tripped[index] or states.holds[index] or states.shut_down[index]:
             return math.inf
-        return _watchdog_deadline(last, timeout)
+        return states.deadline[index]
 
     def set_limits(self, limits):
-        """Change the limits; the present target is clamped to the new maximum."""
-        self.limits = limits
-        targets, index = self._states.target, self._index
-        targets[index] = max(-limits.max_voltage, min(limits.max_voltage, targets[index]))
+        """Change the limits (a JointGuard: every joint's); targets are clamped to the maximum."""
+        self._states.set_limits(limits)
 
     def command(self, voltage, now):
         """
@@ -282,7 +306,7 @@ class VoltageGuard:
             return self.refuse(f'{reason}: the output stays at 0 V')
         if not is_finite_number(voltage):
             return self.refuse(f'non-finite or non-numeric command {voltage!r}')
-        limit = self.limits.max_voltage
+        limit = states.limits.max_voltage
         if abs(voltage) > limit:
             counters = states.counters[index]
             counters.clamped += 1
@@ -308,7 +332,7 @@ class VoltageGuard:
 
     def update(self, now, probe=0.0):
         """Return the voltage to apply from ``now`` (s) on, V: GuardStates.update_guard()."""
-        return self._states.update_guard(self._index, self.limits, now, probe)
+        return self._states.update_guard(self._index, now, probe)
 
     def hold(self, reason):
         """Latch a hold named ``reason``: 0 V from the next update, commands refused."""
@@ -319,7 +343,7 @@ class VoltageGuard:
         """Release the hold ``reason``; the output stays 0 V until a new command."""
         states, index = self._states, self._index
         states.holds[index].discard(reason)
-        states.last_command_time[index] = None
+        states.set_command_time(index, None)
         states.watchdog_tripped[index] = False
 
     def shutdown(self):
@@ -352,12 +376,6 @@ class JointGuard(VoltageGuard):
         """Joint ``index`` of the GuardBank ``bank``, whose GuardStates hold its state."""
         self.bank, self._states, self._index = bank, bank.state, index
 
-    limits = property(lambda self: self.bank.limits, doc="The bank's GuardLimits.")
-
-    def set_limits(self, limits):
-        """Give the bank (every joint) ``limits``."""
-        self.bank.set_limits(limits)
-
 
 class GuardBank:
     """
@@ -370,8 +388,7 @@ class GuardBank:
 
     def __init__(self, limits, count):
         """``count`` guards with ``limits`` (GuardLimits), each at 0 V."""
-        self._limits = limits
-        self.state = GuardStates(count)
+        self.state = GuardStates(limits, count)
         """The guards' state (None for a bank of existing VoltageGuards)."""
         self.guards = [JointGuard(self, index) for index in range(count)]
 
@@ -398,7 +415,7 @@ class GuardBank:
     @property
     def limits(self):
         """The limits every guard enforces."""
-        return self.guards[0].limits if self.state is None else self._limits
+        return self.guards[0].limits if self.state is None else self.state.limits
 
     @property
     def holds(self):
@@ -410,10 +427,8 @@ class GuardBank:
         if self.state is None:
             for guard in self.guards:
                 guard.set_limits(limits)
-            return
-        self._limits = limits
-        top = limits.max_voltage
-        self.state.target[:] = [max(-top, min(top, target)) for target in self.state.target]
+        else:
+            self.state.set_limits(limits)
 
     def hold(self, reason):
         """Latch the hold ``reason`` on every guard."""
@@ -475,7 +490,7 @@ class GuardBank:
     def update(self, now, probes=None):
         """Return each guard's voltage to apply from ``now`` (s) on, V (``probes``: V each)."""
         if self.state is not None:
-            return self.state.update(self._limits, now, probes)
+            return self.state.update(now, probes)
         tripped = [guard.watchdog_tripped for guard in self.guards]
         outputs = [guard.update(now, probe) for guard, probe
                    in zip(self.guards, [0.0] * len(self.guards) if probes is None else probes)]

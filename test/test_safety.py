@@ -326,6 +326,26 @@ def test_a_stop_skips_the_slew_limit_for_one_update_only_in_a_bank_as_in_a_guard
     assert bank.update(0.002, [100.0, 0.0]) == outputs == [pytest.approx(1.0), 3000.0]
 
 
+def test_a_new_command_timeout_applies_to_the_last_command_taken():
+    """The watchdog's deadline follows set_limits: a guard's and each joint's of a bank."""
+    voltage_guard, bank = VoltageGuard(GuardLimits(5000.0, 2.0)), GuardBank(GuardLimits(
+        5000.0, 2.0), 2)
+    assert voltage_guard.command(1000.0, 10.0) and bank.command([1000.0, 2000.0], 10.0) == []
+    assert voltage_guard.watchdog_deadline == bank.watchdog_deadline == 12.0
+    for guards in (voltage_guard, bank):
+        guards.set_limits(GuardLimits(5000.0, 0.5))
+    assert voltage_guard.watchdog_deadline == bank[1].watchdog_deadline == 10.5
+    assert voltage_guard.update(10.5) == 1000.0 and bank.update(10.5) == [1000.0, 2000.0]
+    assert voltage_guard.update(10.6) == 0.0 and bank.update(10.6) == [0.0, 0.0]
+    assert bank.tripped == 2 and voltage_guard.counters.watchdog_trips == 1
+    assert voltage_guard.command(1.0, 11.0) and voltage_guard.watchdog_deadline == 11.5
+    voltage_guard.shutdown()
+    assert voltage_guard.watchdog_deadline == math.inf
+    bank.set_limits(GuardLimits(5000.0, None))          # no watchdog
+    assert bank.command([1.0, 2.0], 11.0) == [] and bank.watchdog_deadline == math.inf
+    assert bank.update(100.0) == [1.0, 2.0]
+
+
 def guard_states(guards):
     """Return what each guard shows: output, target, probe, trip, holds and counters."""
     return [(g.output, g.target, g.probe, g.watchdog_tripped, g.holds, g.watchdog_deadline,
@@ -368,7 +388,8 @@ def offer_at_random(random, now, bank, separate, reference):
         for g in [bank] + separate + reference:
             g.release(reason)
     elif action == 9:
-        limits = GuardLimits(float(random.choice([2000.0, 5000.0])), limits.command_timeout,
+        timeout = random.choice([limits.command_timeout, limits.command_timeout, 0.2, None])
+        limits = GuardLimits(float(random.choice([2000.0, 5000.0])), timeout,
                              float(random.choice([limits.slew_rate, 0.0, 2e5])))
         bank.set_limits(limits)
         for g in separate + reference:
@@ -398,7 +419,9 @@ def test_guards_and_a_guard_bank_follow_the_plain_rules(slew_rate, command_timeo
         assert bank.tripped == sum(g.counters.watchdog_trips for g in reference) - trips
         assert guard_states(bank) == guard_states(separate) == guard_states(reference)
         assert bank.holds == GuardBank.of(separate).holds
-    bank.shutdown()
+    for g in [bank] + separate + reference:
+        g.shutdown()
+    assert guard_states(bank) == guard_states(separate) == guard_states(reference)
     assert bank.update(now + 1.0) == [0.0] * count and not bank[0].command(1.0, now + 1.0)
 
 
