@@ -131,11 +131,12 @@ class GuardStates:
 
     Guard ``index`` is element ``index`` of every list; a VoltageGuard is
     one index of a GuardStates (its own of one, or its GuardBank's).  The
-    rules are stated here once: ``accept()`` takes a command (the watchdog's
-    deadline from ``_watchdog_deadline()``), ``update_guard()`` gives one
-    guard's output (watchdog, holds, probe, stop, slew limit, max_voltage),
-    and ``update()`` applies it to every guard, taking the common sample
-    (every guard passing its target) in a few list operations.
+    rules are stated here once: ``accept()`` takes a command (its watchdog
+    deadline from ``_watchdog_deadline()``; ``accept_each()`` and
+    ``accept_all()`` take several), ``update_guard()`` gives one guard's
+    output (watchdog, holds, probe, stop, slew limit, max_voltage), and
+    ``update()`` applies it to every guard, taking the common sample (every
+    guard passing its target) in a few list operations.
     """
 
     def __init__(self, limits, count):
@@ -170,7 +171,18 @@ class GuardStates:
         self.counters[index].accepted += 1
         self.stop_now[index] = self.watchdog_tripped[index] = False
         self.target[index] = float(voltage)
-        self.set_command_time(index, now)
+        self.last_command_time[index] = now
+        self.deadline[index] = _watchdog_deadline(now, self.limits.command_timeout)
+
+    def accept_each(self, offered):
+        """accept() each (index, voltage V, time s) of ``offered``."""
+        timeout = self.limits.command_timeout
+        for index, voltage, now in offered:
+            self.counters[index].accepted += 1
+            self.stop_now[index] = self.watchdog_tripped[index] = False
+            self.target[index] = float(voltage)
+            self.last_command_time[index] = now
+            self.deadline[index] = _watchdog_deadline(now, timeout)
 
     def accept_all(self, voltages, now):
         """accept() one voltage per guard (V, finite, within max_voltage) at ``now`` (s)."""
@@ -472,8 +484,7 @@ class GuardBank:
         if not self._accepts_all([voltage for _, voltage, _ in offered]):
             return [self.guards[index].counters.last_refusal for index, voltage, now in offered
                     if not self.guards[index].command(voltage, now)]
-        for index, voltage, now in offered:
-            self.state.accept(index, voltage, now)
+        self.state.accept_each(offered)
         return []
 
     def _accepts_all(self, voltages):

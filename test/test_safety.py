@@ -346,6 +346,21 @@ def test_a_new_command_timeout_applies_to_the_last_command_taken():
     assert bank.update(100.0) == [1.0, 2.0]
 
 
+@pytest.mark.parametrize('offer', ['command', 'set', 'each'])
+def test_a_command_after_a_stop_ramps_under_the_slew_limit(offer):
+    """A command taken after a stop ends its exemption from the slew limit, however offered."""
+    bank = GuardBank(GuardLimits(max_voltage=5000.0, command_timeout=1.0, slew_rate=1000.0), 2)
+    assert bank.command([0.0, 0.0], 0.0) == [] and bank.update(0.0) == [0.0, 0.0]
+    assert bank[0].stop(0.001)
+    if offer == 'command':
+        assert bank[0].command(3000.0, 0.001)
+    elif offer == 'set':
+        assert bank.command([3000.0, 0.0], 0.001) == []
+    else:
+        assert bank.command_each([3000.0, None], [0.001, 0.001]) == []
+    assert bank.update(0.002) == [pytest.approx(2.0), 0.0]      # 1000 V/s from 0 V at 0 s
+
+
 def guard_states(guards):
     """Return what each guard shows: output, target, probe, trip, holds and counters."""
     return [(g.output, g.target, g.probe, g.watchdog_tripped, g.holds, g.watchdog_deadline,
