@@ -46,7 +46,8 @@ Prints (ratios are against baselines measured in the same run):
 - the voltage guards' cost (hasel_ros.safety: the command node updates a
   VoltageGuard, the plant a GuardBank of up to 50 joints, at every 1 kHz
   sample): us per update() of a VoltageGuard and of a GuardBank of 1 and 50
-  joints, every guard passing its target, before any command, under an
+  joints, every guard passing its target (alone and after a command each
+  sample: command(), command_each()), before any command, under an
   emergency stop, with a self-sensing probe and ramping under the slew
   limit; on this tree and on the safety.py of a baseline commit
   (``--guard-baseline``, default GUARD_BASELINE), imported side by side and
@@ -378,9 +379,11 @@ def bench_controller(baseline, repeats):
 GUARD_BASELINE = 'd46fb48'
 """The commit whose safety.py the guards' cost is measured against (three forms of the rules)."""
 
-GUARD_CASES = ('passing', 'fresh', 'held', 'probe', 'slewing')
-"""The guards' states timed: every guard passing its target, no command yet, an
-emergency stop, a self-sensing probe on every guard, a ramp under the slew limit."""
+GUARD_CASES = ('passing', 'commanded', 'fresh', 'held', 'probe', 'slewing')
+"""The guards' states timed: every guard passing its target, the same with a
+command before each update (a VoltageGuard's command(), a bank's command_each(),
+as the plant's controllers offer theirs), no command yet, an emergency stop, a
+self-sensing probe on every guard, a ramp under the slew limit."""
 
 
 def baseline_safety(commit, directory):
@@ -415,13 +418,26 @@ def guard_subject(safety, case, count):
 
 
 def time_guard(safety, case, count, samples=200):
-    """Return the us per update() of ``samples`` 1 kHz samples from a fresh guard_subject()."""
-    update = guard_subject(safety, case, count).update
+    """Return the us per sample (update(), after a command if ``case`` is commanded)."""
+    subject = guard_subject(safety, case, count)
+    update = subject.update
     probe = 100.0 if case == 'probe' else 0.0
     probes = probe if count is None else ([probe] * count if probe else None)
-    start = time.perf_counter()
-    for k in range(1, samples + 1):
-        update(k * 1e-3, probes)
+    if case == 'commanded':
+        start = time.perf_counter()
+        if count is None:
+            for k in range(1, samples + 1):
+                subject.command(3000.0, k * 1e-3)
+                update(k * 1e-3, probes)
+        else:
+            voltages = [3000.0] * count
+            for k in range(1, samples + 1):
+                subject.command_each(voltages, [k * 1e-3] * count)
+                update(k * 1e-3, probes)
+    else:
+        start = time.perf_counter()
+        for k in range(1, samples + 1):
+            update(k * 1e-3, probes)
     return (time.perf_counter() - start) / samples * 1e6
 
 
@@ -430,9 +446,10 @@ def bench_guards(baseline, repeats):
     from hasel_ros import safety
     with tempfile.TemporaryDirectory() as directory:
         before = baseline_safety(baseline, directory)
-    print(f'voltage guards, us per update at 1 kHz (median of {repeats} runs of 200 samples, '
-          f'the two trees interleaved; load {os.getloadavg()[0]:.1f}):')
-    print(f'  {"guards":16s} {"state":8s} {baseline:>9s} {"this tree":>10s} {"ratio":>6s}')
+    print(f'voltage guards, us per 1 kHz sample: update(), after a command when commanded '
+          f'(median of {repeats} runs of 200 samples, the two trees interleaved; load '
+          f'{os.getloadavg()[0]:.1f}):')
+    print(f'  {"guards":16s} {"state":9s} {baseline:>9s} {"this tree":>10s} {"ratio":>6s}')
     goals = {(None, 'passing'): 1.5, (1, 'passing'): 1.1, (50, 'passing'): 1.1}
     for count in (None, 1, 50):
         for case in GUARD_CASES:
@@ -441,7 +458,7 @@ def bench_guards(baseline, repeats):
             then, now = np.median(costs, axis=0)
             goal = goals.get((count, case))
             label = 'VoltageGuard' if count is None else f'GuardBank({count})'
-            print(f'  {label:16s} {case:8s} {then:9.2f} {now:10.2f} {now / then:5.2f}x'
+            print(f'  {label:16s} {case:9s} {then:9.2f} {now:10.2f} {now / then:5.2f}x'
                   + ('' if goal is None else f'  (goal <= {goal:g}x)'))
 
 
