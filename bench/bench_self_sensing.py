@@ -413,7 +413,7 @@ def step_on_capacitance(preset, seed, setpoint, feedback='capacitance', probe=No
     t_rise = predict(stack.model_pouch).t_rise
     if strip is not None:               # the lock-in's lag sets the loop's bandwidth
         settings.update(lagged_gains(t_rise, sensing.lock_in.lag))
-    loop.control = JointControl([stack], [settings], 0.5, PERIOD)
+    loop.control = JointControl([stack], [settings], 0.5, PERIOD, [strip])
     loop.sensing = JointSensing([sensing], [feedback == 'capacitance'])
     loop.activate()
     strains = []

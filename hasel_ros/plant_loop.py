@@ -558,16 +558,19 @@ def offer_control(control, guards, sample_time, readings, sensing=None):
     Offer a JointControl's outputs on the sample ``readings`` to ``guards``, a GuardBank.
 
     A joint whose feedback is the capacitance (``sensing``, a JointSensing)
-    is measured by its sensed strain, its rate by difference.
+    is measured by its sensed strain, its rate by difference, taken its
+    lag (the lock-in's) before the sample.
     """
     strokes, velocities = readings.stroke, readings.velocity
+    measured_at = None
     if sensing is not None and any(sensing.feedback):
         strokes = sensing.strains(strokes / control.rest_lengths) * control.rest_lengths
         velocities = np.where(sensing.feedback, math.nan, velocities)
+        measured_at = [sample_time - lag for lag in sensing.lags()]
     outputs = control.step(sample_time, strokes, velocities,
                            [output - probe for output, probe in zip(guards.outputs,
                                                                     guards.probes)],
-                           guards.held)
+                           guards.held, measured_at)
     times = control.command_times()
     guards.command_each([None if output is STOP else output for output in outputs], times)
     for guard, output, since in zip(guards, outputs, times):

@@ -22,7 +22,8 @@ from test_plant_loop import Log
 
 from hasel_ros.config.node_settings import PLANT
 from hasel_ros.config.paramfile import load_parameters, preset_path
-from hasel_ros.config.plant_settings import joint_sensing, PlantSettings
+from hasel_ros.config.plant_settings import joint_control, joint_sensing, PlantSettings
+from hasel_ros.control.joint_control import Setpoints
 from hasel_ros.hardware.backend import BackendError, SimulatedBackend
 from hasel_ros.hardware.sensor import CurrentMonitor
 from hasel_ros.model.actuator import Actuator, ParameterError, PouchStack
@@ -235,3 +236,47 @@ def test_the_plant_drives_the_drive_pair_and_holds_the_probe_on_the_strip():
     assert backend.sensing_voltages != [0.0]
     loop.deactivate()
     assert backend.sensing_voltages == [0.0]
+
+
+def strain_loop(feedback):
+    """Return (PlantLoop, JointControl, backend) of the plant on the strip, control_mode strain."""
+    settings = PlantSettings.of(plant_values(control_mode='strain', feedback=feedback),
+                                SimulatedBackend)
+    limits = GuardLimits(max_voltage=10000.0, command_timeout=0.5, slew_rate=0.0)
+    loop = PlantLoop(('j',), limits, round(PERIOD * 1e9), Log(),
+                     simulated=SimulatedTime(1.0, 1.0, 1.0))
+    backend = SimulatedBackend.from_settings(settings, {})
+    loop.configure(backend, limits.max_voltage)
+    loop.control = joint_control(settings)
+    loop.sensing = joint_sensing(settings)
+    loop.activate()
+    return loop, loop.control, backend
+
+
+def test_the_plants_controller_models_the_drive_pair_not_the_whole_pouch():
+    loop, control, backend = strain_loop('stroke')
+    for index in range(1500):
+        if index % 50 == 0:
+            control.offer(Setpoints({0: 0.03}))
+        sample = loop.step(index)
+    # the feedforward holds the drive pair (0.8 of the force) at 3 %: the integral
+    # stays near 1 (a model of the whole pouch needs 1 / 0.8 of its phi)
+    assert control.controllers[0].status.gain_correction == pytest.approx(1.0, abs=0.03)
+    assert sample.readings.stroke[0] / backend.actuator.rest_length == pytest.approx(
+        0.03, rel=0.02)
+    assert control.scales == [pytest.approx(math.sqrt(0.8))]
+
+
+def test_the_strips_strain_reaches_the_controller_as_old_as_the_lock_ins_lag():
+    loop, control, _ = strain_loop('capacitance')
+    sensing = loop.sensing.sensings[0]
+    ages = []
+    for index in range(3300):
+        if index >= 3000 and index % 50 == 0:
+            control.offer(Setpoints({0: 0.01}))
+        loop.step(index)
+        if index > 3000 and sensing.latest.valid:
+            ages.append(control.controllers[0].status.feedback_age)
+    assert sensing.lock_in.lag > 0.0
+    assert ages and ages == pytest.approx([sensing.lock_in.lag] * len(ages))
+    assert sensing.latest.lag == pytest.approx(sensing.lock_in.lag)

@@ -243,7 +243,8 @@ def joint_control(settings):
     """
     Return the JointControl of PlantSettings ``settings`` (control_mode strain), else None.
 
-    Its model is the actuators as the settings give them: a later change of
+    Its model is the actuators as the settings give them (a joint's drive
+    pair, with a separate sensing electrode pair): a later change of
     them reaches the simulated actuator (a disturbance), and the controllers
     when they are built again (activation, or a change of the controller's
     settings).
@@ -253,7 +254,8 @@ def joint_control(settings):
     try:
         return JointControl([joint.stack for joint in settings.joints],
                             [dict(joint.control) for joint in settings.joints],
-                            settings.command_timeout, settings.sample_period)
+                            settings.command_timeout, settings.sample_period,
+                            [joint.electrode for joint in settings.joints])
     except ValueError as error:
         raise ParameterError(str(error)) from None
 

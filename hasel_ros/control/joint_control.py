@@ -103,7 +103,7 @@ def prepare_first_move():
 class JointControl:
     """The joints' strain controllers, stepped on the plant's samples (module docstring)."""
 
-    def __init__(self, stacks, settings, command_timeout, sample_period):
+    def __init__(self, stacks, settings, command_timeout, sample_period, electrodes=None):
         """
         One StrainController per joint.
 
@@ -111,21 +111,31 @@ class JointControl:
         strain is the stroke over the stack's rest length); ``settings``:
         each joint's CONTROL_SETTINGS (max_voltage included; output_delay is
         half of ``sample_period``, s); ``command_timeout``
-        (s): the age of the last goal beyond which a joint gets no voltage.
+        (s): the age of the last goal beyond which a joint gets no voltage;
+        ``electrodes``: each joint's separate sensing electrode pair
+        (hasel_ros.sensing.electrode.SensingElectrode, None: none; default
+        none), whose drive pair the joint's controller models.
         ValueError naming the joint's index for a bad setting.
         """
+        electrodes = [None] * len(stacks) if electrodes is None else list(electrodes)
         self.controllers = []
-        for index, (stack, own) in enumerate(zip(stacks, settings)):
-            own = dict(own, output_delay=0.5 * sample_period)
+        self.reachable = []
+        """Largest strain each joint holds at its max_voltage: goals beyond are refused."""
+        self.scales = [1.0 if electrode is None else electrode.drive_scale
+                       for electrode in electrodes]
+        """Each joint's drive voltage on its controller's model: sqrt(1 - share) with a strip."""
+        for index, (stack, own, electrode) in enumerate(zip(stacks, settings, electrodes)):
+            model = (stack.model_pouch if electrode is None
+                     else electrode.drive_model(stack.model_pouch))
+            own = dict(own, output_delay=0.5 * sample_period,
+                       max_voltage=own['max_voltage'] * self.scales[index])
             try:
-                self.controllers.append(StrainController(stack.model_pouch, **own))
+                self.controllers.append(StrainController(model, **own))
             except ValueError as error:
                 raise ValueError(f'joint {index}: {error}') from None
+            self.reachable.append(reachable_strain(model, own['max_voltage']))
         self.rest_lengths = np.array([stack.rest_length for stack in stacks])
         """Each joint's rest length, m: a position (stroke, m) over it is the strain."""
-        self.reachable = [reachable_strain(stack.model_pouch, own['max_voltage'])
-                          for stack, own in zip(stacks, settings)]
-        """Largest strain each joint holds at its max_voltage: goals beyond are refused."""
         self.command_timeout = float(command_timeout)
         prepare_first_move()
         self.goals = [JointGoal() for _ in self.controllers]
@@ -163,15 +173,17 @@ class JointControl:
 
     # the loop ---------------------------------------------------------------------------
 
-    def step(self, now, strokes, velocities, applied, held):
+    def step(self, now, strokes, velocities, applied, held, measured_at=None):
         """
         Return each joint's output at ``now`` (s): a voltage (V), STOP, or None (no goal).
 
-        ``strokes`` (m) and ``velocities`` (m/s) are the sample just read,
+        ``strokes`` (m) and ``velocities`` (m/s) are the sample just read
+        (``measured_at[i]``, s: when joint i's was taken, default ``now``),
         ``applied`` the voltages applied up to it (V), ``held[i]`` whether
         joint i's guard holds 0 V.  Alongside: ``command_times()``, when
         each joint's goal came (the guards' watchdog counts from it).
         """
+        measured_at = [now] * len(self) if measured_at is None else measured_at
         strains = np.asarray(strokes) / self.rest_lengths
         rates = np.asarray(velocities) / self.rest_lengths
         while self._queue:
@@ -190,8 +202,9 @@ class JointControl:
             if goal.trajectory is not None:
                 goal.received = max(goal.received, min(now, goal.trajectory.start
                                                        + goal.trajectory.duration))
-            voltage = controller.update(now, strains[index], goal.setpoint, rates[index], now,
-                                        applied[index])
+            scale = self.scales[index]
+            voltage = controller.update(now, strains[index], goal.setpoint, rates[index],
+                                        measured_at[index], applied[index] * scale) / scale
             outputs.append(STOP if voltage == 0.0 and controller.status.stale else voltage)
         return outputs
 

@@ -106,6 +106,9 @@ class SensedStrain:
     reason: str = ''
     """Why there is no strain ('' when there is)."""
 
+    lag: float = 0.0
+    """s by which the strain lags the sample: the lock-in's (0 for the charge's, the model's)."""
+
     @property
     def valid(self):
         """Whether ``strain`` is a measurement."""
@@ -268,7 +271,8 @@ class SelfSensing:
                                           interval)
         by_charge = self.sense(estimate)
         residual = current - drive_current if in_range else math.nan
-        by_lock_in = self.sense(self._lock_in(residual, estimate))
+        by_lock_in = replace(self.sense(self._lock_in(residual, estimate)),
+                             lag=self.lock_in.lag)
         driven = abs(self._voltage - self._probe_voltage) >= self.estimator.circuit.rest_voltage
         own = ((by_lock_in,) if self.electrode is not None       # a strip holds no drive
                else (by_charge,) if driven else (by_charge, by_lock_in))
@@ -495,6 +499,11 @@ class JointSensing:
             if sensing is not None and sensing.electrode is not None:
                 drives[index], strips[index] = applied[index] - probe, probe
         return drives, strips
+
+    def lags(self):
+        """Return each joint's lag, s, of the strain fed back (0 where none is)."""
+        return [latest.lag if use and latest is not None else 0.0
+                for use, latest in zip(self.feedback, self.latest)]
 
     def strains(self, measured):
         """Return ``measured`` strains with the sensed ones (NaN if invalid) where fed back."""
