@@ -20,8 +20,11 @@ the hardware, the plant's loop (hasel_ros.plant_loop), in ``control_mode:
 strain``, gives JointControl each sample just read and offers the voltages
 it returns to the joints' guards, which apply them from that sample on.
 The controller is hasel_ros.control.strain_control's; its measurement is
-the sample itself, never late, and its output acts from that sample on
-(``output_delay`` half a sample period: the zero-order hold's).
+the sample itself (a sensing strip's lock-in estimate: as old as its lag),
+and its output acts from that sample on (``output_delay`` half a sample
+period: the zero-order hold's).  A joint with a separate sensing electrode
+pair is modelled as its drive pair moves (SensingElectrode.drive_model:
+the full-width model under sqrt(1 - share) of the voltage).
 
 Goals come from any thread through ``offer``: Setpoints (a strain per
 joint) and Trajectory (timed strains per joint, hasel_ros.control.trajectory).
