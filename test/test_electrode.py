@@ -238,6 +238,18 @@ def test_the_plant_drives_the_drive_pair_and_holds_the_probe_on_the_strip():
     assert backend.sensing_voltages == [0.0]
 
 
+def test_strain_control_on_a_strip_whose_strain_is_too_old_to_act_on_is_refused():
+    strip = plant_values(control_mode='strain', feedback='capacitance')
+    settings = PlantSettings.of(strip, SimulatedBackend)
+    lag = joint_sensing(settings).sensings[0].lock_in.lag
+    assert 0.0 < lag < strip['feedback_delay_limit']
+    with pytest.raises(ParameterError, match=f'{lag * 1e3:.3g} ms old .* over '
+                                             'feedback_delay_limit 10 ms'):
+        PlantSettings.of(dict(strip, feedback_delay_limit=0.01), SimulatedBackend)
+    PlantSettings.of(dict(strip, feedback_delay_limit=0.01, feedback='stroke'),
+                     SimulatedBackend)
+
+
 def strain_loop(feedback):
     """Return (PlantLoop, JointControl, backend) of the plant on the strip, control_mode strain."""
     settings = PlantSettings.of(plant_values(control_mode='strain', feedback=feedback),

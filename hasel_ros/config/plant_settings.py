@@ -42,7 +42,7 @@ from hasel_ros.model.actuator import ParameterError, PouchStack
 from hasel_ros.model.charging import CannotMove, check_can_move
 from hasel_ros.safety import node_limits
 from hasel_ros.sensing.electrode import electrode_of, SensingElectrode
-from hasel_ros.sensing.probe import Probe, probe_problem
+from hasel_ros.sensing.probe import LockIn, Probe, probe_problem
 from hasel_ros.sensing.self_sensing import calibration_of, JointSensing, SelfSensing
 from hasel_ros.settings import per_joint_values
 
@@ -189,7 +189,8 @@ def _joint_settings(own, values, backend):
             problem = ('sensing_probe_amplitude needs self-sensing, which needs '
                        'series_resistance or current_limit > 0')
         if not problem and own['sensing_electrode'] == 'separate':
-            problem = electrode_problem(own, stack, backend)
+            problem = (electrode_problem(own, stack, backend)
+                       or strip_feedback_problem(own, values))
         if problem:
             raise ParameterError(f'{problem} (doc/self_sensing.md)')
     except ParameterError as error:
@@ -229,6 +230,25 @@ def electrode_problem(own, stack, backend):
     except ValueError as error:
         return str(error)
     return ''
+
+
+def strip_feedback_problem(own, values):
+    """
+    Return why strain control on a joint's sensing strip is refused ('' if it is good).
+
+    The strip's strain is the probe's lock-in's, as old as its lag: a
+    feedback_delay_limit below it would leave the loop on its feedforward.
+    """
+    if values['control_mode'] != 'strain' or own['feedback'] != 'capacitance':
+        return ''
+    lag = LockIn(own['sensing_probe_frequency'], own['sensing_probe_window'],
+                 1.0 / values['sample_rate']).lag
+    if own['feedback_delay_limit'] >= lag:
+        return ''
+    return (f'feedback: capacitance on the sensing strip: its strain is {lag * 1e3:.3g} ms old '
+            f'(the lock-in of sensing_probe_window), over feedback_delay_limit '
+            f'{own["feedback_delay_limit"] * 1e3:g} ms: the loop would run on its feedforward '
+            'alone')
 
 
 def plant_limits(values):
