@@ -61,10 +61,8 @@ class SampleSpan:
 
     def samples(self):
         """Yield each sample as the PlantSample that PlantLoop.step returns for it."""
-        unmonitored = np.full(self.applied.shape, np.nan)
         for stamp_ns, stroke, velocity in zip(self.stamps_ns, self.stroke, self.velocity):
-            yield PlantSample(int(stamp_ns), Readings(stroke, velocity, unmonitored,
-                                                      unmonitored, unmonitored),
+            yield PlantSample(int(stamp_ns), _unmonitored(stroke, velocity),
                               self.applied.copy())
 
 
@@ -97,10 +95,8 @@ def step_span(loop, first, most):
         except (BackendError, SimulationError):
             return None         # step() meets the failure at its sample and faults
         applied = np.array(loop.guards.update(float(times[-1])))
-        unmonitored = np.full(len(loop.joints), np.nan)
         loop.time = float(times[-1])
-        loop.readings = Readings(readings.stroke[-1], readings.velocity[-1], unmonitored,
-                                 unmonitored, unmonitored)
+        loop.readings = _unmonitored(readings.stroke[-1], readings.velocity[-1])
         stamps_ns = loop.stamp_ns(first) + (indices - first) * loop.period_ns
         return SampleSpan(stamps_ns, readings.stroke, readings.velocity, applied)
 
@@ -113,3 +109,9 @@ def _holding(guards):
     """
     return (not any(guards.held) and not any(guards.probes)
             and all(guard.output == guard.target for guard in guards))
+
+
+def _unmonitored(stroke, velocity):
+    """Return the Readings of one sample with no monitor and no device clock (NaN)."""
+    unmonitored = np.full(len(stroke), np.nan)
+    return Readings(stroke, velocity, unmonitored, unmonitored, unmonitored)

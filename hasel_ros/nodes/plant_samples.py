@@ -79,7 +79,6 @@ class SampleTopics:
             self._electrical.publish(self.frame.serialize(sample.stamp_ns, capacitance,
                                                           readings.current, pouch))
 
-
     def publish_span(self, span):
         """
         Publish a SampleSpan (hasel_ros.sample_span) on joint_states, one message a sample.
