@@ -118,8 +118,10 @@ def test_the_capacitance_through_the_pty_is_the_simulated_backends_estimate(emul
                       '--set', f'current_noise={NOISE:g}', '--set', f'current_offset={OFFSET:g}',
                       '--set', f'seed={SEED}', preset='fig3_inertial')
     # Nor are lost samples (test_serial_backend's are): this process's threads,
-    # paused in a full suite, may leave the pty unread for more than 2 samples.
-    plant = serial_plant(harness, device.link, **parameters,
+    # paused in a full suite, may leave the pty unread for more than 2 samples;
+    # nor the plant's own watchdog (test_hardware_plant's is), whose 0.5 s such a
+    # pause of the in-process commander once outlasted.
+    plant = serial_plant(harness, device.link, **dict(parameters, command_timeout=2.0),
                          **{'serial.max_counter_gap': 1000})
     states = harness.record(JointState, 'joint_states')
     electrical = harness.record(JointState, 'electrical_states')
